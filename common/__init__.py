@@ -1,0 +1,1 @@
+"""The math and the contracts of rendezvous: importable and testable without Zenoh."""

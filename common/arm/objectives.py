@@ -1,0 +1,398 @@
+"""Objectives ``H(q)`` maximised on the constraint set (thesis 4.1.3, SPEC 2).
+
+Each objective gives its value and its gradient with respect to the active joints,
+either **exact** (from the closed-form derivative of the geometric Jacobian, see
+:meth:`ArmModel.jacobian_derivative`) or by the thesis's forward differences
+(``gradH.m``, step ``h = 0.002``), selected by ``gradient="exact" |
+"finite-difference"``.
+
+Variants:
+
+- ``manipulability``: ``μ = sqrt(det(JᵀJ))`` for n < 6, ``sqrt(det(JJᵀ))`` for n ≥ 6 (4.5);
+- ``joint-limit-barrier``: ``μ − Σ b(min(qM − q, q − qm))``, ``b(s) = k/s`` for
+  ``s < ε``, else 0 (4.6);
+- ``joint-limit-penalty``: ``μ − kJ·Σ (qM − qm)/((qM − q)(q − qm))``;
+- ``obstacle-barrier``: ``μ − Σ_i Σ_j b(‖o_j − p_i(q)‖)`` over the joint origins and the
+  end effector ``p_i`` and obstacle centres ``o_j``;
+- ``task-manipulability``: ``sqrt(det(J_zφ J_zφᵀ))``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.linalg.lapack import dpotrf as _dpotrf
+from scipy.linalg.lapack import dpotrs as _dpotrs
+
+from common.arm.model import ArmModel
+from common.arm.task import TaskState, task_state
+from common.errors import ConfigError
+
+__all__ = [
+    "OBJECTIVES",
+    "JointLimitBarrier",
+    "JointLimitPenalty",
+    "Manipulability",
+    "Objective",
+    "ObstacleBarrier",
+    "TaskManipulability",
+    "make_objective",
+    "manipulability",
+    "manipulability_gradient",
+]
+
+GRADIENTS = ("exact", "finite-difference")
+
+
+def _cross_cols(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Column-wise cross product of two 3 × n arrays."""
+    return np.array(
+        (
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        )
+    )
+
+
+def manipulability(J: np.ndarray) -> float:
+    """``sqrt(det(JᵀJ))`` if J has fewer columns than rows, else ``sqrt(det(JJᵀ))``."""
+    G = J.T @ J if J.shape[1] < J.shape[0] else J @ J.T
+    return float(np.sqrt(max(np.linalg.det(G), 0.0)))
+
+
+def _pinv_T(J: np.ndarray) -> tuple[float, np.ndarray | None]:
+    """μ and the transpose of the pseudo-inverse (m × n), or None when singular."""
+    m, n = J.shape
+    if n < m:
+        G = J.T @ J
+        det = np.linalg.det(G)
+        if det <= 1e-24:
+            return float(np.sqrt(max(det, 0.0))), None
+        return float(np.sqrt(det)), np.linalg.solve(G, J.T).T
+    G = J @ J.T
+    det = np.linalg.det(G)
+    if det <= 1e-24:
+        return float(np.sqrt(max(det, 0.0))), None
+    return float(np.sqrt(det)), np.linalg.solve(G, J)
+
+
+def _manip_grad_svd(J: np.ndarray, dJ: np.ndarray) -> np.ndarray:
+    """Gradient of μ valid at singular J: ``Σ_i (Π_{j≠i} σ_j) u_iᵀ ∂J v_i``."""
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    k = s.size
+    others = np.array([np.prod(np.delete(s, i)) for i in range(k)])
+    # u_iᵀ dJ[k] v_i for every i
+    proj = np.einsum("ri,krc,ic->ki", U, dJ, Vt)
+    return proj @ others
+
+
+def manipulability_gradient(J: np.ndarray, dJ: np.ndarray) -> tuple[float, np.ndarray]:
+    """μ and ``∂μ/∂q_k = μ tr(J⁺ ∂J/∂q_k)`` from the Jacobian derivative tensor."""
+    mu, W = _pinv_T(J)
+    if W is None:
+        return mu, _manip_grad_svd(J, dJ)
+    return mu, mu * np.einsum("ri,kri->k", W, dJ)
+
+
+def _cross_map() -> np.ndarray:
+    """The fixed linear map that takes the stacked outer products ``J_i ⊗ W_i``
+    (36 per column) to ``[Jv_i × Wv_i + ω_i × Wω_i; ω_i × Wv_i]`` (6 per column)."""
+    eps = np.zeros((3, 3, 3))
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        eps[i, j, k], eps[i, k, j] = 1.0, -1.0
+    L = np.zeros((6, 6, 6))
+    L[:3, :3, :3] = eps  # Jv × Wv
+    L[:3, 3:, 3:] = eps  # ω × Wω
+    L[3:, 3:, :3] = eps  # ω × Wv
+    return L.reshape(6, 36)
+
+
+_CROSS_MAP = _cross_map()
+_TAIL: dict[int, np.ndarray] = {}
+
+
+def _manip_grad_chain(J: np.ndarray) -> tuple[float, np.ndarray | None]:
+    """μ of a 6 × n Jacobian (n < 6) and its exact gradient in O(n), without the tensor.
+
+    With ``W = J⁺ᵀ`` and, per column i, ``c_i = Jv_i × Wv_i + ω_i × Wω_i`` and
+    ``d_i = ω_i × Wv_i``: ``∂μ/∂q_k = μ (ω_k · Σ_{i≥k} c_i − Jv_k · Σ_{i<k} d_i)``
+    (the trace formula ``μ tr(J⁺ ∂J/∂q_k)`` with the chain's Jacobian derivative).
+    Returns ``(μ, None)`` when ``JᵀJ`` is numerically singular. Written for speed:
+    it is the planners' inner loop.
+    """
+    n = J.shape[1]
+    c, info = _dpotrf(J.T @ J, lower=1)
+    diag = c.diagonal()
+    det_sqrt = math.prod(diag.tolist())  # sqrt(det G) = Π diag(chol)
+    if info != 0 or det_sqrt <= 1e-12:
+        return (det_sqrt if info == 0 else 0.0), None
+    X, _ = _dpotrs(c, J.T, lower=1)  # X = G⁻¹ Jᵀ = J⁺ (n × 6)
+    W = X.T
+    cd = _CROSS_MAP @ (J[:, None, :] * W[None, :, :]).reshape(36, n)
+    tail = _TAIL.get(n)
+    if tail is None:
+        tail = _TAIL.setdefault(n, np.tril(np.ones((n, n))))  # [i, k] = 1 if i ≥ k
+    T = cd @ tail  # Σ_{i≥k}
+    Y = np.empty_like(J)
+    Y[:3] = T[3:] - cd[3:].sum(axis=1)[:, None]  # −Σ_{i<k} d_i
+    Y[3:] = T[:3]
+    return det_sqrt, det_sqrt * (J * Y).sum(axis=0)
+
+
+class Objective:
+    """Base class: an objective ``H(q)`` to maximise.
+
+    Parameters
+    ----------
+    gradient : {"exact", "finite-difference"}
+        How :meth:`evaluate` computes the gradient.
+    fd_step : float, rad
+        Forward-difference step (thesis: 0.002).
+    """
+
+    name = "objective"
+
+    def __init__(self, gradient: str = "exact", fd_step: float = 0.002):
+        if gradient not in GRADIENTS:
+            raise ConfigError(f"objective.gradient must be one of {GRADIENTS}, got {gradient!r}")
+        if not fd_step > 0:
+            raise ConfigError(f"objective.fd_step must be > 0, got {fd_step}")
+        self.gradient = gradient
+        self.fd_step = float(fd_step)
+
+    # subclasses implement these two
+    def value(self, arm: ArmModel, ts: TaskState) -> float:
+        raise NotImplementedError
+
+    def exact(self, arm: ArmModel, ts: TaskState) -> tuple[float, np.ndarray]:
+        raise NotImplementedError
+
+    def finite_difference(self, arm: ArmModel, ts: TaskState) -> tuple[float, np.ndarray]:
+        """Forward differences over the active joints, as the thesis's ``gradH.m``."""
+        H0 = self.value(arm, ts)
+        g = np.empty(arm.n)
+        for k, j in enumerate(arm.idx):
+            qk = ts.q.copy()
+            qk[j] += self.fd_step
+            g[k] = (self.value(arm, task_state(arm, qk)) - H0) / self.fd_step
+        return H0, g
+
+    def evaluate(self, arm: ArmModel, ts: TaskState) -> tuple[float, np.ndarray]:
+        """``H`` and ``∂H/∂q_active`` with the configured gradient."""
+        if self.gradient == "exact":
+            return self.exact(arm, ts)
+        return self.finite_difference(arm, ts)
+
+    def params(self) -> dict:
+        return {"kind": self.name, "gradient": self.gradient}
+
+
+class Manipulability(Objective):
+    """``μ(q)`` of the full geometric Jacobian (4.5)."""
+
+    name = "manipulability"
+
+    def value(self, arm, ts):
+        return manipulability(ts.J)
+
+    def exact(self, arm, ts):
+        J = ts.J
+        if J.shape[1] < J.shape[0]:
+            mu, g = _manip_grad_chain(J)
+            if g is not None:
+                return mu, g
+        return manipulability_gradient(J, arm.jacobian_derivative(J))
+
+
+class _Barrier:
+    """``b(s) = k/s`` for ``s < ε``, else 0, and its derivative."""
+
+    def __init__(self, k: float, eps: float):
+        if not k >= 0:
+            raise ConfigError(f"barrier k must be >= 0, got {k}")
+        if not eps > 0:
+            raise ConfigError(f"barrier epsilon must be > 0, got {eps}")
+        self.k, self.eps = float(k), float(eps)
+
+    def __call__(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        s = np.asarray(s, float)
+        inside = s < self.eps
+        safe = np.where(inside, np.maximum(s, 1e-12), 1.0)
+        val = np.where(inside, self.k / safe, 0.0)
+        der = np.where(inside, -self.k / safe**2, 0.0)
+        return val, der
+
+
+class JointLimitBarrier(Manipulability):
+    """``μ − Σ b(min(qM − q, q − qm))`` (4.6).
+
+    Parameters
+    ----------
+    k : float
+        Barrier gain (units of μ · rad).
+    eps : float, rad
+        Distance to a limit below which the barrier acts.
+    """
+
+    name = "joint-limit-barrier"
+
+    def __init__(self, k: float = 1e-3, eps: float = 0.1, **kw):
+        super().__init__(**kw)
+        self.barrier = _Barrier(k, eps)
+
+    def _penalty(self, arm, q):
+        qa = q[arm.idx]
+        up, lo = arm.upper - qa, qa - arm.lower
+        s = np.minimum(up, lo)
+        b, db = self.barrier(s)
+        ds_dq = np.where(up <= lo, -1.0, 1.0)
+        return float(b.sum()), db * ds_dq
+
+    def value(self, arm, ts):
+        return manipulability(ts.J) - self._penalty(arm, ts.q)[0]
+
+    def exact(self, arm, ts):
+        mu, g = super().exact(arm, ts)
+        P, dP = self._penalty(arm, ts.q)
+        return mu - P, g - dP
+
+    def params(self):
+        return {**super().params(), "k": self.barrier.k, "eps": self.barrier.eps}
+
+
+class JointLimitPenalty(Manipulability):
+    """``μ − kJ · HJ``, ``HJ = Σ (qM − qm) / ((qM − q)(q − qm))``.
+
+    Parameters
+    ----------
+    k_J : float
+        Weight of the joint-range penalty (units of μ · rad).
+    """
+
+    name = "joint-limit-penalty"
+
+    def __init__(self, k_J: float = 1e-3, **kw):
+        super().__init__(**kw)
+        if not k_J >= 0:
+            raise ConfigError(f"objective.k_J must be >= 0, got {k_J}")
+        self.k_J = float(k_J)
+
+    def _penalty(self, arm, q):
+        qa = q[arm.idx]
+        rng = arm.upper - arm.lower
+        f = (arm.upper - qa) * (qa - arm.lower)
+        HJ = np.sum(rng / f)
+        dHJ = -rng * (arm.upper + arm.lower - 2.0 * qa) / f**2
+        return self.k_J * float(HJ), self.k_J * dHJ
+
+    def value(self, arm, ts):
+        return manipulability(ts.J) - self._penalty(arm, ts.q)[0]
+
+    def exact(self, arm, ts):
+        mu, g = super().exact(arm, ts)
+        P, dP = self._penalty(arm, ts.q)
+        return mu - P, g - dP
+
+    def params(self):
+        return {**super().params(), "k_J": self.k_J}
+
+
+class ObstacleBarrier(Manipulability):
+    """``μ − Σ_i Σ_j b(‖o_j − p_i(q)‖)`` over joint origins and the end effector.
+
+    Parameters
+    ----------
+    obstacles : sequence of [x, y, z], metres
+        Obstacle centres in the world frame.
+    k : float
+        Barrier gain (units of μ · m).
+    eps : float, metres
+        Distance below which an obstacle repels.
+    """
+
+    name = "obstacle-barrier"
+
+    def __init__(self, obstacles=(), k: float = 1e-3, eps: float = 0.15, **kw):
+        super().__init__(**kw)
+        self.obstacles = np.asarray(obstacles, float).reshape(-1, 3)
+        self.barrier = _Barrier(k, eps)
+
+    def _points(self, arm, ts):
+        pts, jac = arm.joint_points(ts.q)
+        pts = np.vstack((pts, ts.p))
+        jac = np.concatenate((jac, ts.J[None, :3]), axis=0)
+        return pts, jac
+
+    def _penalty(self, arm, ts):
+        if self.obstacles.size == 0:
+            return 0.0, np.zeros(arm.n)
+        pts, jac = self._points(arm, ts)
+        diff = pts[:, None, :] - self.obstacles[None, :, :]  # (P, O, 3)
+        dist = np.linalg.norm(diff, axis=2)
+        b, db = self.barrier(dist)
+        unit = diff / np.maximum(dist, 1e-12)[:, :, None]
+        # d dist / dq = unit · Jp_i
+        ddist = np.einsum("poc,pcn->pon", unit, jac)
+        return float(b.sum()), np.einsum("po,pon->n", db, ddist)
+
+    def value(self, arm, ts):
+        return manipulability(ts.J) - self._penalty(arm, ts)[0]
+
+    def exact(self, arm, ts):
+        mu, g = super().exact(arm, ts)
+        P, dP = self._penalty(arm, ts)
+        return mu - P, g - dP
+
+    def params(self):
+        return {
+            **super().params(),
+            "obstacles": self.obstacles.tolist(),
+            "k": self.barrier.k,
+            "eps": self.barrier.eps,
+        }
+
+
+class TaskManipulability(Objective):
+    """``sqrt(det(J_zφ J_zφᵀ))``: manipulability of the task Jacobian (4.21)."""
+
+    name = "task-manipulability"
+
+    def value(self, arm, ts):
+        return manipulability(ts.J_zphi)
+
+    def exact(self, arm, ts):
+        J = ts.J
+        dJ = arm.jacobian_derivative(J)  # (k, 6, i)
+        ax, ay, _ = ts.ae
+        r = ts.r
+        w = J[3:]  # (3, n)
+        # ∂ae/∂q_k = ω_k × ae
+        dae = np.cross(w.T, ts.ae)  # (k, 3)
+        dwx, dwy = dJ[:, 3, :], dJ[:, 4, :]  # (k, i)
+        dr = (ax * dae[:, 0] + ay * dae[:, 1]) / r  # (k,)
+        s = ay * w[0] - ax * w[1]  # (i,)
+        ds = dae[:, 1, None] * w[0][None, :] + ay * dwx - dae[:, 0, None] * w[1][None, :] - ax * dwy
+        dJphi = ds / r - (s / r**2)[None, :] * dr[:, None]
+        dJzphi = np.stack((dJ[:, 2, :], dJphi), axis=1)  # (k, 2, i)
+        return manipulability_gradient(ts.J_zphi, dJzphi)
+
+
+OBJECTIVES = {
+    cls.name: cls
+    for cls in (
+        Manipulability,
+        JointLimitBarrier,
+        JointLimitPenalty,
+        ObstacleBarrier,
+        TaskManipulability,
+    )
+}
+
+
+def make_objective(kind: str, gradient: str = "exact", fd_step: float = 0.002, **params):
+    """Build an objective by name; ``params`` are its own keyword arguments."""
+    if kind not in OBJECTIVES:
+        raise ConfigError(f"objective.kind must be one of {sorted(OBJECTIVES)}, got {kind!r}")
+    return OBJECTIVES[kind](gradient=gradient, fd_step=fd_step, **params)

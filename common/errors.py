@@ -1,0 +1,34 @@
+"""The project's exception tree.
+
+Every error a user can cause (bad scenario, unreachable target, a planner that did
+not converge) is one of these; the command line turns them into one clear line and
+a non-zero exit code instead of a traceback.
+"""
+
+__all__ = [
+    "ConfigError",
+    "InfeasibleError",
+    "ModelError",
+    "NotConvergedError",
+    "RendezvousError",
+]
+
+
+class RendezvousError(Exception):
+    """Base class of every error this project raises on purpose."""
+
+
+class ConfigError(RendezvousError):
+    """A scenario file, an override or a parameter is invalid (exit code 2)."""
+
+
+class ModelError(RendezvousError):
+    """A robot model cannot be loaded or does not fit the request."""
+
+
+class InfeasibleError(RendezvousError):
+    """The requested meeting configuration cannot be reached by the arm."""
+
+
+class NotConvergedError(RendezvousError):
+    """An iterative method stopped without satisfying its constraints."""

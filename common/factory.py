@@ -1,0 +1,109 @@
+"""Build the math objects a scenario describes: the arm, the objective, a plan."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from common.arm.model import ArmModel, Mount
+from common.arm.objectives import Objective, make_objective
+from common.arm.planners import PlanResult, plan_global, plan_lagrange, plan_redundancy
+from common.errors import ConfigError, ModelError
+from common.scenario import Scenario
+
+__all__ = ["arm_from_scenario", "objective_from_scenario", "plan_from_scenario"]
+
+
+def _mount(value) -> Mount:
+    if value == "thesis-incline":
+        return Mount.thesis_incline()
+    if value == "flat":
+        return Mount.flat()
+    return Mount.from_rpy_xyz(value["rpy"], value["xyz"])
+
+
+def arm_from_scenario(sc: Scenario, base_dir: Path | None = None) -> ArmModel:
+    """The arm of a scenario (``arm.urdf`` relative paths resolve against ``base_dir``)."""
+    a = sc.arm
+    urdf = None
+    if a.urdf:
+        urdf = Path(a.urdf)
+        if not urdf.is_absolute() and base_dir is not None:
+            urdf = base_dir / urdf
+    try:
+        arm = ArmModel(
+            urdf=urdf,
+            ee_frame=a.ee_frame,
+            mount=_mount(sc.get("arm.mount")),
+            active_joints=a.active_joints,
+            q0=a.q0,
+        )
+    except ModelError as exc:
+        raise ConfigError(f"arm: {exc}") from None
+    return arm
+
+
+def objective_from_scenario(sc: Scenario) -> Objective:
+    o = sc.objective
+    kw: dict = {}
+    if o.kind == "joint-limit-barrier":
+        kw = {"k": o.barrier_k, "eps": o.barrier_eps}
+    elif o.kind == "joint-limit-penalty":
+        kw = {"k_J": o.k_J}
+    elif o.kind == "obstacle-barrier":
+        kw = {"obstacles": o.obstacles, "k": o.barrier_k, "eps": o.obstacle_eps}
+    return make_objective(o.kind, gradient=o.gradient, fd_step=o.fd_step, **kw)
+
+
+def _local(method: str, sc: Scenario, arm, objective, termination: str, **extra) -> PlanResult:
+    p = sc.planner
+    common = {
+        "termination": termination,
+        "tolerance": p.tolerance,
+        "gradient_tolerance": p.gradient_tolerance,
+        "max_steps": p.max_steps,
+    }
+    if method == "redundancy":
+        r = p.redundancy
+        return plan_redundancy(
+            arm, objective, sc.task.z_f, sc.task.phi_d,
+            K=r.K, k_H=r.k_H, alpha=r.alpha, steps=r.steps,
+            dls_threshold=r.dls_threshold, dls_damping=r.dls_damping,
+            **common, **extra,
+        )  # fmt: skip
+    if method == "lagrange":
+        g = p.lagrange
+        return plan_lagrange(
+            arm, objective, sc.task.z_f, sc.task.phi_d,
+            alpha=g.alpha, iterations=g.iterations, lambda0=g.lambda0,
+            k_z=g.k_z, k_a=g.k_a, k_a_small_phi=g.k_a_small_phi, small_phi=g.small_phi,
+            settle_window=g.settle_window, **common, **extra,
+        )  # fmt: skip
+    raise ConfigError(f"unknown local planner {method!r}")
+
+
+def plan_from_scenario(
+    sc: Scenario,
+    arm: ArmModel | None = None,
+    objective: Objective | None = None,
+    method: str | None = None,
+    termination: str | None = None,
+    progress=None,
+    **extra,
+) -> PlanResult:
+    """Run the scenario's planner (or ``method``/``termination`` when given)."""
+    arm = arm if arm is not None else arm_from_scenario(sc)
+    objective = objective if objective is not None else objective_from_scenario(sc)
+    method = method or sc.planner.method
+    termination = termination or sc.planner.termination
+    if method in ("redundancy", "lagrange"):
+        return _local(method, sc, arm, objective, termination, **extra)
+    if method == "global":
+        g = sc.planner["global"]
+        local = _local(g.local, sc, arm, objective, termination)
+        return plan_global(
+            arm, objective, sc.task.z_f, sc.task.phi_d,
+            starts=g.starts, seed=g.seed, joint_limits=g.joint_limits,
+            max_iterations=g.max_iterations, tolerance=sc.planner.tolerance,
+            local=local, progress=progress,
+        )  # fmt: skip
+    raise ConfigError(f"unknown planner {method!r} (redundancy, lagrange, global)")

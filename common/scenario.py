@@ -1,0 +1,444 @@
+"""Typed, validated scenario configuration: TOML files plus ``--set key=value`` overrides.
+
+A scenario is a nested table whose every key is declared in :data:`SCHEMA` with its
+type, default and meaning; unknown keys, wrong types and wrong lengths are rejected
+with one clear :class:`~common.errors.ConfigError` line. Scenarios shipped with the
+package live in ``common/data/scenarios/NAME.toml`` and are chosen by name.
+
+Angles may be written as numbers or as simple multiples of π (``"pi/4"``,
+``"-pi/8"``, ``"2*pi/3"``).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from common.errors import ConfigError
+
+__all__ = [
+    "SCHEMA",
+    "Field",
+    "Scenario",
+    "list_scenarios",
+    "load_scenario",
+    "parse_override",
+]
+
+
+@dataclass(frozen=True)
+class Field:
+    """One scenario key: ``kind`` is float, int, bool, str, floats, ints, vec3s or mount."""
+
+    kind: str
+    default: Any
+    doc: str
+    choices: tuple | None = None
+    length: int | None = None
+    minimum: float | None = None
+    exclusive_minimum: bool = False
+
+
+def F(kind, default, doc, **kw):
+    return Field(kind, default, doc, **kw)
+
+
+POS = {"minimum": 0.0, "exclusive_minimum": True}
+NONNEG = {"minimum": 0.0}
+
+SCHEMA: dict = {
+    "name": F("str", "custom", "scenario name"),
+    "description": F("str", "", "one line on what the scenario reproduces"),
+    "arm": {
+        "urdf": F("str", "", "URDF file of the arm; empty: the packaged iiwa 14"),
+        "ee_frame": F("str", "iiwa_link_ee_kuka", "end-effector frame name in the URDF"),
+        "active_joints": F("ints", [2, 3, 4, 6], "1-based indices of the moving joints"),
+        "q0": F(
+            "floats",
+            [math.pi / 6, -math.pi / 8, 0.0, -math.pi / 3, 0.0, math.pi / 8, math.pi / 3],
+            "initial configuration, one value per joint (rad)",
+        ),
+        "mount": F(
+            "mount",
+            "thesis-incline",
+            "arm base placement: thesis-incline | flat | {rpy = [..], xyz = [..]}",
+        ),
+    },
+    "task": {
+        "z_f": F("float", 0.5, "end-effector height at the meeting point (m)"),
+        "phi_d": F("float", math.pi / 4, "angle of the approach axis from straight down (rad)"),
+    },
+    "objective": {
+        "kind": F(
+            "str",
+            "manipulability",
+            "objective H to maximise",
+            choices=(
+                "manipulability",
+                "joint-limit-barrier",
+                "joint-limit-penalty",
+                "obstacle-barrier",
+                "task-manipulability",
+            ),
+        ),
+        "gradient": F("str", "exact", "gradient of H", choices=("exact", "finite-difference")),
+        "fd_step": F("float", 0.002, "finite-difference step (rad), thesis 0.002", **POS),
+        "barrier_k": F("float", 1e-3, "barrier gain k of b(s) = k/s", **NONNEG),
+        "barrier_eps": F("float", 0.1, "joint-limit barrier range ε (rad)", **POS),
+        "k_J": F("float", 1e-3, "weight of the joint-range penalty HJ", **NONNEG),
+        "obstacles": F("vec3s", [], "obstacle centres [[x, y, z], ...] (m, world)"),
+        "obstacle_eps": F("float", 0.15, "obstacle barrier range ε (m)", **POS),
+    },
+    "planner": {
+        "method": F(
+            "str",
+            "redundancy",
+            "meeting-point planner",
+            choices=("redundancy", "lagrange", "global"),
+        ),
+        "termination": F(
+            "str", "fixed", "fixed step count or adaptive", choices=("fixed", "adaptive")
+        ),
+        "tolerance": F("float", 1e-6, "constraint error counted as met (m, rad)", **POS),
+        "gradient_tolerance": F(
+            "float", 1e-4, "adaptive: stop when the projected gradient is below", **POS
+        ),
+        "max_steps": F("int", 20000, "adaptive: iteration cap", minimum=1),
+        "redundancy": {
+            "K": F("floats", [2.0, 2.0], "gains on the z and φ errors (1/s)", length=2),
+            "k_H": F("float", 2.0, "gain on the gradient of H", **NONNEG),
+            "alpha": F("float", 0.01, "step α (s), thesis α = dt", **POS),
+            "steps": F("int", 1800, "fixed: number of iterations (thesis 1800)", minimum=1),
+            "dls_threshold": F(
+                "float", 1e-3, "smallest singular value of J_zφ below which DLS damps", **NONNEG
+            ),
+            "dls_damping": F("float", 1e-2, "maximum DLS damping k (4.26)", **NONNEG),
+        },
+        "lagrange": {
+            "alpha": F("float", 0.03, "step α", **POS),
+            "iterations": F("int", 3000, "fixed: number of iterations (thesis 3000)", minimum=1),
+            "lambda0": F("floats", [0.1, -0.1], "initial multipliers", length=2),
+            "k_z": F("float", 1.0, "weight of the height constraint", **POS),
+            "k_a": F("float", 1.0, "weight of the angle constraint", **POS),
+            "k_a_small_phi": F("float", 7.0, "k_a used when φd < small_phi", **POS),
+            "small_phi": F("float", 0.1, "φd below which k_a_small_phi applies (rad)", **NONNEG),
+            "settle_window": F(
+                "float", 0.05, "fraction of final iterations that must meet the tolerance", **POS
+            ),
+        },
+        "global": {
+            "starts": F("int", 16, "random starts besides the local result and q0", minimum=0),
+            "seed": F("int", 0, "seed of the random starts"),
+            "joint_limits": F("bool", True, "search within the joint limits"),
+            "max_iterations": F("int", 200, "SLSQP iterations per start", minimum=1),
+            "local": F(
+                "str",
+                "redundancy",
+                "local planner compared against",
+                choices=("redundancy", "lagrange"),
+            ),
+        },
+    },
+    "approach": {
+        "lift": F("float", 0.1, "height above max(z_in, z_f) of the approach arc (m)", **NONNEG),
+        "T": F("float", 15.0, "duration of the lift-and-descend profile zd(t) (s)", **POS),
+    },
+    "arm_control": {
+        "law": F(
+            "str",
+            "z-nullspace",
+            "arm control law",
+            choices=("task-space", "z-nullspace", "redundancy", "joint-tracking"),
+        ),
+        "joint_limits": F(
+            "str", "none", "joint-limit handling", choices=("none", "clamp", "barrier")
+        ),
+        "task_K": F(
+            "floats", [2.0, 2.0, 15.0, 2.0], "law 1 gains on [x, y, z, φ] errors (1/s)", length=4
+        ),
+        "task_damping": F("float", 5e-4, "law 1 damping k² of J1 (4.31)", **NONNEG),
+        "k_z": F("float", 7.0, "law 2 gain on the z error (1/s)", **NONNEG),
+        "k_q": F("float", 5.0, "law 2 null-space gain towards qf (1/s)", **NONNEG),
+        "K": F("floats", [2.0, 2.0], "law 3 gains on [z, φ] errors (1/s)", length=2),
+        "k_H": F("float", 2.0, "law 3 gain on the gradient of H", **NONNEG),
+        "K_q": F("float", 20.0, "law 4 joint tracking gain (1/s)", **NONNEG),
+    },
+    "base": {
+        "model": F("str", "unicycle", "vehicle model", choices=("unicycle", "diff-drive", "car")),
+        "start": F("floats", [2.3, -2.3, 0.6], "initial pose [x, y, θ] (m, m, rad)", length=3),
+        "wheel_radius": F("float", 0.05, "diff-drive wheel radius (m)", **POS),
+        "track": F("float", 0.3, "diff-drive distance between the wheels (m)", **POS),
+        "wheelbase": F("float", 0.3, "car-like distance between the axles l (m)", **POS),
+    },
+    "base_control": {
+        "k": F("floats", [0.8, 2.5, 3.0], "unicycle pose regulation gains k1, k2, k3", length=3),
+        "v_max": F("float", 1.0, "linear speed limit (m/s)", **POS),
+        "omega_max": F("float", 0.7, "angular speed limit (rad/s)", **POS),
+        "car_speed": F("float", 0.5, "car-like phase 1 speed |V1| (m/s)", **POS),
+        "car_k": F("floats", [1.0, 2.0, 1.0], "car-like gains k1, k2, k3 (4.42–4.43)", length=3),
+        "car_eps": F("floats", [0.01, 0.02], "car-like phase switch ε1 (m), ε2 (rad)", length=2),
+        "car_steer_max": F("float", 0.7, "car-like steering limit |ψ| (rad)", **POS),
+        "car_redecide": F(
+            "float",
+            0.0,
+            "re-decide the driving direction after this distance (m); 0: never",
+            **NONNEG,
+        ),
+    },
+    "online": {
+        "b": F("float", 0.005, "offset of the tracked point ahead of the axle (m)", **POS),
+        "k_y": F("float", 1.5, "input–output linearisation gain (1/s)", **POS),
+        "k_theta": F("float", 2.0, "rotate-in-place heading gain (1/s)", **POS),
+        "k_z": F("float", 7.0, "arm law gain on the z error (1/s)", **NONNEG),
+        "k_o": F("float", 2.0, "arm law gain on the φ error (1/s)", **NONNEG),
+        "k_H": F("float", 6.0, "arm law gain on the gradient of H", **NONNEG),
+        "switch_qdot": F("float", 0.02, "phase switch when ‖q̇‖ is below (rad/s)", **POS),
+        "switch_distance": F("float", 0.001, "and ‖yd − y‖ is below (m)", **POS),
+        "r_min": F("float", 0.01, "θd left uncommanded when r is below", **NONNEG),
+    },
+    "sim": {
+        "dt": F("float", 0.01, "integration step (s)", **POS),
+        "duration": F("float", 18.0, "simulated time (s)", **POS),
+    },
+}
+
+_PI_RE = re.compile(r"^\s*([+-])?\s*(\d+(?:\.\d*)?)?\s*\*?\s*pi\s*(?:/\s*(\d+(?:\.\d*)?))?\s*$")
+
+
+def _to_float(value, where: str) -> float:
+    if isinstance(value, bool):
+        raise ConfigError(f"{where}: expected a number, got {value!r}")
+    if isinstance(value, int | float):
+        x = float(value)
+    elif isinstance(value, str) and (m := _PI_RE.match(value)):
+        sign = -1.0 if m.group(1) == "-" else 1.0
+        x = sign * float(m.group(2) or 1.0) * math.pi / float(m.group(3) or 1.0)
+    else:
+        raise ConfigError(f"{where}: expected a number, got {value!r}")
+    if not math.isfinite(x):
+        raise ConfigError(f"{where}: must be finite, got {value!r}")
+    return x
+
+
+def _check(field: Field, value, where: str):
+    k = field.kind
+    if k == "float":
+        x = _to_float(value, where)
+        if field.minimum is not None:
+            if field.exclusive_minimum and not x > field.minimum:
+                raise ConfigError(f"{where}: must be > {field.minimum:g}, got {x:g}")
+            if not field.exclusive_minimum and x < field.minimum:
+                raise ConfigError(f"{where}: must be >= {field.minimum:g}, got {x:g}")
+        return x
+    if k == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+        if field.minimum is not None and value < field.minimum:
+            raise ConfigError(f"{where}: must be >= {field.minimum:g}, got {value}")
+        return value
+    if k == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if k == "str":
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        if field.choices and value not in field.choices:
+            raise ConfigError(f"{where}: must be one of {', '.join(field.choices)}; got {value!r}")
+        return value
+    if k in ("floats", "ints"):
+        if not isinstance(value, list):
+            raise ConfigError(f"{where}: expected a list, got {value!r}")
+        if field.length is not None and len(value) != field.length:
+            raise ConfigError(f"{where}: expected {field.length} values, got {len(value)}")
+        if k == "ints":
+            for v in value:
+                if isinstance(v, bool) or not isinstance(v, int):
+                    raise ConfigError(f"{where}: expected integers, got {v!r}")
+            return list(value)
+        return [_to_float(v, where) for v in value]
+    if k == "vec3s":
+        if not isinstance(value, list):
+            raise ConfigError(f"{where}: expected a list of [x, y, z], got {value!r}")
+        out = []
+        for v in value:
+            if not isinstance(v, list) or len(v) != 3:
+                raise ConfigError(f"{where}: each entry must be [x, y, z], got {v!r}")
+            out.append([_to_float(c, where) for c in v])
+        return out
+    if k == "mount":
+        if isinstance(value, str):
+            if value not in ("thesis-incline", "flat"):
+                raise ConfigError(
+                    f"{where}: must be thesis-incline, flat or a table; got {value!r}"
+                )
+            return value
+        if isinstance(value, dict):
+            extra = set(value) - {"rpy", "xyz"}
+            if extra:
+                raise ConfigError(f"{where}: unknown key {sorted(extra)[0]!r} (use rpy, xyz)")
+            out = {}
+            for key in ("rpy", "xyz"):
+                v = value.get(key, [0.0, 0.0, 0.0])
+                if not isinstance(v, list) or len(v) != 3:
+                    raise ConfigError(f"{where}.{key}: expected 3 values, got {v!r}")
+                out[key] = [_to_float(c, f"{where}.{key}") for c in v]
+            return out
+        raise ConfigError(f"{where}: must be thesis-incline, flat or a table; got {value!r}")
+    raise AssertionError(k)  # pragma: no cover - schema bug
+
+
+def _defaults(schema: dict) -> dict:
+    return {
+        k: (_defaults(v) if isinstance(v, dict) else copy.deepcopy(v.default))
+        for k, v in schema.items()
+    }
+
+
+def _merge(dst: dict, src: dict, schema: dict, prefix: str) -> None:
+    for key, value in src.items():
+        where = f"{prefix}{key}"
+        if key not in schema:
+            known = ", ".join(sorted(schema))
+            raise ConfigError(f"unknown key {where!r} (known here: {known})")
+        spec = schema[key]
+        if isinstance(spec, dict):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{where}: expected a table, got {value!r}")
+            _merge(dst[key], value, spec, where + ".")
+        else:
+            dst[key] = _check(spec, value, where)
+
+
+class Section:
+    """Attribute access to one validated table of a scenario."""
+
+    def __init__(self, data: dict):
+        self._data = data
+
+    def __getattr__(self, name):
+        try:
+            v = self._data[name]
+        except KeyError:
+            raise AttributeError(name) from None
+        return Section(v) if isinstance(v, dict) else v
+
+    def __getitem__(self, name):
+        return getattr(self, name)
+
+    def to_dict(self) -> dict:
+        return copy.deepcopy(self._data)
+
+
+class Scenario(Section):
+    """A validated scenario; tables and keys read as attributes (``sc.task.z_f``)."""
+
+    def __init__(self, data: dict, source: str):
+        super().__init__(data)
+        self.source = source
+
+    def get(self, dotted: str):
+        node = self._data
+        for part in dotted.split("."):
+            node = node[part]
+        return node
+
+
+def _scenario_dir() -> Path:
+    return Path(str(resources.files("common") / "data" / "scenarios"))
+
+
+def list_scenarios() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    return sorted(p.stem for p in _scenario_dir().glob("*.toml"))
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``dotted.key=value`` → (key path, value), the value read as a TOML literal
+    (a bare word that is not TOML is taken as a string: ``arm.mount=flat``)."""
+    if "=" not in text:
+        raise ConfigError(f"--set expects dotted.key=value, got {text!r}")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key or any(not part for part in key.split(".")):
+        raise ConfigError(f"--set expects dotted.key=value, got {text!r}")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        raw = raw.strip()
+        if not raw or any(c in raw for c in "[]{}\"'=,"):
+            raise ConfigError(f"--set {key}: {raw!r} is not a TOML value") from None
+        value = raw
+    return key.split("."), value
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        with path.open("rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"scenario file not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc.strerror}") from None
+
+
+def load_scenario(
+    name: str | None = None, path: str | Path | None = None, overrides=()
+) -> Scenario:
+    """Build a validated scenario from defaults, a shipped name or a file, and overrides.
+
+    Parameters
+    ----------
+    name : shipped scenario name (``thesis-offline``, ...), or None
+    path : a TOML file, or None (exclusive with ``name``)
+    overrides : iterable of ``dotted.key=value`` strings
+    """
+    if name is not None and path is not None:
+        raise ConfigError("give either a scenario name or a config file, not both")
+    data = _defaults(SCHEMA)
+    source = "defaults"
+    if name is not None:
+        p = _scenario_dir() / f"{name}.toml"
+        if not p.is_file():
+            raise ConfigError(f"unknown scenario {name!r} (shipped: {', '.join(list_scenarios())})")
+        _merge(data, _read_toml(p), SCHEMA, "")
+        source = name
+    elif path is not None:
+        p = Path(path)
+        _merge(data, _read_toml(p), SCHEMA, "")
+        source = str(p)
+    for text in overrides:
+        keys, value = parse_override(text)
+        nested: dict = value
+        for k in reversed(keys):
+            nested = {k: nested}
+        _merge(data, nested, SCHEMA, "")
+    _validate_cross(data)
+    return Scenario(data, source)
+
+
+def _validate_cross(data: dict) -> None:
+    arm = data["arm"]
+    if arm["urdf"] == "":
+        nq = 7
+        if len(arm["q0"]) != nq:
+            raise ConfigError(f"arm.q0: expected {nq} values, got {len(arm['q0'])}")
+        bad = [j for j in arm["active_joints"] if not 1 <= j <= nq]
+        if bad:
+            raise ConfigError(f"arm.active_joints: index out of range 1..{nq}: {bad}")
+    if not arm["active_joints"]:
+        raise ConfigError("arm.active_joints: at least one joint must be active")
+    if len(set(arm["active_joints"])) != len(arm["active_joints"]):
+        raise ConfigError(f"arm.active_joints: an index repeats: {arm['active_joints']}")
+    if sorted(arm["active_joints"]) != arm["active_joints"]:
+        raise ConfigError(
+            f"arm.active_joints: list them in increasing order: {arm['active_joints']}"
+        )
