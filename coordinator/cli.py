@@ -144,8 +144,25 @@ def cmd_bench(args) -> int:
 
 
 def cmd_scenarios(args) -> int:
-    from common.scenario import list_scenarios, load_scenario
+    from common.scenario import SCHEMA, list_scenarios, load_scenario
 
+    if args.keys:
+
+        def walk(schema, prefix=""):
+            for key, spec in schema.items():
+                if isinstance(spec, dict):
+                    yield from walk(spec, f"{prefix}{key}.")
+                else:
+                    yield f"{prefix}{key}", spec
+
+        rows = list(walk(SCHEMA))
+        width = max(len(k) for k, _ in rows)
+        for key, spec in rows:
+            choices = f" ({' | '.join(spec.choices)})" if spec.choices else ""
+            print(
+                f"{key:<{width}}  {spec.kind:<6}  default {spec.default!r:<22} {spec.doc}{choices}"
+            )
+        return 0
     for name in list_scenarios():
         print(f"{name:<18} {load_scenario(name).description}")
     return 0
@@ -210,8 +227,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "scenarios",
         help="list the shipped scenarios",
-        description="List the scenarios shipped with the package (use with --scenario NAME).",
+        description="List the scenarios shipped with the package (use with --scenario NAME), "
+        "or with --keys every scenario key with its type, default and meaning.",
     )
+    p.add_argument("--keys", action="store_true", help="list every scenario key instead")
     p.set_defaults(func=cmd_scenarios)
     return parser
 
@@ -230,6 +249,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("rendezvous: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. piped into head: not an error of ours
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

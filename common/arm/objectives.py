@@ -56,44 +56,48 @@ def _cross_cols(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
+_SINGULAR_MU = 1e-6
+"""Below this μ the Cholesky route loses accuracy; μ and its gradient come from the SVD."""
+
+
+def _gram_cholesky(J: np.ndarray):
+    """Cholesky factor of ``JᵀJ`` (n < m) or ``JJᵀ`` and μ = Π diag, or None near singular."""
+    G = J.T @ J if J.shape[1] < J.shape[0] else J @ J.T
+    c, info = _dpotrf(G, lower=1)
+    if info != 0:
+        return None
+    mu = math.prod(c.diagonal().tolist())  # sqrt(det G) = Π diag(chol)
+    return (mu, c) if mu > _SINGULAR_MU else None
+
+
 def manipulability(J: np.ndarray) -> float:
     """``sqrt(det(JᵀJ))`` if J has fewer columns than rows, else ``sqrt(det(JJᵀ))``."""
-    G = J.T @ J if J.shape[1] < J.shape[0] else J @ J.T
-    return float(np.sqrt(max(np.linalg.det(G), 0.0)))
+    fac = _gram_cholesky(J)
+    if fac is not None:
+        return fac[0]
+    return math.prod(np.linalg.svd(J, compute_uv=False).tolist())
 
 
-def _pinv_T(J: np.ndarray) -> tuple[float, np.ndarray | None]:
-    """μ and the transpose of the pseudo-inverse (m × n), or None when singular."""
-    m, n = J.shape
-    if n < m:
-        G = J.T @ J
-        det = np.linalg.det(G)
-        if det <= 1e-24:
-            return float(np.sqrt(max(det, 0.0))), None
-        return float(np.sqrt(det)), np.linalg.solve(G, J.T).T
-    G = J @ J.T
-    det = np.linalg.det(G)
-    if det <= 1e-24:
-        return float(np.sqrt(max(det, 0.0))), None
-    return float(np.sqrt(det)), np.linalg.solve(G, J)
-
-
-def _manip_grad_svd(J: np.ndarray, dJ: np.ndarray) -> np.ndarray:
-    """Gradient of μ valid at singular J: ``Σ_i (Π_{j≠i} σ_j) u_iᵀ ∂J v_i``."""
+def _manip_grad_svd(J: np.ndarray, dJ: np.ndarray) -> tuple[float, np.ndarray]:
+    """μ and its gradient, valid at singular J: ``Σ_i (Π_{j≠i} σ_j) u_iᵀ ∂J v_i``."""
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
-    k = s.size
-    others = np.array([np.prod(np.delete(s, i)) for i in range(k)])
-    # u_iᵀ dJ[k] v_i for every i
-    proj = np.einsum("ri,krc,ic->ki", U, dJ, Vt)
-    return proj @ others
+    others = np.array([math.prod(np.delete(s, i).tolist()) for i in range(s.size)])
+    proj = np.einsum("ri,krc,ic->ki", U, dJ, Vt)  # u_iᵀ ∂J/∂q_k v_i
+    return math.prod(s.tolist()), proj @ others
 
 
 def manipulability_gradient(J: np.ndarray, dJ: np.ndarray) -> tuple[float, np.ndarray]:
-    """μ and ``∂μ/∂q_k = μ tr(J⁺ ∂J/∂q_k)`` from the Jacobian derivative tensor."""
-    mu, W = _pinv_T(J)
-    if W is None:
-        return mu, _manip_grad_svd(J, dJ)
-    return mu, mu * np.einsum("ri,kri->k", W, dJ)
+    """μ and ``∂μ/∂q_k = μ tr(J⁺ ∂J/∂q_k)`` from the Jacobian derivative tensor
+    ``dJ[k] = ∂J/∂q_k``."""
+    fac = _gram_cholesky(J)
+    if fac is None:
+        return _manip_grad_svd(J, dJ)
+    mu, c = fac
+    if J.shape[1] < J.shape[0]:
+        X, _ = _dpotrs(c, J.T, lower=1)  # (JᵀJ)⁻¹Jᵀ = J⁺
+    else:
+        X = _dpotrs(c, J, lower=1)[0].T  # Jᵀ(JJᵀ)⁻¹ = J⁺
+    return mu, mu * np.einsum("ir,kri->k", X, dJ)
 
 
 def _cross_map() -> np.ndarray:
@@ -119,15 +123,14 @@ def _manip_grad_chain(J: np.ndarray) -> tuple[float, np.ndarray | None]:
     With ``W = J⁺ᵀ`` and, per column i, ``c_i = Jv_i × Wv_i + ω_i × Wω_i`` and
     ``d_i = ω_i × Wv_i``: ``∂μ/∂q_k = μ (ω_k · Σ_{i≥k} c_i − Jv_k · Σ_{i<k} d_i)``
     (the trace formula ``μ tr(J⁺ ∂J/∂q_k)`` with the chain's Jacobian derivative).
-    Returns ``(μ, None)`` when ``JᵀJ`` is numerically singular. Written for speed:
+    Returns ``(μ, None)`` near a singularity (μ < 1e-6). Written for speed:
     it is the planners' inner loop.
     """
     n = J.shape[1]
-    c, info = _dpotrf(J.T @ J, lower=1)
-    diag = c.diagonal()
-    det_sqrt = math.prod(diag.tolist())  # sqrt(det G) = Π diag(chol)
-    if info != 0 or det_sqrt <= 1e-12:
-        return (det_sqrt if info == 0 else 0.0), None
+    fac = _gram_cholesky(J)
+    if fac is None:
+        return manipulability(J), None
+    det_sqrt, c = fac
     X, _ = _dpotrs(c, J.T, lower=1)  # X = G⁻¹ Jᵀ = J⁺ (n × 6)
     W = X.T
     cd = _CROSS_MAP @ (J[:, None, :] * W[None, :, :]).reshape(36, n)

@@ -1,0 +1,34 @@
+"""Shared fixtures: the thesis arm on its inclined base, the flat arm, a 6-joint arm."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from common.arm.model import ArmModel, Mount
+
+DATA = Path(__file__).parent / "data"
+Q_THESIS = np.array([np.pi / 6, -np.pi / 8, 0, -np.pi / 3, 0, np.pi / 8, np.pi / 3])
+Q_LAGRANGE = np.array([np.pi / 3, -np.pi / 8, 0, -np.pi / 2, 0, np.pi / 8, np.pi / 3])
+
+
+@pytest.fixture(scope="session")
+def thesis_arm() -> ArmModel:
+    return ArmModel(mount=Mount.thesis_incline(), active_joints=[2, 3, 4, 6], q0=Q_THESIS)
+
+
+@pytest.fixture(scope="session")
+def flat_arm() -> ArmModel:
+    return ArmModel(mount=Mount.flat(), active_joints=[2, 3, 4, 6], q0=Q_THESIS)
+
+
+@pytest.fixture(scope="session")
+def arm6() -> ArmModel:
+    return ArmModel(
+        urdf=DATA / "arm6.urdf",
+        ee_frame="tool0",
+        active_joints=[1, 2, 3, 4, 5, 6],
+        q0=[0.3, -0.5, 1.0, -0.7, 0.4, 0.6],
+    )

@@ -1,0 +1,142 @@
+"""The command line: output, exit codes, help and errors (no tracebacks)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from coordinator.cli import build_parser, main
+from tests.conftest import DATA
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_plan_json_has_the_contract_keys(capsys):
+    code, out, err = run(capsys, "plan", "--json")
+    assert code == 0, err
+    d = json.loads(out)
+    for key in (
+        "method",
+        "q_f",
+        "p_f",
+        "a_f",
+        "H",
+        "z_error",
+        "phi_error",
+        "iterations",
+        "converged",
+        "elapsed_s",
+    ):
+        assert key in d
+    assert len(d["q_f"]) == 7 and len(d["p_f"]) == 3 and len(d["a_f"]) == 3
+    assert d["converged"] is True and d["method"] == "redundancy"
+    assert abs(d["z_error"]) < 1e-6 and abs(d["p_f"][2] - 0.5) < 1e-6
+
+
+def test_plan_human_table(capsys):
+    code, out, _ = run(capsys, "plan", "--scenario", "thesis-offline", "--termination", "adaptive")
+    assert code == 0
+    assert "converged" in out and "yes" in out and "tolerance" in out
+
+
+def test_plan_global_reports_the_gap(capsys):
+    code, out, _ = run(
+        capsys, "plan", "--method", "global", "--set", "planner.global.starts=3", "--json"
+    )
+    assert code == 0
+    d = json.loads(out)
+    assert d["method"] == "global" and d["H"] >= d["local_H"] - 1e-9 and "H_gap" in d
+
+
+def test_lagrange_thesis_run_fails_clearly(capsys):
+    code, out, err = run(capsys, "plan", "--scenario", "thesis-lagrange", "--json")
+    assert code == 1
+    assert json.loads(out)["converged"] is False
+    assert err.startswith("rendezvous: error: plan did not converge") and "Traceback" not in err
+
+
+def test_unreachable_height_fails_clearly(capsys):
+    code, out, err = run(capsys, "plan", "--set", "task.z_f=2.5", "--json")
+    assert code == 1
+    assert json.loads(out)["converged"] is False
+    assert "out of reach" in err
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["plan", "--set", "task.zf=1"],
+        ["plan", "--set", "arm.active_joints=[2, 8]"],
+        ["plan", "--set", "arm.q0=[0, 0, 0]"],
+        ["plan", "--scenario", "nope"],
+        ["plan", "--config", "/nonexistent/file.toml"],
+        ["bench", "plan", "--repeat", "0"],
+    ],
+)
+def test_bad_input_exits_2_with_one_line(capsys, argv):
+    code, _, err = run(capsys, *argv)
+    assert code == 2
+    assert err.count("\n") == 1 and err.startswith("rendezvous: error:")
+
+
+def test_config_with_another_urdf(capsys, tmp_path):
+    cfg = tmp_path / "arm6.toml"
+    cfg.write_text(
+        f'[arm]\nurdf = "{DATA / "arm6.urdf"}"\nee_frame = "tool0"\n'
+        'active_joints = [2, 3, 5]\nq0 = [0.3, -0.5, 1.0, -0.7, 0.4, 0.6]\nmount = "flat"\n'
+        "[task]\nz_f = 0.7\nphi_d = 1.2\n"
+    )
+    code, out, err = run(
+        capsys, "plan", "--config", str(cfg), "--json", "--termination", "adaptive"
+    )
+    assert code == 0, err
+    assert len(json.loads(out)["q_f"]) == 6
+
+
+def test_every_help_is_complete(capsys):
+    parser = build_parser()
+    for argv in (
+        ["--help"],
+        ["plan", "--help"],
+        ["bench", "--help"],
+        ["bench", "plan", "--help"],
+        ["scenarios", "--help"],
+    ):
+        with pytest.raises(SystemExit) as e:
+            parser.parse_args(argv)
+        assert e.value.code == 0
+        out = capsys.readouterr().out
+        assert "usage: rendezvous" in out
+    with pytest.raises(SystemExit):
+        parser.parse_args(["plan", "--help"])
+    out = capsys.readouterr().out
+    for flag in ("--scenario", "--config", "--method", "--termination", "--set", "--json"):
+        assert flag in out
+
+
+def test_bench_plan_prints_ratio(capsys):
+    code, out, _ = run(capsys, "bench", "plan", "--repeat", "1", "--json")
+    assert code == 0
+    d = json.loads(out)
+    assert d["speedup"] > 0 and d["exact"]["iterations"] == 1800
+    assert d["speedup"] == pytest.approx(d["finite_difference"]["seconds"] / d["exact"]["seconds"])
+
+
+def test_scenarios_lists_shipped(capsys):
+    code, out, _ = run(capsys, "scenarios")
+    assert code == 0 and "thesis-online" in out
+    code, out, _ = run(capsys, "scenarios", "--keys")
+    assert code == 0 and "planner.redundancy.k_H" in out and "base.start" in out
+
+
+def test_console_script_runs_as_a_process():
+    p = subprocess.run(
+        [sys.executable, "-m", "coordinator.cli", "plan", "--set", "planner.redundancy.steps=abc"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert p.returncode == 2 and "Traceback" not in p.stderr

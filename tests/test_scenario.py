@@ -1,0 +1,114 @@
+"""Scenario files, overrides and validation."""
+
+import math
+
+import pytest
+
+from common.errors import ConfigError
+from common.scenario import SCHEMA, list_scenarios, load_scenario, parse_override
+
+
+def test_shipped_scenarios():
+    assert {"thesis-offline", "thesis-lagrange", "thesis-online"} <= set(list_scenarios())
+    off = load_scenario("thesis-offline")
+    assert off.task.z_f == 0.5 and off.task.phi_d == pytest.approx(math.pi / 4)
+    assert off.arm.q0[0] == pytest.approx(math.pi / 6) and off.arm.active_joints == [2, 3, 4, 6]
+    assert off.planner.redundancy.steps == 1800 and off.planner.redundancy.K == [2.0, 2.0]
+    lag = load_scenario("thesis-lagrange")
+    assert lag.task.z_f == 0.4 and lag.planner.lagrange.alpha == 0.03
+    assert lag.planner.lagrange.iterations == 3000 and lag.arm.q0[3] == pytest.approx(-math.pi / 2)
+    on = load_scenario("thesis-online")
+    assert on.online.k_H == 6.0 and on.approach.T == 8.0 and on.sim.duration == 30.0
+    assert on.arm.q0[2] == pytest.approx(math.pi / 4)
+
+
+def test_every_spec_key_exists():
+    sc = load_scenario("thesis-offline")
+    for key in (
+        "arm.active_joints", "arm.q0", "arm.mount", "task.z_f", "task.phi_d", "base.start",
+        "sim.dt", "sim.duration", "planner.redundancy.k_H", "planner.lagrange.lambda0",
+        "arm_control.task_K", "arm_control.k_q", "arm_control.K_q", "base_control.k",
+        "base_control.omega_max", "online.b", "online.k_y",
+    ):  # fmt: skip
+        sc.get(key)
+
+
+def test_overrides_are_toml_literals():
+    sc = load_scenario(
+        "thesis-offline",
+        overrides=[
+            "task.z_f=0.45",
+            "arm.active_joints=[1, 2, 6, 7]",
+            "arm.mount=flat",
+            "task.phi_d=pi/3",
+            'objective.kind="joint-limit-barrier"',
+            "planner.global.joint_limits=false",
+            "arm.mount={rpy = [0, 0, 1], xyz = [1, 0, 0]}",
+        ],
+    )
+    assert sc.task.z_f == 0.45 and sc.arm.active_joints == [1, 2, 6, 7]
+    assert sc.task.phi_d == pytest.approx(math.pi / 3)
+    assert sc.objective.kind == "joint-limit-barrier"
+    assert sc.planner["global"].joint_limits is False
+    assert sc.get("arm.mount") == {"rpy": [0.0, 0.0, 1.0], "xyz": [1.0, 0.0, 0.0]}
+
+
+def test_config_file(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text('name = "mine"\n[task]\nz_f = 0.6\n[arm]\nmount = "flat"\n')
+    sc = load_scenario(path=f, overrides=["task.phi_d=0.5"])
+    assert sc.name == "mine" and sc.task.z_f == 0.6 and sc.task.phi_d == 0.5
+    assert sc.planner.redundancy.steps == SCHEMA["planner"]["redundancy"]["steps"].default
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (["task.zf=1"], "unknown key 'task.zf'"),
+        (["nope.x=1"], "unknown key 'nope'"),
+        (["task.z_f=[1]"], "expected a number"),
+        (["task.z_f=true"], "expected a number"),
+        (["task.z_f=nan"], "finite"),
+        (["arm.q0=[1, 2]"], "expected 7 values"),
+        (["arm.active_joints=[2, 9]"], "out of range"),
+        (["arm.active_joints=[0]"], "out of range"),
+        (["arm.active_joints=[]"], "at least one"),
+        (["arm.active_joints=[2, 2]"], "repeats"),
+        (["arm.active_joints=[1.5]"], "integers"),
+        (["planner.redundancy.K=[1, 2, 3]"], "expected 2 values"),
+        (["planner.redundancy.steps=0"], ">= 1"),
+        (["planner.redundancy.steps=1.5"], "integer"),
+        (["planner.redundancy.alpha=0"], "> 0"),
+        (["planner.method=newton"], "must be one of"),
+        (["arm.mount=sideways"], "thesis-incline, flat"),
+        (["arm.mount={rpy = [0, 0]}"], "3 values"),
+        (["arm.mount={roll = 1}"], "unknown key"),
+        (["planner.redundancy=3"], "expected a table"),
+        (["task.z_f"], "dotted.key=value"),
+        (["=3"], "dotted.key=value"),
+        (["task.z_f=[1"], "not a TOML value"),
+        (["planner.global.joint_limits=1"], "true or false"),
+        (["objective.obstacles=[[1, 2]]"], "[x, y, z]"),
+    ],
+)
+def test_invalid_input_is_one_clear_error(overrides, message):
+    with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        load_scenario("thesis-offline", overrides=overrides)
+
+
+def test_bad_files(tmp_path):
+    with pytest.raises(ConfigError, match="not found"):
+        load_scenario(path=tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[task\nz_f = 1")
+    with pytest.raises(ConfigError, match="invalid TOML"):
+        load_scenario(path=bad)
+    with pytest.raises(ConfigError, match="unknown scenario"):
+        load_scenario("thesis-nope")
+    with pytest.raises(ConfigError, match="either"):
+        load_scenario("thesis-offline", path=bad)
+
+
+def test_parse_override_splits_keys():
+    assert parse_override("a.b.c = 1") == (["a", "b", "c"], 1)
+    assert parse_override("arm.mount=flat") == (["arm", "mount"], "flat")
