@@ -181,8 +181,8 @@ SCHEMA: dict = {
         "v_max": F("float", 1.0, "linear speed limit (m/s)", **POS),
         "omega_max": F("float", 0.7, "angular speed limit (rad/s)", **POS),
         "car_speed": F("float", 0.5, "car-like phase 1 speed |V1| (m/s)", **POS),
-        "car_k": F("floats", [1.0, 2.0, 1.0], "car-like gains k1, k2, k3 (4.42–4.43)", length=3),
-        "car_eps": F("floats", [0.01, 0.02], "car-like phase switch ε1 (m), ε2 (rad)", length=2),
+        "car_k": F("floats", [4.0, 3.0, 1.0], "car-like gains k1, k2, k3 (4.42–4.43)", length=3),
+        "car_eps": F("floats", [0.003, 0.005], "car-like phase switch ε1 (m), ε2 (rad)", length=2),
         "car_steer_max": F("float", 0.7, "car-like steering limit |ψ| (rad)", **POS),
         "car_redecide": F(
             "float",
@@ -205,6 +205,18 @@ SCHEMA: dict = {
     "sim": {
         "dt": F("float", 0.01, "integration step (s)", **POS),
         "duration": F("float", 18.0, "simulated time (s)", **POS),
+    },
+    "success": {
+        "xy_tolerance": F(
+            "float",
+            0.001,
+            "base–end-effector xy distance allowed beyond the expected offset "
+            "(online: b; offline: 0) (m)",
+            **POS,
+        ),
+        "offline_xy_tolerance": F("float", 0.005, "offline: base distance to its goal (m)", **POS),
+        "heading_tolerance": F("float", 0.01, "heading error allowed (rad)", **POS),
+        "arm_tolerance": F("float", 1e-3, "arm z and φ errors allowed (m, rad)", **POS),
     },
 }
 

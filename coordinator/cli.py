@@ -136,6 +136,53 @@ class PlanFailedError(RendezvousError):
     """The plan was printed but did not meet its constraints."""
 
 
+# ------------------------------------------------------------------- simulate
+def cmd_simulate(args) -> int:
+    from common.output import new_run_dir, write_run
+    from common.sim import simulate
+
+    if args.scenario is None and args.config is None:
+        args.scenario = f"thesis-{args.scheme}"
+    sc = _scenario(args)
+    res = simulate(
+        sc,
+        args.scheme,
+        arm_law=args.arm_law,
+        base_model=args.base,
+        planner=args.planner,
+        variant=args.variant,
+    )
+    out = args.out if args.out is not None else new_run_dir(Path("runs"), f"simulate-{args.scheme}")
+    summary = write_run(out, res.trajectory, res.summary)
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    s = summary
+    a, rz = s["arm"], s["rendezvous"]
+    rows = [
+        ("scheme", f"{s['scheme']}" + (f" ({s['variant']})" if s["variant"] else "")),
+        ("arm law / base", f"{s['arm_law']} / {s['base_model']}"),
+        ("simulated time", f"{s['t_final']:.2f} s ({s['steps']} steps)"),
+        ("arm z / φ error", f"{a['z_error']:.2e} m / {a['phi_error']:.2e} rad"),
+        ("‖qf − q‖", "n/a (online)" if a["q_error"] is None else f"{a['q_error']:.2e} rad"),
+        ("H final", f"{a['H_final']:.6f}"),
+        ("base pose final", _fmt_vec(s["base"]["pose_final"])),
+        ("base–arm xy distance", f"{rz['xy_distance'] * 1e3:.2f} mm"),
+        ("heading error", f"{rz['heading_error']:.2e} rad"),
+        ("success", "yes" if rz["success"] else "NO"),
+    ]
+    if rz["t_switch"] is not None:
+        rows.append(("phase switch", f"t = {rz['t_switch']:.2f} s"))
+    if "goal_error" in s["base"]:
+        ge = s["base"]["goal_error"]
+        rows.append(("base to goal", f"{ge['xy'] * 1e3:.2f} mm, {ge['heading']:.2e} rad"))
+    rows += [("wall time", f"{s['elapsed_s']:.3f} s"), ("outputs", str(out))]
+    width = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"{k:<{width}}  {v}")
+    return 0
+
+
 # ---------------------------------------------------------------------- bench
 def cmd_bench(args) -> int:
     from coordinator import bench
@@ -203,6 +250,46 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=cmd_plan)
+
+    p = sub.add_parser(
+        "simulate",
+        help="run the offline or online scheme in one process (the baseline)",
+        description="Deterministic fixed-step simulation of a whole scenario in one process "
+        "(dt = sim.dt, simulated time). Writes trajectory.npz, trajectory.csv (every step: t, "
+        "q, q̇, p_e, a_e, H, base pose, v, ω, wheel speeds, errors, phase) and summary.json "
+        "into --out.",
+    )
+    p.add_argument(
+        "scheme",
+        choices=("offline", "online"),
+        help="offline: plan then drive; online: no meeting point in advance",
+    )
+    _add_scenario_args(p, "thesis-offline for offline, thesis-online for online")
+    p.add_argument(
+        "--arm-law",
+        choices=("task-space", "z-nullspace", "redundancy", "joint-tracking"),
+        help="offline arm law (default: the scenario's arm_control.law)",
+    )
+    p.add_argument(
+        "--base",
+        choices=("unicycle", "diff-drive", "car"),
+        help="base model (default: base.model); car: offline only (two-phase parking)",
+    )
+    p.add_argument(
+        "--planner",
+        choices=("redundancy", "lagrange", "global"),
+        help="offline planner for laws task-space and z-nullspace (default: planner.method)",
+    )
+    p.add_argument(
+        "--variant",
+        choices=("thesis", "improved"),
+        default="thesis",
+        help="online variant: thesis (Appendix A.3, faithful) or improved (agree on the "
+        "meeting point at the phase switch; see README)",
+    )
+    p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser(
         "bench",

@@ -1,0 +1,388 @@
+"""Deterministic in-process simulation of the offline and online schemes (the baseline
+the distributed agents must reproduce).
+
+The split follows the future processes: a *controller* (what the coordinator runs)
+maps both robots' states at tick ``i`` to both commands; the *plants* (what the agents
+own) integrate the commands with the thesis's discretisation. Fixed step ``dt``,
+simulated time, no wall clock.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from common.arm.approach import ApproachProfile
+from common.arm.control import (
+    ARM_LAWS,
+    law_joint_tracking,
+    law_redundancy,
+    law_task_space,
+    law_z_nullspace,
+)
+from common.arm.model import ArmModel
+from common.arm.objectives import Objective, manipulability
+from common.arm.planners import PlanResult, plan_redundancy
+from common.arm.task import task_state, wrap_angle
+from common.base.control import (
+    CarParking,
+    io_linearisation,
+    pose_regulation,
+    rotate_in_place,
+    unwrap_near,
+)
+from common.base.models import diff_drive_wheels, unicycle_step
+from common.errors import ConfigError
+from common.factory import arm_from_scenario, objective_from_scenario, plan_from_scenario
+from common.scenario import Scenario
+
+__all__ = [
+    "BASE_MODELS",
+    "OfflineController",
+    "OnlineController",
+    "SimResult",
+    "arm_plant_step",
+    "base_plant_step",
+    "simulate",
+]
+
+BASE_MODELS = ("unicycle", "diff-drive", "car")
+VARIANTS = ("thesis", "improved")
+
+
+def arm_plant_step(q: np.ndarray, qdot: np.ndarray, dt: float) -> np.ndarray:
+    """Joint integration ``q += q̇ dt``."""
+    return q + qdot * dt
+
+
+def base_plant_step(pose, v: float, w: float, dt: float):
+    """Midpoint step of the base driven through ``(v, ω)``: the unicycle, the differential
+    drive (whose wheel speeds give ``v, ω`` by 3.8) and the car (``ω = v tan ψ / l``)."""
+    return unicycle_step(pose, v, w, dt)
+
+
+def _clip(x: float, lim: float) -> float:
+    return min(max(x, -lim), lim)
+
+
+@dataclass
+class Command:
+    """Both robots' commands for one tick: the arm's full joint velocity, the base's
+    ``(v, ω)`` (for the car also its steering angle), and the scheme's phase."""
+
+    qdot: np.ndarray
+    v: float
+    w: float
+    phase: int = 1
+    steer: float = 0.0
+    info: dict = field(default_factory=dict)
+
+
+class OfflineController:
+    """Offline scheme: plan ``qf`` once, then drive both robots to it independently."""
+
+    def __init__(
+        self, sc: Scenario, arm: ArmModel, objective: Objective, law: str, planner: str, base: str
+    ):
+        if law not in ARM_LAWS:
+            raise ConfigError(f"arm law must be one of {', '.join(ARM_LAWS)}; got {law!r}")
+        self.sc, self.arm, self.objective, self.law = sc, arm, objective, law
+        self.dt = sc.sim.dt
+        self.n_steps = int(round(sc.sim.duration / self.dt))
+        z_in = task_state(arm, arm.q0).z
+        ap = sc.approach
+        self.profile = ApproachProfile.make(z_in, sc.task.z_f, ap.lift, ap.T)
+        self.zd, self.zdd = self.profile.sample(self.n_steps, self.dt)
+        if law in ("redundancy", "joint-tracking"):
+            # laws 3 and 4 replay the redundancy planner run in time with zd(t), α = dt
+            r = sc.planner.redundancy
+            self.plan: PlanResult = plan_redundancy(
+                arm, objective, sc.task.z_f, sc.task.phi_d,
+                K=sc.arm_control.K, k_H=sc.arm_control.k_H, alpha=self.dt,
+                steps=self.n_steps, z_reference=(self.zd, self.zdd),
+                dls_threshold=r.dls_threshold, dls_damping=r.dls_damping,
+                tolerance=max(sc.planner.tolerance, 1e-4),
+            )  # fmt: skip
+        else:
+            self.plan = plan_from_scenario(sc, arm, objective, planner)
+        self.goal = self.plan.base_goal
+        self.atan_prev = 0.0
+        bc = sc.base_control
+        self.car = (
+            CarParking(
+                self.goal,
+                bc.car_speed,
+                bc.car_k,
+                bc.car_eps,
+                sc.base.wheelbase,
+                bc.car_steer_max,
+                bc.car_redecide,
+            )  # fmt: skip
+            if base == "car"
+            else None
+        )
+
+    def step(self, i: int, q: np.ndarray, pose) -> Command:
+        arm, ac, sc = self.arm, self.sc.arm_control, self.sc
+        zd, zdd = self.zd[i], self.zdd[i]
+        qa = q[arm.idx]
+        if self.law == "task-space":
+            ts = task_state(arm, q)
+            qd = law_task_space(
+                ts, self.plan.p_f, zd, zdd, sc.task.phi_d, ac.task_K, ac.task_damping
+            )
+        elif self.law == "z-nullspace":
+            ts = task_state(arm, q)
+            qd = law_z_nullspace(ts, qa, self.plan.q_f[arm.idx], zd, zdd, ac.k_z, ac.k_q)
+        elif self.law == "redundancy":
+            ts = task_state(arm, q)
+            _, g = self.objective.evaluate(arm, ts)
+            qd = law_redundancy(ts, g, zd, zdd, sc.task.phi_d, ac.K, ac.k_H)
+        else:
+            h = self.plan.history
+            qd = law_joint_tracking(qa, h.q[i][arm.idx], h.qdot[i][arm.idx], ac.K_q)
+        qdot = np.zeros_like(q)
+        qdot[arm.idx] = qd
+        bc = sc.base_control
+        if self.car is not None:
+            u1, psi = self.car.step(pose, self.dt)
+            u1 = _clip(u1, bc.v_max)
+            return Command(qdot, u1, u1 * math.tan(psi) / sc.base.wheelbase, self.car.phase, psi)
+        v, w, self.atan_prev = pose_regulation(pose, self.goal, bc.k, self.atan_prev)
+        w = _clip(w, bc.omega_max)  # the thesis's offline code saturates ω only
+        return Command(qdot, v, w)
+
+
+class OnlineController:
+    """Online scheme (thesis chapter 5, Appendix A.3): no meeting point in advance.
+
+    The arm leads with law (4.23) and the profile ``zd(t)``; the base tracks the end
+    effector's floor projection by input–output linearisation (phase 1), then, once
+    ``‖q̇‖ < switch_qdot`` and ``‖yd − y‖ < switch_distance`` (latched), rotates in
+    place to ``θd`` (phase 2).
+
+    Variants:
+
+    - ``thesis``: as Appendix A.3. After the switch the base no longer translates
+      while the arm keeps optimising H in its null space, so the end effector drifts
+      away from the base (≈ 2 cm by t = 30 s on the thesis scenario), and ``θd`` is
+      taken as 0 (not left free) when ``r`` is small.
+    - ``improved``: at the switch both robots agree on the meeting point: the current
+      end-effector xy. In phase 2 the arm holds it with the task-space law on
+      ``[x, y, z, φ]`` (square for 4 joints: no null space left to drift in), the base
+      rotates in place by the shortest way to ``θd`` (wrapped error), and ``θd`` is left
+      uncommanded (ω = 0) when ``r < r_min``.
+    """
+
+    def __init__(self, sc: Scenario, arm: ArmModel, objective: Objective, variant: str):
+        if variant not in VARIANTS:
+            raise ConfigError(
+                f"online variant must be one of {', '.join(VARIANTS)}; got {variant!r}"
+            )
+        self.sc, self.arm, self.objective, self.variant = sc, arm, objective, variant
+        self.dt = sc.sim.dt
+        self.n_steps = int(round(sc.sim.duration / self.dt))
+        z_in = task_state(arm, arm.q0).z
+        self.profile = ApproachProfile.make(z_in, sc.task.z_f, sc.approach.lift, sc.approach.T)
+        self.zd, self.zdd = self.profile.sample(self.n_steps, self.dt)
+        self.theta_d_prev = 0.0
+        self.switched = False
+        self.t_switch: float | None = None
+        self.hold_xy: np.ndarray | None = None
+
+    def step(self, i: int, q: np.ndarray, pose) -> Command:
+        arm, on, sc = self.arm, self.sc.online, self.sc
+        improved = self.variant == "improved"
+        ts = task_state(arm, q)
+        if improved and self.switched:
+            ac = sc.arm_control
+            qd = law_task_space(
+                ts, self.hold_xy, self.zd[i], self.zdd[i], sc.task.phi_d, ac.task_K, ac.task_damping
+            )
+        else:
+            _, g = self.objective.evaluate(arm, ts)
+            qd = law_redundancy(
+                ts, g, self.zd[i], self.zdd[i], sc.task.phi_d, (on.k_z, on.k_o), on.k_H
+            )
+        # desired base pose from the end effector: xy and the approach axis heading
+        ax, ay = ts.ae[0], ts.ae[1]
+        td = unwrap_near(math.atan2(ay, ax), self.theta_d_prev)
+        commanded = ts.r >= on.r_min
+        if commanded:
+            theta_d = td
+        else:  # thesis: tdang = 0 makes θd = 0; improved: keep the last, leave it free
+            theta_d = self.theta_d_prev if improved else 0.0
+        self.theta_d_prev = theta_d
+        yd = ts.p[:2]
+        yd_dot = ts.J[:2] @ qd
+        v, w = io_linearisation(pose, yd, yd_dot, on.b, on.k_y)
+        y = (pose[0] + on.b * math.cos(pose[2]), pose[1] + on.b * math.sin(pose[2]))
+        dist = math.hypot(yd[0] - y[0], yd[1] - y[1])
+        if (
+            not self.switched
+            and float(np.linalg.norm(qd)) < on.switch_qdot
+            and dist < on.switch_distance
+        ):
+            self.switched = True
+            self.t_switch = i * self.dt
+            self.hold_xy = ts.p.copy()
+        if self.switched:
+            theta_d_dot = float(ts.Jtheta @ qd) if commanded else 0.0
+            if not improved:
+                v, w = 0.0, rotate_in_place(pose[2], theta_d, theta_d_dot, on.k_theta)
+            elif commanded:  # the shortest way round, by the wrapped heading error
+                v, w = (
+                    0.0,
+                    rotate_in_place(0.0, wrap_angle(theta_d - pose[2]), theta_d_dot, on.k_theta),
+                )
+            else:
+                v, w = 0.0, 0.0
+        bc = sc.base_control
+        qdot = np.zeros_like(q)
+        qdot[arm.idx] = qd
+        cmd = Command(qdot, _clip(v, bc.v_max), _clip(w, bc.omega_max), 2 if self.switched else 1)
+        cmd.info["theta_d"] = theta_d
+        return cmd
+
+
+@dataclass
+class SimResult:
+    scheme: str
+    trajectory: dict
+    summary: dict
+    plan: PlanResult | None = None
+
+
+def simulate(
+    sc: Scenario,
+    scheme: str,
+    arm_law: str | None = None,
+    base_model: str | None = None,
+    planner: str | None = None,
+    variant: str = "thesis",
+) -> SimResult:
+    """Run a whole scenario in one process and return its trajectory and summary."""
+    t0 = time.perf_counter()
+    arm = arm_from_scenario(sc)
+    objective = objective_from_scenario(sc)
+    base_model = base_model or sc.base.model
+    if base_model not in BASE_MODELS:
+        raise ConfigError(f"base model must be one of {', '.join(BASE_MODELS)}; got {base_model!r}")
+    arm_law = arm_law or sc.arm_control.law
+    if variant not in VARIANTS:
+        raise ConfigError(f"online variant must be one of {', '.join(VARIANTS)}; got {variant!r}")
+    if scheme == "offline":
+        ctl = OfflineController(
+            sc, arm, objective, arm_law, planner or sc.planner.method, base_model
+        )
+    elif scheme == "online":
+        if base_model == "car":
+            raise ConfigError(
+                "the online scheme drives a unicycle or a differential drive, not a car"
+            )
+        ctl = OnlineController(sc, arm, objective, variant)
+    else:
+        raise ConfigError(f"scheme must be offline or online; got {scheme!r}")
+    n, dt = ctl.n_steps, ctl.dt
+    nq = arm.nq
+    T = {
+        "t": np.arange(n + 1) * dt,
+        "q": np.empty((n + 1, nq)),
+        "qdot": np.zeros((n + 1, nq)),
+        "p_e": np.empty((n + 1, 3)),
+        "a_e": np.empty((n + 1, 3)),
+        "H": np.empty(n + 1),
+        "base": np.empty((n + 1, 3)),
+        "v": np.zeros(n + 1),
+        "omega": np.zeros(n + 1),
+        "wheels": np.zeros((n + 1, 2)),
+        "steer": np.zeros(n + 1),
+        "z_error": np.empty(n + 1),
+        "phi_error": np.empty(n + 1),
+        "phase": np.ones(n + 1, dtype=int),
+    }
+    q = arm.q0.copy()
+    pose = tuple(float(x) for x in sc.base.start)
+    b = sc.base
+    for i in range(n + 1):
+        ts = task_state(arm, q)
+        T["q"][i], T["p_e"][i], T["a_e"][i] = q, ts.p, ts.ae
+        T["H"][i] = manipulability(ts.J)
+        T["base"][i] = pose
+        zref = ctl.zd[i] if i < n else sc.task.z_f
+        T["z_error"][i] = zref - ts.z
+        T["phi_error"][i] = sc.task.phi_d - ts.phi
+        if i == n:
+            break
+        cmd = ctl.step(i, q, pose)
+        T["qdot"][i], T["v"][i], T["omega"][i], T["phase"][i] = cmd.qdot, cmd.v, cmd.w, cmd.phase
+        T["steer"][i] = cmd.steer
+        T["wheels"][i] = diff_drive_wheels(cmd.v, cmd.w, b.wheel_radius, b.track)
+        q = arm_plant_step(q, cmd.qdot, dt)
+        pose = base_plant_step(pose, cmd.v, cmd.w, dt)
+    T["phase"][n] = T["phase"][n - 1]
+    elapsed = time.perf_counter() - t0
+    # rendezvous quality at the end
+    p_end, a_end = T["p_e"][-1], T["a_e"][-1]
+    heading_target = math.atan2(a_end[1], a_end[0])
+    xy = float(math.hypot(p_end[0] - pose[0], p_end[1] - pose[1]))
+    heading_error = float(wrap_angle(heading_target - pose[2]))
+    plan = getattr(ctl, "plan", None)
+    q_error = float(np.linalg.norm(plan.q_f - q)) if plan is not None else None
+    ok = sc.success
+    arm_ok = (
+        abs(sc.task.z_f - p_end[2]) < ok.arm_tolerance
+        and abs(T["phi_error"][-1]) < ok.arm_tolerance
+    )
+    if scheme == "online":
+        heading_free = math.hypot(a_end[0], a_end[1]) < sc.online.r_min
+        success = bool(
+            arm_ok
+            and xy <= sc.online.b + ok.xy_tolerance
+            and (heading_free or abs(heading_error) <= ok.heading_tolerance)
+        )
+    else:
+        g = plan.base_goal
+        success = bool(
+            arm_ok
+            and math.hypot(pose[0] - g[0], pose[1] - g[1]) <= ok.offline_xy_tolerance
+            and abs(wrap_angle(pose[2] - g[2])) <= ok.heading_tolerance
+        )
+    summary = {
+        "scheme": scheme,
+        "variant": variant if scheme == "online" else None,
+        "arm_law": arm_law if scheme == "offline" else "redundancy",
+        "base_model": base_model,
+        "scenario": sc.source,
+        "t_final": float(T["t"][-1]),
+        "steps": n,
+        "arm": {
+            "q_final": q.tolist(),
+            "p_final": p_end.tolist(),
+            "a_final": a_end.tolist(),
+            "z_error": float(sc.task.z_f - p_end[2]),
+            "phi_error": float(T["phi_error"][-1]),
+            "q_error": q_error,
+            "H_final": float(T["H"][-1]),
+        },
+        "base": {"pose_final": list(pose)},
+        "rendezvous": {
+            "xy_distance": xy,
+            "heading_error": heading_error,
+            "t_switch": getattr(ctl, "t_switch", None),
+            "success": success,
+        },
+        "elapsed_s": elapsed,
+    }
+    if plan is not None:
+        summary["plan"] = {k: v for k, v in plan.to_dict().items() if k != "elapsed_s"}
+        g = plan.base_goal
+        summary["base"]["goal"] = g.tolist()
+        summary["base"]["goal_error"] = {
+            "xy": float(math.hypot(pose[0] - g[0], pose[1] - g[1])),
+            "heading": float(wrap_angle(pose[2] - g[2])),
+        }
+    return SimResult(scheme, T, summary, plan)

@@ -1,0 +1,133 @@
+"""The whole schemes in one process against the thesis's chapter 6 results."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from common.scenario import load_scenario
+from common.sim import simulate
+from coordinator.cli import main
+
+
+@pytest.fixture(scope="module")
+def offline():
+    return load_scenario("thesis-offline")
+
+
+@pytest.fixture(scope="module")
+def online():
+    return load_scenario("thesis-online")
+
+
+@pytest.mark.parametrize("law", ["task-space", "z-nullspace", "redundancy", "joint-tracking"])
+def test_offline_every_arm_law_meets_the_task(offline, law):
+    """Thesis 6.2: every law ends with |z error|, |φ error| < 1e-3; laws 2–4 reach qf;
+    the unicycle ends within a few mm and 0.01 rad of its goal by t = 18 s."""
+    s = simulate(offline, "offline", arm_law=law).summary
+    assert s["t_final"] == pytest.approx(18.0)
+    assert abs(s["arm"]["z_error"]) < 1e-3 and abs(s["arm"]["phi_error"]) < 1e-3
+    if law != "task-space":
+        assert s["arm"]["q_error"] < 1e-3
+    ge = s["base"]["goal_error"]
+    assert ge["xy"] < 5e-3 and abs(ge["heading"]) < 0.01
+    assert s["rendezvous"]["success"] and s["rendezvous"]["t_switch"] is None
+
+
+def test_offline_trajectory_contents(offline):
+    r = simulate(offline, "offline")
+    T = r.trajectory
+    n = 1801
+    assert T["q"].shape == (n, 7) and T["base"].shape == (n, 3) and T["wheels"].shape == (n, 2)
+    np.testing.assert_allclose(T["q"][1:], T["q"][:-1] + 0.01 * T["qdot"][:-1], atol=1e-14)
+    # the approach profile: the arm first rises above both z_in and z_f
+    assert T["p_e"][:, 2].max() > max(T["p_e"][0, 2], 0.5) + 0.05
+    # the thesis code saturates ω at 0.7
+    assert np.abs(T["omega"]).max() <= 0.7 + 1e-12
+    # determinism: the same run twice is bit-for-bit the same
+    again = simulate(offline, "offline").trajectory
+    for key in T:
+        np.testing.assert_array_equal(T[key], again[key])
+
+
+def test_online_thesis_switches_at_about_15s_and_drifts(online):
+    """Thesis fig. 6.14: the switch at about t = 15 s. After it the base stops translating
+    while the arm keeps optimising H: the end effector drifts away from the base."""
+    r = simulate(online, "online", variant="thesis")
+    s = r.summary
+    assert s["rendezvous"]["t_switch"] == pytest.approx(15.0, abs=1.0)
+    T = r.trajectory
+    i = int(round(s["rendezvous"]["t_switch"] / 0.01))
+    assert np.all(T["phase"][i:] == 2) and np.all(T["phase"][: i - 1] == 1)
+    assert np.abs(T["v"][i:]).max() == 0.0
+    xy = np.hypot(T["p_e"][:, 0] - T["base"][:, 0], T["p_e"][:, 1] - T["base"][:, 1])
+    assert xy[i] < 0.007
+    assert s["rendezvous"]["xy_distance"] > 0.015  # drifted: measured ≈ 24 mm
+    assert abs(s["rendezvous"]["heading_error"]) < 0.01
+    assert not s["rendezvous"]["success"]
+    assert np.abs(T["v"]).max() <= 1.0 and np.abs(T["omega"]).max() <= 0.7
+
+
+def test_online_improved_meets_within_b_plus_1mm(online):
+    s = simulate(online, "online", variant="improved").summary
+    b = online.online.b
+    assert s["rendezvous"]["xy_distance"] <= b + 1e-3
+    assert abs(s["rendezvous"]["heading_error"]) <= 0.01
+    assert abs(s["arm"]["z_error"]) < 1e-3 and abs(s["arm"]["phi_error"]) < 1e-3
+    assert s["rendezvous"]["success"]
+
+
+def test_improved_from_other_starts(online):
+    for start in ("[0.5, 2.0, -2.0]", "[-1.5, -1.0, 3.0]"):
+        sc = load_scenario("thesis-online", overrides=[f"base.start={start}", "sim.duration=40"])
+        s = simulate(sc, "online", variant="improved").summary
+        assert s["rendezvous"]["success"], (start, s["rendezvous"])
+
+
+def test_car_parking_in_the_offline_scheme(offline):
+    sc = load_scenario("thesis-offline", overrides=["sim.duration=40"])
+    s = simulate(sc, "offline", base_model="car").summary
+    ge = s["base"]["goal_error"]
+    assert ge["xy"] < 0.01 and abs(ge["heading"]) < 0.02
+
+
+def test_diff_drive_reports_wheel_speeds(offline):
+    r = simulate(offline, "offline", base_model="diff-drive")
+    T = r.trajectory
+    rad, track = offline.base.wheel_radius, offline.base.track
+    v = rad * (T["wheels"][:, 0] + T["wheels"][:, 1]) / 2
+    w = rad * (T["wheels"][:, 0] - T["wheels"][:, 1]) / track
+    np.testing.assert_allclose(v, T["v"], atol=1e-12)
+    np.testing.assert_allclose(w, T["omega"], atol=1e-12)
+
+
+def test_simulate_cli_writes_outputs(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["simulate", "online", "--variant", "improved", "--out", str(out), "--json"])
+    assert code == 0
+    s = json.loads(capsys.readouterr().out)
+    for key in ("scheme", "variant", "arm_law", "base_model", "t_final", "elapsed_s"):
+        assert key in s
+    for key in ("q_final", "p_final", "a_final", "z_error", "phi_error", "q_error", "H_final"):
+        assert key in s["arm"]
+    for key in ("xy_distance", "heading_error", "t_switch", "success"):
+        assert key in s["rendezvous"]
+    assert s["arm"]["q_error"] is None and -math.pi < s["rendezvous"]["heading_error"] <= math.pi
+    data = np.load(out / "trajectory.npz")
+    assert data["q"].shape == (3001, 7)
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header[0] == "t" and "base_2" in header and "phase" in header
+    assert json.loads((out / "summary.json").read_text())["scheme"] == "online"
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "online", "--base", "car"],
+        ["simulate", "offline", "--set", "sim.dt=0"],
+    ],
+)
+def test_simulate_bad_requests(capsys, argv):
+    assert main(argv) == 2
+    assert capsys.readouterr().err.startswith("rendezvous: error:")
