@@ -91,7 +91,7 @@ class OfflineController:
             raise ConfigError(f"arm law must be one of {', '.join(ARM_LAWS)}; got {law!r}")
         self.sc, self.arm, self.objective, self.law = sc, arm, objective, law
         self.dt = sc.sim.dt
-        self.n_steps = int(round(sc.sim.duration / self.dt))
+        self.n_steps = round(sc.sim.duration / self.dt)
         z_in = task_state(arm, arm.q0).z
         ap = sc.approach
         self.profile = ApproachProfile.make(z_in, sc.task.z_f, ap.lift, ap.T)
@@ -111,8 +111,9 @@ class OfflineController:
         self.goal = self.plan.base_goal
         self.atan_prev = 0.0
         bc = sc.base_control
-        self.car = (
-            CarParking(
+        self.car = None
+        if base == "car":
+            self.car = CarParking(
                 self.goal,
                 bc.car_speed,
                 bc.car_k,
@@ -120,10 +121,7 @@ class OfflineController:
                 sc.base.wheelbase,
                 bc.car_steer_max,
                 bc.car_redecide,
-            )  # fmt: skip
-            if base == "car"
-            else None
-        )
+            )
 
     def step(self, i: int, q: np.ndarray, pose) -> Command:
         arm, ac, sc = self.arm, self.sc.arm_control, self.sc
@@ -184,7 +182,7 @@ class OnlineController:
             )
         self.sc, self.arm, self.objective, self.variant = sc, arm, objective, variant
         self.dt = sc.sim.dt
-        self.n_steps = int(round(sc.sim.duration / self.dt))
+        self.n_steps = round(sc.sim.duration / self.dt)
         z_in = task_state(arm, arm.q0).z
         self.profile = ApproachProfile.make(z_in, sc.task.z_f, sc.approach.lift, sc.approach.T)
         self.zd, self.zdd = self.profile.sample(self.n_steps, self.dt)

@@ -170,6 +170,6 @@ def test_task_space_law_drives_the_task_error_down(thesis_arm):
 
 def test_redundancy_law_with_gradient_increases_h(thesis_arm):
     ts = task_state(thesis_arm, Q_THESIS)
-    H, g = make_objective("manipulability").evaluate(thesis_arm, ts)
+    _, g = make_objective("manipulability").evaluate(thesis_arm, ts)
     qd = law_redundancy(ts, g, ts.z, 0.0, ts.phi, (2.0, 2.0), 2.0)
     assert g @ qd > 0

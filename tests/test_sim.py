@@ -58,7 +58,7 @@ def test_online_thesis_switches_at_about_15s_and_drifts(online):
     s = r.summary
     assert s["rendezvous"]["t_switch"] == pytest.approx(15.0, abs=1.0)
     T = r.trajectory
-    i = int(round(s["rendezvous"]["t_switch"] / 0.01))
+    i = round(s["rendezvous"]["t_switch"] / 0.01)
     assert np.all(T["phase"][i:] == 2) and np.all(T["phase"][: i - 1] == 1)
     assert np.abs(T["v"][i:]).max() == 0.0
     xy = np.hypot(T["p_e"][:, 0] - T["base"][:, 0], T["p_e"][:, 1] - T["base"][:, 1])
