@@ -24,7 +24,7 @@ from common.arm.control import (
     law_z_nullspace,
 )
 from common.arm.model import ArmModel
-from common.arm.objectives import Objective, manipulability
+from common.arm.objectives import Objective
 from common.arm.planners import PlanResult, plan_redundancy
 from common.arm.task import task_state, wrap_angle
 from common.base.control import (
@@ -78,6 +78,7 @@ class Command:
     w: float
     phase: int = 1
     steer: float = 0.0
+    H: float | None = None  # the objective at the commanded q, when the law computed it
     info: dict = field(default_factory=dict)
 
 
@@ -109,8 +110,24 @@ class OfflineController:
         else:
             self.plan = plan_from_scenario(sc, arm, objective, planner)
         self.goal = self.plan.base_goal
+        self.qa_f = self.plan.q_f[arm.idx]
         self.atan_prev = 0.0
-        bc = sc.base_control
+        bc, ac = sc.base_control, sc.arm_control
+        # scenario values read once (attribute access on a Scenario is not free)
+        self.p = {
+            "phi_d": sc.task.phi_d,
+            "task_K": ac.task_K,
+            "task_damping": ac.task_damping,
+            "k_z": ac.k_z,
+            "k_q": ac.k_q,
+            "K": ac.K,
+            "k_H": ac.k_H,
+            "K_q": ac.K_q,
+            "k": bc.k,
+            "v_max": bc.v_max,
+            "omega_max": bc.omega_max,
+            "wheelbase": sc.base.wheelbase,
+        }
         self.car = None
         if base == "car":
             self.car = CarParking(
@@ -123,35 +140,36 @@ class OfflineController:
                 bc.car_redecide,
             )
 
-    def step(self, i: int, q: np.ndarray, pose) -> Command:
-        arm, ac, sc = self.arm, self.sc.arm_control, self.sc
+    def step(self, i: int, q: np.ndarray, pose, ts=None) -> Command:
+        """Both commands at tick ``i`` from the arm's ``q`` and the base's pose
+        (``ts``: the task state at ``q`` when the caller has it already)."""
+        arm, p = self.arm, self.p
         zd, zdd = self.zd[i], self.zdd[i]
         qa = q[arm.idx]
-        if self.law == "task-space":
+        if ts is None and self.law != "joint-tracking":
             ts = task_state(arm, q)
+        H = None
+        if self.law == "task-space":
             qd = law_task_space(
-                ts, self.plan.p_f, zd, zdd, sc.task.phi_d, ac.task_K, ac.task_damping
+                ts, self.plan.p_f, zd, zdd, p["phi_d"], p["task_K"], p["task_damping"]
             )
         elif self.law == "z-nullspace":
-            ts = task_state(arm, q)
-            qd = law_z_nullspace(ts, qa, self.plan.q_f[arm.idx], zd, zdd, ac.k_z, ac.k_q)
+            qd = law_z_nullspace(ts, qa, self.qa_f, zd, zdd, p["k_z"], p["k_q"])
         elif self.law == "redundancy":
-            ts = task_state(arm, q)
-            _, g = self.objective.evaluate(arm, ts)
-            qd = law_redundancy(ts, g, zd, zdd, sc.task.phi_d, ac.K, ac.k_H)
+            H, g = self.objective.evaluate(arm, ts)
+            qd = law_redundancy(ts, g, zd, zdd, p["phi_d"], p["K"], p["k_H"])
         else:
             h = self.plan.history
-            qd = law_joint_tracking(qa, h.q[i][arm.idx], h.qdot[i][arm.idx], ac.K_q)
+            qd = law_joint_tracking(qa, h.q[i, arm.idx], h.qdot[i, arm.idx], p["K_q"])
         qdot = np.zeros_like(q)
         qdot[arm.idx] = qd
-        bc = sc.base_control
         if self.car is not None:
             u1, psi = self.car.step(pose, self.dt)
-            u1 = _clip(u1, bc.v_max)
-            return Command(qdot, u1, u1 * math.tan(psi) / sc.base.wheelbase, self.car.phase, psi)
-        v, w, self.atan_prev = pose_regulation(pose, self.goal, bc.k, self.atan_prev)
-        w = _clip(w, bc.omega_max)  # the thesis's offline code saturates ω only
-        return Command(qdot, v, w)
+            u1 = _clip(u1, p["v_max"])
+            return Command(qdot, u1, u1 * math.tan(psi) / p["wheelbase"], self.car.phase, psi, H)
+        v, w, self.atan_prev = pose_regulation(pose, self.goal, p["k"], self.atan_prev)
+        w = _clip(w, p["omega_max"])  # the thesis's offline code saturates ω only
+        return Command(qdot, v, w, H=H)
 
 
 class OnlineController:
@@ -190,25 +208,40 @@ class OnlineController:
         self.switched = False
         self.t_switch: float | None = None
         self.hold_xy: np.ndarray | None = None
+        # scenario values read once (attribute access on a Scenario is not free)
+        on, ac, bc = sc.online, sc.arm_control, sc.base_control
+        self.phi_d = sc.task.phi_d
+        self.K = (on.k_z, on.k_o)
+        self.k_H = on.k_H
+        self.b, self.k_y, self.k_theta, self.r_min = on.b, on.k_y, on.k_theta, on.r_min
+        self.switch_qdot, self.switch_distance = on.switch_qdot, on.switch_distance
+        self.task_K, self.task_damping = ac.task_K, ac.task_damping
+        self.v_max, self.omega_max = bc.v_max, bc.omega_max
 
-    def step(self, i: int, q: np.ndarray, pose) -> Command:
-        arm, on, sc = self.arm, self.sc.online, self.sc
+    def step(self, i: int, q: np.ndarray, pose, ts=None) -> Command:
+        """Both commands at tick ``i`` (``ts``: the task state at ``q``, if known)."""
+        arm = self.arm
         improved = self.variant == "improved"
-        ts = task_state(arm, q)
+        if ts is None:
+            ts = task_state(arm, q)
+        H = None
         if improved and self.switched:
-            ac = sc.arm_control
             qd = law_task_space(
-                ts, self.hold_xy, self.zd[i], self.zdd[i], sc.task.phi_d, ac.task_K, ac.task_damping
+                ts,
+                self.hold_xy,
+                self.zd[i],
+                self.zdd[i],
+                self.phi_d,
+                self.task_K,
+                self.task_damping,
             )
         else:
-            _, g = self.objective.evaluate(arm, ts)
-            qd = law_redundancy(
-                ts, g, self.zd[i], self.zdd[i], sc.task.phi_d, (on.k_z, on.k_o), on.k_H
-            )
+            H, g = self.objective.evaluate(arm, ts)
+            qd = law_redundancy(ts, g, self.zd[i], self.zdd[i], self.phi_d, self.K, self.k_H)
         # desired base pose from the end effector: xy and the approach axis heading
         ax, ay = ts.ae[0], ts.ae[1]
         td = unwrap_near(math.atan2(ay, ax), self.theta_d_prev)
-        commanded = ts.r >= on.r_min
+        commanded = ts.r >= self.r_min
         if commanded:
             theta_d = td
         else:  # thesis: tdang = 0 makes θd = 0; improved: keep the last, leave it free
@@ -216,13 +249,15 @@ class OnlineController:
         self.theta_d_prev = theta_d
         yd = ts.p[:2]
         yd_dot = ts.J[:2] @ qd
-        v, w = io_linearisation(pose, yd, yd_dot, on.b, on.k_y)
-        y = (pose[0] + on.b * math.cos(pose[2]), pose[1] + on.b * math.sin(pose[2]))
-        dist = math.hypot(yd[0] - y[0], yd[1] - y[1])
+        v, w = io_linearisation(pose, yd, yd_dot, self.b, self.k_y)
+        th = pose[2]
+        dist = math.hypot(
+            yd[0] - pose[0] - self.b * math.cos(th), yd[1] - pose[1] - self.b * math.sin(th)
+        )
         if (
             not self.switched
-            and float(np.linalg.norm(qd)) < on.switch_qdot
-            and dist < on.switch_distance
+            and float(np.linalg.norm(qd)) < self.switch_qdot
+            and dist < self.switch_distance
         ):
             self.switched = True
             self.t_switch = i * self.dt
@@ -230,18 +265,19 @@ class OnlineController:
         if self.switched:
             theta_d_dot = float(ts.Jtheta @ qd) if commanded else 0.0
             if not improved:
-                v, w = 0.0, rotate_in_place(pose[2], theta_d, theta_d_dot, on.k_theta)
+                v, w = 0.0, rotate_in_place(th, theta_d, theta_d_dot, self.k_theta)
             elif commanded:  # the shortest way round, by the wrapped heading error
                 v, w = (
                     0.0,
-                    rotate_in_place(0.0, wrap_angle(theta_d - pose[2]), theta_d_dot, on.k_theta),
+                    rotate_in_place(0.0, wrap_angle(theta_d - th), theta_d_dot, self.k_theta),
                 )
             else:
                 v, w = 0.0, 0.0
-        bc = sc.base_control
         qdot = np.zeros_like(q)
         qdot[arm.idx] = qd
-        cmd = Command(qdot, _clip(v, bc.v_max), _clip(w, bc.omega_max), 2 if self.switched else 1)
+        cmd = Command(
+            qdot, _clip(v, self.v_max), _clip(w, self.omega_max), 2 if self.switched else 1, H=H
+        )
         cmd.info["theta_d"] = theta_d
         return cmd
 
@@ -305,20 +341,22 @@ def simulate(
     q = arm.q0.copy()
     pose = tuple(float(x) for x in sc.base.start)
     b = sc.base
+    z_f, phi_d = sc.task.z_f, sc.task.phi_d
+    radius, track = b.wheel_radius, b.track
     for i in range(n + 1):
         ts = task_state(arm, q)
         T["q"][i], T["p_e"][i], T["a_e"][i] = q, ts.p, ts.ae
-        T["H"][i] = manipulability(ts.J)
         T["base"][i] = pose
-        zref = ctl.zd[i] if i < n else sc.task.z_f
-        T["z_error"][i] = zref - ts.z
-        T["phi_error"][i] = sc.task.phi_d - ts.phi
+        T["z_error"][i] = (ctl.zd[i] if i < n else z_f) - ts.z
+        T["phi_error"][i] = phi_d - ts.phi
         if i == n:
+            T["H"][i] = objective.value(arm, ts)
             break
-        cmd = ctl.step(i, q, pose)
+        cmd = ctl.step(i, q, pose, ts)
+        T["H"][i] = cmd.H if cmd.H is not None else objective.value(arm, ts)
         T["qdot"][i], T["v"][i], T["omega"][i], T["phase"][i] = cmd.qdot, cmd.v, cmd.w, cmd.phase
         T["steer"][i] = cmd.steer
-        T["wheels"][i] = diff_drive_wheels(cmd.v, cmd.w, b.wheel_radius, b.track)
+        T["wheels"][i] = diff_drive_wheels(cmd.v, cmd.w, radius, track)
         q = arm_plant_step(q, cmd.qdot, dt)
         pose = base_plant_step(pose, cmd.v, cmd.w, dt)
     T["phase"][n] = T["phase"][n - 1]

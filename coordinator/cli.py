@@ -153,6 +153,16 @@ def cmd_simulate(args) -> int:
         variant=args.variant,
     )
     out = args.out if args.out is not None else new_run_dir(Path("runs"), f"simulate-{args.scheme}")
+    if not args.no_plots:
+        from common.factory import arm_from_scenario
+        from coordinator.plots import write_plots
+
+        out.mkdir(parents=True, exist_ok=True)
+        goal = res.plan.base_goal if res.plan is not None else None
+        b = sc.online.b if args.scheme == "online" else None
+        res.summary["plots"] = write_plots(
+            out, res.trajectory, res.summary, arm_from_scenario(sc), goal, b
+        )
     summary = write_run(out, res.trajectory, res.summary)
     if args.json:
         print(json.dumps(summary))
@@ -289,6 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser(

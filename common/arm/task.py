@@ -38,6 +38,9 @@ AD = np.array([0.0, 0.0, -1.0])
 
 def wrap_angle(a):
     """Wrap an angle (or array of angles) to (−π, π]."""
+    if isinstance(a, float | int):
+        w = math.remainder(a, 2.0 * math.pi)
+        return math.pi if w <= -math.pi else w
     w = np.mod(np.asarray(a, float) + np.pi, 2.0 * np.pi) - np.pi
     w = np.where(w == -np.pi, np.pi, w)
     return float(w) if np.ndim(w) == 0 else w

@@ -1,0 +1,178 @@
+"""Figures of a run, after the thesis's figures 6.6–6.14: arm errors, H, Cartesian and
+joint-space errors, base errors with the switching instant, a top view of both robots'
+paths and a 3D drawing of the arm at start and end. Matplotlib, Agg backend, PNG."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from common.arm.model import ArmModel
+
+__all__ = ["write_plots"]
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _mark_switch(ax, t_switch):
+    if t_switch is not None:
+        ax.axvline(t_switch, color="tab:red", ls="--", lw=1, label=f"switch t = {t_switch:.2f} s")
+
+
+def _vehicle(ax, pose, color, label, size=0.25):
+    """A vehicle outline (rectangle with a heading notch) at ``pose``."""
+    x, y, th = pose
+    L, W = size, 0.6 * size
+    body = np.array(
+        [
+            [-L / 2, -W / 2],
+            [L / 2, -W / 2],
+            [L / 2 + L / 4, 0],
+            [L / 2, W / 2],
+            [-L / 2, W / 2],
+            [-L / 2, -W / 2],
+        ]
+    )
+    c, s = math.cos(th), math.sin(th)
+    pts = body @ np.array([[c, s], [-s, c]]) + [x, y]
+    ax.fill(pts[:, 0], pts[:, 1], color=color, alpha=0.35, label=label)
+    ax.plot(pts[:, 0], pts[:, 1], color=color, lw=1)
+
+
+def _arm_points(arm: ArmModel, q) -> np.ndarray:
+    return np.array([M[:3, 3] for M in arm.all_joint_frames(q)])
+
+
+def write_plots(
+    out: Path, traj: dict, summary: dict, arm: ArmModel, goal=None, b=None
+) -> list[str]:
+    """Write the run's figures into ``out``; returns their paths."""
+    plt = _plt()
+    t = traj["t"]
+    ts = summary["rendezvous"]["t_switch"]
+    files = []
+
+    def save(fig, name):
+        p = out / name
+        fig.tight_layout()
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        files.append(str(p))
+
+    # arm task errors and H (figs. 6.6, 6.7, 6.10, 6.13)
+    fig, axs = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
+    axs[0].plot(t, traj["z_error"], color="tab:blue")
+    axs[0].set_ylabel("z error zd(t) − ze (m)")
+    axs[1].plot(t, traj["phi_error"], color="tab:orange")
+    axs[1].set_ylabel("φ error φd − φ (rad)")
+    axs[2].plot(t, traj["H"], color="tab:green")
+    axs[2].set_ylabel("H = μ(q)")
+    axs[2].set_xlabel("t (s)")
+    for ax in axs:
+        ax.grid(True, alpha=0.4)
+        _mark_switch(ax, ts)
+    axs[0].set_title(f"{summary['scheme']} scheme, arm law {summary['arm_law']}")
+    if ts is not None:
+        axs[0].legend(loc="best", fontsize=8)
+    save(fig, "arm_errors.png")
+
+    # Cartesian error and ‖qf − q‖ (offline) / base–end-effector distance (both)
+    pe, base = traj["p_e"], traj["base"]
+    fig, axs = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    if goal is not None:
+        pf = np.array(summary["plan"]["p_f"])
+        axs[0].plot(t, np.linalg.norm(pe[:, :2] - pf[:2], axis=1), label="‖pf,xy − pe,xy‖")
+        q_f = np.array(summary["plan"]["q_f"])
+        axs[1].plot(t, np.linalg.norm(traj["q"] - q_f, axis=1), color="tab:purple")
+        axs[1].set_ylabel("‖qf − q‖ (rad)")
+    else:
+        axs[1].plot(t, np.linalg.norm(traj["qdot"], axis=1), color="tab:purple")
+        axs[1].set_ylabel("‖q̇‖ (rad/s)")
+    axs[0].plot(t, np.abs(traj["z_error"]), label="|zd − ze|")
+    axs[0].set_yscale("log")
+    axs[0].set_ylabel("end-effector error (m)")
+    axs[0].legend(fontsize=8)
+    axs[1].set_xlabel("t (s)")
+    for ax in axs:
+        ax.grid(True, alpha=0.4)
+        _mark_switch(ax, ts)
+    save(fig, "arm_cartesian.png")
+
+    # base errors: xy distance to target and heading error (figs. 6.8, 6.11, 6.14)
+    if goal is not None:
+        dxy = np.linalg.norm(base[:, :2] - np.asarray(goal[:2]), axis=1)
+        dth = np.angle(np.exp(1j * (np.asarray(goal[2]) - base[:, 2])))
+        lab = "distance to goal pose"
+    else:
+        dxy = np.linalg.norm(base[:, :2] - pe[:, :2], axis=1)
+        th_d = np.arctan2(traj["a_e"][:, 1], traj["a_e"][:, 0])
+        dth = np.angle(np.exp(1j * (th_d - base[:, 2])))
+        lab = "distance to end effector (xy)"
+    fig, axs = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    axs[0].plot(t, dxy, color="tab:blue", label=lab)
+    if b is not None:
+        axs[0].axhline(b, color="grey", ls=":", lw=1, label=f"b = {b * 1e3:.0f} mm")
+    axs[0].set_yscale("log")
+    axs[0].set_ylabel("base xy error (m)")
+    axs[0].legend(fontsize=8)
+    axs[1].plot(t, dth, color="tab:orange")
+    axs[1].set_ylabel("heading error θd − θm (rad)")
+    axs[1].set_xlabel("t (s)")
+    for ax in axs:
+        ax.grid(True, alpha=0.4)
+        _mark_switch(ax, ts)
+    save(fig, "base_errors.png")
+
+    # top view
+    fig, ax = plt.subplots(figsize=(7, 7))
+    ax.plot(base[:, 0], base[:, 1], color="tab:blue", lw=1.5, label="base path")
+    ax.plot(pe[:, 0], pe[:, 1], color="tab:orange", lw=1.5, label="end-effector path (xy)")
+    _vehicle(ax, base[0], "tab:blue", "vehicle at start")
+    _vehicle(ax, base[-1], "tab:green", "vehicle at end")
+    for q, style, name in ((traj["q"][0], ":", "arm at start"), (traj["q"][-1], "-", "arm at end")):
+        P = _arm_points(arm, q)
+        ax.plot(
+            P[:, 0], P[:, 1], "k" + style, marker="o", ms=3, lw=1.2, label=name + " (projection)"
+        )
+    if goal is not None:
+        ax.plot(goal[0], goal[1], "r*", ms=12, label="planned meeting point")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.grid(True, alpha=0.4)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title("top view")
+    save(fig, "top_view.png")
+
+    # 3D arm at start and end
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    for q, color, name in (
+        (traj["q"][0], "tab:blue", "start"),
+        (traj["q"][-1], "tab:green", "end"),
+    ):
+        P = _arm_points(arm, q)
+        ax.plot(P[:, 0], P[:, 1], P[:, 2], "-o", color=color, ms=3, lw=2, label=f"arm at {name}")
+        M = arm.all_joint_frames(q)[-1]
+        a = M[:3, 2] * 0.15
+        ax.quiver(*M[:3, 3], *a, color=color, lw=1)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.legend(fontsize=8)
+    ax.set_title("arm (approach axis as an arrow)")
+    lim = np.abs(np.vstack([_arm_points(arm, traj["q"][0]), _arm_points(arm, traj["q"][-1])])).max()
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_zlim(0, 2 * lim)
+    save(fig, "arm_3d.png")
+    return files
