@@ -1,5 +1,5 @@
 # Two entry points on a fresh machine with only python3:
-#   make demo   - create .venv if missing, install, run the main job
+#   make demo   - create .venv if missing, install, run the main job (rendezvous demo)
 #   make test   - create .venv if missing, install with dev extras, lint and run the tests
 PYTHON ?= python3
 VENV := .venv
@@ -16,7 +16,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/activate
 	touch $@
 
 demo: $(VENV)/.installed
-	$(BIN)/rendezvous plan --scenario thesis-offline
+	$(BIN)/rendezvous demo
 
 lint: $(VENV)/.installed
 	$(BIN)/ruff check .

@@ -53,13 +53,68 @@ def bench_plan(sc, repeat: int = 5) -> dict:
     }
 
 
+def bench_simulate(repeat: int = 3) -> dict:
+    """Wall time of the thesis's offline (18 s) and online (30 s) simulations."""
+    import timeit
+
+    from common.arm.task import task_state
+    from common.factory import arm_from_scenario
+    from common.scenario import load_scenario
+    from common.sim import simulate
+
+    arm = arm_from_scenario(load_scenario("thesis-offline"))
+    n = 2000
+    fk = min(timeit.repeat(lambda: task_state(arm, arm.q0), number=n, repeat=3)) / n
+    out = {
+        "benchmark": "simulate",
+        "repeat": repeat,
+        "baseline": "task_state (FK + Jacobian)",
+        "baseline_us": fk * 1e6,
+        "runs": {},
+    }
+    for name, scheme in (("thesis-offline", "offline"), ("thesis-online", "online")):
+        sc = load_scenario(name)
+        simulate(sc, scheme)  # warm-up
+        t, res = _best(lambda sc=sc, scheme=scheme: simulate(sc, scheme), repeat)
+        steps = res.summary["steps"]
+        out["runs"][name] = {
+            "scheme": scheme,
+            "simulated_s": res.summary["t_final"],
+            "wall_s": t,
+            "steps": steps,
+            "steps_per_s": steps / t,
+            "real_time_factor": res.summary["t_final"] / t,
+            "step_cost_ratio_to_baseline": (t / steps) / fk,
+        }
+    out["target"] = "thesis-online (30 s) in <= 0.3 s wall (>= 100x real time)"
+    out["target_met"] = out["runs"]["thesis-online"]["wall_s"] <= 0.3
+    return out
+
+
+def _print_simulate(out: dict) -> None:
+    print(
+        f"simulation benchmark, best of {out['repeat']}; baseline: one FK + Jacobian "
+        f"(task_state) = {out['baseline_us']:.1f} µs"
+    )
+    print(
+        f"{'scenario':<16} {'simulated':>9} {'wall':>9} {'steps/s':>9} {'× real time':>12} "
+        f"{'step / baseline':>16}"
+    )
+    for name, r in out["runs"].items():
+        print(
+            f"{name:<16} {r['simulated_s']:>7.1f} s {r['wall_s']:>7.3f} s {r['steps_per_s']:>9.0f} "
+            f"{r['real_time_factor']:>11.0f}x {r['step_cost_ratio_to_baseline']:>15.1f}x"
+        )
+    print(f"target: {out['target']} ({'met' if out['target_met'] else 'not met'})")
+
+
 def run(args) -> int:
     from coordinator.cli import _scenario
 
     if args.repeat < 1:
         raise ConfigError("--repeat must be >= 1")
-    sc = _scenario(args)
     if args.target == "plan":
+        sc = _scenario(args)
         out = bench_plan(sc, args.repeat)
         if args.json:
             print(json.dumps(out))
@@ -80,5 +135,12 @@ def run(args) -> int:
             f"target: {out['target_seconds'] * 1e3:.0f} ms with the exact gradient "
             f"({'met' if ex['seconds'] <= out['target_seconds'] else 'not met'})"
         )
+        return 0
+    if args.target == "simulate":
+        out = bench_simulate(args.repeat)
+        if args.json:
+            print(json.dumps(out))
+        else:
+            _print_simulate(out)
         return 0
     raise ConfigError(f"unknown benchmark {args.target!r}")

@@ -138,7 +138,7 @@ class PlanFailedError(RendezvousError):
 
 # ------------------------------------------------------------------- simulate
 def cmd_simulate(args) -> int:
-    from common.output import new_run_dir, write_run
+    from common.output import new_run_dir
     from common.sim import simulate
 
     if args.scenario is None and args.config is None:
@@ -153,17 +153,7 @@ def cmd_simulate(args) -> int:
         variant=args.variant,
     )
     out = args.out if args.out is not None else new_run_dir(Path("runs"), f"simulate-{args.scheme}")
-    if not args.no_plots:
-        from common.factory import arm_from_scenario
-        from coordinator.plots import write_plots
-
-        out.mkdir(parents=True, exist_ok=True)
-        goal = res.plan.base_goal if res.plan is not None else None
-        b = sc.online.b if args.scheme == "online" else None
-        res.summary["plots"] = write_plots(
-            out, res.trajectory, res.summary, arm_from_scenario(sc), goal, b
-        )
-    summary = write_run(out, res.trajectory, res.summary)
+    summary = _write_outputs(out, sc, args.scheme, res, not args.no_plots)
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -190,6 +180,74 @@ def cmd_simulate(args) -> int:
     width = max(len(k) for k, _ in rows)
     for k, v in rows:
         print(f"{k:<{width}}  {v}")
+    return 0
+
+
+def _write_outputs(out: Path, sc, scheme: str, res, plots: bool) -> dict:
+    """Trajectory, summary and (unless ``plots`` is false) the figures of one run."""
+    from common.output import write_run
+
+    if plots:
+        from common.factory import arm_from_scenario
+        from coordinator.plots import write_plots
+
+        out.mkdir(parents=True, exist_ok=True)
+        goal = res.plan.base_goal if res.plan is not None else None
+        b = sc.online.b if scheme == "online" else None
+        arm = arm_from_scenario(sc)
+        res.summary["plots"] = write_plots(out, res.trajectory, res.summary, arm, goal, b)
+    return write_run(out, res.trajectory, res.summary)
+
+
+# ----------------------------------------------------------------------- demo
+DEMO_RUNS = (
+    ("offline", "thesis-offline", "offline", {"variant": "thesis"}),
+    ("online-thesis", "thesis-online", "online", {"variant": "thesis"}),
+    ("online-improved", "thesis-online", "online", {"variant": "improved"}),
+)
+
+
+def cmd_demo(args) -> int:
+    from common.output import new_run_dir
+    from common.scenario import load_scenario
+    from common.sim import simulate
+
+    root = args.out if args.out is not None else new_run_dir(Path("runs"), "demo")
+    results = []
+    for k, (label, scenario, scheme, kw) in enumerate(DEMO_RUNS):
+        if not args.json:
+            print(
+                f"[{k + 1}/{len(DEMO_RUNS)}] {label}: {scenario} ...", file=sys.stderr, flush=True
+            )
+        sc = load_scenario(scenario)
+        res = simulate(sc, scheme, **kw)
+        results.append((label, _write_outputs(root / label, sc, scheme, res, not args.no_plots)))
+    if args.json:
+        print(json.dumps({"out": str(root), "runs": dict(results)}))
+        return 0
+    head = (
+        f"{'run':<16} {'t_switch':>9} {'xy dist':>10} {'heading':>10} {'|z err|':>9} "
+        f"{'|φ err|':>9} {'success':>8} {'wall':>7}"
+    )
+    print(head)
+    print("-" * len(head))
+    for label, s in results:
+        rz, a = s["rendezvous"], s["arm"]
+        t_sw = "-" if rz["t_switch"] is None else f"{rz['t_switch']:.2f} s"
+        if s["scheme"] == "offline":
+            dist, head_err = s["base"]["goal_error"]["xy"], s["base"]["goal_error"]["heading"]
+        else:
+            dist, head_err = rz["xy_distance"], rz["heading_error"]
+        print(
+            f"{label:<16} {t_sw:>9} {dist * 1e3:>7.2f} mm {head_err:>10.1e} "
+            f"{abs(a['z_error']):>9.1e} {abs(a['phi_error']):>9.1e} "
+            f"{'yes' if rz['success'] else 'NO':>8} {s['elapsed_s']:>5.2f} s"
+        )
+    print(
+        "\noffline: base distance to its planned goal pose; online: base–end-effector xy "
+        "distance (the base tracks a point b = 5 mm ahead of its axle)."
+    )
+    print(f"figures, trajectories and summaries: {root}/<run>/")
     return 0
 
 
@@ -303,6 +361,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser(
+        "demo",
+        help="run the thesis's offline and online schemes and compare them (the main job)",
+        description="Run the offline scheme (thesis-offline) and the online scheme "
+        "(thesis-online, faithful and improved variants), write each run's trajectory, "
+        "summary and figures under --out, and print a comparison table.",
+    )
+    p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--json", action="store_true", help="print all summaries as one JSON object")
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser(
         "bench",
         help="performance benchmarks (ratios against a baseline in the same process)",
         description="Performance benchmarks. Each prints absolute times and the ratio "
@@ -319,6 +389,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_scenario_args(b, "thesis-offline")
     b.add_argument("--repeat", type=int, default=5, help="runs of each variant (default 5)")
+    b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    b.set_defaults(func=cmd_bench)
+    b = bsub.add_parser(
+        "simulate",
+        help="the 18 s offline and 30 s online scenarios: steps/s and real-time factor",
+        description="Simulate thesis-offline (18 s) and thesis-online (30 s) in one process, "
+        "best of --repeat runs, and print wall time, steps per second, the real-time factor "
+        "(simulated / wall time) and the cost of one step as a ratio to one FK + Jacobian "
+        "evaluation measured in the same process.",
+    )
+    b.add_argument("--repeat", type=int, default=3, help="runs of each scenario (default 3)")
     b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     b.set_defaults(func=cmd_bench)
 

@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from common.arm.model import ArmModel, Mount
+
+# CI draws the same hypothesis examples every run (derandomized); locally they vary
+settings.register_profile("ci", derandomize=True, print_blob=True)
+settings.register_profile("dev", print_blob=True)
+settings.load_profile("ci" if os.environ.get("CI") else "dev")
 
 DATA = Path(__file__).parent / "data"
 Q_THESIS = np.array([np.pi / 6, -np.pi / 8, 0, -np.pi / 3, 0, np.pi / 8, np.pi / 3])

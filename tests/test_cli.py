@@ -103,6 +103,9 @@ def test_every_help_is_complete(capsys):
     for argv in (
         ["--help"],
         ["plan", "--help"],
+        ["simulate", "--help"],
+        ["demo", "--help"],
+        ["bench", "simulate", "--help"],
         ["bench", "--help"],
         ["bench", "plan", "--help"],
         ["scenarios", "--help"],

@@ -3,7 +3,7 @@
 import numpy as np
 import pinocchio as pin
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from common.arm.model import ArmModel, Mount
@@ -50,7 +50,7 @@ configs = st.lists(st.floats(-1.8, 1.8), min_size=4, max_size=4).map(np.array)
 
 
 @pytest.mark.parametrize("kind", sorted(OBJECTIVES))
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 @given(qa=configs)
 def test_exact_gradient_matches_finite_differences(thesis_arm, kind, qa):
     q = thesis_arm.full(qa)
@@ -59,7 +59,8 @@ def test_exact_gradient_matches_finite_differences(thesis_arm, kind, qa):
     # values) at a singularity, and the barrier's min(qM − q, q − qm) at mid-range
     assume(ts.r > 0.05)
     assume(manipulability(ts.J) > 1e-3)
-    assume(np.all(np.abs(qa - 0.5 * (thesis_arm.upper + thesis_arm.lower)) > 1e-3))
+    if kind == "joint-limit-barrier":
+        assume(np.all(np.abs(qa - 0.5 * (thesis_arm.upper + thesis_arm.lower)) > 1e-3))
     obj = _objective(kind, thesis_arm, q)
     H, g = obj.evaluate(thesis_arm, ts)
     assert pytest.approx(obj.value(thesis_arm, ts), rel=1e-12, abs=1e-14) == H

@@ -2,6 +2,7 @@
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -131,3 +132,37 @@ def test_simulate_cli_writes_outputs(tmp_path, capsys):
 def test_simulate_bad_requests(capsys, argv):
     assert main(argv) == 2
     assert capsys.readouterr().err.startswith("rendezvous: error:")
+
+
+def test_simulate_writes_the_figures(tmp_path, capsys):
+    out = tmp_path / "fig"
+    assert main(["simulate", "offline", "--out", str(out), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    names = {p.split("/")[-1] for p in s["plots"]}
+    assert names == {
+        "arm_errors.png",
+        "arm_cartesian.png",
+        "base_errors.png",
+        "top_view.png",
+        "arm_3d.png",
+    }
+    for p in s["plots"]:
+        data = Path(p).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+
+
+def test_demo_compares_the_schemes(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path), "--no-plots"]) == 0
+    out = capsys.readouterr().out
+    assert "online-improved" in out and "online-thesis" in out and "offline" in out
+    d = tmp_path / "online-improved" / "summary.json"
+    assert json.loads(d.read_text())["rendezvous"]["success"] is True
+    assert not list(tmp_path.glob("*/*.png"))
+
+
+def test_bench_simulate_reports_real_time_factor(capsys):
+    assert main(["bench", "simulate", "--repeat", "1", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    on = d["runs"]["thesis-online"]
+    assert on["steps"] == 3000 and on["real_time_factor"] == pytest.approx(30.0 / on["wall_s"])
+    assert on["step_cost_ratio_to_baseline"] > 1.0
