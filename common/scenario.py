@@ -157,7 +157,11 @@ SCHEMA: dict = {
             choices=("task-space", "z-nullspace", "redundancy", "joint-tracking"),
         ),
         "joint_limits": F(
-            "str", "none", "joint-limit handling", choices=("none", "clamp", "barrier")
+            "str",
+            "none",
+            "joint-limit handling: none (the thesis), clamp in the plant, or barrier "
+            "(manipulability becomes the joint-limit barrier objective; the plant clamps too)",
+            choices=("none", "clamp", "barrier"),
         ),
         "task_K": F(
             "floats", [2.0, 2.0, 15.0, 2.0], "law 1 gains on [x, y, z, φ] errors (1/s)", length=4

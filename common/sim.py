@@ -53,9 +53,32 @@ BASE_MODELS = ("unicycle", "diff-drive", "car")
 VARIANTS = ("thesis", "improved")
 
 
-def arm_plant_step(q: np.ndarray, qdot: np.ndarray, dt: float) -> np.ndarray:
-    """Joint integration ``q += q̇ dt``."""
-    return q + qdot * dt
+JOINT_LIMITS = ("none", "clamp", "barrier")
+
+
+def arm_plant_step(q: np.ndarray, qdot: np.ndarray, dt: float, limits=None) -> np.ndarray:
+    """Joint integration ``q += q̇ dt``; with ``limits = (lower, upper)`` (full
+    configuration bounds) the result is clamped to them, as the thesis's commented-out
+    code would."""
+    q = q + qdot * dt
+    if limits is not None:
+        np.clip(q, limits[0], limits[1], out=q)
+    return q
+
+
+def _objective_for_limits(sc: Scenario, mode: str) -> Objective:
+    """The scenario's objective; with ``barrier`` joint-limit handling, manipulability
+    becomes the joint-limit barrier objective (4.6) with the scenario's barrier gains."""
+    if mode not in JOINT_LIMITS:
+        raise ConfigError(f"arm_control.joint_limits must be one of {', '.join(JOINT_LIMITS)}")
+    if mode == "barrier" and sc.objective.kind == "manipulability":
+        from common.arm.objectives import JointLimitBarrier
+
+        o = sc.objective
+        return JointLimitBarrier(
+            k=o.barrier_k, eps=o.barrier_eps, gradient=o.gradient, fd_step=o.fd_step
+        )
+    return objective_from_scenario(sc)
 
 
 def base_plant_step(pose, v: float, w: float, dt: float):
@@ -301,7 +324,10 @@ def simulate(
     """Run a whole scenario in one process and return its trajectory and summary."""
     t0 = time.perf_counter()
     arm = arm_from_scenario(sc)
-    objective = objective_from_scenario(sc)
+    limits_mode = sc.arm_control.joint_limits
+    objective = _objective_for_limits(sc, limits_mode)
+    # a null-space barrier cannot override the task: "barrier" clamps in the plant too
+    limits = (arm.lower_full, arm.upper_full) if limits_mode != "none" else None
     base_model = base_model or sc.base.model
     if base_model not in BASE_MODELS:
         raise ConfigError(f"base model must be one of {', '.join(BASE_MODELS)}; got {base_model!r}")
@@ -357,7 +383,7 @@ def simulate(
         T["qdot"][i], T["v"][i], T["omega"][i], T["phase"][i] = cmd.qdot, cmd.v, cmd.w, cmd.phase
         T["steer"][i] = cmd.steer
         T["wheels"][i] = diff_drive_wheels(cmd.v, cmd.w, radius, track)
-        q = arm_plant_step(q, cmd.qdot, dt)
+        q = arm_plant_step(q, cmd.qdot, dt, limits)
         pose = base_plant_step(pose, cmd.v, cmd.w, dt)
     T["phase"][n] = T["phase"][n - 1]
     elapsed = time.perf_counter() - t0
@@ -391,6 +417,8 @@ def simulate(
         "scheme": scheme,
         "variant": variant if scheme == "online" else None,
         "arm_law": arm_law if scheme == "offline" else "redundancy",
+        "joint_limits": limits_mode,
+        "objective": objective.params(),
         "base_model": base_model,
         "scenario": sc.source,
         "t_final": float(T["t"][-1]),

@@ -195,7 +195,10 @@ def _write_outputs(out: Path, sc, scheme: str, res, plots: bool) -> dict:
         goal = res.plan.base_goal if res.plan is not None else None
         b = sc.online.b if scheme == "online" else None
         arm = arm_from_scenario(sc)
-        res.summary["plots"] = write_plots(out, res.trajectory, res.summary, arm, goal, b)
+        history = res.plan.history if res.plan is not None else None
+        res.summary["plots"] = write_plots(
+            out, res.trajectory, res.summary, arm, goal, b, plan_history=history
+        )
     return write_run(out, res.trajectory, res.summary)
 
 

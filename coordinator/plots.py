@@ -53,9 +53,11 @@ def _arm_points(arm: ArmModel, q) -> np.ndarray:
 
 
 def write_plots(
-    out: Path, traj: dict, summary: dict, arm: ArmModel, goal=None, b=None
+    out: Path, traj: dict, summary: dict, arm: ArmModel, goal=None, b=None, plan_history=None
 ) -> list[str]:
-    """Write the run's figures into ``out``; returns their paths."""
+    """Write the run's figures into ``out``; returns their paths. ``goal``: the offline
+    base goal pose; ``b``: the online tracking offset; ``plan_history``: the offline
+    planner's :class:`~common.arm.planners.PlanHistory` (for ``plan.png``)."""
     plt = _plt()
     t = traj["t"]
     ts = summary["rendezvous"]["t_switch"]
@@ -131,6 +133,24 @@ def write_plots(
         ax.grid(True, alpha=0.4)
         _mark_switch(ax, ts)
     save(fig, "base_errors.png")
+
+    # the planner's run (fig. 6.6): constraint errors and H over iteration time
+    plan = summary.get("plan")
+    if plan is not None and plan_history is not None:
+        h = plan_history
+        it_t = np.arange(h.H.size) * plan.get("alpha", 1.0)
+        fig, axs = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+        axs[0].plot(it_t, h.z_error)
+        axs[0].set_ylabel("z error (m)")
+        axs[1].plot(it_t, h.phi_error, color="tab:orange")
+        axs[1].set_ylabel("φ error (rad)")
+        axs[2].plot(it_t, h.H, color="tab:green")
+        axs[2].set_ylabel("H")
+        axs[2].set_xlabel("iteration × α (s)")
+        axs[0].set_title(f"planner: {plan['method']} ({plan.get('termination', '')})")
+        for ax in axs:
+            ax.grid(True, alpha=0.4)
+        save(fig, "plan.png")
 
     # top view
     fig, ax = plt.subplots(figsize=(7, 7))

@@ -153,3 +153,18 @@ def test_joint_limit_objectives_penalise_limits(thesis_arm):
 def test_bad_objective_parameters(kind, kwargs):
     with pytest.raises(ConfigError):
         make_objective(kind, **kwargs)
+
+
+def test_barrier_is_finite_and_c1_past_its_floor():
+    from common.arm.objectives import _Barrier
+
+    b = _Barrier(k=1e-3, eps=0.1, floor=0.1)
+    s0 = 0.01
+    v_lo, d_lo = b(np.array([s0 - 1e-9]))
+    v_hi, d_hi = b(np.array([s0 + 1e-9]))
+    assert v_lo[0] == pytest.approx(v_hi[0], rel=1e-6) and d_lo[0] == pytest.approx(
+        d_hi[0], rel=1e-6
+    )
+    v, d = b(np.array([-0.5, 0.0, 0.05, 0.2]))
+    assert np.all(np.isfinite(v)) and v[0] > v[1] > v[2] > v[3] == 0.0
+    assert d[0] == d[1] == pytest.approx(-1e-3 / s0**2) and d[3] == 0.0

@@ -145,6 +145,7 @@ def test_simulate_writes_the_figures(tmp_path, capsys):
         "base_errors.png",
         "top_view.png",
         "arm_3d.png",
+        "plan.png",
     }
     for p in s["plots"]:
         data = Path(p).read_bytes()
@@ -166,3 +167,39 @@ def test_bench_simulate_reports_real_time_factor(capsys):
     on = d["runs"]["thesis-online"]
     assert on["steps"] == 3000 and on["real_time_factor"] == pytest.approx(30.0 / on["wall_s"])
     assert on["step_cost_ratio_to_baseline"] > 1.0
+
+
+NEAR_LIMITS = "arm.q0=[0, 2.0, 0.7, -2.0, 0, 2.0, 1.0]"
+
+
+@pytest.mark.parametrize("mode", ["clamp", "barrier"])
+def test_joint_limit_handling_keeps_joints_within_limits(mode):
+    """From a start near the limits the thesis law drives joints 2.1 rad past them;
+    clamp and barrier keep every joint within its limits and still meet."""
+    from common.factory import arm_from_scenario
+
+    none = load_scenario("thesis-online", overrides=[NEAR_LIMITS])
+    arm = arm_from_scenario(none)
+    q = simulate(none, "online", variant="improved").trajectory["q"]
+    assert (q - arm.upper_full).max() > 1.0  # the faithful law violates them
+    sc = load_scenario(
+        "thesis-online", overrides=[NEAR_LIMITS, f'arm_control.joint_limits="{mode}"']
+    )
+    r = simulate(sc, "online", variant="improved")
+    q = r.trajectory["q"]
+    assert np.all(q <= arm.upper_full + 1e-12) and np.all(q >= arm.lower_full - 1e-12)
+    assert np.all(np.isfinite(r.trajectory["H"]))
+    assert r.summary["rendezvous"]["success"] and r.summary["joint_limits"] == mode
+
+
+def test_barrier_keeps_a_margin_where_the_task_allows():
+    ov = ["arm.q0=[0, -2.0, 0.7, -2.05, 0, -2.0, 1.0]"]
+    from common.factory import arm_from_scenario
+
+    res = {}
+    for mode in ("clamp", "barrier"):
+        sc = load_scenario("thesis-online", overrides=[*ov, f'arm_control.joint_limits="{mode}"'])
+        arm = arm_from_scenario(sc)
+        q = simulate(sc, "online", variant="improved").trajectory["q"]
+        res[mode] = np.minimum(arm.upper_full - q, q - arm.lower_full)[:, 5].min()
+    assert res["clamp"] < 1e-9 < 0.03 < res["barrier"]  # joint 6: pinned vs kept away

@@ -210,21 +210,34 @@ class Manipulability(Objective):
 
 
 class _Barrier:
-    """``b(s) = k/s`` for ``s < ε``, else 0, and its derivative."""
+    """``b(s) = k/s`` for ``s < ε``, else 0 (4.6), and its derivative.
 
-    def __init__(self, k: float, eps: float):
+    ``k/s`` is infinite at ``s = 0`` and meaningless beyond (a joint past its limit, or
+    a point inside an obstacle), where a discrete step can land: below
+    ``s0 = floor·ε`` the barrier continues along its tangent at ``s0`` (value
+    ``k/s0 − (k/s0²)(s − s0)``, slope ``−k/s0²``), so it stays finite and C¹.
+    """
+
+    def __init__(self, k: float, eps: float, floor: float = 0.1):
         if not k >= 0:
             raise ConfigError(f"barrier k must be >= 0, got {k}")
         if not eps > 0:
             raise ConfigError(f"barrier epsilon must be > 0, got {eps}")
+        if not 0 < floor <= 1:
+            raise ConfigError(f"barrier floor must be in (0, 1], got {floor}")
         self.k, self.eps = float(k), float(eps)
+        self.s0 = float(floor) * self.eps
 
     def __call__(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         s = np.asarray(s, float)
+        k, s0 = self.k, self.s0
         inside = s < self.eps
-        safe = np.where(inside, np.maximum(s, 1e-12), 1.0)
-        val = np.where(inside, self.k / safe, 0.0)
-        der = np.where(inside, -self.k / safe**2, 0.0)
+        tangent = s < s0
+        safe = np.where(inside & ~tangent, s, 1.0)
+        val = np.where(inside, k / safe, 0.0)
+        der = np.where(inside, -k / safe**2, 0.0)
+        val = np.where(tangent, k / s0 - (k / s0**2) * (s - s0), val)
+        der = np.where(tangent, -k / s0**2, der)
         return val, der
 
 

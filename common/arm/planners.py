@@ -284,7 +284,7 @@ def plan_redundancy(
         reason=reason,
         elapsed_s=elapsed,
         history=history,
-        info={"termination": termination},
+        info={"termination": termination, "alpha": alpha},
     )
 
 
@@ -392,7 +392,7 @@ def plan_lagrange(
         reason=reason,
         elapsed_s=elapsed,
         history=history,
-        info={"termination": termination, "lambda_f": lam.tolist()},
+        info={"termination": termination, "alpha": alpha, "lambda_f": lam.tolist()},
     )
 
 
