@@ -43,10 +43,14 @@ __all__ = [
     "BASE_MODELS",
     "OfflineController",
     "OnlineController",
+    "Recorder",
+    "Setup",
     "SimResult",
     "arm_plant_step",
     "base_plant_step",
+    "setup",
     "simulate",
+    "summarize",
 ]
 
 BASE_MODELS = ("unicycle", "diff-drive", "car")
@@ -313,16 +317,36 @@ class SimResult:
     plan: PlanResult | None = None
 
 
-def simulate(
+@dataclass
+class Setup:
+    """Everything a run of a scenario needs, built the same way in one process
+    (:func:`simulate`) and in the distributed coordinator."""
+
+    sc: Scenario
+    scheme: str
+    arm: ArmModel
+    objective: Objective
+    controller: OfflineController | OnlineController
+    arm_law: str
+    base_model: str
+    variant: str
+    limits_mode: str
+    limits: tuple | None  # (lower, upper) full-configuration bounds for the arm plant
+
+    @property
+    def plan(self) -> PlanResult | None:
+        return getattr(self.controller, "plan", None)
+
+
+def setup(
     sc: Scenario,
     scheme: str,
     arm_law: str | None = None,
     base_model: str | None = None,
     planner: str | None = None,
     variant: str = "thesis",
-) -> SimResult:
-    """Run a whole scenario in one process and return its trajectory and summary."""
-    t0 = time.perf_counter()
+) -> Setup:
+    """Validate the options and build the arm, objective and controller of a run."""
     arm = arm_from_scenario(sc)
     limits_mode = sc.arm_control.joint_limits
     objective = _objective_for_limits(sc, limits_mode)
@@ -346,53 +370,74 @@ def simulate(
         ctl = OnlineController(sc, arm, objective, variant)
     else:
         raise ConfigError(f"scheme must be offline or online; got {scheme!r}")
-    n, dt = ctl.n_steps, ctl.dt
-    nq = arm.nq
-    T = {
-        "t": np.arange(n + 1) * dt,
-        "q": np.empty((n + 1, nq)),
-        "qdot": np.zeros((n + 1, nq)),
-        "p_e": np.empty((n + 1, 3)),
-        "a_e": np.empty((n + 1, 3)),
-        "H": np.empty(n + 1),
-        "base": np.empty((n + 1, 3)),
-        "v": np.zeros(n + 1),
-        "omega": np.zeros(n + 1),
-        "wheels": np.zeros((n + 1, 2)),
-        "steer": np.zeros(n + 1),
-        "z_error": np.empty(n + 1),
-        "phi_error": np.empty(n + 1),
-        "phase": np.ones(n + 1, dtype=int),
-    }
-    q = arm.q0.copy()
-    pose = tuple(float(x) for x in sc.base.start)
-    b = sc.base
-    z_f, phi_d = sc.task.z_f, sc.task.phi_d
-    radius, track = b.wheel_radius, b.track
-    for i in range(n + 1):
-        ts = task_state(arm, q)
+    return Setup(sc, scheme, arm, objective, ctl, arm_law, base_model, variant, limits_mode, limits)
+
+
+class Recorder:
+    """The trajectory of a run, one row per tick, filled identically by the in-process
+    simulation and by the coordinator of a distributed run."""
+
+    def __init__(self, st: Setup):
+        self.st = st
+        n, nq = st.controller.n_steps, st.arm.nq
+        self.n = n
+        dt = st.controller.dt
+        self.T = {
+            "t": np.arange(n + 1) * dt,
+            "q": np.empty((n + 1, nq)),
+            "qdot": np.zeros((n + 1, nq)),
+            "p_e": np.empty((n + 1, 3)),
+            "a_e": np.empty((n + 1, 3)),
+            "H": np.empty(n + 1),
+            "base": np.empty((n + 1, 3)),
+            "v": np.zeros(n + 1),
+            "omega": np.zeros(n + 1),
+            "wheels": np.zeros((n + 1, 2)),
+            "steer": np.zeros(n + 1),
+            "z_error": np.empty(n + 1),
+            "phi_error": np.empty(n + 1),
+            "phase": np.ones(n + 1, dtype=int),
+        }
+        self.z_f, self.phi_d = st.sc.task.z_f, st.sc.task.phi_d
+        self.radius, self.track = st.sc.base.wheel_radius, st.sc.base.track
+        self.rows = 0
+
+    def state(self, i: int, q: np.ndarray, pose):
+        """Record both robots' states at tick ``i``; returns the task state at ``q``."""
+        st, T = self.st, self.T
+        ts = task_state(st.arm, q)
         T["q"][i], T["p_e"][i], T["a_e"][i] = q, ts.p, ts.ae
         T["base"][i] = pose
-        T["z_error"][i] = (ctl.zd[i] if i < n else z_f) - ts.z
-        T["phi_error"][i] = phi_d - ts.phi
-        if i == n:
-            T["H"][i] = objective.value(arm, ts)
-            break
-        cmd = ctl.step(i, q, pose, ts)
-        T["H"][i] = cmd.H if cmd.H is not None else objective.value(arm, ts)
+        T["z_error"][i] = (st.controller.zd[i] if i < self.n else self.z_f) - ts.z
+        T["phi_error"][i] = self.phi_d - ts.phi
+        if i == self.n:
+            T["H"][i] = st.objective.value(st.arm, ts)
+            T["phase"][i] = T["phase"][i - 1] if i > 0 else 1
+        self.rows = i + 1
+        return ts
+
+    def command(self, i: int, cmd: Command, ts) -> None:
+        """Record the commands computed at tick ``i``."""
+        T, st = self.T, self.st
+        T["H"][i] = cmd.H if cmd.H is not None else st.objective.value(st.arm, ts)
         T["qdot"][i], T["v"][i], T["omega"][i], T["phase"][i] = cmd.qdot, cmd.v, cmd.w, cmd.phase
         T["steer"][i] = cmd.steer
-        T["wheels"][i] = diff_drive_wheels(cmd.v, cmd.w, radius, track)
-        q = arm_plant_step(q, cmd.qdot, dt, limits)
-        pose = base_plant_step(pose, cmd.v, cmd.w, dt)
-    T["phase"][n] = T["phase"][n - 1]
-    elapsed = time.perf_counter() - t0
-    # rendezvous quality at the end
+        T["wheels"][i] = diff_drive_wheels(cmd.v, cmd.w, self.radius, self.track)
+
+    def trajectory(self) -> dict:
+        """The rows recorded so far (all of them after a complete run)."""
+        return {k: v[: self.rows] for k, v in self.T.items()}
+
+
+def summarize(st: Setup, T: dict, elapsed: float) -> dict:
+    """The summary of a (complete or partial) trajectory."""
+    sc, scheme = st.sc, st.scheme
+    q, pose = T["q"][-1], tuple(float(x) for x in T["base"][-1])
     p_end, a_end = T["p_e"][-1], T["a_e"][-1]
     heading_target = math.atan2(a_end[1], a_end[0])
     xy = float(math.hypot(p_end[0] - pose[0], p_end[1] - pose[1]))
     heading_error = float(wrap_angle(heading_target - pose[2]))
-    plan = getattr(ctl, "plan", None)
+    plan = st.plan
     q_error = float(np.linalg.norm(plan.q_f - q)) if plan is not None else None
     ok = sc.success
     arm_ok = (
@@ -415,14 +460,14 @@ def simulate(
         )
     summary = {
         "scheme": scheme,
-        "variant": variant if scheme == "online" else None,
-        "arm_law": arm_law if scheme == "offline" else "redundancy",
-        "joint_limits": limits_mode,
-        "objective": objective.params(),
-        "base_model": base_model,
+        "variant": st.variant if scheme == "online" else None,
+        "arm_law": st.arm_law if scheme == "offline" else "redundancy",
+        "joint_limits": st.limits_mode,
+        "objective": st.objective.params(),
+        "base_model": st.base_model,
         "scenario": sc.source,
         "t_final": float(T["t"][-1]),
-        "steps": n,
+        "steps": len(T["t"]) - 1,
         "arm": {
             "q_final": q.tolist(),
             "p_final": p_end.tolist(),
@@ -436,7 +481,7 @@ def simulate(
         "rendezvous": {
             "xy_distance": xy,
             "heading_error": heading_error,
-            "t_switch": getattr(ctl, "t_switch", None),
+            "t_switch": getattr(st.controller, "t_switch", None),
             "success": success,
         },
         "elapsed_s": elapsed,
@@ -449,4 +494,31 @@ def simulate(
             "xy": float(math.hypot(pose[0] - g[0], pose[1] - g[1])),
             "heading": float(wrap_angle(pose[2] - g[2])),
         }
-    return SimResult(scheme, T, summary, plan)
+    return summary
+
+
+def simulate(
+    sc: Scenario,
+    scheme: str,
+    arm_law: str | None = None,
+    base_model: str | None = None,
+    planner: str | None = None,
+    variant: str = "thesis",
+) -> SimResult:
+    """Run a whole scenario in one process and return its trajectory and summary."""
+    t0 = time.perf_counter()
+    st = setup(sc, scheme, arm_law, base_model, planner, variant)
+    ctl, rec = st.controller, Recorder(st)
+    dt = ctl.dt
+    q = st.arm.q0.copy()
+    pose = tuple(float(x) for x in sc.base.start)
+    for i in range(rec.n + 1):
+        ts = rec.state(i, q, pose)
+        if i == rec.n:
+            break
+        cmd = ctl.step(i, q, pose, ts)
+        rec.command(i, cmd, ts)
+        q = arm_plant_step(q, cmd.qdot, dt, st.limits)
+        pose = base_plant_step(pose, cmd.v, cmd.w, dt)
+    T = rec.trajectory()
+    return SimResult(scheme, T, summarize(st, T, time.perf_counter() - t0), st.plan)

@@ -1,0 +1,72 @@
+"""Every Zenoh key expression of the project, namespaced by pair id.
+
+A *pair* is one arm and one base with their coordinator; several pairs share a Zenoh
+network without crosstalk because every key starts with ``rendezvous/<pair>/``.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from common.errors import ConfigError
+
+__all__ = ["ROLES", "Keys", "validate_pair"]
+
+ROOT = "rendezvous"
+ROLES = ("arm", "base")
+_PAIR_RE = re.compile(r"^[A-Za-z0-9_\-]{1,64}$")
+
+
+def validate_pair(pair: str) -> str:
+    """A pair id is 1–64 letters, digits, ``_`` or ``-`` (no Zenoh wildcards or ``/``)."""
+    if not isinstance(pair, str) or not _PAIR_RE.match(pair):
+        raise ConfigError(f"pair id must be 1-64 letters, digits, '_' or '-'; got {pair!r}")
+    return pair
+
+
+@dataclass(frozen=True)
+class Keys:
+    """The key expressions of one pair."""
+
+    pair: str
+
+    def __post_init__(self):
+        validate_pair(self.pair)
+
+    @property
+    def prefix(self) -> str:
+        return f"{ROOT}/{self.pair}"
+
+    def state(self, role: str) -> str:
+        """Where agent ``role`` publishes its state every tick."""
+        return f"{self.prefix}/{role}/state"
+
+    def command(self, role: str) -> str:
+        """Where the coordinator publishes agent ``role``'s commands."""
+        return f"{self.prefix}/{role}/cmd"
+
+    def alive(self, role: str) -> str:
+        """Liveliness token of ``role`` (arm, base or coordinator)."""
+        return f"{self.prefix}/{role}/alive"
+
+    @property
+    def alive_any(self) -> str:
+        """Liveliness of every process of the pair."""
+        return f"{self.prefix}/*/alive"
+
+    def stats(self, role: str) -> str:
+        """Queryable with ``role``'s transport and clock statistics."""
+        return f"{self.prefix}/{role}/stats"
+
+    @property
+    def meeting_point(self) -> str:
+        """Queryable with the planned meeting point (offline scheme)."""
+        return f"{self.prefix}/coordinator/meeting_point"
+
+    def role_of(self, key: str) -> str | None:
+        """The role a key of this pair belongs to (``rendezvous/<pair>/<role>/...``)."""
+        parts = key.split("/")
+        if len(parts) >= 4 and parts[0] == ROOT and parts[1] == self.pair:
+            return parts[2]
+        return None
