@@ -25,6 +25,7 @@ __all__ = [
 ]
 
 SCHEMA_VERSION = 1
+MAX_PAYLOAD = 4096  # bytes; the largest valid message is a few hundred
 MODES = ("run", "stop", "shutdown")
 _MAX_INT = 2**62
 
@@ -97,7 +98,7 @@ _SPECS = {
 
 def encode(msg) -> bytes:
     """msgpack of a message dataclass, floats as float64 (bit-exact round trip)."""
-    d = {"v": SCHEMA_VERSION, "type": msg.TYPE}
+    d = {"schema": SCHEMA_VERSION, "type": msg.TYPE}
     for k, val in msg.__dict__.items():
         d[k] = list(val) if isinstance(val, tuple) else val
     return msgpack.packb(d, use_bin_type=True)
@@ -122,19 +123,21 @@ def decode(payload: bytes, expected: type, nq: int | None = None):
 
     ``nq``: the number of joints arm vectors must have. Raises :class:`DecodeError`.
     """
+    if not isinstance(payload, bytes | bytearray | memoryview) or len(payload) > MAX_PAYLOAD:
+        raise DecodeError(f"payload must be at most {MAX_PAYLOAD} bytes")
     try:
-        d = msgpack.unpackb(payload, raw=False, strict_map_key=True, max_buffer_size=1 << 16)
-    except Exception as exc:  # msgpack raises several unrelated types
+        d = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+    except (ValueError, TypeError, msgpack.UnpackException) as exc:  # the ways msgpack fails
         raise DecodeError(f"not msgpack: {type(exc).__name__}") from None
     if not isinstance(d, dict):
         raise DecodeError("not a map")
-    if d.get("v") != SCHEMA_VERSION:
-        raise DecodeError(f"schema version {d.get('v')!r}, expected {SCHEMA_VERSION}")
+    if d.get("schema") != SCHEMA_VERSION:
+        raise DecodeError(f"schema version {d.get('schema')!r}, expected {SCHEMA_VERSION}")
     if d.get("type") != expected.TYPE:
         raise DecodeError(f"type {d.get('type')!r}, expected {expected.TYPE!r}")
     spec = _SPECS[expected.TYPE]
     known = {
-        "v",
+        "schema",
         "type",
         "sender",
         "seq",

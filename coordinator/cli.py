@@ -12,41 +12,15 @@ import json
 import sys
 from pathlib import Path
 
+from common.cliargs import add_scenario_args as _add_scenario_args
+from common.cliargs import add_zenoh_args
+from common.cliargs import scenario_from_args as _scenario
 from common.errors import ConfigError, RendezvousError
 
 __all__ = ["build_parser", "main"]
 
 EXIT_FAILED = 1
 EXIT_USAGE = 2
-
-
-def _add_scenario_args(p: argparse.ArgumentParser, default: str) -> None:
-    g = p.add_mutually_exclusive_group()
-    g.add_argument(
-        "--scenario",
-        metavar="NAME",
-        help=f"a shipped scenario (default: {default}; list them with 'rendezvous scenarios')",
-    )
-    g.add_argument("--config", metavar="FILE", type=Path, help="a scenario TOML file")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        metavar="KEY=VALUE",
-        action="append",
-        default=[],
-        help="override one scenario key, value as a TOML literal "
-        "(e.g. --set task.z_f=0.45 --set arm.active_joints=[1,2,6,7] --set task.phi_d=pi/3); "
-        "repeatable",
-    )
-    p.set_defaults(default_scenario=default)
-
-
-def _scenario(args):
-    from common.scenario import load_scenario
-
-    if args.config is not None:
-        return load_scenario(path=args.config, overrides=args.overrides)
-    return load_scenario(name=args.scenario or args.default_scenario, overrides=args.overrides)
 
 
 def _progress(label: str):
@@ -202,6 +176,152 @@ def _write_outputs(out: Path, sc, scheme: str, res, plots: bool) -> dict:
     return write_run(out, res.trajectory, res.summary)
 
 
+# ------------------------------------------------------------------------ run
+def _scenario_argv(args) -> list[str]:
+    """The scenario arguments of this command line, for the spawned agents."""
+    out = ["--config", str(args.config.resolve())] if args.config else ["--scenario", args.scenario]
+    for o in args.overrides:
+        out += ["--set", o]
+    return out
+
+
+def run_scheme(args, sc, scheme: str, variant: str, arm_law=None, base=None, planner=None):
+    """Set up a scheme and run it as distributed agents; returns (trajectory, summary, setup)."""
+    from common.keys import validate_pair
+    from common.sim import setup
+    from coordinator.run import RunOptions, run_distributed
+
+    validate_pair(args.pair)
+    for name in ("wait", "tick_timeout", "watchdog", "retransmit"):
+        if not getattr(args, name) > 0:
+            raise ConfigError(f"--{name.replace('_', '-')} must be > 0")
+    st = setup(sc, scheme, arm_law, base, planner, variant)
+    opts = RunOptions(
+        clock=args.clock,
+        pair=args.pair,
+        zenoh_config=args.zenoh_config,
+        spawn=not args.no_spawn,
+        listen=args.listen,
+        connect=args.connect,
+        wait=args.wait,
+        tick_timeout=args.tick_timeout,
+        retransmit=args.retransmit,
+        watchdog=args.watchdog,
+        agent_args=_scenario_argv(args),
+    )
+    T, summary = run_distributed(st, opts)
+    return T, summary, st
+
+
+class _TerminatedError(Exception):
+    pass
+
+
+def _sigterm_as_exception():
+    import signal
+
+    def handler(signum, frame):
+        raise _TerminatedError()
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+def cmd_run(args) -> int:
+    from common.output import new_run_dir
+    from common.sim import SimResult
+
+    if args.scenario is None and args.config is None:
+        args.scenario = f"thesis-{args.scheme}"
+    sc = _scenario(args)
+    _sigterm_as_exception()
+    try:
+        T, summary, st = run_scheme(
+            args, sc, args.scheme, args.variant, args.arm_law, args.base, args.planner
+        )
+    except _TerminatedError:
+        print("rendezvous: terminated", file=sys.stderr)
+        return 143
+    out = args.out if args.out is not None else new_run_dir(Path("runs"), f"run-{args.scheme}")
+    res = SimResult(args.scheme, T, summary, st.plan)
+    summary = _write_outputs(out, sc, args.scheme, res, not args.no_plots)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        _print_run(summary, out)
+    if "failure" in summary:
+        raise PlanFailedError(f"run failed: {summary['failure']['reason']} (outputs in {out})")
+    return 0
+
+
+def _ms(d) -> str:
+    if not d or d.get("n", 0) == 0:
+        return "-"
+    return f"p50 {d['p50'] * 1e3:.2f} / p99 {d['p99'] * 1e3:.2f} ms"
+
+
+def _print_run(s: dict, out: Path) -> None:
+    a, rz, dist = s["arm"], s["rendezvous"], s["distributed"]
+    tr = s["transport"]["coordinator"]
+    rows = [
+        ("scheme", f"{s['scheme']}" + (f" ({s['variant']})" if s["variant"] else "")),
+        ("arm law / base", f"{s['arm_law']} / {s['base_model']}"),
+        ("clock / pair", f"{dist['clock']} / {dist['pair']}"),
+        (
+            "ticks",
+            f"{s['steps']} ({dist['ticks_per_s']:.0f} ticks/s; start-up {dist['startup_s']:.2f} s)",
+        ),
+        ("arm z / φ error", f"{a['z_error']:.2e} m / {a['phi_error']:.2e} rad"),
+        ("base–arm xy distance", f"{rz['xy_distance'] * 1e3:.2f} mm"),
+        ("heading error", f"{rz['heading_error']:.2e} rad"),
+        ("success", "yes" if rz["success"] else "NO"),
+        (
+            "messages",
+            f"sent {tr['sent']}, received {tr['received']}, rejected {tr['rejected']}, "
+            f"retransmits {tr['retransmits']}",
+        ),
+        ("round trip arm", _ms(tr["round_trip_s"]["arm"])),
+        ("round trip base", _ms(tr["round_trip_s"]["base"])),
+    ]
+    if "tick_jitter_s" in tr:
+        rows.append(
+            ("tick jitter", _ms(tr["tick_jitter_s"]) + f", missed {tr['missed_deadlines']}")
+        )
+    if rz["t_switch"] is not None:
+        rows.append(("phase switch", f"t = {rz['t_switch']:.2f} s"))
+    if "failure" in s:
+        rows.append(("FAILURE", s["failure"]["reason"]))
+    rows += [("wall time", f"{s['elapsed_s']:.3f} s"), ("outputs", str(out))]
+    width = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"{k:<{width}}  {v}")
+
+
+def cmd_agent(args, rest) -> int:
+    import importlib
+
+    # run-time dispatch: the coordinator's code does not depend on the agents' code
+    return importlib.import_module(f"agents.{args.role}").main(rest)
+
+
+def cmd_router(args) -> int:
+    from common.transport import ZenohBus, zenoh_config
+
+    if not args.listen:
+        raise ConfigError("rendezvous router needs at least one --listen ENDPOINT")
+    bus = ZenohBus(zenoh_config(args.listen, args.connect, args.zenoh_config, mode="router"))
+    stop = __import__("threading").Event()
+    import signal
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    print(f"rendezvous router listening on {', '.join(args.listen)}", file=sys.stderr, flush=True)
+    try:
+        stop.wait()
+    finally:
+        bus.close()
+    return 0
+
+
 # ----------------------------------------------------------------------- demo
 DEMO_RUNS = (
     ("offline", "thesis-offline", "offline", {"variant": "thesis"}),
@@ -286,6 +406,41 @@ def cmd_scenarios(args) -> int:
     return 0
 
 
+def _add_simulate_args(p: argparse.ArgumentParser) -> None:
+    """The options of 'simulate', shared by 'run'."""
+    p.add_argument(
+        "scheme",
+        choices=("offline", "online"),
+        help="offline: plan then drive; online: no meeting point in advance",
+    )
+    _add_scenario_args(p, "thesis-offline for offline, thesis-online for online")
+    p.add_argument(
+        "--arm-law",
+        choices=("task-space", "z-nullspace", "redundancy", "joint-tracking"),
+        help="offline arm law (default: the scenario's arm_control.law)",
+    )
+    p.add_argument(
+        "--base",
+        choices=("unicycle", "diff-drive", "car"),
+        help="base model (default: base.model); car: offline only (two-phase parking)",
+    )
+    p.add_argument(
+        "--planner",
+        choices=("redundancy", "lagrange", "global"),
+        help="offline planner for laws task-space and z-nullspace (default: planner.method)",
+    )
+    p.add_argument(
+        "--variant",
+        choices=("thesis", "improved"),
+        default="thesis",
+        help="online variant: thesis (Appendix A.3, faithful) or improved (agree on the "
+        "meeting point at the phase switch; see README)",
+    )
+    p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+
+
 # --------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -330,38 +485,82 @@ def build_parser() -> argparse.ArgumentParser:
         "q, q̇, p_e, a_e, H, base pose, v, ω, wheel speeds, errors, phase) and summary.json "
         "into --out.",
     )
-    p.add_argument(
-        "scheme",
-        choices=("offline", "online"),
-        help="offline: plan then drive; online: no meeting point in advance",
-    )
-    _add_scenario_args(p, "thesis-offline for offline, thesis-online for online")
-    p.add_argument(
-        "--arm-law",
-        choices=("task-space", "z-nullspace", "redundancy", "joint-tracking"),
-        help="offline arm law (default: the scenario's arm_control.law)",
-    )
-    p.add_argument(
-        "--base",
-        choices=("unicycle", "diff-drive", "car"),
-        help="base model (default: base.model); car: offline only (two-phase parking)",
-    )
-    p.add_argument(
-        "--planner",
-        choices=("redundancy", "lagrange", "global"),
-        help="offline planner for laws task-space and z-nullspace (default: planner.method)",
-    )
-    p.add_argument(
-        "--variant",
-        choices=("thesis", "improved"),
-        default="thesis",
-        help="online variant: thesis (Appendix A.3, faithful) or improved (agree on the "
-        "meeting point at the phase switch; see README)",
-    )
-    p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/)")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    _add_simulate_args(p)
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser(
+        "run",
+        help="run the offline or online scheme as distributed agents over Zenoh",
+        description="Run a scheme with the arm and the base as separate agent processes that "
+        "publish their state over Zenoh and a centralized coordinator (this process) that "
+        "computes both commands every tick. By default it spawns the two agents, waits for "
+        "their liveliness, runs, writes the same outputs as 'simulate' plus transport "
+        "statistics, and tears the agents down, also when interrupted or when an agent "
+        "fails. With --clock sim (lockstep) the trajectory is bit-for-bit the one of "
+        "'rendezvous simulate' with the same options.",
+    )
+    _add_simulate_args(p)
+    p.add_argument(
+        "--clock",
+        choices=("sim", "wall"),
+        default="sim",
+        help="sim: lockstep driven by the coordinator, as fast as possible, deterministic; "
+        "wall: every process keeps real time at 1/dt (default sim)",
+    )
+    add_zenoh_args(
+        p,
+        listen_help="endpoint the coordinator listens on (default: a free tcp/127.0.0.1 port, "
+        "which the spawned agents connect to); repeatable",
+        connect_help="endpoint the coordinator connects to (e.g. a router); repeatable",
+    )
+    p.add_argument(
+        "--no-spawn",
+        action="store_true",
+        help="do not spawn the agents: wait for agents started separately",
+    )
+    p.add_argument(
+        "--wait",
+        type=float,
+        default=30.0,
+        help="seconds to wait for the agents' liveliness (default 30)",
+    )
+    p.add_argument(
+        "--tick-timeout",
+        type=float,
+        default=5.0,
+        help="lockstep: seconds of silence after which the run fails (default 5)",
+    )
+    p.add_argument(
+        "--watchdog", type=float, default=0.5, help="spawned agents' watchdog (s, default 0.5)"
+    )
+    p.add_argument(
+        "--retransmit", type=float, default=0.05, help="lockstep re-send interval (s, default 0.05)"
+    )
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser(
+        "agent",
+        help="run one robot's agent process (arm or base); see 'rendezvous agent arm --help'",
+        description="Run the arm or the base agent (the same as 'python -m agents.arm' / "
+        "'python -m agents.base'). Every further option is the agent's: see "
+        "'rendezvous agent arm --help'.",
+        add_help=True,
+    )
+    p.add_argument("role", choices=("arm", "base"), help="which robot")
+    p.set_defaults(func=cmd_agent, takes_rest=True)
+
+    p = sub.add_parser(
+        "router",
+        help="run a Zenoh router (for deployments without zenohd)",
+        description="Open a Zenoh session in router mode on --listen endpoints and route "
+        "until SIGINT/SIGTERM: agents and coordinators in client mode connect to it.",
+    )
+    add_zenoh_args(
+        p,
+        listen_help="endpoint to listen on (repeatable, required)",
+        connect_help="endpoint of another router (repeatable)",
+    )
+    p.set_defaults(func=cmd_router)
 
     p = sub.add_parser(
         "demo",
@@ -419,6 +618,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "agent" and len(argv) >= 2 and argv[1] in ("arm", "base"):
+        # everything after the role belongs to the agent's own parser
+        args, rest = parser.parse_args(argv[:2]), argv[2:]
+        return cmd_agent(args, rest)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

@@ -1,0 +1,29 @@
+"""The arm agent: ``rendezvous agent arm`` or ``python -m agents.arm``."""
+
+from __future__ import annotations
+
+import sys
+
+from agents.plants import SimulatedArm
+from agents.runtime import ArmAdapter
+from agents.runtime import main as _main
+
+__all__ = ["main", "make_adapter"]
+
+
+def make_adapter(sc, args) -> ArmAdapter:
+    """The simulated iiwa of the scenario: starts at ``arm.q0``; clamps to the URDF
+    limits when ``arm_control.joint_limits`` is not ``none`` (as the simulation does)."""
+    from common.factory import arm_from_scenario
+
+    arm = arm_from_scenario(sc)
+    limits = None if sc.arm_control.joint_limits == "none" else (arm.lower_full, arm.upper_full)
+    return ArmAdapter(SimulatedArm(arm.q0, limits))
+
+
+def main(argv=None) -> int:
+    return _main("arm", make_adapter, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

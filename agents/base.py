@@ -1,0 +1,24 @@
+"""The base agent: ``rendezvous agent base`` or ``python -m agents.base``."""
+
+from __future__ import annotations
+
+import sys
+
+from agents.plants import SimulatedBase
+from agents.runtime import BaseAdapter
+from agents.runtime import main as _main
+
+__all__ = ["main", "make_adapter"]
+
+
+def make_adapter(sc, args) -> BaseAdapter:
+    """The simulated vehicle of the scenario, starting at ``base.start``."""
+    return BaseAdapter(SimulatedBase(sc.base.start))
+
+
+def main(argv=None) -> int:
+    return _main("base", make_adapter, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,401 @@
+"""The agent process shell shared by the arm and the base: a plant, a Zenoh bus, a
+clock, a watchdog, liveliness and statistics. No control law lives here.
+
+Lockstep (``--clock sim``): the agent publishes its state for tick k, waits for the
+coordinator's command for tick k, applies it for one ``dt`` and publishes tick k + 1.
+While it waits it re-publishes its state every ``retransmit`` seconds (a lost state
+or command cannot stall the pair). Wall clock (``--clock wall``): every ``dt`` of real
+time it applies the newest valid command, advances and publishes; it measures its tick
+jitter and missed deadlines.
+
+Watchdog: when no valid command arrived for ``watchdog`` seconds the agent commands
+zero velocity (and counts the trip) until a valid command arrives again. A bad message
+is counted and dropped: it never moves the robot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import queue
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+
+import msgpack
+import numpy as np
+
+from common.keys import Keys
+from common.messages import (
+    ArmCommand,
+    ArmState,
+    BaseCommand,
+    BaseState,
+    DecodeError,
+    decode,
+    encode,
+    now_ns,
+)
+from common.stats import percentiles
+
+__all__ = ["Agent", "AgentOptions", "ArmAdapter", "BaseAdapter", "agent_parser"]
+
+
+@dataclass
+class AgentOptions:
+    """How an agent runs (units: seconds)."""
+
+    role: str
+    pair: str = "pair0"
+    clock: str = "sim"
+    dt: float = 0.01
+    watchdog: float = 0.5
+    retransmit: float = 0.05
+    exit_with_coordinator: bool = False
+
+
+class ArmAdapter:
+    """Messages of the arm: ArmCommand in, ArmState out."""
+
+    role = "arm"
+    command_type = ArmCommand
+
+    def __init__(self, plant):
+        self.plant = plant
+        self.nq = plant.nq
+        self.applied = np.zeros(self.nq)
+
+    def apply(self, cmd: ArmCommand) -> None:
+        self.applied = np.array(cmd.qdot)
+        self.plant.command(self.applied)
+
+    def zero(self) -> None:
+        self.applied = np.zeros(self.nq)
+        self.plant.command(self.applied)
+
+    def state(self, seq: int, tick: int) -> ArmState:
+        return ArmState(
+            "arm",
+            seq,
+            tick,
+            now_ns(),
+            tuple(self.plant.read().tolist()),
+            tuple(self.applied.tolist()),
+        )
+
+
+class BaseAdapter:
+    """Messages of the base: BaseCommand in, BaseState out."""
+
+    role = "base"
+    command_type = BaseCommand
+    nq = None
+
+    def __init__(self, plant):
+        self.plant = plant
+        self.v = self.w = 0.0
+
+    def apply(self, cmd: BaseCommand) -> None:
+        self.v, self.w = cmd.v, cmd.w
+        self.plant.command(cmd.v, cmd.w, cmd.steer)
+
+    def zero(self) -> None:
+        self.v = self.w = 0.0
+        self.plant.command(0.0, 0.0, 0.0)
+
+    def state(self, seq: int, tick: int) -> BaseState:
+        return BaseState("base", seq, tick, now_ns(), tuple(self.plant.read()), self.v, self.w)
+
+
+@dataclass
+class Stats:
+    sent: int = 0
+    received: int = 0
+    rejected: int = 0
+    stale: int = 0
+    retransmits: int = 0
+    watchdog_trips: int = 0
+    ticks: int = 0
+    missed_deadlines: int = 0
+    reject_reasons: dict = field(default_factory=dict)
+    jitter: list = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        d = {k: v for k, v in self.__dict__.items() if k != "jitter"}
+        d["tick_jitter_s"] = percentiles([abs(j) for j in self.jitter], (50, 99))
+        return d
+
+
+class Agent:
+    """One robot's process logic over a :class:`~common.transport.Bus`."""
+
+    def __init__(self, adapter, bus, opts: AgentOptions, log=None):
+        self.a, self.bus, self.o = adapter, bus, opts
+        self.keys = Keys(opts.pair)
+        self.stats = Stats()
+        self.inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.stop_event = threading.Event()
+        self.coordinator_seen = False
+        self.exit_reason = ""
+        self.log = log or (lambda msg: print(f"[{opts.role}] {msg}", file=sys.stderr, flush=True))
+        self._lock = threading.Lock()
+        self.seq = 0
+        role = opts.role
+        self._publish = bus.publisher(
+            self.keys.state(role), "state" if opts.clock == "sim" else "state-latest"
+        )
+        bus.subscribe(self.keys.command(role), self._on_command)
+        bus.watch(self.keys.alive("coordinator"), self._on_coordinator)
+        bus.queryable(self.keys.stats(role), self._stats_reply)
+        bus.token(self.keys.alive(role))
+
+    # ------------------------------------------------------------ callbacks
+    def _on_command(self, key: str, payload: bytes) -> None:
+        try:
+            cmd = decode(payload, self.a.command_type, nq=self.a.nq)
+        except DecodeError as exc:
+            with self._lock:
+                self.stats.rejected += 1
+                reason = str(exc).split(":")[0][:60]
+                self.stats.reject_reasons[reason] = self.stats.reject_reasons.get(reason, 0) + 1
+            return
+        with self._lock:
+            self.stats.received += 1
+        self.inbox.put(cmd)
+
+    def _on_coordinator(self, key: str, alive: bool) -> None:
+        if alive:
+            self.coordinator_seen = True
+        elif self.coordinator_seen and self.o.exit_with_coordinator:
+            self.exit_reason = "the coordinator left"
+            self.stop_event.set()
+            self.inbox.put(None)
+
+    def _stats_reply(self) -> bytes:
+        with self._lock:
+            d = self.stats.to_dict()
+        d["role"] = self.o.role
+        d["clock"] = self.o.clock
+        return msgpack.packb(d, use_bin_type=True)
+
+    # ---------------------------------------------------------------- output
+    def _send_state(self, tick: int) -> None:
+        msg = self.a.state(self.seq, tick)
+        self.seq += 1
+        self._publish(encode(msg))
+        with self._lock:
+            self.stats.sent += 1
+
+    # ------------------------------------------------------------------ loops
+    def install_signal_handlers(self) -> None:
+        def handler(signum, frame):
+            self.exit_reason = f"signal {signal.Signals(signum).name}"
+            self.stop_event.set()
+            self.inbox.put(None)
+
+        signal.signal(signal.SIGINT, handler)
+        signal.signal(signal.SIGTERM, handler)
+
+    def run(self) -> int:
+        """Run until a shutdown command, a signal, or the coordinator leaving (when
+        ``exit_with_coordinator``). Returns the process exit code."""
+        try:
+            if self.o.clock == "sim":
+                self._run_lockstep()
+            else:
+                self._run_wall()
+        finally:
+            self.a.zero()
+        self.log(f"stopped ({self.exit_reason or 'shutdown'}); {self.stats.to_dict()}")
+        return 0
+
+    def _trip(self, last_valid: float) -> bool:
+        """Watchdog: zero velocity when the last valid command is too old."""
+        if time.monotonic() - last_valid > self.o.watchdog:
+            self.a.zero()
+            return True
+        return False
+
+    def _run_lockstep(self) -> None:
+        k = 0
+        last_valid = time.monotonic()
+        tripped = False
+        self._send_state(k)
+        last_send = time.monotonic()
+        while not self.stop_event.is_set():
+            try:
+                cmd = self.inbox.get(timeout=self.o.retransmit)
+            except queue.Empty:
+                cmd = None
+            if cmd is None:
+                if self.stop_event.is_set():
+                    break
+                now = time.monotonic()
+                if now - last_send >= self.o.retransmit:
+                    self._send_state(k)
+                    last_send = now
+                    with self._lock:
+                        self.stats.retransmits += 1
+                if not tripped and self._trip(last_valid):
+                    tripped = True
+                    with self._lock:
+                        self.stats.watchdog_trips += 1
+                continue
+            if cmd.mode == "shutdown":
+                self.exit_reason = "shutdown command"
+                break
+            last_valid = time.monotonic()
+            tripped = False
+            if cmd.mode == "stop":
+                self.a.zero()
+                self._send_state(k)
+                continue
+            if cmd.tick == k:
+                self.a.apply(cmd)
+                self.a.plant.advance(self.o.dt)
+                k += 1
+                with self._lock:
+                    self.stats.ticks = k
+                self._send_state(k)
+                last_send = time.monotonic()
+            else:  # a duplicate or a command for another tick: do not act on it
+                with self._lock:
+                    self.stats.stale += 1
+                if cmd.tick < k:
+                    self._send_state(k)  # the coordinator may have missed our state
+                    last_send = time.monotonic()
+
+    def _run_wall(self) -> None:
+        dt = self.o.dt
+        k = 0
+        latest = None
+        last_valid = time.monotonic()
+        tripped = False
+        t0 = time.monotonic()
+        self._send_state(k)
+        while not self.stop_event.is_set():
+            target = t0 + (k + 1) * dt
+            # wait for the next tick, taking commands as they come
+            while True:
+                remaining = target - time.monotonic()
+                if remaining <= 0:
+                    break
+                try:
+                    cmd = self.inbox.get(timeout=remaining)
+                except queue.Empty:
+                    break
+                if cmd is None:
+                    return
+                if cmd.mode == "shutdown":
+                    self.exit_reason = "shutdown command"
+                    return
+                if latest is None or cmd.seq > latest.seq:
+                    latest = cmd
+                last_valid = time.monotonic()
+            start = time.monotonic()
+            jitter = start - target
+            if jitter > dt:
+                with self._lock:
+                    self.stats.missed_deadlines += math.floor(jitter / dt)
+            if (
+                latest is not None
+                and latest.mode == "run"
+                and time.monotonic() - last_valid <= self.o.watchdog
+            ):
+                self.a.apply(latest)
+                tripped = False
+            else:
+                if not tripped and latest is not None:
+                    with self._lock:
+                        self.stats.watchdog_trips += 1
+                tripped = latest is not None
+                self.a.zero()
+            self.a.plant.advance(dt)
+            k += 1
+            with self._lock:
+                self.stats.ticks = k
+                self.stats.jitter.append(jitter)
+            self._send_state(k)
+
+
+def agent_parser(role: str) -> argparse.ArgumentParser:
+    from common.cliargs import add_scenario_args, add_zenoh_args
+
+    p = argparse.ArgumentParser(
+        prog=f"rendezvous agent {role}",
+        description=f"The {role} agent: owns the simulated {role}, publishes its state every "
+        "tick on rendezvous/<pair>/" + role + "/state, applies the latest valid command from "
+        "rendezvous/<pair>/" + role + "/cmd, declares its liveliness and stops the robot when "
+        "commands stop coming (watchdog). Exits on a shutdown command, SIGINT or SIGTERM.",
+    )
+    add_scenario_args(p, "thesis-offline")
+    add_zenoh_args(
+        p,
+        listen_help="endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable; default none)",
+        connect_help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)",
+    )
+    p.add_argument(
+        "--clock", choices=("sim", "wall"), default="sim", help="lockstep (sim) or real time (wall)"
+    )
+    if role == "base":
+        p.add_argument(
+            "--base",
+            choices=("unicycle", "diff-drive", "car"),
+            help="vehicle model (default: base.model); all are driven through (v, ω)",
+        )
+    p.add_argument(
+        "--watchdog",
+        type=float,
+        default=0.5,
+        help="seconds without a valid command before zero velocity (default 0.5)",
+    )
+    p.add_argument(
+        "--retransmit",
+        type=float,
+        default=0.05,
+        help="lockstep: re-publish the state after this many seconds of silence (default 0.05)",
+    )
+    p.add_argument(
+        "--exit-with-coordinator",
+        action="store_true",
+        help="exit when the coordinator's liveliness token disappears",
+    )
+    return p
+
+
+def main(role: str, make_adapter, argv=None) -> int:
+    """Entry point of ``rendezvous agent ROLE`` / ``python -m agents.ROLE``."""
+    from common.cliargs import scenario_from_args
+    from common.errors import ConfigError, RendezvousError
+    from common.transport import ZenohBus, zenoh_config
+
+    args = agent_parser(role).parse_args(argv)
+    try:
+        if not args.watchdog > 0 or not args.retransmit > 0:
+            raise ConfigError("--watchdog and --retransmit must be > 0")
+        sc = scenario_from_args(args)
+        adapter = make_adapter(sc, args)
+        opts = AgentOptions(
+            role=role,
+            pair=args.pair,
+            clock=args.clock,
+            dt=sc.sim.dt,
+            watchdog=args.watchdog,
+            retransmit=args.retransmit,
+            exit_with_coordinator=args.exit_with_coordinator,
+        )
+        bus = ZenohBus(zenoh_config(args.listen, args.connect, args.zenoh_config))
+    except ConfigError as exc:
+        print(f"rendezvous agent {role}: error: {exc}", file=sys.stderr)
+        return 2
+    except RendezvousError as exc:
+        print(f"rendezvous agent {role}: error: {exc}", file=sys.stderr)
+        return 1
+    try:
+        agent = Agent(adapter, bus, opts)
+        agent.install_signal_handlers()
+        return agent.run()
+    finally:
+        bus.close()

@@ -1,0 +1,411 @@
+"""The centralized coordinator of a distributed run (thesis 1.2: a central unit receives
+both robots' states every instant and sends commands to both), and the orchestration of
+``rendezvous run``: spawn the agents, wait for their liveliness, run, write, tear down.
+
+The coordinator computes the commands with the very controllers of the in-process
+simulation (:func:`common.sim.setup`) and records with the same
+:class:`~common.sim.Recorder`, so a lockstep run reproduces ``rendezvous simulate``
+bit for bit.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import msgpack
+import numpy as np
+
+from common.errors import RendezvousError
+from common.keys import ROLES, Keys
+from common.messages import (
+    ArmCommand,
+    ArmState,
+    BaseCommand,
+    BaseState,
+    DecodeError,
+    decode,
+    encode,
+    now_ns,
+)
+from common.sim import Recorder, Setup, summarize
+from common.stats import percentiles
+
+__all__ = ["Coordinator", "RunFailedError", "RunOptions", "run_distributed"]
+
+
+class RunFailedError(RendezvousError):
+    """A distributed run could not complete (an agent left, went silent or never came)."""
+
+
+@dataclass
+class RunOptions:
+    """How ``rendezvous run`` runs (seconds)."""
+
+    clock: str = "sim"
+    pair: str = "pair0"
+    zenoh_config: Path | None = None
+    spawn: bool = True
+    listen: list = field(default_factory=list)
+    connect: list = field(default_factory=list)
+    wait: float = 30.0  # for the agents' liveliness
+    tick_timeout: float = 5.0  # lockstep: silence after which the run fails
+    retransmit: float = 0.05
+    watchdog: float = 0.5
+    agent_args: list = field(default_factory=list)  # scenario arguments for spawned agents
+    log: object = None
+
+
+class Coordinator:
+    """Both robots' commands every tick from their published states."""
+
+    def __init__(self, st: Setup, bus, opts: RunOptions):
+        self.st, self.bus, self.o = st, bus, opts
+        self.keys = Keys(opts.pair)
+        self.log = opts.log or (lambda m: print(f"[coordinator] {m}", file=sys.stderr, flush=True))
+        self.cond = threading.Condition()
+        self.states = {"arm": {}, "base": {}}
+        self.latest = {"arm": None, "base": None}
+        self.alive = {"arm": False, "base": False}
+        self.seen = {"arm": False, "base": False}
+        self.lost: str | None = None
+        self.counts = {"sent": 0, "received": 0, "rejected": 0, "stale": 0, "retransmits": 0}
+        self.reject_reasons: dict = {}
+        self.latency_ns = {"arm": [], "base": []}
+        self.rtt = {"arm": [], "base": []}
+        self.sent_at: dict = {}
+        self.jitter: list = []
+        self.missed = 0
+        self.seq = 0
+        self.running = False
+        self.nq = st.arm.nq
+        self.pub = {
+            "arm": bus.publisher(self.keys.command("arm"), "command"),
+            "base": bus.publisher(self.keys.command("base"), "command"),
+        }
+        bus.subscribe(self.keys.state("arm"), self._on_state("arm", ArmState))
+        bus.subscribe(self.keys.state("base"), self._on_state("base", BaseState))
+        bus.watch(self.keys.alive_any, self._on_alive)
+        if st.plan is not None:
+            plan = {k: v for k, v in st.plan.to_dict().items()}
+            payload = msgpack.packb(plan, use_bin_type=True)
+            bus.queryable(self.keys.meeting_point, lambda: payload)
+        bus.token(self.keys.alive("coordinator"))
+
+    # ----------------------------------------------------------- callbacks
+    def _on_state(self, role, cls):
+        def cb(key, payload):
+            t_recv = now_ns()
+            try:
+                msg = decode(payload, cls, nq=self.nq if role == "arm" else None)
+            except DecodeError as exc:
+                with self.cond:
+                    self.counts["rejected"] += 1
+                    r = str(exc).split(":")[0][:60]
+                    self.reject_reasons[r] = self.reject_reasons.get(r, 0) + 1
+                return
+            with self.cond:
+                self.counts["received"] += 1
+                self.latency_ns[role].append(t_recv - msg.stamp)
+                sent = self.sent_at.pop((role, msg.tick - 1), None)
+                if sent is not None:
+                    self.rtt[role].append(time.perf_counter() - sent)
+                if msg.tick in self.states[role]:
+                    self.counts["stale"] += 1
+                self.states[role][msg.tick] = msg
+                if self.latest[role] is None or msg.seq > self.latest[role].seq:
+                    self.latest[role] = msg
+                self.cond.notify_all()
+
+        return cb
+
+    def _on_alive(self, key, alive):
+        role = self.keys.role_of(key)
+        if role not in ROLES:
+            return
+        with self.cond:
+            self.alive[role] = alive
+            if alive:
+                self.seen[role] = True
+            elif self.seen[role] and self.running and self.lost is None:
+                self.lost = role
+            self.cond.notify_all()
+
+    # -------------------------------------------------------------- sending
+    def _send(self, role: str, tick: int, cmd=None, mode: str = "run") -> None:
+        self.seq += 1
+        if role == "arm":
+            qdot = tuple(cmd.qdot.tolist()) if cmd is not None else (0.0,) * self.nq
+            msg = ArmCommand("coordinator", self.seq, tick, now_ns(), qdot, mode)
+        else:
+            v, w, steer = (cmd.v, cmd.w, cmd.steer) if cmd is not None else (0.0, 0.0, 0.0)
+            msg = BaseCommand(
+                "coordinator", self.seq, tick, now_ns(), float(v), float(w), float(steer), mode
+            )
+        with self.cond:
+            if mode == "run":
+                self.sent_at[(role, tick)] = time.perf_counter()
+            self.counts["sent"] += 1
+        self.pub[role](encode(msg))
+
+    def stop_all(self, mode: str = "stop", roles=ROLES) -> None:
+        for role in roles:
+            self._send(role, 0, None, mode)
+
+    # ---------------------------------------------------------------- phases
+    def wait_for_agents(self, timeout: float, procs=None) -> None:
+        deadline = time.monotonic() + timeout
+        announced = False
+        with self.cond:
+            while not all(self.alive.values()):
+                missing = [r for r in ROLES if not self.alive[r]]
+                if procs:
+                    dead = [(r, p.returncode) for r, p in procs.items() if p.poll() is not None]
+                    if dead:
+                        r, code = dead[0]
+                        raise RunFailedError(
+                            f"the {r} agent exited with code {code} before joining"
+                        )
+                now = time.monotonic()
+                if now >= deadline:
+                    raise RunFailedError(
+                        f"no {' and no '.join(missing)} agent joined pair {self.o.pair!r} within "
+                        f"{timeout:g} s (start them with 'rendezvous agent ROLE --pair "
+                        f"{self.o.pair} ...', or drop --no-spawn)"
+                    )
+                if not announced and now > deadline - timeout + 1.0:
+                    who = " and ".join(missing)
+                    self.log(f"waiting for the {who} agent(s) on pair {self.o.pair} ...")
+                    announced = True
+                self.cond.wait(timeout=min(0.2, deadline - now))
+
+    def _fail(self, rec: Recorder, message: str) -> dict:
+        self.log(message)
+        other = [r for r in ROLES if r != self.lost]
+        self.stop_all("stop", other)
+        return {"reason": message, "agent": self.lost, "tick": rec.rows}
+
+    def run_lockstep(self, rec: Recorder) -> dict | None:
+        """Lockstep ticks driven by the coordinator; returns a failure record or None."""
+        ctl, n = self.st.controller, rec.n
+        self.running = True
+        last = {"arm": None, "base": None}
+        for i in range(n + 1):
+            t_wait = time.monotonic()
+            last_resend = t_wait
+            with self.cond:
+                while not (i in self.states["arm"] and i in self.states["base"]):
+                    if self.lost is not None:
+                        return self._fail(rec, f"the {self.lost} agent disappeared at tick {i}")
+                    now = time.monotonic()
+                    if now - t_wait > self.o.tick_timeout:
+                        silent = [r for r in ROLES if i not in self.states[r]]
+                        self.lost = silent[0]
+                        return self._fail(
+                            rec, f"no state for tick {i} from the {', '.join(silent)} agent within "
+                            f"{self.o.tick_timeout:g} s"
+                        )  # fmt: skip
+                    if i > 0 and now - last_resend > self.o.retransmit:
+                        # a command may have been lost: send the previous tick's again
+                        self.cond.release()
+                        try:
+                            for role in ROLES:
+                                if i not in self.states[role]:
+                                    self._send(role, i - 1, last[role])
+                                    self.counts["retransmits"] += 1
+                        finally:
+                            self.cond.acquire()
+                        last_resend = now
+                    self.cond.wait(timeout=self.o.retransmit)
+                a = self.states["arm"].pop(i)
+                b = self.states["base"].pop(i)
+                for role in ROLES:  # forget older ticks (duplicates)
+                    for t in [t for t in self.states[role] if t < i]:
+                        del self.states[role][t]
+            q = np.array(a.q)
+            pose = b.pose
+            ts = rec.state(i, q, pose)
+            if i == n:
+                break
+            cmd = ctl.step(i, q, pose, ts)
+            rec.command(i, cmd, ts)
+            last = {"arm": cmd, "base": cmd}
+            self._send("arm", i, cmd)
+            self._send("base", i, cmd)
+        self.running = False
+        return None
+
+    def run_wall(self, rec: Recorder) -> dict | None:
+        """Real time at 1/dt: the newest states in, both commands out, every tick."""
+        ctl, n, dt = self.st.controller, rec.n, self.st.controller.dt
+        self.running = True
+        with self.cond:
+            ok = self.cond.wait_for(
+                lambda: all(self.latest.values()) or self.lost, timeout=self.o.tick_timeout
+            )
+        if not ok or self.lost:
+            self.lost = self.lost or next(r for r in ROLES if self.latest[r] is None)
+            return self._fail(rec, f"no state from the {self.lost} agent")
+        t0 = time.monotonic()
+        for i in range(n + 1):
+            target = t0 + i * dt
+            while (remaining := target - time.monotonic()) > 0:
+                time.sleep(remaining)
+            jit = time.monotonic() - target
+            self.jitter.append(jit)
+            if jit > dt:
+                self.missed += int(jit // dt)
+            with self.cond:
+                if self.lost is not None:
+                    return self._fail(rec, f"the {self.lost} agent disappeared at tick {i}")
+                a, b = self.latest["arm"], self.latest["base"]
+            q = np.array(a.q)
+            pose = b.pose
+            ts = rec.state(i, q, pose)
+            if i == n:
+                break
+            cmd = ctl.step(i, q, pose, ts)
+            rec.command(i, cmd, ts)
+            self._send("arm", i, cmd)
+            self._send("base", i, cmd)
+        self.running = False
+        return None
+
+    def query_stats(self) -> dict:
+        out = {}
+        for role in ROLES:
+            try:
+                replies = self.bus.query(self.keys.stats(role), timeout=1.0)
+                out[role] = msgpack.unpackb(replies[0], raw=False) if replies else None
+            except Exception as exc:  # a departed agent: report it, do not fail the run
+                out[role] = {"error": str(exc)}
+        return out
+
+    def transport_stats(self) -> dict:
+        with self.cond:
+            d = dict(self.counts)
+            d["reject_reasons"] = dict(self.reject_reasons)
+            d["state_latency_s"] = {
+                r: percentiles(np.asarray(v) * 1e-9) for r, v in self.latency_ns.items()
+            }
+            d["round_trip_s"] = {r: percentiles(v) for r, v in self.rtt.items()}
+            if self.jitter:
+                d["tick_jitter_s"] = percentiles(np.abs(self.jitter), (50, 99))
+                d["missed_deadlines"] = self.missed
+        return d
+
+
+# ------------------------------------------------------------------ processes
+def _die_with_parent():  # pragma: no cover - runs in the child before exec
+    """Linux: the child gets SIGTERM when the coordinator dies, even by SIGKILL."""
+    with contextlib.suppress(Exception):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+def spawn_agent(role: str, opts: RunOptions, endpoint: str | None, base_model: str | None):
+    cmd = [sys.executable, "-m", f"agents.{role}", "--pair", opts.pair, "--clock", opts.clock]
+    cmd += [
+        "--exit-with-coordinator",
+        "--watchdog",
+        str(opts.watchdog),
+        "--retransmit",
+        str(opts.retransmit),
+    ]
+    if opts.zenoh_config is not None:
+        cmd += ["--zenoh-config", str(opts.zenoh_config)]
+    elif endpoint is not None:
+        cmd += ["--connect", endpoint]
+    if role == "base" and base_model:
+        cmd += ["--base", base_model]
+    cmd += list(opts.agent_args)
+    env = dict(os.environ)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return subprocess.Popen(
+        cmd,
+        stdin=subprocess.DEVNULL,
+        preexec_fn=_die_with_parent if sys.platform == "linux" else None,
+        env=env,
+    )
+
+
+def terminate(procs: dict, grace: float = 3.0) -> dict:
+    """Wait for the agents to exit, then SIGTERM, then SIGKILL; returns exit codes."""
+    deadline = time.monotonic() + grace
+    for p in procs.values():
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            p.wait(timeout=max(0.0, deadline - time.monotonic()))
+    for p in procs.values():
+        if p.poll() is None:
+            p.terminate()
+    for p in procs.values():
+        try:
+            p.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+    return {r: p.returncode for r, p in procs.items()}
+
+
+def run_distributed(st: Setup, opts: RunOptions):
+    """Spawn (or join) the agents, run the scheme, tear everything down.
+
+    Returns ``(trajectory, summary)``; the summary has ``failure`` set when the run
+    could not complete (its trajectory then stops at the failing tick).
+    """
+    from common.transport import ZenohBus, free_port, zenoh_config
+
+    t0 = time.perf_counter()
+    endpoint = None
+    listen = list(opts.listen)
+    if opts.zenoh_config is None and not listen and not opts.connect:
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        listen = [endpoint]
+    elif listen:
+        endpoint = listen[0]
+    bus = ZenohBus(zenoh_config(listen, opts.connect, opts.zenoh_config))
+    procs: dict = {}
+    failure = None
+    rec = Recorder(st)
+    try:
+        coord = Coordinator(st, bus, opts)
+        if opts.spawn:
+            for role in ROLES:
+                procs[role] = spawn_agent(role, opts, endpoint, st.base_model)
+        t_join = time.perf_counter()
+        coord.wait_for_agents(opts.wait, procs)
+        startup = time.perf_counter() - t_join
+        t_run = time.perf_counter()
+        failure = coord.run_lockstep(rec) if opts.clock == "sim" else coord.run_wall(rec)
+        run_s = time.perf_counter() - t_run
+        agent_stats = coord.query_stats()
+        coord.stop_all("shutdown")
+        transport = coord.transport_stats()
+    finally:
+        codes = terminate(procs) if procs else {}
+        bus.close()
+    T = rec.trajectory()
+    if rec.rows == 0:
+        raise RunFailedError(failure["reason"] if failure else "no state was received")
+    summary = summarize(st, T, time.perf_counter() - t0)
+    summary["distributed"] = {
+        "clock": opts.clock,
+        "pair": opts.pair,
+        "spawned": opts.spawn,
+        "startup_s": startup,
+        "run_s": run_s,
+        "ticks_per_s": (rec.rows - 1) / run_s if run_s > 0 else None,
+        "agent_exit_codes": codes,
+    }
+    summary["transport"] = {"coordinator": transport, "agents": agent_stats}
+    if failure is not None:
+        summary["failure"] = failure
+        summary["rendezvous"]["success"] = False
+    return T, summary
