@@ -151,7 +151,7 @@ class Coordinator:
                 "coordinator", self.seq, tick, now_ns(), float(v), float(w), float(steer), mode
             )
         with self.cond:
-            if mode == "run":
+            if mode == "run" and self.o.clock == "sim":  # round trips mean something in lockstep
                 self.sent_at[(role, tick)] = time.perf_counter()
             self.counts["sent"] += 1
         self.pub[role](encode(msg))

@@ -1,0 +1,334 @@
+"""Integration: pytest spawns the real agent processes over Zenoh on loopback, each test
+with its own ports and a timeout."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import msgpack
+import numpy as np
+import pytest
+
+from common.keys import Keys
+from common.messages import ArmCommand, ArmState, BaseCommand, BaseState, encode
+from common.scenario import load_scenario
+from common.sim import simulate
+from common.transport import ZenohBus, free_port, zenoh_config
+
+pytestmark = pytest.mark.timeout(120)
+PY = sys.executable
+
+
+def rv(*args) -> list[str]:
+    return [PY, "-m", "coordinator.cli", *args]
+
+
+def agent(role, pair, *args) -> subprocess.Popen:
+    return subprocess.Popen(
+        [PY, "-m", f"agents.{role}", "--pair", pair, "--exit-with-coordinator", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def pids_with(token: str) -> list[int]:
+    """Processes whose command line contains ``token`` (Linux /proc)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            except OSError:
+                continue
+            if token in cmd and int(d.name) != os.getpid():
+                out.append(int(d.name))
+    return out
+
+
+def wait_until(pred, timeout=20.0, step=0.05):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(step)
+    return False
+
+
+def assert_same_trajectory(run_dir: Path, sim):
+    got = np.load(run_dir / "trajectory.npz")
+    for key, want in sim.trajectory.items():
+        np.testing.assert_array_equal(got[key], want, err_msg=key)
+
+
+@pytest.mark.parametrize(
+    ("scheme", "extra"),
+    [
+        ("offline", []),
+        ("online", ["--variant", "improved"]),
+        ("offline", ["--arm-law", "joint-tracking", "--base", "diff-drive"]),
+    ],
+)
+def test_lockstep_run_equals_simulate_bit_for_bit(tmp_path, scheme, extra):
+    p = subprocess.run(
+        rv("run", scheme, *extra, "--pair", f"eq{os.getpid()}", "--out", str(tmp_path), "--no-plots", "--json"),
+        capture_output=True, text=True, timeout=110,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    summary = json.loads(p.stdout)
+    variant = "improved" if "improved" in extra else "thesis"
+    law = extra[extra.index("--arm-law") + 1] if "--arm-law" in extra else None
+    base = extra[extra.index("--base") + 1] if "--base" in extra else None
+    sim = simulate(
+        load_scenario(f"thesis-{scheme}"), scheme, arm_law=law, base_model=base, variant=variant
+    )
+    assert_same_trajectory(tmp_path, sim)
+    assert summary["rendezvous"] == sim.summary["rendezvous"]
+    t = summary["transport"]["coordinator"]
+    assert t["rejected"] == 0 and t["received"] >= 2 * summary["steps"]
+    assert summary["transport"]["agents"]["arm"]["ticks"] == summary["steps"]
+    assert summary["distributed"]["agent_exit_codes"] == {"arm": 0, "base": 0}
+
+
+def _garbage(keys: Keys) -> list[tuple[str, bytes]]:
+    nan7 = [float("nan")] + [0.0] * 6
+    bad = [
+        b"",
+        b"\xff\xfe garbage",
+        msgpack.packb([1, 2, 3]),
+        msgpack.packb({"schema": 99, "type": "arm_cmd"}),
+        msgpack.packb({"schema": 1, "type": "arm_cmd", "sender": "x", "seq": 1, "tick": 0, "stamp": 0, "qdot": nan7, "mode": "run"}),
+        msgpack.packb({"schema": 1, "type": "base_cmd", "sender": "x", "seq": 1, "tick": 0, "stamp": 0, "v": 1e400, "w": 0, "steer": 0, "mode": "run"}),
+        msgpack.packb({"schema": 1, "type": "arm_state", "sender": "x", "seq": 1, "tick": 0, "stamp": 0, "q": [0.0] * 3, "qdot": [0.0] * 3}),
+        msgpack.packb({"schema": 1, "type": "base_cmd", "sender": "x", "seq": 1, "tick": 0, "stamp": 0, "v": 1, "w": 0, "steer": 0, "mode": "dance"}),
+        b"\x00" * 20000,
+    ]  # fmt: skip
+    # well-formed messages for ticks that never come: counted, never acted on
+    far = 10**9
+    bad.append(encode(ArmCommand("intruder", 1, far, 0, (5.0,) * 7, "run")))
+    bad.append(encode(BaseCommand("intruder", 1, far, 0, 5.0, 5.0, 0.0, "run")))
+    bad.append(encode(ArmState("intruder", 1, far, 0, (0.0,) * 7, (0.0,) * 7)))
+    bad.append(encode(BaseState("intruder", 1, far, 0, (9.0, 9.0, 9.0), 0.0, 0.0)))
+    out = []
+    for key in (keys.state("arm"), keys.state("base"), keys.command("arm"), keys.command("base"),
+                keys.stats("arm"), keys.meeting_point):  # fmt: skip
+        out += [(key, b) for b in bad]
+    return out
+
+
+def test_queryable_and_garbage_on_every_key(tmp_path):
+    """The meeting point is served on a queryable; garbage published on every key while
+    the run goes crashes nothing, moves nothing (the run still equals simulate) and is
+    counted."""
+    pair = f"gb{os.getpid()}"
+    port = free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    coord = subprocess.Popen(
+        rv("run", "offline", "--no-spawn", "--pair", pair, "--listen", ep, "--out", str(tmp_path), "--no-plots", "--json", "--wait", "60"),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    bus = None
+    procs = []
+    try:
+        time.sleep(0.5)
+        ep2 = f"tcp/127.0.0.1:{free_port()}"  # the intruder's own endpoint, which the agents join
+        bus = ZenohBus(zenoh_config(listen=[ep2], connect=[ep]))
+        keys = Keys(pair)
+        replies = []
+        assert wait_until(
+            lambda: bool(replies.extend(bus.query(keys.meeting_point, timeout=1.0)) or replies), 60
+        )
+        mp = msgpack.unpackb(replies[0], raw=False)
+        sim = simulate(load_scenario("thesis-offline"), "offline")
+        assert mp["q_f"] == sim.plan.q_f.tolist() and mp["base_goal"] == sim.plan.base_goal.tolist()
+        pubs = {}
+        stop = threading.Event()
+
+        def spam():
+            items = _garbage(keys)
+            for _ in range(1500):  # bounded in count (and by the run's end)
+                for key, payload in items:
+                    if key not in pubs:
+                        pubs[key] = bus.publisher(key, "command")
+                    pubs[key](payload)
+                if stop.wait(0.05):
+                    return
+
+        th = threading.Thread(target=spam)
+        th.start()
+        procs = [agent(r, pair, "--connect", ep, "--connect", ep2) for r in ("arm", "base")]
+        out, err = coord.communicate(timeout=100)
+        stop.set()
+        th.join()
+        assert coord.returncode == 0, err
+        summary = json.loads(out)
+        assert_same_trajectory(tmp_path, sim)
+        assert summary["transport"]["coordinator"]["rejected"] > 0
+        for p in procs:
+            p.wait(timeout=20)
+            assert p.returncode == 0
+        assert (
+            summary["transport"]["agents"]["arm"]["rejected"]
+            + summary["transport"]["agents"]["arm"]["stale"]
+            > 0
+        )
+    finally:
+        if bus is not None:
+            bus.close()
+        for p in [coord, *procs]:
+            if p.poll() is None:
+                p.kill()
+
+
+def test_killing_an_agent_mid_run_stops_the_other_and_fails_cleanly(tmp_path):
+    pair = f"kill{os.getpid()}"
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    coord = subprocess.Popen(
+        rv("run", "online", "--clock", "wall", "--set", "sim.duration=20", "--no-spawn", "--pair", pair,
+           "--listen", ep, "--out", str(tmp_path), "--no-plots", "--json"),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    arm = agent("arm", pair, "--connect", ep, "--clock", "wall", "--scenario", "thesis-online")
+    base = agent("base", pair, "--connect", ep, "--clock", "wall", "--scenario", "thesis-online")
+    try:
+        time.sleep(4.0)  # joined and running in real time
+        assert coord.poll() is None
+        base.send_signal(signal.SIGKILL)
+        out, err = coord.communicate(timeout=30)
+        assert coord.returncode == 1
+        assert "base agent disappeared" in err and "Traceback" not in err
+        summary = json.loads(out)
+        assert summary["failure"]["agent"] == "base" and summary["rendezvous"]["success"] is False
+        assert 0 < summary["steps"] < 2000
+        assert json.loads((tmp_path / "summary.json").read_text())["failure"]["agent"] == "base"
+        arm.wait(timeout=20)  # told to stop, then the coordinator left: the arm exits
+        assert arm.returncode == 0
+    finally:
+        for p in (coord, arm, base):
+            if p.poll() is None:
+                p.kill()
+
+
+def test_agents_started_late_are_waited_for(tmp_path):
+    pair = f"late{os.getpid()}"
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    coord = subprocess.Popen(
+        rv("run", "online", "--no-spawn", "--pair", pair, "--listen", ep, "--wait", "60",
+           "--out", str(tmp_path), "--no-plots"),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    procs = []
+    try:
+        time.sleep(2.5)
+        assert coord.poll() is None
+        procs = [
+            agent(r, pair, "--connect", ep, "--scenario", "thesis-online") for r in ("arm", "base")
+        ]
+        out, err = coord.communicate(timeout=100)
+        assert coord.returncode == 0, err
+        assert "waiting for the arm and base agent(s)" in err
+    finally:
+        for p in [coord, *procs]:
+            if p.poll() is None:
+                p.kill()
+
+
+def test_no_agent_times_out_with_a_clear_message(tmp_path):
+    p = subprocess.run(
+        rv("run", "online", "--no-spawn", "--pair", f"none{os.getpid()}", "--wait", "1.5", "--out", str(tmp_path)),
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert p.returncode == 1
+    assert "no arm and no base agent joined pair" in p.stderr and "Traceback" not in p.stderr
+
+
+@pytest.mark.parametrize("how", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
+def test_no_orphans_when_the_coordinator_is_interrupted_or_killed(tmp_path, how):
+    pair = f"orph{how.value}x{os.getpid()}"
+    coord = subprocess.Popen(
+        rv("run", "online", "--clock", "wall", "--set", "sim.duration=30", "--pair", pair, "--out", str(tmp_path), "--no-plots"),
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert wait_until(
+            lambda: (
+                len(pids_with(f"agents.arm --pair {pair}"))
+                + len(pids_with(f"agents.base --pair {pair}"))
+                == 2
+            ),
+            30,
+        )
+        time.sleep(1.5)
+        coord.send_signal(how)
+        coord.wait(timeout=30)
+        assert wait_until(lambda: not pids_with(f"--pair {pair}"), 15), pids_with(f"--pair {pair}")
+        if how != signal.SIGKILL:
+            assert coord.returncode != 0 and "Traceback" not in coord.stderr.read()
+    finally:
+        for pid in pids_with(f"--pair {pair}"):
+            os.kill(pid, signal.SIGKILL)
+
+
+def test_wall_clock_reports_jitter(tmp_path):
+    p = subprocess.run(
+        rv("run", "online", "--clock", "wall", "--set", "sim.duration=2", "--pair", f"wall{os.getpid()}",
+           "--out", str(tmp_path), "--no-plots", "--json"),
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    t = s["transport"]["coordinator"]
+    assert t["tick_jitter_s"]["n"] == 201 and "missed_deadlines" in t
+    assert s["transport"]["agents"]["arm"]["tick_jitter_s"]["n"] > 100
+    assert 1.9 < s["distributed"]["run_s"] < 4.0
+
+
+def test_router_topology_with_two_pairs_and_no_crosstalk(tmp_path):
+    """compose.yaml's topology as local processes: a router, and client-mode agents and
+    coordinators of two pairs on distinct endpoints, running at the same time."""
+    port = free_port()
+    router = subprocess.Popen(
+        rv("router", "--listen", f"tcp/127.0.0.1:{port}"), stderr=subprocess.PIPE, text=True
+    )
+    cfg = tmp_path / "client.json5"
+    cfg.write_text(json.dumps({"mode": "client", "connect": {"endpoints": [f"tcp/127.0.0.1:{port}"]},
+                               "scouting": {"multicast": {"enabled": False}}}))  # fmt: skip
+    procs, coords = [], {}
+    try:
+        time.sleep(0.5)
+        for pair, scheme in (("pA", "online"), ("pB", "offline")):
+            scen = f"thesis-{scheme}"
+            for role in ("arm", "base"):
+                procs.append(
+                    agent(
+                        role, f"{pair}{os.getpid()}", "--zenoh-config", str(cfg), "--scenario", scen
+                    )
+                )
+            coords[scheme] = subprocess.Popen(
+                rv("run", scheme, "--no-spawn", "--zenoh-config", str(cfg), "--pair", f"{pair}{os.getpid()}",
+                   "--out", str(tmp_path / pair), "--no-plots"),
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            )  # fmt: skip
+        for scheme, c in coords.items():
+            out, err = c.communicate(timeout=100)
+            assert c.returncode == 0, err
+        assert_same_trajectory(tmp_path / "pA", simulate(load_scenario("thesis-online"), "online"))
+        assert_same_trajectory(
+            tmp_path / "pB", simulate(load_scenario("thesis-offline"), "offline")
+        )
+    finally:
+        for p in [*procs, *coords.values(), router]:
+            if p.poll() is None:
+                p.terminate()
+        for p in [*procs, *coords.values(), router]:
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()

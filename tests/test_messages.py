@@ -1,0 +1,134 @@
+"""Wire messages: round trips are exact, and nothing but DecodeError comes out of bad input."""
+
+import contextlib
+import math
+
+import msgpack
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from common.errors import ConfigError
+from common.keys import Keys, validate_pair
+from common.messages import (
+    ArmCommand,
+    ArmState,
+    BaseCommand,
+    BaseState,
+    DecodeError,
+    decode,
+    encode,
+    now_ns,
+)
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@given(
+    q=st.lists(finite, min_size=7, max_size=7),
+    seq=st.integers(0, 2**40),
+    tick=st.integers(0, 10**6),
+)
+def test_arm_state_round_trip_is_exact(q, seq, tick):
+    m = ArmState("arm", seq, tick, now_ns(), tuple(q), tuple(q))
+    assert decode(encode(m), ArmState, nq=7) == m
+
+
+@given(v=finite, w=finite, steer=finite, mode=st.sampled_from(["run", "stop", "shutdown"]))
+def test_base_command_round_trip_is_exact(v, w, steer, mode):
+    m = BaseCommand("coordinator", 1, 2, now_ns(), v, w, steer, mode)
+    assert decode(encode(m), BaseCommand) == m
+
+
+@given(st.binary(max_size=300))
+def test_random_bytes_only_raise_decode_error(data):
+    for cls in (ArmState, BaseState, ArmCommand, BaseCommand):
+        with contextlib.suppress(DecodeError):
+            decode(data, cls, nq=7)
+
+
+anything = st.recursive(
+    st.none()
+    | st.booleans()
+    | st.integers()
+    | st.floats()
+    | st.text(max_size=8)
+    | st.binary(max_size=8),
+    lambda c: st.lists(c, max_size=4) | st.dictionaries(st.text(max_size=6), c, max_size=4),
+    max_leaves=10,
+)
+
+
+@settings(suppress_health_check=[HealthCheck.too_slow], deadline=None)
+@given(
+    st.dictionaries(
+        st.sampled_from(
+            [
+                "schema",
+                "type",
+                "sender",
+                "seq",
+                "tick",
+                "stamp",
+                "q",
+                "qdot",
+                "pose",
+                "v",
+                "w",
+                "steer",
+                "mode",
+                "x",
+            ]
+        ),
+        anything,
+    )
+)
+def test_arbitrary_maps_only_raise_decode_error(d):
+    data = msgpack.packb(d, use_bin_type=True)
+    for cls in (ArmState, BaseState, ArmCommand, BaseCommand):
+        with contextlib.suppress(DecodeError):
+            decode(data, cls, nq=7)
+
+
+def _valid_arm_cmd():
+    return msgpack.unpackb(encode(ArmCommand("coordinator", 1, 0, 5, (0.0,) * 7, "run")))
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"schema": 2}, "schema version"),
+        ({"type": "base_cmd"}, "type"),
+        ({"qdot": [0.0] * 6}, "list of 7"),
+        ({"qdot": [math.nan] + [0.0] * 6}, "finite"),
+        ({"qdot": [math.inf] + [0.0] * 6}, "finite"),
+        ({"qdot": [True] + [0.0] * 6}, "finite"),
+        ({"seq": -1}, "integer"),
+        ({"tick": 1.5}, "integer"),
+        ({"sender": ""}, "sender"),
+        ({"mode": "dance"}, "mode"),
+        ({"extra": 1}, "unknown field"),
+    ],
+)
+def test_each_invalid_field_is_rejected(change, message):
+    d = _valid_arm_cmd()
+    d.update(change)
+    with pytest.raises(DecodeError, match=message):
+        decode(msgpack.packb(d), ArmCommand, nq=7)
+
+
+def test_oversized_payload_is_rejected():
+    with pytest.raises(DecodeError, match="at most"):
+        decode(b"\x00" * 10_000, ArmCommand, nq=7)
+
+
+def test_keys_are_namespaced_by_pair():
+    a, b = Keys("a"), Keys("b")
+    assert a.state("arm") == "rendezvous/a/arm/state" != b.state("arm")
+    assert (
+        a.role_of("rendezvous/a/base/alive") == "base"
+        and a.role_of("rendezvous/b/base/alive") is None
+    )
+    for bad in ("", "a/b", "a*", "x" * 65, "a b"):
+        with pytest.raises(ConfigError):
+            validate_pair(bad)
