@@ -231,7 +231,7 @@ def test_agents_started_late_are_waited_for(tmp_path):
         procs = [
             agent(r, pair, "--connect", ep, "--scenario", "thesis-online") for r in ("arm", "base")
         ]
-        out, err = coord.communicate(timeout=100)
+        _, err = coord.communicate(timeout=100)
         assert coord.returncode == 0, err
         assert "waiting for the arm and base agent(s)" in err
     finally:
@@ -316,8 +316,8 @@ def test_router_topology_with_two_pairs_and_no_crosstalk(tmp_path):
                    "--out", str(tmp_path / pair), "--no-plots"),
                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
             )  # fmt: skip
-        for scheme, c in coords.items():
-            out, err = c.communicate(timeout=100)
+        for c in coords.values():
+            _, err = c.communicate(timeout=100)
             assert c.returncode == 0, err
         assert_same_trajectory(tmp_path / "pA", simulate(load_scenario("thesis-online"), "online"))
         assert_same_trajectory(
