@@ -208,7 +208,11 @@ class Agent:
                 self._run_wall()
         finally:
             self.a.zero()
-        self.log(f"stopped ({self.exit_reason or 'shutdown'}); {self.stats.to_dict()}")
+        st = self.stats
+        self.log(
+            f"stopped ({self.exit_reason or 'shutdown'}): {st.ticks} ticks, sent {st.sent}, "
+            f"received {st.received}, rejected {st.rejected}, watchdog trips {st.watchdog_trips}"
+        )
         return 0
 
     def _trip(self, last_valid: float) -> bool:

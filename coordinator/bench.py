@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import time
 
+import numpy as np
+
 from common.errors import ConfigError
 
 __all__ = ["bench_plan", "run"]
@@ -108,10 +110,105 @@ def _print_simulate(out: dict) -> None:
     print(f"target: {out['target']} ({'met' if out['target_met'] else 'not met'})")
 
 
+def bench_run(wall_seconds: float = 3.0) -> dict:
+    """The three-process loop: lockstep ticks/s and round trips of the 30 s online
+    scenario, the in-process simulation's rate as the baseline, and a short wall-clock
+    run at 1/dt for tick jitter."""
+    from common.scenario import load_scenario
+    from common.sim import setup, simulate
+    from coordinator.run import RunOptions, run_distributed
+
+    sc = load_scenario("thesis-online")
+    simulate(sc, "online")
+    t, sim = _best(lambda: simulate(sc, "online"), 3)
+    steps = sim.summary["steps"]
+    opts = RunOptions(clock="sim", pair="benchrun", agent_args=["--scenario", "thesis-online"])
+    T_lock, lock = run_distributed(setup(sc, "online"), opts)
+    d = lock["distributed"]
+    tr = lock["transport"]["coordinator"]
+    wall_sc = load_scenario("thesis-online", overrides=[f"sim.duration={wall_seconds}"])
+    wopts = RunOptions(
+        clock="wall",
+        pair="benchwall",
+        agent_args=["--scenario", "thesis-online", "--set", f"sim.duration={wall_seconds}"],
+    )
+    _, wall = run_distributed(setup(wall_sc, "online"), wopts)
+    wt = wall["transport"]
+    return {
+        "benchmark": "run",
+        "baseline": "in-process simulate (thesis-online, best of 3)",
+        "simulate_steps_per_s": steps / t,
+        "lockstep": {
+            "ticks": lock["steps"],
+            "run_s": d["run_s"],
+            "startup_s": d["startup_s"],
+            "ticks_per_s": d["ticks_per_s"],
+            "ratio_to_simulate": d["ticks_per_s"] / (steps / t),
+            "round_trip_s": tr["round_trip_s"],
+            "state_latency_s": tr["state_latency_s"],
+            "retransmits": tr["retransmits"],
+            "equal_to_simulate": all(
+                np.array_equal(T_lock[k], v) for k, v in sim.trajectory.items()
+            ),
+        },
+        "wall": {
+            "seconds": wall_seconds,
+            "hz": 1.0 / sc.sim.dt,
+            "coordinator_jitter_s": wt["coordinator"].get("tick_jitter_s"),
+            "coordinator_missed": wt["coordinator"].get("missed_deadlines"),
+            "arm_jitter_s": (wt["agents"].get("arm") or {}).get("tick_jitter_s"),
+            "base_jitter_s": (wt["agents"].get("base") or {}).get("tick_jitter_s"),
+            "arm_missed": (wt["agents"].get("arm") or {}).get("missed_deadlines"),
+            "base_missed": (wt["agents"].get("base") or {}).get("missed_deadlines"),
+        },
+        "targets": {
+            "lockstep_ticks_per_s": 1000,
+            "online_30s_run_s": 3.0,
+            "wall_jitter_p99_s": 1e-3,
+        },
+    }
+
+
+def _ms(d) -> str:
+    if not d or d.get("n", 0) == 0:
+        return "-"
+    return f"p50 {d['p50'] * 1e3:.3f} ms, p99 {d['p99'] * 1e3:.3f} ms, max {d['max'] * 1e3:.3f} ms"
+
+
+def _print_run(out: dict) -> None:
+    lk, w = out["lockstep"], out["wall"]
+    print("three-process loop: coordinator + arm agent + base agent over Zenoh (loopback)")
+    print(f"baseline, in-process simulate:  {out['simulate_steps_per_s']:>8.0f} steps/s")
+    print(
+        f"lockstep run (thesis-online):   {lk['ticks_per_s']:>8.0f} ticks/s "
+        f"({lk['ratio_to_simulate']:.2f}x the baseline), {lk['ticks']} ticks in "
+        f"{lk['run_s']:.2f} s + {lk['startup_s']:.2f} s start-up; "
+        f"equal to simulate: {lk['equal_to_simulate']}"
+    )
+    print(f"  round trip command→state, arm:  {_ms(lk['round_trip_s']['arm'])}")
+    print(f"  round trip command→state, base: {_ms(lk['round_trip_s']['base'])}")
+    print(f"  state latency (one way), arm:   {_ms(lk['state_latency_s']['arm'])}")
+    print(f"wall clock at {w['hz']:.0f} Hz for {w['seconds']:g} s:")
+    cj = w["coordinator_jitter_s"]
+    print(f"  coordinator tick jitter: {_ms(cj)}; missed {w['coordinator_missed']}")
+    print(f"  arm tick jitter:         {_ms(w['arm_jitter_s'])}; missed {w['arm_missed']}")
+    print(f"  base tick jitter:        {_ms(w['base_jitter_s'])}; missed {w['base_missed']}")
+    t = out["targets"]
+    jitter_ok = (cj or {}).get("p99", 1.0) <= t["wall_jitter_p99_s"]
+    print(
+        f"targets: >= {t['lockstep_ticks_per_s']} lockstep ticks/s "
+        f"({'met' if lk['ticks_per_s'] >= t['lockstep_ticks_per_s'] else 'not met'}), "
+        f"30 s online run <= {t['online_30s_run_s']:g} s plus start-up "
+        f"({'met' if lk['run_s'] <= t['online_30s_run_s'] else 'not met'}), "
+        f"wall jitter p99 <= 1 ms "
+        f"({'met' if jitter_ok else 'not met'})"
+    )
+
+
 def run(args) -> int:
     from coordinator.cli import _scenario
 
-    if args.repeat < 1:
+    if getattr(args, "repeat", 1) < 1:
         raise ConfigError("--repeat must be >= 1")
     if args.target == "plan":
         sc = _scenario(args)
@@ -142,5 +239,14 @@ def run(args) -> int:
             print(json.dumps(out))
         else:
             _print_simulate(out)
+        return 0
+    if args.target == "run":
+        if not args.wall_seconds > 0:
+            raise ConfigError("--wall-seconds must be > 0")
+        out = bench_run(args.wall_seconds)
+        if args.json:
+            print(json.dumps(out))
+        else:
+            _print_run(out)
         return 0
     raise ConfigError(f"unknown benchmark {args.target!r}")

@@ -333,17 +333,29 @@ DEMO_RUNS = (
 def cmd_demo(args) -> int:
     from common.output import new_run_dir
     from common.scenario import load_scenario
-    from common.sim import simulate
+    from common.sim import SimResult, setup, simulate
+    from coordinator.run import RunOptions, run_distributed
 
     root = args.out if args.out is not None else new_run_dir(Path("runs"), "demo")
     results = []
+    how = "in one process" if args.in_process else "as distributed agents over Zenoh"
     for k, (label, scenario, scheme, kw) in enumerate(DEMO_RUNS):
         if not args.json:
             print(
-                f"[{k + 1}/{len(DEMO_RUNS)}] {label}: {scenario} ...", file=sys.stderr, flush=True
+                f"[{k + 1}/{len(DEMO_RUNS)}] {label}: {scenario}, {how} ...",
+                file=sys.stderr,
+                flush=True,
             )
         sc = load_scenario(scenario)
-        res = simulate(sc, scheme, **kw)
+        if args.in_process:
+            res = simulate(sc, scheme, **kw)
+        else:
+            st = setup(sc, scheme, **kw)
+            opts = RunOptions(pair=f"demo-{label}", agent_args=["--scenario", scenario])
+            T, summary = run_distributed(st, opts)
+            if "failure" in summary:
+                raise PlanFailedError(f"demo run {label} failed: {summary['failure']['reason']}")
+            res = SimResult(scheme, T, summary, st.plan)
         results.append((label, _write_outputs(root / label, sc, scheme, res, not args.no_plots)))
     if args.json:
         print(json.dumps({"out": str(root), "runs": dict(results)}))
@@ -566,12 +578,18 @@ def build_parser() -> argparse.ArgumentParser:
         "demo",
         help="run the thesis's offline and online schemes and compare them (the main job)",
         description="Run the offline scheme (thesis-offline) and the online scheme "
-        "(thesis-online, faithful and improved variants), write each run's trajectory, "
-        "summary and figures under --out, and print a comparison table.",
+        "(thesis-online, faithful and improved variants) as distributed agents over Zenoh "
+        "(spawned on loopback: no router, no Docker), write each run's trajectory, summary "
+        "and figures under --out, and print a comparison table.",
     )
     p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--json", action="store_true", help="print all summaries as one JSON object")
+    p.add_argument(
+        "--in-process",
+        action="store_true",
+        help="run each scheme in one process (rendezvous simulate) instead of as agents",
+    )
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser(
@@ -602,6 +620,19 @@ def build_parser() -> argparse.ArgumentParser:
         "evaluation measured in the same process.",
     )
     b.add_argument("--repeat", type=int, default=3, help="runs of each scenario (default 3)")
+    b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    b.set_defaults(func=cmd_bench)
+    b = bsub.add_parser(
+        "run",
+        help="the three-process loop: lockstep ticks/s, round trips, wall-clock jitter",
+        description="Run thesis-online as three processes in lockstep (ticks/s, command→state "
+        "round-trip percentiles, equality with simulate), with the in-process simulate rate "
+        "measured beside it as the baseline, then a short wall-clock run at 1/dt for the "
+        "tick jitter and missed deadlines of every process.",
+    )
+    b.add_argument(
+        "--wall-seconds", type=float, default=3.0, help="length of the wall-clock run (default 3)"
+    )
     b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     b.set_defaults(func=cmd_bench)
 

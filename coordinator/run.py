@@ -181,7 +181,7 @@ class Coordinator:
                         f"{timeout:g} s (start them with 'rendezvous agent ROLE --pair "
                         f"{self.o.pair} ...', or drop --no-spawn)"
                     )
-                if not announced and now > deadline - timeout + 1.0:
+                if not announced and now > deadline - timeout + 3.0:
                     who = " and ".join(missing)
                     self.log(f"waiting for the {who} agent(s) on pair {self.o.pair} ...")
                     announced = True

@@ -217,6 +217,7 @@ def test_killing_an_agent_mid_run_stops_the_other_and_fails_cleanly(tmp_path):
 
 
 def test_agents_started_late_are_waited_for(tmp_path):
+    """The coordinator says it is waiting; agents that come only then still run."""
     pair = f"late{os.getpid()}"
     ep = f"tcp/127.0.0.1:{free_port()}"
     coord = subprocess.Popen(
@@ -224,16 +225,21 @@ def test_agents_started_late_are_waited_for(tmp_path):
            "--out", str(tmp_path), "--no-plots"),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(coord.stderr), daemon=True)
+    reader.start()
     procs = []
     try:
-        time.sleep(2.5)
+        assert wait_until(
+            lambda: any("waiting for the arm and base agent(s)" in ln for ln in lines), 30
+        )
         assert coord.poll() is None
         procs = [
             agent(r, pair, "--connect", ep, "--scenario", "thesis-online") for r in ("arm", "base")
         ]
-        _, err = coord.communicate(timeout=100)
-        assert coord.returncode == 0, err
-        assert "waiting for the arm and base agent(s)" in err
+        coord.wait(timeout=100)
+        reader.join(timeout=5)
+        assert coord.returncode == 0, "".join(lines)
     finally:
         for p in [coord, *procs]:
             if p.poll() is None:
@@ -332,3 +338,21 @@ def test_router_topology_with_two_pairs_and_no_crosstalk(tmp_path):
                 p.wait(timeout=5)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+def test_bench_run_reports_the_loop(capsys):
+    from coordinator.cli import main
+
+    assert main(["bench", "run", "--wall-seconds", "1", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    lk = d["lockstep"]
+    assert lk["equal_to_simulate"] is True and lk["ticks"] == 3000
+    assert lk["ticks_per_s"] > 0 and lk["round_trip_s"]["arm"]["n"] >= 2999
+    assert d["wall"]["coordinator_jitter_s"]["n"] == 101
+
+
+def test_agent_help_through_the_main_cli():
+    p = subprocess.run(rv("agent", "arm", "--help"), capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0 and "--watchdog" in p.stdout and "rendezvous agent arm" in p.stdout
+    p = subprocess.run(rv("agent", "base", "--watchdog", "-1"), capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "must be > 0" in p.stderr and "Traceback" not in p.stderr
