@@ -354,5 +354,7 @@ def test_bench_run_reports_the_loop(capsys):
 def test_agent_help_through_the_main_cli():
     p = subprocess.run(rv("agent", "arm", "--help"), capture_output=True, text=True, timeout=60)
     assert p.returncode == 0 and "--watchdog" in p.stdout and "rendezvous agent arm" in p.stdout
-    p = subprocess.run(rv("agent", "base", "--watchdog", "-1"), capture_output=True, text=True, timeout=60)
+    p = subprocess.run(
+        rv("agent", "base", "--watchdog", "-1"), capture_output=True, text=True, timeout=60
+    )
     assert p.returncode == 2 and "must be > 0" in p.stderr and "Traceback" not in p.stderr
