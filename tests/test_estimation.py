@@ -1,0 +1,95 @@
+"""Estimators against synthetic moving targets with known delay (seeded)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from common.base.models import unicycle_step
+from common.estimation import ConstantVelocityKF, HoldLast, IntegratorKF, UnicycleEKF
+
+DT = 0.01
+
+
+def _run(est, truth, controls, delay_steps, drop, seed=0, n=1500):
+    """Feed measurements of ``truth[k]`` delayed by ``delay_steps`` with Bernoulli drops;
+    return the estimation errors at every tick after the first measurement."""
+    rng = np.random.default_rng(seed)
+    errs = []
+    for k in range(n):
+        if controls is not None:
+            est.control(k * DT, controls[k])
+        j = k - delay_steps
+        if j >= 0 and rng.random() >= drop:
+            est.update(truth[j], j * DT)
+        x = est.estimate(k * DT)
+        if x is not None:
+            errs.append(truth[k] - x)
+    return np.array(errs)
+
+
+def unicycle_truth(n=1500):
+    t = np.arange(n) * DT
+    u = np.c_[0.6 + 0.3 * np.sin(0.7 * t), 0.5 * np.cos(0.4 * t)]
+    x = [np.array([2.0, -1.0, 0.3])]
+    for k in range(n - 1):
+        x.append(np.array(unicycle_step(x[-1], *u[k], DT)))
+    return np.array(x), u
+
+
+@pytest.mark.parametrize(("delay", "drop"), [(0.2, 0.0), (0.2, 0.3), (0.05, 0.5)])
+def test_unicycle_ekf_predicts_through_delay(delay, drop):
+    x, u = unicycle_truth()
+    d = round(delay / DT)
+    kf = _run(UnicycleEKF(DT), x, u, d, drop)
+    hold = _run(HoldLast(DT), x, u, d, drop)
+    pos_kf = np.hypot(kf[:, 0], kf[:, 1])
+    pos_hold = np.hypot(hold[:, 0], hold[:, 1])
+    assert pos_kf.max() < 1e-6  # the commands are known: the prediction is exact
+    assert pos_hold.mean() > 0.5 * 0.6 * delay  # holding lags by about v·delay
+    assert np.abs(kf[:, 2]).max() < 1e-6
+
+
+def test_integrator_kf_predicts_joints():
+    n = 1000
+    t = np.arange(n) * DT
+    u = np.c_[np.sin(t), np.cos(2 * t), 0.3 * np.ones(n)]
+    q = np.vstack((np.zeros(3), np.cumsum(u[:-1] * DT, axis=0)))
+    kf = _run(IntegratorKF(3, DT), q, u, 20, 0.3, n=n)
+    hold = _run(HoldLast(DT), q, u, 20, 0.3, n=n)
+    assert np.abs(kf).max() < 1e-6
+    assert np.abs(hold).max() > 0.05
+
+
+def test_constant_velocity_kf_tracks_a_moving_end_effector():
+    """The end effector moves along a smooth curve; messages carry position, heading
+    and their rates, 200 ms late with 30 % drops."""
+    n = 2000
+    t = np.arange(n) * DT
+    px, py, th = 0.5 + 0.2 * np.sin(0.5 * t), 0.3 * np.cos(0.3 * t), 0.4 * np.sin(0.2 * t)
+    z = np.c_[px, py, th, 0.1 * np.cos(0.5 * t), -0.09 * np.sin(0.3 * t), 0.08 * np.cos(0.2 * t)]
+    kf = _run(ConstantVelocityKF(DT), z, None, 20, 0.3, n=n)
+    hold = _run(HoldLast(DT), z, None, 20, 0.3, n=n)
+    e_kf = np.hypot(kf[200:, 0], kf[200:, 1])
+    e_hold = np.hypot(hold[200:, 0], hold[200:, 1])
+    assert e_kf.mean() < 0.2 * e_hold.mean()
+    assert e_kf.max() < 2e-3
+
+
+def test_out_of_order_and_duplicates_are_ignored():
+    est = UnicycleEKF(DT)
+    est.control(0.0, [1.0, 0.0])
+    assert est.update([0.0, 0.0, 0.0], 0.10)
+    assert not est.update([5.0, 5.0, 0.0], 0.05)  # older than the newest used
+    assert not est.update([5.0, 5.0, 0.0], 0.10)  # a duplicate
+    assert est.used == 1 and est.ignored == 2
+    x = est.estimate(0.20)
+    assert x[0] == pytest.approx(0.1, abs=1e-9) and x[1] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_heading_wraps_in_the_ekf():
+    est = UnicycleEKF(DT)
+    est.update([0.0, 0.0, math.pi - 0.01], 0.0)
+    est.update([0.0, 0.0, -math.pi + 0.01], 0.01)
+    x = est.estimate(0.01)
+    assert math.cos(x[2]) == pytest.approx(-1.0, abs=1e-3)
