@@ -210,6 +210,53 @@ SCHEMA: dict = {
         "dt": F("float", 0.01, "integration step (s)", **POS),
         "duration": F("float", 18.0, "simulated time (s)", **POS),
     },
+    "network": {
+        "mode": F(
+            "str",
+            "centralized",
+            "centralized: the coordinator closes both loops; decentralized: each robot runs "
+            "its own law from what it hears of the other",
+            choices=("centralized", "decentralized"),
+        ),
+        "estimator": F(
+            "str",
+            "none",
+            "what a receiver does with delayed states: none (hold the last "
+            "message) or kf (Kalman prediction to now)",
+            choices=("none", "kf"),
+        ),
+        "seed": F("int", 0, "seed of every link's fault stream", minimum=0),
+        "watchdog": F(
+            "float",
+            0.5,
+            "agents: seconds without a fresh command before zero velocity "
+            "(simulated seconds under the sim clock)",
+            **POS,
+        ),
+        "query_retry": F(
+            "float", 0.5, "decentralized offline: re-ask for the meeting point after (s)", **POS
+        ),
+        "kf_q_arm": F("float", 1e-6, "KF process noise of the arm's joints per step (rad²)", **POS),
+        "kf_q_base": F("float", 1e-6, "EKF process noise of the base pose per step", **POS),
+        "kf_q_ee": F(
+            "float", 1e-2, "KF acceleration noise of the end-effector state per step", **POS
+        ),
+    },
+    "faults": {
+        "delay": F("float", 0.0, "fixed delay of every link (s)", **NONNEG),
+        "jitter": F("float", 0.0, "uniform jitter ±(s) on the delay", **NONNEG),
+        "drop": F("float", 0.0, "long-run loss rate of every link", **NONNEG),
+        "burst": F("float", 1.0, "mean length of loss bursts (1: Bernoulli)", minimum=1.0),
+        "duplicate": F("float", 0.0, "probability that a message arrives twice", **NONNEG),
+        "reorder": F("float", 0.0, "probability that a message is held back", **NONNEG),
+        "reorder_delay": F("float", 0.02, "how long a held-back message waits more (s)", **NONNEG),
+        "links": F(
+            "strs",
+            [],
+            "per-link overrides 'LINK:key=value' (links: arm_state, base_state, arm_cmd, "
+            "base_cmd, ee_state, base_phase)",
+        ),
+    },
     "success": {
         "xy_tolerance": F(
             "float",
@@ -268,6 +315,10 @@ def _check(field: Field, value, where: str):
         if field.choices and value not in field.choices:
             raise ConfigError(f"{where}: must be one of {', '.join(field.choices)}; got {value!r}")
         return value
+    if k == "strs":
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(f"{where}: expected a list of strings, got {value!r}")
+        return list(value)
     if k in ("floats", "ints"):
         if not isinstance(value, list):
             raise ConfigError(f"{where}: expected a list, got {value!r}")

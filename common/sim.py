@@ -110,7 +110,11 @@ class Command:
 
 
 class OfflineController:
-    """Offline scheme: plan ``qf`` once, then drive both robots to it independently."""
+    """Offline scheme: plan ``qf`` once, then drive both robots to it independently.
+
+    The arm's half (:meth:`arm_step`) and the base's half (:meth:`base_step`) share
+    nothing at run time but the plan: in the decentralized mode each robot runs its own.
+    """
 
     def __init__(
         self, sc: Scenario, arm: ArmModel, objective: Objective, law: str, planner: str, base: str
@@ -136,7 +140,6 @@ class OfflineController:
             )  # fmt: skip
         else:
             self.plan = plan_from_scenario(sc, arm, objective, planner)
-        self.goal = self.plan.base_goal
         self.qa_f = self.plan.q_f[arm.idx]
         self.atan_prev = 0.0
         bc, ac = sc.base_control, sc.arm_control
@@ -155,21 +158,28 @@ class OfflineController:
             "omega_max": bc.omega_max,
             "wheelbase": sc.base.wheelbase,
         }
+        self.base_model = base
+        self.goal = None
         self.car = None
-        if base == "car":
+        self.set_goal(self.plan.base_goal)
+
+    def set_goal(self, goal) -> None:
+        """The base's goal pose (from the plan, or from the meeting-point queryable)."""
+        self.goal = np.asarray(goal, dtype=float)
+        if self.base_model == "car":
+            bc = self.sc.base_control
             self.car = CarParking(
                 self.goal,
                 bc.car_speed,
                 bc.car_k,
                 bc.car_eps,
-                sc.base.wheelbase,
+                self.sc.base.wheelbase,
                 bc.car_steer_max,
                 bc.car_redecide,
             )
 
-    def step(self, i: int, q: np.ndarray, pose, ts=None) -> Command:
-        """Both commands at tick ``i`` from the arm's ``q`` and the base's pose
-        (``ts``: the task state at ``q`` when the caller has it already)."""
+    def arm_step(self, i: int, q: np.ndarray, ts=None):
+        """The arm's law at tick ``i``: ``(full q̇, H or None)``."""
         arm, p = self.arm, self.p
         zd, zdd = self.zd[i], self.zdd[i]
         qa = q[arm.idx]
@@ -190,13 +200,38 @@ class OfflineController:
             qd = law_joint_tracking(qa, h.q[i, arm.idx], h.qdot[i, arm.idx], p["K_q"])
         qdot = np.zeros_like(q)
         qdot[arm.idx] = qd
+        return qdot, H
+
+    def base_step(self, pose) -> tuple[float, float, int, float]:
+        """The base's controller: ``(v, ω, phase, steering)``."""
+        p = self.p
         if self.car is not None:
             u1, psi = self.car.step(pose, self.dt)
             u1 = _clip(u1, p["v_max"])
-            return Command(qdot, u1, u1 * math.tan(psi) / p["wheelbase"], self.car.phase, psi, H)
+            return u1, u1 * math.tan(psi) / p["wheelbase"], self.car.phase, psi
         v, w, self.atan_prev = pose_regulation(pose, self.goal, p["k"], self.atan_prev)
-        w = _clip(w, p["omega_max"])  # the thesis's offline code saturates ω only
-        return Command(qdot, v, w, H=H)
+        return v, _clip(w, p["omega_max"]), 1, 0.0  # the thesis's offline code saturates ω only
+
+    def step(self, i: int, q: np.ndarray, pose, ts=None) -> Command:
+        """Both commands at tick ``i`` from the arm's ``q`` and the base's pose
+        (``ts``: the task state at ``q`` when the caller has it already)."""
+        qdot, H = self.arm_step(i, q, ts)
+        v, w, phase, steer = self.base_step(pose)
+        return Command(qdot, v, w, phase, steer, H)
+
+
+@dataclass
+class EndEffectorInfo:
+    """What the online arm tells the base each tick (the decentralized message)."""
+
+    px: float
+    py: float
+    theta: float  # atan2(aey, aex), wrapped
+    vx: float  # Jp q̇
+    vy: float
+    theta_dot: float  # θ̇d (4.29)
+    qdot_norm: float
+    commanded: bool  # r >= r_min: θd is defined
 
 
 class OnlineController:
@@ -218,6 +253,10 @@ class OnlineController:
       ``[x, y, z, φ]`` (square for 4 joints: no null space left to drift in), the base
       rotates in place by the shortest way to ``θd`` (wrapped error), and ``θd`` is left
       uncommanded (ω = 0) when ``r < r_min``.
+
+    :meth:`arm_step` is the arm's half (it knows of the base only whether it switched and
+    where it holds), :meth:`base_step` the base's half (it knows of the arm only an
+    :class:`EndEffectorInfo`); :meth:`step` runs both as the central unit does.
     """
 
     def __init__(self, sc: Scenario, arm: ArmModel, objective: Objective, variant: str):
@@ -226,6 +265,7 @@ class OnlineController:
                 f"online variant must be one of {', '.join(VARIANTS)}; got {variant!r}"
             )
         self.sc, self.arm, self.objective, self.variant = sc, arm, objective, variant
+        self.improved = variant == "improved"
         self.dt = sc.sim.dt
         self.n_steps = round(sc.sim.duration / self.dt)
         z_in = task_state(arm, arm.q0).z
@@ -245,68 +285,69 @@ class OnlineController:
         self.task_K, self.task_damping = ac.task_K, ac.task_damping
         self.v_max, self.omega_max = bc.v_max, bc.omega_max
 
-    def step(self, i: int, q: np.ndarray, pose, ts=None) -> Command:
-        """Both commands at tick ``i`` (``ts``: the task state at ``q``, if known)."""
-        arm = self.arm
-        improved = self.variant == "improved"
-        if ts is None:
-            ts = task_state(arm, q)
+    def arm_step(self, i: int, q: np.ndarray, ts, hold_xy=None):
+        """The arm's law at tick ``i``; ``hold_xy``: the agreed meeting point once the
+        base switched (improved variant). Returns ``(full q̇, H or None, info)``."""
         H = None
-        if improved and self.switched:
+        if self.improved and hold_xy is not None:
             qd = law_task_space(
-                ts,
-                self.hold_xy,
-                self.zd[i],
-                self.zdd[i],
-                self.phi_d,
-                self.task_K,
-                self.task_damping,
+                ts, hold_xy, self.zd[i], self.zdd[i], self.phi_d, self.task_K, self.task_damping
             )
         else:
-            H, g = self.objective.evaluate(arm, ts)
+            H, g = self.objective.evaluate(self.arm, ts)
             qd = law_redundancy(ts, g, self.zd[i], self.zdd[i], self.phi_d, self.K, self.k_H)
-        # desired base pose from the end effector: xy and the approach axis heading
-        ax, ay = ts.ae[0], ts.ae[1]
-        td = unwrap_near(math.atan2(ay, ax), self.theta_d_prev)
-        commanded = ts.r >= self.r_min
-        if commanded:
+        vx, vy = (ts.J[:2] @ qd).tolist()
+        info = EndEffectorInfo(
+            float(ts.p[0]),
+            float(ts.p[1]),
+            math.atan2(ts.ae[1], ts.ae[0]),
+            vx,
+            vy,
+            float(ts.Jtheta @ qd),
+            float(np.linalg.norm(qd)),
+            ts.r >= self.r_min,
+        )
+        qdot = np.zeros_like(q)
+        qdot[self.arm.idx] = qd
+        return qdot, H, info
+
+    def base_step(self, i: int, pose, ee: EndEffectorInfo) -> tuple[float, float, int]:
+        """The base's controller from what it knows of the end effector: ``(v, ω, phase)``."""
+        td = unwrap_near(ee.theta, self.theta_d_prev)
+        if ee.commanded:
             theta_d = td
         else:  # thesis: tdang = 0 makes θd = 0; improved: keep the last, leave it free
-            theta_d = self.theta_d_prev if improved else 0.0
+            theta_d = self.theta_d_prev if self.improved else 0.0
         self.theta_d_prev = theta_d
-        yd = ts.p[:2]
-        yd_dot = ts.J[:2] @ qd
-        v, w = io_linearisation(pose, yd, yd_dot, self.b, self.k_y)
+        v, w = io_linearisation(pose, (ee.px, ee.py), (ee.vx, ee.vy), self.b, self.k_y)
         th = pose[2]
         dist = math.hypot(
-            yd[0] - pose[0] - self.b * math.cos(th), yd[1] - pose[1] - self.b * math.sin(th)
+            ee.px - pose[0] - self.b * math.cos(th), ee.py - pose[1] - self.b * math.sin(th)
         )
-        if (
-            not self.switched
-            and float(np.linalg.norm(qd)) < self.switch_qdot
-            and dist < self.switch_distance
-        ):
+        if not self.switched and ee.qdot_norm < self.switch_qdot and dist < self.switch_distance:
             self.switched = True
             self.t_switch = i * self.dt
-            self.hold_xy = ts.p.copy()
+            self.hold_xy = np.array((ee.px, ee.py))
         if self.switched:
-            theta_d_dot = float(ts.Jtheta @ qd) if commanded else 0.0
-            if not improved:
+            theta_d_dot = ee.theta_dot if ee.commanded else 0.0
+            if not self.improved:
                 v, w = 0.0, rotate_in_place(th, theta_d, theta_d_dot, self.k_theta)
-            elif commanded:  # the shortest way round, by the wrapped heading error
+            elif ee.commanded:  # the shortest way round, by the wrapped heading error
                 v, w = (
                     0.0,
                     rotate_in_place(0.0, wrap_angle(theta_d - th), theta_d_dot, self.k_theta),
                 )
             else:
                 v, w = 0.0, 0.0
-        qdot = np.zeros_like(q)
-        qdot[arm.idx] = qd
-        cmd = Command(
-            qdot, _clip(v, self.v_max), _clip(w, self.omega_max), 2 if self.switched else 1, H=H
-        )
-        cmd.info["theta_d"] = theta_d
-        return cmd
+        return _clip(v, self.v_max), _clip(w, self.omega_max), 2 if self.switched else 1
+
+    def step(self, i: int, q: np.ndarray, pose, ts=None) -> Command:
+        """Both commands at tick ``i`` (``ts``: the task state at ``q``, if known)."""
+        if ts is None:
+            ts = task_state(self.arm, q)
+        qdot, H, ee = self.arm_step(i, q, ts, self.hold_xy if self.switched else None)
+        v, w, phase = self.base_step(i, pose, ee)
+        return Command(qdot, v, w, phase, H=H)
 
 
 @dataclass
