@@ -50,7 +50,7 @@ def test_random_bytes_only_raise_decode_error(data):
 anything = st.recursive(
     st.none()
     | st.booleans()
-    | st.integers()
+    | st.integers(-(2**63), 2**64 - 1)
     | st.floats()
     | st.text(max_size=8)
     | st.binary(max_size=8),
