@@ -258,6 +258,8 @@ class ConstantVelocityKF(_Estimator):
         else:
             for _ in range(self._steps(self.t_post, t)):
                 kf.predict()
+            z = z.copy()
+            z[2] = kf.x[2] + wrap_angle(float(z[2] - kf.x[2]))  # heading on the filter's branch
             kf.update(z)
         self.t_post = t
         return True

@@ -549,6 +549,11 @@ def simulate(
     """Run a whole scenario in one process and return its trajectory and summary."""
     t0 = time.perf_counter()
     st = setup(sc, scheme, arm_law, base_model, planner, variant)
+    from common.network import network_config, simulate_networked
+
+    cfg = network_config(sc)
+    if not cfg.plain:
+        return simulate_networked(st, cfg)
     ctl, rec = st.controller, Recorder(st)
     dt = ctl.dt
     q = st.arm.q0.copy()
