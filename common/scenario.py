@@ -268,6 +268,15 @@ SCHEMA: dict = {
         "offline_xy_tolerance": F("float", 0.005, "offline: base distance to its goal (m)", **POS),
         "heading_tolerance": F("float", 0.01, "heading error allowed (rad)", **POS),
         "arm_tolerance": F("float", 1e-3, "arm z and φ errors allowed (m, rad)", **POS),
+        "meet_xy": F(
+            "float",
+            0.01,
+            "'met' and time to rendezvous: xy error allowed beyond the expected offset (m)",
+            **POS,
+        ),
+        "meet_heading": F(
+            "float", 0.02, "'met' and time to rendezvous: heading error (rad)", **POS
+        ),
     },
 }
 

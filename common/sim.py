@@ -470,6 +470,68 @@ class Recorder:
         return {k: v[: self.rows] for k, v in self.T.items()}
 
 
+def rendezvous_metrics(st: Setup, T: dict) -> dict:
+    """Time to rendezvous, transient tracking error, control effort, and whether the run
+    oscillated or diverged, from a trajectory.
+
+    - time to rendezvous: the first time after which the base stays within
+      ``success.meet_xy`` (beyond the offset ``b`` online) and ``success.meet_heading``
+      of its target (online: the end effector; offline: the planned goal pose);
+    - transient tracking error: RMS and max of the distance from the tracked point to
+      its target, from the first time it comes within 5 cm (online: until the switch);
+    - control effort: ∫(v² + ω²) dt of the base and ∫‖q̇‖² dt of the arm;
+    - oscillated: the base entered its tolerance band three times or more;
+    - diverged: a non-finite state, or the base ending farther than it started.
+    """
+    sc, ok = st.sc, st.sc.success
+    t, base, pe, ae = T["t"], T["base"], T["p_e"], T["a_e"]
+    dt = st.controller.dt
+    if st.scheme == "online":
+        b = sc.online.b
+        d = np.hypot(base[:, 0] - pe[:, 0], base[:, 1] - pe[:, 1]) - b
+        head = np.angle(np.exp(1j * (np.arctan2(ae[:, 1], ae[:, 0]) - base[:, 2])))
+        free = np.hypot(ae[:, 0], ae[:, 1]) < sc.online.r_min
+        head = np.where(free, 0.0, head)
+        y = base[:, :2] + b * np.c_[np.cos(base[:, 2]), np.sin(base[:, 2])]
+        track = np.hypot(y[:, 0] - pe[:, 0], y[:, 1] - pe[:, 1])
+        t_sw = getattr(st.controller, "t_switch", None)
+        end = len(t) if t_sw is None else round(t_sw / dt) + 1
+    else:
+        g = st.plan.base_goal
+        d = np.hypot(base[:, 0] - g[0], base[:, 1] - g[1])
+        head = np.angle(np.exp(1j * (base[:, 2] - g[2])))
+        track = d
+        end = len(t)
+    inside = (d <= ok.meet_xy) & (np.abs(head) <= ok.meet_heading)
+    if inside[-1]:
+        outside = np.flatnonzero(~inside)
+        ttr = float(t[outside[-1] + 1]) if outside.size else float(t[0])
+    else:
+        ttr = None
+    near = np.flatnonzero(track[:end] <= 0.05)
+    window = track[near[0] : end] if near.size else np.array([])
+    entries = int(np.sum(inside[1:] & ~inside[:-1]) + (1 if inside[0] else 0))
+    finite = bool(np.all(np.isfinite(base)) and np.all(np.isfinite(T["q"])))
+    return {
+        "met": bool(inside[-1]),
+        "time_to_rendezvous": ttr,
+        "tracking_error": {
+            "rms": float(np.sqrt(np.mean(window**2))) if window.size else None,
+            "max": float(window.max()) if window.size else None,
+            "from": float(t[near[0]]) if near.size else None,
+        },
+        "control_effort": {
+            "base": float(np.sum(T["v"] ** 2 + T["omega"] ** 2) * dt),
+            "arm": float(np.sum(T["qdot"] ** 2) * dt),
+        },
+        "oscillated": entries >= 3,
+        "band_entries": entries,
+        "diverged": (not finite) or bool(d[-1] > d[0] + 1e-9),
+        "final_xy_error": float(d[-1]),
+        "final_heading_error": float(head[-1]),
+    }
+
+
 def summarize(st: Setup, T: dict, elapsed: float) -> dict:
     """The summary of a (complete or partial) trajectory."""
     sc, scheme = st.sc, st.scheme
@@ -527,6 +589,8 @@ def summarize(st: Setup, T: dict, elapsed: float) -> dict:
         },
         "elapsed_s": elapsed,
     }
+    if len(T["t"]) > 1:
+        summary["metrics"] = rendezvous_metrics(st, T)
     if plan is not None:
         summary["plan"] = {k: v for k, v in plan.to_dict().items() if k != "elapsed_s"}
         g = plan.base_goal
