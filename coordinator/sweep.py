@@ -1,0 +1,257 @@
+"""``rendezvous sweep``: a grid of networked runs (scheme × mode × delay × drop ×
+estimator × seed) on both cores, with a table (CSV, JSON, Markdown) and heatmaps.
+
+Each run is the in-process networked simulation (:func:`common.sim.simulate` with the
+run's faults), which the distributed agents reproduce exactly for the same seeds; the
+fault-free run of each (scheme, mode, estimator) is the baseline of its time to
+rendezvous.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+import multiprocessing as mp
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["SweepGrid", "run_sweep"]
+
+
+@dataclass(frozen=True)
+class SweepGrid:
+    schemes: tuple = ("online", "offline")
+    modes: tuple = ("centralized", "decentralized")
+    delays_ms: tuple = (0.0, 100.0, 200.0)
+    drops: tuple = (0.0, 0.3)
+    estimators: tuple = ("none", "kf")
+    seeds: tuple = (0, 1)
+    jitter_ms: float = 0.0
+    burst: float = 1.0
+    variant: str = "improved"
+    overrides: tuple = ()
+
+    def jobs(self) -> list[dict]:
+        out = []
+        for scheme, mode, delay, drop, est, seed in itertools.product(
+            self.schemes, self.modes, self.delays_ms, self.drops, self.estimators, self.seeds
+        ):
+            out.append(
+                {"scheme": scheme, "mode": mode, "delay_ms": delay, "drop": drop,
+                 "estimator": est, "seed": seed}
+            )  # fmt: skip
+        return out
+
+
+def _run_one(args) -> dict:
+    job, grid = args
+    from common.scenario import load_scenario
+    from common.sim import simulate
+
+    ov = [
+        *grid.overrides,
+        f'network.mode="{job["mode"]}"',
+        f'network.estimator="{job["estimator"]}"',
+        f"network.seed={job['seed']}",
+        f"faults.delay={job['delay_ms'] / 1000.0}",
+        f"faults.jitter={grid.jitter_ms / 1000.0}",
+        f"faults.drop={job['drop']}",
+        f"faults.burst={grid.burst}",
+    ]
+    sc = load_scenario(f"thesis-{job['scheme']}", overrides=ov)
+    t0 = time.perf_counter()
+    r = simulate(sc, job["scheme"], variant=grid.variant)
+    s, m = r.summary, r.summary["metrics"]
+    te = m["tracking_error"]
+    return {
+        **job,
+        "met": m["met"],
+        "success": s["rendezvous"]["success"],
+        "time_to_rendezvous": m["time_to_rendezvous"],
+        "final_xy_error": m["final_xy_error"],
+        "final_heading_error": m["final_heading_error"],
+        "tracking_rms": te["rms"],
+        "tracking_max": te["max"],
+        "effort_base": m["control_effort"]["base"],
+        "effort_arm": m["control_effort"]["arm"],
+        "oscillated": m["oscillated"],
+        "stalled": m.get("stalled", False),
+        "diverged": m["diverged"],
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+def _progress(done: int, total: int, t0: float, stream=sys.stderr) -> None:
+    width = 30
+    filled = int(width * done / total)
+    rate = done / max(time.perf_counter() - t0, 1e-9)
+    eta = (total - done) / rate if rate > 0 else float("nan")
+    line = f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} runs, ETA {eta:5.0f} s"
+    if stream.isatty():
+        stream.write(line + ("\n" if done == total else ""))
+    elif done == total or done % max(1, total // 10) == 0:
+        stream.write(line.strip("\r") + "\n")
+    stream.flush()
+
+
+def run_sweep(grid: SweepGrid, workers: int = 2, progress=True) -> list[dict]:
+    """All the grid's runs, ``workers`` processes at a time; rows in grid order."""
+    jobs = grid.jobs()
+    t0 = time.perf_counter()
+    rows: list = [None] * len(jobs)
+    ctx = mp.get_context("fork" if sys.platform == "linux" else "spawn")
+    with ctx.Pool(processes=max(1, workers)) as pool:
+        for done, (k, row) in enumerate(
+            pool.imap_unordered(_indexed, [(k, (job, grid)) for k, job in enumerate(jobs)]), 1
+        ):
+            rows[k] = row
+            if progress:
+                _progress(done, len(jobs), t0)
+    _add_ratios(rows)
+    return rows
+
+
+def _indexed(item):
+    k, args = item
+    return k, _run_one(args)
+
+
+def _add_ratios(rows: list[dict]) -> None:
+    """Time to rendezvous relative to the fault-free run of the same scheme, mode,
+    estimator and seed."""
+    base = {
+        (r["scheme"], r["mode"], r["estimator"], r["seed"]): r["time_to_rendezvous"]
+        for r in rows
+        if r["delay_ms"] == 0 and r["drop"] == 0
+    }
+    for r in rows:
+        b = base.get((r["scheme"], r["mode"], r["estimator"], r["seed"]))
+        ttr = r["time_to_rendezvous"]
+        r["ttr_ratio"] = ttr / b if (ttr is not None and b) else None
+
+
+def write_table(rows: list[dict], out: Path) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    keys = list(rows[0].keys())
+    with (out / "sweep.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    (out / "sweep.json").write_text(json.dumps(rows, indent=1) + "\n")
+    md = markdown(rows)
+    (out / "table.md").write_text(md)
+    return {
+        "csv": str(out / "sweep.csv"),
+        "json": str(out / "sweep.json"),
+        "markdown": str(out / "table.md"),
+    }
+
+
+def _key(r) -> tuple:
+    return (r["scheme"], r["mode"], r["estimator"], r["delay_ms"], r["drop"])
+
+
+def _groups(rows):
+    g: dict = {}
+    for r in rows:
+        g.setdefault((r["scheme"], r["mode"], r["estimator"], r["delay_ms"], r["drop"]), []).append(
+            r
+        )
+    return g
+
+
+def _median(vals):
+    vals = [v for v in vals if v is not None and math.isfinite(v)]
+    return float(np.median(vals)) if vals else None
+
+
+def markdown(rows: list[dict]) -> str:
+    """One line per (scheme, mode, estimator, delay, drop): over the seeds, how many met
+    (1 cm, 0.02 rad), the median final xy error, time to rendezvous and its ratio to the
+    fault-free run, the median transient RMS."""
+    lines = [
+        "| scheme | mode | estimator | delay (ms) | drop | met | final xy (mm) "
+        "| time to rendezvous (s) | vs fault-free | transient RMS (mm) |",
+        "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for (scheme, mode, est, delay, drop), rs in _groups(rows).items():
+        met = sum(r["met"] for r in rs)
+        fx = _median([abs(r["final_xy_error"]) for r in rs])
+        ttr = _median([r["time_to_rendezvous"] for r in rs])
+        ratio = _median([r["ttr_ratio"] for r in rs])
+        tr = _median([r["tracking_rms"] for r in rs])
+
+        def fmt(v, scale=1.0, nd=2):
+            return "—" if v is None else f"{v * scale:.{nd}f}"
+
+        lines.append(
+            f"| {scheme} | {mode} | {est} | {delay:g} | {drop:g} | {met}/{len(rs)} | "
+            f"{fmt(fx, 1e3)} | {fmt(ttr)} | {fmt(ratio, 1.0, 3)} | {fmt(tr, 1e3)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def heatmaps(rows: list[dict], out: Path) -> list[str]:
+    """Per scheme: rows mode × estimator, columns final error, time to rendezvous,
+    transient error and success rate, each a delay × drop grid (mean over seeds)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    files = []
+    delays = sorted({r["delay_ms"] for r in rows})
+    drops = sorted({r["drop"] for r in rows})
+    metrics = (
+        ("final xy error (mm)", lambda r: abs(r["final_xy_error"]) * 1e3),
+        ("time to rendezvous (s)", lambda r: r["time_to_rendezvous"]),
+        (
+            "transient RMS (mm)",
+            lambda r: None if r["tracking_rms"] is None else r["tracking_rms"] * 1e3,
+        ),
+        ("met (1 cm, 0.02 rad) rate", lambda r: float(r["met"])),
+    )
+    for scheme in sorted({r["scheme"] for r in rows}):
+        combos = sorted({(r["mode"], r["estimator"]) for r in rows if r["scheme"] == scheme})
+        fig, axs = plt.subplots(
+            len(combos), len(metrics), figsize=(4 * len(metrics), 3 * len(combos)), squeeze=False
+        )
+        for i, (mode, est) in enumerate(combos):
+            for j, (name, f) in enumerate(metrics):
+                M = np.full((len(delays), len(drops)), np.nan)
+                for a, d in enumerate(delays):
+                    for b, p in enumerate(drops):
+                        vals = [
+                            f(r)
+                            for r in rows
+                            if (r["scheme"], r["mode"], r["estimator"], r["delay_ms"], r["drop"])
+                            == (scheme, mode, est, d, p)
+                        ]
+                        vals = [v for v in vals if v is not None]
+                        if vals:
+                            M[a, b] = float(np.mean(vals))
+                ax = axs[i, j]
+                im = ax.imshow(M, origin="lower", aspect="auto", cmap="viridis")
+                ax.set_xticks(range(len(drops)), [f"{p:g}" for p in drops])
+                ax.set_yticks(range(len(delays)), [f"{d:g}" for d in delays])
+                ax.set_xlabel("drop rate")
+                ax.set_ylabel("delay (ms)")
+                ax.set_title(f"{mode}, {est}: {name}", fontsize=9)
+                for a in range(len(delays)):
+                    for b in range(len(drops)):
+                        txt = "n/a" if np.isnan(M[a, b]) else f"{M[a, b]:.3g}"
+                        ax.text(b, a, txt, ha="center", va="center", color="w", fontsize=8)
+                fig.colorbar(im, ax=ax, shrink=0.8)
+        fig.suptitle(f"sweep: {scheme} scheme")
+        fig.tight_layout()
+        p = out / f"heatmap_{scheme}.png"
+        fig.savefig(p, dpi=90)
+        plt.close(fig)
+        files.append(str(p))
+    return files

@@ -1,0 +1,139 @@
+"""The networked simulation: faults, estimators, modes (seeded, in one process)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from common.errors import ConfigError
+from common.faults import FaultSpec, FaultyLink
+from common.network import CommandInbox, network_config
+from common.scenario import load_scenario
+from common.sim import simulate
+from coordinator.cli import main
+
+FAULTY = ["faults.delay=0.2", "faults.drop=0.3"]
+
+
+def run(scheme, *ov, variant="improved"):
+    return simulate(load_scenario(f"thesis-{scheme}", overrides=list(ov)), scheme, variant=variant)
+
+
+@pytest.fixture(scope="module")
+def plain_online():
+    return run("online")
+
+
+def test_no_faults_keeps_the_plain_path(plain_online):
+    """Zero faults with kf or decentralized still reach the same rendezvous."""
+    for ov in (
+        ['network.estimator="kf"'],
+        ['network.mode="decentralized"'],
+        ['network.mode="decentralized"', 'network.estimator="kf"'],
+    ):
+        r = run("online", *ov)
+        assert r.summary["rendezvous"]["success"]
+        assert r.summary["rendezvous"]["t_switch"] == plain_online.summary["rendezvous"]["t_switch"]
+        assert (
+            abs(
+                r.summary["rendezvous"]["xy_distance"]
+                - plain_online.summary["rendezvous"]["xy_distance"]
+            )
+            < 1e-5
+        )
+
+
+def test_decentralized_without_faults_equals_centralized_exactly(plain_online):
+    r = run("online", 'network.mode="decentralized"')
+    for key in ("q", "base", "v", "omega"):
+        np.testing.assert_array_equal(r.trajectory[key], plain_online.trajectory[key])
+
+
+@pytest.mark.parametrize("scheme", ["online", "offline"])
+@pytest.mark.parametrize("mode", ["centralized", "decentralized"])
+def test_with_the_estimator_both_modes_meet_at_200ms_30pct(scheme, mode):
+    base = run(scheme, f'network.mode="{mode}"', 'network.estimator="kf"')
+    r = run(scheme, f'network.mode="{mode}"', 'network.estimator="kf"', *FAULTY)
+    m, m0 = r.summary["metrics"], base.summary["metrics"]
+    assert m["met"], m  # within 1 cm and 0.02 rad
+    assert m["time_to_rendezvous"] <= 1.2 * m0["time_to_rendezvous"]
+    assert r.summary["network"]["links"]
+
+
+def test_naive_centralized_online_falls_behind():
+    m = run("online", *FAULTY).summary["metrics"]
+    assert not m["met"] and m["final_xy_error"] > 0.1
+
+
+def test_runs_are_seeded():
+    a = run("online", 'network.estimator="kf"', *FAULTY, "faults.jitter=0.05")
+    b = run("online", 'network.estimator="kf"', *FAULTY, "faults.jitter=0.05")
+    c = run("online", 'network.estimator="kf"', *FAULTY, "faults.jitter=0.05", "network.seed=3")
+    np.testing.assert_array_equal(a.trajectory["base"], b.trajectory["base"])
+    assert not np.array_equal(a.trajectory["base"], c.trajectory["base"])
+
+
+def test_a_dead_command_link_trips_the_watchdog():
+    r = run("online", 'faults.links=["base_cmd:drop=1"]')
+    s = r.summary
+    assert s["metrics"]["stalled"] is False  # never any command: the base never moves
+    np.testing.assert_array_equal(r.trajectory["base"][-1], r.trajectory["base"][0])
+    r = run("online", 'faults.links=["base_cmd:delay=0.8"]', "network.watchdog=0.5")
+    assert r.summary["network"]["watchdog_trips"] >= 1 and r.summary["metrics"]["stalled"]
+
+
+def test_command_inbox_applies_only_the_newest_fresh_command():
+    from common.network import _Msg
+
+    inbox = CommandInbox(FaultyLink(FaultSpec(), 0), 0.01, watchdog=0.05)
+    inbox.offer(_Msg(5, "new"), 0.05)
+    assert inbox.current(0.05).data == "new"
+    inbox.offer(_Msg(3, "old"), 0.03)  # arrives late, behind a newer one
+    inbox.offer(_Msg(5, "new"), 0.05)  # a duplicate
+    assert inbox.current(0.05).data == "new" and inbox.ignored == 2
+    assert inbox.current(0.10).data == "new"
+    assert inbox.current(0.11) is None and inbox.trips == 1  # too old: zero velocity
+
+
+def test_network_config_overrides_and_errors():
+    sc = load_scenario(
+        "thesis-online",
+        overrides=["faults.drop=0.1", 'faults.links=["arm_cmd:drop=0.5", "ee_state:delay=0.3"]'],
+    )
+    cfg = network_config(sc)
+    assert cfg.links["arm_cmd"].drop == 0.5 and cfg.links["base_cmd"].drop == 0.1
+    assert cfg.links["ee_state"].delay == 0.3
+    for bad in (
+        'faults.links=["nolink:drop=1"]',
+        'faults.links=["arm_cmd:speed=1"]',
+        'faults.links=["arm_cmd"]',
+        "faults.drop=2",
+    ):
+        with pytest.raises(ConfigError):
+            network_config(load_scenario("thesis-online", overrides=[bad]))
+
+
+def test_sweep_writes_its_table(tmp_path, capsys):
+    code = main(["sweep", "--schemes", "online", "--modes", "centralized,decentralized", "--delays-ms", "0,200",
+                 "--drops", "0,0.3", "--estimators", "none,kf", "--seeds", "0", "--out", str(tmp_path), "--json"])  # fmt: skip
+    assert code == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["runs"] == 16 and len(d["rows"]) == 16
+    assert (tmp_path / "sweep.csv").read_text().count("\n") == 17
+    assert (tmp_path / "heatmap_online.png").stat().st_size > 10_000
+    row = next(
+        r
+        for r in d["rows"]
+        if r["mode"] == "centralized"
+        and r["estimator"] == "kf"
+        and r["delay_ms"] == 200
+        and r["drop"] == 0.3
+    )
+    assert row["met"] and row["ttr_ratio"] <= 1.2
+    assert "| online | centralized | kf | 200 | 0.3 |" in (tmp_path / "table.md").read_text()
+
+
+def test_sweep_bad_arguments(capsys):
+    assert main(["sweep", "--drops", "2"]) == 2
+    assert main(["sweep", "--modes", "anarchic"]) == 2
+    assert main(["sweep", "--delays-ms", "x"]) == 2
