@@ -68,7 +68,10 @@ class ArmAdapter:
         self.applied = np.zeros(self.nq)
 
     def apply(self, cmd: ArmCommand) -> None:
-        self.applied = np.array(cmd.qdot)
+        self.set(np.array(cmd.qdot))
+
+    def set(self, qdot) -> None:
+        self.applied = np.asarray(qdot, dtype=float)
         self.plant.command(self.applied)
 
     def zero(self) -> None:
@@ -95,18 +98,23 @@ class BaseAdapter:
 
     def __init__(self, plant):
         self.plant = plant
-        self.v = self.w = 0.0
+        self.v = self.w = self.steer = 0.0
+        self.phase = 1
 
     def apply(self, cmd: BaseCommand) -> None:
-        self.v, self.w = cmd.v, cmd.w
-        self.plant.command(cmd.v, cmd.w, cmd.steer)
+        self.set((cmd.v, cmd.w, cmd.steer))
+
+    def set(self, values) -> None:
+        self.v, self.w, self.steer = (float(x) for x in values)
+        self.plant.command(self.v, self.w, self.steer)
 
     def zero(self) -> None:
-        self.v = self.w = 0.0
+        self.v = self.w = self.steer = 0.0
         self.plant.command(0.0, 0.0, 0.0)
 
     def state(self, seq: int, tick: int) -> BaseState:
-        return BaseState("base", seq, tick, now_ns(), tuple(self.plant.read()), self.v, self.w)
+        pose = tuple(self.plant.read())
+        return BaseState("base", seq, tick, now_ns(), pose, self.v, self.w, self.steer, self.phase)
 
 
 @dataclass
@@ -131,8 +139,11 @@ class Stats:
 class Agent:
     """One robot's process logic over a :class:`~common.transport.Bus`."""
 
-    def __init__(self, adapter, bus, opts: AgentOptions, log=None):
+    def __init__(self, adapter, bus, opts: AgentOptions, log=None, policy=None):
+        from agents.policies import DirectPolicy
+
         self.a, self.bus, self.o = adapter, bus, opts
+        self.policy = policy if policy is not None else DirectPolicy(opts.role)
         self.keys = Keys(opts.pair)
         self.stats = Stats()
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
@@ -176,6 +187,8 @@ class Agent:
     def _stats_reply(self) -> bytes:
         with self._lock:
             d = self.stats.to_dict()
+        d["policy"] = type(self.policy).__name__
+        d["network"] = self.policy.stats()
         d["role"] = self.o.role
         d["clock"] = self.o.clock
         return msgpack.packb(d, use_bin_type=True)
@@ -257,7 +270,11 @@ class Agent:
                 self._send_state(k)
                 continue
             if cmd.tick == k:
-                self.a.apply(cmd)
+                values = self.policy.lockstep(k, cmd, self.o.dt)
+                if values is None:
+                    self.a.zero()
+                else:
+                    self.a.set(values)
                 self.a.plant.advance(self.o.dt)
                 k += 1
                 with self._lock:
@@ -275,6 +292,7 @@ class Agent:
         dt = self.o.dt
         k = 0
         latest = None
+        batch: list = []
         last_valid = time.monotonic()
         tripped = False
         t0 = time.monotonic()
@@ -297,13 +315,21 @@ class Agent:
                     return
                 if latest is None or cmd.seq > latest.seq:
                     latest = cmd
+                batch.append(cmd)
                 last_valid = time.monotonic()
             start = time.monotonic()
             jitter = start - target
             if jitter > dt:
                 with self._lock:
                     self.stats.missed_deadlines += math.floor(jitter / dt)
-            if (
+            if hasattr(self.policy, "wall"):  # commands through a faulted link, in real time
+                values = self.policy.wall([c for c in batch if c.mode == "run"], time.time())
+                batch.clear()
+                if values is None:
+                    self.a.zero()
+                else:
+                    self.a.set(values)
+            elif (
                 latest is not None
                 and latest.mode == "run"
                 and time.monotonic() - last_valid <= self.o.watchdog
@@ -337,7 +363,8 @@ def agent_parser(role: str) -> argparse.ArgumentParser:
     add_scenario_args(p, "thesis-offline")
     add_zenoh_args(
         p,
-        listen_help="endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable; default none)",
+        listen_help="endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable; default none: "
+        "the agent is then a Zenoh client of the endpoint it connects to)",
         connect_help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)",
     )
     p.add_argument(
@@ -360,6 +387,29 @@ def agent_parser(role: str) -> argparse.ArgumentParser:
         type=float,
         default=0.05,
         help="lockstep: re-publish the state after this many seconds of silence (default 0.05)",
+    )
+    g = p.add_argument_group(
+        "decentralized mode (network.mode = decentralized): the scheme this robot runs"
+    )
+    g.add_argument(
+        "--scheme", choices=("offline", "online"), default="online", help="default online"
+    )
+    g.add_argument(
+        "--variant", choices=("thesis", "improved"), default="thesis", help="online variant"
+    )
+    g.add_argument(
+        "--arm-law",
+        choices=("task-space", "z-nullspace", "redundancy", "joint-tracking"),
+        help="offline arm law",
+    )
+    g.add_argument(
+        "--planner", choices=("redundancy", "lagrange", "global"), help="offline planner"
+    )
+    p.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=30.0,
+        help="seconds to keep trying to reach the --connect endpoint (default 30)",
     )
     p.add_argument(
         "--exit-with-coordinator",
@@ -390,7 +440,11 @@ def main(role: str, make_adapter, argv=None) -> int:
             retransmit=args.retransmit,
             exit_with_coordinator=args.exit_with_coordinator,
         )
-        bus = ZenohBus(zenoh_config(args.listen, args.connect, args.zenoh_config))
+        # an agent that only connects is a client of what it connects to (the coordinator
+        # or a router), which then routes between the agents too; one that listens is a peer
+        mode = "peer" if args.listen else "client"
+        conf = lambda: zenoh_config(args.listen, args.connect, args.zenoh_config, mode=mode)  # noqa: E731
+        bus = _open_with_retry(ZenohBus, conf, args.connect_timeout, role)
     except ConfigError as exc:
         print(f"rendezvous agent {role}: error: {exc}", file=sys.stderr)
         return 2
@@ -398,8 +452,57 @@ def main(role: str, make_adapter, argv=None) -> int:
         print(f"rendezvous agent {role}: error: {exc}", file=sys.stderr)
         return 1
     try:
-        agent = Agent(adapter, bus, opts)
+        policy = make_policy(role, sc, args, bus, Keys(args.pair), adapter, opts)
+        agent = Agent(adapter, bus, opts, policy=policy)
         agent.install_signal_handlers()
         return agent.run()
+    except RendezvousError as exc:
+        print(f"rendezvous agent {role}: error: {exc}", file=sys.stderr)
+        return 2
     finally:
         bus.close()
+
+
+def _open_with_retry(bus_cls, conf, timeout: float, role: str):
+    """Open the session, retrying while the endpoint it connects to is not up yet (a
+    client cannot open without it): the agent may start before its coordinator."""
+    from common.transport import TransportError
+
+    deadline = time.monotonic() + timeout
+    said = False
+    while True:
+        try:
+            return bus_cls(conf())
+        except TransportError:
+            if time.monotonic() >= deadline:
+                raise
+            if not said and time.monotonic() > deadline - timeout + 3.0:
+                print(
+                    f"[{role}] waiting for the endpoint to come up ...", file=sys.stderr, flush=True
+                )
+                said = True
+            time.sleep(0.2)
+
+
+def make_policy(role: str, sc, args, bus, keys, adapter, opts):
+    """What the agent applies each tick: the command as it came (no network in the
+    loop), the command through its faulted link (centralized), or its own half of the
+    scheme (decentralized)."""
+    from agents.policies import ArmLocalPolicy, BaseLocalPolicy, DirectPolicy, InboxPolicy
+    from common.errors import ConfigError
+    from common.network import network_config
+
+    cfg = network_config(sc)
+    if cfg.plain:
+        return DirectPolicy(role)
+    if cfg.mode == "centralized":
+        return InboxPolicy(role, cfg, sc.sim.dt)
+    if opts.clock != "sim":
+        raise ConfigError("the decentralized mode runs under the sim clock")
+    from common.sim import setup
+
+    base = getattr(args, "base", None)
+    st = setup(sc, args.scheme, args.arm_law, base, args.planner, args.variant)
+    if role == "arm":
+        return ArmLocalPolicy(bus, keys, st, cfg, adapter.plant.read)
+    return BaseLocalPolicy(bus, keys, st, cfg, adapter.plant.read, adapter, sc.sim.dt)

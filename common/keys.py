@@ -59,6 +59,11 @@ class Keys:
         """Queryable with ``role``'s transport and clock statistics."""
         return f"{self.prefix}/{role}/stats"
 
+    def peer(self, stream: str) -> str:
+        """Decentralized robot-to-robot streams: ``ee_state`` (arm → base) and
+        ``base_phase`` (base → arm)."""
+        return f"{self.prefix}/peer/{stream}"
+
     @property
     def meeting_point(self) -> str:
         """Queryable with the planned meeting point (offline scheme)."""

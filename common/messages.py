@@ -19,6 +19,8 @@ __all__ = [
     "BaseCommand",
     "BaseState",
     "DecodeError",
+    "EEState",
+    "PhaseState",
     "decode",
     "encode",
     "now_ns",
@@ -26,7 +28,9 @@ __all__ = [
 
 SCHEMA_VERSION = 1
 MAX_PAYLOAD = 4096  # bytes; the largest valid message is a few hundred
-MODES = ("run", "stop", "shutdown")
+MODES = ("run", "tick", "stop", "shutdown")
+"""Command modes: ``run`` apply this velocity; ``tick`` (decentralized lockstep) advance
+one tick under your own law; ``stop`` zero velocity; ``shutdown`` exit."""
 _MAX_INT = 2**62
 
 
@@ -57,9 +61,37 @@ class ArmState(_Header):
 @dataclass(frozen=True)
 class BaseState(_Header):
     pose: tuple = ()  # x, y, θ
-    v: float = 0.0
+    v: float = 0.0  # the velocities applied during the last tick
     w: float = 0.0
+    steer: float = 0.0
+    phase: int = 1  # the base controller's phase during the last tick (decentralized)
     TYPE = "base_state"
+
+
+@dataclass(frozen=True)
+class EEState(_Header):
+    """Decentralized: what the arm tells the base of its end effector each tick."""
+
+    px: float = 0.0
+    py: float = 0.0
+    theta: float = 0.0  # atan2(aey, aex)
+    vx: float = 0.0  # Jp q̇
+    vy: float = 0.0
+    theta_dot: float = 0.0  # θ̇d (4.29)
+    qdot_norm: float = 0.0
+    commanded: int = 1  # 1 when θd is defined (r >= r_min)
+    TYPE = "ee_state"
+
+
+@dataclass(frozen=True)
+class PhaseState(_Header):
+    """Decentralized: the base's phase each tick, and the agreed meeting point once
+    switched (``switched`` = 0 or 1)."""
+
+    switched: int = 0
+    hold_x: float = 0.0
+    hold_y: float = 0.0
+    TYPE = "base_phase"
 
 
 @dataclass(frozen=True)
@@ -78,7 +110,9 @@ class BaseCommand(_Header):
     TYPE = "base_cmd"
 
 
-_TYPES = {cls.TYPE: cls for cls in (ArmState, BaseState, ArmCommand, BaseCommand)}
+_TYPES = {
+    cls.TYPE: cls for cls in (ArmState, BaseState, ArmCommand, BaseCommand, EEState, PhaseState)
+}
 
 
 @dataclass
@@ -86,13 +120,19 @@ class _Spec:
     vectors: dict = field(default_factory=dict)  # name -> length (None: any, set by decoder)
     scalars: tuple = ()
     strings: dict = field(default_factory=dict)  # name -> allowed values
+    flags: dict = field(default_factory=dict)  # name -> allowed small integers
 
 
 _SPECS = {
     "arm_state": _Spec(vectors={"q": None, "qdot": None}),
-    "base_state": _Spec(vectors={"pose": 3}, scalars=("v", "w")),
+    "base_state": _Spec(vectors={"pose": 3}, scalars=("v", "w", "steer"), flags={"phase": (1, 2)}),
     "arm_cmd": _Spec(vectors={"qdot": None}, strings={"mode": MODES}),
     "base_cmd": _Spec(scalars=("v", "w", "steer"), strings={"mode": MODES}),
+    "ee_state": _Spec(
+        scalars=("px", "py", "theta", "vx", "vy", "theta_dot", "qdot_norm"),
+        flags={"commanded": (0, 1)},
+    ),
+    "base_phase": _Spec(scalars=("hold_x", "hold_y"), flags={"switched": (0, 1)}),
 }
 
 
@@ -146,6 +186,7 @@ def decode(payload: bytes, expected: type, nq: int | None = None):
         *spec.vectors,
         *spec.scalars,
         *spec.strings,
+        *spec.flags,
     }
     extra = set(d) - known
     if extra:
@@ -174,7 +215,12 @@ def decode(payload: bytes, expected: type, nq: int | None = None):
         fields[name] = _float(d, name)
     for name, allowed in spec.strings.items():
         v = d.get(name)
-        if v not in allowed:
+        if not isinstance(v, str) or v not in allowed:
+            raise DecodeError(f"field {name!r} must be one of {allowed}, got {v!r}")
+        fields[name] = v
+    for name, allowed in spec.flags.items():
+        v = d.get(name)
+        if isinstance(v, bool) or not isinstance(v, int) or v not in allowed:
             raise DecodeError(f"field {name!r} must be one of {allowed}, got {v!r}")
         fields[name] = v
     return expected(**fields)

@@ -114,27 +114,28 @@ class CommandInbox:
     """An agent's view of its command stream through a faulted link.
 
     ``offer(msg, t_sent)`` for every message that arrives; ``current(now)`` returns the
-    newest command delivered by ``now`` whose age is within ``watchdog``, else None
-    (zero velocity). Messages must have a ``tick`` attribute (their send tick).
+    newest command (by send time) delivered by ``now`` whose age is within ``watchdog``,
+    else None (zero velocity). Older and duplicate deliveries are ignored and counted.
     """
 
     def __init__(self, link: FaultyLink, dt: float, watchdog: float):
         self.link, self.dt, self.watchdog = link, dt, watchdog
         self.latest = None
+        self.t_latest = -math.inf
         self.ignored = 0
         self.trips = 0
         self._tripped = False
 
     def offer(self, msg, t_sent: float) -> None:
-        self.link.offer(msg, t_sent)
+        self.link.offer((t_sent, msg), t_sent)
 
     def current(self, now: float):
-        for m in self.link.ready(now):
-            if self.latest is None or m.tick > self.latest.tick:
-                self.latest = m
+        for t_sent, m in self.link.ready(now):
+            if t_sent > self.t_latest:
+                self.latest, self.t_latest = m, t_sent
             else:
                 self.ignored += 1  # older than what we have, or a duplicate
-        if self.latest is None or now - self.latest.tick * self.dt > self.watchdog + 1e-9:
+        if self.latest is None or now - self.t_latest > self.watchdog + 1e-9:
             if self.latest is not None and not self._tripped:
                 self.trips += 1
             self._tripped = self.latest is not None
@@ -152,17 +153,18 @@ class StateView:
     def __init__(self, link: FaultyLink, estimator, dt: float):
         self.link, self.est, self.dt = link, estimator, dt
 
-    def offer(self, msg, t_sent: float) -> None:
-        self.link.offer(msg, t_sent)
-
     def control(self, t: float, u) -> None:
         self.est.control(t, u)
+
+    def offer(self, msg, t_sent: float) -> None:
+        """A state message sent at ``t_sent`` arrives."""
+        self.link.offer((t_sent, msg), t_sent)
 
     def estimate(self, now: float, measure):
         """Fold in what was delivered by ``now`` (``measure(msg)`` → the measured
         vector) and return the estimate at ``now`` (None before the first message)."""
-        for m in self.link.ready(now):
-            self.est.update(measure(m), m.tick * self.dt)
+        for t_sent, m in self.link.ready(now):
+            self.est.update(measure(m), t_sent)
         return self.est.estimate(now)
 
     def stats(self) -> dict:
@@ -321,18 +323,20 @@ def _decentralized(st: Setup, cfg: NetworkConfig):
         if online:
             for m in phase_link.ready(t):
                 if arm_hold is None and m.data is not None:
-                    arm_hold = m.data  # the agreed meeting point
-            qdot, H, info = ctl.arm_step(i, q, ts, arm_hold)
+                    arm_hold = np.asarray(m.data)  # the agreed meeting point
+            qdot, _, info = ctl.arm_step(i, q, ts, arm_hold)
+            H = None  # recorded as the objective at q, as a distributed coordinator does
             ee_view.offer(_Msg(i, info), t)
             ee = ee_view.estimate(t)
             if ee is None:  # nothing heard of the arm yet
                 v, w, phase = 0.0, 0.0, 1
             else:
                 v, w, phase = ctl.base_step(i, pose, ee)
-            if ctl.switched:
-                phase_link.offer(_Msg(i, ctl.hold_xy), t)
+            # the base tells its phase every tick (and, once switched, where to hold)
+            phase_link.offer(_Msg(i, ctl.hold_xy if ctl.switched else None), t)
         else:
-            qdot, H = ctl.arm_step(i, q, ts)
+            qdot, _ = ctl.arm_step(i, q, ts)
+            H = None
             for _ in req_link.ready(t):  # the arm answers every request it hears
                 rep_link.offer(_Msg(i, st.plan.base_goal), t)
             for m in rep_link.ready(t):
@@ -345,10 +349,12 @@ def _decentralized(st: Setup, cfg: NetworkConfig):
                 ctl.set_goal(goal)
                 goal_known = True
             if goal_known:
-                v, w, phase, _ = ctl.base_step(pose)
+                v, w, phase, steer = ctl.base_step(pose)
             else:
-                v, w, phase = 0.0, 0.0, 1
-        rec.command(i, Command(qdot, v, w, phase, 0.0, H), ts)
+                v, w, phase, steer = 0.0, 0.0, 1, 0.0
+        if online:
+            steer = 0.0
+        rec.command(i, Command(qdot, v, w, phase, steer, H), ts)
         q = arm_plant_step(q, qdot, dt, st.limits)
         pose = base_plant_step(pose, v, w, dt)
     extra = {"links": {"ee_state": ee_view.stats(), "base_phase": phase_link.stats.to_dict()}}

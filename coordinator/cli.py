@@ -119,6 +119,7 @@ def cmd_simulate(args) -> int:
 
     if args.scenario is None and args.config is None:
         args.scenario = f"thesis-{args.scheme}"
+    _network_overrides(args)
     sc = _scenario(args)
     res = simulate(
         sc,
@@ -187,6 +188,16 @@ def _scenario_argv(args) -> list[str]:
     return out
 
 
+def _scheme_argv(scheme, variant, arm_law, planner) -> list[str]:
+    """What a decentralized agent must know of the scheme to run its half."""
+    out = ["--scheme", scheme, "--variant", variant]
+    if arm_law:
+        out += ["--arm-law", arm_law]
+    if planner:
+        out += ["--planner", planner]
+    return out
+
+
 def run_scheme(args, sc, scheme: str, variant: str, arm_law=None, base=None, planner=None):
     """Set up a scheme and run it as distributed agents; returns (trajectory, summary, setup)."""
     from common.keys import validate_pair
@@ -209,7 +220,7 @@ def run_scheme(args, sc, scheme: str, variant: str, arm_law=None, base=None, pla
         tick_timeout=args.tick_timeout,
         retransmit=args.retransmit,
         watchdog=args.watchdog,
-        agent_args=_scenario_argv(args),
+        agent_args=[*_scenario_argv(args), *_scheme_argv(scheme, variant, arm_law, planner)],
     )
     T, summary = run_distributed(st, opts)
     return T, summary, st
@@ -234,6 +245,7 @@ def cmd_run(args) -> int:
 
     if args.scenario is None and args.config is None:
         args.scenario = f"thesis-{args.scheme}"
+    _network_overrides(args)
     sc = _scenario(args)
     _sigterm_as_exception()
     try:
@@ -513,6 +525,61 @@ def _add_simulate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    g = p.add_argument_group(
+        "network between the robots (each flag sets a scenario key: network.* / faults.*)"
+    )
+    g.add_argument(
+        "--mode",
+        choices=("centralized", "decentralized"),
+        help="centralized: the coordinator closes both loops; decentralized: each robot runs "
+        "its own law from what it hears of the other (network.mode)",
+    )
+    g.add_argument(
+        "--estimator",
+        choices=("none", "kf"),
+        help="none: hold the last message; kf: Kalman prediction to now (network.estimator)",
+    )
+    g.add_argument("--delay-ms", type=float, help="fixed delay of every link (faults.delay)")
+    g.add_argument("--jitter-ms", type=float, help="uniform ± jitter of every link (faults.jitter)")
+    g.add_argument("--drop", type=float, help="loss rate of every link (faults.drop)")
+    g.add_argument(
+        "--burst", type=float, help="mean loss burst length, Gilbert-Elliott (faults.burst)"
+    )
+    g.add_argument("--duplicate", type=float, help="duplication probability (faults.duplicate)")
+    g.add_argument("--reorder", type=float, help="hold-back probability (faults.reorder)")
+    g.add_argument("--seed", type=int, help="seed of the fault streams (network.seed)")
+    g.add_argument(
+        "--link",
+        action="append",
+        default=[],
+        metavar="LINK:KEY=VALUE",
+        help="per-link override, e.g. --link arm_cmd:drop=0.5 --link ee_state:delay=0.3 "
+        "(links: arm_state, base_state, arm_cmd, base_cmd, ee_state, base_phase; delays in s)",
+    )
+
+
+def _network_overrides(args) -> None:
+    """Turn the network flags into scenario overrides (so spawned agents get them too)."""
+    ov = []
+    if getattr(args, "mode", None):
+        ov.append(f'network.mode="{args.mode}"')
+    if getattr(args, "estimator", None):
+        ov.append(f'network.estimator="{args.estimator}"')
+    for flag, key, scale in (
+        ("delay_ms", "faults.delay", 1e-3), ("jitter_ms", "faults.jitter", 1e-3),
+        ("drop", "faults.drop", 1.0), ("burst", "faults.burst", 1.0),
+        ("duplicate", "faults.duplicate", 1.0), ("reorder", "faults.reorder", 1.0),
+    ):  # fmt: skip
+        v = getattr(args, flag, None)
+        if v is not None:
+            if not math.isfinite(v):
+                raise ConfigError(f"--{flag.replace('_', '-')} must be finite")
+            ov.append(f"{key}={v * scale!r}")
+    if getattr(args, "seed", None) is not None:
+        ov.append(f"network.seed={args.seed}")
+    if getattr(args, "link", None):
+        ov.append("faults.links=" + json.dumps(list(args.link)))
+    args.overrides = [*args.overrides, *ov]
 
 
 # --------------------------------------------------------------------- parser

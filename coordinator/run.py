@@ -36,7 +36,7 @@ from common.messages import (
     encode,
     now_ns,
 )
-from common.sim import Recorder, Setup, summarize
+from common.sim import Command, OnlineController, Recorder, Setup, summarize
 from common.stats import percentiles
 
 __all__ = ["Coordinator", "RunFailedError", "RunOptions", "run_distributed"]
@@ -62,6 +62,7 @@ class RunOptions:
     watchdog: float = 0.5
     agent_args: list = field(default_factory=list)  # scenario arguments for spawned agents
     log: object = None
+    network: object = None  # common.network.NetworkConfig of the scenario
 
 
 class Coordinator:
@@ -94,7 +95,8 @@ class Coordinator:
         bus.subscribe(self.keys.state("arm"), self._on_state("arm", ArmState))
         bus.subscribe(self.keys.state("base"), self._on_state("base", BaseState))
         bus.watch(self.keys.alive_any, self._on_alive)
-        if st.plan is not None:
+        decentral = opts.network is not None and opts.network.mode == "decentralized"
+        if st.plan is not None and not decentral:  # decentralized: the arm serves it
             plan = {k: v for k, v in st.plan.to_dict().items()}
             payload = msgpack.packb(plan, use_bin_type=True)
             bus.queryable(self.keys.meeting_point, lambda: payload)
@@ -151,7 +153,7 @@ class Coordinator:
                 "coordinator", self.seq, tick, now_ns(), float(v), float(w), float(steer), mode
             )
         with self.cond:
-            if mode == "run" and self.o.clock == "sim":  # round trips mean something in lockstep
+            if mode in ("run", "tick") and self.o.clock == "sim":  # round trips: lockstep only
                 self.sent_at[(role, tick)] = time.perf_counter()
             self.counts["sent"] += 1
         self.pub[role](encode(msg))
@@ -194,58 +196,119 @@ class Coordinator:
         return {"reason": message, "agent": self.lost, "tick": rec.rows}
 
     def run_lockstep(self, rec: Recorder) -> dict | None:
-        """Lockstep ticks driven by the coordinator; returns a failure record or None."""
-        ctl, n = self.st.controller, rec.n
+        """Lockstep ticks driven by the coordinator; returns a failure record or None.
+
+        With no network in the loop the coordinator closes both loops on the states as
+        they come (bit-for-bit ``simulate``). With faults (centralized), the states pass
+        their faulted links and the estimator before the controller sees them, and the
+        agents pass the commands through theirs; the trajectory records the true states
+        and the velocities the agents really applied (sent back with their next state).
+        Decentralized, the coordinator only ticks the clock (mode ``tick``) and records.
+        """
+        from common.network import _Msg, _views
+
+        ctl, n, dt = self.st.controller, rec.n, self.st.controller.dt
+        cfg = self.o.network
+        plain = cfg is None or cfg.plain
+        central = plain or cfg.mode == "centralized"
+        if not plain and central:
+            self.views = _views(cfg, self.st, dt)
         self.running = True
         last = {"arm": None, "base": None}
+        mode = "run" if central else "tick"
+        prev = None  # (tick, task state, phase) waiting for the applied velocities
         for i in range(n + 1):
-            t_wait = time.monotonic()
-            last_resend = t_wait
-            with self.cond:
-                while not (i in self.states["arm"] and i in self.states["base"]):
-                    if self.lost is not None:
-                        return self._fail(rec, f"the {self.lost} agent disappeared at tick {i}")
-                    now = time.monotonic()
-                    if now - t_wait > self.o.tick_timeout:
-                        silent = [r for r in ROLES if i not in self.states[r]]
-                        self.lost = silent[0]
-                        return self._fail(
-                            rec, f"no state for tick {i} from the {', '.join(silent)} agent within "
-                            f"{self.o.tick_timeout:g} s"
-                        )  # fmt: skip
-                    if i > 0 and now - last_resend > self.o.retransmit:
-                        # a command may have been lost: send the previous tick's again
-                        self.cond.release()
-                        try:
-                            for role in ROLES:
-                                if i not in self.states[role]:
-                                    self._send(role, i - 1, last[role])
-                                    self.counts["retransmits"] += 1
-                        finally:
-                            self.cond.acquire()
-                        last_resend = now
-                    self.cond.wait(timeout=self.o.retransmit)
-                a = self.states["arm"].pop(i)
-                b = self.states["base"].pop(i)
-                for role in ROLES:  # forget older ticks (duplicates)
-                    for t in [t for t in self.states[role] if t < i]:
-                        del self.states[role][t]
+            got = self._wait_states(i, rec, last, mode)
+            if isinstance(got, dict):
+                return got
+            a, b = got
             q = np.array(a.q)
             pose = b.pose
+            if prev is not None:
+                j, ts_j, phase_j = prev
+                applied = Command(
+                    np.array(a.qdot), b.v, b.w, phase_j if central else b.phase, b.steer
+                )
+                rec.command(j, applied, ts_j)
             ts = rec.state(i, q, pose)
             if i == n:
                 break
-            cmd = ctl.step(i, q, pose, ts)
-            rec.command(i, cmd, ts)
+            t = i * dt
+            if plain:
+                cmd = ctl.step(i, q, pose, ts)
+                rec.command(i, cmd, ts)
+            elif central:
+                arm_view, base_view = self.views
+                arm_view.offer(_Msg(i, q.copy()), t)
+                base_view.offer(_Msg(i, pose), t)
+                q_est = arm_view.estimate(t, lambda m: m.data)
+                pose_est = base_view.estimate(t, lambda m: m.data)
+                if q_est is None or pose_est is None:
+                    cmd = Command(np.zeros_like(q), 0.0, 0.0)
+                else:
+                    cmd = ctl.step(i, q_est, tuple(pose_est))
+                arm_view.control(t, cmd.qdot)
+                base_view.control(t, (cmd.v, cmd.w))
+                prev = (i, ts, cmd.phase)
+            else:
+                cmd = None
+                prev = (i, ts, 1)
             last = {"arm": cmd, "base": cmd}
-            self._send("arm", i, cmd)
-            self._send("base", i, cmd)
+            self._send("arm", i, cmd, mode)
+            self._send("base", i, cmd, mode)
+        if not central and isinstance(ctl, OnlineController):
+            sw = np.flatnonzero(rec.T["phase"][: rec.rows] == 2)
+            ctl.t_switch = float(sw[0] * dt) if sw.size else None
         self.running = False
         return None
 
+    def _wait_states(self, i: int, rec: Recorder, last: dict, mode: str):
+        """Both agents' states of tick ``i`` (re-sending the previous tick's messages when
+        they are late), or a failure record."""
+        t_wait = time.monotonic()
+        last_resend = t_wait
+        with self.cond:
+            while not (i in self.states["arm"] and i in self.states["base"]):
+                if self.lost is not None:
+                    return self._fail(rec, f"the {self.lost} agent disappeared at tick {i}")
+                now = time.monotonic()
+                if now - t_wait > self.o.tick_timeout:
+                    silent = [r for r in ROLES if i not in self.states[r]]
+                    self.lost = silent[0]
+                    return self._fail(
+                        rec, f"no state for tick {i} from the {', '.join(silent)} agent within "
+                        f"{self.o.tick_timeout:g} s"
+                    )  # fmt: skip
+                if i > 0 and now - last_resend > self.o.retransmit:
+                    # a command may have been lost: send the previous tick's again
+                    self.cond.release()
+                    try:
+                        for role in ROLES:
+                            if i not in self.states[role]:
+                                self._send(role, i - 1, last[role], mode)
+                                self.counts["retransmits"] += 1
+                    finally:
+                        self.cond.acquire()
+                    last_resend = now
+                self.cond.wait(timeout=self.o.retransmit)
+            a = self.states["arm"].pop(i)
+            b = self.states["base"].pop(i)
+            for role in ROLES:  # forget older ticks (duplicates)
+                for t in [t for t in self.states[role] if t < i]:
+                    del self.states[role][t]
+        return a, b
+
     def run_wall(self, rec: Recorder) -> dict | None:
-        """Real time at 1/dt: the newest states in, both commands out, every tick."""
+        """Real time at 1/dt: the newest states in, both commands out, every tick. With
+        faults, every state received passes its faulted link and the estimator (in real
+        time, from its send timestamp) before the controller sees it."""
+        from common.network import _Msg, _views
+
         ctl, n, dt = self.st.controller, rec.n, self.st.controller.dt
+        cfg = self.o.network
+        plain = cfg is None or cfg.plain
+        if not plain:
+            self.views = _views(cfg, self.st, dt)
         self.running = True
         with self.cond:
             ok = self.cond.wait_for(
@@ -267,12 +330,31 @@ class Coordinator:
                 if self.lost is not None:
                     return self._fail(rec, f"the {self.lost} agent disappeared at tick {i}")
                 a, b = self.latest["arm"], self.latest["base"]
+                fresh = {r: sorted(self.states[r].values(), key=lambda m: m.seq) for r in ROLES}
+                for r in ROLES:
+                    self.states[r].clear()
             q = np.array(a.q)
             pose = b.pose
             ts = rec.state(i, q, pose)
             if i == n:
                 break
-            cmd = ctl.step(i, q, pose, ts)
+            if plain:
+                cmd = ctl.step(i, q, pose, ts)
+            else:
+                now = time.time()
+                arm_view, base_view = self.views
+                for m in fresh["arm"]:
+                    arm_view.offer(_Msg(m.tick, np.array(m.q)), m.stamp * 1e-9)
+                for m in fresh["base"]:
+                    base_view.offer(_Msg(m.tick, m.pose), m.stamp * 1e-9)
+                q_est = arm_view.estimate(now, lambda m: m.data)
+                pose_est = base_view.estimate(now, lambda m: m.data)
+                if q_est is None or pose_est is None:
+                    cmd = Command(np.zeros_like(q), 0.0, 0.0)
+                else:
+                    cmd = ctl.step(i, q_est, tuple(pose_est))
+                arm_view.control(now, cmd.qdot)
+                base_view.control(now, (cmd.v, cmd.w))
             rec.command(i, cmd, ts)
             self._send("arm", i, cmd)
             self._send("base", i, cmd)
@@ -360,9 +442,14 @@ def run_distributed(st: Setup, opts: RunOptions):
     Returns ``(trajectory, summary)``; the summary has ``failure`` set when the run
     could not complete (its trajectory then stops at the failing tick).
     """
+    from common.network import network_config
     from common.transport import ZenohBus, free_port, zenoh_config
 
     t0 = time.perf_counter()
+    if opts.network is None:
+        opts.network = network_config(st.sc)
+    if opts.network.mode == "decentralized" and opts.clock != "sim":
+        raise RunFailedError("the decentralized mode runs under the sim clock (--clock sim)")
     endpoint = None
     listen = list(opts.listen)
     if opts.zenoh_config is None and not listen and not opts.connect:
@@ -405,6 +492,22 @@ def run_distributed(st: Setup, opts: RunOptions):
         "agent_exit_codes": codes,
     }
     summary["transport"] = {"coordinator": transport, "agents": agent_stats}
+    if not opts.network.plain:
+        links = {}
+        if getattr(coord, "views", None) is not None:
+            links = {"arm_state": coord.views[0].stats(), "base_state": coord.views[1].stats()}
+        for role in ROLES:
+            agent = agent_stats.get(role) or {}
+            links.update({f"{role}:{k}": v for k, v in (agent.get("network") or {}).items()})
+        summary["network"] = {**opts.network.to_dict(), "links": links}
+        trips = sum(
+            ((agent_stats.get(r) or {}).get("network") or {})
+            .get("link", {})
+            .get("watchdog_trips", 0)
+            for r in ROLES
+        )
+        summary["network"]["watchdog_trips"] = trips
+        summary["metrics"]["stalled"] = trips > 0
     if failure is not None:
         summary["failure"] = failure
         summary["rendezvous"]["success"] = False

@@ -138,8 +138,7 @@ def test_queryable_and_garbage_on_every_key(tmp_path):
     procs = []
     try:
         time.sleep(0.5)
-        ep2 = f"tcp/127.0.0.1:{free_port()}"  # the intruder's own endpoint, which the agents join
-        bus = ZenohBus(zenoh_config(listen=[ep2], connect=[ep]))
+        bus = ZenohBus(zenoh_config(connect=[ep]))  # an intruder on the coordinator's network
         keys = Keys(pair)
         replies = []
         assert wait_until(
@@ -163,7 +162,7 @@ def test_queryable_and_garbage_on_every_key(tmp_path):
 
         th = threading.Thread(target=spam)
         th.start()
-        procs = [agent(r, pair, "--connect", ep, "--connect", ep2) for r in ("arm", "base")]
+        procs = [agent(r, pair, "--connect", ep) for r in ("arm", "base")]
         out, err = coord.communicate(timeout=100)
         stop.set()
         th.join()
