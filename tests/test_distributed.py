@@ -357,3 +357,65 @@ def test_agent_help_through_the_main_cli():
         rv("agent", "base", "--watchdog", "-1"), capture_output=True, text=True, timeout=60
     )
     assert p.returncode == 2 and "must be > 0" in p.stderr and "Traceback" not in p.stderr
+
+
+FAULTED = [
+    [
+        "online",
+        "--variant",
+        "improved",
+        "--estimator",
+        "kf",
+        "--delay-ms",
+        "200",
+        "--drop",
+        "0.3",
+        "--jitter-ms",
+        "20",
+    ],
+    [
+        "online",
+        "--variant",
+        "improved",
+        "--mode",
+        "decentralized",
+        "--estimator",
+        "kf",
+        "--delay-ms",
+        "200",
+        "--drop",
+        "0.3",
+        "--duplicate",
+        "0.1",
+        "--reorder",
+        "0.1",
+    ],
+    ["offline", "--mode", "decentralized", "--delay-ms", "200", "--drop", "0.5", "--burst", "4"],
+]
+
+
+@pytest.mark.parametrize(
+    "args", FAULTED, ids=["centralized-kf", "decentralized-kf", "decentralized-offline"]
+)
+def test_faulted_runs_over_processes_equal_the_in_process_run(tmp_path, args):
+    """A centralized and a decentralized run over real agent processes with faults: with
+    the same seeds they give the in-process networked run's trajectory exactly."""
+    from coordinator.cli import main
+
+    p = subprocess.run(
+        rv("run", *args, "--pair", f"flt{os.getpid()}", "--out", str(tmp_path / "run"), "--no-plots", "--json"),
+        capture_output=True, text=True, timeout=110,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert main(["simulate", *args, "--out", str(tmp_path / "sim"), "--no-plots", "--json"]) == 0
+    got, want = (
+        np.load(tmp_path / "run" / "trajectory.npz"),
+        np.load(tmp_path / "sim" / "trajectory.npz"),
+    )
+    for key in want.files:
+        np.testing.assert_array_equal(got[key], want[key], err_msg=key)
+    assert s["network"]["mode"] == ("decentralized" if "decentralized" in args else "centralized")
+    assert s["network"]["links"]
+    if "kf" in args:
+        assert s["metrics"]["met"]
