@@ -231,6 +231,25 @@ def _ee_from(x, last: EndEffectorInfo) -> EndEffectorInfo:
     )  # fmt: skip
 
 
+def _data(m):
+    return m.data
+
+
+def central_command(ctl, i: int, views, t: float, zero_q: np.ndarray) -> tuple[Command, bool]:
+    """The central unit's commands at tick ``i`` from what its two views estimate at
+    ``t``, the commands then recorded as controls of the views' process models.
+    Returns ``(command, blind)``; blind (nothing heard yet from a robot) commands
+    nothing."""
+    arm_view, base_view = views
+    q_est = arm_view.estimate(t, _data)
+    pose_est = base_view.estimate(t, _data)
+    blind = q_est is None or pose_est is None
+    cmd = Command(zero_q, 0.0, 0.0) if blind else ctl.step(i, q_est, tuple(pose_est))
+    arm_view.control(t, cmd.qdot)
+    base_view.control(t, (cmd.v, cmd.w))
+    return cmd, blind
+
+
 def simulate_networked(st: Setup, cfg: NetworkConfig) -> SimResult:
     """The scheme of ``st`` with the network of ``cfg`` between the robots, in one
     process, in simulated time. The trajectory records the robots' true states and the
@@ -266,15 +285,8 @@ def _centralized(st: Setup, cfg: NetworkConfig):
         # the robots publish their state; the coordinator hears what the network delivers
         arm_view.offer(_Msg(i, q.copy()), t)
         base_view.offer(_Msg(i, pose), t)
-        q_est = arm_view.estimate(t, lambda m: m.data)
-        pose_est = base_view.estimate(t, lambda m: m.data)
-        if q_est is None or pose_est is None:
-            cmd = Command(zero_q, 0.0, 0.0)  # nothing heard yet: command nothing
-            blind += 1
-        else:
-            cmd = ctl.step(i, q_est, tuple(pose_est))
-        arm_view.control(t, cmd.qdot)
-        base_view.control(t, (cmd.v, cmd.w))
+        cmd, was_blind = central_command(ctl, i, (arm_view, base_view), t, zero_q)
+        blind += was_blind
         # the commands travel to the agents, which apply the newest fresh one
         arm_in.offer(_Msg(i, cmd.qdot), t)
         base_in.offer(_Msg(i, (cmd.v, cmd.w, cmd.steer)), t)

@@ -205,7 +205,7 @@ class Coordinator:
         and the velocities the agents really applied (sent back with their next state).
         Decentralized, the coordinator only ticks the clock (mode ``tick``) and records.
         """
-        from common.network import _Msg, _views
+        from common.network import _Msg, _views, central_command
 
         ctl, n, dt = self.st.controller, rec.n, self.st.controller.dt
         cfg = self.o.network
@@ -238,17 +238,9 @@ class Coordinator:
                 cmd = ctl.step(i, q, pose, ts)
                 rec.command(i, cmd, ts)
             elif central:
-                arm_view, base_view = self.views
-                arm_view.offer(_Msg(i, q.copy()), t)
-                base_view.offer(_Msg(i, pose), t)
-                q_est = arm_view.estimate(t, lambda m: m.data)
-                pose_est = base_view.estimate(t, lambda m: m.data)
-                if q_est is None or pose_est is None:
-                    cmd = Command(np.zeros_like(q), 0.0, 0.0)
-                else:
-                    cmd = ctl.step(i, q_est, tuple(pose_est))
-                arm_view.control(t, cmd.qdot)
-                base_view.control(t, (cmd.v, cmd.w))
+                self.views[0].offer(_Msg(i, q.copy()), t)
+                self.views[1].offer(_Msg(i, pose), t)
+                cmd, _ = central_command(ctl, i, self.views, t, np.zeros_like(q))
                 prev = (i, ts, cmd.phase)
             else:
                 cmd = None
@@ -302,7 +294,7 @@ class Coordinator:
         """Real time at 1/dt: the newest states in, both commands out, every tick. With
         faults, every state received passes its faulted link and the estimator (in real
         time, from its send timestamp) before the controller sees it."""
-        from common.network import _Msg, _views
+        from common.network import _Msg, _views, central_command
 
         ctl, n, dt = self.st.controller, rec.n, self.st.controller.dt
         cfg = self.o.network
@@ -341,20 +333,11 @@ class Coordinator:
             if plain:
                 cmd = ctl.step(i, q, pose, ts)
             else:
-                now = time.time()
-                arm_view, base_view = self.views
                 for m in fresh["arm"]:
-                    arm_view.offer(_Msg(m.tick, np.array(m.q)), m.stamp * 1e-9)
+                    self.views[0].offer(_Msg(m.tick, np.array(m.q)), m.stamp * 1e-9)
                 for m in fresh["base"]:
-                    base_view.offer(_Msg(m.tick, m.pose), m.stamp * 1e-9)
-                q_est = arm_view.estimate(now, lambda m: m.data)
-                pose_est = base_view.estimate(now, lambda m: m.data)
-                if q_est is None or pose_est is None:
-                    cmd = Command(np.zeros_like(q), 0.0, 0.0)
-                else:
-                    cmd = ctl.step(i, q_est, tuple(pose_est))
-                arm_view.control(now, cmd.qdot)
-                base_view.control(now, (cmd.v, cmd.w))
+                    self.views[1].offer(_Msg(m.tick, m.pose), m.stamp * 1e-9)
+                cmd, _ = central_command(ctl, i, self.views, time.time(), np.zeros_like(q))
             rec.command(i, cmd, ts)
             self._send("arm", i, cmd)
             self._send("base", i, cmd)
