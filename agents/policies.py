@@ -56,10 +56,11 @@ class InboxPolicy:
         self.inbox.offer(_payload(self.role, cmd), cmd.tick * dt)
         return self.inbox.current(k * dt)
 
-    def wall(self, cmds: list, now: float):
+    def wall(self, cmds: list, now: float, k: int = 0):
         """Real time: every command that arrived since the last tick enters the link."""
         for cmd in cmds:
-            self.inbox.offer(_payload(self.role, cmd), cmd.stamp * 1e-9)
+            if cmd.mode == "run":
+                self.inbox.offer(_payload(self.role, cmd), cmd.stamp * 1e-9)
         return self.inbox.current(now)
 
     def stats(self) -> dict:
@@ -87,6 +88,13 @@ class _Peer:
             self.by_tick.setdefault(m.tick, m)
             self.cond.notify_all()
 
+    def drain(self) -> list:
+        """Wall clock: every message not handed out yet, in tick order."""
+        with self.cond:
+            out = [self.by_tick[t] for t in sorted(self.by_tick)]
+            self.by_tick.clear()
+        return out
+
     def wait(self, tick: int):
         """The peer's message of ``tick``, or None when it does not come in time."""
         with self.cond:
@@ -110,6 +118,7 @@ class ArmLocalPolicy:
         self.hold = None
         self.missing = 0
         self.seq = 0
+        self.k0 = None  # wall clock: the agent tick of the coordinator's first tick
         if self.online:
             self.peer = _Peer(bus, keys.peer("base_phase"), PhaseState, timeout)
         else:  # the arm plans and serves the meeting point
@@ -118,23 +127,35 @@ class ArmLocalPolicy:
             bus.queryable(keys.meeting_point, lambda: payload)
 
     def lockstep(self, k: int, cmd, dt: float):
-        q = self.read_q()
-        ts = (
-            task_state(self.st.arm, q)
-            if (self.online or self.ctl.law != "joint-tracking")
-            else None
-        )
-        if not self.online:
-            return self.ctl.arm_step(k, q, ts)[0]
-        if k > 0:
-            m = self.peer.wait(k - 1)
+        heard = []
+        if self.online and k > 0:
+            m = self.peer.wait(k - 1)  # the barrier: the base's phase of the previous tick
             if m is None:
                 self.missing += 1
             else:
-                self.phase_link.offer(
-                    _Msg(m.tick, (m.hold_x, m.hold_y) if m.switched else None), m.tick * dt
-                )
-        for m in self.phase_link.ready(k * dt):
+                heard = [(m, m.tick * dt)]
+        return self._step(k, k * dt, heard)
+
+    def wall(self, cmds: list, now: float, k: int):
+        """Real time: the robot starts on the coordinator's first tick, then runs its
+        half every tick on what has arrived."""
+        if self.k0 is None:
+            if not any(c.mode == "tick" for c in cmds):
+                return None
+            self.k0 = k
+        heard = [(m, m.stamp * 1e-9) for m in self.peer.drain()] if self.online else []
+        return self._step(min(k - self.k0, self.ctl.n_steps - 1), now, heard)
+
+    def _step(self, k: int, now: float, heard: list):
+        q = self.read_q()
+        needs_ts = self.online or self.ctl.law != "joint-tracking"
+        ts = task_state(self.st.arm, q) if needs_ts else None
+        if not self.online:
+            return self.ctl.arm_step(k, q, ts)[0]
+        for m, t_sent in heard:
+            hold = (m.hold_x, m.hold_y) if m.switched else None
+            self.phase_link.offer(_Msg(m.tick, hold), t_sent)
+        for m in self.phase_link.ready(now):
             if self.hold is None and m.data is not None:
                 self.hold = np.asarray(m.data)
         qdot, _, info = self.ctl.arm_step(k, q, ts, self.hold)
@@ -160,6 +181,7 @@ class BaseLocalPolicy:
         self.online = isinstance(self.ctl, OnlineController)
         self.missing = 0
         self.seq = 0
+        self.k0 = None  # wall clock: the agent tick of the coordinator's first tick
         if self.online:
             self.peer = _Peer(bus, keys.peer("ee_state"), EEState, timeout)
             self.ee_view = _ee_view(cfg, dt)
@@ -184,17 +206,33 @@ class BaseLocalPolicy:
         return None
 
     def lockstep(self, k: int, cmd, dt: float):
-        t = k * dt
-        pose = self.read_pose()
+        heard = []
         if self.online:
-            m = self.peer.wait(k)
+            m = self.peer.wait(k)  # the barrier: the arm's end effector of this tick
             if m is None:
                 self.missing += 1
             else:
+                heard = [(m, m.tick * dt)]
+        return self._step(k, k * dt, heard)
+
+    def wall(self, cmds: list, now: float, k: int):
+        """Real time: the robot starts on the coordinator's first tick, then runs its
+        half every tick on what has arrived."""
+        if self.k0 is None:
+            if not any(c.mode == "tick" for c in cmds):
+                return None
+            self.k0 = k
+        heard = [(m, m.stamp * 1e-9) for m in self.peer.drain()] if self.online else []
+        return self._step(min(k - self.k0, self.ctl.n_steps - 1), now, heard)
+
+    def _step(self, k: int, t: float, heard: list):
+        pose = self.read_pose()
+        if self.online:
+            for m, t_sent in heard:
                 info = EndEffectorInfo(
                     m.px, m.py, m.theta, m.vx, m.vy, m.theta_dot, m.qdot_norm, bool(m.commanded)
                 )
-                self.ee_view.offer(_Msg(m.tick, info), m.tick * dt)
+                self.ee_view.offer(_Msg(m.tick, info), t_sent)
             ee = self.ee_view.estimate(t)
             if ee is None:
                 v, w, phase = 0.0, 0.0, 1

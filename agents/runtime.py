@@ -323,7 +323,7 @@ class Agent:
                 with self._lock:
                     self.stats.missed_deadlines += math.floor(jitter / dt)
             if hasattr(self.policy, "wall"):  # commands through a faulted link, in real time
-                values = self.policy.wall([c for c in batch if c.mode == "run"], time.time())
+                values = self.policy.wall(list(batch), time.time(), k)
                 batch.clear()
                 if values is None:
                     self.a.zero()
@@ -489,7 +489,6 @@ def make_policy(role: str, sc, args, bus, keys, adapter, opts):
     loop), the command through its faulted link (centralized), or its own half of the
     scheme (decentralized)."""
     from agents.policies import ArmLocalPolicy, BaseLocalPolicy, DirectPolicy, InboxPolicy
-    from common.errors import ConfigError
     from common.network import network_config
 
     cfg = network_config(sc)
@@ -497,8 +496,6 @@ def make_policy(role: str, sc, args, bus, keys, adapter, opts):
         return DirectPolicy(role)
     if cfg.mode == "centralized":
         return InboxPolicy(role, cfg, sc.sim.dt)
-    if opts.clock != "sim":
-        raise ConfigError("the decentralized mode runs under the sim clock")
     from common.sim import setup
 
     base = getattr(args, "base", None)

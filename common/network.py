@@ -263,7 +263,7 @@ def simulate_networked(st: Setup, cfg: NetworkConfig) -> SimResult:
     summary = summarize(st, T, time.perf_counter() - t0)
     summary["network"] = {**cfg.to_dict(), **extra}
     trips = extra.get("watchdog_trips", 0)
-    summary["metrics"]["stalled"] = trips > 0
+    summary.setdefault("metrics", {})["stalled"] = trips > 0
     return SimResult(st.scheme, T, summary, st.plan)
 
 

@@ -299,7 +299,8 @@ class Coordinator:
         ctl, n, dt = self.st.controller, rec.n, self.st.controller.dt
         cfg = self.o.network
         plain = cfg is None or cfg.plain
-        if not plain:
+        central = plain or cfg.mode == "centralized"
+        if not plain and central:
             self.views = _views(cfg, self.st, dt)
         self.running = True
         with self.cond:
@@ -330,6 +331,11 @@ class Coordinator:
             ts = rec.state(i, q, pose)
             if i == n:
                 break
+            if not central:  # decentralized: record what the robots do, keep ticking
+                rec.command(i, Command(np.array(a.qdot), b.v, b.w, b.phase, b.steer), ts)
+                self._send("arm", i, None, "tick")
+                self._send("base", i, None, "tick")
+                continue
             if plain:
                 cmd = ctl.step(i, q, pose, ts)
             else:
@@ -341,6 +347,9 @@ class Coordinator:
             rec.command(i, cmd, ts)
             self._send("arm", i, cmd)
             self._send("base", i, cmd)
+        if not central and isinstance(ctl, OnlineController):
+            sw = np.flatnonzero(rec.T["phase"][: rec.rows] == 2)
+            ctl.t_switch = float(sw[0] * dt) if sw.size else None
         self.running = False
         return None
 
@@ -431,8 +440,6 @@ def run_distributed(st: Setup, opts: RunOptions):
     t0 = time.perf_counter()
     if opts.network is None:
         opts.network = network_config(st.sc)
-    if opts.network.mode == "decentralized" and opts.clock != "sim":
-        raise RunFailedError("the decentralized mode runs under the sim clock (--clock sim)")
     endpoint = None
     listen = list(opts.listen)
     if opts.zenoh_config is None and not listen and not opts.connect:
@@ -490,7 +497,7 @@ def run_distributed(st: Setup, opts: RunOptions):
             for r in ROLES
         )
         summary["network"]["watchdog_trips"] = trips
-        summary["metrics"]["stalled"] = trips > 0
+        summary.setdefault("metrics", {})["stalled"] = trips > 0
     if failure is not None:
         summary["failure"] = failure
         summary["rendezvous"]["success"] = False

@@ -419,3 +419,22 @@ def test_faulted_runs_over_processes_equal_the_in_process_run(tmp_path, args):
     assert s["network"]["links"]
     if "kf" in args:
         assert s["metrics"]["met"]
+
+
+def test_decentralized_under_the_wall_clock(tmp_path):
+    """Real time, faults in real time: the robots exchange their streams directly."""
+    p = subprocess.run(
+        rv("run", "online", "--variant", "improved", "--mode", "decentralized", "--clock", "wall",
+           "--set", "sim.duration=3", "--estimator", "kf", "--delay-ms", "100", "--drop", "0.3",
+           "--pair", f"wdec{os.getpid()}", "--out", str(tmp_path), "--no-plots", "--json"),
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    ee = s["network"]["links"]["base:ee_link"]
+    assert ee["offered"] > 200 and 0.2 < ee["drop_rate"] < 0.4 and ee["used"] > 100
+    assert s["steps"] == 300 and "failure" not in s
+    # the base moved towards the end effector on what it heard of it
+    T = np.load(tmp_path / "trajectory.npz")
+    d = np.hypot(*(T["base"][:, :2] - T["p_e"][:, :2]).T)
+    assert d[-1] < d[0] - 0.5
