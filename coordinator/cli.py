@@ -672,7 +672,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="lockstep: seconds of silence after which the run fails (default 5)",
     )
     p.add_argument(
-        "--watchdog", type=float, default=0.5, help="spawned agents' watchdog (s, default 0.5)"
+        "--watchdog",
+        type=float,
+        default=0.5,
+        help="spawned agents' watchdog on the coordinator's messages (real seconds, default "
+        "0.5); with faults in the loop, network.watchdog (in the run's clock) decides",
     )
     p.add_argument(
         "--retransmit", type=float, default=0.05, help="lockstep re-send interval (s, default 0.05)"
