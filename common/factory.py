@@ -68,7 +68,7 @@ def _local(method: str, sc: Scenario, arm, objective, termination: str, **extra)
             arm, objective, sc.task.z_f, sc.task.phi_d,
             K=r.K, k_H=r.k_H, alpha=r.alpha, steps=r.steps,
             dls_threshold=r.dls_threshold, dls_damping=r.dls_damping,
-            **common, **extra,
+            kernel=extra.pop("kernel", r.kernel), **common, **extra,
         )  # fmt: skip
     if method == "lagrange":
         g = p.lagrange

@@ -119,6 +119,13 @@ SCHEMA: dict = {
                 "float", 1e-3, "smallest singular value of J_zφ below which DLS damps", **NONNEG
             ),
             "dls_damping": F("float", 1e-2, "maximum DLS damping k (4.26)", **NONNEG),
+            "kernel": F(
+                "str",
+                "auto",
+                "auto: the compiled kernel where it applies (manipulability, exact gradient, "
+                "serial revolute chain), else numpy; numpy: always the numpy path",
+                choices=("auto", "numpy", "compiled"),
+            ),
         },
         "lagrange": {
             "alpha": F("float", 0.03, "step α", **POS),

@@ -135,7 +135,7 @@ class OfflineController:
                 arm, objective, sc.task.z_f, sc.task.phi_d,
                 K=sc.arm_control.K, k_H=sc.arm_control.k_H, alpha=self.dt,
                 steps=self.n_steps, z_reference=(self.zd, self.zdd),
-                dls_threshold=r.dls_threshold, dls_damping=r.dls_damping,
+                dls_threshold=r.dls_threshold, dls_damping=r.dls_damping, kernel=r.kernel,
                 tolerance=max(sc.planner.tolerance, 1e-4),
             )  # fmt: skip
         else:

@@ -23,35 +23,53 @@ def _best(fn, repeat: int) -> tuple[float, object]:
 
 
 def bench_plan(sc, repeat: int = 5) -> dict:
-    """Time the scenario's redundancy planning with FD and exact gradients."""
+    """Time the scenario's redundancy planning: the thesis's forward differences (the
+    baseline), the exact gradient on the numpy path, and the exact gradient in the
+    compiled kernel, best of ``repeat`` each, in this process."""
     from common.arm.objectives import make_objective
     from common.factory import arm_from_scenario, plan_from_scenario
 
     arm = arm_from_scenario(sc)
     o = sc.objective
     results = {}
-    for grad in ("finite-difference", "exact"):
+    variants = (
+        ("finite_difference", "finite-difference", "numpy"),
+        ("exact", "exact", "numpy"),
+        ("exact_compiled", "exact", "compiled"),
+    )
+    for name, grad, kernel in variants:
         obj = make_objective(o.kind, gradient=grad, fd_step=o.fd_step)
-        plan_from_scenario(sc, arm, obj, "redundancy", "fixed")  # warm-up
+        kw = {"kernel": kernel}
+        try:
+            res = plan_from_scenario(sc, arm, obj, "redundancy", "fixed", **kw)  # warm-up
+        except ConfigError as exc:  # the compiled kernel cannot take this scenario
+            results[name] = {"unavailable": str(exc)}
+            continue
         t, res = _best(
-            lambda obj=obj: plan_from_scenario(sc, arm, obj, "redundancy", "fixed"), repeat
+            lambda obj=obj, kw=kw: plan_from_scenario(sc, arm, obj, "redundancy", "fixed", **kw),
+            repeat,
         )
-        results[grad] = {
+        results[name] = {
             "seconds": t,
             "iterations": res.iterations,
             "us_per_iteration": 1e6 * t / max(res.iterations, 1),
             "H": res.H,
+            "kernel": res.info.get("kernel"),
         }
-    fd, ex = results["finite-difference"], results["exact"]
+    fd = results["finite_difference"]
+    for r in results.values():
+        if "seconds" in r:
+            r["speedup_vs_fd"] = fd["seconds"] / r["seconds"]
+    best = min(r["seconds"] for r in results.values() if "seconds" in r)
     return {
         "benchmark": "plan",
         "scenario": sc.source,
         "repeat": repeat,
-        "baseline": "finite-difference",
-        "finite_difference": fd,
-        "exact": ex,
-        "speedup": fd["seconds"] / ex["seconds"],
+        "baseline": "finite_difference",
+        **results,
+        "speedup": fd["seconds"] / results["exact"]["seconds"],
         "target_seconds": 0.020,
+        "target_met": best <= 0.020,
     }
 
 
@@ -216,21 +234,25 @@ def run(args) -> int:
         if args.json:
             print(json.dumps(out))
             return 0
-        fd, ex = out["finite_difference"], out["exact"]
-        print(
-            f"redundancy planning, {sc.source}, {ex['iterations']} iterations, "
-            f"best of {args.repeat}"
-        )
-        print(f"{'gradient':<20} {'total':>10} {'per iteration':>15} {'H':>10}")
-        for name, r in (("finite-difference", fd), ("exact", ex)):
+        iters = out["exact"]["iterations"]
+        print(f"redundancy planning, {sc.source}, {iters} iterations, best of {args.repeat}")
+        print(f"{'gradient / path':<28} {'total':>10} {'per iteration':>15} {'vs FD':>8} {'H':>10}")
+        for key, label in (
+            ("finite_difference", "finite-difference / numpy"),
+            ("exact", "exact / numpy"),
+            ("exact_compiled", "exact / compiled kernel"),
+        ):
+            r = out[key]
+            if "seconds" not in r:
+                print(f"{label:<28} unavailable: {r['unavailable']}")
+                continue
             print(
-                f"{name:<20} {r['seconds'] * 1e3:>8.1f} ms {r['us_per_iteration']:>12.1f} µs "
-                f"{r['H']:>10.6f}"
+                f"{label:<28} {r['seconds'] * 1e3:>8.1f} ms {r['us_per_iteration']:>12.1f} µs "
+                f"{r['speedup_vs_fd']:>7.1f}x {r['H']:>10.6f}"
             )
-        print(f"speed-up exact / finite-difference: {out['speedup']:.2f}x")
         print(
             f"target: {out['target_seconds'] * 1e3:.0f} ms with the exact gradient "
-            f"({'met' if ex['seconds'] <= out['target_seconds'] else 'not met'})"
+            f"({'met' if out['target_met'] else 'not met'})"
         )
         return 0
     if args.target == "simulate":

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from common.arm import fastplan
 from common.arm.model import ArmModel
 from common.arm.objectives import Objective
 from common.arm.task import AD, TaskState, task_state
@@ -185,6 +186,7 @@ def plan_redundancy(
     dls_damping: float = 0.0,
     z_reference=None,
     record: bool = True,
+    kernel: str = "auto",
 ) -> PlanResult:
     """Null-space iteration (4.24)–(4.25).
 
@@ -200,6 +202,10 @@ def plan_redundancy(
         height reference (the direction-of-approach profile) instead of the constant
         ``z_f`` — the planner run that arm laws 3 and 4 replay.
     dls_threshold, dls_damping : damped least squares near singular ``J_zφ`` (4.26).
+    kernel : ``auto`` uses the compiled kernel (:mod:`common.arm.fastplan`) for the
+        manipulability objective with its exact gradient on a serial revolute chain, and
+        the numpy path otherwise; ``numpy`` forces the numpy path; ``compiled`` requires
+        the kernel.
     """
     if termination not in TERMINATIONS:
         raise ConfigError(f"termination must be one of {TERMINATIONS}, got {termination!r}")
@@ -216,6 +222,34 @@ def plan_redundancy(
         if termination != "fixed" or zd_arr.shape != (steps,) or zdd_arr.shape != (steps,):
             raise ConfigError("a z reference needs fixed termination and one value per step")
     nq = q.size
+    if kernel not in ("auto", "numpy", "compiled"):
+        raise ConfigError(f"planner kernel must be auto, numpy or compiled; got {kernel!r}")
+    fast = _compiled(arm, objective, kernel)
+    if fast is None and kernel == "compiled":
+        raise ConfigError(
+            "the compiled planner kernel takes the manipulability objective with its exact "
+            "gradient on a serial revolute chain with fewer than 6 active joints"
+        )
+    if fast is not None:
+        load_s = fastplan.load()  # once per process: not planning time
+        t0 += load_s
+        out = fastplan.run_kernel(
+            arm, fast, q, z_f, phi_d, (Kz, Kphi), k_H, alpha, n_max,
+            termination == "adaptive", tolerance, gradient_tolerance,
+            dls_threshold, dls_damping, z_reference if z_reference is None else (zd_arr, zdd_arr),
+        )  # fmt: skip
+        if out is not None:
+            iters, reason, q, Q, QD, Hs, EZ, EP = out
+            if reason == "steps" and termination == "adaptive":
+                reason = "max-steps"
+            res = _finish_redundancy(
+                arm, objective, z_f, phi_d, q, iters, reason, t0, tolerance, termination,
+                alpha, record, Q, QD, Hs, EZ, EP, "compiled",
+            )  # fmt: skip
+            res.info["kernel_load_s"] = load_s
+            return res
+        if kernel == "compiled":
+            raise ConfigError("the compiled planner kernel met a singular JᵀJ")
     if record:
         Q = np.empty((n_max + 1, nq))
         QD = np.zeros((n_max, nq))
@@ -259,7 +293,29 @@ def plan_redundancy(
     else:
         i = n_max
         reason = "steps" if termination == "fixed" else "max-steps"
-    iters = i
+    if not record:
+        Q = QD = None
+    return _finish_redundancy(
+        arm, objective, z_f, phi_d, q, i, reason, t0, tolerance, termination, alpha, record,
+        Q, QD, Hs, EZ, EP, "numpy",
+    )  # fmt: skip
+
+
+def _compiled(arm: ArmModel, objective: Objective, kernel: str):
+    """The chain data for the compiled kernel, or None when it does not apply."""
+    from common.arm.objectives import Manipulability
+
+    if kernel == "numpy" or not fastplan.available():
+        return None
+    if type(objective) is not Manipulability or objective.gradient != "exact" or arm.n >= 6:
+        return None
+    return fastplan.chain_data(arm)
+
+
+def _finish_redundancy(
+    arm, objective, z_f, phi_d, q, iters, reason, t0, tolerance, termination, alpha, record,
+    Q, QD, Hs, EZ, EP, kernel,
+) -> PlanResult:  # fmt: skip
     ts = task_state(arm, q)
     H, _ = objective.evaluate(arm, ts)
     ez, ephi = _errors(ts, z_f, phi_d)
@@ -284,7 +340,7 @@ def plan_redundancy(
         reason=reason,
         elapsed_s=elapsed,
         history=history,
-        info={"termination": termination, "alpha": alpha},
+        info={"termination": termination, "alpha": alpha, "kernel": kernel},
     )
 
 

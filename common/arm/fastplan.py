@@ -1,0 +1,108 @@
+"""A compiled kernel (numba) of the redundancy planner for its most common case: a serial
+chain of revolute joints with the manipulability objective and its exact gradient.
+
+Same iteration as :func:`common.arm.planners.plan_redundancy` — same equations, same
+order — with the forward kinematics, the Jacobian, the Cholesky factor of ``JᵀJ``, the
+chain-rule gradient of μ and the 2 × n damped pseudo-inverse written as loops that numba
+compiles. The kinematic data (joint placements and axes, the mount, the end-effector
+frame) are read from the Pinocchio model, so the URDF stays the single source; the test
+suite checks the kernel against the Pinocchio/numpy path to rounding error.
+
+Why a compiled kernel: the numpy path spends ≈ 40 µs per iteration in ≈ 1 µs numpy calls
+around a 0.8 µs Pinocchio call; the whole 1800-step thesis planning here takes a few ms.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+
+__all__ = ["available", "chain_data", "load", "run_kernel"]
+
+_KERNEL = None
+LOAD_S = 0.0
+"""Seconds the first use in this process spent importing numba and loading (or, the
+very first time after installation, compiling) the kernel."""
+
+
+def available() -> bool:
+    """Whether numba is installed (imported only when the kernel is first needed: a
+    process that never plans does not pay its ≈ 0.4 s import)."""
+    return importlib.util.find_spec("numba") is not None
+
+
+def _kernel_fn():
+    """The compiled iteration (compiled once per installation into numba's cache,
+    ≈ 6 s; loaded from it in ≈ 0.2 s per process after that)."""
+    global _KERNEL, LOAD_S
+    if _KERNEL is None:
+        import time
+
+        t0 = time.perf_counter()
+        from common.arm._fastplan_kernels import _kernel, warm_up
+
+        warm_up()
+        _KERNEL = _kernel
+        LOAD_S = time.perf_counter() - t0
+    return _KERNEL
+
+
+def chain_data(arm):
+    """``(placements (nq, 4, 4), axes (nq, 3), ee (4, 4))`` of a serial revolute chain, or
+    None when the model is not one (the caller then uses the numpy path)."""
+    m = arm.model
+    nq = m.nq
+    placements = np.zeros((nq, 4, 4))
+    axes = np.zeros((nq, 3))
+    for j in range(1, m.njoints):
+        if m.parents[j] != j - 1:
+            return None
+        name = m.joints[j].shortname()
+        axis = {
+            "JointModelRX": (1, 0, 0),
+            "JointModelRY": (0, 1, 0),
+            "JointModelRZ": (0, 0, 1),
+        }.get(name)
+        if axis is None:
+            return None
+        placements[j - 1] = m.jointPlacements[j].homogeneous
+        axes[j - 1] = axis
+    f = m.frames[arm.frame_id]
+    if f.parentJoint != nq:
+        return None
+    return placements, axes, np.ascontiguousarray(f.placement.homogeneous)
+
+
+def load() -> float:
+    """Load the kernel now; returns the seconds the loading took (0 once loaded)."""
+    before = _KERNEL is None
+    _kernel_fn()
+    return LOAD_S if before else 0.0
+
+
+def run_kernel(arm, data, q0, z_f, phi_d, K, k_H, alpha, n_max, adaptive, tolerance,
+               gradient_tolerance, dls_threshold, dls_damping, z_reference):  # fmt: skip
+    """Run the compiled iteration; returns (iterations, reason, q, Q, QD, Hs, EZ, EP) or
+    None when the kernel cannot take this case."""
+    placements, axes, ee = data
+    nq = q0.size
+    Q = np.empty((n_max + 1, nq))
+    QD = np.zeros((n_max, nq))
+    Hs, EZ, EP = np.empty(n_max), np.empty(n_max), np.empty(n_max)
+    if z_reference is None:
+        zd_arr = zdd_arr = np.zeros(1)
+        use_ref = False
+    else:
+        zd_arr, zdd_arr = (np.ascontiguousarray(a, dtype=float) for a in z_reference)
+        use_ref = True
+    iters, code, q = _kernel_fn()(
+        np.asarray(q0, float), placements, axes, ee, np.asarray(arm.idx, np.int64),
+        float(z_f), float(phi_d), float(K[0]), float(K[1]), float(k_H), float(alpha),
+        int(n_max), bool(adaptive), float(tolerance), float(gradient_tolerance),
+        float(dls_threshold), float(dls_damping), zd_arr, zdd_arr, use_ref, Q, QD, Hs, EZ, EP,
+    )  # fmt: skip
+    if code == 4:
+        return None
+    reason = {0: "steps", 1: "tolerance", 2: "diverged", 3: "singular"}[int(code)]
+    return iters, reason, q, Q, QD, Hs, EZ, EP
