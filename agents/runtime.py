@@ -411,6 +411,7 @@ def agent_parser(role: str) -> argparse.ArgumentParser:
         default=30.0,
         help="seconds to keep trying to reach the --connect endpoint (default 30)",
     )
+    p.add_argument("--quiet", action="store_true", help="do not log the end-of-run line")
     p.add_argument(
         "--exit-with-coordinator",
         action="store_true",
@@ -453,7 +454,8 @@ def main(role: str, make_adapter, argv=None) -> int:
         return 1
     try:
         policy = make_policy(role, sc, args, bus, Keys(args.pair), adapter, opts)
-        agent = Agent(adapter, bus, opts, policy=policy)
+        log = (lambda msg: None) if args.quiet else None
+        agent = Agent(adapter, bus, opts, log=log, policy=policy)
         agent.install_signal_handlers()
         return agent.run()
     except RendezvousError as exc:

@@ -388,6 +388,7 @@ def spawn_agent(role: str, opts: RunOptions, endpoint: str | None, base_model: s
     cmd = [sys.executable, "-m", f"agents.{role}", "--pair", opts.pair, "--clock", opts.clock]
     cmd += [
         "--exit-with-coordinator",
+        "--quiet",
         "--watchdog",
         str(opts.watchdog),
         "--retransmit",
