@@ -106,30 +106,25 @@ class _Peer:
             return self.by_tick[tick]
 
 
-class ArmLocalPolicy:
-    """The arm's half, run by the arm agent (decentralized)."""
+class _LocalPolicy:
+    """One robot's half of the decentralized scheme: the clocks and barriers; subclasses
+    give ``_step(k, now, heard)`` with ``heard`` the peer messages and their send times.
 
-    def __init__(self, bus, keys, st, cfg, read_q, timeout: float = 5.0):
-        self.st, self.cfg, self.read_q = st, cfg, read_q
-        self.ctl = st.controller
-        self.online = isinstance(self.ctl, OnlineController)
-        self.pub = bus.publisher(keys.peer("ee_state"), "state")
-        self.phase_link = make_link(cfg, "base_phase")
-        self.hold = None
-        self.missing = 0
-        self.seq = 0
-        self.k0 = None  # wall clock: the agent tick of the coordinator's first tick
-        if self.online:
-            self.peer = _Peer(bus, keys.peer("base_phase"), PhaseState, timeout)
-        else:  # the arm plans and serves the meeting point
-            plan = {k: v for k, v in st.plan.to_dict().items()}
-            payload = msgpack.packb(plan, use_bin_type=True)
-            bus.queryable(keys.meeting_point, lambda: payload)
+    ``barrier_lag``: which of the peer's ticks tick ``k`` waits for under the sim clock
+    (the base waits for the arm's end effector of tick k; the arm for the base's phase of
+    tick k − 1, so that neither waits for the other within a tick).
+    """
+
+    barrier_lag = 0
+    online: bool
+    peer: _Peer
+    k0 = None  # wall clock: the agent tick of the coordinator's first tick
 
     def lockstep(self, k: int, cmd, dt: float):
         heard = []
-        if self.online and k > 0:
-            m = self.peer.wait(k - 1)  # the barrier: the base's phase of the previous tick
+        want = k - self.barrier_lag
+        if self.online and want >= 0:
+            m = self.peer.wait(want)
             if m is None:
                 self.missing += 1
             else:
@@ -145,6 +140,28 @@ class ArmLocalPolicy:
             self.k0 = k
         heard = [(m, m.stamp * 1e-9) for m in self.peer.drain()] if self.online else []
         return self._step(min(k - self.k0, self.ctl.n_steps - 1), now, heard)
+
+
+class ArmLocalPolicy(_LocalPolicy):
+    """The arm's half, run by the arm agent (decentralized)."""
+
+    barrier_lag = 1
+
+    def __init__(self, bus, keys, st, cfg, read_q, timeout: float = 5.0):
+        self.st, self.cfg, self.read_q = st, cfg, read_q
+        self.ctl = st.controller
+        self.online = isinstance(self.ctl, OnlineController)
+        self.pub = bus.publisher(keys.peer("ee_state"), "state")
+        self.phase_link = make_link(cfg, "base_phase")
+        self.hold = None
+        self.missing = 0
+        self.seq = 0
+        if self.online:
+            self.peer = _Peer(bus, keys.peer("base_phase"), PhaseState, timeout)
+        else:  # the arm plans and serves the meeting point
+            plan = {k: v for k, v in st.plan.to_dict().items()}
+            payload = msgpack.packb(plan, use_bin_type=True)
+            bus.queryable(keys.meeting_point, lambda: payload)
 
     def _step(self, k: int, now: float, heard: list):
         q = self.read_q()
@@ -171,7 +188,7 @@ class ArmLocalPolicy:
         return {"phase_link": self.phase_link.stats.to_dict(), "missing_peer_ticks": self.missing}
 
 
-class BaseLocalPolicy:
+class BaseLocalPolicy(_LocalPolicy):
     """The base's half, run by the base agent (decentralized)."""
 
     def __init__(self, bus, keys, st, cfg, read_pose, adapter, dt: float, timeout: float = 5.0):
@@ -181,7 +198,6 @@ class BaseLocalPolicy:
         self.online = isinstance(self.ctl, OnlineController)
         self.missing = 0
         self.seq = 0
-        self.k0 = None  # wall clock: the agent tick of the coordinator's first tick
         if self.online:
             self.peer = _Peer(bus, keys.peer("ee_state"), EEState, timeout)
             self.ee_view = _ee_view(cfg, dt)
@@ -204,26 +220,6 @@ class BaseLocalPolicy:
             self.failed_gets += 1
             time.sleep(0.05)
         return None
-
-    def lockstep(self, k: int, cmd, dt: float):
-        heard = []
-        if self.online:
-            m = self.peer.wait(k)  # the barrier: the arm's end effector of this tick
-            if m is None:
-                self.missing += 1
-            else:
-                heard = [(m, m.tick * dt)]
-        return self._step(k, k * dt, heard)
-
-    def wall(self, cmds: list, now: float, k: int):
-        """Real time: the robot starts on the coordinator's first tick, then runs its
-        half every tick on what has arrived."""
-        if self.k0 is None:
-            if not any(c.mode == "tick" for c in cmds):
-                return None
-            self.k0 = k
-        heard = [(m, m.stamp * 1e-9) for m in self.peer.drain()] if self.online else []
-        return self._step(min(k - self.k0, self.ctl.n_steps - 1), now, heard)
 
     def _step(self, k: int, t: float, heard: list):
         pose = self.read_pose()

@@ -111,7 +111,33 @@ class HoldLast(_Estimator):
         return self.z
 
 
-class IntegratorKF(_Estimator):
+class _Kalman(_Estimator):
+    """The update shared by the Kalman estimators: the first measurement initialises the
+    filter (``x = z``, ``P = R``); each later one is predicted to its own time and folded in
+    by :meth:`_correct`; controls older than the new posterior are forgotten."""
+
+    kf: object  # the filterpy filter
+    controls: _Controls | None = None
+
+    def _correct(self, z: np.ndarray, t: float) -> None:
+        raise NotImplementedError
+
+    def update(self, z, t: float) -> bool:
+        if not self._fresh(t):
+            return False
+        z = np.asarray(z, dtype=float)
+        if self.t_post is None:
+            self.kf.x = z.copy()
+            self.kf.P = self.kf.R.copy()
+        else:
+            self._correct(z, t)
+        self.t_post = t
+        if self.controls is not None:
+            self.controls.forget_before(t)
+        return True
+
+
+class IntegratorKF(_Kalman):
     """Joint positions under commanded joint velocities: ``q_{k+1} = q_k + u_k dt``.
 
     Parameters
@@ -141,19 +167,10 @@ class IntegratorKF(_Estimator):
             P = P + self.kf.Q
         return x, P
 
-    def update(self, z, t: float) -> bool:
-        if not self._fresh(t):
-            return False
+    def _correct(self, z, t):
         kf = self.kf
-        if self.t_post is None:
-            kf.x = np.asarray(z, dtype=float).copy()
-            kf.P = kf.R.copy()
-        else:
-            kf.x, kf.P = self._predict_to(kf.x, kf.P, self.t_post, t)
-            kf.update(np.asarray(z, dtype=float))
-        self.t_post = t
-        self.controls.forget_before(t)
-        return True
+        kf.x, kf.P = self._predict_to(kf.x, kf.P, self.t_post, t)
+        kf.update(z)
 
     def estimate(self, now: float):
         if self.t_post is None:
@@ -161,7 +178,7 @@ class IntegratorKF(_Estimator):
         return self._predict_to(self.kf.x, self.kf.P, self.t_post, now)[0]
 
 
-class UnicycleEKF(_Estimator):
+class UnicycleEKF(_Kalman):
     """Base pose ``[x, y, θ]`` under commanded ``(v, ω)``, midpoint discretisation.
 
     Parameters: dt (s), q_var (process noise per step, m² and rad²), r_var
@@ -174,7 +191,7 @@ class UnicycleEKF(_Estimator):
         ekf.Q = q_var * np.eye(3)
         ekf.R = r_var * np.eye(3)
         ekf.P = 1e3 * np.eye(3)
-        self.ekf = ekf
+        self.kf = ekf
         self.controls = _Controls(2)
 
     def control(self, t: float, u) -> None:
@@ -193,7 +210,7 @@ class UnicycleEKF(_Estimator):
                         [0.0, 0.0, 1.0],
                     ]
                 )
-                P = F @ P @ F.T + self.ekf.Q
+                P = F @ P @ F.T + self.kf.Q
             x = np.array(unicycle_step(x, v, w, dt))
         return x, P
 
@@ -203,29 +220,19 @@ class UnicycleEKF(_Estimator):
         r[2] = wrap_angle(float(r[2]))
         return r
 
-    def update(self, z, t: float) -> bool:
-        if not self._fresh(t):
-            return False
-        ekf = self.ekf
-        z = np.asarray(z, dtype=float)
-        if self.t_post is None:
-            ekf.x = z.copy()
-            ekf.P = ekf.R.copy()
-        else:
-            ekf.x, ekf.P = self._predict_to(ekf.x, ekf.P, self.t_post, t)
-            ekf.x[2] = z[2] + wrap_angle(float(ekf.x[2] - z[2]))  # on the same branch as z
-            ekf.update(z, HJacobian=lambda x: np.eye(3), Hx=lambda x: x, residual=self._residual)
-        self.t_post = t
-        self.controls.forget_before(t)
-        return True
+    def _correct(self, z, t):
+        ekf = self.kf
+        ekf.x, ekf.P = self._predict_to(ekf.x, ekf.P, self.t_post, t)
+        ekf.x[2] = z[2] + wrap_angle(float(ekf.x[2] - z[2]))  # on the same branch as z
+        ekf.update(z, HJacobian=lambda x: np.eye(3), Hx=lambda x: x, residual=self._residual)
 
     def estimate(self, now: float):
         if self.t_post is None:
             return None
-        return self._predict_to(self.ekf.x, self.ekf.P, self.t_post, now, with_cov=False)[0]
+        return self._predict_to(self.kf.x, self.kf.P, self.t_post, now, with_cov=False)[0]
 
 
-class ConstantVelocityKF(_Estimator):
+class ConstantVelocityKF(_Kalman):
     """``[px, py, θ, vx, vy, θ̇]`` with constant rates; messages measure all six.
 
     Parameters: dt (s), q_var (acceleration noise per step), r_var (measurement noise).
@@ -247,22 +254,13 @@ class ConstantVelocityKF(_Estimator):
     def control(self, t, u) -> None:
         pass
 
-    def update(self, z, t: float) -> bool:
-        if not self._fresh(t):
-            return False
+    def _correct(self, z, t):
         kf = self.kf
-        z = np.asarray(z, dtype=float)
-        if self.t_post is None:
-            kf.x = z.copy()
-            kf.P = kf.R.copy()
-        else:
-            for _ in range(self._steps(self.t_post, t)):
-                kf.predict()
-            z = z.copy()
-            z[2] = kf.x[2] + wrap_angle(float(z[2] - kf.x[2]))  # heading on the filter's branch
-            kf.update(z)
-        self.t_post = t
-        return True
+        for _ in range(self._steps(self.t_post, t)):
+            kf.predict()
+        z = z.copy()
+        z[2] = kf.x[2] + wrap_angle(float(z[2] - kf.x[2]))  # heading on the filter's branch
+        kf.update(z)
 
     def estimate(self, now: float):
         if self.t_post is None:

@@ -205,14 +205,10 @@ class Coordinator:
         and the velocities the agents really applied (sent back with their next state).
         Decentralized, the coordinator only ticks the clock (mode ``tick``) and records.
         """
-        from common.network import _Msg, _views, central_command
+        from common.network import _Msg, central_command
 
         ctl, n, dt = self.st.controller, rec.n, self.st.controller.dt
-        cfg = self.o.network
-        plain = cfg is None or cfg.plain
-        central = plain or cfg.mode == "centralized"
-        if not plain and central:
-            self.views = _views(cfg, self.st, dt)
+        plain, central = self._loop_kind()
         self.running = True
         last = {"arm": None, "base": None}
         mode = "run" if central else "tick"
@@ -248,11 +244,30 @@ class Coordinator:
             last = {"arm": cmd, "base": cmd}
             self._send("arm", i, cmd, mode)
             self._send("base", i, cmd, mode)
-        if not central and isinstance(ctl, OnlineController):
-            sw = np.flatnonzero(rec.T["phase"][: rec.rows] == 2)
-            ctl.t_switch = float(sw[0] * dt) if sw.size else None
+        if not central:
+            self._switch_from_phases(rec)
         self.running = False
         return None
+
+    def _loop_kind(self) -> tuple[bool, bool]:
+        """``(plain, central)`` of this run's network, building the coordinator's views
+        of the robots when the centralized loop closes through faulted links."""
+        from common.network import _views
+
+        cfg = self.o.network
+        plain = cfg is None or cfg.plain
+        central = plain or cfg.mode == "centralized"
+        if not plain and central:
+            self.views = _views(cfg, self.st, self.st.controller.dt)
+        return plain, central
+
+    def _switch_from_phases(self, rec: Recorder) -> None:
+        """Decentralized online: the switching instant is the base's, read from the phase
+        its states reported (the coordinator's own controller did not run)."""
+        ctl = self.st.controller
+        if isinstance(ctl, OnlineController):
+            sw = np.flatnonzero(rec.T["phase"][: rec.rows] == 2)
+            ctl.t_switch = float(sw[0] * ctl.dt) if sw.size else None
 
     def _wait_states(self, i: int, rec: Recorder, last: dict, mode: str):
         """Both agents' states of tick ``i`` (re-sending the previous tick's messages when
@@ -294,14 +309,10 @@ class Coordinator:
         """Real time at 1/dt: the newest states in, both commands out, every tick. With
         faults, every state received passes its faulted link and the estimator (in real
         time, from its send timestamp) before the controller sees it."""
-        from common.network import _Msg, _views, central_command
+        from common.network import _Msg, central_command
 
         ctl, n, dt = self.st.controller, rec.n, self.st.controller.dt
-        cfg = self.o.network
-        plain = cfg is None or cfg.plain
-        central = plain or cfg.mode == "centralized"
-        if not plain and central:
-            self.views = _views(cfg, self.st, dt)
+        plain, central = self._loop_kind()
         self.running = True
         with self.cond:
             ok = self.cond.wait_for(
@@ -347,9 +358,8 @@ class Coordinator:
             rec.command(i, cmd, ts)
             self._send("arm", i, cmd)
             self._send("base", i, cmd)
-        if not central and isinstance(ctl, OnlineController):
-            sw = np.flatnonzero(rec.T["phase"][: rec.rows] == 2)
-            ctl.t_switch = float(sw[0] * dt) if sw.size else None
+        if not central:
+            self._switch_from_phases(rec)
         self.running = False
         return None
 
