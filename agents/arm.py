@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import sys
 
-from agents.plants import SimulatedArm
 from agents.runtime import ArmAdapter
 from agents.runtime import main as _main
+from common.plant import SimulatedArm
 
 __all__ = ["main", "make_adapter"]
 

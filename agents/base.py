@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import sys
 
-from agents.plants import SimulatedBase
 from agents.runtime import BaseAdapter
 from agents.runtime import main as _main
+from common.plant import SimulatedBase
 
 __all__ = ["main", "make_adapter"]
 

@@ -1,13 +1,16 @@
-"""What an agent applies each tick, given the coordinator's message for that tick.
+"""What an agent applies each tick: the agent-side drivers of :mod:`common.policies`.
 
-- :class:`DirectPolicy`: the command as it came (the plain centralized run);
-- :class:`InboxPolicy`: the command stream passes the faulted link of
-  :class:`~common.network.CommandInbox` (newest fresh command, watchdog in the run's
-  clock);
+Every policy answers ``lockstep(k, cmd, dt)`` (the coordinator's message of tick ``k``
+under the sim clock) and ``wall(cmds, now, k)`` (every message since the last tick,
+under the wall clock) with the values to apply, or None for zero velocity.
+
+- :class:`DirectPolicy`: the command as it came (no network in the loop);
+- :class:`InboxPolicy`: the command stream through its faulted link
+  (:class:`~common.policies.CommandInbox`);
 - :class:`ArmLocalPolicy`, :class:`BaseLocalPolicy`: the decentralized mode — the
-  coordinator only ticks the clock; each robot runs its half of the scheme from what
-  it hears of the other, over faulted links, exactly as the in-process networked
-  simulation does (same seeds, same draws, same trajectory).
+  coordinator only ticks the clock; each robot runs its half
+  (:class:`~common.policies.ArmHalf`, :class:`~common.policies.BaseHalf`) on what it
+  hears of the other over Zenoh, and publishes what the half sends out.
 """
 
 from __future__ import annotations
@@ -19,9 +22,10 @@ import msgpack
 import numpy as np
 
 from common.arm.task import task_state
+from common.controllers import EndEffectorInfo
 from common.messages import DecodeError, EEState, PhaseState, decode, encode, now_ns
-from common.network import CommandInbox, _ee_view, _Msg, make_link
-from common.sim import EndEffectorInfo, OfflineController, OnlineController
+from common.netconfig import make_link
+from common.policies import ArmHalf, BaseHalf, CommandInbox, Stamped
 
 __all__ = ["ArmLocalPolicy", "BaseLocalPolicy", "DirectPolicy", "InboxPolicy"]
 
@@ -33,13 +37,22 @@ def _payload(role: str, cmd):
 
 
 class DirectPolicy:
-    """Apply the command of the tick as it came."""
+    """Apply the command of the tick as it came; under the wall clock the newest one."""
 
     def __init__(self, role: str):
         self.role = role
+        self.latest = None
 
     def lockstep(self, k: int, cmd, dt: float):
         return _payload(self.role, cmd)
+
+    def wall(self, cmds: list, now: float, k: int):
+        for cmd in cmds:
+            if self.latest is None or cmd.seq > self.latest.seq:
+                self.latest = cmd
+        if self.latest is None or self.latest.mode != "run":
+            return None
+        return _payload(self.role, self.latest)
 
     def stats(self) -> dict:
         return {}
@@ -48,15 +61,15 @@ class DirectPolicy:
 class InboxPolicy:
     """The command stream through its faulted link (see :class:`CommandInbox`)."""
 
-    def __init__(self, role: str, cfg, dt: float):
+    def __init__(self, role: str, cfg):
         self.role = role
-        self.inbox = CommandInbox(make_link(cfg, f"{role}_cmd"), dt, cfg.watchdog)
+        self.inbox = CommandInbox(make_link(cfg, f"{role}_cmd"), cfg.watchdog)
 
     def lockstep(self, k: int, cmd, dt: float):
         self.inbox.offer(_payload(self.role, cmd), cmd.tick * dt)
         return self.inbox.current(k * dt)
 
-    def wall(self, cmds: list, now: float, k: int = 0):
+    def wall(self, cmds: list, now: float, k: int):
         """Real time: every command that arrived since the last tick enters the link."""
         for cmd in cmds:
             if cmd.mode == "run":
@@ -68,7 +81,9 @@ class InboxPolicy:
 
 
 class _Peer:
-    """Physical messages from the other robot, by tick (the lockstep barrier)."""
+    """The other robot's messages by tick (the lockstep barrier), a bounded window."""
+
+    WINDOW = 1024  # ticks kept ahead of the oldest wanted
 
     def __init__(self, bus, key: str, cls, timeout: float):
         self.cls, self.timeout = cls, timeout
@@ -85,7 +100,8 @@ class _Peer:
                 self.rejected += 1
             return
         with self.cond:
-            self.by_tick.setdefault(m.tick, m)
+            if len(self.by_tick) < self.WINDOW:
+                self.by_tick.setdefault(m.tick, m)
             self.cond.notify_all()
 
     def drain(self) -> list:
@@ -107,8 +123,9 @@ class _Peer:
 
 
 class _LocalPolicy:
-    """One robot's half of the decentralized scheme: the clocks and barriers; subclasses
-    give ``_step(k, now, heard)`` with ``heard`` the peer messages and their send times.
+    """One robot's half of the decentralized scheme over Zenoh: the clocks and barriers;
+    subclasses give ``_step(k, now, heard)`` with ``heard`` the peer messages and their
+    send times.
 
     ``barrier_lag``: which of the peer's ticks tick ``k`` waits for under the sim clock
     (the base waits for the arm's end effector of tick k; the arm for the base's phase of
@@ -116,14 +133,17 @@ class _LocalPolicy:
     """
 
     barrier_lag = 0
-    online: bool
-    peer: _Peer
-    k0 = None  # wall clock: the agent tick of the coordinator's first tick
+
+    def __init__(self, half, peer: _Peer | None, n_steps: int):
+        self.half, self.peer, self.n_steps = half, peer, n_steps
+        self.k0 = None  # wall clock: the agent tick of the coordinator's first tick
+        self.missing = 0
+        self.seq = 0
 
     def lockstep(self, k: int, cmd, dt: float):
         heard = []
         want = k - self.barrier_lag
-        if self.online and want >= 0:
+        if self.peer is not None and want >= 0:
             m = self.peer.wait(want)
             if m is None:
                 self.missing += 1
@@ -138,78 +158,64 @@ class _LocalPolicy:
             if not any(c.mode == "tick" for c in cmds):
                 return None
             self.k0 = k
-        heard = [(m, m.stamp * 1e-9) for m in self.peer.drain()] if self.online else []
-        return self._step(min(k - self.k0, self.ctl.n_steps - 1), now, heard)
+        heard = [] if self.peer is None else [(m, m.stamp * 1e-9) for m in self.peer.drain()]
+        return self._step(min(k - self.k0, self.n_steps - 1), now, heard)
+
+    def _step(self, k: int, now: float, heard: list):
+        raise NotImplementedError
 
 
 class ArmLocalPolicy(_LocalPolicy):
-    """The arm's half, run by the arm agent (decentralized)."""
+    """The arm's half, run by the arm agent (decentralized); offline it also serves the
+    meeting point on its queryable."""
 
     barrier_lag = 1
 
-    def __init__(self, bus, keys, st, cfg, read_q, timeout: float = 5.0):
-        self.st, self.cfg, self.read_q = st, cfg, read_q
-        self.ctl = st.controller
-        self.online = isinstance(self.ctl, OnlineController)
+    def __init__(self, bus, keys, st, read_q, timeout: float = 5.0):
+        half = ArmHalf(st.controller, st.network)
+        peer = _Peer(bus, keys.peer("base_phase"), PhaseState, timeout) if half.online else None
+        super().__init__(half, peer, st.controller.n_steps)
+        self.arm, self.read_q = st.arm, read_q
+        self.needs_ts = half.online or st.controller.law != "joint-tracking"
         self.pub = bus.publisher(keys.peer("ee_state"), "state")
-        self.phase_link = make_link(cfg, "base_phase")
-        self.hold = None
-        self.missing = 0
-        self.seq = 0
-        if self.online:
-            self.peer = _Peer(bus, keys.peer("base_phase"), PhaseState, timeout)
-        else:  # the arm plans and serves the meeting point
-            plan = {k: v for k, v in st.plan.to_dict().items()}
-            payload = msgpack.packb(plan, use_bin_type=True)
+        if not half.online:  # the arm plans and serves the meeting point
+            payload = msgpack.packb(st.plan.to_dict(), use_bin_type=True)
             bus.queryable(keys.meeting_point, lambda: payload)
 
     def _step(self, k: int, now: float, heard: list):
         q = self.read_q()
-        needs_ts = self.online or self.ctl.law != "joint-tracking"
-        ts = task_state(self.st.arm, q) if needs_ts else None
-        if not self.online:
-            return self.ctl.arm_step(k, q, ts)[0]
-        for m, t_sent in heard:
-            hold = (m.hold_x, m.hold_y) if m.switched else None
-            self.phase_link.offer(_Msg(m.tick, hold), t_sent)
-        for m in self.phase_link.ready(now):
-            if self.hold is None and m.data is not None:
-                self.hold = np.asarray(m.data)
-        qdot, _, info = self.ctl.arm_step(k, q, ts, self.hold)
-        self.seq += 1
-        msg = EEState(
-            "arm", self.seq, k, now_ns(), info.px, info.py, info.theta, info.vx, info.vy,
-            info.theta_dot, info.qdot_norm, int(info.commanded),
-        )  # fmt: skip
-        self.pub(encode(msg))
+        ts = task_state(self.arm, q) if self.needs_ts else None
+        phases = [
+            (Stamped(m.tick, (m.hold_x, m.hold_y) if m.switched else None), t) for m, t in heard
+        ]
+        qdot, info = self.half.step(k, now, q, phases, ts)
+        if info is not None:
+            self.seq += 1
+            msg = EEState(
+                "arm", self.seq, k, now_ns(), info.px, info.py, info.theta, info.vx, info.vy,
+                info.theta_dot, info.qdot_norm, int(info.commanded),
+            )  # fmt: skip
+            self.pub(encode(msg))
         return qdot
 
     def stats(self) -> dict:
-        return {"phase_link": self.phase_link.stats.to_dict(), "missing_peer_ticks": self.missing}
+        return {
+            "phase_link": self.half.phase_link.stats.to_dict(),
+            "missing_peer_ticks": self.missing,
+        }
 
 
 class BaseLocalPolicy(_LocalPolicy):
-    """The base's half, run by the base agent (decentralized)."""
+    """The base's half, run by the base agent (decentralized); offline it asks the
+    arm's queryable for the meeting point."""
 
-    def __init__(self, bus, keys, st, cfg, read_pose, adapter, dt: float, timeout: float = 5.0):
-        self.st, self.cfg, self.read_pose, self.adapter = st, cfg, read_pose, adapter
-        self.bus, self.keys = bus, keys
-        self.ctl = st.controller
-        self.online = isinstance(self.ctl, OnlineController)
-        self.missing = 0
-        self.seq = 0
-        if self.online:
-            self.peer = _Peer(bus, keys.peer("ee_state"), EEState, timeout)
-            self.ee_view = _ee_view(cfg, dt)
-            self.pub = bus.publisher(keys.peer("base_phase"), "state")
-        else:
-            assert isinstance(self.ctl, OfflineController)
-            self.req_link, self.rep_link = make_link(cfg, "base_phase"), make_link(cfg, "ee_state")
-            self.goal = None
-            self.goal_known = False
-            self.next_query = 0.0
-            self.queries = 0
-            self.failed_gets = 0
+    def __init__(self, bus, keys, st, read_pose, adapter, timeout: float = 5.0):
+        half = BaseHalf(st.controller, st.network, ask=self._ask)
+        peer = _Peer(bus, keys.peer("ee_state"), EEState, timeout) if half.online else None
+        super().__init__(half, peer, st.controller.n_steps)
+        self.bus, self.keys, self.read_pose, self.adapter = bus, keys, read_pose, adapter
+        self.pub = bus.publisher(keys.peer("base_phase"), "state") if half.online else None
+        self.failed_gets = 0
 
     def _ask(self):
         """The Zenoh query for the meeting point (the arm's queryable)."""
@@ -221,50 +227,25 @@ class BaseLocalPolicy(_LocalPolicy):
             time.sleep(0.05)
         return None
 
-    def _step(self, k: int, t: float, heard: list):
-        pose = self.read_pose()
-        if self.online:
-            for m, t_sent in heard:
-                info = EndEffectorInfo(
-                    m.px, m.py, m.theta, m.vx, m.vy, m.theta_dot, m.qdot_norm, bool(m.commanded)
-                )
-                self.ee_view.offer(_Msg(m.tick, info), t_sent)
-            ee = self.ee_view.estimate(t)
-            if ee is None:
-                v, w, phase = 0.0, 0.0, 1
-            else:
-                v, w, phase = self.ctl.base_step(k, pose, ee)
-            hold = self.ctl.hold_xy if self.ctl.switched else None
+    def _step(self, k: int, now: float, heard: list):
+        ees = [
+            (Stamped(m.tick, EndEffectorInfo(m.px, m.py, m.theta, m.vx, m.vy, m.theta_dot,
+                                             m.qdot_norm, bool(m.commanded))), t)
+            for m, t in heard
+        ]  # fmt: skip
+        (v, w, steer, phase), hold = self.half.step(k, now, self.read_pose(), ees)
+        if self.pub is not None:
             self.seq += 1
             msg = PhaseState(
                 "base", self.seq, k, now_ns(), int(hold is not None),
                 0.0 if hold is None else float(hold[0]), 0.0 if hold is None else float(hold[1]),
             )  # fmt: skip
             self.pub(encode(msg))
+        if self.half.online or self.half.goal_known:
             self.adapter.phase = phase
-            return (v, w, 0.0)
-        # offline: ask for the meeting point (virtual faults on the request and the reply,
-        # the answer itself through the arm's queryable), retry, then drive to it
-        for _ in self.req_link.ready(t):
-            answer = self._ask()
-            if answer is not None:
-                self.rep_link.offer(_Msg(k, answer), t)
-        for m in self.rep_link.ready(t):
-            self.goal = m.data if self.goal is None else self.goal
-        if self.goal is None and t >= self.next_query - 1e-9:
-            self.req_link.offer(_Msg(k, None), t)
-            self.queries += 1
-            self.next_query = t + self.cfg.query_retry
-        if self.goal is not None and not self.goal_known:
-            self.ctl.set_goal(self.goal)
-            self.goal_known = True
-        if not self.goal_known:
-            return (0.0, 0.0, 0.0)
-        v, w, phase, steer = self.ctl.base_step(pose)
-        self.adapter.phase = phase
         return (v, w, steer)
 
     def stats(self) -> dict:
-        if self.online:
-            return {"ee_link": self.ee_view.stats(), "missing_peer_ticks": self.missing}
-        return {"meeting_point_queries": self.queries, "failed_gets": self.failed_gets}
+        if self.half.online:
+            return {"ee_link": self.half.ee_view.stats(), "missing_peer_ticks": self.missing}
+        return {"meeting_point_queries": self.half.queries, "failed_gets": self.failed_gets}

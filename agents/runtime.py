@@ -38,6 +38,8 @@ from common.messages import (
     encode,
     now_ns,
 )
+from common.plant import ArmPlant, BasePlant
+from common.policies import Watchdog
 from common.stats import percentiles
 
 __all__ = ["Agent", "AgentOptions", "ArmAdapter", "BaseAdapter", "agent_parser"]
@@ -62,13 +64,10 @@ class ArmAdapter:
     role = "arm"
     command_type = ArmCommand
 
-    def __init__(self, plant):
+    def __init__(self, plant: ArmPlant):
         self.plant = plant
         self.nq = plant.nq
         self.applied = np.zeros(self.nq)
-
-    def apply(self, cmd: ArmCommand) -> None:
-        self.set(np.array(cmd.qdot))
 
     def set(self, qdot) -> None:
         self.applied = np.asarray(qdot, dtype=float)
@@ -96,13 +95,10 @@ class BaseAdapter:
     command_type = BaseCommand
     nq = None
 
-    def __init__(self, plant):
+    def __init__(self, plant: BasePlant):
         self.plant = plant
         self.v = self.w = self.steer = 0.0
         self.phase = 1
-
-    def apply(self, cmd: BaseCommand) -> None:
-        self.set((cmd.v, cmd.w, cmd.steer))
 
     def set(self, values) -> None:
         self.v, self.w, self.steer = (float(x) for x in values)
@@ -139,13 +135,13 @@ class Stats:
 class Agent:
     """One robot's process logic over a :class:`~common.transport.Bus`."""
 
-    def __init__(self, adapter, bus, opts: AgentOptions, log=None, policy=None):
-        from agents.policies import DirectPolicy
-
+    def __init__(self, adapter, bus, opts: AgentOptions, policy, log=None):
         self.a, self.bus, self.o = adapter, bus, opts
-        self.policy = policy if policy is not None else DirectPolicy(opts.role)
+        self.policy = policy
         self.keys = Keys(opts.pair)
         self.stats = Stats()
+        # the coordinator's liveness: real seconds since its last valid message
+        self.watchdog = Watchdog(opts.watchdog)
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
         self.stop_event = threading.Event()
         self.coordinator_seen = False
@@ -228,17 +224,29 @@ class Agent:
         )
         return 0
 
-    def _trip(self, last_valid: float) -> bool:
-        """Watchdog: zero velocity when the last valid command is too old."""
-        if time.monotonic() - last_valid > self.o.watchdog:
+    def _apply(self, values) -> None:
+        """Apply a policy's values, or zero velocity for None or a stale coordinator."""
+        if values is None or not self.watchdog.fresh(time.monotonic()):
             self.a.zero()
-            return True
-        return False
+        else:
+            self.a.set(values)
+        with self._lock:
+            self.stats.watchdog_trips = self.watchdog.trips
+
+    def _tick(self, k: int, jitter: float | None = None) -> int:
+        """Advance the plant one ``dt``, publish tick ``k + 1``; returns it."""
+        self.a.plant.advance(self.o.dt)
+        k += 1
+        with self._lock:
+            self.stats.ticks = k
+            if jitter is not None:
+                self.stats.jitter.append(jitter)
+        self._send_state(k)
+        return k
 
     def _run_lockstep(self) -> None:
         k = 0
-        last_valid = time.monotonic()
-        tripped = False
+        self.watchdog.feed(time.monotonic())
         self._send_state(k)
         last_send = time.monotonic()
         while not self.stop_event.is_set():
@@ -255,31 +263,22 @@ class Agent:
                     last_send = now
                     with self._lock:
                         self.stats.retransmits += 1
-                if not tripped and self._trip(last_valid):
-                    tripped = True
+                if not self.watchdog.fresh(now):
+                    self.a.zero()
                     with self._lock:
-                        self.stats.watchdog_trips += 1
+                        self.stats.watchdog_trips = self.watchdog.trips
                 continue
             if cmd.mode == "shutdown":
                 self.exit_reason = "shutdown command"
                 break
-            last_valid = time.monotonic()
-            tripped = False
+            self.watchdog.feed(time.monotonic())
             if cmd.mode == "stop":
                 self.a.zero()
                 self._send_state(k)
                 continue
             if cmd.tick == k:
-                values = self.policy.lockstep(k, cmd, self.o.dt)
-                if values is None:
-                    self.a.zero()
-                else:
-                    self.a.set(values)
-                self.a.plant.advance(self.o.dt)
-                k += 1
-                with self._lock:
-                    self.stats.ticks = k
-                self._send_state(k)
+                self._apply(self.policy.lockstep(k, cmd, self.o.dt))
+                k = self._tick(k)
                 last_send = time.monotonic()
             else:  # a duplicate or a command for another tick: do not act on it
                 with self._lock:
@@ -291,19 +290,13 @@ class Agent:
     def _run_wall(self) -> None:
         dt = self.o.dt
         k = 0
-        latest = None
-        batch: list = []
-        last_valid = time.monotonic()
-        tripped = False
+        batch: list = []  # every command since the last tick, handed to the policy
         t0 = time.monotonic()
         self._send_state(k)
         while not self.stop_event.is_set():
             target = t0 + (k + 1) * dt
             # wait for the next tick, taking commands as they come
-            while True:
-                remaining = target - time.monotonic()
-                if remaining <= 0:
-                    break
+            while (remaining := target - time.monotonic()) > 0:
                 try:
                     cmd = self.inbox.get(timeout=remaining)
                 except queue.Empty:
@@ -313,41 +306,16 @@ class Agent:
                 if cmd.mode == "shutdown":
                     self.exit_reason = "shutdown command"
                     return
-                if latest is None or cmd.seq > latest.seq:
-                    latest = cmd
                 batch.append(cmd)
-                last_valid = time.monotonic()
+                self.watchdog.feed(time.monotonic())
             start = time.monotonic()
             jitter = start - target
             if jitter > dt:
                 with self._lock:
                     self.stats.missed_deadlines += math.floor(jitter / dt)
-            if hasattr(self.policy, "wall"):  # commands through a faulted link, in real time
-                values = self.policy.wall(list(batch), time.time(), k)
-                batch.clear()
-                if values is None:
-                    self.a.zero()
-                else:
-                    self.a.set(values)
-            elif (
-                latest is not None
-                and latest.mode == "run"
-                and time.monotonic() - last_valid <= self.o.watchdog
-            ):
-                self.a.apply(latest)
-                tripped = False
-            else:
-                if not tripped and latest is not None:
-                    with self._lock:
-                        self.stats.watchdog_trips += 1
-                tripped = latest is not None
-                self.a.zero()
-            self.a.plant.advance(dt)
-            k += 1
-            with self._lock:
-                self.stats.ticks = k
-                self.stats.jitter.append(jitter)
-            self._send_state(k)
+            self._apply(self.policy.wall(batch, time.time(), k))
+            batch.clear()
+            k = self._tick(k, jitter)
 
 
 def agent_parser(role: str) -> argparse.ArgumentParser:
@@ -453,9 +421,9 @@ def main(role: str, make_adapter, argv=None) -> int:
         print(f"rendezvous agent {role}: error: {exc}", file=sys.stderr)
         return 1
     try:
-        policy = make_policy(role, sc, args, bus, Keys(args.pair), adapter, opts)
+        policy = make_policy(role, sc, args, bus, Keys(args.pair), adapter)
         log = (lambda msg: None) if args.quiet else None
-        agent = Agent(adapter, bus, opts, log=log, policy=policy)
+        agent = Agent(adapter, bus, opts, policy, log=log)
         agent.install_signal_handlers()
         return agent.run()
     except RendezvousError as exc:
@@ -486,22 +454,22 @@ def _open_with_retry(bus_cls, conf, timeout: float, role: str):
             time.sleep(0.2)
 
 
-def make_policy(role: str, sc, args, bus, keys, adapter, opts):
+def make_policy(role: str, sc, args, bus, keys, adapter):
     """What the agent applies each tick: the command as it came (no network in the
     loop), the command through its faulted link (centralized), or its own half of the
     scheme (decentralized)."""
     from agents.policies import ArmLocalPolicy, BaseLocalPolicy, DirectPolicy, InboxPolicy
-    from common.network import network_config
+    from common.netconfig import network_config
 
     cfg = network_config(sc)
     if cfg.plain:
         return DirectPolicy(role)
-    if cfg.mode == "centralized":
-        return InboxPolicy(role, cfg, sc.sim.dt)
-    from common.sim import setup
+    if cfg.central:
+        return InboxPolicy(role, cfg)
+    from common.setup import setup
 
     base = getattr(args, "base", None)
     st = setup(sc, args.scheme, args.arm_law, base, args.planner, args.variant)
     if role == "arm":
-        return ArmLocalPolicy(bus, keys, st, cfg, adapter.plant.read)
-    return BaseLocalPolicy(bus, keys, st, cfg, adapter.plant.read, adapter, sc.sim.dt)
+        return ArmLocalPolicy(bus, keys, st, adapter.plant.read)
+    return BaseLocalPolicy(bus, keys, st, adapter.plant.read, adapter)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-__all__ = ["add_scenario_args", "add_zenoh_args", "scenario_from_args"]
+__all__ = ["add_scenario_args", "add_set_arg", "add_zenoh_args", "scenario_from_args"]
 
 
 def add_scenario_args(p: argparse.ArgumentParser, default: str) -> None:
@@ -16,17 +16,20 @@ def add_scenario_args(p: argparse.ArgumentParser, default: str) -> None:
         help=f"a shipped scenario (default: {default}; list them with 'rendezvous scenarios')",
     )
     g.add_argument("--config", metavar="FILE", type=Path, help="a scenario TOML file")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        metavar="KEY=VALUE",
-        action="append",
-        default=[],
-        help="override one scenario key, value as a TOML literal "
+    add_set_arg(
+        p,
+        "override one scenario key, value as a TOML literal "
         "(e.g. --set task.z_f=0.45 --set arm.active_joints=[1,2,6,7] --set task.phi_d=pi/3); "
         "repeatable",
     )
     p.set_defaults(default_scenario=default)
+
+
+def add_set_arg(p: argparse.ArgumentParser, help: str) -> None:
+    """``--set KEY=VALUE`` (repeatable) into ``args.overrides``."""
+    p.add_argument(
+        "--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[], help=help
+    )
 
 
 def scenario_from_args(args):

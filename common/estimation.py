@@ -32,14 +32,11 @@ from common.base.models import unicycle_step
 from common.errors import ConfigError
 
 __all__ = [
-    "ESTIMATORS",
     "ConstantVelocityKF",
     "HoldLast",
     "IntegratorKF",
     "UnicycleEKF",
 ]
-
-ESTIMATORS = ("none", "kf")
 
 
 class _Controls:

@@ -6,7 +6,15 @@ from pathlib import Path
 
 from common.arm.model import ArmModel, Mount
 from common.arm.objectives import Objective, make_objective
-from common.arm.planners import PlanResult, plan_global, plan_lagrange, plan_redundancy
+from common.arm.plan import (
+    GlobalParams,
+    LagrangeParams,
+    PlanResult,
+    RedundancyParams,
+    Termination,
+)
+from common.arm.planners import plan_global, plan_lagrange, plan_redundancy
+from common.arm.task import TaskTarget
 from common.errors import ConfigError, ModelError
 from common.scenario import Scenario
 
@@ -54,30 +62,15 @@ def objective_from_scenario(sc: Scenario) -> Objective:
     return make_objective(o.kind, gradient=o.gradient, fd_step=o.fd_step, **kw)
 
 
-def _local(method: str, sc: Scenario, arm, objective, termination: str, **extra) -> PlanResult:
-    p = sc.planner
-    common = {
-        "termination": termination,
-        "tolerance": p.tolerance,
-        "gradient_tolerance": p.gradient_tolerance,
-        "max_steps": p.max_steps,
-    }
+def _local(method: str, sc: Scenario, arm, objective, stop: Termination, kernel=None) -> PlanResult:
+    target = TaskTarget.from_scenario(sc)
     if method == "redundancy":
-        r = p.redundancy
-        return plan_redundancy(
-            arm, objective, sc.task.z_f, sc.task.phi_d,
-            K=r.K, k_H=r.k_H, alpha=r.alpha, steps=r.steps,
-            dls_threshold=r.dls_threshold, dls_damping=r.dls_damping,
-            kernel=extra.pop("kernel", r.kernel), **common, **extra,
-        )  # fmt: skip
+        params = RedundancyParams.from_scenario(sc)
+        if kernel is not None:
+            params = params.replace(kernel=kernel)
+        return plan_redundancy(arm, objective, target, params, stop)
     if method == "lagrange":
-        g = p.lagrange
-        return plan_lagrange(
-            arm, objective, sc.task.z_f, sc.task.phi_d,
-            alpha=g.alpha, iterations=g.iterations, lambda0=g.lambda0,
-            k_z=g.k_z, k_a=g.k_a, k_a_small_phi=g.k_a_small_phi, small_phi=g.small_phi,
-            settle_window=g.settle_window, **common, **extra,
-        )  # fmt: skip
+        return plan_lagrange(arm, objective, target, LagrangeParams.from_scenario(sc), stop)
     raise ConfigError(f"unknown local planner {method!r}")
 
 
@@ -88,22 +81,20 @@ def plan_from_scenario(
     method: str | None = None,
     termination: str | None = None,
     progress=None,
-    **extra,
+    kernel: str | None = None,
 ) -> PlanResult:
-    """Run the scenario's planner (or ``method``/``termination`` when given)."""
+    """Run the scenario's planner (or ``method``/``termination``/``kernel`` when given)."""
     arm = arm if arm is not None else arm_from_scenario(sc)
     objective = objective if objective is not None else objective_from_scenario(sc)
     method = method or sc.planner.method
-    termination = termination or sc.planner.termination
+    stop = Termination.from_scenario(sc, termination)
     if method in ("redundancy", "lagrange"):
-        return _local(method, sc, arm, objective, termination, **extra)
+        return _local(method, sc, arm, objective, stop, kernel)
     if method == "global":
-        g = sc.planner["global"]
-        local = _local(g.local, sc, arm, objective, termination)
+        g = GlobalParams.from_scenario(sc)
+        local = _local(g.local, sc, arm, objective, stop)
+        target = TaskTarget.from_scenario(sc)
         return plan_global(
-            arm, objective, sc.task.z_f, sc.task.phi_d,
-            starts=g.starts, seed=g.seed, joint_limits=g.joint_limits,
-            max_iterations=g.max_iterations, tolerance=sc.planner.tolerance,
-            local=local, progress=progress,
-        )  # fmt: skip
+            arm, objective, target, g, sc.planner.tolerance, local=local, progress=progress
+        )
     raise ConfigError(f"unknown planner {method!r} (redundancy, lagrange, global)")

@@ -21,6 +21,19 @@ from pathlib import Path
 from typing import Any
 
 from common.errors import ConfigError
+from common.registry import (
+    ARM_LAWS,
+    BASE_MODELS,
+    ESTIMATORS,
+    GRADIENTS,
+    JOINT_LIMITS,
+    KERNELS,
+    LOCAL_PLANNERS,
+    NETWORK_MODES,
+    OBJECTIVE_KINDS,
+    PLANNERS,
+    TERMINATIONS,
+)
 
 __all__ = [
     "SCHEMA",
@@ -79,15 +92,9 @@ SCHEMA: dict = {
             "str",
             "manipulability",
             "objective H to maximise",
-            choices=(
-                "manipulability",
-                "joint-limit-barrier",
-                "joint-limit-penalty",
-                "obstacle-barrier",
-                "task-manipulability",
-            ),
+            choices=OBJECTIVE_KINDS,
         ),
-        "gradient": F("str", "exact", "gradient of H", choices=("exact", "finite-difference")),
+        "gradient": F("str", "exact", "gradient of H", choices=GRADIENTS),
         "fd_step": F("float", 0.002, "finite-difference step (rad), thesis 0.002", **POS),
         "barrier_k": F("float", 1e-3, "barrier gain k of b(s) = k/s", **NONNEG),
         "barrier_eps": F("float", 0.1, "joint-limit barrier range ε (rad)", **POS),
@@ -100,11 +107,9 @@ SCHEMA: dict = {
             "str",
             "redundancy",
             "meeting-point planner",
-            choices=("redundancy", "lagrange", "global"),
+            choices=PLANNERS,
         ),
-        "termination": F(
-            "str", "fixed", "fixed step count or adaptive", choices=("fixed", "adaptive")
-        ),
+        "termination": F("str", "fixed", "fixed step count or adaptive", choices=TERMINATIONS),
         "tolerance": F("float", 1e-6, "constraint error counted as met (m, rad)", **POS),
         "gradient_tolerance": F(
             "float", 1e-4, "adaptive: stop when the projected gradient is below", **POS
@@ -124,7 +129,7 @@ SCHEMA: dict = {
                 "auto",
                 "auto: the compiled kernel where it applies (manipulability, exact gradient, "
                 "serial revolute chain), else numpy; numpy: always the numpy path",
-                choices=("auto", "numpy", "compiled"),
+                choices=KERNELS,
             ),
         },
         "lagrange": {
@@ -148,7 +153,7 @@ SCHEMA: dict = {
                 "str",
                 "redundancy",
                 "local planner compared against",
-                choices=("redundancy", "lagrange"),
+                choices=LOCAL_PLANNERS,
             ),
         },
     },
@@ -161,14 +166,14 @@ SCHEMA: dict = {
             "str",
             "z-nullspace",
             "arm control law",
-            choices=("task-space", "z-nullspace", "redundancy", "joint-tracking"),
+            choices=ARM_LAWS,
         ),
         "joint_limits": F(
             "str",
             "none",
             "joint-limit handling: none (the thesis), clamp in the plant, or barrier "
             "(manipulability becomes the joint-limit barrier objective; the plant clamps too)",
-            choices=("none", "clamp", "barrier"),
+            choices=JOINT_LIMITS,
         ),
         "task_K": F(
             "floats", [2.0, 2.0, 15.0, 2.0], "law 1 gains on [x, y, z, φ] errors (1/s)", length=4
@@ -181,7 +186,7 @@ SCHEMA: dict = {
         "K_q": F("float", 20.0, "law 4 joint tracking gain (1/s)", **NONNEG),
     },
     "base": {
-        "model": F("str", "unicycle", "vehicle model", choices=("unicycle", "diff-drive", "car")),
+        "model": F("str", "unicycle", "vehicle model", choices=BASE_MODELS),
         "start": F("floats", [2.3, -2.3, 0.6], "initial pose [x, y, θ] (m, m, rad)", length=3),
         "wheel_radius": F("float", 0.05, "diff-drive wheel radius (m)", **POS),
         "track": F("float", 0.3, "diff-drive distance between the wheels (m)", **POS),
@@ -223,14 +228,14 @@ SCHEMA: dict = {
             "centralized",
             "centralized: the coordinator closes both loops; decentralized: each robot runs "
             "its own law from what it hears of the other",
-            choices=("centralized", "decentralized"),
+            choices=NETWORK_MODES,
         ),
         "estimator": F(
             "str",
             "none",
             "what a receiver does with delayed states: none (hold the last "
             "message) or kf (Kalman prediction to now)",
-            choices=("none", "kf"),
+            choices=ESTIMATORS,
         ),
         "seed": F("int", 0, "seed of every link's fault stream", minimum=0),
         "watchdog": F(

@@ -9,6 +9,7 @@ import time
 import numpy as np
 
 from common.errors import ConfigError
+from coordinator.report import ms
 
 __all__ = ["bench_plan", "run"]
 
@@ -96,14 +97,14 @@ def bench_simulate(repeat: int = 3) -> dict:
         sc = load_scenario(name)
         simulate(sc, scheme)  # warm-up
         t, res = _best(lambda sc=sc, scheme=scheme: simulate(sc, scheme), repeat)
-        steps = res.summary["steps"]
+        steps = res.summary.steps
         out["runs"][name] = {
             "scheme": scheme,
-            "simulated_s": res.summary["t_final"],
+            "simulated_s": res.summary.t_final,
             "wall_s": t,
             "steps": steps,
             "steps_per_s": steps / t,
-            "real_time_factor": res.summary["t_final"] / t,
+            "real_time_factor": res.summary.t_final / t,
             "step_cost_ratio_to_baseline": (t / steps) / fk,
         }
     out["target"] = "thesis-online (30 s) in <= 0.3 s wall (>= 100x real time)"
@@ -133,17 +134,18 @@ def bench_run(wall_seconds: float = 3.0) -> dict:
     scenario, the in-process simulation's rate as the baseline, and a short wall-clock
     run at 1/dt for tick jitter."""
     from common.scenario import load_scenario
-    from common.sim import setup, simulate
+    from common.setup import setup
+    from common.sim import simulate
     from coordinator.run import RunOptions, run_distributed
 
     sc = load_scenario("thesis-online")
     simulate(sc, "online")
     t, sim = _best(lambda: simulate(sc, "online"), 3)
-    steps = sim.summary["steps"]
+    steps = sim.summary.steps
     opts = RunOptions(clock="sim", pair="benchrun", agent_args=["--scenario", "thesis-online"])
     T_lock, lock = run_distributed(setup(sc, "online"), opts)
-    d = lock["distributed"]
-    tr = lock["transport"]["coordinator"]
+    d = lock.distributed
+    tr = lock.transport["coordinator"]
     wall_sc = load_scenario("thesis-online", overrides=[f"sim.duration={wall_seconds}"])
     wopts = RunOptions(
         clock="wall",
@@ -151,13 +153,13 @@ def bench_run(wall_seconds: float = 3.0) -> dict:
         agent_args=["--scenario", "thesis-online", "--set", f"sim.duration={wall_seconds}"],
     )
     _, wall = run_distributed(setup(wall_sc, "online"), wopts)
-    wt = wall["transport"]
+    wt = wall.transport
     return {
         "benchmark": "run",
         "baseline": "in-process simulate (thesis-online, best of 3)",
         "simulate_steps_per_s": steps / t,
         "lockstep": {
-            "ticks": lock["steps"],
+            "ticks": lock.steps,
             "run_s": d["run_s"],
             "startup_s": d["startup_s"],
             "ticks_per_s": d["ticks_per_s"],
@@ -166,7 +168,7 @@ def bench_run(wall_seconds: float = 3.0) -> dict:
             "state_latency_s": tr["state_latency_s"],
             "retransmits": tr["retransmits"],
             "equal_to_simulate": all(
-                np.array_equal(T_lock[k], v) for k, v in sim.trajectory.items()
+                np.array_equal(getattr(T_lock, k), v) for k, v in sim.trajectory.to_dict().items()
             ),
         },
         "wall": {
@@ -187,12 +189,6 @@ def bench_run(wall_seconds: float = 3.0) -> dict:
     }
 
 
-def _ms(d) -> str:
-    if not d or d.get("n", 0) == 0:
-        return "-"
-    return f"p50 {d['p50'] * 1e3:.3f} ms, p99 {d['p99'] * 1e3:.3f} ms, max {d['max'] * 1e3:.3f} ms"
-
-
 def _print_run(out: dict) -> None:
     lk, w = out["lockstep"], out["wall"]
     print("three-process loop: coordinator + arm agent + base agent over Zenoh (loopback)")
@@ -203,14 +199,19 @@ def _print_run(out: dict) -> None:
         f"{lk['run_s']:.2f} s + {lk['startup_s']:.2f} s start-up; "
         f"equal to simulate: {lk['equal_to_simulate']}"
     )
-    print(f"  round trip command→state, arm:  {_ms(lk['round_trip_s']['arm'])}")
-    print(f"  round trip command→state, base: {_ms(lk['round_trip_s']['base'])}")
-    print(f"  state latency (one way), arm:   {_ms(lk['state_latency_s']['arm'])}")
+    print(f"  round trip command→state, arm:  {ms(lk['round_trip_s']['arm'], detail=True)}")
+    print(f"  round trip command→state, base: {ms(lk['round_trip_s']['base'], detail=True)}")
+    print(f"  state latency (one way), arm:   {ms(lk['state_latency_s']['arm'], detail=True)}")
     print(f"wall clock at {w['hz']:.0f} Hz for {w['seconds']:g} s:")
     cj = w["coordinator_jitter_s"]
-    print(f"  coordinator tick jitter: {_ms(cj)}; missed {w['coordinator_missed']}")
-    print(f"  arm tick jitter:         {_ms(w['arm_jitter_s'])}; missed {w['arm_missed']}")
-    print(f"  base tick jitter:        {_ms(w['base_jitter_s'])}; missed {w['base_missed']}")
+    print(f"  coordinator tick jitter: {ms(cj, detail=True)}; missed {w['coordinator_missed']}")
+    print(
+        f"  arm tick jitter:         {ms(w['arm_jitter_s'], detail=True)}; missed {w['arm_missed']}"
+    )
+    print(
+        f"  base tick jitter:        {ms(w['base_jitter_s'], detail=True)}; "
+        f"missed {w['base_missed']}"
+    )
     t = out["targets"]
     jitter_ok = (cj or {}).get("p99", 1.0) <= t["wall_jitter_p99_s"]
     print(
@@ -224,12 +225,12 @@ def _print_run(out: dict) -> None:
 
 
 def run(args) -> int:
-    from coordinator.cli import _scenario
+    from common.cliargs import scenario_from_args
 
     if getattr(args, "repeat", 1) < 1:
         raise ConfigError("--repeat must be >= 1")
     if args.target == "plan":
-        sc = _scenario(args)
+        sc = scenario_from_args(args)
         out = bench_plan(sc, args.repeat)
         if args.json:
             print(json.dumps(out))

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -52,15 +53,28 @@ def _arm_points(arm: ArmModel, q) -> np.ndarray:
     return np.array([M[:3, 3] for M in arm.all_joint_frames(q)])
 
 
+class _Run(NamedTuple):
+    """What the figures of one run are drawn from."""
+
+    traj: object  # Trajectory
+    summary: object  # RunSummary
+    ts: float | None  # the switching instant
+    arm: ArmModel
+    goal: object
+    b: float | None
+    plan_history: object
+
+
 def write_plots(
-    out: Path, traj: dict, summary: dict, arm: ArmModel, goal=None, b=None, plan_history=None
+    out: Path, traj, summary, arm: ArmModel, goal=None, b=None, plan_history=None
 ) -> list[str]:
-    """Write the run's figures into ``out``; returns their paths. ``goal``: the offline
-    base goal pose; ``b``: the online tracking offset; ``plan_history``: the offline
-    planner's :class:`~common.arm.planners.PlanHistory` (for ``plan.png``)."""
+    """Write the run's figures into ``out``; returns their paths. ``traj``: the
+    :class:`~common.recorder.Trajectory`; ``summary``: the
+    :class:`~common.summary.RunSummary`; ``goal``: the offline base goal pose; ``b``: the
+    online tracking offset; ``plan_history``: the offline planner's
+    :class:`~common.arm.plan.PlanHistory` (for ``plan.png``)."""
     plt = _plt()
-    t = traj["t"]
-    ts = summary["rendezvous"]["t_switch"]
+    ts = summary.rendezvous.t_switch
     files = []
 
     def save(fig, name):
@@ -70,36 +84,49 @@ def write_plots(
         plt.close(fig)
         files.append(str(p))
 
-    # arm task errors and H (figs. 6.6, 6.7, 6.10, 6.13)
+    r = _Run(traj, summary, ts, arm, goal, b, plan_history)
+    for figure in (_arm_errors, _arm_cartesian, _base_errors, _plan, _top_view, _arm_3d):
+        figure(plt, save, r)
+    return files
+
+
+def _arm_errors(plt, save, r: _Run) -> None:
+    """Arm task errors and H (figs. 6.6, 6.7, 6.10, 6.13)."""
+    traj, summary, ts = r.traj, r.summary, r.ts
+    t = r.traj.t
     fig, axs = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
-    axs[0].plot(t, traj["z_error"], color="tab:blue")
+    axs[0].plot(t, traj.z_error, color="tab:blue")
     axs[0].set_ylabel("z error zd(t) − ze (m)")
-    axs[1].plot(t, traj["phi_error"], color="tab:orange")
+    axs[1].plot(t, traj.phi_error, color="tab:orange")
     axs[1].set_ylabel("φ error φd − φ (rad)")
-    axs[2].plot(t, traj["H"], color="tab:green")
+    axs[2].plot(t, traj.H, color="tab:green")
     axs[2].set_ylabel("H = μ(q)")
     axs[2].set_xlabel("t (s)")
     for ax in axs:
         ax.grid(True, alpha=0.4)
         _mark_switch(ax, ts)
-    axs[0].set_title(f"{summary['scheme']} scheme, arm law {summary['arm_law']}")
+    axs[0].set_title(f"{summary.scheme} scheme, arm law {summary.arm_law}")
     if ts is not None:
         axs[0].legend(loc="best", fontsize=8)
     save(fig, "arm_errors.png")
 
-    # Cartesian error and ‖qf − q‖ (offline) / base–end-effector distance (both)
-    pe, base = traj["p_e"], traj["base"]
+
+def _arm_cartesian(plt, save, r: _Run) -> None:
+    """Cartesian error and ‖qf − q‖ (offline) / base–end-effector distance (both)."""
+    traj, summary, ts, goal = r.traj, r.summary, r.ts, r.goal
+    t = r.traj.t
+    pe = traj.p_e
     fig, axs = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
     if goal is not None:
-        pf = np.array(summary["plan"]["p_f"])
+        pf = np.array(summary.plan["p_f"])
         axs[0].plot(t, np.linalg.norm(pe[:, :2] - pf[:2], axis=1), label="‖pf,xy − pe,xy‖")
-        q_f = np.array(summary["plan"]["q_f"])
-        axs[1].plot(t, np.linalg.norm(traj["q"] - q_f, axis=1), color="tab:purple")
+        q_f = np.array(summary.plan["q_f"])
+        axs[1].plot(t, np.linalg.norm(traj.q - q_f, axis=1), color="tab:purple")
         axs[1].set_ylabel("‖qf − q‖ (rad)")
     else:
-        axs[1].plot(t, np.linalg.norm(traj["qdot"], axis=1), color="tab:purple")
+        axs[1].plot(t, np.linalg.norm(traj.qdot, axis=1), color="tab:purple")
         axs[1].set_ylabel("‖q̇‖ (rad/s)")
-    axs[0].plot(t, np.abs(traj["z_error"]), label="|zd − ze|")
+    axs[0].plot(t, np.abs(traj.z_error), label="|zd − ze|")
     axs[0].set_yscale("log")
     axs[0].set_ylabel("end-effector error (m)")
     axs[0].legend(fontsize=8)
@@ -109,14 +136,19 @@ def write_plots(
         _mark_switch(ax, ts)
     save(fig, "arm_cartesian.png")
 
-    # base errors: xy distance to target and heading error (figs. 6.8, 6.11, 6.14)
+
+def _base_errors(plt, save, r: _Run) -> None:
+    """Base errors: xy distance to target and heading error (figs. 6.8, 6.11, 6.14)."""
+    traj, ts, goal, b = r.traj, r.ts, r.goal, r.b
+    pe, base = r.traj.p_e, r.traj.base
+    t = r.traj.t
     if goal is not None:
         dxy = np.linalg.norm(base[:, :2] - np.asarray(goal[:2]), axis=1)
         dth = np.angle(np.exp(1j * (np.asarray(goal[2]) - base[:, 2])))
         lab = "distance to goal pose"
     else:
         dxy = np.linalg.norm(base[:, :2] - pe[:, :2], axis=1)
-        th_d = np.arctan2(traj["a_e"][:, 1], traj["a_e"][:, 0])
+        th_d = np.arctan2(traj.a_e[:, 1], traj.a_e[:, 0])
         dth = np.angle(np.exp(1j * (th_d - base[:, 2])))
         lab = "distance to end effector (xy)"
     fig, axs = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
@@ -134,8 +166,11 @@ def write_plots(
         _mark_switch(ax, ts)
     save(fig, "base_errors.png")
 
-    # the planner's run (fig. 6.6): constraint errors and H over iteration time
-    plan = summary.get("plan")
+
+def _plan(plt, save, r: _Run) -> None:
+    """The planner's run (fig. 6.6): constraint errors and H over iteration time."""
+    summary, plan_history = r.summary, r.plan_history
+    plan = summary.plan
     if plan is not None and plan_history is not None:
         h = plan_history
         it_t = np.arange(h.H.size) * plan.get("alpha", 1.0)
@@ -152,13 +187,17 @@ def write_plots(
             ax.grid(True, alpha=0.4)
         save(fig, "plan.png")
 
-    # top view
+
+def _top_view(plt, save, r: _Run) -> None:
+    """Top view."""
+    traj, arm, goal = r.traj, r.arm, r.goal
+    pe, base = r.traj.p_e, r.traj.base
     fig, ax = plt.subplots(figsize=(7, 7))
     ax.plot(base[:, 0], base[:, 1], color="tab:blue", lw=1.5, label="base path")
     ax.plot(pe[:, 0], pe[:, 1], color="tab:orange", lw=1.5, label="end-effector path (xy)")
     _vehicle(ax, base[0], "tab:blue", "vehicle at start")
     _vehicle(ax, base[-1], "tab:green", "vehicle at end")
-    for q, style, name in ((traj["q"][0], ":", "arm at start"), (traj["q"][-1], "-", "arm at end")):
+    for q, style, name in ((traj.q[0], ":", "arm at start"), (traj.q[-1], "-", "arm at end")):
         P = _arm_points(arm, q)
         ax.plot(
             P[:, 0], P[:, 1], "k" + style, marker="o", ms=3, lw=1.2, label=name + " (projection)"
@@ -173,12 +212,15 @@ def write_plots(
     ax.set_title("top view")
     save(fig, "top_view.png")
 
-    # 3D arm at start and end
+
+def _arm_3d(plt, save, r: _Run) -> None:
+    """3D arm at start and end."""
+    traj, arm = r.traj, r.arm
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     for q, color, name in (
-        (traj["q"][0], "tab:blue", "start"),
-        (traj["q"][-1], "tab:green", "end"),
+        (traj.q[0], "tab:blue", "start"),
+        (traj.q[-1], "tab:green", "end"),
     ):
         P = _arm_points(arm, q)
         ax.plot(P[:, 0], P[:, 1], P[:, 2], "-o", color=color, ms=3, lw=2, label=f"arm at {name}")
@@ -190,9 +232,8 @@ def write_plots(
     ax.set_zlabel("z (m)")
     ax.legend(fontsize=8)
     ax.set_title("arm (approach axis as an arrow)")
-    lim = np.abs(np.vstack([_arm_points(arm, traj["q"][0]), _arm_points(arm, traj["q"][-1])])).max()
+    lim = np.abs(np.vstack([_arm_points(arm, traj.q[0]), _arm_points(arm, traj.q[-1])])).max()
     ax.set_xlim(-lim, lim)
     ax.set_ylim(-lim, lim)
     ax.set_zlim(0, 2 * lim)
     save(fig, "arm_3d.png")
-    return files

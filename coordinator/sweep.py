@@ -67,22 +67,22 @@ def _run_one(args) -> dict:
     sc = load_scenario(f"thesis-{job['scheme']}", overrides=ov)
     t0 = time.perf_counter()
     r = simulate(sc, job["scheme"], variant=grid.variant)
-    s, m = r.summary, r.summary["metrics"]
-    te = m["tracking_error"]
+    s, m = r.summary, r.summary.metrics
+    te = m.tracking_error
     return {
         **job,
-        "met": m["met"],
-        "success": s["rendezvous"]["success"],
-        "time_to_rendezvous": m["time_to_rendezvous"],
-        "final_xy_error": m["final_xy_error"],
-        "final_heading_error": m["final_heading_error"],
+        "met": m.met,
+        "success": s.rendezvous.success,
+        "time_to_rendezvous": m.time_to_rendezvous,
+        "final_xy_error": m.final_xy_error,
+        "final_heading_error": m.final_heading_error,
         "tracking_rms": te["rms"],
         "tracking_max": te["max"],
-        "effort_base": m["control_effort"]["base"],
-        "effort_arm": m["control_effort"]["arm"],
-        "oscillated": m["oscillated"],
-        "stalled": m.get("stalled", False),
-        "diverged": m["diverged"],
+        "effort_base": m.control_effort["base"],
+        "effort_arm": m.control_effort["arm"],
+        "oscillated": m.oscillated,
+        "stalled": bool(m.stalled),
+        "diverged": m.diverged,
         "wall_s": time.perf_counter() - t0,
     }
 
@@ -105,7 +105,8 @@ def run_sweep(grid: SweepGrid, workers: int = 2, progress=True) -> list[dict]:
     jobs = grid.jobs()
     t0 = time.perf_counter()
     rows: list = [None] * len(jobs)
-    ctx = mp.get_context("fork" if sys.platform == "linux" else "spawn")
+    # not fork: a process that has threads (a Zenoh session, BLAS) can deadlock its children
+    ctx = mp.get_context("forkserver" if sys.platform == "linux" else "spawn")
     with ctx.Pool(processes=max(1, workers)) as pool:
         for done, (k, row) in enumerate(
             pool.imap_unordered(_indexed, [(k, (job, grid)) for k, job in enumerate(jobs)]), 1

@@ -39,3 +39,43 @@ def arm6() -> ArmModel:
         active_joints=[1, 2, 3, 4, 5, 6],
         q0=[0.3, -0.5, 1.0, -0.7, 0.4, 0.6],
     )
+
+
+# the planners with keyword arguments, as the tests write them: each keyword lands in
+# the parameter object it belongs to
+_STOP = {"termination": "kind", "tolerance": "tolerance", "gradient_tolerance": "gradient_tolerance",
+         "max_steps": "max_steps"}  # fmt: skip
+
+
+def _split(kw: dict):
+    from common.arm.plan import Termination
+
+    stop = {_STOP[k]: kw.pop(k) for k in list(kw) if k in _STOP}
+    return kw, Termination(**stop)
+
+
+def plan_r(arm, objective, z_f, phi_d, z_reference=None, **kw):
+    from common.arm.plan import RedundancyParams
+    from common.arm.planners import plan_redundancy
+    from common.arm.task import TaskTarget
+
+    kw, stop = _split(kw)
+    params = RedundancyParams(**kw)
+    return plan_redundancy(arm, objective, TaskTarget(z_f, phi_d), params, stop, None, z_reference)
+
+
+def plan_l(arm, objective, z_f, phi_d, **kw):
+    from common.arm.plan import LagrangeParams
+    from common.arm.planners import plan_lagrange
+    from common.arm.task import TaskTarget
+
+    kw, stop = _split(kw)
+    return plan_lagrange(arm, objective, TaskTarget(z_f, phi_d), LagrangeParams(**kw), stop)
+
+
+def plan_g(arm, objective, z_f, phi_d, local=None, **kw):
+    from common.arm.plan import GlobalParams
+    from common.arm.planners import plan_global
+    from common.arm.task import TaskTarget
+
+    return plan_global(arm, objective, TaskTarget(z_f, phi_d), GlobalParams(**kw), local=local)

@@ -5,10 +5,11 @@ import time
 
 import numpy as np
 
-from agents.plants import SimulatedArm, SimulatedBase
+from agents.policies import DirectPolicy
 from agents.runtime import Agent, AgentOptions, ArmAdapter, BaseAdapter
 from common.keys import Keys
 from common.messages import ArmCommand, ArmState, BaseCommand, BaseState, decode, encode
+from common.plant import SimulatedArm, SimulatedBase
 from common.transport import MemoryBus, MemoryNetwork
 
 K = Keys("t")
@@ -46,7 +47,10 @@ def test_lockstep_arm_applies_each_tick_once_and_ignores_garbage():
     probe = Probe(net, "arm", ArmState, nq=7)
     arm = SimulatedArm(np.zeros(7))
     agent = Agent(
-        ArmAdapter(arm), MemoryBus(net), AgentOptions("arm", "t", "sim", dt=0.1, retransmit=0.02)
+        ArmAdapter(arm),
+        MemoryBus(net),
+        AgentOptions("arm", "t", "sim", dt=0.1, retransmit=0.02),
+        DirectPolicy("arm"),
     )
     th = start(agent)
     probe.wait(lambda g: any(m.tick == 0 for m in g))
@@ -70,7 +74,7 @@ def test_watchdog_zeroes_velocity_in_wall_clock():
     probe = Probe(net, "base", BaseState)
     base = SimulatedBase((0.0, 0.0, 0.0))
     opts = AgentOptions("base", "t", "wall", dt=0.01, watchdog=0.1)
-    agent = Agent(BaseAdapter(base), MemoryBus(net), opts)
+    agent = Agent(BaseAdapter(base), MemoryBus(net), opts, DirectPolicy("base"))
     th = start(agent)
     probe.send(encode(BaseCommand("c", 1, 0, 0, 1.0, 0.0, 0.0, "run")))
     time.sleep(0.05)
@@ -91,7 +95,7 @@ def test_agent_exits_when_the_coordinator_leaves():
     coord = MemoryBus(net)
     coord.token(K.alive("coordinator"))
     opts = AgentOptions("arm", "t", "sim", dt=0.01, exit_with_coordinator=True)
-    agent = Agent(ArmAdapter(SimulatedArm(np.zeros(7))), MemoryBus(net), opts)
+    agent = Agent(ArmAdapter(SimulatedArm(np.zeros(7))), MemoryBus(net), opts, DirectPolicy("arm"))
     th = start(agent)
     time.sleep(0.1)
     coord.close()  # its liveliness token disappears

@@ -64,7 +64,7 @@ def wait_until(pred, timeout=20.0, step=0.05):
 
 def assert_same_trajectory(run_dir: Path, sim):
     got = np.load(run_dir / "trajectory.npz")
-    for key, want in sim.trajectory.items():
+    for key, want in sim.trajectory.to_dict().items():
         np.testing.assert_array_equal(got[key], want, err_msg=key)
 
 
@@ -90,7 +90,7 @@ def test_lockstep_run_equals_simulate_bit_for_bit(tmp_path, scheme, extra):
         load_scenario(f"thesis-{scheme}"), scheme, arm_law=law, base_model=base, variant=variant
     )
     assert_same_trajectory(tmp_path, sim)
-    assert summary["rendezvous"] == sim.summary["rendezvous"]
+    assert summary["rendezvous"] == sim.summary.to_dict()["rendezvous"]
     t = summary["transport"]["coordinator"]
     assert t["rejected"] == 0 and t["received"] >= 2 * summary["steps"]
     assert summary["transport"]["agents"]["arm"]["ticks"] == summary["steps"]

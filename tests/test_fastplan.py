@@ -6,9 +6,8 @@ import pytest
 from common.arm import fastplan
 from common.arm.model import ArmModel, Mount
 from common.arm.objectives import make_objective
-from common.arm.planners import plan_redundancy
 from common.errors import ConfigError
-from tests.conftest import DATA
+from tests.conftest import DATA, plan_r
 
 pytestmark = pytest.mark.skipif(not fastplan.available(), reason="numba is not installed")
 
@@ -16,8 +15,8 @@ MU = make_objective("manipulability")
 
 
 def both(arm, z_f, phi_d, **kw):
-    a = plan_redundancy(arm, MU, z_f, phi_d, kernel="numpy", **kw)
-    b = plan_redundancy(arm, MU, z_f, phi_d, kernel="compiled", **kw)
+    a = plan_r(arm, MU, z_f, phi_d, kernel="numpy", **kw)
+    b = plan_r(arm, MU, z_f, phi_d, kernel="compiled", **kw)
     assert a.info["kernel"] == "numpy" and b.info["kernel"] == "compiled"
     return a, b
 
@@ -67,15 +66,15 @@ def test_kernel_on_other_chains():
 
 def test_auto_falls_back_where_the_kernel_does_not_apply(thesis_arm, arm6):
     barrier = make_objective("joint-limit-barrier")
-    r = plan_redundancy(thesis_arm, barrier, 0.5, np.pi / 4, steps=50)
+    r = plan_r(thesis_arm, barrier, 0.5, np.pi / 4, steps=50)
     assert r.info["kernel"] == "numpy"
     fd = make_objective("manipulability", gradient="finite-difference")
-    assert plan_redundancy(thesis_arm, fd, 0.5, np.pi / 4, steps=50).info["kernel"] == "numpy"
-    assert plan_redundancy(arm6, MU, 0.8, 1.0, steps=50).info["kernel"] == "numpy"  # n = 6: JJᵀ
+    assert plan_r(thesis_arm, fd, 0.5, np.pi / 4, steps=50).info["kernel"] == "numpy"
+    assert plan_r(arm6, MU, 0.8, 1.0, steps=50).info["kernel"] == "numpy"  # n = 6: JJᵀ
     with pytest.raises(ConfigError, match="compiled"):
-        plan_redundancy(thesis_arm, barrier, 0.5, np.pi / 4, steps=50, kernel="compiled")
+        plan_r(thesis_arm, barrier, 0.5, np.pi / 4, steps=50, kernel="compiled")
     with pytest.raises(ConfigError):
-        plan_redundancy(thesis_arm, MU, 0.5, np.pi / 4, kernel="fortran")
+        plan_r(thesis_arm, MU, 0.5, np.pi / 4, kernel="fortran")
 
 
 def test_kernel_reports_divergence_like_numpy(thesis_arm):

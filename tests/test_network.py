@@ -7,7 +7,8 @@ import pytest
 
 from common.errors import ConfigError
 from common.faults import FaultSpec, FaultyLink
-from common.network import CommandInbox, network_config
+from common.netconfig import network_config
+from common.policies import CommandInbox
 from common.scenario import load_scenario
 from common.sim import simulate
 from coordinator.cli import main
@@ -32,12 +33,15 @@ def test_no_faults_keeps_the_plain_path(plain_online):
         ['network.mode="decentralized"', 'network.estimator="kf"'],
     ):
         r = run("online", *ov)
-        assert r.summary["rendezvous"]["success"]
-        assert r.summary["rendezvous"]["t_switch"] == plain_online.summary["rendezvous"]["t_switch"]
+        assert r.summary.to_dict()["rendezvous"]["success"]
+        assert (
+            r.summary.to_dict()["rendezvous"]["t_switch"]
+            == plain_online.summary.to_dict()["rendezvous"]["t_switch"]
+        )
         assert (
             abs(
-                r.summary["rendezvous"]["xy_distance"]
-                - plain_online.summary["rendezvous"]["xy_distance"]
+                r.summary.to_dict()["rendezvous"]["xy_distance"]
+                - plain_online.summary.to_dict()["rendezvous"]["xy_distance"]
             )
             < 1e-5
         )
@@ -46,7 +50,9 @@ def test_no_faults_keeps_the_plain_path(plain_online):
 def test_decentralized_without_faults_equals_centralized_exactly(plain_online):
     r = run("online", 'network.mode="decentralized"')
     for key in ("q", "base", "v", "omega"):
-        np.testing.assert_array_equal(r.trajectory[key], plain_online.trajectory[key])
+        np.testing.assert_array_equal(
+            r.trajectory.to_dict()[key], plain_online.trajectory.to_dict()[key]
+        )
 
 
 @pytest.mark.parametrize("scheme", ["online", "offline"])
@@ -54,14 +60,14 @@ def test_decentralized_without_faults_equals_centralized_exactly(plain_online):
 def test_with_the_estimator_both_modes_meet_at_200ms_30pct(scheme, mode):
     base = run(scheme, f'network.mode="{mode}"', 'network.estimator="kf"')
     r = run(scheme, f'network.mode="{mode}"', 'network.estimator="kf"', *FAULTY)
-    m, m0 = r.summary["metrics"], base.summary["metrics"]
+    m, m0 = r.summary.to_dict()["metrics"], base.summary.to_dict()["metrics"]
     assert m["met"], m  # within 1 cm and 0.02 rad
     assert m["time_to_rendezvous"] <= 1.2 * m0["time_to_rendezvous"]
-    assert r.summary["network"]["links"]
+    assert r.summary.to_dict()["network"]["links"]
 
 
 def test_naive_centralized_online_falls_behind():
-    m = run("online", *FAULTY).summary["metrics"]
+    m = run("online", *FAULTY).summary.to_dict()["metrics"]
     assert not m["met"] and m["final_xy_error"] > 0.1
 
 
@@ -69,27 +75,30 @@ def test_runs_are_seeded():
     a = run("online", 'network.estimator="kf"', *FAULTY, "faults.jitter=0.05")
     b = run("online", 'network.estimator="kf"', *FAULTY, "faults.jitter=0.05")
     c = run("online", 'network.estimator="kf"', *FAULTY, "faults.jitter=0.05", "network.seed=3")
-    np.testing.assert_array_equal(a.trajectory["base"], b.trajectory["base"])
-    assert not np.array_equal(a.trajectory["base"], c.trajectory["base"])
+    np.testing.assert_array_equal(a.trajectory.base, b.trajectory.base)
+    assert not np.array_equal(a.trajectory.base, c.trajectory.base)
 
 
 def test_a_dead_command_link_trips_the_watchdog():
     r = run("online", 'faults.links=["base_cmd:drop=1"]')
-    s = r.summary
+    s = r.summary.to_dict()
     assert s["metrics"]["stalled"] is False  # never any command: the base never moves
-    np.testing.assert_array_equal(r.trajectory["base"][-1], r.trajectory["base"][0])
+    np.testing.assert_array_equal(r.trajectory.base[-1], r.trajectory.base[0])
     r = run("online", 'faults.links=["base_cmd:delay=0.8"]', "network.watchdog=0.5")
-    assert r.summary["network"]["watchdog_trips"] >= 1 and r.summary["metrics"]["stalled"]
+    assert (
+        r.summary.to_dict()["network"]["watchdog_trips"] >= 1
+        and r.summary.to_dict()["metrics"]["stalled"]
+    )
 
 
 def test_command_inbox_applies_only_the_newest_fresh_command():
-    from common.network import _Msg
+    from common.policies import Stamped
 
-    inbox = CommandInbox(FaultyLink(FaultSpec(), 0), 0.01, watchdog=0.05)
-    inbox.offer(_Msg(5, "new"), 0.05)
+    inbox = CommandInbox(FaultyLink(FaultSpec(), 0), watchdog=0.05)
+    inbox.offer(Stamped(5, "new"), 0.05)
     assert inbox.current(0.05).data == "new"
-    inbox.offer(_Msg(3, "old"), 0.03)  # arrives late, behind a newer one
-    inbox.offer(_Msg(5, "new"), 0.05)  # a duplicate
+    inbox.offer(Stamped(3, "old"), 0.03)  # arrives late, behind a newer one
+    inbox.offer(Stamped(5, "new"), 0.05)  # a duplicate
     assert inbox.current(0.05).data == "new" and inbox.ignored == 2
     assert inbox.current(0.10).data == "new"
     assert inbox.current(0.11) is None and inbox.trips == 1  # too old: zero velocity

@@ -5,10 +5,10 @@ import pytest
 
 from common.arm.model import ArmModel, Mount
 from common.arm.objectives import make_objective
-from common.arm.planners import dls_pinv, plan_global, plan_lagrange, plan_redundancy
+from common.arm.plan import dls_pinv
 from common.arm.task import task_state
 from common.errors import ConfigError, InfeasibleError
-from tests.conftest import Q_LAGRANGE
+from tests.conftest import Q_LAGRANGE, plan_g, plan_l, plan_r
 
 Z_F, PHI_D = 0.5, np.pi / 4
 
@@ -20,7 +20,7 @@ def mu():
 
 @pytest.fixture(scope="module")
 def thesis_plan(thesis_arm, mu):
-    return plan_redundancy(thesis_arm, mu, Z_F, PHI_D)
+    return plan_r(thesis_arm, mu, Z_F, PHI_D)
 
 
 def test_thesis_offline_plan_meets_constraints(thesis_arm, thesis_plan):
@@ -59,7 +59,7 @@ def test_history_layout(thesis_arm, thesis_plan):
 
 
 def test_finite_difference_reproduces_thesis_and_exact_agrees(thesis_arm, thesis_plan):
-    fd = plan_redundancy(
+    fd = plan_r(
         thesis_arm, make_objective("manipulability", gradient="finite-difference"), Z_F, PHI_D
     )
     assert fd.converged
@@ -68,31 +68,31 @@ def test_finite_difference_reproduces_thesis_and_exact_agrees(thesis_arm, thesis
 
 
 def test_adaptive_termination_stops_at_tolerance(thesis_arm, mu, thesis_plan):
-    r = plan_redundancy(thesis_arm, mu, Z_F, PHI_D, termination="adaptive", gradient_tolerance=1e-4)
+    r = plan_r(thesis_arm, mu, Z_F, PHI_D, termination="adaptive", gradient_tolerance=1e-4)
     assert r.reason == "tolerance" and r.converged
     assert r.H >= thesis_plan.H - 1e-9  # runs on past the thesis's 18 s while H still rises
-    short = plan_redundancy(thesis_arm, mu, Z_F, PHI_D, termination="adaptive", max_steps=50)
+    short = plan_r(thesis_arm, mu, Z_F, PHI_D, termination="adaptive", max_steps=50)
     assert short.reason == "max-steps" and not short.converged
 
 
 def test_global_is_at_least_as_good_as_local(thesis_arm, mu, thesis_plan):
-    g = plan_global(thesis_arm, mu, Z_F, PHI_D, local=thesis_plan, starts=6, seed=1)
+    g = plan_g(thesis_arm, mu, Z_F, PHI_D, local=thesis_plan, starts=6, seed=1)
     assert g.converged
     assert g.H >= thesis_plan.H - 1e-9
     assert g.info["H_gap"] == pytest.approx(g.H - thesis_plan.H)
     assert np.all(g.q_f[thesis_arm.idx] <= thesis_arm.upper + 1e-9)
-    again = plan_global(thesis_arm, mu, Z_F, PHI_D, local=thesis_plan, starts=6, seed=1)
+    again = plan_g(thesis_arm, mu, Z_F, PHI_D, local=thesis_plan, starts=6, seed=1)
     np.testing.assert_array_equal(g.q_f, again.q_f)  # seeded: reproducible
 
 
 def test_lagrange_thesis_joints_do_not_settle_in_3000_iterations(mu):
     """Thesis 6.1.1: with joints [2, 3, 4, 6] the oscillation may not die out."""
     arm = ArmModel(mount=Mount.thesis_incline(), active_joints=[2, 3, 4, 6], q0=Q_LAGRANGE)
-    r = plan_lagrange(arm, mu, 0.4, PHI_D)
+    r = plan_l(arm, mu, 0.4, PHI_D)
     assert not r.converged and r.reason == "not-settled"
     assert r.history.extra["lambda"].shape == (3000, 2)
     # run long enough, it does converge (local convergence of the saddle-point flow)
-    long = plan_lagrange(
+    long = plan_l(
         arm, mu, 0.4, PHI_D, termination="adaptive", max_steps=30000, gradient_tolerance=1e-5
     )
     assert long.converged and long.reason == "tolerance"
@@ -100,7 +100,7 @@ def test_lagrange_thesis_joints_do_not_settle_in_3000_iterations(mu):
 
 def test_lagrange_and_redundancy_reach_the_same_kind_of_point(mu):
     arm = ArmModel(mount=Mount.thesis_incline(), active_joints=[1, 2, 6, 7], q0=Q_LAGRANGE)
-    lg = plan_lagrange(
+    lg = plan_l(
         arm, mu, 0.4, PHI_D, termination="adaptive", max_steps=30000, gradient_tolerance=1e-5
     )
     assert lg.converged
@@ -109,14 +109,14 @@ def test_lagrange_and_redundancy_reach_the_same_kind_of_point(mu):
 
 def test_unreachable_height_is_infeasible(thesis_arm, mu):
     with pytest.raises(InfeasibleError, match="out of reach"):
-        plan_redundancy(thesis_arm, mu, 3.0, PHI_D)
+        plan_r(thesis_arm, mu, 3.0, PHI_D)
     with pytest.raises(InfeasibleError):
-        plan_redundancy(thesis_arm, mu, 0.5, 4.0)
+        plan_r(thesis_arm, mu, 0.5, 4.0)
 
 
 def test_height_just_out_of_the_workspace_does_not_converge(thesis_arm, mu):
     """Within the crude reach bound but beyond what the joints reach: not converged."""
-    r = plan_redundancy(thesis_arm, mu, 1.45, PHI_D, dls_threshold=1e-2, dls_damping=5e-2)
+    r = plan_r(thesis_arm, mu, 1.45, PHI_D, dls_threshold=1e-2, dls_damping=5e-2)
     assert not r.converged
     assert abs(r.z_error) > 1e-3
 
@@ -124,9 +124,7 @@ def test_height_just_out_of_the_workspace_does_not_converge(thesis_arm, mu):
 def test_angle_the_active_joints_cannot_produce(mu):
     """Only joints 1 and 7 active: neither changes φ on flat ground."""
     arm = ArmModel(mount=Mount.flat(), active_joints=[1, 7], q0=Q_LAGRANGE)
-    r = plan_redundancy(
-        arm, mu, task_state(arm, Q_LAGRANGE).z, 0.3, dls_threshold=1e-2, dls_damping=1e-2
-    )
+    r = plan_r(arm, mu, task_state(arm, Q_LAGRANGE).z, 0.3, dls_threshold=1e-2, dls_damping=1e-2)
     assert not r.converged
 
 
@@ -146,12 +144,12 @@ def test_z_reference_profile_and_bad_arguments(thesis_arm, mu):
     n = 300
     zd = np.linspace(0.856, 0.6, n)
     zdd = np.gradient(zd, 0.01)
-    r = plan_redundancy(thesis_arm, mu, 0.6, PHI_D, steps=n, z_reference=(zd, zdd))
+    r = plan_r(thesis_arm, mu, 0.6, PHI_D, steps=n, z_reference=(zd, zdd))
     assert np.abs(r.history.z_error[100:]).max() < 5e-3
     with pytest.raises(ConfigError):
-        plan_redundancy(thesis_arm, mu, 0.6, PHI_D, steps=n, z_reference=(zd[:10], zdd[:10]))
+        plan_r(thesis_arm, mu, 0.6, PHI_D, steps=n, z_reference=(zd[:10], zdd[:10]))
     with pytest.raises(ConfigError):
-        plan_redundancy(thesis_arm, mu, 0.6, PHI_D, termination="sometimes")
+        plan_r(thesis_arm, mu, 0.6, PHI_D, termination="sometimes")
 
 
 @pytest.mark.parametrize(
@@ -161,6 +159,6 @@ def test_z_reference_profile_and_bad_arguments(thesis_arm, mu):
 def test_every_objective_plans(thesis_arm, kind):
     kw = {"obstacles": [[0.6, 0.5, 0.5]]} if kind == "obstacle-barrier" else {}
     obj = make_objective(kind, **kw)
-    r = plan_redundancy(thesis_arm, obj, Z_F, PHI_D, tolerance=1e-5)
+    r = plan_r(thesis_arm, obj, Z_F, PHI_D, tolerance=1e-5)
     assert r.converged
     assert r.history.H[-1] > r.history.H[0]

@@ -26,7 +26,7 @@ def online():
 def test_offline_every_arm_law_meets_the_task(offline, law):
     """Thesis 6.2: every law ends with |z error|, |φ error| < 1e-3; laws 2–4 reach qf;
     the unicycle ends within a few mm and 0.01 rad of its goal by t = 18 s."""
-    s = simulate(offline, "offline", arm_law=law).summary
+    s = simulate(offline, "offline", arm_law=law).summary.to_dict()
     assert s["t_final"] == pytest.approx(18.0)
     assert abs(s["arm"]["z_error"]) < 1e-3 and abs(s["arm"]["phi_error"]) < 1e-3
     if law != "task-space":
@@ -40,38 +40,38 @@ def test_offline_trajectory_contents(offline):
     r = simulate(offline, "offline")
     T = r.trajectory
     n = 1801
-    assert T["q"].shape == (n, 7) and T["base"].shape == (n, 3) and T["wheels"].shape == (n, 2)
-    np.testing.assert_allclose(T["q"][1:], T["q"][:-1] + 0.01 * T["qdot"][:-1], atol=1e-14)
+    assert T.q.shape == (n, 7) and T.base.shape == (n, 3) and T.wheels.shape == (n, 2)
+    np.testing.assert_allclose(T.q[1:], T.q[:-1] + 0.01 * T.qdot[:-1], atol=1e-14)
     # the approach profile: the arm first rises above both z_in and z_f
-    assert T["p_e"][:, 2].max() > max(T["p_e"][0, 2], 0.5) + 0.05
+    assert T.p_e[:, 2].max() > max(T.p_e[0, 2], 0.5) + 0.05
     # the thesis code saturates ω at 0.7
-    assert np.abs(T["omega"]).max() <= 0.7 + 1e-12
+    assert np.abs(T.omega).max() <= 0.7 + 1e-12
     # determinism: the same run twice is bit-for-bit the same
     again = simulate(offline, "offline").trajectory
-    for key in T:
-        np.testing.assert_array_equal(T[key], again[key])
+    for key, want in T.to_dict().items():
+        np.testing.assert_array_equal(want, getattr(again, key))
 
 
 def test_online_thesis_switches_at_about_15s_and_drifts(online):
     """Thesis fig. 6.14: the switch at about t = 15 s. After it the base stops translating
     while the arm keeps optimising H: the end effector drifts away from the base."""
     r = simulate(online, "online", variant="thesis")
-    s = r.summary
+    s = r.summary.to_dict()
     assert s["rendezvous"]["t_switch"] == pytest.approx(15.0, abs=1.0)
     T = r.trajectory
     i = round(s["rendezvous"]["t_switch"] / 0.01)
-    assert np.all(T["phase"][i:] == 2) and np.all(T["phase"][: i - 1] == 1)
-    assert np.abs(T["v"][i:]).max() == 0.0
-    xy = np.hypot(T["p_e"][:, 0] - T["base"][:, 0], T["p_e"][:, 1] - T["base"][:, 1])
+    assert np.all(T.phase[i:] == 2) and np.all(T.phase[: i - 1] == 1)
+    assert np.abs(T.v[i:]).max() == 0.0
+    xy = np.hypot(T.p_e[:, 0] - T.base[:, 0], T.p_e[:, 1] - T.base[:, 1])
     assert xy[i] < 0.007
     assert s["rendezvous"]["xy_distance"] > 0.015  # drifted: measured ≈ 24 mm
     assert abs(s["rendezvous"]["heading_error"]) < 0.01
     assert not s["rendezvous"]["success"]
-    assert np.abs(T["v"]).max() <= 1.0 and np.abs(T["omega"]).max() <= 0.7
+    assert np.abs(T.v).max() <= 1.0 and np.abs(T.omega).max() <= 0.7
 
 
 def test_online_improved_meets_within_b_plus_1mm(online):
-    s = simulate(online, "online", variant="improved").summary
+    s = simulate(online, "online", variant="improved").summary.to_dict()
     b = online.online.b
     assert s["rendezvous"]["xy_distance"] <= b + 1e-3
     assert abs(s["rendezvous"]["heading_error"]) <= 0.01
@@ -82,13 +82,13 @@ def test_online_improved_meets_within_b_plus_1mm(online):
 def test_improved_from_other_starts(online):
     for start in ("[0.5, 2.0, -2.0]", "[-1.5, -1.0, 3.0]"):
         sc = load_scenario("thesis-online", overrides=[f"base.start={start}", "sim.duration=40"])
-        s = simulate(sc, "online", variant="improved").summary
+        s = simulate(sc, "online", variant="improved").summary.to_dict()
         assert s["rendezvous"]["success"], (start, s["rendezvous"])
 
 
 def test_car_parking_in_the_offline_scheme(offline):
     sc = load_scenario("thesis-offline", overrides=["sim.duration=40"])
-    s = simulate(sc, "offline", base_model="car").summary
+    s = simulate(sc, "offline", base_model="car").summary.to_dict()
     ge = s["base"]["goal_error"]
     assert ge["xy"] < 0.01 and abs(ge["heading"]) < 0.02
 
@@ -97,10 +97,10 @@ def test_diff_drive_reports_wheel_speeds(offline):
     r = simulate(offline, "offline", base_model="diff-drive")
     T = r.trajectory
     rad, track = offline.base.wheel_radius, offline.base.track
-    v = rad * (T["wheels"][:, 0] + T["wheels"][:, 1]) / 2
-    w = rad * (T["wheels"][:, 0] - T["wheels"][:, 1]) / track
-    np.testing.assert_allclose(v, T["v"], atol=1e-12)
-    np.testing.assert_allclose(w, T["omega"], atol=1e-12)
+    v = rad * (T.wheels[:, 0] + T.wheels[:, 1]) / 2
+    w = rad * (T.wheels[:, 0] - T.wheels[:, 1]) / track
+    np.testing.assert_allclose(v, T.v, atol=1e-12)
+    np.testing.assert_allclose(w, T.omega, atol=1e-12)
 
 
 def test_simulate_cli_writes_outputs(tmp_path, capsys):
@@ -180,16 +180,18 @@ def test_joint_limit_handling_keeps_joints_within_limits(mode):
 
     none = load_scenario("thesis-online", overrides=[NEAR_LIMITS])
     arm = arm_from_scenario(none)
-    q = simulate(none, "online", variant="improved").trajectory["q"]
+    q = simulate(none, "online", variant="improved").trajectory.q
     assert (q - arm.upper_full).max() > 1.0  # the faithful law violates them
     sc = load_scenario(
         "thesis-online", overrides=[NEAR_LIMITS, f'arm_control.joint_limits="{mode}"']
     )
     r = simulate(sc, "online", variant="improved")
-    q = r.trajectory["q"]
+    q = r.trajectory.q
     assert np.all(q <= arm.upper_full + 1e-12) and np.all(q >= arm.lower_full - 1e-12)
-    assert np.all(np.isfinite(r.trajectory["H"]))
-    assert r.summary["rendezvous"]["success"] and r.summary["joint_limits"] == mode
+    assert np.all(np.isfinite(r.trajectory.H))
+    assert (
+        r.summary.to_dict()["rendezvous"]["success"] and r.summary.to_dict()["joint_limits"] == mode
+    )
 
 
 def test_barrier_keeps_a_margin_where_the_task_allows():
@@ -200,6 +202,6 @@ def test_barrier_keeps_a_margin_where_the_task_allows():
     for mode in ("clamp", "barrier"):
         sc = load_scenario("thesis-online", overrides=[*ov, f'arm_control.joint_limits="{mode}"'])
         arm = arm_from_scenario(sc)
-        q = simulate(sc, "online", variant="improved").trajectory["q"]
+        q = simulate(sc, "online", variant="improved").trajectory.q
         res[mode] = np.minimum(arm.upper_full - q, q - arm.lower_full)[:, 5].min()
     assert res["clamp"] < 1e-9 < 0.03 < res["barrier"]  # joint 6: pinned vs kept away

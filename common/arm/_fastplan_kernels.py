@@ -123,11 +123,24 @@ def _mu_grad(J, g):
 
 
 @_njit
-def _kernel(q0, placements, axes, ee, idx, z_f, phi_d, Kz, Kphi, k_H, alpha, n_max,
-            adaptive, tolerance, gradient_tolerance, dls_threshold, dls_damping,
-            zd_arr, zdd_arr, use_ref, Q, QD, Hs, EZ, EP):  # fmt: skip
+def _kernel(q0, chain, gains, flags, zref, out):
     """The iteration; returns (iterations, reason code, final q): reason 0 steps,
-    1 tolerance, 2 diverged, 3 singular, 4 non-positive JᵀJ (fall back)."""
+    1 tolerance, 2 diverged, 3 singular, 4 non-positive JᵀJ (fall back).
+
+    ``chain = (placements, axes, ee, idx)``; ``gains = [z_f, φd, Kz, Kφ, k_H, α,
+    tolerance, gradient_tolerance, dls_threshold, dls_damping]``; ``flags = [n_max,
+    adaptive, use_ref]``; ``zref = (zd, żd)``; ``out = (Q, QD, Hs, EZ, EP)``, filled."""
+    placements, axes, ee, idx = chain
+    z_f, phi_d, Kz, Kphi, k_H, alpha = gains[0], gains[1], gains[2], gains[3], gains[4], gains[5]
+    tolerance, gradient_tolerance, dls_threshold, dls_damping = (
+        gains[6],
+        gains[7],
+        gains[8],
+        gains[9],
+    )
+    n_max, adaptive, use_ref = flags[0], flags[1] != 0, flags[2] != 0
+    zd_arr, zdd_arr = zref
+    Q, QD, Hs, EZ, EP = out
     n = idx.size
     q = q0.copy()
     J = np.zeros((6, n))
@@ -211,5 +224,6 @@ def warm_up() -> None:
     z = np.zeros(1)
     Q, QD = np.zeros((2, 2)), np.zeros((1, 2))
     Hs, EZ, EP = np.zeros(1), np.zeros(1), np.zeros(1)
-    _kernel(q + 0.3, pl, ax, ee, idx, 0.5, 0.5, 1.0, 1.0, 1.0, 0.01, 1, False, 1e-6, 1e-4,
-            0.0, 0.0, z, z, False, Q, QD, Hs, EZ, EP)  # fmt: skip
+    gains = np.array([0.5, 0.5, 1.0, 1.0, 1.0, 0.01, 1e-6, 1e-4, 0.0, 0.0])
+    _kernel(q + 0.3, (pl, ax, ee, idx), gains, np.array([1, 0, 0], dtype=np.int64), (z, z),
+            (Q, QD, Hs, EZ, EP))  # fmt: skip

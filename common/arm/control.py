@@ -12,18 +12,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from common.arm.planners import dls_pinv
+from common.arm.plan import dls_pinv
 from common.arm.task import TaskState
 
 __all__ = [
-    "ARM_LAWS",
     "law_joint_tracking",
     "law_redundancy",
     "law_task_space",
     "law_z_nullspace",
 ]
-
-ARM_LAWS = ("task-space", "z-nullspace", "redundancy", "joint-tracking")
 
 
 def law_task_space(ts: TaskState, p_f, zd: float, zdd: float, phi_d: float, K, damping: float):

@@ -81,12 +81,15 @@ def load() -> float:
     return LOAD_S if before else 0.0
 
 
-def run_kernel(arm, data, q0, z_f, phi_d, K, k_H, alpha, n_max, adaptive, tolerance,
-               gradient_tolerance, dls_threshold, dls_damping, z_reference):  # fmt: skip
-    """Run the compiled iteration; returns (iterations, reason, q, Q, QD, Hs, EZ, EP) or
-    None when the kernel cannot take this case."""
+def run_kernel(arm, data, q0, target, params, stop, z_reference):
+    """Run the compiled iteration of :func:`~common.arm.planners.plan_redundancy`
+    (``target``: :class:`~common.arm.task.TaskTarget`, ``params``:
+    :class:`~common.arm.plan.RedundancyParams`, ``stop``:
+    :class:`~common.arm.plan.Termination`); returns (iterations, reason, q, Q, QD, Hs,
+    EZ, EP) or None when the kernel cannot take this case."""
     placements, axes, ee = data
     nq = q0.size
+    n_max = stop.cap(params.steps)
     Q = np.empty((n_max + 1, nq))
     QD = np.zeros((n_max, nq))
     Hs, EZ, EP = np.empty(n_max), np.empty(n_max), np.empty(n_max)
@@ -96,12 +99,15 @@ def run_kernel(arm, data, q0, z_f, phi_d, K, k_H, alpha, n_max, adaptive, tolera
     else:
         zd_arr, zdd_arr = (np.ascontiguousarray(a, dtype=float) for a in z_reference)
         use_ref = True
+    gains = np.array((
+        target.z_f, target.phi_d, params.K[0], params.K[1], params.k_H, params.alpha,
+        stop.tolerance, stop.gradient_tolerance, params.dls_threshold, params.dls_damping,
+    ), dtype=float)  # fmt: skip
+    flags = np.array((n_max, stop.adaptive, use_ref), dtype=np.int64)
+    chain = (placements, axes, ee, np.asarray(arm.idx, np.int64))
     iters, code, q = _kernel_fn()(
-        np.asarray(q0, float), placements, axes, ee, np.asarray(arm.idx, np.int64),
-        float(z_f), float(phi_d), float(K[0]), float(K[1]), float(k_H), float(alpha),
-        int(n_max), bool(adaptive), float(tolerance), float(gradient_tolerance),
-        float(dls_threshold), float(dls_damping), zd_arr, zdd_arr, use_ref, Q, QD, Hs, EZ, EP,
-    )  # fmt: skip
+        np.asarray(q0, float), chain, gains, flags, (zd_arr, zdd_arr), (Q, QD, Hs, EZ, EP)
+    )
     if code == 4:
         return None
     reason = {0: "steps", 1: "tolerance", 2: "diverged", 3: "singular"}[int(code)]

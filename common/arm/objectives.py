@@ -28,6 +28,7 @@ from scipy.linalg.lapack import dpotrs as _dpotrs
 from common.arm.model import ArmModel
 from common.arm.task import TaskState, task_state
 from common.errors import ConfigError
+from common.registry import GRADIENTS
 
 __all__ = [
     "OBJECTIVES",
@@ -41,8 +42,6 @@ __all__ = [
     "manipulability",
     "manipulability_gradient",
 ]
-
-GRADIENTS = ("exact", "finite-difference")
 
 
 def _cross_cols(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -19,6 +19,7 @@ finite differences by one generic test (``tests/test_task.py``).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -28,6 +29,7 @@ __all__ = [
     "AD",
     "TASKS",
     "TaskState",
+    "TaskTarget",
     "task_state",
     "wrap_angle",
 ]
@@ -102,6 +104,23 @@ class TaskState:
     def dg2(self) -> np.ndarray:
         """``d(adᵀ ae)/dq = −adᵀ S(ae) Jo`` (4.18)."""
         return -self.r * self.Jphi
+
+
+@dataclass(frozen=True)
+class TaskTarget:
+    """The meeting configuration's task: end-effector height ``z_f`` (m) and approach
+    angle ``φd`` from straight down (rad)."""
+
+    z_f: float
+    phi_d: float
+
+    @classmethod
+    def from_scenario(cls, sc) -> TaskTarget:
+        return cls(sc.task.z_f, sc.task.phi_d)
+
+    def errors(self, ts: TaskState, z_ref: float | None = None) -> tuple[float, float]:
+        """``(z_ref − z, φd − φ)`` with ``z_ref = z_f`` unless given."""
+        return (self.z_f if z_ref is None else z_ref) - ts.z, self.phi_d - ts.phi
 
 
 def task_state(arm: ArmModel, q) -> TaskState:

@@ -1,0 +1,41 @@
+"""The names of every choice the project offers, in one place: the scenario schema, the
+command line, the agents' parsers and the math modules all take them from here (this
+module imports nothing, so a parser does not pay for the math)."""
+
+__all__ = [
+    "ARM_LAWS",
+    "BASE_MODELS",
+    "CLOCKS",
+    "ESTIMATORS",
+    "GRADIENTS",
+    "JOINT_LIMITS",
+    "KERNELS",
+    "LOCAL_PLANNERS",
+    "NETWORK_MODES",
+    "OBJECTIVE_KINDS",
+    "PLANNERS",
+    "SCHEMES",
+    "TERMINATIONS",
+    "VARIANTS",
+]
+
+SCHEMES = ("offline", "online")
+ARM_LAWS = ("task-space", "z-nullspace", "redundancy", "joint-tracking")
+PLANNERS = ("redundancy", "lagrange", "global")
+LOCAL_PLANNERS = ("redundancy", "lagrange")
+TERMINATIONS = ("fixed", "adaptive")
+KERNELS = ("auto", "numpy", "compiled")
+BASE_MODELS = ("unicycle", "diff-drive", "car")
+VARIANTS = ("thesis", "improved")
+JOINT_LIMITS = ("none", "clamp", "barrier")
+NETWORK_MODES = ("centralized", "decentralized")
+ESTIMATORS = ("none", "kf")
+CLOCKS = ("sim", "wall")
+OBJECTIVE_KINDS = (
+    "manipulability",
+    "joint-limit-barrier",
+    "joint-limit-penalty",
+    "obstacle-barrier",
+    "task-manipulability",
+)
+GRADIENTS = ("exact", "finite-difference")

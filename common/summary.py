@@ -1,0 +1,269 @@
+"""The summary of a run — its final errors, success, metrics, and (filled in by the
+driver) the network, the distributed run's clock and transport, a failure, the files
+written — as typed results with one :meth:`RunSummary.to_dict` that is the JSON of
+``--json`` and ``summary.json``."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from common.arm.task import wrap_angle
+from common.recorder import Trajectory
+from common.setup import Setup
+
+__all__ = ["ArmResult", "BaseResult", "Metrics", "RendezvousResult", "RunSummary", "summarize"]
+
+
+@dataclass
+class ArmResult:
+    q_final: list
+    p_final: list
+    a_final: list
+    z_error: float
+    phi_error: float
+    q_error: float | None  # ‖qf − q‖ offline; None online
+    H_final: float
+
+
+@dataclass
+class BaseResult:
+    pose_final: list
+    goal: list | None = None  # offline: the planned goal pose
+    goal_error: dict | None = None  # offline: {"xy", "heading"}
+
+    def to_dict(self) -> dict:
+        d: dict = {"pose_final": self.pose_final}
+        if self.goal is not None:
+            d["goal"], d["goal_error"] = self.goal, self.goal_error
+        return d
+
+
+@dataclass
+class RendezvousResult:
+    xy_distance: float
+    heading_error: float
+    t_switch: float | None
+    success: bool
+
+
+@dataclass
+class Metrics:
+    """Time to rendezvous, transient tracking error, control effort and the run's
+    character (see :func:`rendezvous_metrics`); ``stalled`` is set where commands pass a
+    network with a watchdog."""
+
+    met: bool
+    time_to_rendezvous: float | None
+    tracking_error: dict  # {"rms", "max", "from"}
+    control_effort: dict  # {"base", "arm"}
+    oscillated: bool
+    band_entries: int
+    diverged: bool
+    final_xy_error: float
+    final_heading_error: float
+    stalled: bool | None = None
+
+    def to_dict(self) -> dict:
+        d = dict(self.__dict__)
+        if self.stalled is None:
+            del d["stalled"]
+        return d
+
+
+@dataclass
+class RunSummary:
+    scheme: str
+    variant: str | None
+    arm_law: str
+    joint_limits: str
+    objective: dict
+    base_model: str
+    scenario: str
+    t_final: float
+    steps: int
+    arm: ArmResult
+    base: BaseResult
+    rendezvous: RendezvousResult
+    elapsed_s: float
+    metrics: Metrics | None = None
+    plan: dict | None = None
+    # set by the drivers and the writers
+    distributed: dict | None = None
+    transport: dict | None = None
+    network: dict | None = None
+    failure: dict | None = None
+    plots: list | None = None
+    files: dict | None = field(default=None)
+
+    def fail(self, failure: dict) -> None:
+        """The run could not complete: record why; it is not a success."""
+        self.failure = failure
+        self.rendezvous.success = False
+
+    def to_dict(self) -> dict:
+        d = {
+            "scheme": self.scheme,
+            "variant": self.variant,
+            "arm_law": self.arm_law,
+            "joint_limits": self.joint_limits,
+            "objective": self.objective,
+            "base_model": self.base_model,
+            "scenario": self.scenario,
+            "t_final": self.t_final,
+            "steps": self.steps,
+            "arm": dict(self.arm.__dict__),
+            "base": self.base.to_dict(),
+            "rendezvous": dict(self.rendezvous.__dict__),
+            "elapsed_s": self.elapsed_s,
+        }
+        if self.metrics is not None:
+            d["metrics"] = self.metrics.to_dict()
+        for key in ("plan", "distributed", "transport", "network", "failure", "plots", "files"):
+            value = getattr(self, key)
+            if value is not None:
+                d[key] = value
+        return d
+
+
+def _targets(st: Setup, T: Trajectory):
+    """Per tick: the base's xy distance beyond its offset and its heading error to its
+    target, the tracked point's distance to its target, and where tracking ends."""
+    sc = st.sc
+    base, pe, ae = T.base, T.p_e, T.a_e
+    if st.online:
+        b = sc.online.b
+        d = np.hypot(base[:, 0] - pe[:, 0], base[:, 1] - pe[:, 1]) - b
+        head = np.angle(np.exp(1j * (np.arctan2(ae[:, 1], ae[:, 0]) - base[:, 2])))
+        free = np.hypot(ae[:, 0], ae[:, 1]) < sc.online.r_min
+        head = np.where(free, 0.0, head)
+        y = base[:, :2] + b * np.c_[np.cos(base[:, 2]), np.sin(base[:, 2])]
+        track = np.hypot(y[:, 0] - pe[:, 0], y[:, 1] - pe[:, 1])
+        t_sw = st.controller.t_switch
+        end = len(T) if t_sw is None else round(t_sw / st.controller.dt) + 1
+        return d, head, track, end
+    g = st.plan.base_goal
+    d = np.hypot(base[:, 0] - g[0], base[:, 1] - g[1])
+    head = np.angle(np.exp(1j * (base[:, 2] - g[2])))
+    return d, head, d, len(T)
+
+
+def rendezvous_metrics(st: Setup, T: Trajectory) -> Metrics:
+    """Time to rendezvous, transient tracking error, control effort, and whether the run
+    oscillated or diverged, from a trajectory.
+
+    - time to rendezvous: the first time after which the base stays within
+      ``success.meet_xy`` (beyond the offset ``b`` online) and ``success.meet_heading``
+      of its target (online: the end effector; offline: the planned goal pose);
+    - transient tracking error: RMS and max of the distance from the tracked point to
+      its target, from the first time it comes within 5 cm (online: until the switch);
+    - control effort: ∫(v² + ω²) dt of the base and ∫‖q̇‖² dt of the arm;
+    - oscillated: the base entered its tolerance band three times or more;
+    - diverged: a non-finite state, or the base ending farther than it started.
+    """
+    ok, t, dt = st.sc.success, T.t, st.controller.dt
+    d, head, track, end = _targets(st, T)
+    inside = (d <= ok.meet_xy) & (np.abs(head) <= ok.meet_heading)
+    if inside[-1]:
+        outside = np.flatnonzero(~inside)
+        ttr = float(t[outside[-1] + 1]) if outside.size else float(t[0])
+    else:
+        ttr = None
+    near = np.flatnonzero(track[:end] <= 0.05)
+    window = track[near[0] : end] if near.size else np.array([])
+    entries = int(np.sum(inside[1:] & ~inside[:-1]) + (1 if inside[0] else 0))
+    finite = bool(np.all(np.isfinite(T.base)) and np.all(np.isfinite(T.q)))
+    return Metrics(
+        met=bool(inside[-1]),
+        time_to_rendezvous=ttr,
+        tracking_error={
+            "rms": float(np.sqrt(np.mean(window**2))) if window.size else None,
+            "max": float(window.max()) if window.size else None,
+            "from": float(t[near[0]]) if near.size else None,
+        },
+        control_effort={
+            "base": float(np.sum(T.v**2 + T.omega**2) * dt),
+            "arm": float(np.sum(T.qdot**2) * dt),
+        },
+        oscillated=entries >= 3,
+        band_entries=entries,
+        diverged=(not finite) or bool(d[-1] > d[0] + 1e-9),
+        final_xy_error=float(d[-1]),
+        final_heading_error=float(head[-1]),
+    )
+
+
+def _success(st: Setup, T: Trajectory, pose, xy: float, heading_error: float) -> bool:
+    sc, ok = st.sc, st.sc.success
+    p_end, a_end = T.p_e[-1], T.a_e[-1]
+    arm_ok = abs(sc.task.z_f - p_end[2]) < ok.arm_tolerance and abs(T.phi_error[-1]) < (
+        ok.arm_tolerance
+    )
+    if st.online:
+        heading_free = math.hypot(a_end[0], a_end[1]) < sc.online.r_min
+        return bool(
+            arm_ok
+            and xy <= sc.online.b + ok.xy_tolerance
+            and (heading_free or abs(heading_error) <= ok.heading_tolerance)
+        )
+    g = st.plan.base_goal
+    return bool(
+        arm_ok
+        and math.hypot(pose[0] - g[0], pose[1] - g[1]) <= ok.offline_xy_tolerance
+        and abs(wrap_angle(pose[2] - g[2])) <= ok.heading_tolerance
+    )
+
+
+def summarize(st: Setup, T: Trajectory, elapsed: float) -> RunSummary:
+    """The summary of a (complete or partial) trajectory."""
+    sc = st.sc
+    q, pose = T.q[-1], tuple(float(x) for x in T.base[-1])
+    p_end, a_end = T.p_e[-1], T.a_e[-1]
+    heading_target = math.atan2(a_end[1], a_end[0])
+    xy = float(math.hypot(p_end[0] - pose[0], p_end[1] - pose[1]))
+    heading_error = float(wrap_angle(heading_target - pose[2]))
+    plan = st.plan
+    base = BaseResult(list(pose))
+    if plan is not None:
+        g = plan.base_goal
+        base.goal = g.tolist()
+        base.goal_error = {
+            "xy": float(math.hypot(pose[0] - g[0], pose[1] - g[1])),
+            "heading": float(wrap_angle(pose[2] - g[2])),
+        }
+    return RunSummary(
+        scheme=st.scheme,
+        variant=st.variant if st.online else None,
+        arm_law=st.arm_law if not st.online else "redundancy",
+        joint_limits=st.limits_mode,
+        objective=st.objective.params(),
+        base_model=st.base_model,
+        scenario=sc.source,
+        t_final=float(T.t[-1]),
+        steps=len(T) - 1,
+        arm=ArmResult(
+            q_final=q.tolist(),
+            p_final=p_end.tolist(),
+            a_final=a_end.tolist(),
+            z_error=float(sc.task.z_f - p_end[2]),
+            phi_error=float(T.phi_error[-1]),
+            q_error=float(np.linalg.norm(plan.q_f - q)) if plan is not None else None,
+            H_final=float(T.H[-1]),
+        ),
+        base=base,
+        rendezvous=RendezvousResult(
+            xy,
+            heading_error,
+            st.controller.t_switch,
+            _success(st, T, pose, xy, heading_error),
+        ),
+        elapsed_s=elapsed,
+        metrics=rendezvous_metrics(st, T) if len(T) > 1 else None,
+        plan=(
+            {k: v for k, v in plan.to_dict().items() if k != "elapsed_s"}
+            if plan is not None
+            else None
+        ),
+    )

@@ -1,0 +1,69 @@
+"""The ``rendezvous`` command line: one module per command, each with ``register``
+(its parser) and the function that runs it.
+
+Every user error (bad scenario, unknown key, unreachable target, a planner that did
+not converge) ends with one ``rendezvous: error: ...`` line on stderr and a non-zero
+exit code: 2 for invalid input, 1 for a request that cannot be met.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from importlib import metadata
+
+from common.errors import ConfigError, RendezvousError
+from coordinator.cli import agent, bench, demo, plan, run, scenarios, simulate, sweep
+
+__all__ = ["build_parser", "main"]
+
+EXIT_FAILED = 1
+EXIT_USAGE = 2
+COMMANDS = (plan, simulate, run, agent, sweep, demo, bench, scenarios)
+
+
+def _version() -> str:
+    try:
+        return metadata.version("rendezvous")
+    except metadata.PackageNotFoundError:  # run from a source tree that is not installed
+        return "unknown"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="rendezvous",
+        description="A fixed-base arm and a wheeled mobile robot meet to hand an object over: "
+        "meeting-point planners, controllers and distributed agents (a reproduction "
+        "and extension of a diploma thesis on arm–base consensus).",
+        epilog="Run 'rendezvous COMMAND --help' for each command's options.",
+    )
+    parser.add_argument("--version", action="version", version=f"rendezvous {_version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for command in COMMANDS:
+        command.register(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "agent" and len(argv) >= 2 and argv[1] in ("arm", "base"):
+        # everything after the role belongs to the agent's own parser
+        return agent.run_agent(parser.parse_args(argv[:2]), argv[2:])
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as exc:
+        print(f"rendezvous: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except RendezvousError as exc:
+        print(f"rendezvous: error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print("rendezvous: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # e.g. piped into head: not an error of ours
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0

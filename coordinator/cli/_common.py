@@ -1,0 +1,217 @@
+"""What the commands share: the scheme and network options, the output folder, the
+one table printer, progress, and the errors that end a command."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+from common.cliargs import add_scenario_args, scenario_from_args
+from common.errors import ConfigError, RendezvousError
+from common.registry import (
+    ARM_LAWS,
+    BASE_MODELS,
+    ESTIMATORS,
+    NETWORK_MODES,
+    PLANNERS,
+    SCHEMES,
+    VARIANTS,
+)
+from coordinator.report import fmt_vec, ms, print_table
+
+__all__ = [
+    "PlanFailedError",
+    "Progress",
+    "add_simulate_args",
+    "fmt_vec",
+    "ms",
+    "network_overrides",
+    "output_dir",
+    "print_table",
+    "scenario_of",
+    "write_outputs",
+]
+
+
+class PlanFailedError(RendezvousError):
+    """The result was printed but did not meet its constraints (exit code 1)."""
+
+
+class Progress:
+    """A progress bar on stdout for a long run: only on a terminal, not with --json, and
+    only once the run has taken more than ``after`` seconds."""
+
+    def __init__(self, label: str, quiet: bool, after: float = 2.0):
+        self.label, self.after = label, after
+        self.on = not quiet and sys.stdout.isatty()
+        self.t0 = time.perf_counter()
+        self.shown = False
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.on or (not self.shown and time.perf_counter() - self.t0 < self.after):
+            return
+        self.shown = True
+        width = 30
+        filled = int(width * done / max(total, 1))
+        sys.stdout.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total}")
+        if done >= total:
+            sys.stdout.write("\n")
+        sys.stdout.flush()
+
+    def close(self) -> None:
+        if self.shown:
+            sys.stdout.write("\r\033[K")
+            sys.stdout.flush()
+
+
+def scenario_of(args):
+    """The scenario of a scheme command (default thesis-<scheme>), with the network
+    flags as overrides (so spawned agents get them too)."""
+    if args.scenario is None and args.config is None:
+        args.scenario = f"thesis-{args.scheme}"
+    network_overrides(args)
+    return scenario_from_args(args)
+
+
+def output_dir(out: Path | None, label: str) -> Path:
+    """The output folder, checked before anything runs: ``--out`` must be (or become) a
+    writable folder; by default a new folder ``runs/<time>-<label>``."""
+    from common.output import new_run_dir
+
+    if out is None:
+        try:
+            return new_run_dir(Path("runs"), label)
+        except OSError as exc:
+            raise ConfigError(f"cannot create a run folder under runs/: {exc.strerror}") from None
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out {out}: the folder is not writable")
+    return out
+
+
+def write_outputs(out: Path, sc, res, plots: bool) -> dict:
+    """Trajectory, summary and (unless ``plots`` is false) the figures of one run;
+    returns the summary as written."""
+    from common.output import write_run
+
+    if plots:
+        from common.factory import arm_from_scenario
+        from coordinator.plots import write_plots
+
+        goal = res.plan.base_goal if res.plan is not None else None
+        b = sc.online.b if res.scheme == "online" else None
+        history = res.plan.history if res.plan is not None else None
+        res.summary.plots = write_plots(
+            out, res.trajectory, res.summary, arm_from_scenario(sc), goal, b, history
+        )
+    return write_run(out, res.trajectory, res.summary)
+
+
+def add_simulate_args(p: argparse.ArgumentParser) -> None:
+    """The options of 'simulate', shared by 'run'."""
+    p.add_argument(
+        "scheme",
+        choices=SCHEMES,
+        help="offline: plan then drive; online: no meeting point in advance",
+    )
+    add_scenario_args(p, "thesis-offline for offline, thesis-online for online")
+    p.add_argument(
+        "--arm-law",
+        choices=ARM_LAWS,
+        help="offline arm law (default: the scenario's arm_control.law)",
+    )
+    p.add_argument(
+        "--base",
+        choices=BASE_MODELS,
+        help="base model (default: base.model); car: offline only (two-phase parking)",
+    )
+    p.add_argument(
+        "--planner",
+        choices=PLANNERS,
+        help="offline planner for laws task-space and z-nullspace (default: planner.method)",
+    )
+    p.add_argument(
+        "--variant",
+        choices=VARIANTS,
+        default="thesis",
+        help="online variant: thesis (Appendix A.3, faithful) or improved (agree on the "
+        "meeting point at the phase switch; see README)",
+    )
+    p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    _add_network_args(p)
+
+
+def _add_network_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group(
+        "network between the robots (each flag sets a scenario key: network.* / faults.*)"
+    )
+    g.add_argument(
+        "--mode",
+        choices=NETWORK_MODES,
+        help="centralized: the coordinator closes both loops; decentralized: each robot runs "
+        "its own law from what it hears of the other (network.mode)",
+    )
+    g.add_argument(
+        "--estimator",
+        choices=ESTIMATORS,
+        help="none: hold the last message; kf: Kalman prediction to now (network.estimator)",
+    )
+    g.add_argument("--delay-ms", type=float, help="fixed delay of every link (faults.delay)")
+    g.add_argument("--jitter-ms", type=float, help="uniform ± jitter of every link (faults.jitter)")
+    g.add_argument("--drop", type=float, help="loss rate of every link (faults.drop)")
+    g.add_argument(
+        "--burst", type=float, help="mean loss burst length, Gilbert-Elliott (faults.burst)"
+    )
+    g.add_argument("--duplicate", type=float, help="duplication probability (faults.duplicate)")
+    g.add_argument("--reorder", type=float, help="hold-back probability (faults.reorder)")
+    g.add_argument("--seed", type=int, help="seed of the fault streams (network.seed)")
+    g.add_argument(
+        "--link",
+        action="append",
+        default=[],
+        metavar="LINK:KEY=VALUE",
+        help="per-link override, e.g. --link arm_cmd:drop=0.5 --link ee_state:delay=0.3 "
+        "(links: arm_state, base_state, arm_cmd, base_cmd, ee_state, base_phase; delays in s)",
+    )
+
+
+_SCALED = (
+    ("delay_ms", "faults.delay", 1e-3),
+    ("jitter_ms", "faults.jitter", 1e-3),
+    ("drop", "faults.drop", 1.0),
+    ("burst", "faults.burst", 1.0),
+    ("duplicate", "faults.duplicate", 1.0),
+    ("reorder", "faults.reorder", 1.0),
+)
+
+
+def network_overrides(args) -> None:
+    """Turn the network flags into scenario overrides."""
+    ov = []
+    if getattr(args, "mode", None):
+        ov.append(f'network.mode="{args.mode}"')
+    if getattr(args, "estimator", None):
+        ov.append(f'network.estimator="{args.estimator}"')
+    for flag, key, scale in _SCALED:
+        v = getattr(args, flag, None)
+        if v is not None:
+            if not math.isfinite(v):
+                raise ConfigError(f"--{flag.replace('_', '-')} must be finite")
+            ov.append(f"{key}={v * scale!r}")
+    if getattr(args, "seed", None) is not None:
+        ov.append(f"network.seed={args.seed}")
+    if getattr(args, "link", None):
+        ov.append("faults.links=" + json.dumps(list(args.link)))
+    args.overrides = [*args.overrides, *ov]

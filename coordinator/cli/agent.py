@@ -1,0 +1,63 @@
+"""``rendezvous agent ROLE`` and ``rendezvous router``: the processes of a deployment."""
+
+from __future__ import annotations
+
+import sys
+
+from common.cliargs import add_zenoh_args
+from common.errors import ConfigError
+from common.keys import ROLES
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "agent",
+        help="run one robot's agent process (arm or base); see 'rendezvous agent arm --help'",
+        description="Run the arm or the base agent (the same as 'python -m agents.arm' / "
+        "'python -m agents.base'). Every further option is the agent's: see "
+        "'rendezvous agent arm --help'.",
+    )
+    p.add_argument("role", choices=ROLES, help="which robot")
+    p.set_defaults(func=run_agent)
+
+    p = sub.add_parser(
+        "router",
+        help="run a Zenoh router (for deployments without zenohd)",
+        description="Open a Zenoh session in router mode on --listen endpoints and route "
+        "until SIGINT/SIGTERM: agents and coordinators in client mode connect to it.",
+    )
+    add_zenoh_args(
+        p,
+        listen_help="endpoint to listen on (repeatable, required)",
+        connect_help="endpoint of another router (repeatable)",
+    )
+    p.set_defaults(func=run_router)
+
+
+def run_agent(args, rest=()) -> int:
+    import importlib
+
+    # run-time dispatch: the coordinator's code does not depend on the agents' code
+    return importlib.import_module(f"agents.{args.role}").main(list(rest))
+
+
+def run_router(args) -> int:
+    import signal
+    import threading
+
+    from common.transport import ZenohBus, zenoh_config
+
+    if not args.listen:
+        raise ConfigError("rendezvous router needs at least one --listen ENDPOINT")
+    bus = ZenohBus(zenoh_config(args.listen, args.connect, args.zenoh_config, mode="router"))
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    print(f"rendezvous router listening on {', '.join(args.listen)}", file=sys.stderr, flush=True)
+    try:
+        stop.wait()
+    finally:
+        bus.close()
+    return 0

@@ -1,0 +1,56 @@
+"""``rendezvous bench``: performance as ratios against a baseline in the same process."""
+
+from __future__ import annotations
+
+from common.cliargs import add_scenario_args
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "bench",
+        help="performance benchmarks (ratios against a baseline in the same process)",
+        description="Performance benchmarks. Each prints absolute times and the ratio "
+        "against a baseline measured in the same process.",
+    )
+    bsub = p.add_subparsers(dest="target", metavar="TARGET", required=True)
+    b = bsub.add_parser(
+        "plan",
+        help="thesis-offline redundancy planning: finite-difference vs exact gradient",
+        description="Run the thesis-offline redundancy planning (1800 steps) with the "
+        "thesis's finite-difference gradient (baseline) and with the exact gradient, "
+        "best of --repeat runs each, and print both times, their ratio and the cost "
+        "per iteration.",
+    )
+    add_scenario_args(b, "thesis-offline")
+    b.add_argument("--repeat", type=int, default=5, help="runs of each variant (default 5)")
+    b = bsub.add_parser(
+        "simulate",
+        help="the 18 s offline and 30 s online scenarios: steps/s and real-time factor",
+        description="Simulate thesis-offline (18 s) and thesis-online (30 s) in one process, "
+        "best of --repeat runs, and print wall time, steps per second, the real-time factor "
+        "(simulated / wall time) and the cost of one step as a ratio to one FK + Jacobian "
+        "evaluation measured in the same process.",
+    )
+    b.add_argument("--repeat", type=int, default=3, help="runs of each scenario (default 3)")
+    b = bsub.add_parser(
+        "run",
+        help="the three-process loop: lockstep ticks/s, round trips, wall-clock jitter",
+        description="Run thesis-online as three processes in lockstep (ticks/s, command→state "
+        "round-trip percentiles, equality with simulate), with the in-process simulate rate "
+        "measured beside it as the baseline, then a short wall-clock run at 1/dt for the "
+        "tick jitter and missed deadlines of every process.",
+    )
+    b.add_argument(
+        "--wall-seconds", type=float, default=3.0, help="length of the wall-clock run (default 3)"
+    )
+    for b in bsub.choices.values():
+        b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+        b.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from coordinator import bench
+
+    return bench.run(args)

@@ -1,0 +1,190 @@
+"""``rendezvous run``: a scheme with the robots as agent processes over Zenoh."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from common.cliargs import add_zenoh_args
+from common.errors import ConfigError
+from common.registry import CLOCKS
+from coordinator.cli._common import (
+    PlanFailedError,
+    Progress,
+    add_simulate_args,
+    ms,
+    output_dir,
+    print_table,
+    scenario_of,
+    write_outputs,
+)
+from coordinator.cli.simulate import result_rows
+
+__all__ = ["register", "run_options"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "run",
+        help="run the offline or online scheme as distributed agents over Zenoh",
+        description="Run a scheme with the arm and the base as separate agent processes that "
+        "publish their state over Zenoh and a centralized coordinator (this process) that "
+        "computes both commands every tick. By default it spawns the two agents, waits for "
+        "their liveliness, runs, writes the same outputs as 'simulate' plus transport "
+        "statistics, and tears the agents down, also when interrupted or when an agent "
+        "fails. With --clock sim (lockstep) the trajectory is bit-for-bit the one of "
+        "'rendezvous simulate' with the same options.",
+    )
+    add_simulate_args(p)
+    p.add_argument(
+        "--clock",
+        choices=CLOCKS,
+        default="sim",
+        help="sim: lockstep driven by the coordinator, as fast as possible, deterministic; "
+        "wall: every process keeps real time at 1/dt (default sim)",
+    )
+    add_zenoh_args(
+        p,
+        listen_help="endpoint the coordinator listens on (default: a free tcp/127.0.0.1 port, "
+        "which the spawned agents connect to); repeatable",
+        connect_help="endpoint the coordinator connects to (e.g. a router); repeatable",
+    )
+    p.add_argument(
+        "--no-spawn",
+        action="store_true",
+        help="do not spawn the agents: wait for agents started separately",
+    )
+    p.add_argument(
+        "--wait",
+        type=float,
+        default=30.0,
+        help="seconds to wait for the agents' liveliness (default 30)",
+    )
+    p.add_argument(
+        "--tick-timeout",
+        type=float,
+        default=5.0,
+        help="lockstep: seconds of silence after which the run fails (default 5)",
+    )
+    p.add_argument(
+        "--watchdog",
+        type=float,
+        default=0.5,
+        help="spawned agents' watchdog: real seconds without a valid message from the "
+        "coordinator before zero velocity (default 0.5); with faults in the loop, "
+        "network.watchdog (in the run's clock) also bounds the age of the command applied",
+    )
+    p.add_argument(
+        "--retransmit", type=float, default=0.05, help="lockstep re-send interval (s, default 0.05)"
+    )
+    p.set_defaults(func=run)
+
+
+def _scenario_argv(args) -> list[str]:
+    """The scenario arguments of this command line, for the spawned agents."""
+    out = ["--config", str(args.config.resolve())] if args.config else ["--scenario", args.scenario]
+    for o in args.overrides:
+        out += ["--set", o]
+    return out
+
+
+def _scheme_argv(args) -> list[str]:
+    """What a decentralized agent must know of the scheme to run its half."""
+    out = ["--scheme", args.scheme, "--variant", args.variant]
+    if args.arm_law:
+        out += ["--arm-law", args.arm_law]
+    if args.planner:
+        out += ["--planner", args.planner]
+    return out
+
+
+def run_options(args, progress=None):
+    """The :class:`~coordinator.run.RunOptions` of this command line, validated."""
+    from common.keys import validate_pair
+    from coordinator.run import RunOptions
+
+    validate_pair(args.pair)
+    for name in ("wait", "tick_timeout", "watchdog", "retransmit"):
+        if not getattr(args, name) > 0:
+            raise ConfigError(f"--{name.replace('_', '-')} must be > 0")
+    return RunOptions(
+        clock=args.clock,
+        pair=args.pair,
+        zenoh_config=args.zenoh_config,
+        spawn=not args.no_spawn,
+        listen=args.listen,
+        connect=args.connect,
+        wait=args.wait,
+        tick_timeout=args.tick_timeout,
+        retransmit=args.retransmit,
+        watchdog=args.watchdog,
+        agent_args=[*_scenario_argv(args), *_scheme_argv(args)],
+        progress=progress,
+    )
+
+
+class _TerminatedError(Exception):
+    pass
+
+
+def _sigterm_as_exception():
+    import signal
+
+    def handler(signum, frame):
+        raise _TerminatedError()
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+def run(args) -> int:
+    from common.setup import setup
+    from common.sim import SimResult
+    from coordinator.run import run_distributed
+
+    sc = scenario_of(args)
+    progress = Progress("running", quiet=args.json)
+    opts = run_options(args, progress)
+    st = setup(sc, args.scheme, args.arm_law, args.base, args.planner, args.variant)
+    out = output_dir(args.out, f"run-{args.scheme}")
+    _sigterm_as_exception()
+    try:
+        T, summary = run_distributed(st, opts)
+    except _TerminatedError:
+        print("rendezvous: terminated", file=sys.stderr)
+        return 143
+    progress.close()
+    written = write_outputs(out, sc, SimResult(args.scheme, T, summary, st.plan), not args.no_plots)
+    if args.json:
+        print(json.dumps(written))
+    else:
+        _print_run(summary, out)
+    if summary.failure is not None:
+        raise PlanFailedError(f"run failed: {summary.failure['reason']} (outputs in {out})")
+    return 0
+
+
+def _print_run(s, out) -> None:
+    dist, tr = s.distributed, s.transport["coordinator"]
+    rows = result_rows(s)
+    rows[2:2] = [
+        ("clock / pair", f"{dist['clock']} / {dist['pair']}"),
+        (
+            "ticks",
+            f"{s.steps} ({dist['ticks_per_s']:.0f} ticks/s; start-up {dist['startup_s']:.2f} s)",
+        ),
+    ]
+    rows += [
+        (
+            "messages",
+            f"sent {tr['sent']}, received {tr['received']}, rejected {tr['rejected']}, "
+            f"retransmits {tr['retransmits']}",
+        ),
+        ("round trip arm", ms(tr["round_trip_s"]["arm"])),
+        ("round trip base", ms(tr["round_trip_s"]["base"])),
+    ]
+    if "tick_jitter_s" in tr:
+        rows.append(("tick jitter", ms(tr["tick_jitter_s"]) + f", missed {tr['missed_deadlines']}"))
+    if s.failure is not None:
+        rows.append(("FAILURE", s.failure["reason"]))
+    rows += [("wall time", f"{s.elapsed_s:.3f} s"), ("outputs", str(out))]
+    print_table(rows)

@@ -1,0 +1,85 @@
+"""``rendezvous simulate``: a whole scheme in one process (the baseline)."""
+
+from __future__ import annotations
+
+import json
+import time
+
+from coordinator.cli._common import (
+    Progress,
+    add_simulate_args,
+    fmt_vec,
+    output_dir,
+    print_table,
+    scenario_of,
+    write_outputs,
+)
+
+__all__ = ["register", "result_rows"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="run the offline or online scheme in one process (the baseline)",
+        description="Deterministic fixed-step simulation of a whole scenario in one process "
+        "(dt = sim.dt, simulated time). Writes trajectory.npz, trajectory.csv (every step: t, "
+        "q, q̇, p_e, a_e, H, base pose, v, ω, wheel speeds, errors, phase) and summary.json "
+        "into --out.",
+    )
+    add_simulate_args(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from common.setup import setup
+    from common.sim import simulate_setup
+
+    sc = scenario_of(args)
+    t0 = time.perf_counter()
+    st = setup(sc, args.scheme, args.arm_law, args.base, args.planner, args.variant)
+    out = output_dir(args.out, f"simulate-{args.scheme}")
+    progress = Progress("simulating", quiet=args.json)
+    res = simulate_setup(st, t0, progress)
+    progress.close()
+    summary = write_outputs(out, sc, res, not args.no_plots)
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    s = res.summary
+    rows = result_rows(s)
+    rows[2:2] = [("simulated time", f"{s.t_final:.2f} s ({s.steps} steps)")]
+    q_err = "n/a (online)" if s.arm.q_error is None else f"{s.arm.q_error:.2e} rad"
+    rows[4:4] = [
+        ("‖qf − q‖", q_err),
+        ("H final", f"{s.arm.H_final:.6f}"),
+        ("base pose final", fmt_vec(s.base.pose_final)),
+    ]
+    if s.base.goal_error is not None:
+        ge = s.base.goal_error
+        rows.append(("base to goal", f"{ge['xy'] * 1e3:.2f} mm, {ge['heading']:.2e} rad"))
+    rows += [("wall time", f"{s.elapsed_s:.3f} s"), ("outputs", str(out))]
+    print_table(rows)
+    return 0
+
+
+def result_rows(s) -> list:
+    """The rows every scheme run prints: scheme, laws, final errors, success (with why
+    the faithful online variant does not succeed), the switch."""
+    a, rz = s.arm, s.rendezvous
+    rows = [
+        ("scheme", s.scheme + (f" ({s.variant})" if s.variant else "")),
+        ("arm law / base", f"{s.arm_law} / {s.base_model}"),
+        ("arm z / φ error", f"{a.z_error:.2e} m / {a.phi_error:.2e} rad"),
+        ("base–arm xy distance", f"{rz.xy_distance * 1e3:.2f} mm"),
+        ("heading error", f"{rz.heading_error:.2e} rad"),
+        ("success", "yes" if rz.success else "NO"),
+    ]
+    if not rz.success and s.scheme == "online" and s.variant == "thesis" and s.failure is None:
+        rows.append(
+            ("why not", "the faithful variant drifts after its switch by design (the arm keeps "
+             "optimising H while the base only rotates); --variant improved holds the point")
+        )  # fmt: skip
+    if rz.t_switch is not None:
+        rows.append(("phase switch", f"t = {rz.t_switch:.2f} s"))
+    return rows

@@ -1,0 +1,110 @@
+"""``rendezvous sweep``: a grid of networked runs on both cores."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+from common.cliargs import add_set_arg
+from common.errors import ConfigError
+from common.registry import ESTIMATORS, NETWORK_MODES, SCHEMES, VARIANTS
+from coordinator.cli._common import output_dir
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="a grid of networked runs (mode × delay × drop × estimator × seed) on both cores",
+        description="Run every combination of scheme, mode, delay, drop rate, estimator and "
+        "seed as the networked in-process simulation, in parallel, with a progress bar; write "
+        "sweep.csv, sweep.json, table.md (met rate, final error, time to rendezvous and its "
+        "ratio to the fault-free run, transient error) and heatmaps per scheme.",
+    )
+    p.add_argument(
+        "--schemes", default="online,offline", help="comma-separated (default online,offline)"
+    )
+    p.add_argument(
+        "--modes", default="centralized,decentralized", help="comma-separated (default both)"
+    )
+    p.add_argument(
+        "--delays-ms", default="0,100,200", help="comma-separated link delays (default 0,100,200)"
+    )
+    p.add_argument("--drops", default="0,0.3", help="comma-separated drop rates (default 0,0.3)")
+    p.add_argument("--estimators", default="none,kf", help="comma-separated (default none,kf)")
+    p.add_argument("--seeds", default="0,1", help="comma-separated seeds (default 0,1)")
+    p.add_argument("--jitter-ms", type=float, default=0.0, help="jitter on every link (default 0)")
+    p.add_argument(
+        "--burst", type=float, default=1.0, help="mean loss burst length (default 1: Bernoulli)"
+    )
+    p.add_argument(
+        "--variant", choices=VARIANTS, default="improved", help="online variant (default improved)"
+    )
+    add_set_arg(p, "scenario override for every run (repeatable)")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/)")
+    p.add_argument("--no-plots", action="store_true", help="skip the heatmaps")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON")
+    p.set_defaults(func=run)
+
+
+def _floats(text: str, name: str) -> tuple:
+    try:
+        vals = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise ConfigError(f"--{name}: expected comma-separated numbers, got {text!r}") from None
+    if not vals or any(not math.isfinite(v) or v < 0 for v in vals):
+        raise ConfigError(f"--{name}: expected non-negative numbers, got {text!r}")
+    return vals
+
+
+def _words(text: str, name: str, allowed: tuple) -> tuple:
+    vals = tuple(x.strip() for x in text.split(",") if x.strip())
+    bad = [v for v in vals if v not in allowed]
+    if not vals or bad:
+        raise ConfigError(f"--{name}: choose from {', '.join(allowed)}; got {text!r}")
+    return vals
+
+
+def run(args) -> int:
+    from common.scenario import load_scenario
+    from coordinator.sweep import SweepGrid, heatmaps, run_sweep, write_table
+
+    grid = SweepGrid(
+        schemes=_words(args.schemes, "schemes", tuple(reversed(SCHEMES))),
+        modes=_words(args.modes, "modes", NETWORK_MODES),
+        delays_ms=_floats(args.delays_ms, "delays-ms"),
+        drops=_floats(args.drops, "drops"),
+        estimators=_words(args.estimators, "estimators", ESTIMATORS),
+        seeds=tuple(int(x) for x in _floats(args.seeds, "seeds")),
+        jitter_ms=args.jitter_ms,
+        burst=args.burst,
+        variant=args.variant,
+        overrides=tuple(args.overrides),
+    )
+    if any(p > 1 for p in grid.drops):
+        raise ConfigError("--drops: rates must be in [0, 1]")
+    for scheme in grid.schemes:  # validate the overrides once, before forking
+        load_scenario(f"thesis-{scheme}", overrides=list(grid.overrides))
+    if args.workers < 1:
+        raise ConfigError("--workers must be >= 1")
+    n = len(grid.jobs())
+    out = output_dir(args.out, "sweep")
+    if not args.json:
+        print(f"sweep: {n} runs on {args.workers} workers -> {out}", file=sys.stderr)
+    t0 = time.perf_counter()
+    rows = run_sweep(grid, args.workers, progress=not args.json)
+    files = write_table(rows, out)
+    if not args.no_plots:
+        files["heatmaps"] = heatmaps(rows, out)
+    result = {"runs": n, "wall_s": time.perf_counter() - t0, "files": files}
+    if args.json:
+        print(json.dumps({**result, "rows": rows}))
+    else:
+        print((out / "table.md").read_text(), end="")
+        print(f"{n} runs in {result['wall_s']:.1f} s; table and heatmaps in {out}")
+    return 0
