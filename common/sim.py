@@ -77,13 +77,20 @@ def _advance(st: Setup, arm: SimulatedArm, base: SimulatedBase, cmd: Command) ->
     base.advance(st.controller.dt)
 
 
-def _plain(st: Setup, rec: Recorder, arm: SimulatedArm, base: SimulatedBase) -> None:
-    ctl = st.controller
+def _ticks(st: Setup, rec: Recorder, arm: SimulatedArm, base: SimulatedBase):
+    """Record both robots' states every tick; ``(i, t, q, pose, task state)`` for every
+    tick that commands (all but the last)."""
     for i in range(rec.n + 1):
         q, pose = arm.read(), base.read()
         ts = rec.state(i, q, pose)
         if i == rec.n:
-            break
+            return
+        yield i, i * st.controller.dt, q, pose, ts
+
+
+def _plain(st: Setup, rec: Recorder, arm: SimulatedArm, base: SimulatedBase) -> None:
+    ctl = st.controller
+    for i, _, q, pose, ts in _ticks(st, rec, arm, base):
         cmd = ctl.step(i, q, pose, ts)
         rec.command(i, cmd, ts)
         _advance(st, arm, base, cmd)
@@ -92,16 +99,11 @@ def _plain(st: Setup, rec: Recorder, arm: SimulatedArm, base: SimulatedBase) -> 
 def _centralized(st: Setup, rec: Recorder, arm: SimulatedArm, base: SimulatedBase) -> dict:
     """The loop closes through the network: stale states in, late or lost commands out;
     the trajectory records the true states and the velocities really applied."""
-    cfg, dt = st.network, st.controller.dt
+    cfg = st.network
     central = CentralUnit(st.controller, cfg, st.arm.nq)
     arm_in = CommandInbox(make_link(cfg, "arm_cmd"), cfg.watchdog)
     base_in = CommandInbox(make_link(cfg, "base_cmd"), cfg.watchdog)
-    for i in range(rec.n + 1):
-        t = i * dt
-        q, pose = arm.read(), base.read()
-        ts = rec.state(i, q, pose)
-        if i == rec.n:
-            break
+    for i, t, q, pose, ts in _ticks(st, rec, arm, base):
         # the robots publish their state; the coordinator hears what the network delivers
         central.hear("arm", i, q, t)
         central.hear("base", i, pose, t)
@@ -125,17 +127,11 @@ def _centralized(st: Setup, rec: Recorder, arm: SimulatedArm, base: SimulatedBas
 def _decentralized(st: Setup, rec: Recorder, arm: SimulatedArm, base: SimulatedBase) -> dict:
     """No central unit: each robot runs its half from what it hears of the other. The
     objective is recorded at q, as a distributed coordinator does."""
-    ctl, dt = st.controller, st.controller.dt
+    ctl, plan = st.controller, st.plan
     arm_half = ArmHalf(ctl, st.network)
-    plan = st.plan
     base_half = BaseHalf(ctl, st.network, ask=lambda: plan.base_goal)
     to_arm: list = []  # what the base told the arm last tick
-    for i in range(rec.n + 1):
-        t = i * dt
-        q, pose = arm.read(), base.read()
-        ts = rec.state(i, q, pose)
-        if i == rec.n:
-            break
+    for i, t, q, pose, ts in _ticks(st, rec, arm, base):
         qdot, info = arm_half.step(i, t, q, to_arm, ts)
         to_base = [] if info is None else [(Stamped(i, info), t)]
         (v, w, steer, phase), hold = base_half.step(i, t, pose, to_base)

@@ -292,7 +292,9 @@ def test_wall_clock_reports_jitter(tmp_path):
     t = s["transport"]["coordinator"]
     assert t["tick_jitter_s"]["n"] == 201 and "missed_deadlines" in t
     assert s["transport"]["agents"]["arm"]["tick_jitter_s"]["n"] > 100
-    assert 1.9 < s["distributed"]["run_s"] < 4.0
+    # real time: 200 ticks of 10 ms cannot take less than 2 s (no upper bound: the
+    # machine may be busy)
+    assert s["steps"] == 200 and s["distributed"]["run_s"] >= 1.99
 
 
 def test_router_topology_with_two_pairs_and_no_crosstalk(tmp_path):

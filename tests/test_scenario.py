@@ -22,15 +22,23 @@ def test_shipped_scenarios():
     assert on.arm.q0[2] == pytest.approx(math.pi / 4)
 
 
-def test_every_spec_key_exists():
+def test_every_spec_key_holds_the_thesis_value():
+    """The keys of SPEC.md with the values of the thesis's Appendix A.2 / A.3 code."""
     sc = load_scenario("thesis-offline")
-    for key in (
-        "arm.active_joints", "arm.q0", "arm.mount", "task.z_f", "task.phi_d", "base.start",
-        "sim.dt", "sim.duration", "planner.redundancy.k_H", "planner.lagrange.lambda0",
-        "arm_control.task_K", "arm_control.k_q", "arm_control.K_q", "base_control.k",
-        "base_control.omega_max", "online.b", "online.k_y",
+    pi = math.pi
+    for key, want in (
+        ("arm.active_joints", [2, 3, 4, 6]),
+        ("arm.q0", [pi / 6, -pi / 8, 0.0, -pi / 3, 0.0, pi / 8, pi / 3]),
+        ("arm.mount", "thesis-incline"), ("task.z_f", 0.5), ("task.phi_d", pi / 4),
+        ("base.start", [2.3, -2.3, 0.6]), ("sim.dt", 0.01), ("sim.duration", 18.0),
+        ("planner.redundancy.k_H", 2.0), ("planner.lagrange.lambda0", [0.1, -0.1]),
+        ("arm_control.task_K", [2.0, 2.0, 15.0, 2.0]), ("arm_control.k_q", 5.0),
+        ("arm_control.K_q", 20.0), ("base_control.k", [0.8, 2.5, 3.0]),
+        ("base_control.omega_max", 0.7), ("online.b", 0.005), ("online.k_y", 1.5),
     ):  # fmt: skip
-        sc.get(key)
+        assert (
+            sc.get(key) == pytest.approx(want) if not isinstance(want, str) else sc.get(key) == want
+        ), key
 
 
 def test_overrides_are_toml_literals():

@@ -123,6 +123,39 @@ def _mu_grad(J, g):
 
 
 @_njit
+def _task_rows(J, ax, ay, r):
+    """The rows of ``J_zφ``: ``Jz`` and ``Jφ = (ay ωx − ax ωy) / r`` (zero at r = 0)."""
+    n = J.shape[1]
+    A0 = J[2].copy()
+    A1 = np.zeros(n)
+    if r > 0.0:
+        for k in range(n):
+            A1[k] = (ay / r) * J[3, k] - (ax / r) * J[4, k]
+    return A0, A1
+
+
+@_njit
+def _gram_inverse(A0, A1, dls_threshold, dls_damping):
+    """``(A Aᵀ + k² I)⁻¹`` of the 2 × n ``A`` (4.26) as ``(ok, i00, i01, i11)``."""
+    a = b = c = 0.0
+    for k in range(A0.size):
+        a += A0[k] * A0[k]
+        b += A0[k] * A1[k]
+        c += A1[k] * A1[k]
+    if dls_threshold > 0.0 and dls_damping > 0.0:
+        smin2 = 0.5 * (a + c) - math.sqrt(0.25 * (a - c) ** 2 + b * b)
+        t2 = dls_threshold * dls_threshold
+        if smin2 < t2:
+            k2 = (1.0 - max(smin2, 0.0) / t2) * dls_damping * dls_damping
+            a += k2
+            c += k2
+    det = a * c - b * b
+    if det == 0.0 or not math.isfinite(det):
+        return False, 0.0, 0.0, 0.0
+    return True, c / det, -b / det, a / det
+
+
+@_njit
 def _kernel(q0, chain, gains, flags, zref, out):
     """The iteration; returns (iterations, reason code, final q): reason 0 steps,
     1 tolerance, 2 diverged, 3 singular, 4 non-positive JᵀJ (fall back).
@@ -165,28 +198,10 @@ def _kernel(q0, chain, gains, flags, zref, out):
             return i, 2, q
         Hs[i], EZ[i], EP[i] = H, ez, ephi
         Q[i] = q
-        # A = J_zφ (2 × n)
-        A0 = J[2].copy()
-        A1 = np.zeros(n)
-        if r > 0.0:
-            for k in range(n):
-                A1[k] = (ay / r) * J[3, k] - (ax / r) * J[4, k]
-        a = b = c = 0.0
-        for k in range(n):
-            a += A0[k] * A0[k]
-            b += A0[k] * A1[k]
-            c += A1[k] * A1[k]
-        if dls_threshold > 0.0 and dls_damping > 0.0:
-            smin2 = 0.5 * (a + c) - math.sqrt(0.25 * (a - c) ** 2 + b * b)
-            t2 = dls_threshold * dls_threshold
-            if smin2 < t2:
-                k2 = (1.0 - max(smin2, 0.0) / t2) * dls_damping * dls_damping
-                a += k2
-                c += k2
-        det = a * c - b * b
-        if det == 0.0 or not math.isfinite(det):
+        A0, A1 = _task_rows(J, ax, ay, r)  # A = J_zφ (2 × n)
+        ok, i00, i01, i11 = _gram_inverse(A0, A1, dls_threshold, dls_damping)
+        if not ok:
             return i, 3, q
-        i00, i01, i11 = c / det, -b / det, a / det
         # Ap = Aᵀ Ginv (n × 2); null_g = g − Ap (A g)
         Ag0 = Ag1 = 0.0
         for k in range(n):

@@ -32,13 +32,29 @@ def available() -> bool:
     return importlib.util.find_spec("numba") is not None
 
 
+def _compiled_before() -> bool:
+    """Whether numba's on-disk cache already holds the kernel."""
+    from pathlib import Path
+
+    cache = Path(__file__).parent / "__pycache__"
+    return any(cache.glob("_fastplan_kernels._kernel-*.nbi"))
+
+
 def _kernel_fn():
     """The compiled iteration (compiled once per installation into numba's cache,
-    ≈ 6 s; loaded from it in ≈ 0.2 s per process after that)."""
+    ≈ 6–10 s, saying so on stderr; loaded from it in ≈ 0.2 s per process after that)."""
     global _KERNEL, LOAD_S
     if _KERNEL is None:
+        import sys
         import time
 
+        if not _compiled_before():
+            print(
+                "rendezvous: compiling the planner kernel (numba), once per installation, "
+                "≈ 10 s ...",
+                file=sys.stderr,
+                flush=True,
+            )
         t0 = time.perf_counter()
         from common.arm._fastplan_kernels import _kernel, warm_up
 

@@ -171,11 +171,6 @@ class ArmModel:
         self.lower = self.lower_full[self.idx]
         self.upper = self.upper_full[self.idx]
         self.velocity_limit = model.velocityLimit[self.idx].copy()
-        # joint of each active dof, used to know the chain order of the columns
-        self._ee_joint = model.frames[self.frame_id].parentJoint
-        support = set(model.supports[self._ee_joint])
-        self.supports_ee = np.array([(j + 1) in support for j in self.idx])
-        self.joint_names = [model.names[j + 1] for j in range(self.nq)]
 
     @staticmethod
     def _apply_mount(model: pin.Model, M: pin.SE3) -> None:
@@ -213,12 +208,6 @@ class ArmModel:
         """End-effector position only (cheaper than :meth:`kinematics`)."""
         pin.framesForwardKinematics(self.model, self.data, q)
         return self.data.oMf[self.frame_id].translation.copy()
-
-    def pose(self, q) -> tuple[np.ndarray, np.ndarray]:
-        """End-effector position and rotation."""
-        pin.framesForwardKinematics(self.model, self.data, q)
-        M = self.data.oMf[self.frame_id]
-        return M.translation.copy(), M.rotation.copy()
 
     def joint_points(self, q) -> tuple[np.ndarray, np.ndarray]:
         """World positions of every joint origin (nq × 3) and their position

@@ -44,17 +44,6 @@ __all__ = [
 ]
 
 
-def _cross_cols(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Column-wise cross product of two 3 × n arrays."""
-    return np.array(
-        (
-            a[1] * b[2] - a[2] * b[1],
-            a[2] * b[0] - a[0] * b[2],
-            a[0] * b[1] - a[1] * b[0],
-        )
-    )
-
-
 _SINGULAR_MU = 1e-6
 """Below this μ the Cholesky route loses accuracy; μ and its gradient come from the SVD."""
 
@@ -240,7 +229,23 @@ class _Barrier:
         return val, der
 
 
-class JointLimitBarrier(Manipulability):
+class _Penalized(Manipulability):
+    """``μ − P(q)``: manipulability less a penalty; subclasses give ``_penalty(arm, ts)``
+    → ``(P, ∂P/∂q_active)``."""
+
+    def _penalty(self, arm: ArmModel, ts: TaskState) -> tuple[float, np.ndarray]:
+        raise NotImplementedError
+
+    def value(self, arm, ts):
+        return manipulability(ts.J) - self._penalty(arm, ts)[0]
+
+    def exact(self, arm, ts):
+        mu, g = super().exact(arm, ts)
+        P, dP = self._penalty(arm, ts)
+        return mu - P, g - dP
+
+
+class JointLimitBarrier(_Penalized):
     """``μ − Σ b(min(qM − q, q − qm))`` (4.6).
 
     Parameters
@@ -257,27 +262,19 @@ class JointLimitBarrier(Manipulability):
         super().__init__(**kw)
         self.barrier = _Barrier(k, eps)
 
-    def _penalty(self, arm, q):
-        qa = q[arm.idx]
+    def _penalty(self, arm, ts):
+        qa = ts.q[arm.idx]
         up, lo = arm.upper - qa, qa - arm.lower
         s = np.minimum(up, lo)
         b, db = self.barrier(s)
         ds_dq = np.where(up <= lo, -1.0, 1.0)
         return float(b.sum()), db * ds_dq
 
-    def value(self, arm, ts):
-        return manipulability(ts.J) - self._penalty(arm, ts.q)[0]
-
-    def exact(self, arm, ts):
-        mu, g = super().exact(arm, ts)
-        P, dP = self._penalty(arm, ts.q)
-        return mu - P, g - dP
-
     def params(self):
         return {**super().params(), "k": self.barrier.k, "eps": self.barrier.eps}
 
 
-class JointLimitPenalty(Manipulability):
+class JointLimitPenalty(_Penalized):
     """``μ − kJ · HJ``, ``HJ = Σ (qM − qm) / ((qM − q)(q − qm))``.
 
     Parameters
@@ -294,27 +291,19 @@ class JointLimitPenalty(Manipulability):
             raise ConfigError(f"objective.k_J must be >= 0, got {k_J}")
         self.k_J = float(k_J)
 
-    def _penalty(self, arm, q):
-        qa = q[arm.idx]
+    def _penalty(self, arm, ts):
+        qa = ts.q[arm.idx]
         rng = arm.upper - arm.lower
         f = (arm.upper - qa) * (qa - arm.lower)
         HJ = np.sum(rng / f)
         dHJ = -rng * (arm.upper + arm.lower - 2.0 * qa) / f**2
         return self.k_J * float(HJ), self.k_J * dHJ
 
-    def value(self, arm, ts):
-        return manipulability(ts.J) - self._penalty(arm, ts.q)[0]
-
-    def exact(self, arm, ts):
-        mu, g = super().exact(arm, ts)
-        P, dP = self._penalty(arm, ts.q)
-        return mu - P, g - dP
-
     def params(self):
         return {**super().params(), "k_J": self.k_J}
 
 
-class ObstacleBarrier(Manipulability):
+class ObstacleBarrier(_Penalized):
     """``μ − Σ_i Σ_j b(‖o_j − p_i(q)‖)`` over joint origins and the end effector.
 
     Parameters
@@ -351,14 +340,6 @@ class ObstacleBarrier(Manipulability):
         # d dist / dq = unit · Jp_i
         ddist = np.einsum("poc,pcn->pon", unit, jac)
         return float(b.sum()), np.einsum("po,pon->n", db, ddist)
-
-    def value(self, arm, ts):
-        return manipulability(ts.J) - self._penalty(arm, ts)[0]
-
-    def exact(self, arm, ts):
-        mu, g = super().exact(arm, ts)
-        P, dP = self._penalty(arm, ts)
-        return mu - P, g - dP
 
     def params(self):
         return {
