@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -143,3 +144,65 @@ def test_console_script_runs_as_a_process():
         capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert p.returncode == 2 and "Traceback" not in p.stderr
+
+
+@pytest.mark.parametrize("command", ["simulate", "run", "sweep", "demo"])
+def test_a_bad_output_location_is_refused_before_anything_runs(capsys, tmp_path, command):
+    a_file = tmp_path / "a-file"
+    a_file.write_text("not a folder")
+    argv = {
+        "simulate": ["simulate", "online"],
+        "run": ["run", "online", "--pair", "badout"],
+        "sweep": ["sweep"],
+        "demo": ["demo"],
+    }[command]
+    for out in (a_file, a_file / "below", Path("/proc/no-such-dir/x")):
+        code, stdout, err = run(capsys, *argv, "--out", str(out))
+        assert code == 2, (out, err)
+        assert err.count("\n") == 1 and err.startswith("rendezvous: error: --out"), err
+        assert stdout == ""
+    assert a_file.read_text() == "not a folder"
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.startswith("rendezvous ")
+
+
+def test_the_faithful_online_variant_says_why_it_does_not_succeed(capsys, tmp_path):
+    code, out, _ = run(capsys, "simulate", "online", "--no-plots", "--out", str(tmp_path))
+    assert code == 0
+    assert "success               NO" in out and "drifts after its switch by design" in out
+    code, out, _ = run(
+        capsys, "simulate", "online", "--variant", "improved", "--no-plots", "--out", str(tmp_path)
+    )
+    assert "success               yes" in out and "why not" not in out
+
+
+def test_progress_bar_only_on_a_terminal_and_never_with_json(tmp_path):
+    """Under a pseudo-terminal a run longer than the threshold draws its bar; --json
+    keeps stdout a single JSON object."""
+    import os
+    import pty
+
+    cmd = [sys.executable, "-m", "coordinator.cli", "simulate", "online", "--no-plots",
+           "--set", "sim.duration=400", "--out", str(tmp_path)]  # fmt: skip
+    pid, fd = pty.fork()
+    if pid == 0:  # pragma: no cover - the child
+        os.execv(sys.executable, cmd)
+    chunks = []
+    while True:
+        try:
+            data = os.read(fd, 4096)
+        except OSError:
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.waitpid(pid, 0)
+    text = b"".join(chunks).decode(errors="replace")
+    assert "simulating [" in text and "/40000" in text
+    p = subprocess.run([*cmd, "--json"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and "simulating" not in p.stdout
+    json.loads(p.stdout)
