@@ -185,6 +185,16 @@ class Coordinator:
         self.stop_all("stop", other)
         return {"reason": message, "agent": self.lost, "tick": rec.rows}
 
+    def interrupted(self, rec: Recorder, signum: int) -> dict:
+        """SIGINT/SIGTERM: stop both robots; the failure record of the partial run."""
+        import signal
+
+        name = signal.Signals(signum).name
+        self.log(f"interrupted by {name} at tick {rec.rows}: stopping both robots")
+        self.stop_all("stop")
+        return {"reason": f"interrupted by {name}", "agent": None, "tick": rec.rows,
+                "signal": signum}  # fmt: skip
+
     def _command(self, i: int, t: float, q, pose, ts) -> Command:
         """The central unit's commands at tick ``i`` (plain: from the states as they
         came; central: the states of tick ``i`` heard through the faulted links)."""

@@ -10,6 +10,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,7 +21,7 @@ from common.setup import Setup
 from common.summary import RunSummary, summarize
 from coordinator.coordinator import Coordinator, RunFailedError
 
-__all__ = ["RunFailedError", "RunOptions", "run_distributed"]
+__all__ = ["RunFailedError", "RunInterruptedError", "RunOptions", "run_distributed"]
 
 
 @dataclass
@@ -105,11 +106,49 @@ def _endpoints(opts: RunOptions):
     return (listen[0] if listen else None), listen
 
 
+class Interrupted(Exception):  # noqa: N818 - a signal, not an error
+    """SIGINT or SIGTERM arrived during the run."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class RunInterruptedError(RunFailedError):
+    """Interrupted before anything was recorded."""
+
+    def __init__(self, message: str, signum: int):
+        super().__init__(message)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _interruptible():
+    """SIGINT and SIGTERM raise :class:`Interrupted` in the run (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    old = {s: signal.getsignal(s) for s in sigs}
+
+    def handler(signum, frame):
+        raise Interrupted(signum)
+
+    for s in sigs:
+        signal.signal(s, handler)
+    try:
+        yield
+    finally:
+        for s in sigs:
+            signal.signal(s, old[s])
+
+
 def run_distributed(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary]:
     """Spawn (or join) the agents, run the scheme, tear everything down.
 
     Returns ``(trajectory, summary)``; the summary has ``failure`` set when the run
-    could not complete (its trajectory then stops at the failing tick).
+    could not complete (its trajectory then stops at the failing tick) — also when
+    SIGINT or SIGTERM interrupts it: what was recorded is returned, not lost.
     """
     from common.transport import ZenohBus, zenoh_config
 
@@ -119,16 +158,21 @@ def run_distributed(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary
     procs: dict = {}
     failure = None
     rec = Recorder(st, opts.progress)
+    startup = run_s = 0.0
     try:
         coord = Coordinator(st, bus, opts)
         if opts.spawn:
             for role in ROLES:
                 procs[role] = spawn_agent(role, opts, endpoint, st.base_model)
-        t_join = time.perf_counter()
-        coord.wait_for_agents(opts.wait, procs)
-        startup = time.perf_counter() - t_join
-        t_run = time.perf_counter()
-        failure = coord.run_lockstep(rec) if opts.clock == "sim" else coord.run_wall(rec)
+        t_join = t_run = time.perf_counter()
+        try:
+            with _interruptible():
+                coord.wait_for_agents(opts.wait, procs)
+                startup = time.perf_counter() - t_join
+                t_run = time.perf_counter()
+                failure = coord.run_lockstep(rec) if opts.clock == "sim" else coord.run_wall(rec)
+        except Interrupted as exc:
+            failure = coord.interrupted(rec, exc.signum)
         run_s = time.perf_counter() - t_run
         agent_stats = coord.query_stats()
         coord.stop_all("shutdown")
@@ -138,6 +182,8 @@ def run_distributed(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary
         bus.close()
     T = rec.trajectory()
     if rec.rows == 0:
+        if failure and "signal" in failure:
+            raise RunInterruptedError(failure["reason"], failure["signal"])
         raise RunFailedError(failure["reason"] if failure else "no state was received")
     summary = summarize(st, T, time.perf_counter() - t0)
     summary.distributed = {

@@ -275,7 +275,14 @@ def test_no_orphans_when_the_coordinator_is_interrupted_or_killed(tmp_path, how)
         coord.wait(timeout=30)
         assert wait_until(lambda: not pids_with(f"--pair {pair}"), 15), pids_with(f"--pair {pair}")
         if how != signal.SIGKILL:
-            assert coord.returncode != 0 and "Traceback" not in coord.stderr.read()
+            err = coord.stderr.read()
+            assert coord.returncode == 128 + how.value and "Traceback" not in err, err
+            # nothing lost: the partial trajectory and a summary that says why
+            s = json.loads((tmp_path / "summary.json").read_text())
+            assert s["failure"]["reason"] == f"interrupted by {how.name}"
+            assert s["rendezvous"]["success"] is False and s["steps"] > 10
+            T = np.load(tmp_path / "trajectory.npz")
+            assert len(T.files) == 14 and T["q"].shape[0] == s["steps"] + 1
     finally:
         for pid in pids_with(f"--pair {pair}"):
             os.kill(pid, signal.SIGKILL)

@@ -123,43 +123,33 @@ def run_options(args, progress=None):
     )
 
 
-class _TerminatedError(Exception):
-    pass
-
-
-def _sigterm_as_exception():
-    import signal
-
-    def handler(signum, frame):
-        raise _TerminatedError()
-
-    signal.signal(signal.SIGTERM, handler)
-
-
 def run(args) -> int:
     from common.setup import setup
     from common.sim import SimResult
-    from coordinator.run import run_distributed
+    from coordinator.run import RunInterruptedError, run_distributed
 
     sc = scenario_of(args)
     progress = Progress("running", quiet=args.json)
     opts = run_options(args, progress)
     st = setup(sc, args.scheme, args.arm_law, args.base, args.planner, args.variant)
     out = output_dir(args.out, f"run-{args.scheme}")
-    _sigterm_as_exception()
     try:
         T, summary = run_distributed(st, opts)
-    except _TerminatedError:
-        print("rendezvous: terminated", file=sys.stderr)
-        return 143
+    except RunInterruptedError as exc:
+        print(f"rendezvous: {exc}", file=sys.stderr)
+        return 128 + exc.signum
     progress.close()
     written = write_outputs(out, sc, SimResult(args.scheme, T, summary, st.plan), not args.no_plots)
     if args.json:
         print(json.dumps(written))
     else:
         _print_run(summary, out)
-    if summary.failure is not None:
-        raise PlanFailedError(f"run failed: {summary.failure['reason']} (outputs in {out})")
+    failure = summary.failure
+    if failure is not None and "signal" in failure:  # the partial run is written
+        print(f"rendezvous: {failure['reason']}; partial run in {out}", file=sys.stderr)
+        return 128 + failure["signal"]
+    if failure is not None:
+        raise PlanFailedError(f"run failed: {failure['reason']} (outputs in {out})")
     return 0
 
 
