@@ -16,7 +16,6 @@ is counted and dropped: it never moves the robot.
 from __future__ import annotations
 
 import argparse
-import math
 import queue
 import signal
 import sys
@@ -310,9 +309,9 @@ class Agent:
                 self.watchdog.feed(time.monotonic())
             start = time.monotonic()
             jitter = start - target
-            if jitter > dt:
+            if jitter > dt:  # this tick missed its deadline (counted once per tick)
                 with self._lock:
-                    self.stats.missed_deadlines += math.floor(jitter / dt)
+                    self.stats.missed_deadlines += 1
             self._apply(self.policy.wall(batch, time.time(), k))
             batch.clear()
             k = self._tick(k, jitter)

@@ -37,6 +37,11 @@ __all__ = [
 ]
 
 
+LEASE_MS = 1000
+"""How long a silent Zenoh session is kept (ms): liveliness tokens of a dead or frozen
+process disappear after it."""
+
+
 class TransportError(RendezvousError):
     """The Zenoh session cannot be opened or used."""
 
@@ -68,6 +73,9 @@ def zenoh_config(listen=(), connect=(), config_file: str | Path | None = None, m
         conf.insert_json5("scouting/multicast/enabled", "false")
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+        # a dead peer is noticed after 1 s (Zenoh's default lease is 10 s)
+        conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
+        conf.insert_json5("transport/link/tx/keep_alive", "4")
     except Exception as exc:
         raise ConfigError(
             f"invalid zenoh endpoint in {list(listen) + list(connect)}: {exc}"

@@ -55,10 +55,13 @@ class _Robot:
     latency_ns: list = field(default_factory=list)
     rtt: list = field(default_factory=list)
     sent_at: dict = field(default_factory=dict)  # tick -> perf_counter of its command
+    t_recv: float = 0.0  # monotonic time of the newest valid state
 
 
 class Coordinator:
     """Both robots' commands every tick from their published states."""
+
+    STALE_PERIODS = 2.5  # wall clock: a state older than this many periods is stale
 
     def __init__(self, st: Setup, bus, opts):
         self.st, self.bus, self.o = st, bus, opts
@@ -78,6 +81,8 @@ class Coordinator:
         self.reject_reasons: dict = {}
         self.jitter: list = []
         self.missed = 0
+        self.gaps: list = []  # wall clock: stretches of ticks with a stale robot
+        self.open_gaps: dict = {}
         self.seq = 0
         self.running = False
         self.nq = st.arm.nq
@@ -114,6 +119,7 @@ class Coordinator:
                 robot.states[msg.tick] = msg
                 if robot.latest is None or msg.seq > robot.latest.seq:
                     robot.latest = msg
+                    robot.t_recv = time.monotonic()
                 self.cond.notify_all()
 
         return cb
@@ -303,27 +309,63 @@ class Coordinator:
             return self._fail(rec, f"no state from the {self.lost} agent")
         return None
 
+    def _stale(self, i: int, now: float) -> tuple[list, str | None]:
+        """Wall clock: the robots whose newest state is older than ``STALE_PERIODS``
+        periods (their gaps recorded), and a failure message when one has been silent
+        longer than ``--tick-timeout``."""
+        stale = []
+        for role, robot in self.robots.items():
+            age = now - robot.t_recv
+            if age > self.STALE_PERIODS * self.st.controller.dt:
+                stale.append(role)
+                if role not in self.open_gaps:
+                    self.open_gaps[role] = {"agent": role, "from_tick": i, "ticks": 0}
+                    self.gaps.append(self.open_gaps[role])
+                self.open_gaps[role]["ticks"] += 1
+                if age > self.o.tick_timeout:
+                    return stale, (
+                        f"no state from the {role} agent for {age:.1f} s (tick {i}; "
+                        f"--tick-timeout {self.o.tick_timeout:g} s)"
+                    )
+            else:
+                self.open_gaps.pop(role, None)
+        return stale, None
+
+    def _tick_wall(self, i: int, t0: float) -> None:
+        """Sleep until tick ``i`` is due; a tick that starts more than a period late
+        misses its deadline (counted once per tick)."""
+        dt = self.st.controller.dt
+        target = t0 + i * dt
+        while (remaining := target - time.monotonic()) > 0:
+            time.sleep(remaining)
+        jit = time.monotonic() - target
+        self.jitter.append(jit)
+        if jit > dt:
+            self.missed += 1
+
     def run_wall(self, rec: Recorder) -> dict | None:
         """Real time at 1/dt: the newest states in, both commands out, every tick. With
         faults, every state received passes its faulted link and the estimator (in real
-        time, from its send timestamp) before the controller sees it."""
-        n, dt = rec.n, self.st.controller.dt
+        time, from its send timestamp) before the controller sees it. A robot whose
+        newest state is stale gets the other one commanded to zero until it speaks
+        again (centralized); the gap is recorded, and a silence longer than
+        ``--tick-timeout`` fails the run."""
+        n = rec.n
         self.running = True
         failed = self._wait_first_states(rec)
         if failed is not None:
             return failed
         t0 = time.monotonic()
+        zero = Command(np.zeros(self.nq), 0.0, 0.0)
         for i in range(n + 1):
-            target = t0 + i * dt
-            while (remaining := target - time.monotonic()) > 0:
-                time.sleep(remaining)
-            jit = time.monotonic() - target
-            self.jitter.append(jit)
-            if jit > dt:
-                self.missed += int(jit // dt)
+            self._tick_wall(i, t0)
             with self.cond:
                 if self.lost is not None:
                     return self._fail(rec, f"the {self.lost} agent disappeared at tick {i}")
+                stale, silent = self._stale(i, time.monotonic())
+                if silent is not None:
+                    self.lost = stale[0]
+                    return self._fail(rec, silent)
                 a, b = self.robots["arm"].latest, self.robots["base"].latest
                 fresh = {}
                 for role, robot in self.robots.items():
@@ -339,13 +381,14 @@ class Coordinator:
                 self._send("base", i, None, "tick")
                 continue
             if self.plain:
-                cmd = self.st.controller.step(i, q, b.pose, ts)
+                cmd = zero if stale else self.st.controller.step(i, q, b.pose, ts)
             else:
                 for m in fresh["arm"]:
                     self.unit.hear("arm", m.tick, np.array(m.q), m.stamp * 1e-9)
                 for m in fresh["base"]:
                     self.unit.hear("base", m.tick, m.pose, m.stamp * 1e-9)
                 cmd = self.unit.step(i, time.time())
+                cmd = zero if stale else cmd
             rec.command(i, cmd, ts)
             self._send("arm", i, cmd)
             self._send("base", i, cmd)
@@ -373,4 +416,5 @@ class Coordinator:
             if self.jitter:
                 d["tick_jitter_s"] = percentiles(np.abs(self.jitter), (50, 99))
                 d["missed_deadlines"] = self.missed
+                d["stale_gaps"] = [dict(g) for g in self.gaps]
         return d

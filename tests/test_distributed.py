@@ -447,3 +447,39 @@ def test_decentralized_under_the_wall_clock(tmp_path):
     T = np.load(tmp_path / "trajectory.npz")
     d = np.hypot(*(T["base"][:, :2] - T["p_e"][:, :2]).T)
     assert d[-1] < d[0] - 0.5
+
+
+@pytest.mark.parametrize("freeze_s", [0.5, 3.0])
+def test_a_frozen_agent_stops_the_other_robot_under_the_wall_clock(tmp_path, freeze_s):
+    """SIGSTOP of the base for 0.5 s: within 3 periods the arm is commanded to zero, the
+    gap is recorded and the run goes on; for 3 s: its session's lease (1 s) runs out and
+    the run fails with the partial trajectory written."""
+    pair = f"frz{int(freeze_s * 10)}x{os.getpid()}"
+    coord = subprocess.Popen(
+        rv("run", "online", "--variant", "improved", "--clock", "wall", "--set", "sim.duration=5",
+           "--pair", pair, "--out", str(tmp_path), "--no-plots", "--json"),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert wait_until(lambda: pids_with(f"agents.base --pair {pair}"), 30)
+        time.sleep(2.0)
+        (base,) = pids_with(f"agents.base --pair {pair}")
+        os.kill(base, signal.SIGSTOP)
+        time.sleep(freeze_s)
+        os.kill(base, signal.SIGCONT)
+        coord.communicate(timeout=60)
+    finally:
+        for pid in pids_with(f"--pair {pair}"):
+            os.kill(pid, signal.SIGKILL)
+    s = json.loads((tmp_path / "summary.json").read_text())
+    (gap,) = s["transport"]["coordinator"]["stale_gaps"]
+    # the gap lasts the freeze, or until the lease ends the run
+    assert gap["agent"] == "base" and gap["ticks"] >= 0.5 * min(freeze_s, 1.0) / 0.01
+    T = np.load(tmp_path / "trajectory.npz")
+    i = gap["from_tick"]
+    # the last command before the gap moved the arm; every one in the gap is zero
+    assert np.all(T["qdot"][i : i + min(gap["ticks"], len(T["qdot"]) - i - 1)] == 0.0)
+    if freeze_s < 1.0:
+        assert coord.returncode == 0 and "failure" not in s
+    else:
+        assert coord.returncode == 1 and "base agent disappeared" in s["failure"]["reason"]
