@@ -4,21 +4,22 @@ from __future__ import annotations
 
 import sys
 
-from agents.runtime import ArmAdapter
-from agents.runtime import main as _main
-from common.plant import SimulatedArm
+from agents.adapters import ArmAdapter
+from agents.main import main as _main
+from common.plant import ArmLimits, SimulatedArm
 
 __all__ = ["main", "make_adapter"]
 
 
 def make_adapter(sc, args) -> ArmAdapter:
     """The simulated iiwa of the scenario: starts at ``arm.q0``; clamps to the URDF
-    limits when ``arm_control.joint_limits`` is not ``none`` (as the simulation does)."""
+    limits when ``arm_control.joint_limits`` is not ``none`` (as the simulation does);
+    its driver enforces the ``[safety]`` limits whatever it is told."""
     from common.factory import arm_from_scenario
 
     arm = arm_from_scenario(sc)
     limits = None if sc.arm_control.joint_limits == "none" else (arm.lower_full, arm.upper_full)
-    return ArmAdapter(SimulatedArm(arm.q0, limits))
+    return ArmAdapter(SimulatedArm(arm.q0, limits, ArmLimits.from_scenario(sc, arm)))
 
 
 def main(argv=None) -> int:

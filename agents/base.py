@@ -4,16 +4,17 @@ from __future__ import annotations
 
 import sys
 
-from agents.runtime import BaseAdapter
-from agents.runtime import main as _main
-from common.plant import SimulatedBase
+from agents.adapters import BaseAdapter
+from agents.main import main as _main
+from common.plant import BaseLimits, SimulatedBase
 
 __all__ = ["main", "make_adapter"]
 
 
 def make_adapter(sc, args) -> BaseAdapter:
-    """The simulated vehicle of the scenario, starting at ``base.start``."""
-    return BaseAdapter(SimulatedBase(sc.base.start))
+    """The simulated vehicle of the scenario, starting at ``base.start``; its driver
+    enforces the ``[safety]`` limits whatever it is told."""
+    return BaseAdapter(SimulatedBase(sc.base.start, BaseLimits.from_scenario(sc), sc.sim.dt))
 
 
 def main(argv=None) -> int:

@@ -180,7 +180,7 @@ class ArmLocalPolicy(_LocalPolicy):
         self.pub = bus.publisher(keys.peer("ee_state"), "state")
         if not half.online:  # the arm plans and serves the meeting point
             payload = msgpack.packb(st.plan.to_dict(), use_bin_type=True)
-            bus.queryable(keys.meeting_point, lambda: payload)
+            bus.queryable(keys.meeting_point, lambda body, epoch: payload)
 
     def _step(self, k: int, now: float, heard: list):
         q = self.read_q()
@@ -220,7 +220,7 @@ class BaseLocalPolicy(_LocalPolicy):
     def _ask(self):
         """The Zenoh query for the meeting point (the arm's queryable)."""
         for _ in range(3):
-            replies = self.bus.query(self.keys.meeting_point, timeout=2.0)
+            replies = self.bus.query(self.keys.meeting_point, b"", timeout=2.0)
             if replies:
                 return np.asarray(msgpack.unpackb(replies[0], raw=False)["base_goal"])
             self.failed_gets += 1

@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-__all__ = ["add_scenario_args", "add_set_arg", "add_zenoh_args", "scenario_from_args"]
+__all__ = [
+    "add_scenario_args",
+    "add_security_args",
+    "add_set_arg",
+    "add_zenoh_args",
+    "scenario_from_args",
+    "security_from_args",
+]
 
 
 def add_scenario_args(p: argparse.ArgumentParser, default: str) -> None:
@@ -51,3 +58,29 @@ def add_zenoh_args(p: argparse.ArgumentParser, listen_help: str, connect_help: s
     )
     p.add_argument("--listen", metavar="ENDPOINT", action="append", default=[], help=listen_help)
     p.add_argument("--connect", metavar="ENDPOINT", action="append", default=[], help=connect_help)
+
+
+def add_security_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("security")
+    g.add_argument(
+        "--keys",
+        metavar="DIR",
+        type=Path,
+        help="a keys folder made by 'rendezvous keys': mutual TLS with this process's "
+        "certificate, and every message signed with the pair's secret",
+    )
+    g.add_argument(
+        "--insecure",
+        action="store_true",
+        help="allow plain tcp beyond loopback (and no TLS even with --keys, whose secret "
+        "still signs every message)",
+    )
+
+
+def security_from_args(args, role: str):
+    """The :class:`~common.security.Security` of this command line, checked."""
+    from common.keys import validate_pair
+    from common.security import Security
+
+    validate_pair(args.pair)
+    return Security(role, args.pair, args.keys, args.insecure).check()

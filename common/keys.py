@@ -47,13 +47,33 @@ class Keys:
         return f"{self.prefix}/{role}/cmd"
 
     def alive(self, role: str) -> str:
-        """Liveliness token of ``role`` (arm, base or coordinator)."""
+        """Liveliness token of agent ``role`` (arm or base)."""
         return f"{self.prefix}/{role}/alive"
 
     @property
     def alive_any(self) -> str:
-        """Liveliness of every process of the pair."""
+        """Liveliness of both agents of the pair."""
         return f"{self.prefix}/*/alive"
+
+    def coordinator_alive(self, epoch: int) -> str:
+        """Liveliness token of the coordinator of session ``epoch``."""
+        return f"{self.prefix}/coordinator/alive/{epoch:016x}"
+
+    @property
+    def coordinator_alive_any(self) -> str:
+        return f"{self.prefix}/coordinator/alive/*"
+
+    @staticmethod
+    def epoch_of(key: str) -> int | None:
+        """The epoch of a coordinator liveliness key."""
+        try:
+            return int(key.rsplit("/", 1)[1], 16)
+        except (IndexError, ValueError):
+            return None
+
+    def join(self, role: str) -> str:
+        """Queryable of agent ``role`` on which a coordinator claims it for a session."""
+        return f"{self.prefix}/{role}/join"
 
     def stats(self, role: str) -> str:
         """Queryable with ``role``'s transport and clock statistics."""

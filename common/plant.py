@@ -9,13 +9,101 @@ in-process one.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
 from common.base.models import unicycle_step
 
-__all__ = ["ArmPlant", "BasePlant", "SimulatedArm", "SimulatedBase", "arm_plant_step"]
+__all__ = [
+    "ArmLimits",
+    "ArmPlant",
+    "BaseLimits",
+    "BasePlant",
+    "SimulatedArm",
+    "SimulatedBase",
+    "arm_plant_step",
+]
+
+
+@dataclass
+class _Verdicts:
+    """How many commands were applied as they came, clamped, or refused."""
+
+    ok: int = 0
+    clamped: int = 0
+    refused: int = 0
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass
+class ArmLimits:
+    """What the arm's driver enforces whatever it is told (``[safety]``): joint
+    velocities within ``qdot_max`` (the URDF's limits × ``safety.qdot_scale``) —
+    clamped, and refused whole (zero velocity) beyond ``refuse_factor`` × the limit —
+    and, with ``q_bounds``, the joint positions within the URDF's."""
+
+    qdot_max: np.ndarray
+    q_bounds: tuple | None
+    refuse_factor: float
+    counts: _Verdicts = field(default_factory=_Verdicts)
+
+    @classmethod
+    def from_scenario(cls, sc, arm) -> ArmLimits:
+        s = sc.safety
+        bounds = (arm.lower_full, arm.upper_full) if s.joint_positions else None
+        return cls(arm.model.velocityLimit * s.qdot_scale, bounds, s.refuse_factor)
+
+    def check(self, qdot: np.ndarray) -> np.ndarray:
+        over = np.abs(qdot) / self.qdot_max
+        worst = float(np.max(over)) if over.size else 0.0
+        if not np.all(np.isfinite(qdot)) or worst > self.refuse_factor:
+            self.counts.refused += 1
+            return np.zeros_like(qdot)
+        if worst > 1.0:
+            self.counts.clamped += 1
+            return np.clip(qdot, -self.qdot_max, self.qdot_max)
+        self.counts.ok += 1
+        return qdot
+
+
+@dataclass
+class BaseLimits:
+    """What the base's driver enforces (``[safety]``): ``|v| ≤ v_max``, ``|ω| ≤
+    omega_max`` (clamped; refused beyond ``refuse_factor`` × a limit) and, when
+    ``accel_max > 0``, ``|Δv|/dt ≤ accel_max``."""
+
+    v_max: float
+    omega_max: float
+    accel_max: float
+    refuse_factor: float
+    counts: _Verdicts = field(default_factory=_Verdicts)
+
+    @classmethod
+    def from_scenario(cls, sc) -> BaseLimits:
+        s = sc.safety
+        return cls(s.v_max, s.omega_max, s.accel_max, s.refuse_factor)
+
+    def check(self, v: float, w: float, v_prev: float, dt: float) -> tuple[float, float]:
+        ratio = max(abs(v) / self.v_max, abs(w) / self.omega_max)
+        if not (math.isfinite(v) and math.isfinite(w)) or ratio > self.refuse_factor:
+            self.counts.refused += 1
+            return 0.0, 0.0
+        clamped = ratio > 1.0
+        v = min(max(v, -self.v_max), self.v_max)
+        w = min(max(w, -self.omega_max), self.omega_max)
+        if self.accel_max > 0.0 and abs(v - v_prev) > self.accel_max * dt:
+            v = v_prev + math.copysign(self.accel_max * dt, v - v_prev)
+            clamped = True
+        if clamped:
+            self.counts.clamped += 1
+        else:
+            self.counts.ok += 1
+        return v, w
 
 
 class ArmPlant(Protocol):
@@ -43,16 +131,21 @@ def arm_plant_step(q: np.ndarray, qdot: np.ndarray, dt: float, limits=None) -> n
 
 
 class SimulatedArm:
-    """Joint integration ``q += q̇ dt`` (clamped to ``limits`` when given)."""
+    """Joint integration ``q += q̇ dt`` (clamped to ``limits`` when given), within the
+    driver's ``safety`` limits (:class:`ArmLimits`) when given."""
 
-    def __init__(self, q0, limits=None):
+    def __init__(self, q0, limits=None, safety: ArmLimits | None = None):
         self.q = np.array(q0, dtype=float)
         self.nq = self.q.size
         self.qdot = np.zeros(self.nq)
+        self.safety = safety
+        if safety is not None and safety.q_bounds is not None and limits is None:
+            limits = safety.q_bounds
         self.limits = limits
 
     def command(self, qdot) -> None:
-        self.qdot = np.asarray(qdot, dtype=float)
+        qdot = np.asarray(qdot, dtype=float)
+        self.qdot = qdot if self.safety is None else self.safety.check(qdot)
 
     def advance(self, dt: float) -> None:
         self.q = arm_plant_step(self.q, self.qdot, dt, self.limits)
@@ -66,12 +159,16 @@ class SimulatedBase:
     unicycle, the differential drive (whose wheel speeds give ``v, ω`` by 3.8) and the
     car (its steering angle ``ψ`` arrives with ``ω = v tan ψ / l``)."""
 
-    def __init__(self, start):
+    def __init__(self, start, safety: BaseLimits | None = None, dt: float = 0.01):
         self.pose = tuple(float(x) for x in start)
         self.v = self.w = self.steer = 0.0
+        self.safety, self.dt = safety, dt
 
     def command(self, v: float, w: float, steer: float = 0.0) -> None:
-        self.v, self.w, self.steer = float(v), float(w), float(steer)
+        v, w = float(v), float(w)
+        if self.safety is not None:
+            v, w = self.safety.check(v, w, self.v, self.dt)
+        self.v, self.w, self.steer = v, w, float(steer)
 
     def advance(self, dt: float) -> None:
         self.pose = unicycle_step(self.pose, self.v, self.w, dt)

@@ -186,6 +186,26 @@ SCHEMA: dict = {
             **NONNEG,
         ),
     },
+    "safety": {
+        "qdot_scale": F(
+            "float",
+            1.0,
+            "the drivers' joint velocity limits: the URDF's × this (commands beyond are clamped)",
+            **POS,
+        ),
+        "joint_positions": F(
+            "bool", True, "the drivers keep the joints within the URDF's position limits"
+        ),
+        "v_max": F("float", 2.0, "the base driver's |v| limit (m/s)", **POS),
+        "omega_max": F("float", 2.0, "the base driver's |ω| limit (rad/s)", **POS),
+        "accel_max": F("float", 0.0, "the base driver's |dv/dt| limit (m/s²); 0: none", **NONNEG),
+        "refuse_factor": F(
+            "float",
+            10.0,
+            "a command beyond this many times a limit is refused whole (zero velocity)",
+            minimum=1.0,
+        ),
+    },
     "online": {
         "b": F("float", 0.005, "offset of the tracked point ahead of the axle (m)", **POS),
         "k_y": F("float", 1.5, "input–output linearisation gain (1/s)", **POS),

@@ -34,6 +34,7 @@ class Setup:
     limits_mode: str
     limits: tuple | None  # (lower, upper) full-configuration bounds for the arm plant
     network: NetworkConfig
+    planner: str
 
     @property
     def plan(self) -> PlanResult | None:
@@ -77,10 +78,9 @@ def setup(
     arm_law = arm_law or sc.arm_control.law
     if variant not in VARIANTS:
         raise ConfigError(f"online variant must be one of {', '.join(VARIANTS)}; got {variant!r}")
+    planner = planner or sc.planner.method
     if scheme == "offline":
-        ctl = OfflineController(
-            sc, arm, objective, arm_law, planner or sc.planner.method, base_model
-        )
+        ctl = OfflineController(sc, arm, objective, arm_law, planner, base_model)
     elif scheme == "online":
         if base_model == "car":
             raise ConfigError(
@@ -91,5 +91,5 @@ def setup(
         raise ConfigError(f"scheme must be offline or online; got {scheme!r}")
     return Setup(
         sc, scheme, arm, objective, ctl, arm_law, base_model, variant, limits_mode, limits,
-        network_config(sc),
+        network_config(sc), planner,
     )  # fmt: skip

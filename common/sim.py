@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from common.arm.plan import PlanResult
 from common.controllers import Command
 from common.netconfig import make_link
-from common.plant import SimulatedArm, SimulatedBase
+from common.plant import ArmLimits, BaseLimits, SimulatedArm, SimulatedBase
 from common.policies import ArmHalf, BaseHalf, CentralUnit, CommandInbox, Stamped
 from common.recorder import Recorder, Trajectory
 from common.scenario import Scenario
@@ -52,8 +52,8 @@ def simulate_setup(st: Setup, t0: float | None = None, progress=None) -> SimResu
     total)`` is called every 100 ticks)."""
     t0 = time.perf_counter() if t0 is None else t0
     cfg = st.network
-    arm = SimulatedArm(st.arm.q0, st.limits)
-    base = SimulatedBase(st.sc.base.start)
+    arm = SimulatedArm(st.arm.q0, st.limits, ArmLimits.from_scenario(st.sc, st.arm))
+    base = SimulatedBase(st.sc.base.start, BaseLimits.from_scenario(st.sc), st.controller.dt)
     rec = Recorder(st, progress)
     if cfg.plain:
         _plain(st, rec, arm, base)

@@ -53,8 +53,18 @@ def free_port(host: str = "127.0.0.1") -> int:
         return s.getsockname()[1]
 
 
-def zenoh_config(listen=(), connect=(), config_file: str | Path | None = None, mode: str = "peer"):
-    """A Zenoh config: the file when given, else the embedded loopback default."""
+def zenoh_config(
+    listen=(),
+    connect=(),
+    config_file: str | Path | None = None,
+    mode: str = "peer",
+    security=None,
+    acl: dict | None = None,
+):
+    """A Zenoh config: the file when given (used as it is), else the embedded one —
+    explicit endpoints, no multicast scouting, a 1 s lease, and with ``security``
+    (:class:`~common.security.Security`) mutual TLS with its identity and, with
+    ``acl``, access control."""
     import zenoh
 
     if config_file is not None:
@@ -67,6 +77,10 @@ def zenoh_config(listen=(), connect=(), config_file: str | Path | None = None, m
             raise ConfigError(f"invalid zenoh config {p}: {exc}") from None
     if mode not in ("peer", "client", "router"):
         raise ConfigError(f"zenoh mode must be peer, client or router; got {mode!r}")
+    if security is not None:
+        from common.security import check_endpoints
+
+        check_endpoints([*listen, *connect], security)
     conf = zenoh.Config()
     try:
         conf.insert_json5("mode", json.dumps(mode))
@@ -80,6 +94,11 @@ def zenoh_config(listen=(), connect=(), config_file: str | Path | None = None, m
         raise ConfigError(
             f"invalid zenoh endpoint in {list(listen) + list(connect)}: {exc}"
         ) from None
+    if security is not None and security.tls:
+        tls = security.tls_config(bool(listen), bool(connect))
+        conf.insert_json5("transport/link/tls", json.dumps(tls))
+    if acl is not None:
+        conf.insert_json5("access_control", json.dumps(acl))
     return conf
 
 
@@ -103,11 +122,12 @@ class Bus:
         including those already present."""
         raise NotImplementedError
 
-    def queryable(self, key: str, handler: Callable[[], bytes]) -> None:
-        """Answer queries on ``key`` with ``handler()``."""
+    def queryable(self, key: str, handler: Callable[[bytes | None], bytes | None]) -> None:
+        """Answer queries on ``key`` with ``handler(query payload or None)`` (None: no
+        reply)."""
         raise NotImplementedError
 
-    def query(self, key: str, timeout: float = 2.0) -> list[bytes]:
+    def query(self, key: str, timeout: float = 2.0, payload: bytes | None = None) -> list[bytes]:
         raise NotImplementedError
 
     def close(self) -> None:
@@ -164,15 +184,18 @@ class ZenohBus(Bus):
     def queryable(self, key, handler):
         def on_query(query):
             try:
-                query.reply(key, handler())
+                payload = query.payload.to_bytes() if query.payload is not None else None
+                reply = handler(payload)
+                if reply is not None:
+                    query.reply(key, reply)
             except Exception as exc:  # a failing handler must not kill zenoh's thread
                 query.reply_err(str(exc).encode())
 
         self._keep.append(self.session.declare_queryable(key, on_query))
 
-    def query(self, key, timeout=2.0):
+    def query(self, key, timeout=2.0, payload=None):
         out = []
-        for reply in self.session.get(key, timeout=timeout):
+        for reply in self.session.get(key, timeout=timeout, payload=payload):
             if reply.ok is not None:
                 out.append(reply.ok.payload.to_bytes())
         return out
@@ -244,10 +267,11 @@ class MemoryBus(Bus):
         with self.net.lock:
             self.net.queryables[key] = handler
 
-    def query(self, key, timeout=2.0):
+    def query(self, key, timeout=2.0, payload=None):
         with self.net.lock:
             hs = [h for k, h in self.net.queryables.items() if _matches(key, k)]
-        return [h() for h in hs]
+        replies = [h(payload) for h in hs]
+        return [r for r in replies if r is not None]
 
     def close(self):
         for key in self.mine:

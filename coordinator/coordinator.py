@@ -32,6 +32,7 @@ from common.messages import (
 )
 from common.policies import CentralUnit
 from common.recorder import Recorder
+from common.session import PairClaimedError, ScenarioMismatchError
 from common.setup import Setup
 from common.stats import percentiles
 
@@ -91,8 +92,8 @@ class Coordinator:
         bus.watch(self.keys.alive_any, self._on_alive)
         if st.plan is not None and cfg.central:  # decentralized: the arm serves it
             payload = msgpack.packb(st.plan.to_dict(), use_bin_type=True)
-            bus.queryable(self.keys.meeting_point, lambda: payload)
-        bus.token(self.keys.alive("coordinator"))
+            bus.queryable(self.keys.meeting_point, lambda body, epoch: payload)
+        bus.token(self.keys.coordinator_alive(bus.epoch))
 
     # ----------------------------------------------------------- callbacks
     def _on_state(self, role, cls):
@@ -184,6 +185,29 @@ class Coordinator:
                     self.log(f"waiting for the {who} agent(s) on pair {self.o.pair} ...")
                     announced = True
                 self.cond.wait(timeout=min(0.2, deadline - now))
+        self._claim(deadline)
+
+    def _claim(self, deadline: float) -> None:
+        """Claim both agents for this session (epoch) with the description of the run;
+        a refusal (another coordinator holds the pair, another scenario) fails with one
+        line before anything moves."""
+        joined = set()
+        while len(joined) < len(ROLES):
+            for role in ROLES:
+                if role in joined:
+                    continue
+                request = msgpack.packb({"run": self.o.describe(role)}, use_bin_type=True)
+                for reply in self.bus.query(self.keys.join(role), request, timeout=1.0):
+                    answer = msgpack.unpackb(reply, raw=False)
+                    if answer.get("ok"):
+                        joined.add(role)
+                    elif "another coordinator" in answer.get("reason", ""):
+                        raise PairClaimedError(answer["reason"])
+                    else:
+                        raise ScenarioMismatchError(answer.get("reason", "refused"))
+            if len(joined) < len(ROLES) and time.monotonic() >= deadline:
+                missing = " and ".join(r for r in ROLES if r not in joined)
+                raise RunFailedError(f"the {missing} agent did not answer the session claim")
 
     def _fail(self, rec: Recorder, message: str) -> dict:
         self.log(message)
@@ -399,7 +423,7 @@ class Coordinator:
         out = {}
         for role in ROLES:
             try:
-                replies = self.bus.query(self.keys.stats(role), timeout=1.0)
+                replies = self.bus.query(self.keys.stats(role), b"", timeout=1.0)
                 out[role] = msgpack.unpackb(replies[0], raw=False) if replies else None
             except Exception as exc:  # a departed agent: report it, do not fail the run
                 out[role] = {"error": str(exc)}
@@ -409,6 +433,9 @@ class Coordinator:
         with self.cond:
             d = dict(self.counts)
             d["reject_reasons"] = dict(self.reject_reasons)
+            for reason, n in self.bus.rejected.items():  # refused before decoding
+                d["rejected"] += n
+                d["reject_reasons"][reason] = d["reject_reasons"].get(reason, 0) + n
             d["state_latency_s"] = {
                 n: percentiles(np.asarray(r.latency_ns) * 1e-9) for n, r in self.robots.items()
             }

@@ -12,7 +12,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from common.keys import ROLES
@@ -41,6 +41,9 @@ class RunOptions:
     agent_args: list = field(default_factory=list)  # scenario arguments for spawned agents
     log: object = None
     progress: object = None  # progress(done, total) every 100 ticks
+    keys: Path | None = None  # a keys folder ('rendezvous keys'); None: see run_distributed
+    insecure: bool = False
+    describe: object = None  # role -> the run's description for the session claim
 
 
 # ------------------------------------------------------------------ processes
@@ -52,6 +55,10 @@ def _die_with_parent():  # pragma: no cover - runs in the child before exec
 
 def spawn_agent(role: str, opts: RunOptions, endpoint: str | None, base_model: str | None):
     cmd = [sys.executable, "-m", f"agents.{role}", "--pair", opts.pair, "--clock", opts.clock]
+    if opts.keys is not None:
+        cmd += ["--keys", str(opts.keys)]
+    if opts.insecure:
+        cmd += ["--insecure"]
     cmd += [
         "--exit-with-coordinator",
         "--quiet",
@@ -95,15 +102,65 @@ def terminate(procs: dict, grace: float = 3.0) -> dict:
     return {r: p.returncode for r, p in procs.items()}
 
 
-def _endpoints(opts: RunOptions):
+def _endpoints(opts: RunOptions, tls: bool):
     """``(endpoint the spawned agents connect to, endpoints to listen on)``."""
     listen = list(opts.listen)
     if opts.zenoh_config is None and not listen and not opts.connect:
         from common.transport import free_port
 
-        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        endpoint = f"{'tls' if tls else 'tcp'}/127.0.0.1:{free_port()}"
         return endpoint, [endpoint]
     return (listen[0] if listen else None), listen
+
+
+def _describe(st: Setup, opts: RunOptions):
+    """What each agent must run alike (:func:`common.session.describe`)."""
+    from common.session import describe
+
+    run = {}
+    if not st.network.central:
+        run = {"scheme": st.scheme, "variant": st.variant, "arm_law": st.arm_law,
+               "planner": st.planner}  # fmt: skip
+
+    def of(role: str) -> dict:
+        extra = {"base_model": st.base_model} if role == "base" else {}
+        return describe(st.sc, opts.clock, **run, **extra)
+
+    return of
+
+
+@contextlib.contextmanager
+def _session_material(opts: RunOptions):
+    """The default spawned run is secure without set-up: ephemeral keys (a CA, the three
+    identities, the pair secret) in a private temporary folder, removed afterwards."""
+    default = opts.spawn and opts.keys is None and opts.zenoh_config is None
+    if not (default and not opts.listen and not opts.connect and not opts.insecure):
+        yield opts.keys
+        return
+    import shutil
+    import tempfile
+
+    from common.pki import make_keys
+
+    folder = Path(tempfile.mkdtemp(prefix="rendezvous-keys-"))
+    try:
+        make_keys(folder, [opts.pair], viewer=False)
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _open_bus(st: Setup, opts: RunOptions, listen: list):
+    """The coordinator's authenticated bus for a fresh session epoch; when it listens
+    with TLS it is the hub and enforces the pair's access control."""
+    from common.auth import SecureBus, new_epoch
+    from common.security import Security, acl_config
+    from common.transport import ZenohBus, zenoh_config
+
+    sec = Security("coordinator", opts.pair, opts.keys, opts.insecure).check()
+    acl = acl_config([opts.pair], "coordinator") if sec.tls and listen else None
+    conf = zenoh_config(listen, opts.connect, opts.zenoh_config, "peer", sec, acl)
+    return SecureBus(ZenohBus(conf), sec.secret(), new_epoch())
 
 
 class Interrupted(Exception):  # noqa: N818 - a signal, not an error
@@ -150,11 +207,15 @@ def run_distributed(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary
     could not complete (its trajectory then stops at the failing tick) — also when
     SIGINT or SIGTERM interrupts it: what was recorded is returned, not lost.
     """
-    from common.transport import ZenohBus, zenoh_config
+    with _session_material(opts) as keys:
+        opts = replace(opts, keys=keys, describe=opts.describe or _describe(st, opts))
+        return _run(st, opts)
 
+
+def _run(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary]:
     t0 = time.perf_counter()
-    endpoint, listen = _endpoints(opts)
-    bus = ZenohBus(zenoh_config(listen, opts.connect, opts.zenoh_config))
+    endpoint, listen = _endpoints(opts, opts.keys is not None and not opts.insecure)
+    bus = _open_bus(st, opts, listen)
     procs: dict = {}
     failure = None
     rec = Recorder(st, opts.progress)

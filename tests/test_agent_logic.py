@@ -1,34 +1,55 @@
-"""Agent logic over the in-memory bus: no Zenoh, no processes."""
+"""Agent logic over the in-memory bus: no Zenoh, no processes — sessions, forged and
+replayed messages, a second coordinator, a mismatching scenario, the driver's limits."""
 
 import threading
 import time
 
+import msgpack
 import numpy as np
+import pytest
 
+from agents.adapters import ArmAdapter, BaseAdapter
 from agents.policies import DirectPolicy
-from agents.runtime import Agent, AgentOptions, ArmAdapter, BaseAdapter
+from agents.runtime import Agent, AgentOptions
+from common.auth import Envelope, SecureBus, new_epoch, new_secret
 from common.keys import Keys
 from common.messages import ArmCommand, ArmState, BaseCommand, BaseState, decode, encode
-from common.plant import SimulatedArm, SimulatedBase
+from common.plant import ArmLimits, BaseLimits, SimulatedArm, SimulatedBase
 from common.transport import MemoryBus, MemoryNetwork
 
 K = Keys("t")
+SECRET = new_secret()
 
 
-class Probe:
-    """The coordinator's side of the memory network, recording what agents publish."""
+class Coordinator:
+    """The coordinator's side of the memory network: claims the agent, records what it
+    publishes, sends sealed commands."""
 
-    def __init__(self, net, role, cls, nq=None):
-        self.bus = MemoryBus(net)
+    def __init__(self, net, role, cls, nq=None, secret=SECRET, run=None):
+        self.bus = SecureBus(MemoryBus(net), secret, new_epoch())
+        self.role, self.run = role, run or {}
         self.got = []
         self.cond = threading.Condition()
         self.cls, self.nq = cls, nq
         self.bus.subscribe(K.state(role), self._cb)
-        self.send = self.bus.publisher(K.command(role), "command")
+        self.send_body = self.bus.publisher(K.command(role), "command")
+        self.bus.token(K.coordinator_alive(self.bus.epoch))
 
-    def _cb(self, key, payload):
+    def claim(self) -> dict:
+        body = msgpack.packb({"run": self.run}, use_bin_type=True)
+        for _ in range(100):
+            replies = self.bus.query(K.join(self.role), body)
+            if replies:
+                return msgpack.unpackb(replies[0], raw=False)
+            time.sleep(0.01)
+        raise AssertionError("no reply to the claim")
+
+    def send(self, msg) -> None:
+        self.send_body(encode(msg))
+
+    def _cb(self, key, body):
         with self.cond:
-            self.got.append(decode(payload, self.cls, nq=self.nq))
+            self.got.append(decode(body, self.cls, nq=self.nq))
             self.cond.notify_all()
 
     def wait(self, pred, timeout=3.0):
@@ -42,41 +63,135 @@ def start(agent):
     return th
 
 
+def arm_agent(net, clock="sim", description=None, plant=None, **kw):
+    opts = AgentOptions("arm", "t", clock, dt=0.1, retransmit=0.02, description=description or {},
+                        **kw)  # fmt: skip
+    plant = plant if plant is not None else SimulatedArm(np.zeros(7))
+    bus = SecureBus(MemoryBus(net), SECRET)
+    return Agent(ArmAdapter(plant), bus, opts, lambda: DirectPolicy("arm")), plant
+
+
 def test_lockstep_arm_applies_each_tick_once_and_ignores_garbage():
     net = MemoryNetwork()
-    probe = Probe(net, "arm", ArmState, nq=7)
-    arm = SimulatedArm(np.zeros(7))
-    agent = Agent(
-        ArmAdapter(arm),
-        MemoryBus(net),
-        AgentOptions("arm", "t", "sim", dt=0.1, retransmit=0.02),
-        DirectPolicy("arm"),
-    )
+    probe = Coordinator(net, "arm", ArmState, nq=7)
+    agent, arm = arm_agent(net)
     th = start(agent)
+    assert probe.claim()["ok"]
     probe.wait(lambda g: any(m.tick == 0 for m in g))
     qdot = (1.0,) + (0.0,) * 6
-    probe.send(b"garbage")  # rejected, never applied
-    probe.send(encode(ArmCommand("c", 1, 5, 0, qdot, "run")))  # a future tick: not acted on
-    probe.send(encode(ArmCommand("c", 2, 0, 0, qdot, "run")))
+    probe.send_body(b"garbage")  # sealed but not a command: rejected, never applied
+    probe.send(ArmCommand("c", 1, 5, 0, qdot, "run"))  # a future tick: not acted on
+    probe.send(ArmCommand("c", 2, 0, 0, qdot, "run"))
     probe.wait(lambda g: any(m.tick == 1 for m in g))
-    probe.send(encode(ArmCommand("c", 3, 0, 0, qdot, "run")))  # duplicate of tick 0
-    probe.send(encode(ArmCommand("c", 4, 1, 0, qdot, "run")))
+    probe.send(ArmCommand("c", 3, 0, 0, qdot, "run"))  # duplicate of tick 0
+    probe.send(ArmCommand("c", 4, 1, 0, qdot, "run"))
     probe.wait(lambda g: any(m.tick == 2 for m in g))
-    probe.send(encode(ArmCommand("c", 5, 0, 0, qdot, "shutdown")))
+    probe.send(ArmCommand("c", 5, 0, 0, qdot, "shutdown"))
     th.join(timeout=3)
     assert not th.is_alive()
     assert arm.q[0] == 0.2  # two ticks of 1 rad/s × 0.1 s, exactly
     assert agent.stats.rejected == 1 and agent.stats.stale == 2 and agent.stats.ticks == 2
 
 
+def test_forged_replayed_and_foreign_messages_never_move_the_robot():
+    """Unsigned, wrongly signed, replayed and other-session commands are dropped before
+    decoding and counted; only the claiming coordinator's fresh commands are applied."""
+    net = MemoryNetwork()
+    probe = Coordinator(net, "arm", ArmState, nq=7)
+    agent, arm = arm_agent(net)
+    th = start(agent)
+    assert probe.claim()["ok"]
+    probe.wait(lambda g: any(m.tick == 0 for m in g))
+    key = K.command("arm")
+    raw = MemoryBus(net).publisher(key, "command")
+    evil = encode(ArmCommand("coordinator", 2**62 - 1, 0, 0, (1e6,) * 7, "run"))
+    raw(evil)  # not an envelope
+    raw(Envelope(None).seal(key, probe.bus.epoch, 10**9, evil))  # unsigned
+    raw(Envelope(new_secret()).seal(key, probe.bus.epoch, 10**9, evil))  # another key
+    raw(Envelope(SECRET).seal(key, probe.bus.epoch + 1, 10**9, evil))  # another session
+    good = probe.bus.seal(key, encode(ArmCommand("c", 1, 0, 0, (0.5,) + (0.0,) * 6, "run")))
+    raw(good)
+    probe.wait(lambda g: any(m.tick == 1 for m in g))
+    raw(good)  # the same envelope again: a replay
+    time.sleep(0.1)
+    probe.send(ArmCommand("c", 9, 0, 0, (0.0,) * 7, "shutdown"))
+    th.join(timeout=3)
+    assert arm.q[0] == pytest.approx(0.05) and np.all(np.abs(arm.q) < 1.0)
+    assert agent.bus.rejected == {
+        "not an envelope": 1, "unsigned": 1, "bad signature": 1, "wrong epoch": 1, "replayed": 1,
+    }  # fmt: skip
+
+
+def test_a_second_coordinator_is_refused_while_the_first_lives():
+    net = MemoryNetwork()
+    first = Coordinator(net, "arm", ArmState, nq=7)
+    agent, arm = arm_agent(net)
+    th = start(agent)
+    assert first.claim()["ok"]
+    second = Coordinator(net, "arm", ArmState, nq=7)
+    answer = second.claim()
+    assert not answer["ok"] and "another coordinator" in answer["reason"]
+    second.send(ArmCommand("c", 1, 0, 0, (1.0,) * 7, "run"))  # not its session: dropped
+    time.sleep(0.1)
+    assert np.all(arm.q == 0.0) and agent.stats.refused_claims == 1
+    first.bus.close()  # the first coordinator dies: the agent holds zero until claimed
+    time.sleep(0.05)
+    third = Coordinator(net, "arm", ArmState, nq=7)
+    assert third.claim()["ok"]
+    third.wait(lambda g: any(m.tick == 0 for m in g))
+    third.send(ArmCommand("c", 1, 0, 0, (1.0,) + (0.0,) * 6, "run"))
+    third.wait(lambda g: any(m.tick == 1 for m in g))
+    third.send(ArmCommand("c", 2, 0, 0, (0.0,) * 7, "shutdown"))
+    th.join(timeout=3)
+    assert arm.q[0] == pytest.approx(0.1) and agent.stats.sessions == 2
+
+
+def test_a_mismatching_scenario_fails_both_ends_naming_the_key():
+    net = MemoryNetwork()
+    probe = Coordinator(net, "arm", ArmState, nq=7, run={"sim.dt": 0.02, "task.z_f": 0.5})
+    agent, arm = arm_agent(net, description={"task.z_f": 0.5, "sim.dt": 0.01})
+    th = start(agent)
+    answer = probe.claim()
+    th.join(timeout=3)
+    assert (
+        not answer["ok"]
+        and "sim.dt = 0.02 at the coordinator, 0.01 at the agent" in answer["reason"]
+    )
+    assert not th.is_alive() and agent.exit_code == 2 and np.all(arm.q == 0.0)
+
+
+def test_the_driver_clamps_and_refuses_whatever_it_is_told():
+    net = MemoryNetwork()
+    probe = Coordinator(net, "arm", ArmState, nq=7)
+    limits = ArmLimits(np.full(7, 1.5), None, refuse_factor=10.0)
+    agent, arm = arm_agent(net, plant=SimulatedArm(np.zeros(7), safety=limits))
+    th = start(agent)
+    assert probe.claim()["ok"]
+    probe.wait(lambda g: any(m.tick == 0 for m in g))
+    probe.send(ArmCommand("c", 1, 0, 0, (1e6,) + (0.0,) * 6, "run"))  # refused whole
+    probe.wait(lambda g: any(m.tick == 1 for m in g))
+    probe.send(ArmCommand("c", 2, 1, 0, (3.0,) + (0.0,) * 6, "run"))  # clamped to 1.5
+    probe.wait(lambda g: any(m.tick == 2 for m in g))
+    probe.send(ArmCommand("c", 3, 0, 0, (0.0,) * 7, "shutdown"))
+    th.join(timeout=3)
+    assert arm.q[0] == pytest.approx(0.15)
+    assert limits.counts.refused == 1 and limits.counts.clamped == 1
+    base = BaseLimits(v_max=1.0, omega_max=1.0, accel_max=2.0, refuse_factor=10.0)
+    assert base.check(1e6, 0.0, 0.0, 0.01) == (0.0, 0.0)
+    assert base.check(0.5, 3.0, 0.48, 0.01) == (0.5, 1.0)
+    assert base.check(0.9, 0.0, 0.5, 0.01) == pytest.approx((0.52, 0.0))  # 2 m/s² × 10 ms
+
+
 def test_watchdog_zeroes_velocity_in_wall_clock():
     net = MemoryNetwork()
-    probe = Probe(net, "base", BaseState)
+    probe = Coordinator(net, "base", BaseState)
     base = SimulatedBase((0.0, 0.0, 0.0))
     opts = AgentOptions("base", "t", "wall", dt=0.01, watchdog=0.1)
-    agent = Agent(BaseAdapter(base), MemoryBus(net), opts, DirectPolicy("base"))
+    bus = SecureBus(MemoryBus(net), SECRET)
+    agent = Agent(BaseAdapter(base), bus, opts, lambda: DirectPolicy("base"))
     th = start(agent)
-    probe.send(encode(BaseCommand("c", 1, 0, 0, 1.0, 0.0, 0.0, "run")))
+    assert probe.claim()["ok"]
+    probe.send(BaseCommand("c", 1, 0, 0, 1.0, 0.0, 0.0, "run"))
     time.sleep(0.05)
     assert base.v == 1.0
     time.sleep(0.3)  # no more commands: the watchdog trips
@@ -85,19 +200,18 @@ def test_watchdog_zeroes_velocity_in_wall_clock():
     time.sleep(0.1)
     assert base.pose[0] == x_after_trip  # the robot no longer moves
     assert 0.04 < x_after_trip < 0.2
-    probe.send(encode(BaseCommand("c", 2, 0, 0, 0.0, 0.0, 0.0, "shutdown")))
+    probe.send(BaseCommand("c", 2, 0, 0, 0.0, 0.0, 0.0, "shutdown"))
     th.join(timeout=3)
     assert not th.is_alive()
 
 
-def test_agent_exits_when_the_coordinator_leaves():
+def test_agent_exits_when_its_coordinator_leaves():
     net = MemoryNetwork()
-    coord = MemoryBus(net)
-    coord.token(K.alive("coordinator"))
-    opts = AgentOptions("arm", "t", "sim", dt=0.01, exit_with_coordinator=True)
-    agent = Agent(ArmAdapter(SimulatedArm(np.zeros(7))), MemoryBus(net), opts, DirectPolicy("arm"))
+    probe = Coordinator(net, "arm", ArmState, nq=7)
+    agent, _ = arm_agent(net, exit_with_coordinator=True)
     th = start(agent)
+    assert probe.claim()["ok"]
     time.sleep(0.1)
-    coord.close()  # its liveliness token disappears
+    probe.bus.close()  # its liveliness token disappears
     th.join(timeout=3)
     assert not th.is_alive() and agent.exit_reason == "the coordinator left"

@@ -7,7 +7,7 @@ import pytest
 
 yaml = pytest.importorskip("yaml", reason="PyYAML (dev extra) parses compose.yaml")
 
-from agents.runtime import agent_parser  # noqa: E402
+from agents.main import agent_parser  # noqa: E402
 from common.transport import zenoh_config  # noqa: E402
 from coordinator.cli import build_parser  # noqa: E402
 

@@ -16,6 +16,7 @@ import msgpack
 import numpy as np
 import pytest
 
+from common.auth import Envelope
 from common.keys import Keys
 from common.messages import ArmCommand, ArmState, BaseCommand, BaseState, encode
 from common.scenario import load_scenario
@@ -144,7 +145,8 @@ def test_queryable_and_garbage_on_every_key(tmp_path):
         assert wait_until(
             lambda: bool(replies.extend(bus.query(keys.meeting_point, timeout=1.0)) or replies), 60
         )
-        mp = msgpack.unpackb(replies[0], raw=False)
+        # no keys: the envelope is unsigned, its body the plan
+        mp = msgpack.unpackb(Envelope(None).open(keys.meeting_point + "#reply", replies[0])[2])
         sim = simulate(load_scenario("thesis-offline"), "offline")
         assert mp["q_f"] == sim.plan.q_f.tolist() and mp["base_goal"] == sim.plan.base_goal.tolist()
         pubs = {}
@@ -194,8 +196,9 @@ def test_killing_an_agent_mid_run_stops_the_other_and_fails_cleanly(tmp_path):
            "--listen", ep, "--out", str(tmp_path), "--no-plots", "--json"),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    arm = agent("arm", pair, "--connect", ep, "--clock", "wall", "--scenario", "thesis-online")
-    base = agent("base", pair, "--connect", ep, "--clock", "wall", "--scenario", "thesis-online")
+    same = ("--clock", "wall", "--scenario", "thesis-online", "--set", "sim.duration=20")
+    arm = agent("arm", pair, "--connect", ep, *same)
+    base = agent("base", pair, "--connect", ep, *same)
     try:
         time.sleep(4.0)  # joined and running in real time
         assert coord.poll() is None

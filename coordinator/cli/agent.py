@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from common.cliargs import add_zenoh_args
+from common.cliargs import add_security_args, add_zenoh_args
 from common.errors import ConfigError
 from common.keys import ROLES
 
@@ -33,6 +33,7 @@ def register(sub) -> None:
         listen_help="endpoint to listen on (repeatable, required)",
         connect_help="endpoint of another router (repeatable)",
     )
+    add_security_args(p)
     p.set_defaults(func=run_router)
 
 
@@ -47,15 +48,24 @@ def run_router(args) -> int:
     import signal
     import threading
 
+    from common.security import Security, acl_config
     from common.transport import ZenohBus, zenoh_config
 
     if not args.listen:
         raise ConfigError("rendezvous router needs at least one --listen ENDPOINT")
-    bus = ZenohBus(zenoh_config(args.listen, args.connect, args.zenoh_config, mode="router"))
+    sec = Security("router", args.pair, args.keys, args.insecure).check()
+    pairs = (
+        sorted(p.name for p in args.keys.iterdir() if (p / "pair.key").is_file()) if sec.tls else []
+    )
+    acl = acl_config(pairs, "router") if sec.tls else None
+    conf = zenoh_config(args.listen, args.connect, args.zenoh_config, "router", sec, acl)
+    bus = ZenohBus(conf)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    print(f"rendezvous router listening on {', '.join(args.listen)}", file=sys.stderr, flush=True)
+    guard = f"mutual TLS, access control for pairs {', '.join(pairs)}" if sec.tls else "plain"
+    print(f"rendezvous router listening on {', '.join(args.listen)} ({guard})", file=sys.stderr,
+          flush=True)  # fmt: skip
     try:
         stop.wait()
     finally:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 
-from common.cliargs import add_zenoh_args
+from common.cliargs import add_security_args, add_zenoh_args
 from common.errors import ConfigError
 from common.registry import CLOCKS
 from coordinator.cli._common import (
@@ -49,6 +49,7 @@ def register(sub) -> None:
         "which the spawned agents connect to); repeatable",
         connect_help="endpoint the coordinator connects to (e.g. a router); repeatable",
     )
+    add_security_args(p)
     p.add_argument(
         "--no-spawn",
         action="store_true",
@@ -104,6 +105,10 @@ def run_options(args, progress=None):
     from coordinator.run import RunOptions
 
     validate_pair(args.pair)
+    if args.keys is not None:
+        from common.security import Security
+
+        Security("coordinator", args.pair, args.keys, args.insecure).check()
     for name in ("wait", "tick_timeout", "watchdog", "retransmit"):
         if not getattr(args, name) > 0:
             raise ConfigError(f"--{name.replace('_', '-')} must be > 0")
@@ -120,6 +125,8 @@ def run_options(args, progress=None):
         watchdog=args.watchdog,
         agent_args=[*_scenario_argv(args), *_scheme_argv(args)],
         progress=progress,
+        keys=args.keys,
+        insecure=args.insecure,
     )
 
 

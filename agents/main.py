@@ -1,0 +1,188 @@
+"""``rendezvous agent ROLE`` (also ``python -m agents.ROLE``): the command line of one
+robot's process."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from agents.runtime import Agent, AgentOptions
+from common.keys import Keys
+from common.registry import ARM_LAWS, BASE_MODELS, CLOCKS, PLANNERS, SCHEMES, VARIANTS
+
+__all__ = ["agent_parser", "main"]
+
+
+def agent_parser(role: str) -> argparse.ArgumentParser:
+    from common.cliargs import add_scenario_args, add_security_args, add_zenoh_args
+
+    p = argparse.ArgumentParser(
+        prog=f"rendezvous agent {role}",
+        description=f"The {role} agent: owns the simulated {role}, waits for a coordinator to "
+        "claim it for a session (the same scenario on both ends, one coordinator at a time), "
+        "then publishes its state every tick on rendezvous/<pair>/" + role + "/state, applies "
+        "the latest valid command of that session from rendezvous/<pair>/" + role + "/cmd "
+        "within the driver's safety limits, and stops the robot when commands stop coming "
+        "(watchdog). Exits on a shutdown command, SIGINT or SIGTERM, or (exit code 2) when a "
+        "coordinator's scenario differs from its own.",
+    )
+    add_scenario_args(p, "thesis-offline")
+    add_zenoh_args(
+        p,
+        listen_help="endpoint to listen on, e.g. tls/127.0.0.1:7448 (repeatable; default none: "
+        "the agent is then a Zenoh client of the endpoint it connects to)",
+        connect_help="endpoint to connect to, e.g. tls/127.0.0.1:7447 (repeatable)",
+    )
+    add_security_args(p)
+    p.add_argument(
+        "--clock", choices=CLOCKS, default="sim", help="lockstep (sim) or real time (wall)"
+    )
+    if role == "base":
+        p.add_argument(
+            "--base",
+            choices=BASE_MODELS,
+            help="vehicle model (default: base.model); all are driven through (v, ω)",
+        )
+    p.add_argument(
+        "--watchdog",
+        type=float,
+        default=0.5,
+        help="seconds without a valid command before zero velocity (default 0.5)",
+    )
+    p.add_argument(
+        "--retransmit",
+        type=float,
+        default=0.05,
+        help="lockstep: re-publish the state after this many seconds of silence (default 0.05)",
+    )
+    g = p.add_argument_group(
+        "decentralized mode (network.mode = decentralized): the scheme this robot runs"
+    )
+    g.add_argument("--scheme", choices=SCHEMES, default="online", help="default online")
+    g.add_argument("--variant", choices=VARIANTS, default="thesis", help="online variant")
+    g.add_argument("--arm-law", choices=ARM_LAWS, help="offline arm law")
+    g.add_argument("--planner", choices=PLANNERS, help="offline planner")
+    p.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=30.0,
+        help="seconds to keep trying to reach the --connect endpoint (default 30)",
+    )
+    p.add_argument("--quiet", action="store_true", help="do not log the end-of-run line")
+    p.add_argument(
+        "--exit-with-coordinator",
+        action="store_true",
+        help="exit when the coordinator's liveliness token disappears (default: hold zero "
+        "velocity until a coordinator claims the pair again)",
+    )
+    return p
+
+
+def _description(role: str, sc, args) -> dict:
+    """What this agent's run is, for the session handshake."""
+    from common.netconfig import network_config
+    from common.session import describe
+
+    run = {}
+    if role == "base":
+        run["base_model"] = getattr(args, "base", None) or sc.base.model
+    if network_config(sc).mode == "decentralized":
+        run.update(scheme=args.scheme, variant=args.variant,
+                   arm_law=args.arm_law or sc.arm_control.law,
+                   planner=args.planner or sc.planner.method)  # fmt: skip
+    return describe(sc, args.clock, **run)
+
+
+def main(role: str, make_adapter, argv=None) -> int:
+    """Entry point of ``rendezvous agent ROLE`` / ``python -m agents.ROLE``."""
+    from common.auth import SecureBus
+    from common.cliargs import scenario_from_args, security_from_args
+    from common.errors import ConfigError, RendezvousError
+    from common.transport import ZenohBus, zenoh_config
+
+    args = agent_parser(role).parse_args(argv)
+    try:
+        if not args.watchdog > 0 or not args.retransmit > 0:
+            raise ConfigError("--watchdog and --retransmit must be > 0")
+        Keys(args.pair)
+        sec = security_from_args(args, role)
+        sc = scenario_from_args(args)
+        adapter = make_adapter(sc, args)
+        opts = AgentOptions(
+            role=role,
+            pair=args.pair,
+            clock=args.clock,
+            dt=sc.sim.dt,
+            watchdog=args.watchdog,
+            retransmit=args.retransmit,
+            exit_with_coordinator=args.exit_with_coordinator,
+            description=_description(role, sc, args),
+        )
+        # an agent that only connects is a client of what it connects to (the coordinator
+        # or a router), which then routes between the agents too; one that listens is a peer
+        mode = "peer" if args.listen else "client"
+
+        def conf():
+            return zenoh_config(args.listen, args.connect, args.zenoh_config, mode, sec)
+
+        bus = SecureBus(_open_with_retry(ZenohBus, conf, args.connect_timeout, role), sec.secret())
+    except ConfigError as exc:
+        print(f"rendezvous agent {role}: error: {exc}", file=sys.stderr)
+        return 2
+    except RendezvousError as exc:
+        print(f"rendezvous agent {role}: error: {exc}", file=sys.stderr)
+        return 1
+    try:
+        log = (lambda msg: None) if args.quiet else None
+        agent = Agent(adapter, bus, opts, lambda: make_policy(role, sc, args, bus, adapter), log)
+        agent.install_signal_handlers()
+        return agent.run()
+    except RendezvousError as exc:
+        print(f"rendezvous agent {role}: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        bus.close()
+
+
+def _open_with_retry(bus_cls, conf, timeout: float, role: str):
+    """Open the session, retrying while the endpoint it connects to is not up yet (a
+    client cannot open without it): the agent may start before its coordinator."""
+    from common.transport import TransportError
+
+    deadline = time.monotonic() + timeout
+    said = False
+    while True:
+        try:
+            return bus_cls(conf())
+        except TransportError:
+            if time.monotonic() >= deadline:
+                raise
+            if not said and time.monotonic() > deadline - timeout + 3.0:
+                print(
+                    f"[{role}] waiting for the endpoint to come up ...", file=sys.stderr, flush=True
+                )
+                said = True
+            time.sleep(0.2)
+
+
+def make_policy(role: str, sc, args, bus, adapter):
+    """What the agent applies each tick: the command as it came (no network in the
+    loop), the command through its faulted link (centralized), or its own half of the
+    scheme (decentralized)."""
+    from agents.policies import ArmLocalPolicy, BaseLocalPolicy, DirectPolicy, InboxPolicy
+    from common.netconfig import network_config
+
+    cfg = network_config(sc)
+    if cfg.plain:
+        return DirectPolicy(role)
+    if cfg.central:
+        return InboxPolicy(role, cfg)
+    from common.setup import setup
+
+    base = getattr(args, "base", None)
+    st = setup(sc, args.scheme, args.arm_law, base, args.planner, args.variant)
+    keys = Keys(args.pair)
+    if role == "arm":
+        return ArmLocalPolicy(bus, keys, st, adapter.plant.read)
+    return BaseLocalPolicy(bus, keys, st, adapter.plant.read, adapter)
