@@ -12,6 +12,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import msgpack
@@ -38,6 +39,8 @@ from common.stats import percentiles
 
 __all__ = ["Coordinator", "RunFailedError"]
 
+SAMPLES = 65536  # latency and jitter samples kept (the newest)
+
 
 class RunFailedError(RendezvousError):
     """A distributed run could not complete (an agent left, went silent or never came)."""
@@ -53,8 +56,8 @@ class _Robot:
     latest: object = None
     alive: bool = False
     seen: bool = False
-    latency_ns: list = field(default_factory=list)
-    rtt: list = field(default_factory=list)
+    latency_ns: deque = field(default_factory=lambda: deque(maxlen=SAMPLES))
+    rtt: deque = field(default_factory=lambda: deque(maxlen=SAMPLES))
     sent_at: dict = field(default_factory=dict)  # tick -> perf_counter of its command
     t_recv: float = 0.0  # monotonic time of the newest valid state
 
@@ -63,6 +66,7 @@ class Coordinator:
     """Both robots' commands every tick from their published states."""
 
     STALE_PERIODS = 2.5  # wall clock: a state older than this many periods is stale
+    WINDOW = 8  # states kept for ticks at most this far ahead of the current one
 
     def __init__(self, st: Setup, bus, opts):
         self.st, self.bus, self.o = st, bus, opts
@@ -78,9 +82,12 @@ class Coordinator:
         )  # fmt: skip
         self.robots = {r: _Robot(bus.publisher(self.keys.command(r), "command")) for r in ROLES}
         self.lost: str | None = None
-        self.counts = {"sent": 0, "received": 0, "rejected": 0, "stale": 0, "retransmits": 0}
+        self.counts = {"sent": 0, "received": 0, "rejected": 0, "stale": 0, "retransmits": 0,
+                       "out_of_window": 0}  # fmt: skip
+        self.tick = 0  # the tick being waited for or run (bounds the states kept)
+        self.lockstep = opts.clock == "sim"
         self.reject_reasons: dict = {}
-        self.jitter: list = []
+        self.jitter: deque = deque(maxlen=SAMPLES)
         self.missed = 0
         self.gaps: list = []  # wall clock: stretches of ticks with a stale robot
         self.open_gaps: dict = {}
@@ -115,6 +122,13 @@ class Coordinator:
                 sent = robot.sent_at.pop(msg.tick - 1, None)
                 if sent is not None:
                     robot.rtt.append(time.perf_counter() - sent)
+                if self.lockstep:
+                    ok = self.tick - 1 <= msg.tick <= self.tick + self.WINDOW
+                else:  # real time: each tick takes what arrived since the last one
+                    ok = len(robot.states) < self.WINDOW * 8
+                if not ok:
+                    self.counts["out_of_window"] += 1  # a stale or far-future tick, a flood
+                    return
                 if msg.tick in robot.states:
                     self.counts["stale"] += 1
                 robot.states[msg.tick] = msg
@@ -248,6 +262,7 @@ class Coordinator:
         mode = "run" if self.central else "tick"
         prev = None  # (tick, task state, phase) waiting for the applied velocities
         for i in range(n + 1):
+            self.tick = i
             got = self._wait_states(i, rec, last, mode)
             if isinstance(got, dict):
                 return got
@@ -382,6 +397,7 @@ class Coordinator:
         t0 = time.monotonic()
         zero = Command(np.zeros(self.nq), 0.0, 0.0)
         for i in range(n + 1):
+            self.tick = i
             self._tick_wall(i, t0)
             with self.cond:
                 if self.lost is not None:

@@ -1,5 +1,6 @@
 """compose.yaml cannot run here (no Docker engine): check what can be checked. The same
-topology runs as local processes in test_distributed.py::test_router_topology..."""
+topology runs as local processes in test_distributed.py::test_router_topology... and
+test_security.py::test_the_compose_topology_runs_secured_as_local_processes."""
 
 from pathlib import Path
 
@@ -8,7 +9,6 @@ import pytest
 yaml = pytest.importorskip("yaml", reason="PyYAML (dev extra) parses compose.yaml")
 
 from agents.main import agent_parser  # noqa: E402
-from common.transport import zenoh_config  # noqa: E402
 from coordinator.cli import build_parser  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -21,9 +21,13 @@ def compose():
 
 def test_services_and_router(compose):
     s = compose["services"]
-    assert set(s) == {"router", "arm", "base", "coordinator"}
-    assert s["router"]["image"].startswith("eclipse/zenoh")
-    assert "--listen" in s["router"]["command"]
+    assert set(s) == {"keys", "router", "arm", "base", "coordinator"}
+    router = build_parser().parse_args(s["router"]["command"][1:])
+    assert router.keys == Path("/keys") and router.listen == ["tls/0.0.0.0:7447"]
+    assert not router.insecure
+    keys = build_parser().parse_args(s["keys"]["command"][1:])
+    assert keys.dir == Path("/keys") and keys.pairs == ["pair0"] and "router" in keys.hosts
+    assert s["router"]["depends_on"]["keys"]["condition"] == "service_completed_successfully"
 
 
 @pytest.mark.parametrize("name", ["arm", "base", "coordinator"])
@@ -37,11 +41,11 @@ def test_every_service_command_is_a_real_cli_invocation(compose, name):
     else:
         args = build_parser().parse_args(cmd[1:])
         assert args.no_spawn, "the coordinator must join the agents' containers, not spawn its own"
-    assert args.pair == "pair0"
+    assert args.pair == "pair0" and args.connect == ["tls/router:7447"]
+    assert args.keys == Path("/keys") and not args.insecure, "every service is secured"
     mounts = {v.split(":")[1]: v.split(":")[0] for v in svc["volumes"]}
-    for path in (str(args.zenoh_config), str(args.config)):
-        assert path in mounts, f"{path} is not mounted into {name}"
-        assert (ROOT / mounts[path]).is_file()
+    assert mounts["/keys"] == "keys"
+    assert (ROOT / mounts[str(args.config)]).is_file()
     assert svc["build"] == "." and "router" in svc["depends_on"]
 
 
@@ -50,9 +54,6 @@ def test_mounted_files_are_valid(compose):
 
     sc = load_scenario(path=ROOT / "deploy" / "scenario.toml")
     assert sc.sim.duration == 30.0
-    conf = zenoh_config(config_file=ROOT / "deploy" / "zenoh-client.json5")
-    text = str(conf)
-    assert "router:7447" in text and "client" in text
 
 
 def test_dockerfile_installs_the_project():

@@ -475,7 +475,9 @@ def test_a_frozen_agent_stops_the_other_robot_under_the_wall_clock(tmp_path, fre
         for pid in pids_with(f"--pair {pair}"):
             os.kill(pid, signal.SIGKILL)
     s = json.loads((tmp_path / "summary.json").read_text())
-    (gap,) = s["transport"]["coordinator"]["stale_gaps"]
+    # the freeze's gap (a loaded machine may add a short spurious one)
+    gaps = [g for g in s["transport"]["coordinator"]["stale_gaps"] if g["agent"] == "base"]
+    gap = max(gaps, key=lambda g: g["ticks"])
     # the gap lasts the freeze, or until the lease ends the run
     assert gap["agent"] == "base" and gap["ticks"] >= 0.5 * min(freeze_s, 1.0) / 0.01
     T = np.load(tmp_path / "trajectory.npz")

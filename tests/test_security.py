@@ -1,0 +1,324 @@
+"""Trust on the wire, tried as a hostile participant would: a rogue written with plain
+zenoh and msgpack (no project code on its side of the wire but the envelope format it
+replays), against real agent and coordinator processes."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import threading
+import time
+
+import numpy as np
+import pytest
+import zenoh
+
+from common.keys import Keys
+from common.messages import ArmCommand, ArmState, BaseCommand, encode
+from common.scenario import load_scenario
+from common.sim import simulate
+from common.transport import free_port
+from tests.test_distributed import assert_same_trajectory, pids_with, rv, wait_until
+
+pytestmark = pytest.mark.timeout(180)
+PY = os.sys.executable
+
+
+@pytest.fixture(scope="module")
+def keys(tmp_path_factory):
+    d = tmp_path_factory.mktemp("keys")
+    pairs = ["sec1", "sec2", "sec3", "sec4", "sec5", "sec6"]
+    subprocess.run(rv("keys", str(d), *[a for p in pairs for a in ("--pair", p)]), check=True,
+                   capture_output=True)  # fmt: skip
+    return d
+
+
+@pytest.fixture(scope="module")
+def online_sim():
+    return simulate(load_scenario("thesis-online"), "online", variant="improved")
+
+
+def session(connect: str, keys=None, cert=None) -> zenoh.Session:
+    """A plain zenoh client — with a certificate of the CA when ``cert`` is given."""
+    c = zenoh.Config()
+    c.insert_json5("mode", '"client"')
+    c.insert_json5("connect/endpoints", json.dumps([connect]))
+    c.insert_json5("scouting/multicast/enabled", "false")
+    if keys is not None:
+        tls = {"root_ca_certificate": str(keys / "ca.pem"), "verify_name_on_connect": False}
+        if cert is not None:
+            tls.update(enable_mtls=True, connect_certificate=str(keys / f"{cert}.pem"),
+                       connect_private_key=str(keys / f"{cert}.key"))  # fmt: skip
+        c.insert_json5("transport/link/tls", json.dumps(tls))
+    return zenoh.open(c)
+
+
+def agent(role, pair, *args) -> subprocess.Popen:
+    return subprocess.Popen([PY, "-m", f"agents.{role}", "--pair", pair, *args],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)  # fmt: skip
+
+
+def kill_all(pair, *procs):
+    for p in procs:
+        if p is not None and p.poll() is None:
+            p.kill()
+    for pid in pids_with(f"--pair {pair}"):
+        os.kill(pid, signal.SIGKILL)
+
+
+def test_keys_command_writes_the_material(keys):
+    from cryptography import x509
+
+    for name in ("ca.pem", "router.pem", "viewer.pem", "sec1/arm.pem", "sec1/pair.key"):
+        assert (keys / name).is_file()
+    for secret in ("ca.key", "sec1/arm.key", "sec1/pair.key"):
+        assert (keys / secret).stat().st_mode & 0o777 == 0o600
+    cert = x509.load_pem_x509_certificate((keys / "sec1" / "coordinator.pem").read_bytes())
+    assert cert.subject.rfc4514_string() == "CN=coordinator.sec1"
+
+
+def test_a_client_without_certificate_or_with_the_wrong_role_moves_nothing(
+    tmp_path, keys, online_sim
+):
+    """mTLS + access control: a client without a certificate (tcp or tls) cannot
+    connect; one with a valid certificate of the wrong role (the base's, and a viewer's)
+    connects and hears the states, but its forged commands and states, its flood of
+    future ticks and its spoofed liveliness token are dropped by the coordinator's node:
+    the run equals simulate."""
+    pair, port = "sec1", free_port()
+    ep = f"tls/127.0.0.1:{port}"
+    coord = subprocess.Popen(
+        rv("run", "online", "--variant", "improved", "--keys", str(keys), "--pair", pair, "--listen",
+           ep, "--out", str(tmp_path), "--no-plots", "--json"),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    k = Keys(pair)
+    rogues = []
+    try:
+        time.sleep(1.0)
+        for url, tls in ((f"tcp/127.0.0.1:{port}", False), (ep, True)):
+            with pytest.raises(zenoh.ZError):
+                session(url, keys if tls else None)  # no certificate: refused
+        heard = []
+        for cert in (f"{pair}/base", "viewer"):
+            s = session(ep, keys, cert)
+            rogues.append(s)
+            s.declare_subscriber(k.state("arm"), lambda sample: heard.append(1))
+        stop = threading.Event()
+
+        def attack():
+            evil = encode(ArmCommand("coordinator", 2**62 - 1, 0, 0, (1e6,) * 7, "run"))
+            state = encode(ArmState("arm", 2**62 - 1, 0, 0, (13.0,) * 7, (0.0,) * 7))
+            for s in rogues:
+                s.liveliness().declare_token(k.alive("arm"))
+            n = 0
+            while not stop.is_set() and n < 20000:
+                for s in rogues:
+                    s.put(k.command("arm"), evil)
+                    s.put(
+                        k.command("base"),
+                        encode(BaseCommand("c", 2**62 - 1, 0, 0, 1e6, 1e6, 0.0, "shutdown")),
+                    )
+                    s.put(k.state("arm"), state)
+                    s.put(
+                        k.state("arm"),
+                        encode(ArmState("arm", n, 10_000 + n, 0, (0.0,) * 7, (0.0,) * 7)),
+                    )
+                n += 1
+                time.sleep(0.0005)
+
+        th = threading.Thread(target=attack)
+        th.start()
+        _, err = coord.communicate(timeout=120)
+        stop.set()
+        th.join()
+        assert coord.returncode == 0, err
+        assert heard, "the rogues were connected (they heard the states)"
+        assert_same_trajectory(tmp_path, online_sim)
+    finally:
+        for s in rogues:
+            s.close()
+        kill_all(pair, coord)
+
+
+def _capture_and_replay(session_, keys_, stop, log):
+    """Record every envelope on the pair's keys, then play each back, and send forged
+    envelopes with the session's epoch and huge sequence numbers, unsigned."""
+    from common.auth import Envelope
+
+    captured = []
+    sub = session_.declare_subscriber(f"rendezvous/{keys_.pair}/**",
+                                      lambda s: captured.append((str(s.key_expr), s.payload.to_bytes())))  # fmt: skip
+    time.sleep(0.3)
+    sent = 0
+    while not stop.is_set() and sent < 30000:
+        for key, payload in list(captured[-50:]):
+            session_.put(key, payload)  # a replay
+            epoch = int.from_bytes(payload[2:10], "big") if len(payload) > 10 else 1
+            body = encode(ArmCommand("coordinator", 2**62 - 1, 0, 0, (1e6,) * 7, "shutdown"))
+            session_.put(
+                keys_.command("arm"), Envelope(None).seal(keys_.command("arm"), epoch, 2**62, body)
+            )
+            sent += 2
+        time.sleep(0.002)
+    sub.undeclare()
+    log.append(sent)
+
+
+def test_forged_and_replayed_messages_inside_an_insecure_deployment(tmp_path, keys, online_sim):
+    """Plain tcp (--insecure) but every message signed: a rogue on the bus replays every
+    envelope it hears and forges unsigned ones with the session's epoch — nothing it
+    sends is acted on, the run equals simulate, and the refusals are counted."""
+    pair, port = "sec2", free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    coord = subprocess.Popen(
+        rv("run", "online", "--variant", "improved", "--keys", str(keys), "--insecure", "--pair",
+           pair, "--listen", ep, "--out", str(tmp_path), "--no-plots", "--json"),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    rogue = None
+    try:
+        time.sleep(1.0)
+        rogue = session(ep)
+        stop, log = threading.Event(), []
+        th = threading.Thread(target=_capture_and_replay, args=(rogue, Keys(pair), stop, log))
+        th.start()
+        out, err = coord.communicate(timeout=120)
+        stop.set()
+        th.join()
+        assert coord.returncode == 0, err
+        assert log and log[0] > 100
+        s = json.loads(out)
+        assert_same_trajectory(tmp_path, online_sim)
+        arm = s["transport"]["agents"]["arm"]["reject_reasons"]
+        assert arm.get("replayed", 0) + arm.get("wrong epoch", 0) > 0 and arm.get("unsigned", 0) > 0
+    finally:
+        if rogue is not None:
+            rogue.close()
+        kill_all(pair, coord)
+
+
+def _agents(pair, ep, keys, *extra):
+    return [agent(r, pair, "--keys", str(keys), "--connect", ep, "--scenario", "thesis-online",
+                  *extra) for r in ("arm", "base")]  # fmt: skip
+
+
+def test_a_second_coordinator_is_refused_and_moves_nothing(tmp_path, keys):
+    """Through a router (compose's topology) a second coordinator with a valid
+    certificate reaches the agents: they refuse its claim (one line, exit 2) and the
+    first run still equals simulate."""
+    pair, port = "sec3", free_port()
+    ep = f"tls/127.0.0.1:{port}"
+    router = subprocess.Popen(rv("router", "--keys", str(keys), "--listen", ep),
+                              stderr=subprocess.PIPE, text=True)  # fmt: skip
+    first, procs = None, []
+    try:
+        time.sleep(0.5)
+        procs = _agents(pair, ep, keys)
+        first = subprocess.Popen(
+            rv("run", "online", "--no-spawn", "--keys", str(keys), "--pair", pair, "--connect", ep,
+               "--out", str(tmp_path / "first"), "--no-plots", "--json"),
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        assert wait_until(lambda: (tmp_path / "first").exists(), 20)
+        time.sleep(1.0)  # the first coordinator holds the pair and runs
+        second = subprocess.run(
+            rv("run", "online", "--no-spawn", "--keys", str(keys), "--pair", pair, "--connect", ep,
+               "--out", str(tmp_path / "second"), "--no-plots", "--wait", "20"),
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert second.returncode == 2, second.stderr
+        assert second.stderr.count("\n") == 1 and "held by another coordinator" in second.stderr
+        _, err = first.communicate(timeout=120)
+        assert first.returncode == 0, err
+        assert_same_trajectory(
+            tmp_path / "first", simulate(load_scenario("thesis-online"), "online")
+        )
+    finally:
+        kill_all(pair, first, *procs, router)
+
+
+def test_a_restarted_coordinator_claims_the_agents_again(tmp_path, keys):
+    """SIGKILL of the coordinator mid-run: the agents (not bound to exit with it) hold
+    zero velocity, and a new coordinator claims them and runs to the end."""
+    pair, port = "sec4", free_port()
+    ep = f"tls/127.0.0.1:{port}"
+    args = ["--no-spawn", "--keys", str(keys), "--pair", pair, "--listen", ep, "--no-plots",
+            "--clock", "wall", "--set", "sim.duration=3"]  # fmt: skip
+    first = subprocess.Popen(rv("run", "online", *args, "--out", str(tmp_path / "a")),
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    procs = []
+    try:
+        time.sleep(0.5)
+        procs = _agents(pair, ep, keys, "--clock", "wall", "--set", "sim.duration=3")
+        time.sleep(2.5)
+        first.kill()
+        first.wait()
+        time.sleep(1.5)  # beyond the 1 s lease: the agents know it is gone
+        assert all(p.poll() is None for p in procs), "the agents wait for a new coordinator"
+        second = subprocess.run(rv("run", "online", *args, "--out", str(tmp_path / "b"), "--json"),
+                                capture_output=True, text=True, timeout=60)  # fmt: skip
+        assert second.returncode == 0, second.stderr
+        s = json.loads(second.stdout)
+        assert s["transport"]["agents"]["arm"]["sessions"] == 2
+        T = np.load(tmp_path / "b" / "trajectory.npz")
+        assert not np.allclose(T["q"][0], load_scenario("thesis-online").arm.q0)  # took over
+    finally:
+        kill_all(pair, first, *procs)
+
+
+def test_an_agent_with_another_scenario_fails_both_ends(tmp_path, keys):
+    pair, port = "sec5", free_port()
+    ep = f"tls/127.0.0.1:{port}"
+    coord = subprocess.Popen(
+        rv("run", "online", "--no-spawn", "--keys", str(keys), "--pair", pair, "--listen", ep,
+           "--out", str(tmp_path), "--no-plots", "--wait", "30"),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    procs = []
+    try:
+        time.sleep(0.5)
+        procs = [agent("arm", pair, "--keys", str(keys), "--connect", ep, "--scenario", "thesis-online",
+                       "--set", "sim.dt=0.02"),
+                 agent("base", pair, "--keys", str(keys), "--connect", ep, "--scenario", "thesis-online")]  # fmt: skip
+        _, err = coord.communicate(timeout=60)
+        assert coord.returncode == 2 and err.count("\n") == 1, err
+        assert "sim.dt = 0.01 at the coordinator, 0.02 at the agent" in err
+        procs[0].wait(timeout=10)
+        assert procs[0].returncode == 2 and "sim.dt" in procs[0].stderr.read()
+        assert not (tmp_path / "trajectory.npz").exists()  # nothing ran
+    finally:
+        kill_all(pair, coord, *procs)
+
+
+def _rss_kb(pid: int) -> int:
+    text = open(f"/proc/{pid}/status").read()  # noqa: SIM115 - a /proc file, read at once
+    return int(text.split("VmRSS:")[1].split()[0])
+
+
+def test_agents_memory_stays_flat_over_a_long_wall_clock_run(tmp_path):
+    pair = f"mem{os.getpid()}"
+    coord = subprocess.Popen(
+        rv("run", "online", "--variant", "improved", "--clock", "wall", "--set", "sim.duration=30",
+           "--pair", pair, "--out", str(tmp_path), "--no-plots"),
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+
+        def agent_pids():
+            return pids_with(f"agents.arm --pair {pair}") + pids_with(f"agents.base --pair {pair}")
+
+        assert wait_until(lambda: len(agent_pids()) == 2, 30)
+        time.sleep(6.0)
+        pids = agent_pids()
+        early = {p: _rss_kb(p) for p in pids}
+        time.sleep(22.0)
+        late = {p: _rss_kb(p) for p in pids}
+        _, err = coord.communicate(timeout=60)
+        assert coord.returncode == 0, err
+        for p in pids:  # 2200 ticks later: no more than 2 MB more (a command every tick)
+            assert late[p] - early[p] < 2048, (early, late)
+    finally:
+        kill_all(pair, coord)
