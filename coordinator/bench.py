@@ -129,6 +129,39 @@ def _print_simulate(out: dict) -> None:
     print(f"target: {out['target']} ({'met' if out['target_met'] else 'not met'})")
 
 
+def bench_auth(n: int = 20000) -> dict:
+    """The cost of the message envelope per message (seal + open of a command): signed
+    (HMAC-SHA256) against unsigned as the baseline, and the msgpack encode + decode of
+    the same message beside it."""
+    from common.auth import SecureBus, new_epoch, new_secret
+    from common.messages import ArmCommand, decode, encode
+    from common.transport import MemoryBus, MemoryNetwork
+
+    msg = ArmCommand("coordinator", 1, 0, 0, (0.1,) * 7, "run")
+    body = encode(msg)
+    key = "rendezvous/pair0/arm/cmd"
+    out = {"n": n, "payload_bytes": len(body)}
+    for name, secret in (("unsigned", None), ("signed", new_secret())):
+        bus = SecureBus(MemoryBus(MemoryNetwork()), secret, new_epoch())
+        sealed = [bus.seal(key, body) for _ in range(n)]
+        t0 = time.perf_counter()
+        for _ in range(n):
+            bus.seal(key, body)
+        seal = (time.perf_counter() - t0) / n
+        t0 = time.perf_counter()
+        for p in sealed:
+            bus.open(key, p)
+        opened = (time.perf_counter() - t0) / n
+        out[name] = {"seal_us": seal * 1e6, "open_us": opened * 1e6}
+    t0 = time.perf_counter()
+    for _ in range(n):
+        decode(encode(msg), ArmCommand, nq=7)
+    out["codec_us"] = (time.perf_counter() - t0) / n * 1e6
+    base = out["unsigned"]["seal_us"] + out["unsigned"]["open_us"]
+    out["signed_over_unsigned"] = (out["signed"]["seal_us"] + out["signed"]["open_us"]) / base
+    return out
+
+
 def bench_run(wall_seconds: float = 3.0) -> dict:
     """The three-process loop: lockstep ticks/s and round trips of the 30 s online
     scenario, the in-process simulation's rate as the baseline, and a short wall-clock
@@ -156,6 +189,7 @@ def bench_run(wall_seconds: float = 3.0) -> dict:
     wt = wall.transport
     return {
         "benchmark": "run",
+        "auth": bench_auth(),
         "baseline": "in-process simulate (thesis-online, best of 3)",
         "simulate_steps_per_s": steps / t,
         "lockstep": {
@@ -190,8 +224,15 @@ def bench_run(wall_seconds: float = 3.0) -> dict:
 
 
 def _print_run(out: dict) -> None:
-    lk, w = out["lockstep"], out["wall"]
-    print("three-process loop: coordinator + arm agent + base agent over Zenoh (loopback)")
+    lk, w, a = out["lockstep"], out["wall"], out["auth"]
+    print("three-process loop: coordinator + arm agent + base agent over Zenoh (loopback),")
+    print("mutual TLS with access control, every message signed (the default spawned run)")
+    print(
+        f"message envelope ({a['payload_bytes']} B command): signed seal + open "
+        f"{a['signed']['seal_us'] + a['signed']['open_us']:.2f} µs, unsigned "
+        f"{a['unsigned']['seal_us'] + a['unsigned']['open_us']:.2f} µs (baseline, "
+        f"{a['signed_over_unsigned']:.1f}x); msgpack encode + decode {a['codec_us']:.2f} µs"
+    )
     print(f"baseline, in-process simulate:  {out['simulate_steps_per_s']:>8.0f} steps/s")
     print(
         f"lockstep run (thesis-online):   {lk['ticks_per_s']:>8.0f} ticks/s "
