@@ -206,3 +206,25 @@ def test_progress_bar_only_on_a_terminal_and_never_with_json(tmp_path):
     p = subprocess.run([*cmd, "--json"], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0 and "simulating" not in p.stdout
     json.loads(p.stdout)
+
+
+def test_a_full_disk_leaves_no_half_file(tmp_path):
+    """Outputs go to a temporary name and are renamed: on a 64 KiB file system the run
+    fails with one line and leaves no trajectory.npz that would load with missing arrays."""
+    mnt = tmp_path / "tiny"
+    mnt.mkdir()
+    m = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mnt)],
+                       capture_output=True, text=True)  # fmt: skip
+    if m.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here: {m.stderr.strip()}")
+    try:
+        p = subprocess.run(
+            [sys.executable, "-m", "coordinator.cli", "simulate", "online", "--no-plots",
+             "--out", str(mnt / "run")],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert p.returncode == 1 and p.stderr.count("\n") == 1, p.stderr
+        assert "No space left on device" in p.stderr
+        assert sorted(x.name for x in (mnt / "run").iterdir()) == []
+    finally:
+        subprocess.run(["umount", str(mnt)], check=False)
