@@ -1,6 +1,6 @@
 """Figures of a run, after the thesis's figures 6.6–6.14: arm errors, H, Cartesian and
 joint-space errors, base errors with the switching instant, a top view of both robots'
-paths and a 3D drawing of the arm at start and end. Matplotlib, Agg backend, PNG."""
+paths. Matplotlib, Agg backend, PNG. (Both robots in 3D: :mod:`coordinator.scene_images`.)"""
 
 from __future__ import annotations
 
@@ -85,7 +85,7 @@ def write_plots(
         files.append(str(p))
 
     r = _Run(traj, summary, ts, arm, goal, b, plan_history)
-    for figure in (_arm_errors, _arm_cartesian, _base_errors, _plan, _top_view, _arm_3d):
+    for figure in (_arm_errors, _arm_cartesian, _base_errors, _plan, _top_view):
         figure(plt, save, r)
     return files
 
@@ -211,29 +211,3 @@ def _top_view(plt, save, r: _Run) -> None:
     ax.legend(fontsize=8, loc="best")
     ax.set_title("top view")
     save(fig, "top_view.png")
-
-
-def _arm_3d(plt, save, r: _Run) -> None:
-    """3D arm at start and end."""
-    traj, arm = r.traj, r.arm
-    fig = plt.figure(figsize=(7, 6))
-    ax = fig.add_subplot(projection="3d")
-    for q, color, name in (
-        (traj.q[0], "tab:blue", "start"),
-        (traj.q[-1], "tab:green", "end"),
-    ):
-        P = _arm_points(arm, q)
-        ax.plot(P[:, 0], P[:, 1], P[:, 2], "-o", color=color, ms=3, lw=2, label=f"arm at {name}")
-        M = arm.all_joint_frames(q)[-1]
-        a = M[:3, 2] * 0.15
-        ax.quiver(*M[:3, 3], *a, color=color, lw=1)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m)")
-    ax.legend(fontsize=8)
-    ax.set_title("arm (approach axis as an arrow)")
-    lim = np.abs(np.vstack([_arm_points(arm, traj.q[0]), _arm_points(arm, traj.q[-1])])).max()
-    ax.set_xlim(-lim, lim)
-    ax.set_ylim(-lim, lim)
-    ax.set_zlim(0, 2 * lim)
-    save(fig, "arm_3d.png")

@@ -139,17 +139,15 @@ def test_simulate_writes_the_figures(tmp_path, capsys):
     assert main(["simulate", "offline", "--out", str(out), "--json"]) == 0
     s = json.loads(capsys.readouterr().out)
     names = {p.split("/")[-1] for p in s["plots"]}
-    assert names == {
-        "arm_errors.png",
-        "arm_cartesian.png",
-        "base_errors.png",
-        "top_view.png",
-        "arm_3d.png",
-        "plan.png",
-    }
+    figures = {"arm_errors.png", "arm_cartesian.png", "base_errors.png", "top_view.png", "plan.png"}
+    from common.scene import gl_available
+
+    scene = {"scene_start.png", "scene_end.png", "scene.gif"} if gl_available()[0] else set()
+    assert names == figures | scene
     for p in s["plots"]:
         data = Path(p).read_bytes()
-        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+        magic = b"GIF89a" if p.endswith(".gif") else b"\x89PNG\r\n\x1a\n"
+        assert data[: len(magic)] == magic and len(data) > 10_000
 
 
 def test_demo_compares_the_schemes(tmp_path, capsys):

@@ -111,9 +111,11 @@ def write_outputs(out: Path, sc, res, plots: bool) -> dict:
         goal = res.plan.base_goal if res.plan is not None else None
         b = sc.online.b if res.scheme == "online" else None
         history = res.plan.history if res.plan is not None else None
+        from coordinator.scene_images import write_scene_images
+
         res.summary.plots = write_plots(
             out, res.trajectory, res.summary, arm_from_scenario(sc), goal, b, history
-        )
+        ) + write_scene_images(out, sc, res.trajectory, res.summary)
     return write_run(out, res.trajectory, res.summary)
 
 

@@ -1,0 +1,97 @@
+"""Both robots in the MuJoCo scene (the thesis's figure 6.12): ``scene_start.png``,
+``scene_end.png`` and an animation ``scene.gif`` of the run — the base's and the end
+effector's paths and the meeting point drawn in — from any run's trajectory (the
+kinematic plant's too)."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["write_scene_images"]
+
+SIZE = (640, 480)  # width, height of the snapshots (shadows, multisampling)
+ANIMATION = (400, 300, 48)  # width, height, frames of the animation (plain: software GL)
+
+
+def _camera(mj, traj):
+    """A fixed camera that frames both robots over the whole run."""
+    pts = np.vstack([traj.base[:, :2], traj.p_e[:, :2], np.zeros((1, 2))])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    cam = mj.MjvCamera()
+    cam.type = mj.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.25]
+    cam.distance = 1.25 * max(float(np.max(hi - lo)), 1.2) + 0.8
+    cam.azimuth, cam.elevation = 150.0, -52.0
+    return cam
+
+
+def _path(mj, scn, points, rgba, segments: int, width=0.006):
+    """A polyline of capsules in the scene's user geometry (thinned to ``segments``)."""
+    step = max(1, len(points) // segments)
+    pts = points[::step]
+    for a, b in itertools.pairwise(pts):
+        if scn.ngeom >= scn.maxgeom or np.allclose(a, b):
+            continue
+        g = scn.geoms[scn.ngeom]
+        mj.mjv_initGeom(g, mj.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
+                        np.asarray(rgba, np.float32))  # fmt: skip
+        mj.mjv_connector(g, mj.mjtGeom.mjGEOM_CAPSULE, width, np.asarray(a, float),
+                         np.asarray(b, float))  # fmt: skip
+        scn.ngeom += 1
+
+
+def _frame(scene, renderer, cam, traj, i: int, meeting, segments: int = 150):
+    mj = scene.mj
+    scene.set_state(traj.q[i], traj.base[i], meeting)
+    renderer.update_scene(scene.data, camera=cam)
+    base_path = np.c_[traj.base[: i + 1, :2], np.full(i + 1, 0.004)]
+    _path(mj, renderer.scene, base_path, (0.15, 0.35, 0.75, 0.9), segments)
+    _path(mj, renderer.scene, traj.p_e[: i + 1], (1.0, 0.45, 0.05, 0.9), segments)
+    return renderer.render()
+
+
+def _meeting(summary, traj):
+    """Where the robots meet: the planned point (offline) or the end effector's final
+    floor projection (online)."""
+    if summary.plan is not None:
+        return np.asarray(summary.plan["p_f"][:2])
+    return traj.p_e[-1, :2]
+
+
+def write_scene_images(out: Path, sc, traj, summary) -> list[str]:
+    """The snapshots at the start and the end and the animation; returns their paths
+    (empty, with a line on stderr, where offscreen OpenGL is not available)."""
+    import sys
+
+    from common.scene import Scene, gl_available
+
+    ok, why = gl_available()
+    if not ok:
+        print(f"rendezvous: no offscreen OpenGL here ({why}): scene images skipped "
+              "(set MUJOCO_GL=egl where an EGL driver exists)", file=sys.stderr)  # fmt: skip
+        return []
+    from PIL import Image
+
+    scene = Scene(sc)
+    mj, cam, meeting = scene.mj, _camera(scene.mj, traj), _meeting(summary, traj)
+    files = []
+    n = len(traj.t)
+    with mj.Renderer(scene.model, SIZE[1], SIZE[0]) as r:
+        for name, i in (("scene_start.png", 0), ("scene_end.png", n - 1)):
+            Image.fromarray(_frame(scene, r, cam, traj, i, meeting)).save(out / name)
+            files.append(str(out / name))
+    w, h, count = ANIMATION
+    scene.model.light_castshadow[:] = 0  # software rendering: shadows double a frame's cost
+    scene.model.vis.quality.offsamples = 0
+    frames = []
+    with mj.Renderer(scene.model, h, w) as r:
+        for i in np.linspace(0, n - 1, count).round().astype(int):
+            frames.append(Image.fromarray(_frame(scene, r, cam, traj, int(i), meeting, 40)))
+    duration = max(20, int(1000 * traj.t[-1] / count / 4))  # 4x real time
+    frames[0].save(out / "scene.gif", save_all=True, append_images=frames[1:], duration=duration,
+                   loop=0)  # fmt: skip
+    files.append(str(out / "scene.gif"))
+    return files
