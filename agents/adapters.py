@@ -16,6 +16,17 @@ def _safety(plant) -> dict:
     return {} if safety is None else safety.counts.to_dict()
 
 
+def _physics(plant) -> dict:
+    """The physics plant's peaks (empty for the kinematic plant)."""
+    out = {}
+    if hasattr(plant, "torque_peak"):
+        peak = plant.torque_peak
+        out["torque_peak"] = peak.tolist() if hasattr(peak, "tolist") else peak
+    if hasattr(plant, "slip_peak"):
+        out["slip_peak"] = plant.slip_peak
+    return out
+
+
 class ArmAdapter:
     """Messages of the arm: ArmCommand in, ArmState out."""
 
@@ -48,6 +59,9 @@ class ArmAdapter:
     def safety(self) -> dict:
         return _safety(self.plant)
 
+    def physics(self) -> dict:
+        return _physics(self.plant)
+
 
 class BaseAdapter:
     """Messages of the base: BaseCommand in, BaseState out."""
@@ -76,3 +90,6 @@ class BaseAdapter:
 
     def safety(self) -> dict:
         return _safety(self.plant)
+
+    def physics(self) -> dict:
+        return _physics(self.plant)

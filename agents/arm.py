@@ -6,20 +6,21 @@ import sys
 
 from agents.adapters import ArmAdapter
 from agents.main import main as _main
-from common.plant import ArmLimits, SimulatedArm
+from common.robots import make_arm_plant
 
 __all__ = ["main", "make_adapter"]
 
 
 def make_adapter(sc, args) -> ArmAdapter:
-    """The simulated iiwa of the scenario: starts at ``arm.q0``; clamps to the URDF
-    limits when ``arm_control.joint_limits`` is not ``none`` (as the simulation does);
-    its driver enforces the ``[safety]`` limits whatever it is told."""
+    """The iiwa of the scenario (``sim.plant``: kinematic or its MuJoCo physics): starts
+    at ``arm.q0``; clamps to the URDF limits when ``arm_control.joint_limits`` is not
+    ``none`` (as the simulation does); its driver enforces the ``[safety]`` limits
+    whatever it is told."""
     from common.factory import arm_from_scenario
 
     arm = arm_from_scenario(sc)
     limits = None if sc.arm_control.joint_limits == "none" else (arm.lower_full, arm.upper_full)
-    return ArmAdapter(SimulatedArm(arm.q0, limits, ArmLimits.from_scenario(sc, arm)))
+    return ArmAdapter(make_arm_plant(sc, arm, limits))
 
 
 def main(argv=None) -> int:

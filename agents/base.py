@@ -6,15 +6,16 @@ import sys
 
 from agents.adapters import BaseAdapter
 from agents.main import main as _main
-from common.plant import BaseLimits, SimulatedBase
+from common.robots import make_base_plant
 
 __all__ = ["main", "make_adapter"]
 
 
 def make_adapter(sc, args) -> BaseAdapter:
-    """The simulated vehicle of the scenario, starting at ``base.start``; its driver
-    enforces the ``[safety]`` limits whatever it is told."""
-    return BaseAdapter(SimulatedBase(sc.base.start, BaseLimits.from_scenario(sc), sc.sim.dt))
+    """The vehicle of the scenario (``sim.plant``: kinematic or its MuJoCo physics),
+    starting at ``base.start``; its driver enforces the ``[safety]`` limits whatever it
+    is told."""
+    return BaseAdapter(make_base_plant(sc))
 
 
 def main(argv=None) -> int:

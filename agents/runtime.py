@@ -197,6 +197,7 @@ class Agent:
         d["policy"] = type(self.policy).__name__
         d["network"] = self.policy.stats() if self.policy is not None else {}
         d["safety"] = self.a.safety()
+        d["physics"] = self.a.physics()
         d["role"] = self.o.role
         d["clock"] = self.o.clock
         return msgpack.packb(d, use_bin_type=True)

@@ -83,6 +83,8 @@ class OfflineGains:
     v_max: float
     omega_max: float
     wheelbase: float
+    arrive_xy: float = 0.0  # 0: never stop at the goal (the thesis)
+    arrive_heading: float = 0.005
 
     @classmethod
     def from_scenario(cls, sc: Scenario) -> OfflineGains:
@@ -90,6 +92,7 @@ class OfflineGains:
         return cls(
             sc.task.phi_d, tuple(ac.task_K), ac.task_damping, ac.k_z, ac.k_q, tuple(ac.K),
             ac.k_H, ac.K_q, tuple(bc.k), bc.v_max, bc.omega_max, sc.base.wheelbase,
+            bc.arrive_xy, bc.arrive_heading,
         )  # fmt: skip
 
 
@@ -166,6 +169,7 @@ class OfflineController:
         self._car = (bc.car_speed, bc.car_k, bc.car_eps, sc.base.wheelbase, bc.car_steer_max,
                      bc.car_redecide)  # fmt: skip
         self.car: CarParking | None = None
+        self.arrived = False
         self.base_model = base
         self.set_goal(self.plan.base_goal)
 
@@ -204,8 +208,16 @@ class OfflineController:
             u1, psi = self.car.step(pose, self.dt)
             u1 = _clip(u1, p.v_max)
             return u1, u1 * math.tan(psi) / p.wheelbase, self.car.phase, psi
+        if self.arrived or (p.arrive_xy > 0.0 and self._at_goal(pose)):
+            self.arrived = True  # latched: the polar law is singular at the goal
+            return 0.0, 0.0, 1, 0.0
         v, w, self.atan_prev = pose_regulation(pose, self.goal, p.k, self.atan_prev)
         return v, _clip(w, p.omega_max), 1, 0.0  # the thesis's offline code saturates ω only
+
+    def _at_goal(self, pose) -> bool:
+        p = self.gains
+        near = math.hypot(pose[0] - self.goal[0], pose[1] - self.goal[1]) < p.arrive_xy
+        return near and abs(wrap_angle(pose[2] - self.goal[2])) < p.arrive_heading
 
     def step(self, i: int, q: np.ndarray, pose, ts=None) -> Command:
         """Both commands at tick ``i`` from the arm's ``q`` and the base's pose

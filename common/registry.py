@@ -14,6 +14,7 @@ __all__ = [
     "NETWORK_MODES",
     "OBJECTIVE_KINDS",
     "PLANNERS",
+    "PLANTS",
     "SCHEMES",
     "TERMINATIONS",
     "VARIANTS",
@@ -31,6 +32,7 @@ JOINT_LIMITS = ("none", "clamp", "barrier")
 NETWORK_MODES = ("centralized", "decentralized")
 ESTIMATORS = ("none", "kf")
 CLOCKS = ("sim", "wall")
+PLANTS = ("kinematic", "mujoco")
 OBJECTIVE_KINDS = (
     "manipulability",
     "joint-limit-barrier",

@@ -95,12 +95,17 @@ def _base(spec, radius: float, track: float):
     for side, y in (("left", track / 2), ("right", -track / 2)):
         wheel = body.add_body(name=f"wheel_{side}", pos=[0, y, radius])
         wheel.add_joint(name=f"wheel_{side}", axis=[0, 1, 0], damping=0.01)
+        # what is seen: a cylinder; what touches the floor: one point (a sphere of the
+        # wheel's radius), as a narrow tyre does (a cylinder's two contacts would scrub)
         wheel.add_geom(type=mj.mjtGeom.mjGEOM_CYLINDER, size=[radius, WHEEL_WIDTH / 2, 0],
                        quat=[math.sqrt(0.5), math.sqrt(0.5), 0, 0], mass=WHEEL_MASS,
-                       rgba=[0.1, 0.1, 0.1, 1], friction=[1.2, 0.005, 0.0001])  # fmt: skip
+                       rgba=[0.1, 0.1, 0.1, 1], contype=0, conaffinity=0)  # fmt: skip
+        wheel.add_geom(type=mj.mjtGeom.mjGEOM_SPHERE, size=[radius, 0, 0], mass=0.0, group=3,
+                       rgba=[0, 0, 0, 0], friction=[1.2, 0.005, 0.0001])  # fmt: skip
     body.add_geom(name="caster", type=mj.mjtGeom.mjGEOM_SPHERE, size=[CASTER_RADIUS, 0, 0],
                   pos=[-2 * hx + 0.06, 0, CASTER_RADIUS], mass=0.2, friction=[0, 0, 0],
-                  condim=1, rgba=[0.3, 0.3, 0.3, 1])  # fmt: skip
+                  condim=1, priority=1, rgba=[0.3, 0.3, 0.3, 1])  # fmt: skip
+    # (priority: the caster's frictionless contact wins over the floor's friction)
     return body
 
 

@@ -18,6 +18,7 @@ from common.registry import (
     NETWORK_MODES,
     OBJECTIVE_KINDS,
     PLANNERS,
+    PLANTS,
     TERMINATIONS,
 )
 
@@ -185,6 +186,17 @@ SCHEMA: dict = {
             "re-decide the driving direction after this distance (m); 0: never",
             **NONNEG,
         ),
+        "arrive_xy": F(
+            "float",
+            0.0,
+            "offline unicycle: stop (latched) once within this distance of the goal and "
+            "arrive_heading of its heading (m); 0: never, as the thesis — on a physical "
+            "base the polar law's angles flip at the goal and it spins away",
+            **NONNEG,
+        ),
+        "arrive_heading": F(
+            "float", 0.005, "offline unicycle: the heading band of arrive_xy (rad)", **POS
+        ),
     },
     "safety": {
         "qdot_scale": F(
@@ -220,6 +232,13 @@ SCHEMA: dict = {
     "sim": {
         "dt": F("float", 0.01, "integration step (s)", **POS),
         "duration": F("float", 18.0, "simulated time (s)", **POS),
+        "plant": F(
+            "str",
+            "kinematic",
+            "the robots' plants: kinematic (the thesis's integration) or mujoco (physics: "
+            "masses, velocity servos within torque limits, wheels on a floor)",
+            choices=PLANTS,
+        ),
     },
     "network": {
         "mode": F(

@@ -16,12 +16,13 @@ from dataclasses import dataclass
 from common.arm.plan import PlanResult
 from common.controllers import Command
 from common.netconfig import make_link
-from common.plant import ArmLimits, BaseLimits, SimulatedArm, SimulatedBase
+from common.plant import ArmPlant, BasePlant
 from common.policies import ArmHalf, BaseHalf, CentralUnit, CommandInbox, Stamped
 from common.recorder import Recorder, Trajectory
+from common.robots import make_arm_plant, make_base_plant
 from common.scenario import Scenario
 from common.setup import Setup, setup
-from common.summary import RunSummary, summarize
+from common.summary import RunSummary, physics_report, summarize
 
 __all__ = ["SimResult", "simulate", "simulate_setup"]
 
@@ -52,8 +53,8 @@ def simulate_setup(st: Setup, t0: float | None = None, progress=None) -> SimResu
     total)`` is called every 100 ticks)."""
     t0 = time.perf_counter() if t0 is None else t0
     cfg = st.network
-    arm = SimulatedArm(st.arm.q0, st.limits, ArmLimits.from_scenario(st.sc, st.arm))
-    base = SimulatedBase(st.sc.base.start, BaseLimits.from_scenario(st.sc), st.controller.dt)
+    arm = make_arm_plant(st.sc, st.arm, st.limits)
+    base = make_base_plant(st.sc)
     rec = Recorder(st, progress)
     if cfg.plain:
         _plain(st, rec, arm, base)
@@ -67,17 +68,18 @@ def simulate_setup(st: Setup, t0: float | None = None, progress=None) -> SimResu
     if extra is not None:
         summary.network = {**cfg.to_dict(), **extra}
         summary.metrics.stalled = extra.get("watchdog_trips", 0) > 0
+    summary.physics = physics_report(arm, base)
     return SimResult(st.scheme, T, summary, st.plan)
 
 
-def _advance(st: Setup, arm: SimulatedArm, base: SimulatedBase, cmd: Command) -> None:
+def _advance(st: Setup, arm: ArmPlant, base: BasePlant, cmd: Command) -> None:
     arm.command(cmd.qdot)
     base.command(cmd.v, cmd.w)
     arm.advance(st.controller.dt)
     base.advance(st.controller.dt)
 
 
-def _ticks(st: Setup, rec: Recorder, arm: SimulatedArm, base: SimulatedBase):
+def _ticks(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant):
     """Record both robots' states every tick; ``(i, t, q, pose, task state)`` for every
     tick that commands (all but the last)."""
     for i in range(rec.n + 1):
@@ -88,7 +90,7 @@ def _ticks(st: Setup, rec: Recorder, arm: SimulatedArm, base: SimulatedBase):
         yield i, i * st.controller.dt, q, pose, ts
 
 
-def _plain(st: Setup, rec: Recorder, arm: SimulatedArm, base: SimulatedBase) -> None:
+def _plain(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> None:
     ctl = st.controller
     for i, _, q, pose, ts in _ticks(st, rec, arm, base):
         cmd = ctl.step(i, q, pose, ts)
@@ -96,7 +98,7 @@ def _plain(st: Setup, rec: Recorder, arm: SimulatedArm, base: SimulatedBase) -> 
         _advance(st, arm, base, cmd)
 
 
-def _centralized(st: Setup, rec: Recorder, arm: SimulatedArm, base: SimulatedBase) -> dict:
+def _centralized(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> dict:
     """The loop closes through the network: stale states in, late or lost commands out;
     the trajectory records the true states and the velocities really applied."""
     cfg = st.network
@@ -124,7 +126,7 @@ def _centralized(st: Setup, rec: Recorder, arm: SimulatedArm, base: SimulatedBas
     }
 
 
-def _decentralized(st: Setup, rec: Recorder, arm: SimulatedArm, base: SimulatedBase) -> dict:
+def _decentralized(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> dict:
     """No central unit: each robot runs its half from what it hears of the other. The
     objective is recorded at q, as a distributed coordinator does."""
     ctl, plan = st.controller, st.plan

@@ -94,6 +94,7 @@ class RunSummary:
     distributed: dict | None = None
     transport: dict | None = None
     network: dict | None = None
+    physics: dict | None = None  # the physics plant: peak torques, wheel slip
     failure: dict | None = None
     plots: list | None = None
     files: dict | None = field(default=None)
@@ -121,11 +122,26 @@ class RunSummary:
         }
         if self.metrics is not None:
             d["metrics"] = self.metrics.to_dict()
-        for key in ("plan", "distributed", "transport", "network", "failure", "plots", "files"):
+        for key in ("plan", "distributed", "transport", "network", "physics", "failure", "plots",
+                    "files"):  # fmt: skip
             value = getattr(self, key)
             if value is not None:
                 d[key] = value
         return d
+
+
+def physics_report(arm, base) -> dict | None:
+    """What the physics plants measured (None for the kinematic ones): each joint's
+    peak torque against the iiwa's limit, the wheels' peak torque and slip."""
+    report = {}
+    if hasattr(arm, "torque_peak"):
+        report["arm_torque_peak"] = arm.torque_peak.tolist()
+        report["arm_torque_limit"] = arm.limits.tolist()
+        report["arm_torque_ratio_max"] = float((arm.torque_peak / arm.limits).max())
+    if hasattr(base, "slip_peak"):
+        report["wheel_torque_peak"] = base.torque_peak
+        report["wheel_slip_peak"] = base.slip_peak
+    return report or None
 
 
 def _targets(st: Setup, T: Trajectory):

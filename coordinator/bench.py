@@ -112,6 +112,65 @@ def bench_simulate(repeat: int = 3) -> dict:
     return out
 
 
+PLANT_RUNS = (
+    ("offline, law 1 task-space", "offline", {"arm_law": "task-space"}),
+    ("offline, law 2 z-nullspace", "offline", {"arm_law": "z-nullspace"}),
+    ("offline, law 3 redundancy", "offline", {"arm_law": "redundancy"}),
+    ("offline, law 4 joint-tracking", "offline", {"arm_law": "joint-tracking"}),
+    ("online, thesis", "online", {"variant": "thesis"}),
+    ("online, improved", "online", {"variant": "improved"}),
+)
+
+
+def bench_plants() -> dict:
+    """The thesis's schemes on the kinematic plant (the baseline) and on the MuJoCo
+    physics plant, side by side: final errors, rendezvous, time to rendezvous, peak
+    torques against the iiwa's limits, wheel slip, and the wall time."""
+    from common.scenario import load_scenario
+    from common.sim import simulate
+
+    rows = []
+    for label, scheme, kw in PLANT_RUNS:
+        for plant in ("kinematic", "mujoco"):
+            sc = load_scenario(f"thesis-{scheme}", overrides=[f'sim.plant="{plant}"'])
+            t0 = time.perf_counter()
+            s = simulate(sc, scheme, **kw).summary
+            wall = time.perf_counter() - t0
+            if scheme == "offline":
+                xy, head = s.base.goal_error["xy"], s.base.goal_error["heading"]
+            else:
+                xy, head = s.rendezvous.xy_distance, s.rendezvous.heading_error
+            ph = s.physics or {}
+            rows.append({
+                "run": label, "plant": plant, "z_error": s.arm.z_error,
+                "phi_error": s.arm.phi_error, "xy": xy, "heading": head,
+                "time_to_rendezvous": s.metrics.time_to_rendezvous, "met": s.metrics.met,
+                "torque_ratio": ph.get("arm_torque_ratio_max"),
+                "slip": ph.get("wheel_slip_peak"), "wall_s": wall,
+                "real_time_factor": s.t_final / wall,
+            })  # fmt: skip
+    return {"benchmark": "plants", "baseline": "kinematic", "rows": rows}
+
+
+def _print_plants(out: dict) -> None:
+    print(
+        "| run | plant | z error (m) | φ error (rad) | base xy (mm) | heading (rad) "
+        "| time to rendezvous (s) | met | peak torque / limit | wheel slip (m/s) | × real time |"
+    )
+    print("| --- | --- | ---: | ---: | ---: | ---: | ---: | --- | ---: | ---: | ---: |")
+    for r in out["rows"]:
+        ttr = "—" if r["time_to_rendezvous"] is None else f"{r['time_to_rendezvous']:.2f}"
+        tq = "—" if r["torque_ratio"] is None else f"{r['torque_ratio']:.2f}"
+        slip = "—" if r["slip"] is None else f"{r['slip']:.3f}"
+        print(
+            f"| {r['run']} | {r['plant']} | {r['z_error']:.1e} | {r['phi_error']:.1e} | "
+            f"{r['xy'] * 1e3:.2f} | {r['heading']:.1e} | {ttr} | {'yes' if r['met'] else 'NO'} | "
+            f"{tq} | {slip} | {r['real_time_factor']:.0f} |"
+        )
+    print("base xy: offline the base's distance to its planned goal, online the base–end-"
+          "effector distance (b = 5 mm by design); met: within 1 cm and 0.02 rad")  # fmt: skip
+
+
 def _print_simulate(out: dict) -> None:
     print(
         f"simulation benchmark, best of {out['repeat']}; baseline: one FK + Jacobian "
@@ -296,6 +355,13 @@ def run(args) -> int:
             f"target: {out['target_seconds'] * 1e3:.0f} ms with the exact gradient "
             f"({'met' if out['target_met'] else 'not met'})"
         )
+        return 0
+    if args.target == "plants":
+        out = bench_plants()
+        if args.json:
+            print(json.dumps(out))
+        else:
+            _print_plants(out)
         return 0
     if args.target == "simulate":
         out = bench_simulate(args.repeat)

@@ -19,6 +19,7 @@ from common.registry import (
     ESTIMATORS,
     NETWORK_MODES,
     PLANNERS,
+    PLANTS,
     SCHEMES,
     VARIANTS,
 )
@@ -149,6 +150,12 @@ def add_simulate_args(p: argparse.ArgumentParser) -> None:
         help="online variant: thesis (Appendix A.3, faithful) or improved (agree on the "
         "meeting point at the phase switch; see README)",
     )
+    p.add_argument(
+        "--plant",
+        choices=PLANTS,
+        help="kinematic: the thesis's integration (default); mujoco: physics — masses, velocity "
+        "servos within the iiwa's torque limits, wheels on a floor (sim.plant)",
+    )
     p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
@@ -202,6 +209,8 @@ _SCALED = (
 def network_overrides(args) -> None:
     """Turn the network flags into scenario overrides."""
     ov = []
+    if getattr(args, "plant", None):
+        ov.append(f'sim.plant="{args.plant}"')
     if getattr(args, "mode", None):
         ov.append(f'network.mode="{args.mode}"')
     if getattr(args, "estimator", None):

@@ -45,6 +45,15 @@ def register(sub) -> None:
     b.add_argument(
         "--wall-seconds", type=float, default=3.0, help="length of the wall-clock run (default 3)"
     )
+    bsub.add_parser(
+        "plants",
+        help="the thesis's schemes on the kinematic and the MuJoCo physics plant, side by side",
+        description="Simulate the offline scheme (laws 1-4) and the online scheme (both "
+        "variants) on the kinematic plant (the baseline) and on the MuJoCo physics plant, "
+        "and print a Markdown table: final errors, rendezvous distance and heading, time to "
+        "rendezvous, peak joint torque against the iiwa's limits, wheel slip, real-time "
+        "factor.",
+    )
     for b in bsub.choices.values():
         b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
         b.set_defaults(func=run)

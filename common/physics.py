@@ -1,0 +1,155 @@
+"""The physics plant (``sim.plant = "mujoco"``): each robot in its own MuJoCo model of
+the scene (:mod:`common.scene`), behind the same plant interface as the kinematic one,
+so the controllers are unchanged — they see q and the base pose, now from physics.
+
+- :class:`MujocoArm`: the iiwa 14 with its links' masses, joint damping and armature,
+  gravity compensated (as the robot's own controller does), each joint driven by a
+  velocity servo ``τ = kv (q̇_cmd − q̇)`` within the iiwa's torque limits, stepped at
+  1 kHz inside each control period. A velocity servo, not PD + gravity compensation on
+  positions: the schemes command joint velocities, and the iiwa's FRI accepts them.
+- :class:`MujocoBase`: the differential drive, wheel speeds ``(ωR, ωL)`` from ``(v, ω)``
+  (3.8) through velocity actuators on the wheels within their torque limit; the pose is
+  read from the simulation (wheel slip and all), its heading unwrapped.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from common.base.models import diff_drive_wheels
+from common.plant import ArmLimits, BaseLimits
+
+__all__ = ["MujocoArm", "MujocoBase"]
+
+TIMESTEP = 0.001  # s: the physics step, 10 per control period of 10 ms
+IIWA_TORQUE = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0)  # N·m, KUKA LBR iiwa brochure
+ARM_KV = 150.0  # N·m·s/rad: velocity servo gain
+ARM_DAMPING = 0.5  # N·m·s/rad
+ARM_ARMATURE = 0.1  # kg·m²: reflected rotor inertia
+WHEEL_KV = 8.0  # N·m·s/rad
+WHEEL_TORQUE = 10.0  # N·m
+
+
+def _options(spec) -> None:
+    import mujoco
+
+    spec.option.timestep = TIMESTEP
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+
+
+def _velocity_servo(spec, joint: str, kv: float, limit: float) -> None:
+    import mujoco
+
+    act = spec.add_actuator(name=joint, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    act.set_to_velocity(kv=kv)
+    act.forcelimited = True
+    act.forcerange = [-limit, limit]
+
+
+class MujocoArm:
+    """The arm's physics plant (``ArmPlant``)."""
+
+    def __init__(self, sc, safety: ArmLimits | None = None):
+        import mujoco
+
+        from common.factory import _mount
+        from common.scene import _arm_joints, _quat, arm_spec
+
+        self.mj = mujoco
+        spec = mujoco.MjSpec()
+        _options(spec)
+        mount = _mount(sc.get("arm.mount"))
+        frame = spec.worldbody.add_frame(pos=mount.translation, quat=_quat(mount.rotation))
+        frame.attach_body(arm_spec(sc).worldbody.first_body(), "arm/", "")
+        names = [f"arm/{n}" for n in _arm_joints(sc)]
+        for body in spec.bodies:
+            body.gravcomp = 1.0
+        for j, name in enumerate(names):
+            joint = spec.joint(name)
+            joint.damping = [ARM_DAMPING, 0.0, 0.0]
+            joint.armature = ARM_ARMATURE
+            _velocity_servo(spec, name, ARM_KV, IIWA_TORQUE[j] if j < 7 else 300.0)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.adr = np.array([self.model.joint(n).qposadr[0] for n in names])
+        self.dof = np.array([self.model.joint(n).dofadr[0] for n in names])
+        self.data.qpos[self.adr] = sc.arm.q0
+        mujoco.mj_forward(self.model, self.data)
+        self.nq = len(names)
+        self.qdot = np.zeros(self.nq)
+        self.safety = safety
+        self.torque_peak = np.zeros(self.nq)
+        self.limits = np.array(IIWA_TORQUE[: self.nq])
+
+    def command(self, qdot) -> None:
+        qdot = np.asarray(qdot, dtype=float)
+        self.qdot = qdot if self.safety is None else self.safety.check(qdot)
+        self.data.ctrl[:] = self.qdot
+
+    def advance(self, dt: float) -> None:
+        for _ in range(max(1, round(dt / TIMESTEP))):
+            self.mj.mj_step(self.model, self.data)
+            np.maximum(self.torque_peak, np.abs(self.data.actuator_force), out=self.torque_peak)
+
+    def read(self) -> np.ndarray:
+        return self.data.qpos[self.adr].copy()
+
+
+class MujocoBase:
+    """The differential drive's physics plant (``BasePlant``)."""
+
+    def __init__(self, sc, safety: BaseLimits | None = None, dt: float = 0.01):
+        import mujoco
+
+        from common.scene import _base, _floor_and_light
+
+        self.mj = mujoco
+        spec = mujoco.MjSpec()
+        _options(spec)
+        _floor_and_light(spec)
+        _base(spec, sc.base.wheel_radius, sc.base.track)
+        for side in ("left", "right"):
+            _velocity_servo(spec, f"wheel_{side}", WHEEL_KV, WHEEL_TORQUE)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.radius, self.track = sc.base.wheel_radius, sc.base.track
+        self.free = self.model.joint("base_free").qposadr[0]
+        x, y, th = (float(v) for v in sc.base.start)
+        start = [x, y, 0.0, math.cos(th / 2), 0.0, 0.0, math.sin(th / 2)]
+        self.data.qpos[self.free : self.free + 7] = start
+        mujoco.mj_forward(self.model, self.data)
+        for _ in range(200):  # settle onto the floor
+            mujoco.mj_step(self.model, self.data)
+        self.theta = th
+        self.v = self.w = self.steer = 0.0
+        self.safety, self.dt = safety, dt
+        self.slip_peak = 0.0
+        self.torque_peak = 0.0
+
+    def command(self, v: float, w: float, steer: float = 0.0) -> None:
+        v, w = float(v), float(w)
+        if self.safety is not None:
+            v, w = self.safety.check(v, w, self.v, self.dt)
+        self.v, self.w, self.steer = v, w, float(steer)
+        wr, wl = diff_drive_wheels(v, w, self.radius, self.track)
+        self.data.ctrl[0], self.data.ctrl[1] = wl, wr  # actuators: left, right
+
+    def advance(self, dt: float) -> None:
+        for _ in range(max(1, round(dt / TIMESTEP))):
+            self.mj.mj_step(self.model, self.data)
+            self.torque_peak = max(self.torque_peak, float(np.abs(self.data.actuator_force).max()))
+        # slip: the wheels' rolling speed against the chassis's forward speed
+        th = self.read()[2]
+        fwd = self.data.qvel[0] * math.cos(th) + self.data.qvel[1] * math.sin(th)
+        qv = self.data.qvel
+        rolling = self.radius * (qv[self.model.joint("wheel_left").dofadr[0]]
+                                 + qv[self.model.joint("wheel_right").dofadr[0]]) / 2  # fmt: skip
+        self.slip_peak = max(self.slip_peak, abs(rolling - fwd))
+
+    def read(self) -> tuple[float, float, float]:
+        q = self.data.qpos[self.free : self.free + 7]
+        yaw = math.atan2(2 * (q[3] * q[6] + q[4] * q[5]), 1 - 2 * (q[5] ** 2 + q[6] ** 2))
+        self.theta += math.remainder(yaw - self.theta, 2 * math.pi)  # continuous heading
+        return float(q[0]), float(q[1]), self.theta

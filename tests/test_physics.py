@@ -1,0 +1,100 @@
+"""The physics plant (MuJoCo): the wheels roll as the unicycle says, the servos follow
+the commanded joint velocities, the schemes still meet, and a distributed physics run
+equals the in-process one."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from common.scene import gl_available  # noqa: F401 - first: it selects offscreen EGL
+
+pytest.importorskip("mujoco", reason="mujoco simulates the physics plant")
+
+from common.base.models import unicycle_step
+from common.factory import arm_from_scenario
+from common.physics import MujocoArm, MujocoBase
+from common.scenario import load_scenario
+from common.sim import simulate
+
+ONLINE = load_scenario("thesis-online", overrides=['sim.plant="mujoco"'])
+
+
+@pytest.mark.parametrize(("v", "w"), [(0.1, 0.0), (0.1, 0.2), (0.0, 0.3), (0.15, -0.25)])
+def test_the_wheels_roll_as_the_unicycle_at_low_speed(v, w):
+    base = MujocoBase(ONLINE)
+    for _ in range(100):  # 1 s to reach the commanded wheel speeds
+        base.command(v, w)
+        base.advance(0.01)
+    pose = start = base.read()
+    for _ in range(200):
+        base.command(v, w)
+        base.advance(0.01)
+        pose = unicycle_step(pose, v, w, 0.01)
+    got = base.read()
+    travelled = np.hypot(pose[0] - start[0], pose[1] - start[1])
+    # within 1 mm plus 1 % of the path: the tyres' contact is not a knife edge
+    assert np.hypot(got[0] - pose[0], got[1] - pose[1]) < 1e-3 + 0.01 * travelled, (got, pose)
+    assert abs(got[2] - pose[2]) < 5e-3
+
+
+def test_the_velocity_servos_follow_the_command_within_the_torque_limits():
+    arm = MujocoArm(ONLINE)
+    q0 = arm.read()
+    qdot = np.zeros(7)
+    qdot[[1, 2, 3, 5]] = (0.1, -0.1, 0.2, 0.1)
+    for _ in range(100):
+        arm.command(qdot)
+        arm.advance(0.01)
+    np.testing.assert_allclose(arm.read(), q0 + qdot * 1.0, atol=3e-3)
+    assert np.all(arm.torque_peak <= arm.limits + 1e-9)
+    # the frozen joints hold (gravity compensated, servoed to zero velocity)
+    assert np.abs(arm.read()[[0, 4, 6]] - q0[[0, 4, 6]]).max() < 1e-3
+
+
+def test_the_kinematics_of_the_physics_arm_are_the_urdfs():
+    arm, model = MujocoArm(ONLINE), arm_from_scenario(ONLINE)
+    np.testing.assert_allclose(arm.read(), model.q0, atol=1e-12)
+
+
+@pytest.mark.parametrize(("scheme", "kw"), [("online", {"variant": "improved"}), ("offline", {})])
+def test_the_schemes_still_meet_on_the_physics_plant(scheme, kw):
+    sc = load_scenario(f"thesis-{scheme}", overrides=['sim.plant="mujoco"'])
+    s = simulate(sc, scheme, **kw).summary
+    assert s.metrics.met, s.metrics  # within 1 cm and 0.02 rad
+    assert abs(s.arm.z_error) < 1e-3 and abs(s.arm.phi_error) < 1e-3
+    assert s.physics["arm_torque_ratio_max"] <= 1.0 + 1e-9
+
+
+def test_a_physics_run_over_agent_processes_equals_the_in_process_one(tmp_path):
+    sim = simulate(ONLINE, "online", variant="improved")
+    p = subprocess.run(
+        [sys.executable, "-m", "coordinator.cli", "run", "online", "--variant", "improved",
+         "--plant", "mujoco", "--out", str(tmp_path), "--no-plots", "--json", "--pair",
+         "physics1"],
+        capture_output=True, text=True, timeout=180,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    got = np.load(tmp_path / "trajectory.npz")
+    for key, want in sim.trajectory.to_dict().items():
+        np.testing.assert_array_equal(got[key], want, err_msg=key)
+    s = json.loads(p.stdout)
+    assert s["physics"]["arm_torque_peak"] == sim.summary.physics["arm_torque_peak"]
+
+
+def test_laws_3_and_4_meet_on_physics_with_the_offered_fixes():
+    """On the physics plant law 3 drives joint 4 into the iiwa's position limit and the
+    base's polar law spins away at its goal (its angles flip under the slightest slip);
+    the joint-limit barrier and the latched arrival fix both."""
+    plain = load_scenario("thesis-offline", overrides=['sim.plant="mujoco"'])
+    s = simulate(plain, "offline", arm_law="redundancy").summary
+    assert not s.metrics.met and abs(s.base.goal_error["heading"]) > 0.1
+    fixed = load_scenario("thesis-offline", overrides=[
+        'sim.plant="mujoco"', "base_control.arrive_xy=0.002", 'arm_control.joint_limits="barrier"',
+    ])  # fmt: skip
+    s = simulate(fixed, "offline", arm_law="redundancy").summary
+    assert s.metrics.met and abs(s.arm.z_error) < 1e-4 and abs(s.arm.phi_error) < 1e-4
