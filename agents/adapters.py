@@ -22,6 +22,8 @@ def _physics(plant) -> dict:
     if hasattr(plant, "torque_peak"):
         peak = plant.torque_peak
         out["torque_peak"] = peak.tolist() if hasattr(peak, "tolist") else peak
+    if hasattr(plant, "torque_limit"):
+        out["torque_limit"] = plant.torque_limit.tolist()
     if hasattr(plant, "slip_peak"):
         out["slip_peak"] = plant.slip_peak
     return out

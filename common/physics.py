@@ -4,7 +4,7 @@ so the controllers are unchanged — they see q and the base pose, now from phys
 
 - :class:`MujocoArm`: the iiwa 14 with its links' masses, joint damping and armature,
   gravity compensated (as the robot's own controller does), each joint driven by a
-  velocity servo ``τ = kv (q̇_cmd − q̇)`` within the iiwa's torque limits, stepped at
+  velocity servo ``τ = kv (q̇_cmd − q̇)`` within the URDF's torque limits, stepped at
   1 kHz inside each control period. A velocity servo, not PD + gravity compensation on
   positions: the schemes command joint velocities, and the iiwa's FRI accepts them.
 - :class:`MujocoBase`: the differential drive, wheel speeds ``(ωR, ωL)`` from ``(v, ω)``
@@ -24,7 +24,6 @@ from common.plant import ArmLimits, BaseLimits
 __all__ = ["MujocoArm", "MujocoBase"]
 
 TIMESTEP = 0.001  # s: the physics step, 10 per control period of 10 ms
-IIWA_TORQUE = (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0)  # N·m, KUKA LBR iiwa brochure
 ARM_KV = 150.0  # N·m·s/rad: velocity servo gain
 ARM_DAMPING = 0.5  # N·m·s/rad
 ARM_ARMATURE = 0.1  # kg·m²: reflected rotor inertia
@@ -54,7 +53,7 @@ class MujocoArm:
     def __init__(self, sc, safety: ArmLimits | None = None):
         import mujoco
 
-        from common.factory import _mount
+        from common.factory import _mount, arm_from_scenario
         from common.scene import _arm_joints, _quat, arm_spec
 
         self.mj = mujoco
@@ -66,11 +65,12 @@ class MujocoArm:
         names = [f"arm/{n}" for n in _arm_joints(sc)]
         for body in spec.bodies:
             body.gravcomp = 1.0
+        effort = arm_from_scenario(sc).model.effortLimit
         for j, name in enumerate(names):
             joint = spec.joint(name)
             joint.damping = [ARM_DAMPING, 0.0, 0.0]
             joint.armature = ARM_ARMATURE
-            _velocity_servo(spec, name, ARM_KV, IIWA_TORQUE[j] if j < 7 else 300.0)
+            _velocity_servo(spec, name, ARM_KV, float(effort[j]))
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.adr = np.array([self.model.joint(n).qposadr[0] for n in names])
@@ -81,7 +81,7 @@ class MujocoArm:
         self.qdot = np.zeros(self.nq)
         self.safety = safety
         self.torque_peak = np.zeros(self.nq)
-        self.limits = np.array(IIWA_TORQUE[: self.nq])
+        self.torque_limit = np.asarray(effort, dtype=float).copy()
 
     def command(self, qdot) -> None:
         qdot = np.asarray(qdot, dtype=float)

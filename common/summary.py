@@ -136,8 +136,8 @@ def physics_report(arm, base) -> dict | None:
     report = {}
     if hasattr(arm, "torque_peak"):
         report["arm_torque_peak"] = arm.torque_peak.tolist()
-        report["arm_torque_limit"] = arm.limits.tolist()
-        report["arm_torque_ratio_max"] = float((arm.torque_peak / arm.limits).max())
+        report["arm_torque_limit"] = arm.torque_limit.tolist()
+        report["arm_torque_ratio_max"] = float((arm.torque_peak / arm.torque_limit).max())
     if hasattr(base, "slip_peak"):
         report["wheel_torque_peak"] = base.torque_peak
         report["wheel_slip_peak"] = base.slip_peak

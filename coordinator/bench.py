@@ -107,6 +107,20 @@ def bench_simulate(repeat: int = 3) -> dict:
             "real_time_factor": res.summary.t_final / t,
             "step_cost_ratio_to_baseline": (t / steps) / fk,
         }
+    physics = load_scenario("thesis-online", overrides=['sim.plant="mujoco"'])
+    simulate(physics, "online")  # warm-up
+    t, res = _best(lambda: simulate(physics, "online"), repeat)
+    kin = out["runs"]["thesis-online"]
+    out["runs"]["thesis-online, mujoco plant"] = {
+        "scheme": "online",
+        "simulated_s": res.summary.t_final,
+        "wall_s": t,
+        "steps": res.summary.steps,
+        "steps_per_s": res.summary.steps / t,
+        "real_time_factor": res.summary.t_final / t,
+        "step_cost_ratio_to_baseline": (t / res.summary.steps) / fk,
+        "wall_ratio_to_kinematic": t / kin["wall_s"],
+    }
     out["target"] = "thesis-online (30 s) in <= 0.3 s wall (>= 100x real time)"
     out["target_met"] = out["runs"]["thesis-online"]["wall_s"] <= 0.3
     return out
@@ -177,14 +191,18 @@ def _print_simulate(out: dict) -> None:
         f"(task_state) = {out['baseline_us']:.1f} µs"
     )
     print(
-        f"{'scenario':<16} {'simulated':>9} {'wall':>9} {'steps/s':>9} {'× real time':>12} "
+        f"{'scenario':<28} {'simulated':>9} {'wall':>9} {'steps/s':>9} {'× real time':>12} "
         f"{'step / baseline':>16}"
     )
     for name, r in out["runs"].items():
         print(
-            f"{name:<16} {r['simulated_s']:>7.1f} s {r['wall_s']:>7.3f} s {r['steps_per_s']:>9.0f} "
+            f"{name:<28} {r['simulated_s']:>7.1f} s {r['wall_s']:>7.3f} s {r['steps_per_s']:>9.0f} "
             f"{r['real_time_factor']:>11.0f}x {r['step_cost_ratio_to_baseline']:>15.1f}x"
         )
+    ph = out["runs"].get("thesis-online, mujoco plant")
+    if ph is not None:
+        print(f"physics plant: {ph['wall_ratio_to_kinematic']:.1f}x the kinematic plant's wall "
+              f"time ({ph['real_time_factor']:.0f}x real time; target >= 20x)")  # fmt: skip
     print(f"target: {out['target']} ({'met' if out['target_met'] else 'not met'})")
 
 

@@ -269,8 +269,6 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary]:
 
 def _physics(agent_stats: dict) -> dict | None:
     """The physics plants' peaks as the agents measured them (None: kinematic)."""
-    from common.physics import IIWA_TORQUE
-
     arm = ((agent_stats.get("arm") or {}).get("physics")) or {}
     base = ((agent_stats.get("base") or {}).get("physics")) or {}
     if not arm and not base:
@@ -278,7 +276,7 @@ def _physics(agent_stats: dict) -> dict | None:
     out = {}
     if arm:
         peak = np.asarray(arm["torque_peak"])
-        limit = np.asarray(IIWA_TORQUE[: peak.size])
+        limit = np.asarray(arm["torque_limit"])
         out.update(arm_torque_peak=peak.tolist(), arm_torque_limit=limit.tolist(),
                    arm_torque_ratio_max=float((peak / limit).max()))  # fmt: skip
     if base:

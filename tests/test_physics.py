@@ -51,7 +51,7 @@ def test_the_velocity_servos_follow_the_command_within_the_torque_limits():
         arm.command(qdot)
         arm.advance(0.01)
     np.testing.assert_allclose(arm.read(), q0 + qdot * 1.0, atol=3e-3)
-    assert np.all(arm.torque_peak <= arm.limits + 1e-9)
+    assert np.all(arm.torque_peak <= arm.torque_limit + 1e-9)
     # the frozen joints hold (gravity compensated, servoed to zero velocity)
     assert np.abs(arm.read()[[0, 4, 6]] - q0[[0, 4, 6]]).max() < 1e-3
 

@@ -55,6 +55,19 @@ def session(connect: str, keys=None, cert=None) -> zenoh.Session:
     return zenoh.open(c)
 
 
+def session_when_up(connect: str, keys=None, cert=None, timeout=30.0) -> zenoh.Session:
+    """:func:`session`, retried while the coordinator is still starting (a loaded
+    machine takes seconds to import it)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            return session(connect, keys, cert)
+        except zenoh.ZError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
+
+
 def agent(role, pair, *args) -> subprocess.Popen:
     return subprocess.Popen([PY, "-m", f"agents.{role}", "--pair", pair, *args],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)  # fmt: skip
@@ -97,15 +110,14 @@ def test_a_client_without_certificate_or_with_the_wrong_role_moves_nothing(
     k = Keys(pair)
     rogues = []
     try:
-        time.sleep(1.0)
-        for url, tls in ((f"tcp/127.0.0.1:{port}", False), (ep, True)):
-            with pytest.raises(zenoh.ZError):
-                session(url, keys if tls else None)  # no certificate: refused
         heard = []
         for cert in (f"{pair}/base", "viewer"):
-            s = session(ep, keys, cert)
+            s = session_when_up(ep, keys, cert)
             rogues.append(s)
             s.declare_subscriber(k.state("arm"), lambda sample: heard.append(1))
+        for url, tls in ((f"tcp/127.0.0.1:{port}", False), (ep, True)):
+            with pytest.raises(zenoh.ZError):
+                session(url, keys if tls else None)  # up, but no certificate: refused
         stop = threading.Event()
 
         def attack():
@@ -180,8 +192,7 @@ def test_forged_and_replayed_messages_inside_an_insecure_deployment(tmp_path, ke
     )  # fmt: skip
     rogue = None
     try:
-        time.sleep(1.0)
-        rogue = session(ep)
+        rogue = session_when_up(ep)
         stop, log = threading.Event(), []
         th = threading.Thread(target=_capture_and_replay, args=(rogue, Keys(pair), stop, log))
         th.start()
@@ -193,7 +204,8 @@ def test_forged_and_replayed_messages_inside_an_insecure_deployment(tmp_path, ke
         s = json.loads(out)
         assert_same_trajectory(tmp_path, online_sim)
         arm = s["transport"]["agents"]["arm"]["reject_reasons"]
-        assert arm.get("replayed", 0) + arm.get("wrong epoch", 0) > 0 and arm.get("unsigned", 0) > 0
+        assert arm.get("replayed", 0) + arm.get("wrong epoch", 0) > 0, arm
+        assert arm.get("unsigned", 0) > 0, arm
     finally:
         if rogue is not None:
             rogue.close()

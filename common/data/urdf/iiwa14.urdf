@@ -1,8 +1,12 @@
 <?xml version="1.0"?>
-<!-- KUKA LBR iiwa 14 R820: kinematic chain, joint limits and velocity limits only.
-     Written for rendezvous from the public kinematic data (joint origins and axes as in the
-     widely used iiwa14 URDF; limits from the datasheet). Visuals are plain primitives;
-     inertias are rough placeholders (kinematics never reads them). -->
+<!-- KUKA LBR iiwa 14 R820 for rendezvous: joint origins and axes as in the widely used
+     iiwa14 URDF; position and velocity limits, and the torque limits (effort: 320, 320,
+     176, 176, 110, 40, 40 N·m), from KUKA's LBR iiwa brochure. Link masses, centres of mass
+     and inertias (the physics plant reads them; the kinematics never does) are those of
+     Drake's iiwa14 model (RobotLocomotion/drake, manipulation/models/iiwa_description,
+     whose link frames are these; its comments list KUKA's CAD masses, which it raises
+     somewhat: 3.95, 3.18, 2.74, 1.69, 1.8, 0.31 kg for links 2-7). Visuals are plain
+     primitives. -->
 <robot name="iiwa14">
   <material name="orange"><color rgba="1.0 0.42 0.04 1.0"/></material>
   <material name="grey"><color rgba="0.4 0.4 0.4 1.0"/></material>
@@ -14,8 +18,9 @@
   </joint>
   <link name="iiwa_link_0">
     <inertial>
+      <origin xyz="-0.1 0 0.07" rpy="0 0 0"/>
       <mass value="5.0"/>
-      <inertia ixx="0.05" ixy="0" ixz="0" iyy="0.05" iyz="0" izz="0.05"/>
+      <inertia ixx="0.05" ixy="0" ixz="0" iyy="0.06" iyz="0" izz="0.03"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.07875" rpy="0 0 0"/>
@@ -32,12 +37,13 @@
     <child link="iiwa_link_1"/>
     <origin xyz="0 0 0.1575" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.96706" upper="2.96706" effort="300" velocity="1.483"/>
+    <limit lower="-2.96706" upper="2.96706" effort="320" velocity="1.483"/>
   </joint>
   <link name="iiwa_link_1">
     <inertial>
-      <mass value="4.0"/>
-      <inertia ixx="0.04" ixy="0" ixz="0" iyy="0.04" iyz="0" izz="0.04"/>
+      <origin xyz="0 -0.03 0.12" rpy="0 0 0"/>
+      <mass value="5.76"/>
+      <inertia ixx="0.033" ixy="0" ixz="0" iyy="0.0333" iyz="0" izz="0.0123"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.10125" rpy="0 0 0"/>
@@ -54,12 +60,13 @@
     <child link="iiwa_link_2"/>
     <origin xyz="0 0 0.2025" rpy="1.5707963267948966 0 3.141592653589793"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.0944" upper="2.0944" effort="300" velocity="1.483"/>
+    <limit lower="-2.0944" upper="2.0944" effort="320" velocity="1.483"/>
   </joint>
   <link name="iiwa_link_2">
     <inertial>
-      <mass value="4.0"/>
-      <inertia ixx="0.04" ixy="0" ixz="0" iyy="0.04" iyz="0" izz="0.04"/>
+      <origin xyz="0.0003 0.059 0.042" rpy="0 0 0"/>
+      <mass value="6.35"/>
+      <inertia ixx="0.0305" ixy="0" ixz="0" iyy="0.0304" iyz="0" izz="0.011"/>
     </inertial>
     <visual>
       <origin xyz="0 0.10225 0" rpy="-1.5707963267948966 0 0"/>
@@ -76,12 +83,13 @@
     <child link="iiwa_link_3"/>
     <origin xyz="0 0.2045 0" rpy="1.5707963267948966 0 3.141592653589793"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.96706" upper="2.96706" effort="300" velocity="1.745"/>
+    <limit lower="-2.96706" upper="2.96706" effort="176" velocity="1.745"/>
   </joint>
   <link name="iiwa_link_3">
     <inertial>
-      <mass value="3.0"/>
-      <inertia ixx="0.03" ixy="0" ixz="0" iyy="0.03" iyz="0" izz="0.03"/>
+      <origin xyz="0 0.03 0.13" rpy="0 0 0"/>
+      <mass value="3.5"/>
+      <inertia ixx="0.025" ixy="0" ixz="0" iyy="0.0238" iyz="0" izz="0.0076"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.10775" rpy="0 0 0"/>
@@ -98,12 +106,13 @@
     <child link="iiwa_link_4"/>
     <origin xyz="0 0 0.2155" rpy="1.5707963267948966 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.0944" upper="2.0944" effort="300" velocity="1.309"/>
+    <limit lower="-2.0944" upper="2.0944" effort="176" velocity="1.309"/>
   </joint>
   <link name="iiwa_link_4">
     <inertial>
-      <mass value="2.7"/>
-      <inertia ixx="0.027" ixy="0" ixz="0" iyy="0.027" iyz="0" izz="0.027"/>
+      <origin xyz="0 0.067 0.034" rpy="0 0 0"/>
+      <mass value="3.5"/>
+      <inertia ixx="0.017" ixy="0" ixz="0" iyy="0.0164" iyz="0" izz="0.006"/>
     </inertial>
     <visual>
       <origin xyz="0 0.09225 0" rpy="-1.5707963267948966 0 0"/>
@@ -120,12 +129,13 @@
     <child link="iiwa_link_5"/>
     <origin xyz="0 0.1845 0" rpy="-1.5707963267948966 3.141592653589793 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.96706" upper="2.96706" effort="300" velocity="2.269"/>
+    <limit lower="-2.96706" upper="2.96706" effort="110" velocity="2.269"/>
   </joint>
   <link name="iiwa_link_5">
     <inertial>
-      <mass value="1.7"/>
-      <inertia ixx="0.017" ixy="0" ixz="0" iyy="0.017" iyz="0" izz="0.017"/>
+      <origin xyz="0.0001 0.021 0.076" rpy="0 0 0"/>
+      <mass value="3.5"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.0087" iyz="0" izz="0.00449"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.10775" rpy="0 0 0"/>
@@ -142,12 +152,13 @@
     <child link="iiwa_link_6"/>
     <origin xyz="0 0 0.2155" rpy="1.5707963267948966 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.0944" upper="2.0944" effort="300" velocity="2.356"/>
+    <limit lower="-2.0944" upper="2.0944" effort="40" velocity="2.356"/>
   </joint>
   <link name="iiwa_link_6">
     <inertial>
+      <origin xyz="0 0.0006 0.0004" rpy="0 0 0"/>
       <mass value="1.8"/>
-      <inertia ixx="0.018" ixy="0" ixz="0" iyy="0.018" iyz="0" izz="0.018"/>
+      <inertia ixx="0.0049" ixy="0" ixz="0" iyy="0.0047" iyz="0" izz="0.0036"/>
     </inertial>
     <visual>
       <origin xyz="0 0.0405 0" rpy="-1.5707963267948966 0 0"/>
@@ -164,12 +175,13 @@
     <child link="iiwa_link_7"/>
     <origin xyz="0 0.081 0" rpy="-1.5707963267948966 3.141592653589793 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-3.05433" upper="3.05433" effort="300" velocity="2.356"/>
+    <limit lower="-3.05433" upper="3.05433" effort="40" velocity="2.356"/>
   </joint>
   <link name="iiwa_link_7">
     <inertial>
-      <mass value="0.3"/>
-      <inertia ixx="0.003" ixy="0" ixz="0" iyy="0.003" iyz="0" izz="0.003"/>
+      <origin xyz="0 0 0.02" rpy="0 0 0"/>
+      <mass value="1.2"/>
+      <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.0225" rpy="0 0 0"/>
