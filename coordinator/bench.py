@@ -239,6 +239,24 @@ def bench_auth(n: int = 20000) -> dict:
     return out
 
 
+def _pingpong() -> dict:
+    """The bare two-process ping-pong over the same transport as the default run (mutual
+    TLS with access control, ephemeral keys), the lockstep's ceiling."""
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    from common.pki import make_keys
+    from coordinator.pingpong import pingpong
+
+    folder = Path(tempfile.mkdtemp(prefix="rendezvous-keys-"))
+    try:
+        make_keys(folder, ["pingpong"], viewer=False)
+        return pingpong(3000, folder)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def bench_run(wall_seconds: float = 3.0) -> dict:
     """The three-process loop: lockstep ticks/s and round trips of the 30 s online
     scenario, the in-process simulation's rate as the baseline, and a short wall-clock
@@ -264,9 +282,12 @@ def bench_run(wall_seconds: float = 3.0) -> dict:
     )
     _, wall = run_distributed(setup(wall_sc, "online"), wopts)
     wt = wall.transport
+    pp = _pingpong()
     return {
         "benchmark": "run",
         "auth": bench_auth(),
+        "pingpong": pp,
+        "lockstep_fraction_of_pingpong": d["ticks_per_s"] / pp["per_s"] if pp["per_s"] else None,
         "baseline": "in-process simulate (thesis-online, best of 3)",
         "simulate_steps_per_s": steps / t,
         "lockstep": {
@@ -311,9 +332,15 @@ def _print_run(out: dict) -> None:
         f"{a['signed_over_unsigned']:.1f}x); msgpack encode + decode {a['codec_us']:.2f} µs"
     )
     print(f"baseline, in-process simulate:  {out['simulate_steps_per_s']:>8.0f} steps/s")
+    pp = out["pingpong"]
+    print(
+        f"ceiling, bare zenoh ping-pong:  {pp['per_s']:>8.0f} round trips/s between two processes "
+        f"(same payload sizes and QoS, TLS; p50 {pp['p50_s'] * 1e3:.3f} ms)"
+    )
     print(
         f"lockstep run (thesis-online):   {lk['ticks_per_s']:>8.0f} ticks/s "
-        f"({lk['ratio_to_simulate']:.2f}x the baseline), {lk['ticks']} ticks in "
+        f"({lk['ratio_to_simulate']:.2f}x the baseline, "
+        f"{out['lockstep_fraction_of_pingpong']:.2f} of the ping-pong), {lk['ticks']} ticks in "
         f"{lk['run_s']:.2f} s + {lk['startup_s']:.2f} s start-up; "
         f"equal to simulate: {lk['equal_to_simulate']}"
     )

@@ -360,6 +360,10 @@ def test_bench_run_reports_the_loop(capsys):
     assert lk["equal_to_simulate"] is True and lk["ticks"] == 3000
     assert lk["ticks_per_s"] > 0 and lk["round_trip_s"]["arm"]["n"] >= 2999
     assert d["wall"]["coordinator_jitter_s"]["n"] == 101
+    pp = d["pingpong"]  # the ceiling, measured beside it over the same secured transport
+    assert pp["tls"] and pp["round_trips"] >= 2900 and pp["per_s"] > 0
+    assert d["lockstep_fraction_of_pingpong"] == pytest.approx(lk["ticks_per_s"] / pp["per_s"])
+    assert d["auth"]["signed"]["seal_us"] > 0
 
 
 def test_agent_help_through_the_main_cli():
