@@ -170,7 +170,7 @@ def make_policy(role: str, sc, args, bus, adapter):
     """What the agent applies each tick: the command as it came (no network in the
     loop), the command through its faulted link (centralized), or its own half of the
     scheme (decentralized)."""
-    from agents.policies import ArmLocalPolicy, BaseLocalPolicy, DirectPolicy, InboxPolicy
+    from agents.policies import DirectPolicy, InboxPolicy
     from common.netconfig import network_config
 
     cfg = network_config(sc)
@@ -178,6 +178,7 @@ def make_policy(role: str, sc, args, bus, adapter):
         return DirectPolicy(role)
     if cfg.central:
         return InboxPolicy(role, cfg)
+    from agents.local import ArmLocalPolicy, BaseLocalPolicy
     from common.setup import setup
 
     base = getattr(args, "base", None)

@@ -36,9 +36,9 @@ import msgpack
 from common.auth import SecureBus
 from common.keys import Keys
 from common.messages import DecodeError, decode, encode
-from common.policies import Watchdog
 from common.session import first_difference, join_reply
 from common.stats import percentiles
+from common.watchdog import Watchdog
 
 __all__ = ["Agent", "AgentOptions"]
 

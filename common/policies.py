@@ -28,6 +28,7 @@ from common.controllers import Command, EndEffectorInfo, OfflineController, Onli
 from common.estimation import ConstantVelocityKF, HoldLast, IntegratorKF, UnicycleEKF
 from common.faults import FaultyLink
 from common.netconfig import NetworkConfig, make_link
+from common.watchdog import Watchdog
 
 __all__ = [
     "ArmHalf",
@@ -37,7 +38,6 @@ __all__ = [
     "EndEffectorView",
     "Stamped",
     "StateView",
-    "Watchdog",
 ]
 
 
@@ -47,30 +47,6 @@ class Stamped:
 
     tick: int
     data: object
-
-
-class Watchdog:
-    """Fresh while the newest accepted command is at most ``timeout`` old, in the clock
-    its owner feeds it (the run's clock for a command stream through a faulted link; the
-    monotonic clock for an agent's coordinator); counts each time it goes stale."""
-
-    def __init__(self, timeout: float):
-        self.timeout = timeout
-        self.last: float | None = None
-        self.trips = 0
-        self._tripped = False
-
-    def feed(self, t: float) -> None:
-        self.last = t
-
-    def fresh(self, now: float) -> bool:
-        if self.last is not None and now - self.last <= self.timeout + 1e-9:
-            self._tripped = False
-            return True
-        if self.last is not None and not self._tripped:
-            self.trips += 1
-        self._tripped = self.last is not None
-        return False
 
 
 class CommandInbox:

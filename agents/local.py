@@ -1,0 +1,190 @@
+"""The decentralized mode over Zenoh: each robot runs its half of the scheme
+(:class:`~common.policies.ArmHalf`, :class:`~common.policies.BaseHalf`) on what it
+hears of the other, and publishes what the half sends out; the coordinator only ticks
+the clock."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import msgpack
+import numpy as np
+
+from common.arm.task import task_state
+from common.controllers import EndEffectorInfo
+from common.messages import DecodeError, EEState, PhaseState, decode, encode, now_ns
+from common.policies import ArmHalf, BaseHalf, Stamped
+
+__all__ = ["ArmLocalPolicy", "BaseLocalPolicy"]
+
+
+class _Peer:
+    """The other robot's messages by tick (the lockstep barrier), a bounded window."""
+
+    WINDOW = 1024  # ticks kept ahead of the oldest wanted
+
+    def __init__(self, bus, key: str, cls, timeout: float):
+        self.cls, self.timeout = cls, timeout
+        self.cond = threading.Condition()
+        self.by_tick: dict = {}
+        self.rejected = 0
+        bus.subscribe(key, self._on)
+
+    def _on(self, key, payload):
+        try:
+            m = decode(payload, self.cls)
+        except DecodeError:
+            with self.cond:
+                self.rejected += 1
+            return
+        with self.cond:
+            if len(self.by_tick) < self.WINDOW:
+                self.by_tick.setdefault(m.tick, m)
+            self.cond.notify_all()
+
+    def drain(self) -> list:
+        """Wall clock: every message not handed out yet, in tick order."""
+        with self.cond:
+            out = [self.by_tick[t] for t in sorted(self.by_tick)]
+            self.by_tick.clear()
+        return out
+
+    def wait(self, tick: int):
+        """The peer's message of ``tick``, or None when it does not come in time."""
+        with self.cond:
+            ok = self.cond.wait_for(lambda: tick in self.by_tick, timeout=self.timeout)
+            if not ok:
+                return None
+            for t in [t for t in self.by_tick if t < tick]:
+                del self.by_tick[t]
+            return self.by_tick[tick]
+
+
+class _LocalPolicy:
+    """One robot's half of the decentralized scheme over Zenoh: the clocks and barriers;
+    subclasses give ``_step(k, now, heard)`` with ``heard`` the peer messages and their
+    send times.
+
+    ``barrier_lag``: which of the peer's ticks tick ``k`` waits for under the sim clock
+    (the base waits for the arm's end effector of tick k; the arm for the base's phase of
+    tick k − 1, so that neither waits for the other within a tick).
+    """
+
+    barrier_lag = 0
+
+    def __init__(self, half, peer: _Peer | None, n_steps: int):
+        self.half, self.peer, self.n_steps = half, peer, n_steps
+        self.k0 = None  # wall clock: the agent tick of the coordinator's first tick
+        self.missing = 0
+        self.seq = 0
+
+    def lockstep(self, k: int, cmd, dt: float):
+        heard = []
+        want = k - self.barrier_lag
+        if self.peer is not None and want >= 0:
+            m = self.peer.wait(want)
+            if m is None:
+                self.missing += 1
+            else:
+                heard = [(m, m.tick * dt)]
+        return self._step(k, k * dt, heard)
+
+    def wall(self, cmds: list, now: float, k: int):
+        """Real time: the robot starts on the coordinator's first tick, then runs its
+        half every tick on what has arrived."""
+        if self.k0 is None:
+            if not any(c.mode == "tick" for c in cmds):
+                return None
+            self.k0 = k
+        heard = [] if self.peer is None else [(m, m.stamp * 1e-9) for m in self.peer.drain()]
+        return self._step(min(k - self.k0, self.n_steps - 1), now, heard)
+
+    def _step(self, k: int, now: float, heard: list):
+        raise NotImplementedError
+
+
+class ArmLocalPolicy(_LocalPolicy):
+    """The arm's half, run by the arm agent (decentralized); offline it also serves the
+    meeting point on its queryable."""
+
+    barrier_lag = 1
+
+    def __init__(self, bus, keys, st, read_q, timeout: float = 5.0):
+        half = ArmHalf(st.controller, st.network)
+        peer = _Peer(bus, keys.peer("base_phase"), PhaseState, timeout) if half.online else None
+        super().__init__(half, peer, st.controller.n_steps)
+        self.arm, self.read_q = st.arm, read_q
+        self.needs_ts = half.online or st.controller.law != "joint-tracking"
+        self.pub = bus.publisher(keys.peer("ee_state"), "state")
+        if not half.online:  # the arm plans and serves the meeting point
+            payload = msgpack.packb(st.plan.to_dict(), use_bin_type=True)
+            bus.queryable(keys.meeting_point, lambda body, epoch: payload)
+
+    def _step(self, k: int, now: float, heard: list):
+        q = self.read_q()
+        ts = task_state(self.arm, q) if self.needs_ts else None
+        phases = [
+            (Stamped(m.tick, (m.hold_x, m.hold_y) if m.switched else None), t) for m, t in heard
+        ]
+        qdot, info = self.half.step(k, now, q, phases, ts)
+        if info is not None:
+            self.seq += 1
+            msg = EEState(
+                "arm", self.seq, k, now_ns(), info.px, info.py, info.theta, info.vx, info.vy,
+                info.theta_dot, info.qdot_norm, int(info.commanded),
+            )  # fmt: skip
+            self.pub(encode(msg))
+        return qdot
+
+    def stats(self) -> dict:
+        return {
+            "phase_link": self.half.phase_link.stats.to_dict(),
+            "missing_peer_ticks": self.missing,
+        }
+
+
+class BaseLocalPolicy(_LocalPolicy):
+    """The base's half, run by the base agent (decentralized); offline it asks the
+    arm's queryable for the meeting point."""
+
+    def __init__(self, bus, keys, st, read_pose, adapter, timeout: float = 5.0):
+        half = BaseHalf(st.controller, st.network, ask=self._ask)
+        peer = _Peer(bus, keys.peer("ee_state"), EEState, timeout) if half.online else None
+        super().__init__(half, peer, st.controller.n_steps)
+        self.bus, self.keys, self.read_pose, self.adapter = bus, keys, read_pose, adapter
+        self.pub = bus.publisher(keys.peer("base_phase"), "state") if half.online else None
+        self.failed_gets = 0
+
+    def _ask(self):
+        """The Zenoh query for the meeting point (the arm's queryable)."""
+        for _ in range(3):
+            replies = self.bus.query(self.keys.meeting_point, b"", timeout=2.0)
+            if replies:
+                return np.asarray(msgpack.unpackb(replies[0], raw=False)["base_goal"])
+            self.failed_gets += 1
+            time.sleep(0.05)
+        return None
+
+    def _step(self, k: int, now: float, heard: list):
+        ees = [
+            (Stamped(m.tick, EndEffectorInfo(m.px, m.py, m.theta, m.vx, m.vy, m.theta_dot,
+                                             m.qdot_norm, bool(m.commanded))), t)
+            for m, t in heard
+        ]  # fmt: skip
+        (v, w, steer, phase), hold = self.half.step(k, now, self.read_pose(), ees)
+        if self.pub is not None:
+            self.seq += 1
+            msg = PhaseState(
+                "base", self.seq, k, now_ns(), int(hold is not None),
+                0.0 if hold is None else float(hold[0]), 0.0 if hold is None else float(hold[1]),
+            )  # fmt: skip
+            self.pub(encode(msg))
+        if self.half.online or self.half.goal_known:
+            self.adapter.phase = phase
+        return (v, w, steer)
+
+    def stats(self) -> dict:
+        if self.half.online:
+            return {"ee_link": self.half.ee_view.stats(), "missing_peer_ticks": self.missing}
+        return {"meeting_point_queries": self.half.queries, "failed_gets": self.failed_gets}
