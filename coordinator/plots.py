@@ -49,6 +49,19 @@ def _vehicle(ax, pose, color, label, size=0.25):
     ax.plot(pts[:, 0], pts[:, 1], color=color, lw=1)
 
 
+def _title(summary) -> str:
+    """Which run a figure is of: the scheme with its law (offline) or variant (online)."""
+    if summary.scheme == "online":
+        return f"online scheme ({summary.variant} variant)"
+    return f"offline scheme, arm law {summary.arm_law}"
+
+
+def _positive(x) -> np.ndarray:
+    """For a log axis: exact zeros (the start of a run) left out, not a log(0) spike."""
+    x = np.abs(np.asarray(x, dtype=float))
+    return np.where(x > 0, x, np.nan)
+
+
 def _arm_points(arm: ArmModel, q) -> np.ndarray:
     return np.array([M[:3, 3] for M in arm.all_joint_frames(q)])
 
@@ -96,16 +109,16 @@ def _arm_errors(plt, save, r: _Run) -> None:
     t = r.traj.t
     fig, axs = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
     axs[0].plot(t, traj.z_error, color="tab:blue")
-    axs[0].set_ylabel("z error zd(t) − ze (m)")
+    axs[0].set_ylabel(r"z error $z_d(t) - z_e$ (m)")
     axs[1].plot(t, traj.phi_error, color="tab:orange")
-    axs[1].set_ylabel("φ error φd − φ (rad)")
+    axs[1].set_ylabel(r"$\varphi$ error $\varphi_d - \varphi$ (rad)")
     axs[2].plot(t, traj.H, color="tab:green")
-    axs[2].set_ylabel("H = μ(q)")
+    axs[2].set_ylabel(r"$H = \mu(q)$")
     axs[2].set_xlabel("t (s)")
     for ax in axs:
         ax.grid(True, alpha=0.4)
         _mark_switch(ax, ts)
-    axs[0].set_title(f"{summary.scheme} scheme, arm law {summary.arm_law}")
+    axs[0].set_title(_title(summary))
     if ts is not None:
         axs[0].legend(loc="best", fontsize=8)
     save(fig, "arm_errors.png")
@@ -119,17 +132,19 @@ def _arm_cartesian(plt, save, r: _Run) -> None:
     fig, axs = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
     if goal is not None:
         pf = np.array(summary.plan["p_f"])
-        axs[0].plot(t, np.linalg.norm(pe[:, :2] - pf[:2], axis=1), label="‖pf,xy − pe,xy‖")
+        axs[0].plot(t, _positive(np.linalg.norm(pe[:, :2] - pf[:2], axis=1)),
+                    label=r"$\|p_{f,xy} - p_{e,xy}\|$")  # fmt: skip
         q_f = np.array(summary.plan["q_f"])
         axs[1].plot(t, np.linalg.norm(traj.q - q_f, axis=1), color="tab:purple")
-        axs[1].set_ylabel("‖qf − q‖ (rad)")
+        axs[1].set_ylabel(r"$\|q_f - q\|$ (rad)")
     else:
         axs[1].plot(t, np.linalg.norm(traj.qdot, axis=1), color="tab:purple")
-        axs[1].set_ylabel("‖q̇‖ (rad/s)")
-    axs[0].plot(t, np.abs(traj.z_error), label="|zd − ze|")
+        axs[1].set_ylabel(r"$\|\dot q\|$ (rad/s)")
+    axs[0].plot(t, _positive(traj.z_error), label=r"$|z_d - z_e|$")
     axs[0].set_yscale("log")
     axs[0].set_ylabel("end-effector error (m)")
     axs[0].legend(fontsize=8)
+    axs[0].set_title(_title(summary))
     axs[1].set_xlabel("t (s)")
     for ax in axs:
         ax.grid(True, alpha=0.4)
@@ -152,14 +167,15 @@ def _base_errors(plt, save, r: _Run) -> None:
         dth = np.angle(np.exp(1j * (th_d - base[:, 2])))
         lab = "distance to end effector (xy)"
     fig, axs = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
-    axs[0].plot(t, dxy, color="tab:blue", label=lab)
+    axs[0].plot(t, _positive(dxy), color="tab:blue", label=lab)
     if b is not None:
         axs[0].axhline(b, color="grey", ls=":", lw=1, label=f"b = {b * 1e3:.0f} mm")
     axs[0].set_yscale("log")
     axs[0].set_ylabel("base xy error (m)")
     axs[0].legend(fontsize=8)
-    axs[1].plot(t, dth, color="tab:orange")
-    axs[1].set_ylabel("heading error θd − θm (rad)")
+    axs[1].plot(t, np.unwrap(dth), color="tab:orange")  # continuous: no jumps at ±π
+    axs[1].set_ylabel(r"heading error $\theta_d - \theta_m$ (rad)")
+    axs[0].set_title(_title(r.summary))
     axs[1].set_xlabel("t (s)")
     for ax in axs:
         ax.grid(True, alpha=0.4)
@@ -178,7 +194,7 @@ def _plan(plt, save, r: _Run) -> None:
         axs[0].plot(it_t, h.z_error)
         axs[0].set_ylabel("z error (m)")
         axs[1].plot(it_t, h.phi_error, color="tab:orange")
-        axs[1].set_ylabel("φ error (rad)")
+        axs[1].set_ylabel(r"$\varphi$ error (rad)")
         axs[2].plot(it_t, h.H, color="tab:green")
         axs[2].set_ylabel("H")
         axs[2].set_xlabel("iteration × α (s)")
@@ -189,10 +205,14 @@ def _plan(plt, save, r: _Run) -> None:
 
 
 def _top_view(plt, save, r: _Run) -> None:
-    """Top view."""
+    """Top view; online, an inset zoomed on the meeting with the switch instant and the
+    point the robots agree on."""
     traj, arm, goal = r.traj, r.arm, r.goal
     pe, base = r.traj.p_e, r.traj.base
-    fig, ax = plt.subplots(figsize=(7, 7))
+    if goal is None:  # online: the whole run beside a window on the meeting
+        fig, (ax, zoom) = plt.subplots(1, 2, figsize=(13, 6.5), width_ratios=(1.4, 1))
+    else:
+        fig, ax = plt.subplots(figsize=(7, 7))
     ax.plot(base[:, 0], base[:, 1], color="tab:blue", lw=1.5, label="base path")
     ax.plot(pe[:, 0], pe[:, 1], color="tab:orange", lw=1.5, label="end-effector path (xy)")
     _vehicle(ax, base[0], "tab:blue", "vehicle at start")
@@ -209,5 +229,32 @@ def _top_view(plt, save, r: _Run) -> None:
     ax.set_ylabel("y (m)")
     ax.grid(True, alpha=0.4)
     ax.legend(fontsize=8, loc="best")
-    ax.set_title("top view")
+    ax.set_title(f"top view — {_title(r.summary)}")
+    if goal is None:
+        _meeting(zoom, r)
     save(fig, "top_view.png")
+
+
+def _meeting(inset, r: _Run) -> None:
+    """A 6 cm window on where the base meets the end effector: both paths' ends, the
+    base's pose at the switch and the end effector's xy then (the improved variant's
+    agreed meeting point)."""
+    pe, base, t = r.traj.p_e, r.traj.base, r.traj.t
+    centre = pe[-1, :2]
+    inset.plot(base[:, 0], base[:, 1], color="tab:blue", lw=1.2)
+    inset.plot(pe[:, 0], pe[:, 1], color="tab:orange", lw=1.2)
+    inset.plot(*base[-1, :2], "o", color="tab:green", ms=5, label="base at end")
+    inset.plot(*pe[-1, :2], "s", color="tab:orange", ms=5, label="end effector at end")
+    if r.ts is not None:
+        i = min(round(r.ts / (t[1] - t[0])), len(t) - 1)
+        inset.plot(*base[i, :2], "v", color="tab:red", ms=6, label=f"base at switch ({r.ts:.2f} s)")
+        agreed = "agreed point" if r.summary.variant == "improved" else "end effector at switch"
+        inset.plot(*pe[i, :2], "*", color="tab:red", ms=10, label=agreed)
+    inset.set_xlim(centre[0] - 0.03, centre[0] + 0.03)
+    inset.set_ylim(centre[1] - 0.03, centre[1] + 0.03)
+    inset.set_aspect("equal")
+    inset.grid(True, alpha=0.3)
+    inset.set_xlabel("x (m)")
+    inset.set_ylabel("y (m)")
+    inset.legend(fontsize=8, loc="upper right")
+    inset.set_title("the meeting (a 6 cm window)")

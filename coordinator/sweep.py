@@ -198,9 +198,74 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+# metric name, value of a row (None: not defined), log scale, colour map (reversed: low is good)
+_METRICS = (
+    ("final xy error (mm)", lambda r: abs(r["final_xy_error"]) * 1e3, True, "viridis_r"),
+    ("time to rendezvous (s)", lambda r: r["time_to_rendezvous"], False, "viridis_r"),
+    ("transient RMS (mm)",
+     lambda r: None if r["tracking_rms"] is None else r["tracking_rms"] * 1e3, True, "viridis_r"),
+    ("met (1 cm, 0.02 rad) rate", lambda r: float(r["met"]), False, "RdYlGn"),
+)  # fmt: skip
+
+
+def _grid(rows, key, f, delays, drops) -> np.ndarray:
+    """The mean over seeds of ``f`` on the delay × drop grid of one (scheme, mode,
+    estimator); NaN where it is defined for no seed (never met: no time to rendezvous)."""
+    M = np.full((len(delays), len(drops)), np.nan)
+    for a, d in enumerate(delays):
+        for b, p in enumerate(drops):
+            vals = [f(r) for r in rows if _key(r) == (*key, d, p)]
+            vals = [v for v in vals if v is not None]
+            if vals:
+                M[a, b] = float(np.mean(vals))
+    return M
+
+
+def _norm(grids: list, log: bool):
+    """One colour scale for a metric across every panel (log for errors)."""
+    from matplotlib.colors import LogNorm, Normalize
+
+    vals = np.concatenate([g[np.isfinite(g)] for g in grids]) if grids else np.array([])
+    if log:
+        vals = vals[vals > 0]
+        if vals.size == 0:
+            return LogNorm(1e-3, 1.0)
+        lo, hi = float(vals.min()), float(vals.max())
+        return LogNorm(lo, hi if hi > lo else lo * 10)
+    if vals.size == 0:
+        return Normalize(0.0, 1.0)
+    lo, hi = float(vals.min()), float(vals.max())
+    return Normalize(lo, hi if hi > lo else lo + 1.0)
+
+
+def _panel(ax, M, norm, cmap, delays, drops, missing: str) -> object:
+    import matplotlib.pyplot as plt
+
+    cm = plt.get_cmap(cmap).copy()
+    cm.set_bad("#d9d9d9")
+    im = ax.imshow(np.ma.masked_invalid(M), origin="lower", aspect="auto", cmap=cm, norm=norm)
+    ax.set_xticks(range(len(drops)), [f"{p:g}" for p in drops])
+    ax.set_yticks(range(len(delays)), [f"{d:g}" for d in delays])
+    ax.set_xlabel("drop rate")
+    ax.set_ylabel("delay (ms)")
+    for a in range(len(delays)):
+        for b in range(len(drops)):
+            v = M[a, b]
+            if np.isnan(v):
+                ax.text(b, a, missing, ha="center", va="center", fontsize=8, color="black")
+                continue
+            r_, g, b_, _ = cm(norm(v))
+            dark = 0.299 * r_ + 0.587 * g + 0.114 * b_ < 0.5  # text readable on its cell
+            ax.text(b, a, f"{v:.3g}", ha="center", va="center", fontsize=8,
+                    color="white" if dark else "black")  # fmt: skip
+    return im
+
+
 def heatmaps(rows: list[dict], out: Path) -> list[str]:
     """Per scheme: rows mode × estimator, columns final error, time to rendezvous,
-    transient error and success rate, each a delay × drop grid (mean over seeds)."""
+    transient error and success rate, each a delay × drop grid (mean over seeds) — one
+    colour scale per metric across the panels, log for the errors, never-met cells
+    marked."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -209,48 +274,20 @@ def heatmaps(rows: list[dict], out: Path) -> list[str]:
     files = []
     delays = sorted({r["delay_ms"] for r in rows})
     drops = sorted({r["drop"] for r in rows})
-    metrics = (
-        ("final xy error (mm)", lambda r: abs(r["final_xy_error"]) * 1e3),
-        ("time to rendezvous (s)", lambda r: r["time_to_rendezvous"]),
-        (
-            "transient RMS (mm)",
-            lambda r: None if r["tracking_rms"] is None else r["tracking_rms"] * 1e3,
-        ),
-        ("met (1 cm, 0.02 rad) rate", lambda r: float(r["met"])),
-    )
     for scheme in sorted({r["scheme"] for r in rows}):
         combos = sorted({(r["mode"], r["estimator"]) for r in rows if r["scheme"] == scheme})
-        fig, axs = plt.subplots(
-            len(combos), len(metrics), figsize=(4 * len(metrics), 3 * len(combos)), squeeze=False
-        )
-        for i, (mode, est) in enumerate(combos):
-            for j, (name, f) in enumerate(metrics):
-                M = np.full((len(delays), len(drops)), np.nan)
-                for a, d in enumerate(delays):
-                    for b, p in enumerate(drops):
-                        vals = [
-                            f(r)
-                            for r in rows
-                            if (r["scheme"], r["mode"], r["estimator"], r["delay_ms"], r["drop"])
-                            == (scheme, mode, est, d, p)
-                        ]
-                        vals = [v for v in vals if v is not None]
-                        if vals:
-                            M[a, b] = float(np.mean(vals))
-                ax = axs[i, j]
-                im = ax.imshow(M, origin="lower", aspect="auto", cmap="viridis")
-                ax.set_xticks(range(len(drops)), [f"{p:g}" for p in drops])
-                ax.set_yticks(range(len(delays)), [f"{d:g}" for d in delays])
-                ax.set_xlabel("drop rate")
-                ax.set_ylabel("delay (ms)")
-                ax.set_title(f"{mode}, {est}: {name}", fontsize=9)
-                for a in range(len(delays)):
-                    for b in range(len(drops)):
-                        txt = "n/a" if np.isnan(M[a, b]) else f"{M[a, b]:.3g}"
-                        ax.text(b, a, txt, ha="center", va="center", color="w", fontsize=8)
-                fig.colorbar(im, ax=ax, shrink=0.8)
-        fig.suptitle(f"sweep: {scheme} scheme")
-        fig.tight_layout()
+        n = len(_METRICS)
+        fig, axs = plt.subplots(len(combos), n, figsize=(4.6 * n, 3.1 * len(combos)),
+                                squeeze=False, layout="constrained")  # fmt: skip
+        for j, (name, f, log, cmap) in enumerate(_METRICS):
+            grids = [_grid(rows, (scheme, *c), f, delays, drops) for c in combos]
+            norm = _norm(grids, log)
+            for i, ((mode, est), M) in enumerate(zip(combos, grids, strict=True)):
+                missing = "never\nmet" if name.startswith("time") else "n/a"
+                im = _panel(axs[i, j], M, norm, cmap, delays, drops, missing)
+                axs[i, j].set_title(f"{name}\n{mode}, estimator {est}", fontsize=8)
+            fig.colorbar(im, ax=axs[:, j].tolist(), shrink=0.6, aspect=40)
+        fig.suptitle(f"sweep: {scheme} scheme (grey: never met, or not defined)")
         p = out / f"heatmap_{scheme}.png"
         fig.savefig(p, dpi=90)
         plt.close(fig)
