@@ -241,8 +241,7 @@ def _norm(grids: list, log: bool):
 def _panel(ax, M, norm, cmap, delays, drops, missing: str) -> object:
     import matplotlib.pyplot as plt
 
-    cm = plt.get_cmap(cmap).copy()
-    cm.set_bad("#d9d9d9")
+    cm = plt.get_cmap(cmap).with_extremes(bad="#d9d9d9")
     im = ax.imshow(np.ma.masked_invalid(M), origin="lower", aspect="auto", cmap=cm, norm=norm)
     ax.set_xticks(range(len(drops)), [f"{p:g}" for p in drops])
     ax.set_yticks(range(len(delays)), [f"{d:g}" for d in delays])
