@@ -160,8 +160,13 @@ class BaseLocalPolicy(_LocalPolicy):
         """The Zenoh query for the meeting point (the arm's queryable)."""
         for _ in range(3):
             replies = self.bus.query(self.keys.meeting_point, b"", timeout=2.0)
-            if replies:
-                return np.asarray(msgpack.unpackb(replies[0], raw=False)["base_goal"])
+            for reply in replies:
+                try:
+                    goal = np.asarray(msgpack.unpackb(reply, raw=False)["base_goal"], float)
+                except (ValueError, TypeError, KeyError, msgpack.UnpackException):
+                    continue  # not a plan
+                if goal.shape == (3,) and np.all(np.isfinite(goal)):
+                    return goal
             self.failed_gets += 1
             time.sleep(0.05)
         return None

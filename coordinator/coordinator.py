@@ -212,7 +212,11 @@ class Coordinator:
                     continue
                 request = msgpack.packb({"run": self.o.describe(role)}, use_bin_type=True)
                 for reply in self.bus.query(self.keys.join(role), request, timeout=1.0):
-                    answer = msgpack.unpackb(reply, raw=False)
+                    try:
+                        answer = msgpack.unpackb(reply, raw=False)
+                        answer.get("ok")
+                    except (ValueError, TypeError, AttributeError, msgpack.UnpackException):
+                        continue  # not an answer (an unsigned deployment's noise)
                     if answer.get("ok"):
                         joined.add(role)
                     elif "another coordinator" in answer.get("reason", ""):
