@@ -7,6 +7,7 @@ import numpy as np
 
 from common.messages import ArmCommand, ArmState, BaseCommand, BaseState, now_ns
 from common.plant import ArmPlant, BasePlant
+from common.robots import measured
 
 __all__ = ["ArmAdapter", "BaseAdapter"]
 
@@ -14,19 +15,6 @@ __all__ = ["ArmAdapter", "BaseAdapter"]
 def _safety(plant) -> dict:
     safety = getattr(plant, "safety", None)
     return {} if safety is None else safety.counts.to_dict()
-
-
-def _physics(plant) -> dict:
-    """The physics plant's peaks (empty for the kinematic plant)."""
-    out = {}
-    if hasattr(plant, "torque_peak"):
-        peak = plant.torque_peak
-        out["torque_peak"] = peak.tolist() if hasattr(peak, "tolist") else peak
-    if hasattr(plant, "torque_limit"):
-        out["torque_limit"] = plant.torque_limit.tolist()
-    if hasattr(plant, "slip_peak"):
-        out["slip_peak"] = plant.slip_peak
-    return out
 
 
 class ArmAdapter:
@@ -62,7 +50,7 @@ class ArmAdapter:
         return _safety(self.plant)
 
     def physics(self) -> dict:
-        return _physics(self.plant)
+        return measured(self.plant)
 
 
 class BaseAdapter:
@@ -94,4 +82,4 @@ class BaseAdapter:
         return _safety(self.plant)
 
     def physics(self) -> dict:
-        return _physics(self.plant)
+        return measured(self.plant)

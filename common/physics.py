@@ -54,7 +54,7 @@ class MujocoArm:
         import mujoco
 
         from common.factory import _mount, arm_from_scenario
-        from common.scene import _arm_joints, _quat, arm_spec
+        from common.scene import _quat, arm_spec
 
         self.mj = mujoco
         spec = mujoco.MjSpec()
@@ -62,10 +62,11 @@ class MujocoArm:
         mount = _mount(sc.get("arm.mount"))
         frame = spec.worldbody.add_frame(pos=mount.translation, quat=_quat(mount.rotation))
         frame.attach_body(arm_spec(sc).worldbody.first_body(), "arm/", "")
-        names = [f"arm/{n}" for n in _arm_joints(sc)]
+        chain = arm_from_scenario(sc).model  # joint names and torque limits, from the URDF
+        names = [f"arm/{chain.names[j]}" for j in range(1, chain.njoints)]
         for body in spec.bodies:
             body.gravcomp = 1.0
-        effort = arm_from_scenario(sc).model.effortLimit
+        effort = chain.effortLimit
         for j, name in enumerate(names):
             joint = spec.joint(name)
             joint.damping = [ARM_DAMPING, 0.0, 0.0]
@@ -74,7 +75,6 @@ class MujocoArm:
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.adr = np.array([self.model.joint(n).qposadr[0] for n in names])
-        self.dof = np.array([self.model.joint(n).dofadr[0] for n in names])
         self.data.qpos[self.adr] = sc.arm.q0
         mujoco.mj_forward(self.model, self.data)
         self.nq = len(names)
@@ -96,6 +96,13 @@ class MujocoArm:
     def read(self) -> np.ndarray:
         return self.data.qpos[self.adr].copy()
 
+    def physics(self) -> dict:
+        """What the servos measured: each joint's peak torque and its limit."""
+        return {
+            "torque_peak": self.torque_peak.tolist(),
+            "torque_limit": self.torque_limit.tolist(),
+        }
+
 
 class MujocoBase:
     """The differential drive's physics plant (``BasePlant``)."""
@@ -116,6 +123,8 @@ class MujocoBase:
         self.data = mujoco.MjData(self.model)
         self.radius, self.track = sc.base.wheel_radius, sc.base.track
         self.free = self.model.joint("base_free").qposadr[0]
+        self.free_dof = self.model.joint("base_free").dofadr[0]
+        self.wheel_dofs = [self.model.joint(f"wheel_{s}").dofadr[0] for s in ("left", "right")]
         x, y, th = (float(v) for v in sc.base.start)
         start = [x, y, 0.0, math.cos(th / 2), 0.0, 0.0, math.sin(th / 2)]
         self.data.qpos[self.free : self.free + 7] = start
@@ -142,11 +151,14 @@ class MujocoBase:
             self.torque_peak = max(self.torque_peak, float(np.abs(self.data.actuator_force).max()))
         # slip: the wheels' rolling speed against the chassis's forward speed
         th = self.read()[2]
-        fwd = self.data.qvel[0] * math.cos(th) + self.data.qvel[1] * math.sin(th)
-        qv = self.data.qvel
-        rolling = self.radius * (qv[self.model.joint("wheel_left").dofadr[0]]
-                                 + qv[self.model.joint("wheel_right").dofadr[0]]) / 2  # fmt: skip
+        qv, f = self.data.qvel, self.free_dof
+        fwd = qv[f] * math.cos(th) + qv[f + 1] * math.sin(th)
+        rolling = self.radius * (qv[self.wheel_dofs[0]] + qv[self.wheel_dofs[1]]) / 2
         self.slip_peak = max(self.slip_peak, abs(rolling - fwd))
+
+    def physics(self) -> dict:
+        """What the wheels measured: peak actuator torque and slip."""
+        return {"torque_peak": self.torque_peak, "slip_peak": self.slip_peak}
 
     def read(self) -> tuple[float, float, float]:
         q = self.data.qpos[self.free : self.free + 7]

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from common.plant import ArmLimits, BaseLimits, SimulatedArm, SimulatedBase
 
-__all__ = ["make_arm_plant", "make_base_plant"]
+__all__ = ["make_arm_plant", "make_base_plant", "measured"]
 
 
 def make_arm_plant(sc, arm, limits=None):
@@ -27,3 +27,9 @@ def make_base_plant(sc):
 
         return MujocoBase(sc, safety, sc.sim.dt)
     return SimulatedBase(sc.base.start, safety, sc.sim.dt)
+
+
+def measured(plant) -> dict:
+    """What a plant measured of its physics (empty for a kinematic plant)."""
+    report = getattr(plant, "physics", None)
+    return report() if report is not None else {}

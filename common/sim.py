@@ -19,7 +19,7 @@ from common.netconfig import make_link
 from common.plant import ArmPlant, BasePlant
 from common.policies import ArmHalf, BaseHalf, CentralUnit, CommandInbox, Stamped
 from common.recorder import Recorder, Trajectory
-from common.robots import make_arm_plant, make_base_plant
+from common.robots import make_arm_plant, make_base_plant, measured
 from common.scenario import Scenario
 from common.setup import Setup, setup
 from common.summary import RunSummary, physics_report, summarize
@@ -68,7 +68,7 @@ def simulate_setup(st: Setup, t0: float | None = None, progress=None) -> SimResu
     if extra is not None:
         summary.network = {**cfg.to_dict(), **extra}
         summary.metrics.stalled = extra.get("watchdog_trips", 0) > 0
-    summary.physics = physics_report(arm, base)
+    summary.physics = physics_report(measured(arm), measured(base))
     return SimResult(st.scheme, T, summary, st.plan)
 
 

@@ -130,17 +130,19 @@ class RunSummary:
         return d
 
 
-def physics_report(arm, base) -> dict | None:
-    """What the physics plants measured (None for the kinematic ones): each joint's
-    peak torque against the iiwa's limit, the wheels' peak torque and slip."""
+def physics_report(arm: dict, base: dict) -> dict | None:
+    """The summary's ``physics`` from what the plants measured (their ``physics()``;
+    empty for the kinematic ones, then None): each joint's peak torque against its
+    limit, the wheels' peak torque and slip."""
     report = {}
-    if hasattr(arm, "torque_peak"):
-        report["arm_torque_peak"] = arm.torque_peak.tolist()
-        report["arm_torque_limit"] = arm.torque_limit.tolist()
-        report["arm_torque_ratio_max"] = float((arm.torque_peak / arm.torque_limit).max())
-    if hasattr(base, "slip_peak"):
-        report["wheel_torque_peak"] = base.torque_peak
-        report["wheel_slip_peak"] = base.slip_peak
+    if arm:
+        peak, limit = np.asarray(arm["torque_peak"]), np.asarray(arm["torque_limit"])
+        report["arm_torque_peak"] = peak.tolist()
+        report["arm_torque_limit"] = limit.tolist()
+        report["arm_torque_ratio_max"] = float((peak / limit).max())
+    if base:
+        report["wheel_torque_peak"] = base["torque_peak"]
+        report["wheel_slip_peak"] = base["slip_peak"]
     return report or None
 
 

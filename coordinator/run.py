@@ -15,12 +15,10 @@ import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-import numpy as np
-
 from common.keys import ROLES
 from common.recorder import Recorder, Trajectory
 from common.setup import Setup
-from common.summary import RunSummary, summarize
+from common.summary import RunSummary, physics_report, summarize
 from coordinator.coordinator import Coordinator, RunFailedError
 
 __all__ = ["RunFailedError", "RunInterruptedError", "RunOptions", "run_distributed"]
@@ -259,29 +257,14 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary]:
         "agent_exit_codes": codes,
     }
     summary.transport = {"coordinator": transport, "agents": agent_stats}
-    summary.physics = _physics(agent_stats)
+    summary.physics = physics_report(
+        *(((agent_stats.get(r) or {}).get("physics")) or {} for r in ROLES)
+    )
     if not st.network.plain:
         _network_summary(summary, st, coord, agent_stats)
     if failure is not None:
         summary.fail(failure)
     return T, summary
-
-
-def _physics(agent_stats: dict) -> dict | None:
-    """The physics plants' peaks as the agents measured them (None: kinematic)."""
-    arm = ((agent_stats.get("arm") or {}).get("physics")) or {}
-    base = ((agent_stats.get("base") or {}).get("physics")) or {}
-    if not arm and not base:
-        return None
-    out = {}
-    if arm:
-        peak = np.asarray(arm["torque_peak"])
-        limit = np.asarray(arm["torque_limit"])
-        out.update(arm_torque_peak=peak.tolist(), arm_torque_limit=limit.tolist(),
-                   arm_torque_ratio_max=float((peak / limit).max()))  # fmt: skip
-    if base:
-        out.update(wheel_torque_peak=base["torque_peak"], wheel_slip_peak=base["slip_peak"])
-    return out
 
 
 def _network_summary(summary: RunSummary, st: Setup, coord: Coordinator, agent_stats) -> None:
