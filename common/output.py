@@ -1,5 +1,7 @@
-"""Writing a run's outputs: the full trajectory (.npz and .csv) and summary.json, each
-written under a temporary name and renamed, so a full disk never leaves a half file."""
+"""Writing a run's outputs — the full trajectory (.npz and .csv), the scenario it ran,
+the offline planner's history, ``run.mcap`` and summary.json, each written under a
+temporary name and renamed, so a full disk never leaves a half file — and reading them
+back (:func:`load_run`, for ``rendezvous plot``, ``compare`` and ``replay``)."""
 
 from __future__ import annotations
 
@@ -8,6 +10,7 @@ import io
 import json
 import os
 import time
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +19,7 @@ from common.errors import RendezvousError
 from common.recorder import Trajectory
 from common.summary import RunSummary
 
-__all__ = ["new_run_dir", "write_run"]
+__all__ = ["SavedRun", "load_run", "new_run_dir", "write_run"]
 
 
 def new_run_dir(root: Path, label: str) -> Path:
@@ -59,9 +62,31 @@ def _atomic(path: Path, write) -> None:
             tmp.unlink()
 
 
-def write_run(out: Path, traj: Trajectory, summary: RunSummary) -> dict:
-    """Write ``trajectory.npz``, ``trajectory.csv`` and ``summary.json`` into ``out``;
-    returns the summary as written (with its ``files``)."""
+_HISTORY = ("q", "qdot", "H", "z_error", "phi_error")
+
+
+def _write_mcap(path: Path, traj: Trajectory, summary: RunSummary, sc) -> None:
+    from common.factory import arm_from_scenario
+    from common.recording import write_mcap
+
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        write_mcap(tmp, traj, summary, sc, arm_from_scenario(sc))
+        os.replace(tmp, path)
+    except RuntimeError as exc:  # foxglove-sdk reports I/O errors as RuntimeError
+        raise OSError(0, f"run.mcap: {exc}") from None
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_run(
+    out: Path, traj: Trajectory, summary: RunSummary, sc=None, plan_history=None, mcap=True
+) -> dict:
+    """Write ``trajectory.npz``, ``trajectory.csv``, ``scenario.json`` (the scenario ``sc``
+    as run), ``plan_history.npz`` (offline), ``run.mcap`` (unless ``mcap`` is false) and
+    last ``summary.json`` into ``out``; returns the summary as written (with its
+    ``files``)."""
     arrays = traj.to_dict()
     names, table = _columns(arrays)
 
@@ -75,14 +100,83 @@ def write_run(out: Path, traj: Trajectory, summary: RunSummary) -> dict:
         out.mkdir(parents=True, exist_ok=True)
         _atomic(out / "trajectory.npz", lambda f: np.savez_compressed(f, **arrays))
         _atomic(out / "trajectory.csv", lambda f: f.write(csv_bytes))
-        summary.files = {
+        files = {
             "trajectory_npz": str(out / "trajectory.npz"),
             "trajectory_csv": str(out / "trajectory.csv"),
-            "summary": str(out / "summary.json"),
         }
+        if sc is not None:
+            saved = {"source": sc.source, "scenario": sc.to_dict()}
+            text = (json.dumps(saved, indent=1) + "\n").encode()
+            _atomic(out / "scenario.json", lambda f: f.write(text))
+            files["scenario"] = str(out / "scenario.json")
+        if plan_history is not None:
+            h = {k: getattr(plan_history, k) for k in _HISTORY}
+            _atomic(out / "plan_history.npz", lambda f: np.savez_compressed(f, **h))
+            files["plan_history"] = str(out / "plan_history.npz")
+        if mcap and sc is not None:
+            _write_mcap(out / "run.mcap", traj, summary, sc)
+            files["run_mcap"] = str(out / "run.mcap")
+        summary.files = {**files, "summary": str(out / "summary.json")}
         d = summary.to_dict()
         text = (json.dumps(d, indent=2) + "\n").encode()
         _atomic(out / "summary.json", lambda f: f.write(text))
     except OSError as exc:
         raise RendezvousError(f"cannot write run outputs to {out}: {exc.strerror}") from None
     return d
+
+
+@dataclass
+class SavedRun:
+    """A run read back from its folder."""
+
+    path: Path
+    trajectory: Trajectory
+    summary: RunSummary
+    scenario: object  # common.scenario.Scenario
+    plan_history: object | None  # common.arm.plan.PlanHistory
+
+    @property
+    def label(self) -> str:
+        """A short name of the run for legends: its folder and what it ran."""
+        s = self.summary
+        what = f"{s.scheme} {s.variant}" if s.scheme == "online" else f"{s.scheme} {s.arm_law}"
+        if s.network and s.network.get("mode"):
+            what += f", {s.network['mode']}"
+            if any(v.get("dropped") for v in (s.network.get("links") or {}).values()):
+                what += " faulted"
+        return f"{self.path.name} ({what})"
+
+
+def load_run(path: Path) -> SavedRun:
+    """Read a run folder written by ``simulate``, ``run`` or ``demo``; a missing or
+    unreadable file is one :class:`RendezvousError` naming it."""
+    from common.arm.plan import PlanHistory
+    from common.scenario import scenario_from_dict
+
+    path = Path(path)
+    if not path.is_dir():
+        raise RendezvousError(f"{path}: not a run folder")
+
+    def need(name: str) -> Path:
+        p = path / name
+        if not p.is_file():
+            raise RendezvousError(
+                f"{path}: no {name} (not a run folder, or written by an older version)"
+            )
+        return p
+
+    try:
+        with np.load(need("trajectory.npz")) as z:
+            traj = Trajectory(**{f.name: z[f.name] for f in fields(Trajectory)})
+        summary = RunSummary.from_dict(json.loads(need("summary.json").read_text()))
+        saved = json.loads(need("scenario.json").read_text())
+        sc = scenario_from_dict(saved["scenario"], saved["source"])
+        history = None
+        if (path / "plan_history.npz").is_file():
+            with np.load(path / "plan_history.npz") as z:
+                history = PlanHistory(**{k: z[k] for k in _HISTORY})
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise RendezvousError(
+            f"{path}: cannot read the run ({type(exc).__name__}: {exc})"
+        ) from None
+    return SavedRun(path, traj, summary, sc, history)

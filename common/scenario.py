@@ -29,6 +29,7 @@ __all__ = [
     "list_scenarios",
     "load_scenario",
     "parse_override",
+    "scenario_from_dict",
 ]
 
 
@@ -251,6 +252,17 @@ def load_scenario(
         _merge(data, nested, SCHEMA, "")
     _validate_cross(data)
     return Scenario(data, source)
+
+
+def scenario_from_dict(data: dict, source: str) -> Scenario:
+    """A scenario from a saved table (a run folder's ``scenario.json``), validated as a
+    file is."""
+    if not isinstance(data, dict):
+        raise ConfigError("a saved scenario must be a table")
+    merged = _defaults(SCHEMA)
+    _merge(merged, data, SCHEMA, "")
+    _validate_cross(merged)
+    return Scenario(merged, source)
 
 
 def _validate_cross(data: dict) -> None:

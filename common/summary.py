@@ -104,6 +104,22 @@ class RunSummary:
         self.failure = failure
         self.rendezvous.success = False
 
+    @classmethod
+    def from_dict(cls, d: dict) -> RunSummary:
+        """The summary read back from its JSON (a run folder's ``summary.json``)."""
+        base = d["base"]
+        metrics = d.get("metrics")
+        return cls(
+            **{k: d[k] for k in ("scheme", "variant", "arm_law", "joint_limits", "objective",
+                                 "base_model", "scenario", "t_final", "steps", "elapsed_s")},
+            arm=ArmResult(**d["arm"]),
+            base=BaseResult(base["pose_final"], base.get("goal"), base.get("goal_error")),
+            rendezvous=RendezvousResult(**d["rendezvous"]),
+            metrics=Metrics(**metrics) if metrics is not None else None,
+            **{k: d.get(k) for k in ("plan", "distributed", "transport", "network", "physics",
+                                     "failure", "plots", "files")},
+        )  # fmt: skip
+
     def to_dict(self) -> dict:
         d = {
             "scheme": self.scheme,

@@ -78,6 +78,18 @@ class _Run(NamedTuple):
     plan_history: object
 
 
+def figures_of_run(out: Path, sc, traj, summary, plan_history=None) -> list[str]:
+    """Every figure of one run — the plots and the scene's images — from what a run
+    folder holds (the scenario, the trajectory, the summary, the planner's history)."""
+    from common.factory import arm_from_scenario
+    from coordinator.scene_images import write_scene_images
+
+    goal = np.asarray(summary.base.goal) if summary.base.goal is not None else None
+    b = sc.online.b if summary.scheme == "online" else None
+    files = write_plots(out, traj, summary, arm_from_scenario(sc), goal, b, plan_history)
+    return files + write_scene_images(out, sc, traj, summary)
+
+
 def write_plots(
     out: Path, traj, summary, arm: ArmModel, goal=None, b=None, plan_history=None
 ) -> list[str]:

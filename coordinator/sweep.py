@@ -36,6 +36,7 @@ class SweepGrid:
     burst: float = 1.0
     variant: str = "improved"
     overrides: tuple = ()
+    record: str | None = None  # a folder: every run's own folder (with run.mcap) under it
 
     def jobs(self) -> list[dict]:
         out = []
@@ -69,6 +70,13 @@ def _run_one(args) -> dict:
     r = simulate(sc, job["scheme"], variant=grid.variant)
     s, m = r.summary, r.summary.metrics
     te = m.tracking_error
+    extra = {}
+    if grid.record is not None:
+        from common.output import write_run
+
+        d = Path(grid.record) / run_name(job)
+        write_run(d, r.trajectory, s, sc, r.plan.history if r.plan is not None else None)
+        extra["run_dir"] = str(d)
     return {
         **job,
         "met": m.met,
@@ -84,7 +92,16 @@ def _run_one(args) -> dict:
         "stalled": bool(m.stalled),
         "diverged": m.diverged,
         "wall_s": time.perf_counter() - t0,
+        **extra,
     }
+
+
+def run_name(job: dict) -> str:
+    """The folder name of one run of the grid (``sweep --record``)."""
+    return (
+        f"{job['scheme']}-{job['mode']}-d{job['delay_ms']:g}ms-p{job['drop']:g}-"
+        f"{job['estimator']}-s{job['seed']}"
+    )
 
 
 def _progress(done: int, total: int, t0: float, stream=sys.stderr) -> None:

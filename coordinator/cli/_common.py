@@ -100,24 +100,17 @@ def output_dir(out: Path | None, label: str) -> Path:
     return out
 
 
-def write_outputs(out: Path, sc, res, plots: bool) -> dict:
-    """Trajectory, summary and (unless ``plots`` is false) the figures of one run;
-    returns the summary as written."""
+def write_outputs(out: Path, sc, res, plots: bool, mcap: bool = True) -> dict:
+    """Trajectory, scenario, summary, ``run.mcap`` (unless ``mcap`` is false) and (unless
+    ``plots`` is false) the figures of one run; returns the summary as written."""
     from common.output import write_run
 
+    history = res.plan.history if res.plan is not None else None
     if plots:
-        from common.factory import arm_from_scenario
-        from coordinator.plots import write_plots
+        from coordinator.plots import figures_of_run
 
-        goal = res.plan.base_goal if res.plan is not None else None
-        b = sc.online.b if res.scheme == "online" else None
-        history = res.plan.history if res.plan is not None else None
-        from coordinator.scene_images import write_scene_images
-
-        res.summary.plots = write_plots(
-            out, res.trajectory, res.summary, arm_from_scenario(sc), goal, b, history
-        ) + write_scene_images(out, sc, res.trajectory, res.summary)
-    return write_run(out, res.trajectory, res.summary)
+        res.summary.plots = figures_of_run(out, sc, res.trajectory, res.summary, history)
+    return write_run(out, res.trajectory, res.summary, sc, history, mcap=mcap)
 
 
 def add_simulate_args(p: argparse.ArgumentParser) -> None:

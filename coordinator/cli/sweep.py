@@ -6,6 +6,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from common.cliargs import add_set_arg
@@ -48,6 +49,12 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
     p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/)")
     p.add_argument("--no-plots", action="store_true", help="skip the heatmaps")
+    p.add_argument(
+        "--record",
+        action="store_true",
+        help="also write every run's folder (trajectory, scenario, summary, run.mcap) under "
+        "OUT/runs/ — for 'rendezvous plot', 'compare', 'replay' or Foxglove",
+    )
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.set_defaults(func=run)
 
@@ -86,6 +93,7 @@ def run(args) -> int:
         variant=args.variant,
         overrides=tuple(args.overrides),
     )
+
     if any(p > 1 for p in grid.drops):
         raise ConfigError("--drops: rates must be in [0, 1]")
     for scheme in grid.schemes:  # validate the overrides once, before forking
@@ -94,6 +102,8 @@ def run(args) -> int:
         raise ConfigError("--workers must be >= 1")
     n = len(grid.jobs())
     out = output_dir(args.out, "sweep")
+    if args.record:
+        grid = replace(grid, record=str((out / "runs").resolve()))
     if not args.json:
         print(f"sweep: {n} runs on {args.workers} workers -> {out}", file=sys.stderr)
     t0 = time.perf_counter()
