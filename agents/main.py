@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
 from agents.runtime import Agent, AgentOptions
 from common.keys import Keys
@@ -99,7 +98,7 @@ def main(role: str, make_adapter, argv=None) -> int:
     from common.auth import SecureBus
     from common.cliargs import scenario_from_args, security_from_args
     from common.errors import ConfigError, RendezvousError
-    from common.transport import ZenohBus, zenoh_config
+    from common.transport import ZenohBus, open_with_retry, zenoh_config
 
     args = agent_parser(role).parse_args(argv)
     try:
@@ -126,7 +125,7 @@ def main(role: str, make_adapter, argv=None) -> int:
         def conf():
             return zenoh_config(args.listen, args.connect, args.zenoh_config, mode, sec)
 
-        bus = SecureBus(_open_with_retry(ZenohBus, conf, args.connect_timeout, role), sec.secret())
+        bus = SecureBus(open_with_retry(ZenohBus, conf, args.connect_timeout, role), sec.secret())
     except ConfigError as exc:
         print(f"rendezvous agent {role}: error: {exc}", file=sys.stderr)
         return 2
@@ -143,27 +142,6 @@ def main(role: str, make_adapter, argv=None) -> int:
         return 2
     finally:
         bus.close()
-
-
-def _open_with_retry(bus_cls, conf, timeout: float, role: str):
-    """Open the session, retrying while the endpoint it connects to is not up yet (a
-    client cannot open without it): the agent may start before its coordinator."""
-    from common.transport import TransportError
-
-    deadline = time.monotonic() + timeout
-    said = False
-    while True:
-        try:
-            return bus_cls(conf())
-        except TransportError:
-            if time.monotonic() >= deadline:
-                raise
-            if not said and time.monotonic() > deadline - timeout + 3.0:
-                print(
-                    f"[{role}] waiting for the endpoint to come up ...", file=sys.stderr, flush=True
-                )
-                said = True
-            time.sleep(0.2)
 
 
 def make_policy(role: str, sc, args, bus, adapter):

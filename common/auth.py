@@ -21,7 +21,7 @@ import secrets
 import struct
 import threading
 
-__all__ = ["AuthError", "Envelope", "SecureBus", "new_epoch", "new_secret"]
+__all__ = ["AuthError", "Envelope", "SecureBus", "new_epoch", "new_secret", "peek"]
 
 _SIGNED, _PLAIN = b"R1", b"R0"
 _HEAD = struct.Struct(">2sQQ")  # magic, epoch, sequence number
@@ -79,6 +79,21 @@ class Envelope:
         if not hmac.compare_digest(tag, self._tag(key, payload[: _HEAD.size], body)):
             raise AuthError("bad signature")
         return epoch, seq, body
+
+
+def peek(payload: bytes) -> tuple[int, int, bytes]:
+    """``(epoch, seq, body)`` of an envelope, signed or not, *without* checking its
+    signature: for an observer that holds no key and acts on nothing (``rendezvous
+    view``); raises :class:`AuthError` when it is not an envelope."""
+    payload = bytes(payload)
+    if len(payload) < _HEAD.size:
+        raise AuthError("not an envelope")
+    magic, epoch, seq = _HEAD.unpack_from(payload)
+    if magic == _PLAIN:
+        return epoch, seq, payload[_HEAD.size :]
+    if magic == _SIGNED and len(payload) >= _HEAD.size + _TAG:
+        return epoch, seq, payload[_HEAD.size : -_TAG]
+    raise AuthError("not an envelope")
 
 
 class SecureBus:

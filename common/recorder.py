@@ -70,8 +70,11 @@ class Trajectory:
 class Recorder:
     """Fills a :class:`Trajectory` tick by tick: the states, then the commands."""
 
-    def __init__(self, st: Setup, progress=None):
-        self.st, self.progress = st, progress
+    def __init__(self, st: Setup, progress=None, listener=None):
+        """``progress(done, total)`` every 100 ticks; ``listener(T, i)`` once row ``i``
+        is complete (state and command: when the state of tick i + 1 is recorded, and
+        for the last row with its state)."""
+        self.st, self.progress, self.listener = st, progress, listener
         self.n = st.controller.n_steps
         self.T = Trajectory.empty(self.n, st.arm.nq, st.controller.dt)
         self.z_f, self.phi_d = st.sc.task.z_f, st.sc.task.phi_d
@@ -90,6 +93,11 @@ class Recorder:
             T.H[i] = st.objective.value(st.arm, ts)
             T.phase[i] = T.phase[i - 1] if i > 0 else 1
         self.rows = i + 1
+        if self.listener is not None:
+            if i > 0:
+                self.listener(T, i - 1)
+            if i == self.n:
+                self.listener(T, i)
         if self.progress is not None and (i % 100 == 0 or i == self.n):
             self.progress(i, self.n)
         return ts

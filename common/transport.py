@@ -102,6 +102,28 @@ def zenoh_config(
     return conf
 
 
+def open_with_retry(bus_cls, conf, timeout: float, who: str):
+    """Open the session (``bus_cls(conf())``), retrying while the endpoint it connects
+    to is not up yet (a client cannot open without it): an agent or a viewer may start
+    before its hub. One line on stderr after 3 s of waiting."""
+    import sys
+    import time
+
+    deadline = time.monotonic() + timeout
+    said = False
+    while True:
+        try:
+            return bus_cls(conf())
+        except TransportError:
+            if time.monotonic() >= deadline:
+                raise
+            if not said and time.monotonic() > deadline - timeout + 3.0:
+                print(f"[{who}] waiting for the endpoint to come up ...", file=sys.stderr,
+                      flush=True)  # fmt: skip
+                said = True
+            time.sleep(0.2)
+
+
 class Bus:
     """What a node needs from the network. Callbacks run on the transport's threads."""
 

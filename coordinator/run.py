@@ -41,6 +41,7 @@ class RunOptions:
     agent_args: list = field(default_factory=list)  # scenario arguments for spawned agents
     log: object = None
     progress: object = None  # progress(done, total) every 100 ticks
+    listener: object = None  # listener(trajectory, i) once row i is recorded (run --live)
     keys: Path | None = None  # a keys folder ('rendezvous keys'); None: see run_distributed
     insecure: bool = False
     describe: object = None  # role -> the run's description for the session claim
@@ -218,7 +219,7 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary]:
     bus = _open_bus(st, opts, listen)
     procs: dict = {}
     failure = None
-    rec = Recorder(st, opts.progress)
+    rec = Recorder(st, opts.progress, opts.listener)
     startup = run_s = 0.0
     try:
         coord = Coordinator(st, bus, opts)

@@ -13,13 +13,41 @@ import sys
 from importlib import metadata
 
 from common.errors import ConfigError, RendezvousError
-from coordinator.cli import agent, bench, demo, keys, plan, run, scenarios, simulate, sweep
+from coordinator.cli import (
+    agent,
+    bench,
+    compare,
+    demo,
+    keys,
+    plan,
+    plot,
+    replay,
+    run,
+    scenarios,
+    simulate,
+    sweep,
+    view,
+)
 
 __all__ = ["build_parser", "main"]
 
 EXIT_FAILED = 1
 EXIT_USAGE = 2
-COMMANDS = (plan, simulate, run, agent, keys, sweep, demo, bench, scenarios)
+COMMANDS = (
+    plan,
+    simulate,
+    run,
+    agent,
+    keys,
+    sweep,
+    demo,
+    bench,
+    plot,
+    compare,
+    replay,
+    view,
+    scenarios,
+)
 
 
 def _version() -> str:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from dataclasses import replace
 
 from common.cliargs import add_security_args, add_zenoh_args
 from common.errors import ConfigError
@@ -78,6 +79,16 @@ def register(sub) -> None:
     p.add_argument(
         "--retransmit", type=float, default=0.05, help="lockstep re-send interval (s, default 0.05)"
     )
+    p.add_argument(
+        "--live",
+        type=int,
+        nargs="?",
+        const=8765,
+        metavar="PORT",
+        help="serve the run live over Foxglove's WebSocket protocol on 127.0.0.1:PORT "
+        "(default 8765; open it in Foxglove: Open connection → Foxglove WebSocket) — the "
+        "channels of run.mcap as each tick is recorded; meant for --clock wall",
+    )
     p.set_defaults(func=run)
 
 
@@ -138,13 +149,21 @@ def run(args) -> int:
     sc = scenario_of(args)
     progress = Progress("running", quiet=args.json)
     opts = run_options(args, progress)
+    if args.live is not None and not 0 <= args.live < 65536:
+        raise ConfigError(f"--live {args.live}: not a TCP port")
     st = setup(sc, args.scheme, args.arm_law, args.base, args.planner, args.variant)
     out = output_dir(args.out, f"run-{args.scheme}")
+    live = _live(args, sc, st)
+    if live is not None:
+        opts = replace(opts, listener=live.listener)
     try:
         T, summary = run_distributed(st, opts)
     except RunInterruptedError as exc:
         print(f"rendezvous: {exc}", file=sys.stderr)
         return 128 + exc.signum
+    finally:
+        if live is not None:
+            live.close()
     progress.close()
     written = write_outputs(out, sc, SimResult(args.scheme, T, summary, st.plan), not args.no_plots)
     if args.json:
@@ -158,6 +177,22 @@ def run(args) -> int:
     if failure is not None:
         raise PlanFailedError(f"run failed: {failure['reason']} (outputs in {out})")
     return 0
+
+
+def _live(args, sc, st):
+    """The live server of --live, started before the agents (its address on stderr)."""
+    if args.live is None:
+        return None
+    from common.errors import RendezvousError
+    from coordinator.live import LiveServer
+
+    try:
+        live = LiveServer(sc, st.arm, args.live)
+    except OSError as exc:
+        raise RendezvousError(exc.strerror) from None
+    print(f"rendezvous: live on {live.url} (Foxglove: Open connection → Foxglove WebSocket)",
+          file=sys.stderr, flush=True)  # fmt: skip
+    return live
 
 
 def _print_run(s, out) -> None:

@@ -1,0 +1,113 @@
+"""``rendezvous view --pair ID``: watch a pair's run live in Foxglove."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from common.cliargs import add_scenario_args, add_security_args, add_zenoh_args
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "view",
+        help="watch a pair's robots live in Foxglove, from the network",
+        description="Join a pair's Zenoh keys as a plain subscriber — a run started anywhere "
+        "on the network, secured or not — and serve what the robots publish live over "
+        "Foxglove's WebSocket protocol (the channels of run.mcap; open ws://HOST:PORT in "
+        "Foxglove: Open connection → Foxglove WebSocket). It never publishes on the robots' "
+        "keys. With --keys it connects with the keys folder's 'viewer' identity (mutual TLS; "
+        "the hub lets that identity only subscribe) and, where the folder holds the pair's "
+        "pair.key, drops messages that are not authentic. The scenario tells the arm's "
+        "mount and the base's geometry (default thesis-online). Ctrl-C stops.",
+    )
+    add_zenoh_args(
+        p,
+        listen_help="endpoint to listen on (rarely needed); repeatable",
+        connect_help="endpoint of the pair's hub: the run's --listen endpoint or a router "
+        "(e.g. tls/127.0.0.1:7447); repeatable",
+    )
+    add_security_args(p)
+    add_scenario_args(p, "thesis-online")
+    p.add_argument(
+        "--host", default="127.0.0.1", help="address the WebSocket serves on (default 127.0.0.1)"
+    )
+    p.add_argument("--port", type=int, default=8765, help="WebSocket port (default 8765)")
+    p.add_argument(
+        "--wait",
+        type=float,
+        default=30.0,
+        help="seconds to wait for the hub to come up (default 30)",
+    )
+    p.add_argument(
+        "--for",
+        dest="seconds",
+        type=float,
+        metavar="SECONDS",
+        help="stop after this many seconds (default: until Ctrl-C)",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from common.cliargs import scenario_from_args, security_from_args
+    from common.errors import ConfigError, RendezvousError
+    from common.factory import arm_from_scenario, objective_from_scenario
+    from common.pki import read_secret
+    from common.transport import ZenohBus, open_with_retry, zenoh_config
+    from coordinator.live import LiveServer
+    from coordinator.viewer import PairViewer
+
+    if not 0 <= args.port < 65536:
+        raise ConfigError(f"--port {args.port}: not a TCP port")
+    if not args.wait > 0:
+        raise ConfigError("--wait must be > 0")
+    if args.seconds is not None and not args.seconds > 0:
+        raise ConfigError("--for must be > 0")
+    if not (args.connect or args.listen or args.zenoh_config):
+        raise ConfigError("give the pair's hub: --connect ENDPOINT (or --zenoh-config FILE)")
+    sec = security_from_args(args, "viewer")
+    sc = scenario_from_args(args)
+    arm = arm_from_scenario(sc)
+    secret = None
+    if args.keys is not None and (args.keys / args.pair / "pair.key").is_file():
+        secret = read_secret(args.keys / args.pair / "pair.key")
+
+    def conf():
+        return zenoh_config(args.listen, args.connect, args.zenoh_config, "client", sec)
+
+    conf()  # a bad endpoint or file: one line now, not after the wait
+    try:
+        live = LiveServer(sc, arm, args.port, args.host, name=f"rendezvous {args.pair}")
+    except OSError as exc:
+        raise RendezvousError(exc.strerror) from None
+    try:
+        bus = open_with_retry(ZenohBus, conf, args.wait, "view")
+    except RendezvousError:
+        live.close()
+        raise
+    viewer = PairViewer(bus, args.pair, sc, arm, objective_from_scenario(sc), live, secret)
+    check = "messages checked with the pair's key" if secret else "messages not authenticated"
+    print(
+        f"viewing pair {args.pair} on {live.url} ({check}); Foxglove: Open connection → "
+        "Foxglove WebSocket",
+        file=sys.stderr,
+        flush=True,
+    )
+    t_end = None if args.seconds is None else time.monotonic() + args.seconds
+    try:
+        while t_end is None or time.monotonic() < t_end:
+            time.sleep(0.1)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        bus.close()
+        live.close()
+    dropped = ", ".join(f"{k}: {v}" for k, v in viewer.rejected.items()) or "none"
+    print(
+        f"heard {viewer.heard} states, published {viewer.published} ticks; dropped: {dropped}",
+        file=sys.stderr,
+    )
+    return 0

@@ -1,0 +1,127 @@
+"""``rendezvous view``: a pair's robots seen from its Zenoh keys by a plain subscriber —
+a run started anywhere on the network — served live over Foxglove's WebSocket protocol
+(:class:`~coordinator.live.LiveServer`). The viewer only subscribes: it declares no
+publisher, no token, no queryable on the robots' keys (and the hub's access control
+lets the ``viewer`` identity do nothing else).
+
+A row is published once both robots' states of the same tick are heard. Each state
+carries the velocities its robot applied during the last tick, so the commands shown
+are the applied ones; the task errors are to the final targets (``z_f``, ``φ_d``) — the
+coordinator's profile ``z_d(t)`` is not on the network.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from common.arm.task import task_state
+from common.auth import AuthError, Envelope, peek
+from common.base.models import diff_drive_wheels
+from common.keys import Keys
+from common.messages import ArmState, BaseState, DecodeError, decode
+from common.recording import Row
+
+__all__ = ["PairViewer"]
+
+WINDOW = 256  # ticks kept waiting for the other robot's state of the same tick
+
+
+class PairViewer:
+    """Hear pair ``pair`` on ``bus`` and publish its rows on ``live``. ``secret``: the
+    pair's message key when the operator has it (then forged or replayed messages are
+    dropped as the robots drop them); None: envelopes are read unverified."""
+
+    def __init__(self, bus, pair: str, sc, arm, objective, live, secret: bytes | None = None):
+        self.keys, self.sc, self.arm, self.objective, self.live = (
+            Keys(pair),
+            sc,
+            arm,
+            objective,
+            live,
+        )
+        self.env = Envelope(secret) if secret is not None else None
+        self.dt = float(sc.sim.dt)
+        self.z_f, self.phi_d = float(sc.task.z_f), float(sc.task.phi_d)
+        self.lock = threading.Lock()
+        self.pending: dict = {"arm": {}, "base": {}}
+        self.last_seq: dict = {}
+        self.epoch = None
+        self.heard = self.published = 0
+        self.rejected: dict = {}
+        self.switched = False
+        for role, cls in (("arm", ArmState), ("base", BaseState)):
+            bus.subscribe(self.keys.state(role), self._on(role, cls))
+
+    def _reject(self, reason: str) -> None:
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+    def _open(self, key: str, payload: bytes):
+        try:
+            epoch, seq, body = self.env.open(key, payload) if self.env else peek(payload)
+        except AuthError as exc:
+            self._reject(str(exc))
+            return None
+        last = self.last_seq.get(key)
+        if last is not None and last[0] == epoch and seq <= last[1]:
+            self._reject("replayed")
+            return None
+        self.last_seq[key] = (epoch, seq)
+        return epoch, body
+
+    def _on(self, role: str, cls):
+        nq = self.arm.nq if role == "arm" else None
+
+        def callback(key: str, payload: bytes) -> None:
+            with self.lock:
+                opened = self._open(key, payload)
+                if opened is None:
+                    return
+                epoch, body = opened
+                try:
+                    msg = decode(body, cls, nq)
+                except DecodeError as exc:
+                    self._reject(f"malformed: {exc}")
+                    return
+                if epoch != self.epoch:  # a new session: start over
+                    self.epoch, self.switched = epoch, False
+                    self.pending = {"arm": {}, "base": {}}
+                self.heard += 1
+                mine, other = self.pending[role], self.pending["base" if role == "arm" else "arm"]
+                if msg.tick in other:
+                    pair = {role: msg, ("base" if role == "arm" else "arm"): other.pop(msg.tick)}
+                    self._publish(pair["arm"], pair["base"])
+                else:
+                    mine[msg.tick] = msg
+                    while len(mine) > WINDOW:
+                        mine.pop(min(mine))
+
+        return callback
+
+    def _publish(self, a: ArmState, b: BaseState) -> None:
+        q = np.array(a.q, float)
+        ts = task_state(self.arm, q)
+        v, w = float(b.v), float(b.w)
+        wheels = diff_drive_wheels(v, w, self.sc.base.wheel_radius, self.sc.base.track)
+        r = Row(
+            t=a.tick * self.dt,
+            q=q,
+            qdot=np.array(a.qdot, float),
+            p_e=ts.p,
+            a_e=ts.ae,
+            H=float(self.objective.value(self.arm, ts)),
+            base=np.array(b.pose, float),
+            v=v,
+            omega=w,
+            steer=float(b.steer),
+            wheels=np.asarray(wheels, float),
+            z_error=self.z_f - ts.z,
+            phi_error=self.phi_d - ts.phi,
+            phase=int(b.phase),
+        )
+        switched = r.phase == 2
+        meeting = ts.p[:2] if switched and not self.switched else None
+        self.switched = switched
+        self.live.publish(r, switched, meeting)
+        self.published += 1

@@ -1,0 +1,212 @@
+"""Live views and the replay, tested as a user meets them: ``run --live`` and
+``rendezvous view`` through a client speaking Foxglove's WebSocket protocol, the 3D
+replay through a real headless Chromium."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import common.scene  # noqa: F401  (first: it selects offscreen EGL for mujoco)
+from common.transport import free_port
+
+pytest.importorskip("websockets", reason="the test client speaks WebSocket")
+pytest.importorskip("mcap_protobuf.decoder", reason="mcap-protobuf-support decodes the schemas")
+from tests.foxglove_client import collect
+
+PY = sys.executable
+JOINTS, POSE = "/arm/joint_states", "/base/pose"
+
+
+def rv(*args) -> list[str]:
+    return [PY, "-m", "coordinator.cli", *args]
+
+
+def _wait_file(path: Path, timeout=60.0) -> None:
+    end = time.monotonic() + timeout
+    while not path.exists():
+        assert time.monotonic() < end, f"{path} was not written"
+        time.sleep(0.1)
+
+
+def _assert_match(got, run_dir: Path) -> int:
+    """Every joint state and base pose heard equals the trajectory's row of its tick."""
+    T = np.load(run_dir / "trajectory.npz")
+    dt = float(T["t"][1] - T["t"][0])
+    for t_ns, m in got[JOINTS]:
+        k = round(t_ns * 1e-9 / dt)
+        assert np.array_equal([j.position for j in m.joints], T["q"][k]), k
+    for t_ns, m in got[POSE]:
+        k = round(t_ns * 1e-9 / dt)
+        assert [m.pose.position.x, m.pose.position.y] == T["base"][k, :2].tolist(), k
+    return len(got[JOINTS])
+
+
+def test_run_live_serves_the_run_over_foxglove_websocket(tmp_path):
+    port = free_port()
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        rv("run", "online", "--clock", "wall", "--set", "sim.duration=3", "--live", str(port),
+           "--no-plots", "--out", str(out)),
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        channels, got = collect(f"ws://127.0.0.1:{port}", [JOINTS, POSE, "/phase"], 30)
+        assert proc.wait(timeout=60) == 0, proc.stderr.read()
+    finally:
+        proc.kill()
+    assert {"/tf", JOINTS, POSE, "/scene", "/robot_description", "/arm/command"} <= set(channels)
+    assert channels[JOINTS]["schemaName"] == "foxglove.JointStates"
+    _wait_file(out / "summary.json")
+    heard = _assert_match(got, out)
+    assert heard >= 200, heard  # 301 ticks at 100 Hz; the client connects during start-up
+
+
+@pytest.fixture
+def keys(tmp_path):
+    from coordinator.cli import main
+
+    d = tmp_path / "keys"
+    assert main(["keys", str(d), "--pair", "v1"]) == 0
+    return d
+
+
+def test_view_joins_a_secured_pair_and_serves_what_it_hears(tmp_path, keys):
+    hub, port = free_port(), free_port()
+    viewer = subprocess.Popen(
+        rv("view", "--pair", "v1", "--keys", str(keys), "--connect", f"tls/127.0.0.1:{hub}",
+           "--port", str(port), "--for", "60"),
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    result = {}
+
+    def listen():
+        result["v"] = collect(f"ws://127.0.0.1:{port}", [JOINTS, POSE], 50,
+                              until=lambda g: len(g[JOINTS]) >= 1801)  # fmt: skip
+
+    client = threading.Thread(target=listen)
+    client.start()
+    out = tmp_path / "run"
+    try:
+        time.sleep(1.0)  # the client subscribed before the run starts
+        run = subprocess.run(
+            rv("run", "offline", "--keys", str(keys), "--pair", "v1", "--listen",
+               f"tls/127.0.0.1:{hub}", "--no-plots", "--out", str(out)),
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert run.returncode == 0, run.stderr
+        client.join(timeout=60)
+    finally:
+        viewer.terminate()
+        viewer.wait(timeout=20)
+    err = viewer.stderr.read()
+    assert "messages checked with the pair's key" in err, err
+    channels, got = result["v"]
+    assert channels[POSE]["schemaName"] == "foxglove.PoseInFrame"
+    assert _assert_match(got, out) == 1801  # lockstep: every tick of the 18 s run
+
+
+class _SpyBus:
+    """Records what the viewer declares on the network."""
+
+    def __init__(self):
+        self.subs, self.other = {}, []
+
+    def subscribe(self, key, callback):
+        self.subs[key] = callback
+
+    def __getattr__(self, name):  # publisher, token, queryable, query, watch ...
+        self.other.append(name)
+        return lambda *a, **k: None
+
+
+class _Live:
+    def __init__(self):
+        self.rows = []
+
+    def publish(self, r, switched=False, meeting=None):
+        self.rows.append(r)
+
+
+def test_the_viewer_only_subscribes_and_drops_forged_or_replayed_states():
+    from common.auth import Envelope
+    from common.factory import arm_from_scenario, objective_from_scenario
+    from common.messages import ArmState, BaseState, encode
+    from common.scenario import load_scenario
+    from coordinator.viewer import PairViewer
+
+    sc = load_scenario("thesis-online")
+    arm = arm_from_scenario(sc)
+    bus, live = _SpyBus(), _Live()
+    secret = b"k" * 32
+    PairViewer(bus, "v2", sc, arm, objective_from_scenario(sc), live, secret)
+    assert bus.other == [] and sorted(bus.subs) == ["rendezvous/v2/arm/state",
+                                                     "rendezvous/v2/base/state"]  # fmt: skip
+    good, forged = Envelope(secret), Envelope(b"x" * 32)
+    a_key, b_key = "rendezvous/v2/arm/state", "rendezvous/v2/base/state"
+    arm_msg = encode(ArmState("arm", 1, 5, 0, tuple(sc.arm.q0), (0.0,) * 7))
+    base_msg = encode(BaseState("base", 1, 5, 0, (1.0, 2.0, 0.5)))
+    bus.subs[a_key](a_key, forged.seal(a_key, 7, 1, arm_msg))
+    bus.subs[b_key](b_key, good.seal(b_key, 7, 1, base_msg))
+    assert live.rows == []  # the forged arm state was dropped
+    bus.subs[a_key](a_key, good.seal(a_key, 7, 2, arm_msg))
+    assert len(live.rows) == 1 and live.rows[0].t == pytest.approx(0.05)
+    assert live.rows[0].base.tolist() == [1.0, 2.0, 0.5]
+    bus.subs[a_key](a_key, good.seal(a_key, 7, 2, arm_msg))  # replayed
+    bus.subs[b_key](b_key, good.seal(b_key, 7, 1, base_msg))  # replayed
+    assert len(live.rows) == 1
+
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium for a headless browser")
+def test_replay_draws_both_robots_in_a_real_browser(tmp_path):
+    from PIL import Image
+
+    from coordinator.cli import main
+
+    run_dir = tmp_path / "run"
+    assert main(["simulate", "online", "--no-plots", "--out", str(run_dir), "--json"]) == 0
+    port = free_port()
+    server = subprocess.Popen(rv("replay", str(run_dir), "--port", str(port)),
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    shot = tmp_path / "replay.png"
+    try:
+        url = f"http://127.0.0.1:{port}/"
+        lines = []
+        reader = threading.Thread(target=lambda: lines.extend(iter(server.stdout.readline, "")))
+        reader.daemon = True
+        reader.start()
+        end = time.monotonic() + 60
+        while not any(url in ln for ln in lines):
+            assert time.monotonic() < end and server.poll() is None, lines
+            time.sleep(0.1)
+        with tempfile.TemporaryDirectory() as profile:
+            subprocess.run(
+                [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                 "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", f"--user-data-dir={profile}",
+                 "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
+                 "--window-size=1000,700", "--virtual-time-budget=15000",
+                 f"--screenshot={shot}", f"http://127.0.0.1:{port}/"],
+                capture_output=True, timeout=120, check=True,
+            )  # fmt: skip
+    finally:
+        server.terminate()
+        server.wait(timeout=20)
+    img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    img[:200, 640:] = 255  # the control panel (top right) is not the scene
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    orange = (r > 170) & (g > 50) & (g < 150) & (b < 80)  # the iiwa's links
+    blue = (b > 140) & (r < 110) & (g < 150)  # the base's chassis
+    assert orange.sum() > 300, orange.sum()
+    assert blue.sum() > 300, blue.sum()
