@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from common.arm.plan import PlanResult
 from common.controllers import Command
 from common.netconfig import make_link
-from common.plant import ArmPlant, BasePlant
+from common.plant import ArmPlant, BasePlant, SimulatedArm
 from common.policies import ArmHalf, BaseHalf, CentralUnit, CommandInbox, Stamped
 from common.recorder import Recorder, Trajectory
 from common.robots import make_arm_plant, make_base_plant, measured
@@ -92,6 +92,11 @@ def _ticks(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant):
 
 def _plain(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> None:
     ctl = st.controller
+    if rec.listener is None and isinstance(arm, SimulatedArm):
+        from common import fastsim
+
+        if fastsim.applies(st) is None and fastsim.run(st, rec, arm.safety):
+            return  # the compiled kernel ran every tick
     for i, _, q, pose, ts in _ticks(st, rec, arm, base):
         cmd = ctl.step(i, q, pose, ts)
         rec.command(i, cmd, ts)

@@ -4,6 +4,7 @@ same process (never as timed assertions in tests)."""
 from __future__ import annotations
 
 import json
+import sys
 import time
 
 import numpy as np
@@ -107,6 +108,30 @@ def bench_simulate(repeat: int = 3) -> dict:
             "real_time_factor": res.summary.t_final / t,
             "step_cost_ratio_to_baseline": (t / steps) / fk,
         }
+    from common import fastsim
+
+    load_s = fastsim.load()  # the one-time load (or compile), reported apart
+    compiled_runs = {}
+    for variant in ("thesis", "improved"):
+        sc = load_scenario("thesis-online", overrides=["sim.compiled=true"])
+        t, res = _best(lambda sc=sc, v=variant: simulate(sc, "online", variant=v), repeat)
+        numpy_t, _ = _best(
+            lambda v=variant: simulate(load_scenario("thesis-online"), "online", variant=v), repeat
+        )
+        steps = res.summary.steps
+        compiled_runs[f"thesis-online {variant}, compiled"] = {
+            "scheme": "online",
+            "simulated_s": res.summary.t_final,
+            "wall_s": t,
+            "steps": steps,
+            "steps_per_s": steps / t,
+            "real_time_factor": res.summary.t_final / t,
+            "step_cost_ratio_to_baseline": (t / steps) / fk,
+            "numpy_wall_s": numpy_t,
+            "speedup_vs_numpy": numpy_t / t,
+        }
+    out["runs"].update(compiled_runs)
+    out["compiled_load_s"] = load_s
     physics = load_scenario("thesis-online", overrides=['sim.plant="mujoco"'])
     simulate(physics, "online")  # warm-up
     t, res = _best(lambda: simulate(physics, "online"), repeat)
@@ -121,8 +146,12 @@ def bench_simulate(repeat: int = 3) -> dict:
         "step_cost_ratio_to_baseline": (t / res.summary.steps) / fk,
         "wall_ratio_to_kinematic": t / kin["wall_s"],
     }
-    out["target"] = "thesis-online (30 s) in <= 0.3 s wall (>= 100x real time)"
-    out["target_met"] = out["runs"]["thesis-online"]["wall_s"] <= 0.3
+    fast = [r for k, r in out["runs"].items() if k.endswith("compiled")]
+    out["target"] = (
+        "thesis-online (30 s) compiled in <= 30 ms wall (>= 1000x real time) and >= 8x the "
+        "numpy path"
+    )
+    out["target_met"] = all(r["wall_s"] <= 0.03 and r["speedup_vs_numpy"] >= 8 for r in fast)
     return out
 
 
@@ -155,14 +184,22 @@ def bench_plants() -> dict:
             else:
                 xy, head = s.rendezvous.xy_distance, s.rendezvous.heading_error
             ph = s.physics or {}
-            rows.append({
-                "run": label, "plant": plant, "z_error": s.arm.z_error,
-                "phi_error": s.arm.phi_error, "xy": xy, "heading": head,
-                "time_to_rendezvous": s.metrics.time_to_rendezvous, "met": s.metrics.met,
-                "torque_ratio": ph.get("arm_torque_ratio_max"),
-                "slip": ph.get("wheel_slip_peak"), "wall_s": wall,
-                "real_time_factor": s.t_final / wall,
-            })  # fmt: skip
+            rows.append(
+                {
+                    "run": label,
+                    "plant": plant,
+                    "z_error": s.arm.z_error,
+                    "phi_error": s.arm.phi_error,
+                    "xy": xy,
+                    "heading": head,
+                    "time_to_rendezvous": s.metrics.time_to_rendezvous,
+                    "met": s.metrics.met,
+                    "torque_ratio": ph.get("arm_torque_ratio_max"),
+                    "slip": ph.get("wheel_slip_peak"),
+                    "wall_s": wall,
+                    "real_time_factor": s.t_final / wall,
+                }
+            )
     return {"benchmark": "plants", "baseline": "kinematic", "rows": rows}
 
 
@@ -181,8 +218,10 @@ def _print_plants(out: dict) -> None:
             f"{r['xy'] * 1e3:.2f} | {r['heading']:.1e} | {ttr} | {'yes' if r['met'] else 'NO'} | "
             f"{tq} | {slip} | {r['real_time_factor']:.0f} |"
         )
-    print("base xy: offline the base's distance to its planned goal, online the base–end-"
-          "effector distance (b = 5 mm by design); met: within 1 cm and 0.02 rad")  # fmt: skip
+    print(
+        "base xy: offline the base's distance to its planned goal, online the base–end-"
+        "effector distance (b = 5 mm by design); met: within 1 cm and 0.02 rad"
+    )
 
 
 def _print_simulate(out: dict) -> None:
@@ -191,18 +230,30 @@ def _print_simulate(out: dict) -> None:
         f"(task_state) = {out['baseline_us']:.1f} µs"
     )
     print(
-        f"{'scenario':<28} {'simulated':>9} {'wall':>9} {'steps/s':>9} {'× real time':>12} "
+        f"{'scenario':<34} {'simulated':>9} {'wall':>9} {'steps/s':>9} {'× real time':>12} "
         f"{'step / baseline':>16}"
     )
     for name, r in out["runs"].items():
         print(
-            f"{name:<28} {r['simulated_s']:>7.1f} s {r['wall_s']:>7.3f} s {r['steps_per_s']:>9.0f} "
+            f"{name:<34} {r['simulated_s']:>7.1f} s {r['wall_s']:>7.3f} s {r['steps_per_s']:>9.0f} "
             f"{r['real_time_factor']:>11.0f}x {r['step_cost_ratio_to_baseline']:>15.1f}x"
         )
+    for name, r in out["runs"].items():
+        if "speedup_vs_numpy" in r:
+            print(
+                f"{name}: {r['speedup_vs_numpy']:.1f}x the numpy path ({r['numpy_wall_s']:.3f} s) "
+                "in the same process"
+            )
+    print(
+        f"compiled kernel: loaded in {out['compiled_load_s']:.2f} s once per process (not in "
+        "the times above; compiled once per installation)"
+    )
     ph = out["runs"].get("thesis-online, mujoco plant")
     if ph is not None:
-        print(f"physics plant: {ph['wall_ratio_to_kinematic']:.1f}x the kinematic plant's wall "
-              f"time ({ph['real_time_factor']:.0f}x real time; target >= 20x)")  # fmt: skip
+        print(
+            f"physics plant: {ph['wall_ratio_to_kinematic']:.1f}x the kinematic plant's wall "
+            f"time ({ph['real_time_factor']:.0f}x real time; target >= 20x)"
+        )
     print(f"target: {out['target']} ({'met' if out['target_met'] else 'not met'})")
 
 
@@ -423,5 +474,21 @@ def run(args) -> int:
             print(json.dumps(out))
         else:
             _print_run(out)
+        return 0
+    if args.target == "pairs":
+        from coordinator.bench_pairs import bench_pairs, print_pairs
+
+        try:
+            counts = tuple(int(x) for x in args.pairs.split(","))
+        except ValueError:
+            raise ConfigError(f"--pairs: comma-separated counts, got {args.pairs!r}") from None
+        if not counts or min(counts) < 1 or not args.window > 0:
+            raise ConfigError("--pairs needs counts >= 1 and --window > 0")
+        log = (lambda m: None) if args.json else (lambda m: print(m, file=sys.stderr, flush=True))
+        out = bench_pairs(counts, args.window, log)
+        if args.json:
+            print(json.dumps(out))
+        else:
+            print_pairs(out)
         return 0
     raise ConfigError(f"unknown benchmark {args.target!r}")

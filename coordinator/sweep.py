@@ -13,7 +13,6 @@ import csv
 import itertools
 import json
 import math
-import multiprocessing as mp
 import sys
 import time
 from dataclasses import dataclass
@@ -117,27 +116,30 @@ def _progress(done: int, total: int, t0: float, stream=sys.stderr) -> None:
     stream.flush()
 
 
-def run_sweep(grid: SweepGrid, workers: int = 2, progress=True) -> list[dict]:
-    """All the grid's runs, ``workers`` processes at a time; rows in grid order."""
+def run_sweep(
+    grid: SweepGrid, workers: int = 2, progress=True, scheduler: str | None = None, runner=None
+) -> list[dict]:
+    """All the grid's runs, ``workers`` local processes at a time or on the Dask cluster
+    at ``scheduler``; rows in grid order, a run that failed (after its retries) as a row
+    with its ``error``. ``runner``: what runs one job (default :func:`_run_one`)."""
+    from coordinator.sweep_exec import run_jobs
+
     jobs = grid.jobs()
     t0 = time.perf_counter()
-    rows: list = [None] * len(jobs)
-    # not fork: a process that has threads (a Zenoh session, BLAS) can deadlock its children
-    ctx = mp.get_context("forkserver" if sys.platform == "linux" else "spawn")
-    with ctx.Pool(processes=max(1, workers)) as pool:
-        for done, (k, row) in enumerate(
-            pool.imap_unordered(_indexed, [(k, (job, grid)) for k, job in enumerate(jobs)]), 1
-        ):
-            rows[k] = row
-            if progress:
-                _progress(done, len(jobs), t0)
+    done = 0
+
+    def on_done():
+        nonlocal done
+        done += 1
+        if progress:
+            _progress(done, len(jobs), t0)
+
+    rows = run_jobs(jobs, grid, runner or _run_one, workers, scheduler, on_done=on_done)
+    ok = next((r for r in rows if "error" not in r), None)
+    keys = [*(ok or jobs[0]), "error"]
+    rows = [{k: r.get(k) for k in keys} for r in rows]  # one set of columns, failed or not
     _add_ratios(rows)
     return rows
-
-
-def _indexed(item):
-    k, args = item
-    return k, _run_one(args)
 
 
 def _add_ratios(rows: list[dict]) -> None:
@@ -146,11 +148,11 @@ def _add_ratios(rows: list[dict]) -> None:
     base = {
         (r["scheme"], r["mode"], r["estimator"], r["seed"]): r["time_to_rendezvous"]
         for r in rows
-        if r["delay_ms"] == 0 and r["drop"] == 0
+        if r["delay_ms"] == 0 and r["drop"] == 0 and r.get("error") is None
     }
     for r in rows:
         b = base.get((r["scheme"], r["mode"], r["estimator"], r["seed"]))
-        ttr = r["time_to_rendezvous"]
+        ttr = r.get("time_to_rendezvous")
         r["ttr_ratio"] = ttr / b if (ttr is not None and b) else None
 
 
@@ -178,6 +180,8 @@ def _key(r) -> tuple:
 def _groups(rows):
     g: dict = {}
     for r in rows:
+        if r.get("error") is not None:
+            continue
         g.setdefault((r["scheme"], r["mode"], r["estimator"], r["delay_ms"], r["drop"]), []).append(
             r
         )
@@ -212,6 +216,11 @@ def markdown(rows: list[dict]) -> str:
             f"| {scheme} | {mode} | {est} | {delay:g} | {drop:g} | {met}/{len(rs)} | "
             f"{fmt(fx, 1e3)} | {fmt(ttr)} | {fmt(ratio, 1.0, 3)} | {fmt(tr, 1e3)} |"
         )
+    failed = [r for r in rows if r.get("error") is not None]
+    if failed:
+        lines.append("")
+        lines.append(f"{len(failed)} run(s) failed after their retries:")
+        lines += [f"- {run_name(r)}: {r['error']}" for r in failed]
     return "\n".join(lines) + "\n"
 
 
@@ -288,6 +297,9 @@ def heatmaps(rows: list[dict], out: Path) -> list[str]:
     import matplotlib.pyplot as plt
 
     files = []
+    rows = [r for r in rows if r.get("error") is None]  # failed runs: listed in table.md
+    if not rows:
+        return files
     delays = sorted({r["delay_ms"] for r in rows})
     drops = sorted({r["drop"] for r in rows})
     for scheme in sorted({r["scheme"] for r in rows}):

@@ -54,6 +54,19 @@ def register(sub) -> None:
         "rendezvous, peak joint torque against the iiwa's limits, wheel slip, real-time "
         "factor.",
     )
+    b = bsub.add_parser(
+        "pairs",
+        help="how many pairs run at 100 Hz through one router, CPU per process",
+        description="Start one secured router and N pairs (a coordinator and two agents "
+        "each, every process a client of the router) running the online scheme under the "
+        "wall clock at 100 Hz, for each N of --pairs; print missed deadlines, tick jitter "
+        "and the CPU of each kind of process (from /proc, over --window seconds of steady "
+        "running), the per-pair cost against N = 1 as the baseline. Linux only.",
+    )
+    b.add_argument("--pairs", default="1,2,4,8", help="pair counts (default 1,2,4,8)")
+    b.add_argument(
+        "--window", type=float, default=5.0, help="seconds of steady running measured (default 5)"
+    )
     for b in bsub.choices.values():
         b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
         b.set_defaults(func=run)

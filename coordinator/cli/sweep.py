@@ -46,7 +46,20 @@ def register(sub) -> None:
         "--variant", choices=VARIANTS, default="improved", help="online variant (default improved)"
     )
     add_set_arg(p, "scenario override for every run (repeatable)")
-    p.add_argument("--workers", type=int, default=2, help="parallel processes (default 2)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="parallel local processes (default 2; ignored with --scheduler)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run the grid on a Dask distributed cluster (e.g. tcp://10.0.0.5:8786, started "
+        "with 'dask scheduler' and 'dask worker ADDRESS' on each machine, each with this "
+        "package installed); the rows are the same as locally (every run seeded by its grid "
+        "point); a run that raises is retried twice, then reported with its error",
+    )
     p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/)")
     p.add_argument("--no-plots", action="store_true", help="skip the heatmaps")
     p.add_argument(
@@ -105,9 +118,14 @@ def run(args) -> int:
     if args.record:
         grid = replace(grid, record=str((out / "runs").resolve()))
     if not args.json:
-        print(f"sweep: {n} runs on {args.workers} workers -> {out}", file=sys.stderr)
+        where = (
+            f"the Dask cluster at {args.scheduler}"
+            if args.scheduler
+            else (f"{args.workers} workers")
+        )
+        print(f"sweep: {n} runs on {where} -> {out}", file=sys.stderr)
     t0 = time.perf_counter()
-    rows = run_sweep(grid, args.workers, progress=not args.json)
+    rows = run_sweep(grid, args.workers, progress=not args.json, scheduler=args.scheduler)
     files = write_table(rows, out)
     if not args.no_plots:
         files["heatmaps"] = heatmaps(rows, out)
@@ -116,5 +134,8 @@ def run(args) -> int:
         print(json.dumps({**result, "rows": rows}))
     else:
         print((out / "table.md").read_text(), end="")
+        failed = sum(r["error"] is not None for r in rows)
         print(f"{n} runs in {result['wall_s']:.1f} s; table and heatmaps in {out}")
-    return 0
+        if failed:
+            print(f"rendezvous: {failed} run(s) failed (listed in table.md)", file=sys.stderr)
+    return 1 if any(r["error"] is not None for r in rows) else 0

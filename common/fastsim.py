@@ -1,0 +1,155 @@
+"""The in-process online scheme as one compiled kernel (numba), the way the planner's
+iteration is (:mod:`common.arm.fastplan`): the arm's task state, H and its exact
+gradient, law (4.23) and the improved variant's hold, the base's tracking and
+rotation, both kinematic plants within their ``[safety]`` limits, and the recorder's
+rows — every tick of a run in one call.
+
+It runs with ``sim.compiled = true``, where the numpy path runs nothing it does not: the
+online scheme with no network in the loop, the kinematic plant, a unicycle or
+differential-drive base, the manipulability objective with its exact gradient, joint
+limits ``none`` or ``clamp``. Everything else runs the numpy path — the reference, and
+the default, because it is bit-for-bit what a lockstep distributed run computes tick by
+tick. The two agree to rounding (the tests: the arm's arrays to 1e-12; the base where
+the reference itself amplifies a 1e-15 m change of its start, no more than that).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["LOAD_S", "applies", "load", "run"]
+
+_RUN = None
+LOAD_S = 0.0
+"""Seconds the first use in this process spent loading (or compiling) the kernel."""
+
+
+def applies(st) -> str | None:
+    """None when the compiled run takes this set-up, else why not."""
+    from common.arm import fastplan
+    from common.arm.objectives import Manipulability
+
+    sc = st.sc
+    if not sc.sim.compiled:
+        return "sim.compiled is false"
+    if not st.online:
+        return "the offline scheme runs the numpy path"
+    if not st.network.plain:
+        return "a network in the loop runs the numpy path"
+    if sc.sim.plant != "kinematic":
+        return "the physics plant runs the numpy path"
+    if st.base_model not in ("unicycle", "diff-drive"):
+        return f"base model {st.base_model}"
+    if type(st.objective) is not Manipulability or st.objective.gradient != "exact":
+        return "objective other than manipulability with the exact gradient"
+    if st.limits_mode not in ("none", "clamp"):
+        return f"joint limits {st.limits_mode}"
+    if not fastplan.available() or fastplan.chain_data(st.arm) is None:
+        return "numba is not installed, or the arm is not a serial revolute chain"
+    return None
+
+
+def _compiled_before() -> bool:
+    cache = Path(__file__).parent / "__pycache__"
+    return any(cache.glob("_fastsim_kernels.online_run-*.nbi"))
+
+
+def load() -> float:
+    """Load the kernel now; the seconds it took (0 once loaded)."""
+    global _RUN, LOAD_S
+    if _RUN is not None:
+        return 0.0
+    if not _compiled_before():
+        print(
+            "rendezvous: compiling the simulation kernel (numba), once per installation, "
+            "≈ 15 s ...",
+            file=sys.stderr,
+            flush=True,
+        )
+    t0 = time.perf_counter()
+    from common._fastsim_kernels import online_run, warm_up
+
+    warm_up()
+    _RUN = online_run
+    LOAD_S = time.perf_counter() - t0
+    return LOAD_S
+
+
+def _gains(st) -> np.ndarray:
+    ctl, sc = st.controller, st.sc
+    p, s = ctl.gains, sc.safety
+    return np.array(
+        (
+            p.phi_d,
+            p.K[0],
+            p.K[1],
+            p.k_H,
+            p.b,
+            p.k_y,
+            p.k_theta,
+            p.r_min,
+            p.switch_qdot,
+            p.switch_distance,
+            *p.task_K,
+            p.task_damping,
+            p.v_max,
+            p.omega_max,
+            ctl.dt,
+            sc.task.z_f,
+            s.refuse_factor,
+            s.v_max,
+            s.omega_max,
+            s.accel_max,
+            s.refuse_factor,
+        ),
+        dtype=float,
+    )
+
+
+def run(st, rec, arm_limits) -> bool:
+    """Fill recorder ``rec`` with the whole run of set-up ``st`` (the arm plant's
+    ``[safety]`` limits: ``arm_limits``); False when the kernel met a case it leaves
+    to the numpy path (a singular task Jacobian: nothing is kept)."""
+    from common.arm import fastplan
+
+    load()
+    ctl, T, arm = st.controller, rec.T, st.arm
+    placements, axes, ee = fastplan.chain_data(arm)
+    chain = (placements, axes, ee, np.asarray(arm.idx, np.int64))
+    bounds = st.limits if st.limits is not None else arm_limits.q_bounds
+    clamp = bounds is not None
+    if bounds is None:
+        bounds = (np.zeros(arm.nq), np.zeros(arm.nq))
+    n = ctl.n_steps
+    phase = np.ones(n + 1, dtype=np.int64)
+    out = (T.q, T.qdot, T.p_e, T.a_e, T.H, T.base, T.v, T.omega, T.z_error, T.phi_error, phase)
+    flags = np.array((n, st.variant == "improved", clamp), dtype=np.int64)
+    code, k_switch, hx, hy, theta_d = _RUN(
+        np.asarray(arm.q0, float),
+        np.asarray(st.sc.base.start, float),
+        chain,
+        (np.ascontiguousarray(ctl.zd), np.ascontiguousarray(ctl.zdd)),
+        _gains(st),
+        flags,
+        np.asarray(arm_limits.qdot_max, float),
+        (np.asarray(bounds[0], float), np.asarray(bounds[1], float)),
+        out,
+    )
+    if code != 0:
+        return False
+    T.phase[:] = phase
+    T.steer[:] = 0.0
+    radius, track = st.sc.base.wheel_radius, st.sc.base.track
+    T.wheels[:, 0] = (T.v + 0.5 * T.omega * track) / radius
+    T.wheels[:, 1] = (T.v - 0.5 * T.omega * track) / radius
+    rec.rows = n + 1
+    if k_switch >= 0:
+        ctl.switched, ctl.t_switch, ctl.hold_xy = True, k_switch * ctl.dt, np.array((hx, hy))
+    ctl.theta_d_prev = theta_d
+    if rec.progress is not None:
+        rec.progress(n, n)
+    return True

@@ -1,0 +1,77 @@
+"""The compiled online run (common.fastsim) against the numpy path, its reference."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from common.scenario import load_scenario
+from common.sim import simulate
+from common.setup import setup
+
+pytest.importorskip("numba", reason="the compiled kernel needs numba")
+
+ARM = ("q", "qdot", "p_e", "a_e", "H", "z_error", "phi_error")
+
+
+def _run(overrides, variant, compiled):
+    sc = load_scenario(
+        "thesis-online", overrides=[*overrides, f"sim.compiled={str(compiled).lower()}"]
+    )
+    return simulate(sc, "online", variant=variant)
+
+
+def _diff(a, b, key) -> np.ndarray:
+    d = np.abs(np.asarray(getattr(a, key), float) - np.asarray(getattr(b, key), float))
+    return d.reshape(len(d), -1).max(axis=1)
+
+
+@pytest.fixture(scope="module")
+def envelope():
+    """How much the numpy path itself moves when the base starts 1e-15 m elsewhere: the
+    base's saturated, chattering turn (t ≈ 3.7–4.3 s) amplifies it ≈ 10⁶ times."""
+    ref = _run([], "improved", False)
+    start = list(load_scenario("thesis-online").base.start)
+    start[1] += 1e-15
+    moved = _run([f"base.start=[{start[0]!r}, {start[1]!r}, {start[2]!r}]"], "improved", False)
+    return {k: _diff(ref.trajectory, moved.trajectory, k) for k in ("base", "v", "omega", "wheels")}
+
+
+@pytest.mark.parametrize("variant", ["thesis", "improved"])
+@pytest.mark.parametrize(
+    "extra", [[], ['arm_control.joint_limits="clamp"'], ['base.model="diff-drive"']]
+)
+def test_the_compiled_run_equals_the_numpy_path(variant, extra, envelope):
+    fast, ref = _run(extra, variant, True), _run(extra, variant, False)
+    for key in ARM:  # the arm: rounding only
+        assert _diff(fast.trajectory, ref.trajectory, key).max() <= 1e-12, key
+    for key in ("t", "phase", "steer"):
+        np.testing.assert_array_equal(getattr(fast.trajectory, key), getattr(ref.trajectory, key))
+    for key in ("base", "v", "omega", "wheels"):
+        d = _diff(fast.trajectory, ref.trajectory, key)
+        # no more than what the reference does with a 1e-15 m change of its start
+        assert np.all(d <= 10 * envelope[key] + 1e-12), (key, float(d.max()))
+        assert d[-1] <= 1e-12, key  # and the end is the same to rounding
+    fs, rs = fast.summary, ref.summary
+    assert fs.rendezvous.t_switch == rs.rendezvous.t_switch
+    assert fs.rendezvous.success == rs.rendezvous.success
+    assert abs(fs.rendezvous.xy_distance - rs.rendezvous.xy_distance) <= 1e-12
+    assert fs.metrics.time_to_rendezvous == rs.metrics.time_to_rendezvous
+
+
+def test_the_reference_is_the_default_and_the_kernel_says_where_it_applies():
+    from common import fastsim
+
+    sc = load_scenario("thesis-online")
+    assert sc.sim.compiled is False
+    assert fastsim.applies(setup(sc, "online")) == "sim.compiled is false"
+    on = load_scenario("thesis-online", overrides=["sim.compiled=true"])
+    assert fastsim.applies(setup(on, "online")) is None
+    off = load_scenario("thesis-offline", overrides=["sim.compiled=true"])
+    assert "offline" in fastsim.applies(setup(off, "offline"))
+    net = load_scenario("thesis-online", overrides=["sim.compiled=true", "faults.drop=0.1"])
+    assert "network" in fastsim.applies(setup(net, "online"))
+    fd = load_scenario(
+        "thesis-online", overrides=["sim.compiled=true", 'objective.gradient="finite-difference"']
+    )
+    assert "objective" in fastsim.applies(setup(fd, "online"))
