@@ -282,6 +282,98 @@ def online_run(q0, pose0, chain, zref, g, flags, qdot_max, bounds, out):
     return 0, k_switch, hold_x, hold_y, theta_d_prev
 
 
+@_njit
+def _sincos_over(gm):
+    if abs(gm) < 1e-6:
+        return 1.0 - (2.0 / 3.0) * gm * gm
+    return math.sin(gm) * math.cos(gm) / gm
+
+
+@_njit
+def offline_run(q0, pose0, chain, zref, g, flags, qdot_max, bounds, target, out):
+    """The whole offline run (laws 1 and 2, unicycle pose regulation 4.39) of ``n =
+    flags[0]`` ticks into ``out`` (as :func:`online_run`); ``flags = [n, law (1
+    task-space, 2 z-nullspace), clamp]``; ``target = (qa_f, p_f, goal, base gains [k1,
+    k2, k3, ω max, arrive_xy, arrive_heading, k_z, k_q])``. Returns ``(code, arrived)``."""
+    placements, axes, ee, idx = chain
+    n_steps, law, clamp = flags[0], flags[1], flags[2] != 0
+    qa_f, p_f, goal, bg = target
+    zd_arr, zdd_arr = zref
+    QD, H, V, W, PHASE = out[1], out[4], out[6], out[7], out[10]
+    n = idx.size
+    q = q0.copy()
+    x, y, th = pose0[0], pose0[1], pose0[2]
+    v_applied, atan_prev, arrived = 0.0, 0.0, False
+    J = np.zeros((6, n))
+    p = np.zeros(3)
+    R = np.zeros((3, 3))
+    grad = np.zeros(n)
+    pose = np.zeros(3)
+    for i in range(n_steps + 1):
+        pose[0], pose[1], pose[2] = x, y, th
+        _kin(q, placements, axes, ee, idx, J, p, R)
+        ax, ay, _, r, z, phi = _record_state(i, q, pose, p, R, out, zref, g, i == n_steps)
+        mu = _mu_grad(J, grad)
+        if mu < 0.0:
+            return 1, arrived
+        H[i] = mu
+        if i == n_steps:
+            PHASE[i] = PHASE[i - 1] if i > 0 else 1
+            break
+        zd, zdd = zd_arr[i], zdd_arr[i]
+        if law == 1:
+            A1 = np.zeros(n)
+            if r > 0.0:
+                for k in range(n):
+                    A1[k] = (ay / r) * J[3, k] - (ax / r) * J[4, k]
+            ok, qd = _task_space(J, A1, p, z, phi, p_f[0], p_f[1], zd, zdd, g)
+            if not ok:
+                return 1, arrived
+        else:  # law 2 (4.33): Jz⁺ (żd + kz ez) + kq (I − Jz⁺Jz)(qf − q)
+            n2 = 0.0
+            for k in range(n):
+                n2 += J[2, k] * J[2, k]
+            qd = np.zeros(n)
+            null = np.zeros(n)
+            dot = 0.0
+            for k in range(n):
+                null[k] = bg[7] * (qa_f[k] - q[idx[k]])
+                dot += J[2, k] * null[k]
+            for k in range(n):
+                jp = J[2, k] / n2 if n2 > 0.0 else 0.0
+                qd[k] = jp * (zdd + bg[6] * (zd - z)) + null[k] - jp * dot
+        # the base: pose regulation (4.39), |ω| saturated, latched at the goal
+        if not arrived and bg[4] > 0.0:
+            near = math.hypot(x - goal[0], y - goal[1]) < bg[4]
+            arrived = near and abs(_wrap(th - goal[2])) < bg[5]
+        if arrived:
+            v, w = 0.0, 0.0
+        else:
+            ex, ey = x - goal[0], y - goal[1]
+            rho = math.hypot(ex, ey)
+            a = atan_prev + _wrap(math.atan2(ey, ex) - atan_prev)
+            gm = a - th + math.pi
+            delta = gm + th - goal[2]
+            v = bg[0] * rho * math.cos(gm)
+            w = _clip(bg[1] * gm + bg[0] * _sincos_over(gm) * (gm + bg[2] * delta), bg[3])
+            atan_prev = a
+        qdot = np.zeros(q.size)
+        for k in range(n):
+            qdot[idx[k]] = qd[k]
+        QD[i] = qdot
+        V[i], W[i], PHASE[i] = v, w, 1
+        qdot = _arm_safety(qdot, qdot_max, g[AREF])
+        q = q + qdot * g[DT]
+        if clamp:
+            for k in range(q.size):
+                q[k] = min(max(q[k], bounds[0][k]), bounds[1][k])
+        va, wa = _base_safety(v, w, v_applied, g)
+        v_applied = va
+        h = th + 0.5 * wa * g[DT]
+        x, y, th = x + va * math.cos(h) * g[DT], y + va * math.sin(h) * g[DT], th + wa * g[DT]
+    return 0, arrived
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) the signature the simulation uses."""
     q = np.zeros(2)

@@ -1,13 +1,14 @@
-"""The in-process online scheme as one compiled kernel (numba), the way the planner's
+"""The in-process schemes as one compiled kernel (numba), the way the planner's
 iteration is (:mod:`common.arm.fastplan`): the arm's task state, H and its exact
-gradient, law (4.23) and the improved variant's hold, the base's tracking and
-rotation, both kinematic plants within their ``[safety]`` limits, and the recorder's
-rows — every tick of a run in one call.
+gradient, law (4.23) and the improved variant's hold (online) or laws 1 and 2 and the
+pose regulation (offline, after the plan), the base's controllers, both kinematic
+plants within their ``[safety]`` limits, and the recorder's rows — every tick of a run
+in one call.
 
-It runs with ``sim.compiled = true``, where the numpy path runs nothing it does not: the
-online scheme with no network in the loop, the kinematic plant, a unicycle or
-differential-drive base, the manipulability objective with its exact gradient, joint
-limits ``none`` or ``clamp``. Everything else runs the numpy path — the reference, and
+It runs with ``sim.compiled = true``, where the numpy path runs nothing it does not: no
+network in the loop, the kinematic plant, a unicycle or differential-drive base, the
+manipulability objective (online with its exact gradient), offline arm laws 1 and 2,
+joint limits ``none`` or ``clamp``. Everything else runs the numpy path — the reference, and
 the default, because it is bit-for-bit what a lockstep distributed run computes tick by
 tick. The two agree to rounding (the tests: the arm's arrays to 1e-12; the base where
 the reference itself amplifies a 1e-15 m change of its start, no more than that).
@@ -36,16 +37,16 @@ def applies(st) -> str | None:
     sc = st.sc
     if not sc.sim.compiled:
         return "sim.compiled is false"
-    if not st.online:
-        return "the offline scheme runs the numpy path"
+    if not st.online and st.arm_law not in ("task-space", "z-nullspace"):
+        return f"offline arm law {st.arm_law} (the kernel runs laws 1 and 2)"
     if not st.network.plain:
         return "a network in the loop runs the numpy path"
     if sc.sim.plant != "kinematic":
         return "the physics plant runs the numpy path"
     if st.base_model not in ("unicycle", "diff-drive"):
         return f"base model {st.base_model}"
-    if type(st.objective) is not Manipulability or st.objective.gradient != "exact":
-        return "objective other than manipulability with the exact gradient"
+    if type(st.objective) is not Manipulability or (st.online and st.objective.gradient != "exact"):
+        return "objective other than manipulability (online: with the exact gradient)"
     if st.limits_mode not in ("none", "clamp"):
         return f"joint limits {st.limits_mode}"
     if not fastplan.available() or fastplan.chain_data(st.arm) is None:
@@ -71,20 +72,20 @@ def load() -> float:
             flush=True,
         )
     t0 = time.perf_counter()
-    from common._fastsim_kernels import online_run, warm_up
+    from common._fastsim_kernels import offline_run, online_run, warm_up
 
     warm_up()
-    _RUN = online_run
+    _RUN = {"online": online_run, "offline": offline_run}
     LOAD_S = time.perf_counter() - t0
     return LOAD_S
 
 
 def _gains(st) -> np.ndarray:
+    """The packed gains of the kernels (the index names of common._fastsim_kernels)."""
     ctl, sc = st.controller, st.sc
     p, s = ctl.gains, sc.safety
-    return np.array(
-        (
-            p.phi_d,
+    if st.online:
+        law = (
             p.K[0],
             p.K[1],
             p.k_H,
@@ -94,26 +95,44 @@ def _gains(st) -> np.ndarray:
             p.r_min,
             p.switch_qdot,
             p.switch_distance,
-            *p.task_K,
-            p.task_damping,
-            p.v_max,
-            p.omega_max,
-            ctl.dt,
-            sc.task.z_f,
-            s.refuse_factor,
-            s.v_max,
-            s.omega_max,
-            s.accel_max,
-            s.refuse_factor,
-        ),
-        dtype=float,
+        )
+        limits = (p.v_max, p.omega_max)
+    else:  # the offline laws read φd, the task-space gains and the plants' limits here
+        law, limits = (0.0,) * 9, (0.0, p.omega_max)
+    packed = (
+        p.phi_d,
+        *law,
+        *p.task_K,
+        p.task_damping,
+        *limits,
+        ctl.dt,
+        sc.task.z_f,
+        s.refuse_factor,
+        s.v_max,
+        s.omega_max,
+        s.accel_max,
+        s.refuse_factor,
+    )
+    return np.array(packed, dtype=float)
+
+
+def _offline_target(st) -> tuple:
+    """``(qa_f, p_f, goal, [k1, k2, k3, ω max, arrive_xy, arrive_heading, k_z, k_q])``."""
+    ctl = st.controller
+    p = ctl.gains
+    base = (*p.k, p.omega_max, p.arrive_xy, p.arrive_heading, p.k_z, p.k_q)
+    return (
+        np.asarray(ctl.qa_f, float),
+        np.asarray(ctl.plan.p_f, float),
+        np.asarray(ctl.goal, float),
+        np.array(base, dtype=float),
     )
 
 
 def run(st, rec, arm_limits) -> bool:
     """Fill recorder ``rec`` with the whole run of set-up ``st`` (the arm plant's
     ``[safety]`` limits: ``arm_limits``); False when the kernel met a case it leaves
-    to the numpy path (a singular task Jacobian: nothing is kept)."""
+    to the numpy path (a singular task Jacobian: nothing of it is kept)."""
     from common.arm import fastplan
 
     load()
@@ -127,29 +146,43 @@ def run(st, rec, arm_limits) -> bool:
     n = ctl.n_steps
     phase = np.ones(n + 1, dtype=np.int64)
     out = (T.q, T.qdot, T.p_e, T.a_e, T.H, T.base, T.v, T.omega, T.z_error, T.phi_error, phase)
-    flags = np.array((n, st.variant == "improved", clamp), dtype=np.int64)
-    code, k_switch, hx, hy, theta_d = _RUN(
+    mode = (st.variant == "improved") if st.online else (1 if st.arm_law == "task-space" else 2)
+    args = (
         np.asarray(arm.q0, float),
         np.asarray(st.sc.base.start, float),
         chain,
         (np.ascontiguousarray(ctl.zd), np.ascontiguousarray(ctl.zdd)),
         _gains(st),
-        flags,
+        np.array((n, mode, clamp), dtype=np.int64),
         np.asarray(arm_limits.qdot_max, float),
         (np.asarray(bounds[0], float), np.asarray(bounds[1], float)),
-        out,
     )
+    if not st.online:
+        code, arrived = _RUN["offline"](*args, _offline_target(st), out)
+        if code != 0:
+            return False
+        ctl.arrived = bool(arrived)
+        _finish(st, rec, phase)
+        return True
+    code, k_switch, hx, hy, theta_d = _RUN["online"](*args, out)
     if code != 0:
         return False
+    if k_switch >= 0:
+        ctl.switched, ctl.t_switch, ctl.hold_xy = True, k_switch * ctl.dt, np.array((hx, hy))
+    ctl.theta_d_prev = theta_d
+    _finish(st, rec, phase)
+    return True
+
+
+def _finish(st, rec, phase) -> None:
+    """What the kernel leaves to numpy: the phase, steering and wheel speeds (the same
+    element-wise arithmetic as the recorder's), the row count, the progress."""
+    T, n = rec.T, st.controller.n_steps
     T.phase[:] = phase
     T.steer[:] = 0.0
     radius, track = st.sc.base.wheel_radius, st.sc.base.track
     T.wheels[:, 0] = (T.v + 0.5 * T.omega * track) / radius
     T.wheels[:, 1] = (T.v - 0.5 * T.omega * track) / radius
     rec.rows = n + 1
-    if k_switch >= 0:
-        ctl.switched, ctl.t_switch, ctl.hold_xy = True, k_switch * ctl.dt, np.array((hx, hy))
-    ctl.theta_d_prev = theta_d
     if rec.progress is not None:
         rec.progress(n, n)
-    return True

@@ -112,14 +112,17 @@ def bench_simulate(repeat: int = 3) -> dict:
 
     load_s = fastsim.load()  # the one-time load (or compile), reported apart
     compiled_runs = {}
-    for variant in ("thesis", "improved"):
-        sc = load_scenario("thesis-online", overrides=["sim.compiled=true"])
-        t, res = _best(lambda sc=sc, v=variant: simulate(sc, "online", variant=v), repeat)
-        numpy_t, _ = _best(
-            lambda v=variant: simulate(load_scenario("thesis-online"), "online", variant=v), repeat
-        )
+    for name, scheme, variant in (
+        ("thesis-offline", "offline", "thesis"),
+        ("thesis-online thesis", "online", "thesis"),
+        ("thesis-online improved", "online", "improved"),
+    ):
+        sc = load_scenario(f"thesis-{scheme}", overrides=["sim.compiled=true"])
+        ref = load_scenario(f"thesis-{scheme}")
+        t, res = _best(lambda sc=sc, s=scheme, v=variant: simulate(sc, s, variant=v), repeat)
+        numpy_t, _ = _best(lambda r=ref, s=scheme, v=variant: simulate(r, s, variant=v), repeat)
         steps = res.summary.steps
-        compiled_runs[f"thesis-online {variant}, compiled"] = {
+        compiled_runs[f"{name}, compiled"] = {
             "scheme": "online",
             "simulated_s": res.summary.t_final,
             "wall_s": t,

@@ -1,4 +1,4 @@
-"""The compiled online run (common.fastsim) against the numpy path, its reference."""
+"""The compiled runs (common.fastsim) against the numpy path, their reference."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from common.scenario import load_scenario
-from common.sim import simulate
 from common.setup import setup
+from common.sim import simulate
 
 pytest.importorskip("numba", reason="the compiled kernel needs numba")
 
@@ -59,6 +59,26 @@ def test_the_compiled_run_equals_the_numpy_path(variant, extra, envelope):
     assert fs.metrics.time_to_rendezvous == rs.metrics.time_to_rendezvous
 
 
+@pytest.mark.parametrize("law", ["z-nullspace", "task-space"])
+@pytest.mark.parametrize(
+    "extra", [[], ['base.model="diff-drive"'], ["base_control.arrive_xy=0.002"]]
+)
+def test_the_compiled_offline_run_equals_the_numpy_path(law, extra):
+    runs = [
+        simulate(
+            load_scenario("thesis-offline", overrides=[*extra, f"sim.compiled={c}"]),
+            "offline",
+            arm_law=law,
+        )
+        for c in ("true", "false")
+    ]
+    fast, ref = (r.trajectory for r in runs)
+    for key, want in ref.to_dict().items():  # no chattering here: everything to rounding
+        assert np.max(np.abs(np.asarray(getattr(fast, key), float) - want)) <= 1e-12, key
+    assert runs[0].summary.rendezvous.success == runs[1].summary.rendezvous.success
+    assert runs[0].summary.metrics.time_to_rendezvous == runs[1].summary.metrics.time_to_rendezvous
+
+
 def test_the_reference_is_the_default_and_the_kernel_says_where_it_applies():
     from common import fastsim
 
@@ -68,7 +88,9 @@ def test_the_reference_is_the_default_and_the_kernel_says_where_it_applies():
     on = load_scenario("thesis-online", overrides=["sim.compiled=true"])
     assert fastsim.applies(setup(on, "online")) is None
     off = load_scenario("thesis-offline", overrides=["sim.compiled=true"])
-    assert "offline" in fastsim.applies(setup(off, "offline"))
+    assert fastsim.applies(setup(off, "offline")) is None
+    assert "law redundancy" in fastsim.applies(setup(off, "offline", arm_law="redundancy"))
+    assert "car" in fastsim.applies(setup(off, "offline", base_model="car"))
     net = load_scenario("thesis-online", overrides=["sim.compiled=true", "faults.drop=0.1"])
     assert "network" in fastsim.applies(setup(net, "online"))
     fd = load_scenario(
