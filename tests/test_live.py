@@ -177,7 +177,7 @@ def test_replay_draws_both_robots_in_a_real_browser(tmp_path):
     run_dir = tmp_path / "run"
     assert main(["simulate", "online", "--no-plots", "--out", str(run_dir), "--json"]) == 0
     port = free_port()
-    server = subprocess.Popen(rv("replay", str(run_dir), "--port", str(port)),
+    server = subprocess.Popen(rv("replay", str(run_dir), "--port", str(port), "--at", "20"),
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
     shot = tmp_path / "replay.png"
     try:
