@@ -374,6 +374,46 @@ def offline_run(q0, pose0, chain, zref, g, flags, qdot_max, bounds, target, out)
     return 0, arrived
 
 
+@_njit
+def online_arm_step(q, chain, zd, zdd, g, hold):
+    """One tick of the online arm (OnlineController.arm_step) at full ``q``: ``hold =
+    (on, x, y)`` the agreed point once switched (improved variant). Returns ``(ok, qd
+    (active), H or −1, px, py, θ, vx, vy, θ̇d, ‖q̇‖, r)``; ok False: the numpy path
+    decides (singular, or JᵀJ not positive)."""
+    placements, axes, ee, idx = chain
+    n = idx.size
+    J = np.zeros((6, n))
+    p = np.zeros(3)
+    R = np.zeros((3, 3))
+    grad = np.zeros(n)
+    _kin(q, placements, axes, ee, idx, J, p, R)
+    ax, ay, az = R[0, 2], R[1, 2], R[2, 2]
+    r = math.hypot(ax, ay)
+    z, phi = p[2], math.atan2(r, -az)
+    A0 = J[2].copy()
+    A1 = np.zeros(n)
+    if r > 0.0:
+        for k in range(n):
+            A1[k] = (ay / r) * J[3, k] - (ax / r) * J[4, k]
+    H = -1.0
+    if hold[0] != 0.0:
+        ok, qd = _task_space(J, A1, p, z, phi, hold[1], hold[2], zd, zdd, g)
+    else:
+        H = _mu_grad(J, grad)
+        ok, qd = _redundancy(A0, A1, grad, z, phi, zd, zdd, g)
+        ok = ok and H >= 0.0
+    vx = vy = theta_dot = nrm2 = 0.0
+    for k in range(n):
+        vx += J[0, k] * qd[k]
+        vy += J[1, k] * qd[k]
+        nrm2 += qd[k] * qd[k]
+    if r != 0.0:
+        for k in range(n):
+            aw = ax * J[3, k] + ay * J[4, k] + az * J[5, k]
+            theta_dot += ((J[5, k] - az * aw) / (r * r)) * qd[k]
+    return (ok, qd, H, p[0], p[1], math.atan2(ay, ax), vx, vy, theta_dot, math.sqrt(nrm2), r)
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) the signature the simulation uses."""
     q = np.zeros(2)

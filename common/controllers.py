@@ -281,12 +281,27 @@ class OnlineController:
         self.t_switch: float | None = None
         self.hold_xy: np.ndarray | None = None
         self.gains = OnlineGains.from_scenario(sc)
+        self.kernel = None  # the compiled tick (sim.compiled): common.fastsim.OnlineArmKernel
+        if sc.sim.compiled:
+            from common.fastsim import OnlineArmKernel
+
+            self.kernel = OnlineArmKernel.maybe(sc, arm, objective, self.gains, self.dt)
 
     def arm_step(self, i: int, q: np.ndarray, ts, hold_xy=None):
         """The arm's law at tick ``i``; ``hold_xy``: the agreed meeting point once the
         base switched (improved variant). Returns ``(full q̇, H or None, info)``."""
         p = self.gains
         H = None
+        if self.kernel is not None:
+            hold = hold_xy if self.improved else None
+            ok, qd, H, px, py, th, vx, vy, tdot, nrm, r = self.kernel(
+                q, self.zd[i], self.zdd[i], hold
+            )
+            if ok:
+                qdot = np.zeros_like(q)
+                qdot[self.arm.idx] = qd
+                info = EndEffectorInfo(px, py, th, vx, vy, tdot, nrm, r >= p.r_min)
+                return qdot, (None if hold is not None else H), info
         if self.improved and hold_xy is not None:
             qd = law_task_space(
                 ts, hold_xy, self.zd[i], self.zdd[i], p.phi_d, p.task_K, p.task_damping

@@ -72,10 +72,10 @@ def load() -> float:
             flush=True,
         )
     t0 = time.perf_counter()
-    from common._fastsim_kernels import offline_run, online_run, warm_up
+    from common._fastsim_kernels import offline_run, online_arm_step, online_run, warm_up
 
     warm_up()
-    _RUN = {"online": online_run, "offline": offline_run}
+    _RUN = {"online": online_run, "offline": offline_run, "online_arm_step": online_arm_step}
     LOAD_S = time.perf_counter() - t0
     return LOAD_S
 
@@ -114,6 +114,63 @@ def _gains(st) -> np.ndarray:
         s.refuse_factor,
     )
     return np.array(packed, dtype=float)
+
+
+def online_gains(p, sc, dt: float) -> np.ndarray:
+    """The packed gains of the online kernels from :class:`~common.controllers.OnlineGains`."""
+    law = (p.K[0], p.K[1], p.k_H, p.b, p.k_y, p.k_theta, p.r_min, p.switch_qdot, p.switch_distance)
+    s = sc.safety
+    packed = (
+        p.phi_d,
+        *law,
+        *p.task_K,
+        p.task_damping,
+        p.v_max,
+        p.omega_max,
+        dt,
+        sc.task.z_f,
+        s.refuse_factor,
+        s.v_max,
+        s.omega_max,
+        s.accel_max,
+        s.refuse_factor,
+    )
+    return np.array(packed, dtype=float)
+
+
+class OnlineArmKernel:
+    """The online arm's tick (:meth:`~common.controllers.OnlineController.arm_step`)
+    compiled, for the runs with a network in the loop (in process and over Zenoh):
+    ``kernel(q, zd, żd, hold_xy)`` → ``(ok, q̇ active, H, px, py, θ, vx, vy, θ̇d, ‖q̇‖,
+    r)``; ``ok`` False leaves the tick to the numpy path."""
+
+    def __init__(self, sc, arm, gains, dt: float):
+        from common.arm import fastplan
+
+        load()
+        placements, axes, ee = fastplan.chain_data(arm)
+        self.chain = (placements, axes, ee, np.asarray(arm.idx, np.int64))
+        self.g = online_gains(gains, sc, dt)
+        self.fn = _RUN["online_arm_step"]
+        self._free = np.zeros(3)
+
+    @classmethod
+    def maybe(cls, sc, arm, objective, gains, dt: float):
+        """The kernel when ``sim.compiled`` is true and it applies, else None."""
+        from common.arm import fastplan
+        from common.arm.objectives import Manipulability
+
+        if not sc.sim.compiled or type(objective) is not Manipulability:
+            return None
+        if objective.gradient != "exact" or not fastplan.available():
+            return None
+        if fastplan.chain_data(arm) is None:
+            return None
+        return cls(sc, arm, gains, dt)
+
+    def __call__(self, q, zd: float, zdd: float, hold_xy=None):
+        hold = self._free if hold_xy is None else np.array((1.0, hold_xy[0], hold_xy[1]))
+        return self.fn(np.asarray(q, float), self.chain, float(zd), float(zdd), self.g, hold)
 
 
 def _offline_target(st) -> tuple:

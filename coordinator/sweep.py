@@ -55,6 +55,7 @@ def _run_one(args) -> dict:
     from common.sim import simulate
 
     ov = [
+        "sim.compiled=true",  # the compiled arm tick: statistics, not bit-for-bit replays
         *grid.overrides,
         f'network.mode="{job["mode"]}"',
         f'network.estimator="{job["estimator"]}"',

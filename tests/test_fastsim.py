@@ -97,3 +97,27 @@ def test_the_reference_is_the_default_and_the_kernel_says_where_it_applies():
         "thesis-online", overrides=["sim.compiled=true", 'objective.gradient="finite-difference"']
     )
     assert "objective" in fastsim.applies(setup(fd, "online"))
+
+
+@pytest.mark.parametrize("variant", ["thesis", "improved"])
+@pytest.mark.parametrize(
+    "net",
+    [
+        ['network.mode="decentralized"', "faults.delay=0.1", "faults.drop=0.3"],
+        ["faults.delay=0.2", "faults.drop=0.3", 'network.estimator="kf"'],
+    ],
+)
+def test_the_compiled_tick_in_networked_runs_follows_the_numpy_path(variant, net):
+    """With a network in the loop the compiled arm tick replaces the numpy one tick by
+    tick: the same run to rounding (bounded as above), the same switch and outcome."""
+    fast = simulate(
+        load_scenario("thesis-online", overrides=[*net, "sim.compiled=true"]),
+        "online",
+        variant=variant,
+    )
+    ref = simulate(load_scenario("thesis-online", overrides=net), "online", variant=variant)
+    assert fast.summary.rendezvous.t_switch == ref.summary.rendezvous.t_switch
+    assert fast.summary.rendezvous.success == ref.summary.rendezvous.success
+    for key in ("q", "p_e", "z_error", "phi_error"):
+        assert _diff(fast.trajectory, ref.trajectory, key).max() <= 1e-9, key
+    assert abs(fast.summary.metrics.final_xy_error - ref.summary.metrics.final_xy_error) <= 1e-9
