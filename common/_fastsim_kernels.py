@@ -172,6 +172,45 @@ def _base_safety(v, w, v_prev, g):
 
 
 @_njit
+def _advance(q, qdot, x, y, th, v, w, v_applied, qdot_max, bounds, clamp, g):
+    """Both kinematic plants one tick on, within their drivers' limits
+    (:class:`~common.plant.SimulatedArm`, :class:`~common.plant.SimulatedBase`)."""
+    qdot = _arm_safety(qdot, qdot_max, g[AREF])
+    q = q + qdot * g[DT]
+    if clamp:
+        for k in range(q.size):
+            q[k] = min(max(q[k], bounds[0][k]), bounds[1][k])
+    va, wa = _base_safety(v, w, v_applied, g)
+    h = th + 0.5 * wa * g[DT]
+    return q, x + va * math.cos(h) * g[DT], y + va * math.sin(h) * g[DT], th + wa * g[DT], va
+
+
+@_njit
+def _online_base(x, y, th, ee, theta_d_prev, switched, improved, g):
+    """:meth:`~common.controllers.OnlineController.base_step` without the switch test:
+    ``ee = (px, py, θ, vx, vy, θ̇d, commanded)``; returns ``(v, ω, θd)``."""
+    px, py, theta, vx, vy, theta_dot, commanded = ee
+    td = theta_d_prev + _wrap(theta - theta_d_prev)
+    if commanded:
+        theta_d = td
+    else:
+        theta_d = theta_d_prev if improved else 0.0
+    c, s = math.cos(th), math.sin(th)
+    ux = vx + g[KY] * (px - (x + g[B] * c))
+    uy = vy + g[KY] * (py - (y + g[B] * s))
+    v, w = c * ux + s * uy, (-s * ux + c * uy) / g[B]
+    if switched:
+        tdd = theta_dot if commanded else 0.0
+        if not improved:
+            v, w = 0.0, tdd + g[KTH] * (theta_d - th)
+        elif commanded:
+            v, w = 0.0, tdd + g[KTH] * (_wrap(theta_d - th) - 0.0)
+        else:
+            v, w = 0.0, 0.0
+    return _clip(v, g[VMAX]), _clip(w, g[OMAX]), theta_d
+
+
+@_njit
 def _record_state(i, q, pose, p, R, out, zref, g, last):
     Q, PE, AE, BASE, ZE, PHE = out[0], out[2], out[3], out[5], out[8], out[9]
     ax, ay, az = R[0, 2], R[1, 2], R[2, 2]
@@ -240,45 +279,21 @@ def online_run(q0, pose0, chain, zref, g, flags, qdot_max, bounds, out):
                 aw = ax * J[3, k] + ay * J[4, k] + az * J[5, k]
                 theta_dot += ((J[5, k] - az * aw) / (r * r)) * qd[k]
         px, py = p[0], p[1]
-        commanded = r >= g[RMIN]
-        # the base's controller (OnlineController.base_step)
-        td = theta_d_prev + _wrap(math.atan2(ay, ax) - theta_d_prev)
-        if commanded:
-            theta_d = td
-        else:
-            theta_d = theta_d_prev if improved else 0.0
-        theta_d_prev = theta_d
-        c, s = math.cos(th), math.sin(th)
-        ux = vx + g[KY] * (px - (x + g[B] * c))
-        uy = vy + g[KY] * (py - (y + g[B] * s))
-        v, w = c * ux + s * uy, (-s * ux + c * uy) / g[B]
+        # the base's controller (OnlineController.base_step): the switch, then the law
         dist = math.hypot(px - x - g[B] * math.cos(th), py - y - g[B] * math.sin(th))
         if not switched and math.sqrt(nrm2) < g[SW_QD] and dist < g[SW_D]:
             switched, k_switch, hold_x, hold_y = True, i, px, py
-        if switched:
-            tdd = theta_dot if commanded else 0.0
-            if not improved:
-                v, w = 0.0, tdd + g[KTH] * (theta_d - th)
-            elif commanded:
-                v, w = 0.0, tdd + g[KTH] * (_wrap(theta_d - th) - 0.0)
-            else:
-                v, w = 0.0, 0.0
-        v, w = _clip(v, g[VMAX]), _clip(w, g[OMAX])
+        info = (px, py, math.atan2(ay, ax), vx, vy, theta_dot, r >= g[RMIN])
+        v, w, theta_d_prev = _online_base(x, y, th, info, theta_d_prev, switched, improved, g)
         qdot = np.zeros(q.size)
         for k in range(n):
             qdot[idx[k]] = qd[k]
         QD[i] = qdot
         V[i], W[i], PHASE[i] = v, w, 2 if switched else 1
         # the plants, within their drivers' limits
-        qdot = _arm_safety(qdot, qdot_max, g[AREF])
-        q = q + qdot * g[DT]
-        if clamp:
-            for k in range(q.size):
-                q[k] = min(max(q[k], bounds[0][k]), bounds[1][k])
-        va, wa = _base_safety(v, w, v_applied, g)
-        v_applied = va
-        h = th + 0.5 * wa * g[DT]
-        x, y, th = x + va * math.cos(h) * g[DT], y + va * math.sin(h) * g[DT], th + wa * g[DT]
+        q, x, y, th, v_applied = _advance(
+            q, qdot, x, y, th, v, w, v_applied, qdot_max, bounds, clamp, g
+        )
     return 0, k_switch, hold_x, hold_y, theta_d_prev
 
 
@@ -362,15 +377,9 @@ def offline_run(q0, pose0, chain, zref, g, flags, qdot_max, bounds, target, out)
             qdot[idx[k]] = qd[k]
         QD[i] = qdot
         V[i], W[i], PHASE[i] = v, w, 1
-        qdot = _arm_safety(qdot, qdot_max, g[AREF])
-        q = q + qdot * g[DT]
-        if clamp:
-            for k in range(q.size):
-                q[k] = min(max(q[k], bounds[0][k]), bounds[1][k])
-        va, wa = _base_safety(v, w, v_applied, g)
-        v_applied = va
-        h = th + 0.5 * wa * g[DT]
-        x, y, th = x + va * math.cos(h) * g[DT], y + va * math.sin(h) * g[DT], th + wa * g[DT]
+        q, x, y, th, v_applied = _advance(
+            q, qdot, x, y, th, v, w, v_applied, qdot_max, bounds, clamp, g
+        )
     return 0, arrived
 
 

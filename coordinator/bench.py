@@ -4,7 +4,6 @@ same process (never as timed assertions in tests)."""
 from __future__ import annotations
 
 import json
-import sys
 import time
 
 import numpy as np
@@ -75,6 +74,40 @@ def bench_plan(sc, repeat: int = 5) -> dict:
     }
 
 
+def _compiled_rows(out: dict, fk: float, repeat: int) -> float:
+    """The compiled kernel's rows of ``bench simulate``, each with the numpy path's time
+    in the same process; returns the kernel's one-time load."""
+    from common import fastsim
+    from common.scenario import load_scenario
+    from common.sim import simulate
+
+    load_s = fastsim.load()  # the one-time load (or compile), reported apart
+    compiled_runs = {}
+    for name, scheme, variant in (
+        ("thesis-offline", "offline", "thesis"),
+        ("thesis-online thesis", "online", "thesis"),
+        ("thesis-online improved", "online", "improved"),
+    ):
+        sc = load_scenario(f"thesis-{scheme}", overrides=["sim.compiled=true"])
+        ref = load_scenario(f"thesis-{scheme}")
+        t, res = _best(lambda sc=sc, s=scheme, v=variant: simulate(sc, s, variant=v), repeat)
+        numpy_t, _ = _best(lambda r=ref, s=scheme, v=variant: simulate(r, s, variant=v), repeat)
+        steps = res.summary.steps
+        compiled_runs[f"{name}, compiled"] = {
+            "scheme": "online",
+            "simulated_s": res.summary.t_final,
+            "wall_s": t,
+            "steps": steps,
+            "steps_per_s": steps / t,
+            "real_time_factor": res.summary.t_final / t,
+            "step_cost_ratio_to_baseline": (t / steps) / fk,
+            "numpy_wall_s": numpy_t,
+            "speedup_vs_numpy": numpy_t / t,
+        }
+    out["runs"].update(compiled_runs)
+    return load_s
+
+
 def bench_simulate(repeat: int = 3) -> dict:
     """Wall time of the thesis's offline (18 s) and online (30 s) simulations."""
     import timeit
@@ -108,33 +141,7 @@ def bench_simulate(repeat: int = 3) -> dict:
             "real_time_factor": res.summary.t_final / t,
             "step_cost_ratio_to_baseline": (t / steps) / fk,
         }
-    from common import fastsim
-
-    load_s = fastsim.load()  # the one-time load (or compile), reported apart
-    compiled_runs = {}
-    for name, scheme, variant in (
-        ("thesis-offline", "offline", "thesis"),
-        ("thesis-online thesis", "online", "thesis"),
-        ("thesis-online improved", "online", "improved"),
-    ):
-        sc = load_scenario(f"thesis-{scheme}", overrides=["sim.compiled=true"])
-        ref = load_scenario(f"thesis-{scheme}")
-        t, res = _best(lambda sc=sc, s=scheme, v=variant: simulate(sc, s, variant=v), repeat)
-        numpy_t, _ = _best(lambda r=ref, s=scheme, v=variant: simulate(r, s, variant=v), repeat)
-        steps = res.summary.steps
-        compiled_runs[f"{name}, compiled"] = {
-            "scheme": "online",
-            "simulated_s": res.summary.t_final,
-            "wall_s": t,
-            "steps": steps,
-            "steps_per_s": steps / t,
-            "real_time_factor": res.summary.t_final / t,
-            "step_cost_ratio_to_baseline": (t / steps) / fk,
-            "numpy_wall_s": numpy_t,
-            "speedup_vs_numpy": numpy_t / t,
-        }
-    out["runs"].update(compiled_runs)
-    out["compiled_load_s"] = load_s
+    out["compiled_load_s"] = _compiled_rows(out, fk, repeat)
     physics = load_scenario("thesis-online", overrides=['sim.plant="mujoco"'])
     simulate(physics, "online")  # warm-up
     t, res = _best(lambda: simulate(physics, "online"), repeat)
@@ -149,7 +156,11 @@ def bench_simulate(repeat: int = 3) -> dict:
         "step_cost_ratio_to_baseline": (t / res.summary.steps) / fk,
         "wall_ratio_to_kinematic": t / kin["wall_s"],
     }
-    fast = [r for k, r in out["runs"].items() if k.endswith("compiled")]
+    fast = [
+        r
+        for k, r in out["runs"].items()
+        if k.startswith("thesis-online") and k.endswith("compiled")
+    ]
     out["target"] = (
         "thesis-online (30 s) compiled in <= 30 ms wall (>= 1000x real time) and >= 8x the "
         "numpy path"
@@ -478,20 +489,8 @@ def run(args) -> int:
         else:
             _print_run(out)
         return 0
-    if args.target == "pairs":
-        from coordinator.bench_pairs import bench_pairs, print_pairs
+    if args.target in ("pairs", "sweep"):
+        from coordinator.bench_scale import run_target
 
-        try:
-            counts = tuple(int(x) for x in args.pairs.split(","))
-        except ValueError:
-            raise ConfigError(f"--pairs: comma-separated counts, got {args.pairs!r}") from None
-        if not counts or min(counts) < 1 or not args.window > 0:
-            raise ConfigError("--pairs needs counts >= 1 and --window > 0")
-        log = (lambda m: None) if args.json else (lambda m: print(m, file=sys.stderr, flush=True))
-        out = bench_pairs(counts, args.window, log)
-        if args.json:
-            print(json.dumps(out))
-        else:
-            print_pairs(out)
-        return 0
+        return run_target(args)
     raise ConfigError(f"unknown benchmark {args.target!r}")

@@ -67,6 +67,15 @@ def register(sub) -> None:
     b.add_argument(
         "--window", type=float, default=5.0, help="seconds of steady running measured (default 5)"
     )
+    b = bsub.add_parser(
+        "sweep",
+        help="the default 96-run sweep: compiled arm tick against the numpy path",
+        description="Run the default 96-run sweep on --workers local processes on the numpy "
+        "path (the baseline) and with the compiled arm tick (what 'rendezvous sweep' runs), "
+        "one after the other in this process, and print both wall times, the mean cost of a "
+        "run and the ratio.",
+    )
+    b.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
     for b in bsub.choices.values():
         b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
         b.set_defaults(func=run)

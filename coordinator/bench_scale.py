@@ -1,4 +1,6 @@
-"""``rendezvous bench pairs``: how many pairs (a coordinator and its two agents each)
+"""``rendezvous bench pairs`` and ``bench sweep`` — the benchmarks of scale.
+
+Pairs: how many pairs (a coordinator and its two agents each)
 run at 100 Hz under the wall clock through one router on this machine, and what each
 process costs.
 
@@ -21,7 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["bench_pairs", "print_pairs"]
+__all__ = ["bench_pairs", "bench_sweep", "print_pairs", "print_sweep", "run_target"]
 
 TICK = os.sysconf("SC_CLK_TCK")
 
@@ -43,13 +45,8 @@ def _agent(role: str, *args) -> list[str]:
     return [sys.executable, "-m", f"agents.{role}", *args]
 
 
-def _one_count(n: int, keys: Path, window: float, log) -> dict:
-    from common.transport import free_port
-
-    port = free_port()
-    hub = f"tls/127.0.0.1:{port}"
-    settle = 4.0 + 1.2 * n  # start-up of 3n + 1 Python processes on this machine
-    duration = settle + window + 3.0
+def _launch(n: int, keys: Path, hub: str, duration: float, out: Path) -> dict:
+    """The router and ``n`` pairs, every process a client of the router."""
     procs: dict = {
         "router": subprocess.Popen(
             _rv("router", "--listen", hub, "--keys", str(keys)),
@@ -58,7 +55,6 @@ def _one_count(n: int, keys: Path, window: float, log) -> dict:
         )
     }
     time.sleep(0.5)
-    out = Path(tempfile.mkdtemp(prefix="rendezvous-pairs-"))
     common = ["--keys", str(keys), "--connect", hub, "--set", f"sim.duration={duration}"]
     for k in range(n):
         pair = f"b{k}"
@@ -99,31 +95,51 @@ def _one_count(n: int, keys: Path, window: float, log) -> dict:
             stderr=subprocess.DEVNULL,
             text=True,
         )
-    t0 = time.monotonic()
-    try:
-        time.sleep(settle)
-        before = {name: _cpu_s(p.pid) for name, p in procs.items()}
-        time.sleep(window)
-        after = {name: _cpu_s(p.pid) for name, p in procs.items()}
-        summaries = []
-        for name, p in procs.items():
-            if name.startswith("coordinator."):
-                text, _ = p.communicate(timeout=duration + 180)
-                summaries.append(json.loads(text) if p.returncode == 0 and text else None)
-    finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.terminate()
-        for p in procs.values():
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+    return procs
+
+
+def _stop(procs: dict) -> None:
+    for p in procs.values():
+        if p.poll() is None:
+            p.terminate()
+    for p in procs.values():
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
+def _measure(procs: dict, settle: float, window: float, duration: float):
+    """CPU seconds per second of each process over the window, and the coordinators'
+    summaries (None for one that failed)."""
+    time.sleep(settle)
+    before = {name: _cpu_s(p.pid) for name, p in procs.items()}
+    time.sleep(window)
+    after = {name: _cpu_s(p.pid) for name, p in procs.items()}
+    summaries = []
+    for name, p in procs.items():
+        if name.startswith("coordinator."):
+            text, _ = p.communicate(timeout=duration + 180)
+            summaries.append(json.loads(text) if p.returncode == 0 and text else None)
     cpu = {
         name: (after[name] - before[name]) / window
         for name in procs
         if before[name] is not None and after[name] is not None
     }
+    return cpu, summaries
+
+
+def _one_count(n: int, keys: Path, window: float, log) -> dict:
+    from common.transport import free_port
+
+    hub = f"tls/127.0.0.1:{free_port()}"
+    settle = 4.0 + 1.2 * n  # start-up of 3n + 1 Python processes on this machine
+    duration = settle + window + 3.0
+    procs = _launch(n, keys, hub, duration, Path(tempfile.mkdtemp(prefix="rendezvous-pairs-")))
+    try:
+        cpu, summaries = _measure(procs, settle, window, duration)
+    finally:
+        _stop(procs)
     ok = [s for s in summaries if s is not None]
     startup = max((s["distributed"]["startup_s"] for s in ok), default=float("nan"))
     row = {
@@ -144,7 +160,7 @@ def _one_count(n: int, keys: Path, window: float, log) -> dict:
             for kind in ("coordinator", "arm", "base", "router")
         },
         "cpu_total": sum(cpu.values()),
-        "window_after_startup": time.monotonic() - t0 > 0 and startup < settle,
+        "window_after_startup": startup < settle,
     }
     log(
         f"  {n} pair(s): {row['completed']}/{n} completed, {row['missed_deadlines']} missed "
@@ -168,18 +184,10 @@ def _mean(xs):
 
 def bench_pairs(counts=(1, 2, 4, 8), window: float = 5.0, log=print) -> dict:
     """The table over ``counts`` pairs (see the module's docstring)."""
-    from coordinator.cli import main as cli
+    from common.pki import make_keys
 
     keys = Path(tempfile.mkdtemp(prefix="rendezvous-pairs-keys-"))
-    argv = ["keys", str(keys)]
-    for k in range(max(counts)):
-        argv += ["--pair", f"b{k}"]
-    import contextlib
-    import io
-
-    with contextlib.redirect_stdout(io.StringIO()):
-        if cli(argv) != 0:
-            raise RuntimeError("cannot make the key material")
+    make_keys(keys, [f"b{k}" for k in range(max(counts))])
     rows = [_one_count(n, keys, window, log) for n in counts]
     return {"rate_hz": 100, "window_s": window, "rows": rows}
 
@@ -208,3 +216,58 @@ def print_pairs(out: dict) -> None:
             f"{pct(c['base'])} | {pct(c['router'])} | {pct(r['cpu_total'])} | "
             f"{r['cpu_total'] / r['pairs'] / base:.2f} |"
         )
+
+
+def bench_sweep(workers: int = 2) -> dict:
+    """The default 96-run sweep on ``workers`` local processes: with the compiled arm
+    tick (what ``rendezvous sweep`` runs) and on the numpy path (the baseline), in the
+    same process, one after the other."""
+    from coordinator.sweep import SweepGrid, run_sweep
+
+    out = {"benchmark": "sweep", "workers": workers, "runs": len(SweepGrid().jobs())}
+    for name, overrides in (("numpy", ("sim.compiled=false",)), ("compiled", ())):
+        t0 = time.perf_counter()
+        rows = run_sweep(SweepGrid(overrides=overrides), workers, progress=False)
+        out[name] = {
+            "wall_s": time.perf_counter() - t0,
+            "cpu_s_per_run": sum(r["wall_s"] for r in rows) / len(rows),
+            "failed": sum(r["error"] is not None for r in rows),
+        }
+    out["speedup"] = out["numpy"]["wall_s"] / out["compiled"]["wall_s"]
+    out["target"] = "the default 96-run sweep in <= 5 s"
+    out["target_met"] = out["compiled"]["wall_s"] <= 5.0
+    return out
+
+
+def print_sweep(out: dict) -> None:
+    print(f"default sweep, {out['runs']} runs on {out['workers']} local processes")
+    for name in ("numpy", "compiled"):
+        r = out[name]
+        print(
+            f"{name:<9} {r['wall_s']:6.1f} s wall, {r['cpu_s_per_run']:.3f} s per run, "
+            f"{r['failed']} failed"
+        )
+    print(f"compiled arm tick: {out['speedup']:.2f}x the numpy path (the baseline)")
+    print(f"target: {out['target']} ({'met' if out['target_met'] else 'not met'})")
+
+
+def run_target(args) -> int:
+    """``bench pairs`` and ``bench sweep`` from their command lines."""
+    from common.errors import ConfigError
+
+    if args.target == "sweep":
+        if args.workers < 1:
+            raise ConfigError("--workers must be >= 1")
+        out = bench_sweep(args.workers)
+        print(json.dumps(out)) if args.json else print_sweep(out)
+        return 0
+    try:
+        counts = tuple(int(x) for x in args.pairs.split(","))
+    except ValueError:
+        raise ConfigError(f"--pairs: comma-separated counts, got {args.pairs!r}") from None
+    if not counts or min(counts) < 1 or not args.window > 0:
+        raise ConfigError("--pairs needs counts >= 1 and --window > 0")
+    log = (lambda m: None) if args.json else (lambda m: print(m, file=sys.stderr, flush=True))
+    out = bench_pairs(counts, args.window, log)
+    print(json.dumps(out)) if args.json else print_pairs(out)
+    return 0
