@@ -54,10 +54,23 @@ def test_run_live_serves_the_run_over_foxglove_websocket(tmp_path):
     port = free_port()
     out = tmp_path / "run"
     proc = subprocess.Popen(
-        rv("run", "online", "--clock", "wall", "--set", "sim.duration=3", "--live", str(port),
-           "--no-plots", "--out", str(out)),
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        rv(
+            "run",
+            "online",
+            "--clock",
+            "wall",
+            "--set",
+            "sim.duration=3",
+            "--live",
+            str(port),
+            "--no-plots",
+            "--out",
+            str(out),
+        ),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         channels, got = collect(f"ws://127.0.0.1:{port}", [JOINTS, POSE, "/phase"], 30)
         assert proc.wait(timeout=60) == 0, proc.stderr.read()
@@ -82,15 +95,29 @@ def keys(tmp_path):
 def test_view_joins_a_secured_pair_and_serves_what_it_hears(tmp_path, keys):
     hub, port = free_port(), free_port()
     viewer = subprocess.Popen(
-        rv("view", "--pair", "v1", "--keys", str(keys), "--connect", f"tls/127.0.0.1:{hub}",
-           "--port", str(port), "--for", "60"),
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        rv(
+            "view",
+            "--pair",
+            "v1",
+            "--keys",
+            str(keys),
+            "--connect",
+            f"tls/127.0.0.1:{hub}",
+            "--port",
+            str(port),
+            "--for",
+            "60",
+        ),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     result = {}
 
     def listen():
-        result["v"] = collect(f"ws://127.0.0.1:{port}", [JOINTS, POSE], 50,
-                              until=lambda g: len(g[JOINTS]) >= 1801)  # fmt: skip
+        result["v"] = collect(
+            f"ws://127.0.0.1:{port}", [JOINTS, POSE], 50, until=lambda g: len(g[JOINTS]) >= 1801
+        )
 
     client = threading.Thread(target=listen)
     client.start()
@@ -98,10 +125,23 @@ def test_view_joins_a_secured_pair_and_serves_what_it_hears(tmp_path, keys):
     try:
         time.sleep(1.0)  # the client subscribed before the run starts
         run = subprocess.run(
-            rv("run", "offline", "--keys", str(keys), "--pair", "v1", "--listen",
-               f"tls/127.0.0.1:{hub}", "--no-plots", "--out", str(out)),
-            capture_output=True, text=True, timeout=120,
-        )  # fmt: skip
+            rv(
+                "run",
+                "offline",
+                "--keys",
+                str(keys),
+                "--pair",
+                "v1",
+                "--listen",
+                f"tls/127.0.0.1:{hub}",
+                "--no-plots",
+                "--out",
+                str(out),
+            ),
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert run.returncode == 0, run.stderr
         client.join(timeout=60)
     finally:
@@ -148,8 +188,10 @@ def test_the_viewer_only_subscribes_and_drops_forged_or_replayed_states():
     bus, live = _SpyBus(), _Live()
     secret = b"k" * 32
     PairViewer(bus, "v2", sc, arm, objective_from_scenario(sc), live, secret)
-    assert bus.other == [] and sorted(bus.subs) == ["rendezvous/v2/arm/state",
-                                                     "rendezvous/v2/base/state"]  # fmt: skip
+    assert bus.other == [] and sorted(bus.subs) == [
+        "rendezvous/v2/arm/state",
+        "rendezvous/v2/base/state",
+    ]
     good, forged = Envelope(secret), Envelope(b"x" * 32)
     a_key, b_key = "rendezvous/v2/arm/state", "rendezvous/v2/base/state"
     arm_msg = encode(ArmState("arm", 1, 5, 0, tuple(sc.arm.q0), (0.0,) * 7))
@@ -168,6 +210,43 @@ def test_the_viewer_only_subscribes_and_drops_forged_or_replayed_states():
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 
+def _screenshot(url: str, shot: Path, attempts: int = 3) -> None:
+    """A screenshot of ``url`` by headless Chromium; a start that hangs (seen once on a
+    loaded machine) is killed after 60 s and tried again."""
+    errors = []
+    for _ in range(attempts):
+        with tempfile.TemporaryDirectory() as profile:
+            try:
+                subprocess.run(
+                    [
+                        CHROMIUM,
+                        "--headless",
+                        "--no-sandbox",
+                        "--disable-gpu",
+                        "--disable-quic",
+                        "--no-first-run",
+                        "--disable-background-networking",
+                        "--disable-component-update",
+                        "--disable-sync",
+                        f"--user-data-dir={profile}",
+                        "--enable-unsafe-swiftshader",
+                        "--use-angle=swiftshader",
+                        "--window-size=1000,700",
+                        "--virtual-time-budget=15000",
+                        "--timeout=30000",
+                        f"--screenshot={shot}",
+                        url,
+                    ],
+                    capture_output=True,
+                    timeout=60,
+                    check=True,
+                )
+                return
+            except (subprocess.TimeoutExpired, subprocess.CalledProcessError) as exc:
+                errors.append(f"{type(exc).__name__}: {(exc.stderr or b'')[-300:]!r}")
+    pytest.fail("headless Chromium gave no screenshot: " + " | ".join(errors))
+
+
 @pytest.mark.skipif(CHROMIUM is None, reason="needs Debian's chromium for a headless browser")
 def test_replay_draws_both_robots_in_a_real_browser(tmp_path):
     from PIL import Image
@@ -177,8 +256,12 @@ def test_replay_draws_both_robots_in_a_real_browser(tmp_path):
     run_dir = tmp_path / "run"
     assert main(["simulate", "online", "--no-plots", "--out", str(run_dir), "--json"]) == 0
     port = free_port()
-    server = subprocess.Popen(rv("replay", str(run_dir), "--port", str(port), "--at", "20"),
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    server = subprocess.Popen(
+        rv("replay", str(run_dir), "--port", str(port), "--at", "20"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     shot = tmp_path / "replay.png"
     try:
         url = f"http://127.0.0.1:{port}/"
@@ -190,16 +273,7 @@ def test_replay_draws_both_robots_in_a_real_browser(tmp_path):
         while not any(url in ln for ln in lines):
             assert time.monotonic() < end and server.poll() is None, lines
             time.sleep(0.1)
-        with tempfile.TemporaryDirectory() as profile:
-            subprocess.run(
-                [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-                 "--no-first-run", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", f"--user-data-dir={profile}",
-                 "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
-                 "--window-size=1000,700", "--virtual-time-budget=15000",
-                 f"--screenshot={shot}", f"http://127.0.0.1:{port}/"],
-                capture_output=True, timeout=120, check=True,
-            )  # fmt: skip
+        _screenshot(f"http://127.0.0.1:{port}/", shot)
     finally:
         server.terminate()
         server.wait(timeout=20)
