@@ -13,7 +13,7 @@ import numpy as np
 
 from common.arm.task import task_state
 from common.controllers import EndEffectorInfo
-from common.messages import DecodeError, EEState, PhaseState, decode, encode, now_ns
+from common.messages import ArmState, DecodeError, EEState, PhaseState, decode, encode, now_ns
 from common.policies import ArmHalf, BaseHalf, Stamped
 
 __all__ = ["ArmLocalPolicy", "BaseLocalPolicy"]
@@ -116,7 +116,8 @@ class ArmLocalPolicy(_LocalPolicy):
         super().__init__(half, peer, st.controller.n_steps)
         self.arm, self.read_q = st.arm, read_q
         self.needs_ts = half.online or st.controller.law != "joint-tracking"
-        self.pub = bus.publisher(keys.peer("ee_state"), "state")
+        self.camera = st.network.sensing == "camera"  # the base sees; it hears nothing
+        self.pub = bus.publisher(keys.peer("arm_world" if self.camera else "ee_state"), "state")
         if not half.online:  # the arm plans and serves the meeting point
             payload = msgpack.packb(st.plan.to_dict(), use_bin_type=True)
             bus.queryable(keys.meeting_point, lambda body, epoch: payload)
@@ -128,7 +129,21 @@ class ArmLocalPolicy(_LocalPolicy):
             (Stamped(m.tick, (m.hold_x, m.hold_y) if m.switched else None), t) for m, t in heard
         ]
         qdot, info = self.half.step(k, now, q, phases, ts)
-        if info is not None:
+        if self.camera:  # the simulator's world: where the base's cameras render the arm
+            self.seq += 1
+            self.pub(
+                encode(
+                    ArmState(
+                        "arm",
+                        self.seq,
+                        k,
+                        now_ns(),
+                        tuple(q.tolist()),
+                        tuple(np.asarray(qdot).tolist()),
+                    )
+                )
+            )
+        elif info is not None:
             self.seq += 1
             msg = EEState(
                 "arm", self.seq, k, now_ns(), info.px, info.py, info.theta, info.vx, info.vy,
@@ -149,8 +164,18 @@ class BaseLocalPolicy(_LocalPolicy):
     arm's queryable for the meeting point."""
 
     def __init__(self, bus, keys, st, read_pose, adapter, timeout: float = 5.0):
-        half = BaseHalf(st.controller, st.network, ask=self._ask)
-        peer = _Peer(bus, keys.peer("ee_state"), EEState, timeout) if half.online else None
+        self.camera = self.view = None
+        if st.network.sensing == "camera":  # the cameras live here, in the base agent
+            from common.camera_view import CameraEEView, CameraSensor
+
+            self.camera = CameraSensor(st.sc, st.controller.dt)
+            self.view = CameraEEView(st.sc, st.controller.dt)
+            self.arm = st.arm
+        half = BaseHalf(st.controller, st.network, ask=self._ask, camera_view=self.view)
+        peer = None
+        if half.online:
+            key, cls = ("arm_world", ArmState) if self.camera else ("ee_state", EEState)
+            peer = _Peer(bus, keys.peer(key), cls, timeout)
         super().__init__(half, peer, st.controller.n_steps)
         self.bus, self.keys, self.read_pose, self.adapter = bus, keys, read_pose, adapter
         self.pub = bus.publisher(keys.peer("base_phase"), "state") if half.online else None
@@ -171,13 +196,25 @@ class BaseLocalPolicy(_LocalPolicy):
             time.sleep(0.05)
         return None
 
+    def _look(self, k: int, now: float, pose, heard: list) -> None:
+        """The cameras' frame of tick ``k``, rendered where the arm says its joints are."""
+        for m, _ in heard:
+            if m.tick == k and self.camera.due(k):
+                q = np.array(m.q, float)
+                ts = task_state(self.arm, q)
+                self.camera.capture(k, now, q, pose, ts.p, ts.ae, self.view)
+
     def _step(self, k: int, now: float, heard: list):
+        pose = self.read_pose()
+        if self.camera is not None:
+            self._look(k, now, pose, heard)
+            heard = []
         ees = [
             (Stamped(m.tick, EndEffectorInfo(m.px, m.py, m.theta, m.vx, m.vy, m.theta_dot,
                                              m.qdot_norm, bool(m.commanded))), t)
             for m, t in heard
         ]  # fmt: skip
-        (v, w, steer, phase), hold = self.half.step(k, now, self.read_pose(), ees)
+        (v, w, steer, phase), hold = self.half.step(k, now, pose, ees)
         if self.pub is not None:
             self.seq += 1
             msg = PhaseState(
@@ -190,6 +227,8 @@ class BaseLocalPolicy(_LocalPolicy):
         return (v, w, steer)
 
     def stats(self) -> dict:
+        if self.camera is not None:
+            return {"camera": self.camera.report(self.view), "missing_peer_ticks": self.missing}
         if self.half.online:
             return {"ee_link": self.half.ee_view.stats(), "missing_peer_ticks": self.missing}
         return {"meeting_point_queries": self.half.queries, "failed_gets": self.failed_gets}

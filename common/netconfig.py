@@ -24,6 +24,7 @@ class NetworkConfig:
     kf_q_arm: float
     kf_q_base: float
     kf_q_ee: float
+    sensing: str = "network"  # decentralized online: network or camera
 
     @property
     def plain(self) -> bool:
@@ -46,6 +47,7 @@ class NetworkConfig:
             "seed": self.seed,
             "watchdog": self.watchdog,
             "links": {k: v.to_dict() for k, v in self.links.items() if v.active},
+            **({"sensing": self.sensing} if self.sensing != "network" else {}),
         }
 
 
@@ -71,7 +73,7 @@ def network_config(sc) -> NetworkConfig:
     n = sc.network
     return NetworkConfig(
         n.mode, n.estimator, n.seed, n.watchdog, n.query_retry, links,
-        n.kf_q_arm, n.kf_q_base, n.kf_q_ee,
+        n.kf_q_arm, n.kf_q_base, n.kf_q_ee, n.sensing,
     )  # fmt: skip
 
 

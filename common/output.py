@@ -63,6 +63,51 @@ def _atomic(path: Path, write) -> None:
 
 
 _HISTORY = ("q", "qdot", "H", "z_error", "phi_error")
+_FRAME_COLUMNS = (
+    "t",
+    "camera",
+    "detected",
+    "faces",
+    "position_error_m",
+    "axis_error_deg",
+    "range_m",
+)
+
+
+def _frames_csv(frames: list) -> bytes:
+    rows = io.StringIO(newline="")
+    w = csv.writer(rows)
+    w.writerow(_FRAME_COLUMNS)
+    for t, cam, seen, faces, perr, aerr, rng in frames:
+        w.writerow(
+            (
+                t,
+                cam,
+                int(seen),
+                " ".join(map(str, faces)),
+                "" if perr is None else perr,
+                "" if aerr is None else aerr,
+                rng,
+            )
+        )
+    return rows.getvalue().encode()
+
+
+def _read_frames(path: Path) -> list:
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    return [
+        (
+            float(r["t"]),
+            r["camera"],
+            r["detected"] == "1",
+            [int(x) for x in r["faces"].split()],
+            float(r["position_error_m"]) if r["position_error_m"] else None,
+            float(r["axis_error_deg"]) if r["axis_error_deg"] else None,
+            float(r["range_m"]),
+        )
+        for r in rows
+    ]
 
 
 def _write_mcap(path: Path, traj: Trajectory, summary: RunSummary, sc) -> None:
@@ -113,6 +158,10 @@ def write_run(
             h = {k: getattr(plan_history, k) for k in _HISTORY}
             _atomic(out / "plan_history.npz", lambda f: np.savez_compressed(f, **h))
             files["plan_history"] = str(out / "plan_history.npz")
+        if summary.camera_frames:
+            text = _frames_csv(summary.camera_frames)
+            _atomic(out / "camera_frames.csv", lambda f: f.write(text))
+            files["camera_frames"] = str(out / "camera_frames.csv")
         if mcap and sc is not None:
             _write_mcap(out / "run.mcap", traj, summary, sc)
             files["run_mcap"] = str(out / "run.mcap")
@@ -171,6 +220,8 @@ def load_run(path: Path) -> SavedRun:
         summary = RunSummary.from_dict(json.loads(need("summary.json").read_text()))
         saved = json.loads(need("scenario.json").read_text())
         sc = scenario_from_dict(saved["scenario"], saved["source"])
+        if (path / "camera_frames.csv").is_file():
+            summary.camera_frames = _read_frames(path / "camera_frames.csv")
         history = None
         if (path / "plan_history.npz").is_file():
             with np.load(path / "plan_history.npz") as z:

@@ -211,10 +211,11 @@ class BaseHalf:
     over the faulted request and reply links, asks again every ``query_retry``, then
     drives to it."""
 
-    def __init__(self, ctl, cfg: NetworkConfig, ask=None):
+    def __init__(self, ctl, cfg: NetworkConfig, ask=None, camera_view=None):
         self.ctl, self.ask = ctl, ask
         self.online = isinstance(ctl, OnlineController)
         self.query_retry = cfg.query_retry
+        self.camera_view = camera_view  # sensing = camera: common.camera_view.CameraEEView
         if self.online:
             self.ee_view = EndEffectorView(cfg, ctl.dt)
         else:
@@ -228,6 +229,13 @@ class BaseHalf:
     def step(self, k: int, now: float, pose, heard: list):
         """``((v, ω, steer, phase), hold or None)`` at tick ``k``; online, ``hold`` is
         what the base tells the arm (the agreed point once switched)."""
+        if self.online and self.camera_view is not None:  # what the cameras saw, nothing heard
+            ee, _ = self.camera_view.estimate(now)
+            if ee is None:  # never seen yet: rotate in place to search
+                v, w, phase = 0.0, self.camera_view.search_rate, 1
+            else:
+                v, w, phase = self.ctl.base_step(k, pose, ee)
+            return (v, w, 0.0, phase), (self.ctl.hold_xy if self.ctl.switched else None)
         if self.online:
             for m, t_sent in heard:
                 self.ee_view.offer(m, t_sent)

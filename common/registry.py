@@ -30,6 +30,7 @@ BASE_MODELS = ("unicycle", "diff-drive", "car")
 VARIANTS = ("thesis", "improved")
 JOINT_LIMITS = ("none", "clamp", "barrier")
 NETWORK_MODES = ("centralized", "decentralized")
+SENSING = ("network", "camera")  # how the decentralized base learns of the end effector
 ESTIMATORS = ("none", "kf")
 CLOCKS = ("sim", "wall")
 PLANTS = ("kinematic", "mujoco")

@@ -109,9 +109,10 @@ def _base(spec, radius: float, track: float):
     return body
 
 
-def build(sc):
+def build(sc, cameras: bool = False):
     """The whole scene of a scenario as an MjSpec: floor, light, the arm on its mount,
-    the base, and a meeting-point marker."""
+    the base, and a meeting-point marker; with ``cameras`` the marker cube on the end
+    effector and the base's cameras (:mod:`common.camera`)."""
     from common.factory import _mount
 
     mj = _mujoco()
@@ -127,7 +128,11 @@ def build(sc):
                             contype=0, conaffinity=0)  # fmt: skip
     frame = spec.worldbody.add_frame(pos=mount.translation, quat=q)
     frame.attach_body(arm_spec(sc).worldbody.first_body(), "arm/", "")
-    _base(spec, sc.base.wheel_radius, sc.base.track)
+    base = _base(spec, sc.base.wheel_radius, sc.base.track)
+    if cameras:
+        from common.camera import add_to_scene
+
+        add_to_scene(spec, sc, spec.body(f"arm/{sc.arm.ee_frame}"), base)
     spec.worldbody.add_site(name="meeting_point", type=mj.mjtGeom.mjGEOM_CYLINDER,
                             size=[0.06, 0.002, 0], pos=[0, 0, 0.002],
                             rgba=[0.85, 0.1, 0.1, 0.8])  # fmt: skip
@@ -163,10 +168,10 @@ def gl_available() -> tuple[bool, str]:
 class Scene:
     """Both robots of a scenario in one MuJoCo model, placed by :meth:`set_state`."""
 
-    def __init__(self, sc):
+    def __init__(self, sc, cameras: bool = False):
         mj = _mujoco()
         self.mj = mj
-        self.model = build(sc).compile()
+        self.model = build(sc, cameras).compile()
         self.data = mj.MjData(self.model)
         m = self.model
         self.arm_qpos = np.array([m.joint(f"arm/{n}").qposadr[0] for n in _arm_joints(sc)])

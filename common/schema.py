@@ -19,6 +19,7 @@ from common.registry import (
     OBJECTIVE_KINDS,
     PLANNERS,
     PLANTS,
+    SENSING,
     TERMINATIONS,
 )
 
@@ -248,7 +249,49 @@ SCHEMA: dict = {
             choices=PLANTS,
         ),
     },
+    "camera": {
+        "width": F("int", 640, "image width (px)", **POS),
+        "height": F("int", 480, "image height (px)", **POS),
+        "fovy": F("float", 70.0, "vertical field of view (degrees)", **POS),
+        "fps": F("float", 30.0, "frames per second of each camera", **POS),
+        "latency": F("float", 0.05, "capture to estimate: render, detect, hand over (s)", **NONNEG),
+        "marker_size": F("float", 0.12, "side of each ArUco marker's black square (m)", **POS),
+        "face_size": F("float", 0.14, "side of the marker cube's faces (m)", **POS),
+        "switch_speed": F(
+            "float",
+            0.003,
+            "phase switch when the seen end effector's estimated speed is below (m/s)",
+            **POS,
+        ),
+        "switch_distance": F(
+            "float",
+            0.003,
+            "and the tracked point within this of the seen "
+            "end effector (m; online.switch_distance with the network)",
+            **POS,
+        ),
+        "predict_for": F(
+            "float", 1.0, "marker lost: predict for this long, then hold (s)", **NONNEG
+        ),
+        "search_rate": F("float", 0.4, "never seen yet: rotate in place at (rad/s)", **NONNEG),
+        "kf_r": F("float", 1e-6, "measurement variance of a near camera fix (m², rad²)", **POS),
+        "near": F(
+            "float",
+            1.2,
+            "fixes from within this range give the end effector's pose; "
+            "from farther only its position, from the faces' centres (m)",
+            **POS,
+        ),
+    },
     "network": {
+        "sensing": F(
+            "str",
+            "network",
+            "decentralized online: how the base learns of the end effector — network (the "
+            "arm's messages) or camera (its own cameras and the marker cube; nothing from "
+            "the arm)",
+            choices=SENSING,
+        ),
         "mode": F(
             "str",
             "centralized",

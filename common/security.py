@@ -123,10 +123,13 @@ def _agent_rules(p: str, role: str) -> list:
     served = [f"{p}/{role}/stats", f"{p}/{role}/join"]
     if role == "arm":  # decentralized offline: the arm serves the meeting point
         served.append(f"{p}/coordinator/meeting_point")
+    # peer/arm_world: the arm's joints for the base's simulated cameras (sensing = camera:
+    # the simulator's ground truth to render, never the base controller's input)
+    out, inp = ([f"{p}/peer/arm_world"], []) if role == "arm" else ([], [f"{p}/peer/arm_world"])
     rules = [
-        (["put"], [f"{p}/{role}/state", f"{p}/peer/{peer_out}"]),
+        (["put"], [f"{p}/{role}/state", f"{p}/peer/{peer_out}", *out]),
         (["liveliness_token"], [f"{p}/{role}/alive"]),
-        (_SUBSCRIBE, [f"{p}/{role}/cmd", f"{p}/peer/{peer_in}", f"{p}/coordinator/alive/*"]),
+        (_SUBSCRIBE, [f"{p}/{role}/cmd", f"{p}/peer/{peer_in}", f"{p}/coordinator/alive/*", *inp]),
         (["declare_queryable", "reply"], served),
     ]
     if role == "base":

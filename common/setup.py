@@ -87,8 +87,19 @@ def setup(
                 "the online scheme drives a unicycle or a differential drive, not a car"
             )
         ctl = OnlineController(sc, arm, objective, variant)
+        if sc.network.sensing == "camera":  # the switch's distance test on what is seen
+            from dataclasses import replace
+
+            ctl.gains = replace(ctl.gains, switch_distance=sc.camera.switch_distance)
     else:
         raise ConfigError(f"scheme must be offline or online; got {scheme!r}")
+    if sc.network.sensing == "camera" and (
+        scheme != "online" or sc.network.mode != "decentralized"
+    ):
+        raise ConfigError(
+            "network.sensing = camera is for the decentralized online scheme "
+            "(--mode decentralized, online)"
+        )
     return Setup(
         sc, scheme, arm, objective, ctl, arm_law, base_model, variant, limits_mode, limits,
         network_config(sc), planner,

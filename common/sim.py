@@ -66,7 +66,9 @@ def simulate_setup(st: Setup, t0: float | None = None, progress=None) -> SimResu
     T = rec.trajectory()
     summary = summarize(st, T, time.perf_counter() - t0)
     if extra is not None:
+        frames = extra.pop("camera_frames", None)
         summary.network = {**cfg.to_dict(), **extra}
+        summary.camera_frames = frames
         summary.metrics.stalled = extra.get("watchdog_trips", 0) > 0
     summary.physics = physics_report(measured(arm), measured(base))
     return SimResult(st.scheme, T, summary, st.plan)
@@ -136,16 +138,26 @@ def _decentralized(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> 
     objective is recorded at q, as a distributed coordinator does."""
     ctl, plan = st.controller, st.plan
     arm_half = ArmHalf(ctl, st.network)
-    base_half = BaseHalf(ctl, st.network, ask=lambda: plan.base_goal)
+    camera = view = None
+    if st.network.sensing == "camera":  # the base sees the arm; it hears nothing of it
+        from common.camera_view import CameraEEView, CameraSensor
+
+        camera, view = CameraSensor(st.sc, ctl.dt), CameraEEView(st.sc, ctl.dt)
+    base_half = BaseHalf(ctl, st.network, ask=lambda: plan.base_goal, camera_view=view)
     to_arm: list = []  # what the base told the arm last tick
     for i, t, q, pose, ts in _ticks(st, rec, arm, base):
         qdot, info = arm_half.step(i, t, q, to_arm, ts)
-        to_base = [] if info is None else [(Stamped(i, info), t)]
+        to_base = [] if info is None or camera else [(Stamped(i, info), t)]
+        if camera is not None and camera.due(i):
+            camera.capture(i, t, q, pose, ts.p, ts.ae, view)
         (v, w, steer, phase), hold = base_half.step(i, t, pose, to_base)
         to_arm = [(Stamped(i, hold), t)]
         cmd = Command(qdot, v, w, phase, steer, None)
         rec.command(i, cmd, ts)
         _advance(st, arm, base, cmd)
+    if camera is not None:
+        return {"links": {"base_phase": arm_half.phase_link.stats.to_dict()},
+                "camera": camera.report(view), "camera_frames": camera.frames}  # fmt: skip
     if arm_half.online:
         return {
             "links": {

@@ -98,6 +98,8 @@ class RunSummary:
     failure: dict | None = None
     plots: list | None = None
     files: dict | None = field(default=None)
+    # the camera's frames (sensing = camera), written beside the summary, not in it
+    camera_frames: list | None = field(default=None, repr=False)
 
     def fail(self, failure: dict) -> None:
         """The run could not complete: record why; it is not a success."""

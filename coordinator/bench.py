@@ -489,7 +489,7 @@ def run(args) -> int:
         else:
             _print_run(out)
         return 0
-    if args.target in ("pairs", "sweep"):
+    if args.target in ("pairs", "sweep", "camera"):
         from coordinator.bench_scale import run_target
 
         return run_target(args)

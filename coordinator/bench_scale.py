@@ -23,7 +23,9 @@ import tempfile
 import time
 from pathlib import Path
 
-__all__ = ["bench_pairs", "bench_sweep", "print_pairs", "print_sweep", "run_target"]
+import numpy as np
+
+__all__ = ["bench_camera", "bench_pairs", "bench_sweep", "print_pairs", "print_sweep", "run_target"]
 
 TICK = os.sysconf("SC_CLK_TCK")
 
@@ -251,10 +253,70 @@ def print_sweep(out: dict) -> None:
     print(f"target: {out['target']} ({'met' if out['target_met'] else 'not met'})")
 
 
+def bench_camera(frames: int = 60) -> dict:
+    """The cost of one camera frame: rendering alone (the baseline) and rendering plus
+    detection and pose, per camera, over ``frames`` frames of the thesis-online run."""
+    from common.camera import CAMERAS, CameraRig
+    from common.scenario import load_scenario
+    from common.scene import Scene
+    from common.sim import simulate
+
+    sc = load_scenario("thesis-online")
+    T = simulate(sc, "online", variant="improved").trajectory
+    scene = Scene(sc, cameras=True)
+    rig = CameraRig(scene, sc)
+    ticks = np.linspace(600, len(T) - 1, frames).round().astype(int)
+    out = {
+        "benchmark": "camera",
+        "frames": frames,
+        "size": [sc.camera.width, sc.camera.height],
+        "cameras": {},
+    }
+    for name in CAMERAS:
+        t_render = t_all = 0.0
+        seen = 0
+        for i in ticks:
+            scene.set_state(T.q[i], T.base[i])
+            t0 = time.perf_counter()
+            img = rig.render(name)
+            t1 = time.perf_counter()
+            seen += rig.detect(img, name, T.base[i]) is not None
+            t2 = time.perf_counter()
+            t_render, t_all = t_render + (t1 - t0), t_all + (t2 - t0)
+        out["cameras"][name] = {
+            "render_ms": 1e3 * t_render / frames,
+            "frame_ms": 1e3 * t_all / frames,
+            "ratio_to_render": t_all / t_render,
+            "detected": seen,
+        }
+    per = np.mean([c["frame_ms"] for c in out["cameras"].values()])
+    out["camera_s_per_30s_run"] = per * 1e-3 * 30.0 * sc.camera.fps
+    return out
+
+
+def print_camera(out: dict) -> None:
+    w, h = out["size"]
+    print(
+        f"camera frame cost, {w}x{h}, {out['frames']} frames of thesis-online per camera "
+        "(baseline: rendering alone)"
+    )
+    for name, c in out["cameras"].items():
+        print(
+            f"{name:<6} render {c['render_ms']:6.1f} ms, render + detect + pose "
+            f"{c['frame_ms']:6.1f} ms ({c['ratio_to_render']:.2f}x the render), "
+            f"{c['detected']}/{out['frames']} frames with the cube"
+        )
+    print(f"a 30 s camera run spends ≈ {out['camera_s_per_30s_run']:.0f} s on its frames")
+
+
 def run_target(args) -> int:
-    """``bench pairs`` and ``bench sweep`` from their command lines."""
+    """``bench pairs``, ``bench sweep`` and ``bench camera`` from their command lines."""
     from common.errors import ConfigError
 
+    if args.target == "camera":
+        out = bench_camera()
+        print(json.dumps(out)) if args.json else print_camera(out)
+        return 0
     if args.target == "sweep":
         if args.workers < 1:
             raise ConfigError("--workers must be >= 1")

@@ -1,6 +1,6 @@
-"""One figure that overlays the same signals of several saved runs — the arm's task
-errors and H, the base's distance to its target, its speeds — with a legend naming
-each run (``rendezvous compare``)."""
+"""Figures across time beyond one run's plots: the same signals of several saved runs
+overlaid with a legend naming each (``rendezvous compare``), and what the base's cameras
+saw in a camera run (``camera.png``)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
-from coordinator.plots import _plt, _positive
+from coordinator.figstyle import _plt, _positive
 
-__all__ = ["compare_figure", "target_distance"]
+__all__ = ["camera_figure", "compare_figure", "target_distance"]
 
 
 def target_distance(run) -> np.ndarray:
@@ -71,6 +71,60 @@ def compare_figure(runs: list, out: Path) -> Path:
     )
     fig.tight_layout(rect=(0, 0, 1, 0.985 - 0.03 * rows))
     path = Path(out) / "compare.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def camera_figure(frames: list, out: Path, t_switch=None) -> Path:
+    """``camera.png``: what the base's cameras saw — each frame detected or not (by
+    camera), the error of the position the view used and of the approach axis (near
+    fixes) against the ground truth, and the range to the cube."""
+    plt = _plt()
+    t = np.array([f[0] for f in frames])
+    seen = np.array([f[2] for f in frames])
+    cams = sorted({f[1] for f in frames})
+    fig, axs = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+    for k, name in enumerate(cams):
+        mine = np.array([f[1] == name for f in frames])
+        axs[0].plot(
+            t[mine & seen],
+            np.full((mine & seen).sum(), k),
+            "|",
+            color="tab:green",
+            ms=12,
+            label="detected" if k == 0 else None,
+        )
+        axs[0].plot(
+            t[mine & ~seen],
+            np.full((mine & ~seen).sum(), k),
+            "|",
+            color="tab:red",
+            ms=12,
+            label="no detection" if k == 0 else None,
+        )
+    axs[0].set_yticks(range(len(cams)), cams)
+    axs[0].set_ylim(-0.6, len(cams) - 0.4)
+    axs[0].legend(loc="upper left", fontsize=8, ncol=2)
+    axs[0].set_title(f"the base's cameras: {seen.mean():.0%} of {len(frames)} frames detected")
+    perr = np.array([np.nan if f[4] is None else f[4] for f in frames])
+    aerr = np.array([np.nan if f[5] is None else f[5] for f in frames])
+    axs[1].semilogy(t, _positive(perr), ".", ms=3, color="tab:blue")
+    axs[1].set_ylabel("position error (m)")
+    axs[2].semilogy(t, _positive(aerr), ".", ms=3, color="tab:orange")
+    axs[2].set_ylabel("approach axis\nerror (deg)")
+    for name, color in zip(cams, ("tab:purple", "tab:gray", "tab:brown"), strict=False):
+        mine = [f for f in frames if f[1] == name]
+        axs[3].plot([f[0] for f in mine], [f[6] for f in mine], color=color, label=name)
+    axs[3].legend(loc="upper right", fontsize=8)
+    axs[3].set_ylabel("range to the cube (m)")
+    axs[3].set_xlabel("t (s)")
+    for ax in axs:
+        ax.grid(True, alpha=0.4)
+        if t_switch is not None:
+            ax.axvline(t_switch, color="tab:red", ls="--", lw=1)
+    fig.tight_layout()
+    path = Path(out) / "camera.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

@@ -11,17 +11,9 @@ from typing import NamedTuple
 import numpy as np
 
 from common.arm.model import ArmModel
+from coordinator.figstyle import _plt, _positive
 
 __all__ = ["write_plots"]
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _mark_switch(ax, t_switch):
@@ -56,12 +48,6 @@ def _title(summary) -> str:
     return f"offline scheme, arm law {summary.arm_law}"
 
 
-def _positive(x) -> np.ndarray:
-    """For a log axis: exact zeros (the start of a run) left out, not a log(0) spike."""
-    x = np.abs(np.asarray(x, dtype=float))
-    return np.where(x > 0, x, np.nan)
-
-
 def _arm_points(arm: ArmModel, q) -> np.ndarray:
     return np.array([M[:3, 3] for M in arm.all_joint_frames(q)])
 
@@ -87,6 +73,10 @@ def figures_of_run(out: Path, sc, traj, summary, plan_history=None) -> list[str]
     goal = np.asarray(summary.base.goal) if summary.base.goal is not None else None
     b = sc.online.b if summary.scheme == "online" else None
     files = write_plots(out, traj, summary, arm_from_scenario(sc), goal, b, plan_history)
+    if summary.camera_frames:
+        from coordinator.compare import camera_figure
+
+        files.append(str(camera_figure(summary.camera_frames, out, summary.rendezvous.t_switch)))
     return files + write_scene_images(out, sc, traj, summary)
 
 

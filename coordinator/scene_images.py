@@ -61,6 +61,33 @@ def _meeting(summary, traj):
     return traj.p_e[-1, :2]
 
 
+def _rig(scene, sc):
+    """The base's cameras, rendering small for the animation's inset."""
+    from common.camera import CameraRig
+
+    return CameraRig(scene, sc)
+
+
+def _camera_view(rig, traj, i: int):
+    """The view of the camera facing the end effector (the up camera near it, the front
+    one farther), a third of the animation's width, with the detected markers outlined."""
+    from PIL import Image, ImageDraw
+
+    d = float(np.hypot(*(traj.p_e[i, :2] - traj.base[i, :2])))
+    name = "up" if d < 0.6 else "front"
+    rig.scene.set_state(traj.q[i], traj.base[i])
+    img = rig.render(name)
+    det = rig.detect(img, name, traj.base[i])
+    w = ANIMATION[0] // 3
+    view = Image.fromarray(img).resize((w, round(w * img.shape[0] / img.shape[1])))
+    draw = ImageDraw.Draw(view)
+    draw.rectangle((0, 0, view.width - 1, view.height - 1), outline=(255, 255, 255), width=2)
+    label = f"{name}: " + (f"{det.faces}" if det else "no marker")
+    draw.rectangle((2, 2, 6 + 6 * len(label), 14), fill=(0, 0, 0))
+    draw.text((4, 3), label, fill=(255, 255, 0) if det else (255, 90, 90))
+    return view
+
+
 def write_scene_images(out: Path, sc, traj, summary) -> list[str]:
     """The snapshots at the start and the end and the animation; returns their paths
     (empty, with a line on stderr, where offscreen OpenGL is not available)."""
@@ -75,8 +102,10 @@ def write_scene_images(out: Path, sc, traj, summary) -> list[str]:
         return []
     from PIL import Image
 
-    scene = Scene(sc)
+    seeing = sc.network.sensing == "camera"  # the cube and the base's cameras drawn too
+    scene = Scene(sc, cameras=seeing)
     mj, cam, meeting = scene.mj, _camera(scene.mj, traj), _meeting(summary, traj)
+    rig = _rig(scene, sc) if seeing else None
     files = []
     n = len(traj.t)
     with mj.Renderer(scene.model, SIZE[1], SIZE[0]) as r:
@@ -89,7 +118,10 @@ def write_scene_images(out: Path, sc, traj, summary) -> list[str]:
     frames = []
     with mj.Renderer(scene.model, h, w) as r:
         for i in np.linspace(0, n - 1, count).round().astype(int):
-            frames.append(Image.fromarray(_frame(scene, r, cam, traj, int(i), meeting, 40)))
+            img = Image.fromarray(_frame(scene, r, cam, traj, int(i), meeting, 40))
+            if rig is not None:  # the base's camera view, inset
+                img.paste(_camera_view(rig, traj, int(i)), (w - w // 3 - 4, 4))
+            frames.append(img)
     duration = max(20, int(1000 * traj.t[-1] / count / 4))  # 4x real time
     frames[0].save(out / "scene.gif", save_all=True, append_images=frames[1:], duration=duration,
                    loop=0)  # fmt: skip

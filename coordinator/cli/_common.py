@@ -21,6 +21,7 @@ from common.registry import (
     PLANNERS,
     PLANTS,
     SCHEMES,
+    SENSING,
     VARIANTS,
 )
 from coordinator.report import fmt_vec, ms, print_table
@@ -170,6 +171,13 @@ def _add_network_args(p: argparse.ArgumentParser) -> None:
         choices=ESTIMATORS,
         help="none: hold the last message; kf: Kalman prediction to now (network.estimator)",
     )
+    g.add_argument(
+        "--sensing",
+        choices=SENSING,
+        help="decentralized online: how the base learns of the end effector — network (the "
+        "arm's messages) or camera (its cameras and the marker cube, nothing from the arm; "
+        "camera.*) (network.sensing)",
+    )
     g.add_argument("--delay-ms", type=float, help="fixed delay of every link (faults.delay)")
     g.add_argument("--jitter-ms", type=float, help="uniform ± jitter of every link (faults.jitter)")
     g.add_argument("--drop", type=float, help="loss rate of every link (faults.drop)")
@@ -208,6 +216,8 @@ def network_overrides(args) -> None:
         ov.append(f'network.mode="{args.mode}"')
     if getattr(args, "estimator", None):
         ov.append(f'network.estimator="{args.estimator}"')
+    if getattr(args, "sensing", None):
+        ov.append(f'network.sensing="{args.sensing}"')
     for flag, key, scale in _SCALED:
         v = getattr(args, flag, None)
         if v is not None:

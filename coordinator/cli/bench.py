@@ -76,6 +76,13 @@ def register(sub) -> None:
         "run and the ratio.",
     )
     b.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
+    bsub.add_parser(
+        "camera",
+        help="the cost of a camera frame: render, detect, pose",
+        description="Render each of the base's cameras (sensing = camera) at 60 states of the "
+        "thesis-online run, time rendering alone (the baseline) and rendering plus marker "
+        "detection and pose, and print both per camera and what a 30 s camera run spends.",
+    )
     for b in bsub.choices.values():
         b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
         b.set_defaults(func=run)

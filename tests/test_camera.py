@@ -1,0 +1,164 @@
+"""The base sees the arm: the detector on rendered images at known poses, the camera
+run in one process and over real agent processes, and the network run unchanged."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from common.scene import gl_available  # first: it selects offscreen EGL for mujoco
+
+pytest.importorskip("cv2", reason="the detector needs opencv-python-headless")
+if not gl_available()[0]:
+    pytest.skip(f"no offscreen OpenGL: {gl_available()[1]}", allow_module_level=True)
+
+from common.scenario import load_scenario
+
+CAMERA = ['network.mode="decentralized"', 'network.sensing="camera"']
+START = "base.start=[2.6, 1.2, 3.0]"  # a start from which the cube is in view at once
+
+
+@pytest.fixture(scope="module")
+def rig():
+    from common.camera import CameraRig
+    from common.scene import Scene
+    from common.sim import simulate
+
+    sc = load_scenario("thesis-online")
+    traj = simulate(sc, "online", variant="improved").trajectory
+    scene = Scene(sc, cameras=True)
+    return scene, CameraRig(scene, sc), traj
+
+
+def _truth(rig, q):
+    from common.arm.task import task_state
+    from common.factory import arm_from_scenario
+
+    ts = task_state(arm_from_scenario(load_scenario("thesis-online")), q)
+    return ts.p, ts.ae
+
+
+@pytest.mark.parametrize("tick", [900, 1500, 2999])
+def test_near_the_detector_gives_the_end_effector_within_3_mm_and_1_degree(rig, tick):
+    """At the meeting (the base under the end effector, 0.3–0.5 m from the cube) both
+    cameras that see the cube give its pose within the stated tolerances."""
+    scene, cams, T = rig
+    p, a = _truth(rig, T.q[tick])
+    scene.set_state(T.q[tick], T.base[tick])
+    seen = 0
+    for name in ("front", "up"):
+        det = cams.detect(cams.render(name), name, T.base[tick])
+        if det is None:
+            continue
+        seen += 1
+        assert np.linalg.norm(det.p - p) <= 3e-3, (name, det.faces)
+        assert math.degrees(math.acos(min(1.0, float(det.a @ a)))) <= 1.0, (name, det.faces)
+    assert seen >= 1
+
+
+@pytest.mark.parametrize("distance", [1.5, 2.5])
+def test_from_far_the_faces_centre_is_within_the_cube(rig, distance):
+    """The base facing the end effector from 1.5 and 2.5 m: the faces' centre (what the
+    view takes from far) is within the cube's size of the end effector."""
+    scene, cams, T = rig
+    q = T.q[2999]
+    p, _ = _truth(rig, q)
+    for bearing in (0.0, 1.2, 2.4, 3.6, 4.8):
+        x, y = p[0] + distance * math.cos(bearing), p[1] + distance * math.sin(bearing)
+        pose = (x, y, math.atan2(p[1] - y, p[0] - x))
+        scene.set_state(q, pose)
+        det = cams.detect(cams.render("front"), "front", pose)
+        if det is not None:
+            assert np.linalg.norm(det.centres - p) <= 0.14, bearing
+            return
+    pytest.fail("the cube was seen from no bearing")
+
+
+def test_a_camera_facing_away_sees_nothing(rig):
+    scene, cams, T = rig
+    q = T.q[2999]
+    p, _ = _truth(rig, q)
+    pose = (p[0] + 2.0, p[1], 0.0)  # the arm behind the base
+    scene.set_state(q, pose)
+    assert cams.detect(cams.render("front"), "front", pose) is None
+
+
+@pytest.fixture(scope="module")
+def camera_run():
+    from common.sim import simulate
+
+    sc = load_scenario("thesis-online", overrides=[*CAMERA, START])
+    return simulate(sc, "online", variant="improved")
+
+
+def test_the_base_meets_from_the_camera_alone(camera_run):
+    """Nothing from the arm over the network: within 1 cm and 0.02 rad (the goal)."""
+    s = camera_run.summary
+    m, cam = s.metrics, s.network["camera"]
+    assert m.met and abs(m.final_xy_error) <= 0.01 and abs(m.final_heading_error) <= 0.02
+    assert "ee_state" not in s.network["links"]  # nothing heard of the arm
+    assert cam["frames"] == 1000 and 0.2 < cam["detection_rate"] <= 1.0
+    assert cam["frames_without_detection"] == cam["frames"] - cam["detected"]
+    assert cam["position_error_m"]["p50"] < 0.005
+    assert len(s.camera_frames) == cam["frames"]
+
+
+def test_camera_sensing_is_for_the_decentralized_online_scheme(capsys):
+    from coordinator.cli import main
+
+    assert main(["simulate", "online", "--sensing", "camera", "--no-plots"]) == 2
+    assert "decentralized" in capsys.readouterr().err
+
+
+def test_the_camera_run_writes_its_frames_and_figure(camera_run, tmp_path):
+    from common.output import load_run
+    from coordinator.cli._common import write_outputs
+
+    sc = load_scenario("thesis-online", overrides=[*CAMERA, START])
+    write_outputs(tmp_path, sc, camera_run, plots=False)
+    saved = load_run(tmp_path)
+    assert saved.summary.camera_frames == camera_run.summary.camera_frames
+    from coordinator.compare import camera_figure
+
+    assert camera_figure(saved.summary.camera_frames, tmp_path).stat().st_size > 20_000
+
+
+def test_over_agent_processes_the_base_agent_sees_as_in_one_process(tmp_path):
+    """The camera lives in the base agent (rendering where the arm agent says its joints
+    are); in lockstep the run equals the in-process one."""
+    from common.sim import simulate
+
+    short = [*CAMERA, START, "sim.duration=4"]
+    argv = [
+        sys.executable,
+        "-m",
+        "coordinator.cli",
+        "run",
+        "online",
+        "--variant",
+        "improved",
+        "--pair",
+        f"cam{os.getpid()}",
+        "--out",
+        str(tmp_path),
+        "--no-plots",
+        "--json",
+    ]
+    for o in short:
+        argv += ["--set", o]
+    p = subprocess.run(argv, capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stderr
+    summary = json.loads(p.stdout)
+    ref = simulate(load_scenario("thesis-online", overrides=short), "online", variant="improved")
+    got = np.load(tmp_path / "trajectory.npz")
+    for key in ("q", "base", "v", "omega"):
+        np.testing.assert_array_equal(got[key], getattr(ref.trajectory, key), err_msg=key)
+    cam = summary["transport"]["agents"]["base"]["network"]["camera"]
+    assert cam["frames"] == ref.summary.network["camera"]["frames"]
+    assert cam["detected"] == ref.summary.network["camera"]["detected"]
