@@ -30,7 +30,8 @@ class ReplayFrames:
         from common.scene import Scene
 
         T = saved.trajectory
-        self.scene = Scene(saved.scenario)
+        sc = saved.scenario
+        self.scene = Scene(sc, cameras=sc.network.sensing == "camera")  # the cube, the mast
         mj, model = self.scene.mj, self.scene.model
         dt = float(T.t[1] - T.t[0]) if len(T) > 1 else 1.0
         step = max(1, round(1.0 / (FPS * dt)))
