@@ -23,9 +23,9 @@ def register(sub) -> None:
         help="run the thesis's offline and online schemes and compare them (the main job)",
         description="Run the offline scheme (thesis-offline) and the online scheme "
         "(thesis-online, faithful and improved variants) as distributed agents over Zenoh "
-        "(spawned on loopback: no router, no Docker), write each run's trajectory, summary "
-        "and figures under --out, print a comparison table and save it there as "
-        "comparison.txt.",
+        "(spawned on loopback: no router, no Docker), write each run's folder (trajectory, "
+        "scenario, run.mcap, summary, figures) under --out, print a comparison table and "
+        "save it there as comparison.txt.",
     )
     p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")

@@ -34,7 +34,8 @@ def register(sub) -> None:
         "their liveliness, runs, writes the same outputs as 'simulate' plus transport "
         "statistics, and tears the agents down, also when interrupted or when an agent "
         "fails. With --clock sim (lockstep) the trajectory is bit-for-bit the one of "
-        "'rendezvous simulate' with the same options.",
+        "'rendezvous simulate' with the same options (on the numpy path: sim.compiled = "
+        "false, the default).",
     )
     add_simulate_args(p)
     p.add_argument(
