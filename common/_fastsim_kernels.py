@@ -9,7 +9,7 @@ import math
 import numba
 import numpy as np
 
-from common.arm._fastplan_kernels import _kin, _mu_grad
+from common.arm._fastplan_kernels import _kin, _mu_grad, _task_rows, toy_chain
 
 _njit = numba.njit(cache=True, fastmath=False, nogil=True)
 
@@ -211,6 +211,22 @@ def _online_base(x, y, th, ee, theta_d_prev, switched, improved, g):
 
 
 @_njit
+def _ee_rates(J, qd, ax, ay, az, r):
+    """What the arm tells the base of its motion (EndEffectorInfo): ``Jp q̇`` in xy, θ̇d
+    = Jθ q̇ (4.29: ``(ωz − aez (ae · ω)) / r²``, zero at r = 0) and ‖q̇‖."""
+    vx = vy = theta_dot = nrm2 = 0.0
+    for k in range(qd.size):
+        vx += J[0, k] * qd[k]
+        vy += J[1, k] * qd[k]
+        nrm2 += qd[k] * qd[k]
+    if r != 0.0:
+        for k in range(qd.size):
+            aw = ax * J[3, k] + ay * J[4, k] + az * J[5, k]
+            theta_dot += ((J[5, k] - az * aw) / (r * r)) * qd[k]
+    return vx, vy, theta_dot, math.sqrt(nrm2)
+
+
+@_njit
 def _record_state(i, q, pose, p, R, out, zref, g, last):
     Q, PE, AE, BASE, ZE, PHE = out[0], out[2], out[3], out[5], out[8], out[9]
     ax, ay, az = R[0, 2], R[1, 2], R[2, 2]
@@ -255,11 +271,7 @@ def online_run(q0, pose0, chain, zref, g, flags, qdot_max, bounds, out):
             H[i] = mu
             PHASE[i] = PHASE[i - 1] if i > 0 else 1
             break
-        A0 = J[2].copy()
-        A1 = np.zeros(n)
-        if r > 0.0:
-            for k in range(n):
-                A1[k] = (ay / r) * J[3, k] - (ax / r) * J[4, k]
+        A0, A1 = _task_rows(J, ax, ay, r)
         zd, zdd = zd_arr[i], zdd_arr[i]
         if improved and switched:
             ok, qd = _task_space(J, A1, p, z, phi, hold_x, hold_y, zd, zdd, g)
@@ -269,19 +281,11 @@ def online_run(q0, pose0, chain, zref, g, flags, qdot_max, bounds, out):
             return 1, k_switch, hold_x, hold_y, theta_d_prev
         H[i] = mu
         # what the arm tells the base (EndEffectorInfo)
-        vx = vy = theta_dot = nrm2 = 0.0
-        for k in range(n):
-            vx += J[0, k] * qd[k]
-            vy += J[1, k] * qd[k]
-            nrm2 += qd[k] * qd[k]
-        if r != 0.0:
-            for k in range(n):
-                aw = ax * J[3, k] + ay * J[4, k] + az * J[5, k]
-                theta_dot += ((J[5, k] - az * aw) / (r * r)) * qd[k]
+        vx, vy, theta_dot, nrm = _ee_rates(J, qd, ax, ay, az, r)
         px, py = p[0], p[1]
         # the base's controller (OnlineController.base_step): the switch, then the law
         dist = math.hypot(px - x - g[B] * math.cos(th), py - y - g[B] * math.sin(th))
-        if not switched and math.sqrt(nrm2) < g[SW_QD] and dist < g[SW_D]:
+        if not switched and nrm < g[SW_QD] and dist < g[SW_D]:
             switched, k_switch, hold_x, hold_y = True, i, px, py
         info = (px, py, math.atan2(ay, ax), vx, vy, theta_dot, r >= g[RMIN])
         v, w, theta_d_prev = _online_base(x, y, th, info, theta_d_prev, switched, improved, g)
@@ -337,10 +341,7 @@ def offline_run(q0, pose0, chain, zref, g, flags, qdot_max, bounds, target, out)
             break
         zd, zdd = zd_arr[i], zdd_arr[i]
         if law == 1:
-            A1 = np.zeros(n)
-            if r > 0.0:
-                for k in range(n):
-                    A1[k] = (ay / r) * J[3, k] - (ax / r) * J[4, k]
+            _, A1 = _task_rows(J, ax, ay, r)
             ok, qd = _task_space(J, A1, p, z, phi, p_f[0], p_f[1], zd, zdd, g)
             if not ok:
                 return 1, arrived
@@ -399,11 +400,7 @@ def online_arm_step(q, chain, zd, zdd, g, hold):
     ax, ay, az = R[0, 2], R[1, 2], R[2, 2]
     r = math.hypot(ax, ay)
     z, phi = p[2], math.atan2(r, -az)
-    A0 = J[2].copy()
-    A1 = np.zeros(n)
-    if r > 0.0:
-        for k in range(n):
-            A1[k] = (ay / r) * J[3, k] - (ax / r) * J[4, k]
+    A0, A1 = _task_rows(J, ax, ay, r)
     H = -1.0
     if hold[0] != 0.0:
         ok, qd = _task_space(J, A1, p, z, phi, hold[1], hold[2], zd, zdd, g)
@@ -411,27 +408,13 @@ def online_arm_step(q, chain, zd, zdd, g, hold):
         H = _mu_grad(J, grad)
         ok, qd = _redundancy(A0, A1, grad, z, phi, zd, zdd, g)
         ok = ok and H >= 0.0
-    vx = vy = theta_dot = nrm2 = 0.0
-    for k in range(n):
-        vx += J[0, k] * qd[k]
-        vy += J[1, k] * qd[k]
-        nrm2 += qd[k] * qd[k]
-    if r != 0.0:
-        for k in range(n):
-            aw = ax * J[3, k] + ay * J[4, k] + az * J[5, k]
-            theta_dot += ((J[5, k] - az * aw) / (r * r)) * qd[k]
-    return (ok, qd, H, p[0], p[1], math.atan2(ay, ax), vx, vy, theta_dot, math.sqrt(nrm2), r)
+    vx, vy, theta_dot, nrm = _ee_rates(J, qd, ax, ay, az, r)
+    return (ok, qd, H, p[0], p[1], math.atan2(ay, ax), vx, vy, theta_dot, nrm, r)
 
 
 def warm_up() -> None:
     """Compile (or load from the cache) the signature the simulation uses."""
-    q = np.zeros(2)
-    pl = np.stack([np.eye(4), np.eye(4)])
-    pl[1, 2, 3] = 0.5
-    ax = np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]])
-    ee = np.eye(4)
-    ee[2, 3] = 0.5
-    idx = np.array([0, 1], dtype=np.int64)
+    q, chain = np.zeros(2), toy_chain()
     n = 2
     z = np.zeros(n)
     out = (
@@ -451,7 +434,7 @@ def warm_up() -> None:
     online_run(
         q + 0.3,
         np.zeros(3),
-        (pl, ax, ee, idx),
+        chain,
         (z, z),
         g,
         np.array([n, 1, 0], dtype=np.int64),

@@ -31,9 +31,6 @@ LOAD_S = 0.0
 
 def applies(st) -> str | None:
     """None when the compiled run takes this set-up, else why not."""
-    from common.arm import fastplan
-    from common.arm.objectives import Manipulability
-
     sc = st.sc
     if not sc.sim.compiled:
         return "sim.compiled is false"
@@ -45,13 +42,30 @@ def applies(st) -> str | None:
         return "the physics plant runs the numpy path"
     if st.base_model not in ("unicycle", "diff-drive"):
         return f"base model {st.base_model}"
-    if type(st.objective) is not Manipulability or (st.online and st.objective.gradient != "exact"):
-        return "objective other than manipulability (online: with the exact gradient)"
     if st.limits_mode not in ("none", "clamp"):
         return f"joint limits {st.limits_mode}"
-    if not fastplan.available() or fastplan.chain_data(st.arm) is None:
+    return _arm_declines(st.arm, st.objective, exact=st.online)
+
+
+def _arm_declines(arm, objective, exact: bool) -> str | None:
+    """Why the kernels cannot take this arm and objective (``exact``: the gradient is
+    used, so it must be the exact one), or None."""
+    from common.arm import fastplan
+    from common.arm.objectives import Manipulability
+
+    if type(objective) is not Manipulability or (exact and objective.gradient != "exact"):
+        return "objective other than manipulability (online: with the exact gradient)"
+    if not fastplan.available() or fastplan.chain_data(arm) is None:
         return "numba is not installed, or the arm is not a serial revolute chain"
     return None
+
+
+def _chain(arm) -> tuple:
+    """The kernels' ``(placements, axes, ee, active joint indices)`` of ``arm``."""
+    from common.arm import fastplan
+
+    placements, axes, ee = fastplan.chain_data(arm)
+    return placements, axes, ee, np.asarray(arm.idx, np.int64)
 
 
 def _compiled_before() -> bool:
@@ -80,32 +94,18 @@ def load() -> float:
     return LOAD_S
 
 
-def _gains(st) -> np.ndarray:
-    """The packed gains of the kernels (the index names of common._fastsim_kernels)."""
-    ctl, sc = st.controller, st.sc
-    p, s = ctl.gains, sc.safety
-    if st.online:
-        law = (
-            p.K[0],
-            p.K[1],
-            p.k_H,
-            p.b,
-            p.k_y,
-            p.k_theta,
-            p.r_min,
-            p.switch_qdot,
-            p.switch_distance,
-        )
-        limits = (p.v_max, p.omega_max)
-    else:  # the offline laws read φd, the task-space gains and the plants' limits here
-        law, limits = (0.0,) * 9, (0.0, p.omega_max)
+def _pack(p, sc, dt: float, law: tuple, limits: tuple) -> np.ndarray:
+    """The packed gains of the kernels (the index names of common._fastsim_kernels):
+    φd, the scheme's law, the task-space hold, the controller's limits, dt, z_f, and the
+    drivers' ``[safety]``."""
+    s = sc.safety
     packed = (
         p.phi_d,
         *law,
         *p.task_K,
         p.task_damping,
         *limits,
-        ctl.dt,
+        dt,
         sc.task.z_f,
         s.refuse_factor,
         s.v_max,
@@ -119,23 +119,15 @@ def _gains(st) -> np.ndarray:
 def online_gains(p, sc, dt: float) -> np.ndarray:
     """The packed gains of the online kernels from :class:`~common.controllers.OnlineGains`."""
     law = (p.K[0], p.K[1], p.k_H, p.b, p.k_y, p.k_theta, p.r_min, p.switch_qdot, p.switch_distance)
-    s = sc.safety
-    packed = (
-        p.phi_d,
-        *law,
-        *p.task_K,
-        p.task_damping,
-        p.v_max,
-        p.omega_max,
-        dt,
-        sc.task.z_f,
-        s.refuse_factor,
-        s.v_max,
-        s.omega_max,
-        s.accel_max,
-        s.refuse_factor,
-    )
-    return np.array(packed, dtype=float)
+    return _pack(p, sc, dt, law, (p.v_max, p.omega_max))
+
+
+def _gains(st) -> np.ndarray:
+    ctl = st.controller
+    if st.online:
+        return online_gains(ctl.gains, st.sc, ctl.dt)
+    # the offline laws read φd, the task-space gains and ω's limit here
+    return _pack(ctl.gains, st.sc, ctl.dt, (0.0,) * 9, (0.0, ctl.gains.omega_max))
 
 
 class OnlineArmKernel:
@@ -145,11 +137,8 @@ class OnlineArmKernel:
     r)``; ``ok`` False leaves the tick to the numpy path."""
 
     def __init__(self, sc, arm, gains, dt: float):
-        from common.arm import fastplan
-
         load()
-        placements, axes, ee = fastplan.chain_data(arm)
-        self.chain = (placements, axes, ee, np.asarray(arm.idx, np.int64))
+        self.chain = _chain(arm)
         self.g = online_gains(gains, sc, dt)
         self.fn = _RUN["online_arm_step"]
         self._free = np.zeros(3)
@@ -157,14 +146,7 @@ class OnlineArmKernel:
     @classmethod
     def maybe(cls, sc, arm, objective, gains, dt: float):
         """The kernel when ``sim.compiled`` is true and it applies, else None."""
-        from common.arm import fastplan
-        from common.arm.objectives import Manipulability
-
-        if not sc.sim.compiled or type(objective) is not Manipulability:
-            return None
-        if objective.gradient != "exact" or not fastplan.available():
-            return None
-        if fastplan.chain_data(arm) is None:
+        if not sc.sim.compiled or _arm_declines(arm, objective, exact=True) is not None:
             return None
         return cls(sc, arm, gains, dt)
 
@@ -190,12 +172,8 @@ def run(st, rec, arm_limits) -> bool:
     """Fill recorder ``rec`` with the whole run of set-up ``st`` (the arm plant's
     ``[safety]`` limits: ``arm_limits``); False when the kernel met a case it leaves
     to the numpy path (a singular task Jacobian: nothing of it is kept)."""
-    from common.arm import fastplan
-
     load()
     ctl, T, arm = st.controller, rec.T, st.arm
-    placements, axes, ee = fastplan.chain_data(arm)
-    chain = (placements, axes, ee, np.asarray(arm.idx, np.int64))
     bounds = st.limits if st.limits is not None else arm_limits.q_bounds
     clamp = bounds is not None
     if bounds is None:
@@ -207,7 +185,7 @@ def run(st, rec, arm_limits) -> bool:
     args = (
         np.asarray(arm.q0, float),
         np.asarray(st.sc.base.start, float),
-        chain,
+        _chain(arm),
         (np.ascontiguousarray(ctl.zd), np.ascontiguousarray(ctl.zdd)),
         _gains(st),
         np.array((n, mode, clamp), dtype=np.int64),

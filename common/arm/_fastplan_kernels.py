@@ -227,18 +227,23 @@ def _kernel(q0, chain, gains, flags, zref, out):
     return n_max, 0, q
 
 
-def warm_up() -> None:
-    """Compile (or load from the cache) every signature the planner uses."""
-    q = np.zeros(2)
+def toy_chain() -> tuple:
+    """A two-joint chain ``(placements, axes, ee, idx)`` of the kernels' argument types:
+    what the warm-ups compile (or load) the signatures with."""
     pl = np.stack([np.eye(4), np.eye(4)])
     pl[1, 2, 3] = 0.5
     ax = np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]])
     ee = np.eye(4)
     ee[2, 3] = 0.5
-    idx = np.array([0, 1], dtype=np.int64)
+    return pl, ax, ee, np.array([0, 1], dtype=np.int64)
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every signature the planner uses."""
+    q = np.zeros(2)
     z = np.zeros(1)
     Q, QD = np.zeros((2, 2)), np.zeros((1, 2))
     Hs, EZ, EP = np.zeros(1), np.zeros(1), np.zeros(1)
     gains = np.array([0.5, 0.5, 1.0, 1.0, 1.0, 0.01, 1e-6, 1e-4, 0.0, 0.0])
-    _kernel(q + 0.3, (pl, ax, ee, idx), gains, np.array([1, 0, 0], dtype=np.int64), (z, z),
+    _kernel(q + 0.3, toy_chain(), gains, np.array([1, 0, 0], dtype=np.int64), (z, z),
             (Q, QD, Hs, EZ, EP))  # fmt: skip
