@@ -165,13 +165,14 @@ class RunLog:
     server's); :meth:`static` once, :meth:`tick` per recorded row, :meth:`network` at
     the end."""
 
-    def __init__(self, context, arm, sc, mount_note: str = ""):
+    def __init__(self, context, arm, sc):
         import foxglove
         from foxglove import channels as ch
+        from foxglove import messages
 
         from common.scene import CHASSIS
 
-        self.fx, self.m = foxglove, __import__("foxglove.messages", fromlist=["x"])
+        self.m = messages
         self.frames = _ArmFrames(arm)
         self.arm, self.sc = arm, sc
         self.chassis = CHASSIS
@@ -192,7 +193,6 @@ class RunLog:
             for topic, (name, schema) in SCHEMAS.items()
         }
         self.radius, self.track = float(sc.base.wheel_radius), float(sc.base.track)
-        self.note = mount_note
 
     # ----------------------------------------------------------------- helpers
     def _stamp(self, t: float):

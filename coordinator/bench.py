@@ -74,6 +74,21 @@ def bench_plan(sc, repeat: int = 5) -> dict:
     }
 
 
+def _row(scheme: str, res, wall_s: float, fk: float) -> dict:
+    """One row of ``bench simulate``: the run's size, wall time, rate, real-time factor
+    and the cost of a step against one FK + Jacobian (``fk`` seconds)."""
+    steps = res.summary.steps
+    return {
+        "scheme": scheme,
+        "simulated_s": res.summary.t_final,
+        "wall_s": wall_s,
+        "steps": steps,
+        "steps_per_s": steps / wall_s,
+        "real_time_factor": res.summary.t_final / wall_s,
+        "step_cost_ratio_to_baseline": (wall_s / steps) / fk,
+    }
+
+
 def _compiled_rows(out: dict, fk: float, repeat: int) -> float:
     """The compiled kernel's rows of ``bench simulate``, each with the numpy path's time
     in the same process; returns the kernel's one-time load."""
@@ -92,15 +107,8 @@ def _compiled_rows(out: dict, fk: float, repeat: int) -> float:
         ref = load_scenario(f"thesis-{scheme}")
         t, res = _best(lambda sc=sc, s=scheme, v=variant: simulate(sc, s, variant=v), repeat)
         numpy_t, _ = _best(lambda r=ref, s=scheme, v=variant: simulate(r, s, variant=v), repeat)
-        steps = res.summary.steps
         compiled_runs[f"{name}, compiled"] = {
-            "scheme": "online",
-            "simulated_s": res.summary.t_final,
-            "wall_s": t,
-            "steps": steps,
-            "steps_per_s": steps / t,
-            "real_time_factor": res.summary.t_final / t,
-            "step_cost_ratio_to_baseline": (t / steps) / fk,
+            **_row(scheme, res, t, fk),
             "numpy_wall_s": numpy_t,
             "speedup_vs_numpy": numpy_t / t,
         }
@@ -131,29 +139,14 @@ def bench_simulate(repeat: int = 3) -> dict:
         sc = load_scenario(name)
         simulate(sc, scheme)  # warm-up
         t, res = _best(lambda sc=sc, scheme=scheme: simulate(sc, scheme), repeat)
-        steps = res.summary.steps
-        out["runs"][name] = {
-            "scheme": scheme,
-            "simulated_s": res.summary.t_final,
-            "wall_s": t,
-            "steps": steps,
-            "steps_per_s": steps / t,
-            "real_time_factor": res.summary.t_final / t,
-            "step_cost_ratio_to_baseline": (t / steps) / fk,
-        }
+        out["runs"][name] = _row(scheme, res, t, fk)
     out["compiled_load_s"] = _compiled_rows(out, fk, repeat)
     physics = load_scenario("thesis-online", overrides=['sim.plant="mujoco"'])
     simulate(physics, "online")  # warm-up
     t, res = _best(lambda: simulate(physics, "online"), repeat)
     kin = out["runs"]["thesis-online"]
     out["runs"]["thesis-online, mujoco plant"] = {
-        "scheme": "online",
-        "simulated_s": res.summary.t_final,
-        "wall_s": t,
-        "steps": res.summary.steps,
-        "steps_per_s": res.summary.steps / t,
-        "real_time_factor": res.summary.t_final / t,
-        "step_cost_ratio_to_baseline": (t / res.summary.steps) / fk,
+        **_row("online", res, t, fk),
         "wall_ratio_to_kinematic": t / kin["wall_s"],
     }
     fast = [
