@@ -43,12 +43,14 @@ def new_secret() -> bytes:
 
 
 class Envelope:
-    """Seal and open payloads with the pair's ``secret`` (None: unsigned)."""
+    """Seal and open payloads with the pair's ``secret`` (None: unsigned). ``verify =
+    False``: an observer's envelope, which opens signed and unsigned payloads alike
+    without checking them (:func:`peek`; ``rendezvous view`` without the pair's key)."""
 
-    def __init__(self, secret: bytes | None):
+    def __init__(self, secret: bytes | None, verify: bool = True):
         if secret is not None and len(secret) < 16:
             raise ValueError("the pair secret must be at least 16 bytes")
-        self.secret = secret
+        self.secret, self.verify = secret, verify
 
     def _tag(self, key: str, head: bytes, body: bytes) -> bytes:
         m = hmac.new(self.secret, key.encode(), hashlib.sha256)
@@ -64,6 +66,8 @@ class Envelope:
 
     def open(self, key: str, payload: bytes) -> tuple[int, int, bytes]:
         """``(epoch, seq, body)`` of an envelope on ``key``; raises :class:`AuthError`."""
+        if not self.verify:
+            return peek(payload)
         payload = bytes(payload)
         if len(payload) < _HEAD.size:
             raise AuthError("not an envelope")
@@ -103,12 +107,13 @@ class SecureBus:
     for an agent, the epoch it joined, 0 before). Subscribers and queryables see only
     authentic bodies of the accepted epoch (``any_epoch=True``: any epoch, for the
     join handshake), newer on their key than the last one accepted; everything else is
-    counted in :attr:`rejected` by reason and dropped.
+    counted in :attr:`rejected` by reason and dropped. ``verify = False``: an observer
+    that holds no key (see :class:`Envelope`); the freshness rule still holds.
     """
 
-    def __init__(self, bus, secret: bytes | None, epoch: int = 0):
+    def __init__(self, bus, secret: bytes | None, epoch: int = 0, verify: bool = True):
         self.bus = bus
-        self.env = Envelope(secret)
+        self.env = Envelope(secret, verify)
         self.epoch = epoch
         self._lock = threading.Lock()
         self._seq: dict = {}  # key -> last sequence number sent

@@ -17,7 +17,7 @@ import threading
 import numpy as np
 
 from common.arm.task import task_state
-from common.auth import AuthError, Envelope, peek
+from common.auth import SecureBus
 from common.base.models import diff_drive_wheels
 from common.keys import Keys
 from common.messages import ArmState, BaseState, DecodeError, decode
@@ -41,48 +41,38 @@ class PairViewer:
             objective,
             live,
         )
-        self.env = Envelope(secret) if secret is not None else None
+        # authenticity and freshness as the robots check them (unverified without the key)
+        self.secure = SecureBus(bus, secret, verify=secret is not None)
         self.dt = float(sc.sim.dt)
         self.z_f, self.phi_d = float(sc.task.z_f), float(sc.task.phi_d)
         self.lock = threading.Lock()
         self.pending: dict = {"arm": {}, "base": {}}
-        self.last_seq: dict = {}
         self.epoch = None
         self.heard = self.published = 0
-        self.rejected: dict = {}
+        self.malformed: dict = {}  # 'malformed: why' -> count
         self.switched = False
         for role, cls in (("arm", ArmState), ("base", BaseState)):
             bus.subscribe(self.keys.state(role), self._on(role, cls))
 
-    def _reject(self, reason: str) -> None:
-        self.rejected[reason] = self.rejected.get(reason, 0) + 1
-
-    def _open(self, key: str, payload: bytes):
-        try:
-            epoch, seq, body = self.env.open(key, payload) if self.env else peek(payload)
-        except AuthError as exc:
-            self._reject(str(exc))
-            return None
-        last = self.last_seq.get(key)
-        if last is not None and last[0] == epoch and seq <= last[1]:
-            self._reject("replayed")
-            return None
-        self.last_seq[key] = (epoch, seq)
-        return epoch, body
+    @property
+    def rejected(self) -> dict:
+        """What was dropped, by reason."""
+        return {**self.secure.rejected, **self.malformed}
 
     def _on(self, role: str, cls):
         nq = self.arm.nq if role == "arm" else None
 
         def callback(key: str, payload: bytes) -> None:
             with self.lock:
-                opened = self._open(key, payload)
+                opened = self.secure.open(key, payload, any_epoch=True)
                 if opened is None:
                     return
                 epoch, body = opened
                 try:
                     msg = decode(body, cls, nq)
                 except DecodeError as exc:
-                    self._reject(f"malformed: {exc}")
+                    why = f"malformed: {exc}"
+                    self.malformed[why] = self.malformed.get(why, 0) + 1
                     return
                 if epoch != self.epoch:  # a new session: start over
                     self.epoch, self.switched = epoch, False
