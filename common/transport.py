@@ -21,6 +21,7 @@ import contextlib
 import json
 import socket
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -38,6 +39,7 @@ __all__ = [
 
 
 LEASE_MS = 1000
+REPLY_LINGER = 0.2  # s a closing session waits after its last query reply went out
 """How long a silent Zenoh session is kept (ms): liveliness tokens of a dead or frozen
 process disappear after it."""
 
@@ -107,7 +109,6 @@ def open_with_retry(bus_cls, conf, timeout: float, who: str):
     to is not up yet (a client cannot open without it): an agent or a viewer may start
     before its hub. One line on stderr after 3 s of waiting."""
     import sys
-    import time
 
     deadline = time.monotonic() + timeout
     said = False
@@ -169,6 +170,12 @@ class ZenohBus(Bus):
             raise TransportError(f"cannot open a zenoh session: {exc}") from None
         self._keep: list = []
         self._closed = False
+        # queryable handlers running, and when the last reply went out: close() lets
+        # them finish and their replies leave (an agent that refuses a claim answers,
+        # then exits at once)
+        self._replies = threading.Condition()
+        self._inflight = 0
+        self._last_reply = -1e9
 
     def publisher(self, key, kind):
         z = self._z
@@ -205,6 +212,8 @@ class ZenohBus(Bus):
 
     def queryable(self, key, handler):
         def on_query(query):
+            with self._replies:
+                self._inflight += 1
             try:
                 payload = query.payload.to_bytes() if query.payload is not None else None
                 reply = handler(payload)
@@ -212,6 +221,11 @@ class ZenohBus(Bus):
                     query.reply(key, reply)
             except Exception as exc:  # a failing handler must not kill zenoh's thread
                 query.reply_err(str(exc).encode())
+            finally:
+                with self._replies:
+                    self._inflight -= 1
+                    self._last_reply = time.monotonic()
+                    self._replies.notify_all()
 
         self._keep.append(self.session.declare_queryable(key, on_query))
 
@@ -226,6 +240,11 @@ class ZenohBus(Bus):
         if self._closed:
             return
         self._closed = True
+        with self._replies:  # the replies being written, then a moment for them to leave
+            self._replies.wait_for(lambda: self._inflight == 0, timeout=1.0)
+            linger = REPLY_LINGER - (time.monotonic() - self._last_reply)
+        if linger > 0:
+            time.sleep(linger)
         for d in reversed(self._keep):
             # a declaration may already be gone with its session: nothing left to release
             with contextlib.suppress(Exception):
