@@ -33,7 +33,7 @@ class CameraEEView:
     """The base's estimate of the end effector from camera fixes."""
 
     def __init__(self, sc, dt: float):
-        from filterpy.kalman import KalmanFilter
+        from common.estimation import constant_velocity_filter
 
         cam, self.dt = sc.camera, dt
         self.r_min, self.switch_qdot = sc.online.r_min, sc.online.switch_qdot
@@ -41,15 +41,7 @@ class CameraEEView:
         self.search_rate, self.latency, self.r0 = cam.search_rate, cam.latency, cam.kf_r
         self.frame = 1.0 / cam.fps
         self.near, self.far_var = cam.near, cam.face_size**2
-        kf = KalmanFilter(dim_x=6, dim_z=3)
-        F = np.eye(6)
-        F[0, 3] = F[1, 4] = F[2, 5] = dt
-        kf.F = F
-        kf.H = np.hstack((np.eye(3), np.zeros((3, 3))))
-        G = np.vstack((0.5 * dt * dt * np.eye(3), dt * np.eye(3)))
-        kf.Q = sc.network.kf_q_ee * (G @ G.T) + 1e-12 * np.eye(6)
-        kf.P = 1e3 * np.eye(6)
-        self.kf = kf
+        self.kf = constant_velocity_filter(dt, sc.network.kf_q_ee, dim_z=3)
         self.t_post: float | None = None
         self.pending: list = []  # (t_capture, z, r, range)
         self.last_fix: float | None = None
@@ -183,10 +175,9 @@ class CameraSensor:
 
         n = len(self.frames)
         seen = [f for f in self.frames if f[2]]
-        gaps, gap, longest = 0, 0, 0
+        gap = longest = 0
         for f in self.frames:
             gap = 0 if f[2] else gap + 1
-            gaps += 0 if f[2] else 1
             longest = max(longest, gap)
         period = self.period * view.dt
         return {
@@ -195,7 +186,7 @@ class CameraSensor:
             "cameras": self.names,
             "detected": len(seen),
             "detection_rate": len(seen) / n if n else 0.0,
-            "frames_without_detection": gaps,
+            "frames_without_detection": n - len(seen),
             "longest_gap_s": longest * period,
             "first_fix_s": seen[0][0] if seen else None,
             "position_error_m": percentiles([f[4] for f in seen]),

@@ -36,6 +36,7 @@ __all__ = [
     "HoldLast",
     "IntegratorKF",
     "UnicycleEKF",
+    "constant_velocity_filter",
 ]
 
 
@@ -229,6 +230,21 @@ class UnicycleEKF(_Kalman):
         return self._predict_to(self.kf.x, self.kf.P, self.t_post, now, with_cov=False)[0]
 
 
+def constant_velocity_filter(dt: float, q_var: float, dim_z: int):
+    """A Kalman filter of ``[px, py, θ, vx, vy, θ̇]`` with constant rates (white
+    acceleration noise ``q_var`` per step) measuring the first ``dim_z`` states, with a
+    vague prior."""
+    kf = KalmanFilter(dim_x=6, dim_z=dim_z)
+    F = np.eye(6)
+    F[0, 3] = F[1, 4] = F[2, 5] = dt
+    kf.F = F
+    kf.H = np.eye(dim_z, 6)
+    G = np.vstack((0.5 * dt * dt * np.eye(3), dt * np.eye(3)))
+    kf.Q = q_var * (G @ G.T) + 1e-12 * np.eye(6)
+    kf.P = 1e3 * np.eye(6)
+    return kf
+
+
 class ConstantVelocityKF(_Kalman):
     """``[px, py, θ, vx, vy, θ̇]`` with constant rates; messages measure all six.
 
@@ -237,15 +253,8 @@ class ConstantVelocityKF(_Kalman):
 
     def __init__(self, dt: float, q_var: float = 1e-4, r_var: float = 1e-8):
         super().__init__(dt)
-        kf = KalmanFilter(dim_x=6, dim_z=6)
-        F = np.eye(6)
-        F[0, 3] = F[1, 4] = F[2, 5] = dt
-        kf.F = F
-        kf.H = np.eye(6)
-        G = np.vstack((0.5 * dt * dt * np.eye(3), dt * np.eye(3)))
-        kf.Q = q_var * (G @ G.T) + 1e-12 * np.eye(6)
+        kf = constant_velocity_filter(dt, q_var, dim_z=6)
         kf.R = r_var * np.eye(6)
-        kf.P = 1e3 * np.eye(6)
         self.kf = kf
 
     def control(self, t, u) -> None:
