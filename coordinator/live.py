@@ -33,9 +33,14 @@ class LiveServer:
         self.host = host
         self.log = RunLog(self.ctx, arm, sc)
         self._static_at = self._paths_at = -1e9
+        self.published = 0
+        self.new_session()
+
+    def new_session(self) -> None:
+        """A new run on the same server: its paths and its switch start afresh."""
         self._ee: list = []
         self._base: list = []
-        self.published = 0
+        self._switched = False
 
     @property
     def port(self) -> int:
@@ -45,8 +50,12 @@ class LiveServer:
     def url(self) -> str:
         return f"ws://{self.host}:{self.port}"
 
-    def publish(self, r: Row, switched: bool = False, meeting=None) -> None:
-        """One row live, with the static scene and the paths now and then."""
+    def publish(self, r: Row) -> None:
+        """One row live, with the static scene and the paths now and then, and the
+        meeting point (the end effector's xy) from the row the scheme switched."""
+        switched = bool(r.phase == 2)
+        meeting = np.asarray(r.p_e, float)[:2] if switched and not self._switched else None
+        self._switched = switched
         now = time.monotonic()
         if now - self._static_at >= STATIC_EVERY:
             self.log.static(float(r.t))
@@ -61,9 +70,7 @@ class LiveServer:
 
     def listener(self, T, i: int) -> None:
         """For a recorder: row ``i`` of ``T`` is complete."""
-        switched = bool(T.phase[i] == 2)
-        meeting = T.p_e[i, :2] if switched and not (i and T.phase[i - 1] == 2) else None
-        self.publish(row(T, i), switched, meeting)
+        self.publish(row(T, i))
 
     def close(self) -> None:
         self.server.stop()

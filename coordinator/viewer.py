@@ -50,7 +50,6 @@ class PairViewer:
         self.epoch = None
         self.heard = self.published = 0
         self.malformed: dict = {}  # 'malformed: why' -> count
-        self.switched = False
         for role, cls in (("arm", ArmState), ("base", BaseState)):
             bus.subscribe(self.keys.state(role), self._on(role, cls))
 
@@ -75,8 +74,9 @@ class PairViewer:
                     self.malformed[why] = self.malformed.get(why, 0) + 1
                     return
                 if epoch != self.epoch:  # a new session: start over
-                    self.epoch, self.switched = epoch, False
+                    self.epoch = epoch
                     self.pending = {"arm": {}, "base": {}}
+                    self.live.new_session()
                 self.heard += 1
                 mine, other = self.pending[role], self.pending["base" if role == "arm" else "arm"]
                 if msg.tick in other:
@@ -110,8 +110,5 @@ class PairViewer:
             phi_error=self.phi_d - ts.phi,
             phase=int(b.phase),
         )
-        switched = r.phase == 2
-        meeting = ts.p[:2] if switched and not self.switched else None
-        self.switched = switched
-        self.live.publish(r, switched, meeting)
+        self.live.publish(r)
         self.published += 1

@@ -172,8 +172,11 @@ class _Live:
     def __init__(self):
         self.rows = []
 
-    def publish(self, r, switched=False, meeting=None):
+    def publish(self, r):
         self.rows.append(r)
+
+    def new_session(self):
+        pass
 
 
 def test_the_viewer_only_subscribes_and_drops_forged_or_replayed_states():
