@@ -1,18 +1,29 @@
-# Two entry points on a fresh machine with only python3:
-#   make demo   - create .venv if missing, install, run the main job (rendezvous demo)
-#   make test   - create .venv if missing, install with dev extras, lint and run the tests
+# Entry points on a fresh machine with only python3:
+#   make demo   - create .venv if missing, install from the lock, run the main job (rendezvous demo)
+#   make test   - create .venv if missing, install from the lock with the dev extras, lint and
+#                 run the test suite on every core
+#   make lock   - refresh requirements.lock on purpose (newest releases pyproject.toml allows),
+#                 reinstall from it and re-run the golden tests
+# requirements.lock is the truth: every dependency, direct and transitive, at one exact version
+# with its hashes, compiled by uv for CPython 3.11 on Linux x86_64. The project itself is
+# installed on top of it with --no-deps, so nothing unlocked can slip in.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
+LOCK := requirements.lock
+PIP_VERSION := 26.3.1
+# the suite's workers: every core (pytest-xdist); PYTEST_WORKERS=0 runs it in one process
+PYTEST_WORKERS ?= auto
 
-.PHONY: demo test lint clean
+.PHONY: demo test lint lock clean
 
 $(BIN)/activate:
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q pip==$(PIP_VERSION)
 
-$(VENV)/.installed: pyproject.toml | $(BIN)/activate
-	$(BIN)/python -m pip install -q -e '.[dev]'
+$(VENV)/.installed: pyproject.toml $(LOCK) | $(BIN)/activate
+	$(BIN)/python -m pip install -q --require-hashes -r $(LOCK)
+	$(BIN)/python -m pip install -q --no-deps -e .
 	touch $@
 
 demo: $(VENV)/.installed
@@ -23,7 +34,16 @@ lint: $(VENV)/.installed
 	$(BIN)/ruff format --check .
 
 test: lint
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS)
+
+lock: | $(BIN)/activate
+	$(BIN)/python -m pip install -q "$$(grep -m1 '^uv==' $(LOCK) || echo uv)"
+	$(BIN)/uv pip compile pyproject.toml --extra dev --extra cluster --python-version 3.11 \
+		--generate-hashes --upgrade --quiet -o $(LOCK)
+	$(BIN)/python -m pip install -q --require-hashes -r $(LOCK)
+	$(BIN)/python -m pip install -q --no-deps -e .
+	touch $(VENV)/.installed
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) tests/test_golden.py tests/test_physics.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

@@ -23,12 +23,16 @@ class _Peer:
     """The other robot's messages by tick (the lockstep barrier), a bounded window."""
 
     WINDOW = 1024  # ticks kept ahead of the oldest wanted
+    # the peer's first message comes after its start-up (its first frame, a compiled
+    # kernel's load), which a loaded machine may stretch: not a fault, so waited for longer
+    STARTUP = 60.0
 
     def __init__(self, bus, key: str, cls, timeout: float):
         self.cls, self.timeout = cls, timeout
         self.cond = threading.Condition()
         self.by_tick: dict = {}
         self.rejected = 0
+        self.heard = False  # any message of the peer yet
         bus.subscribe(key, self._on)
 
     def _on(self, key, payload):
@@ -39,6 +43,7 @@ class _Peer:
                 self.rejected += 1
             return
         with self.cond:
+            self.heard = True
             if len(self.by_tick) < self.WINDOW:
                 self.by_tick.setdefault(m.tick, m)
             self.cond.notify_all()
@@ -53,7 +58,8 @@ class _Peer:
     def wait(self, tick: int):
         """The peer's message of ``tick``, or None when it does not come in time."""
         with self.cond:
-            ok = self.cond.wait_for(lambda: tick in self.by_tick, timeout=self.timeout)
+            timeout = self.timeout if self.heard else max(self.timeout, self.STARTUP)
+            ok = self.cond.wait_for(lambda: tick in self.by_tick, timeout=timeout)
             if not ok:
                 return None
             for t in [t for t in self.by_tick if t < tick]:

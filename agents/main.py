@@ -136,6 +136,7 @@ def main(role: str, make_adapter, argv=None) -> int:
         log = (lambda msg: None) if args.quiet else None
         agent = Agent(adapter, bus, opts, lambda: make_policy(role, sc, args, bus, adapter), log)
         agent.install_signal_handlers()
+        agent.exit_guarantee = 10.0
         return agent.run()
     except RendezvousError as exc:
         print(f"rendezvous agent {role}: error: {exc}", file=sys.stderr)

@@ -23,6 +23,8 @@ is counted and dropped: it never moves the robot.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import queue
 import signal
 import sys
@@ -112,6 +114,10 @@ class Agent:
         self.alive_epochs: set = set()  # coordinators whose liveliness token is up
         self.log = log or (lambda msg: print(f"[{opts.role}] {msg}", file=sys.stderr, flush=True))
         self._lock = threading.Lock()
+        self._moving = False
+        # the agent process (not an agent in a test's process): once told to stop it is
+        # gone within this many seconds, whatever its shutdown waits on — never an orphan
+        self.exit_guarantee: float | None = None
         self.seq = 0
         role = opts.role
         self._publish = self.bus.publisher(
@@ -213,8 +219,18 @@ class Agent:
     # ------------------------------------------------------------------ loops
     def _stop(self, reason: str) -> None:
         self.exit_reason = self.exit_reason or reason
+        if self.exit_guarantee is not None and not self.stop_event.is_set():
+            guard = threading.Timer(self.exit_guarantee, self._hard_exit)
+            guard.daemon = True
+            guard.start()
         self.stop_event.set()
         self._put(None)
+
+    def _hard_exit(self) -> None:  # pragma: no cover - only when a shutdown hangs
+        with contextlib.suppress(Exception):
+            self.a.zero()
+        self.log(f"stopped ({self.exit_reason}): shutdown took over {self.exit_guarantee:g} s")
+        os._exit(self.exit_code or 1)
 
     def install_signal_handlers(self) -> None:
         def handler(signum, frame):
@@ -230,6 +246,8 @@ class Agent:
         try:
             while not self.stop_event.is_set():
                 if self._wait_claim():
+                    self.log(f"joined session {self.bound}")
+                    self._moving = False
                     self.policy = self.make_policy()
                     self.watchdog = Watchdog(self.o.watchdog)
                     session()
@@ -260,6 +278,9 @@ class Agent:
             self.a.zero()
         else:
             self.a.set(values)
+            if not self._moving:  # once a session: the operator sees when the robot moves
+                self._moving = True
+                self.log("moving: the session's first command applied")
         with self._lock:
             self.stats.watchdog_trips = self.watchdog.trips
 

@@ -19,7 +19,7 @@ from common.errors import RendezvousError
 from common.recorder import Trajectory
 from common.summary import RunSummary
 
-__all__ = ["SavedRun", "load_run", "new_run_dir", "write_run"]
+__all__ = ["SavedRun", "load_run", "new_run_dir", "write_run", "write_summary"]
 
 
 def new_run_dir(root: Path, label: str) -> Path:
@@ -166,11 +166,19 @@ def write_run(
             _write_mcap(out / "run.mcap", traj, summary, sc)
             files["run_mcap"] = str(out / "run.mcap")
         summary.files = {**files, "summary": str(out / "summary.json")}
-        d = summary.to_dict()
-        text = (json.dumps(d, indent=2) + "\n").encode()
-        _atomic(out / "summary.json", lambda f: f.write(text))
+        return write_summary(out, summary)
     except OSError as exc:
         raise RendezvousError(f"cannot write run outputs to {out}: {exc.strerror}") from None
+
+
+def write_summary(out: Path, summary: RunSummary) -> dict:
+    """(Re)write ``summary.json`` alone — after the figures, to list them; returns it."""
+    d = summary.to_dict()
+    text = (json.dumps(d, indent=2) + "\n").encode()
+    try:
+        _atomic(out / "summary.json", lambda f: f.write(text))
+    except OSError as exc:
+        raise RendezvousError(f"cannot write {out / 'summary.json'}: {exc.strerror}") from None
     return d
 
 

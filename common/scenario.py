@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from common.errors import ConfigError
-from common.schema import SCHEMA, Field
+from common.schema import INT_LIMIT, LIMIT, MAX_STEPS, SCHEMA, Field
 
 __all__ = [
     "SCHEMA",
@@ -36,37 +36,54 @@ __all__ = [
 _PI_RE = re.compile(r"^\s*([+-])?\s*(\d+(?:\.\d*)?)?\s*\*?\s*pi\s*(?:/\s*(\d+(?:\.\d*)?))?\s*$")
 
 
-def _to_float(value, where: str) -> float:
+def _to_float(value, where: str, limit: float = LIMIT) -> float:
     if isinstance(value, bool):
         raise ConfigError(f"{where}: expected a number, got {value!r}")
     if isinstance(value, int | float):
         x = float(value)
     elif isinstance(value, str) and (m := _PI_RE.match(value)):
         sign = -1.0 if m.group(1) == "-" else 1.0
-        x = sign * float(m.group(2) or 1.0) * math.pi / float(m.group(3) or 1.0)
+        divisor = float(m.group(3) or 1.0)
+        if divisor == 0.0:
+            raise ConfigError(f"{where}: {value!r} divides by zero")
+        x = sign * float(m.group(2) or 1.0) * math.pi / divisor
     else:
         raise ConfigError(f"{where}: expected a number, got {value!r}")
     if not math.isfinite(x):
         raise ConfigError(f"{where}: must be finite, got {value!r}")
+    if abs(x) > limit:
+        raise ConfigError(f"{where}: {value!r} is beyond ±{limit:g}, the bound of this key")
     return x
+
+
+def _to_int(value, field: Field, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"{where}: expected an integer, got {value!r}")
+    if field.minimum is not None and value < field.minimum:
+        raise ConfigError(f"{where}: must be >= {field.minimum:g}, got {value}")
+    top = INT_LIMIT if field.maximum is None else field.maximum
+    if value > top or value < -top:
+        raise ConfigError(f"{where}: {value} is beyond {top:,}, the bound of this key")
+    return value
 
 
 def _check(field: Field, value, where: str):
     k = field.kind
+    top = LIMIT if field.maximum is None else field.maximum
     if k == "float":
-        x = _to_float(value, where)
+        x = _to_float(value, where, math.inf)
+        if field.minimum is None and x < -top:
+            raise ConfigError(f"{where}: must be >= {-top:g}, got {x:g}")
         if field.minimum is not None:
             if field.exclusive_minimum and not x > field.minimum:
                 raise ConfigError(f"{where}: must be > {field.minimum:g}, got {x:g}")
             if not field.exclusive_minimum and x < field.minimum:
                 raise ConfigError(f"{where}: must be >= {field.minimum:g}, got {x:g}")
+        if x > top:
+            raise ConfigError(f"{where}: must be <= {top:g}, got {x:g}")
         return x
     if k == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where}: expected an integer, got {value!r}")
-        if field.minimum is not None and value < field.minimum:
-            raise ConfigError(f"{where}: must be >= {field.minimum:g}, got {value}")
-        return value
+        return _to_int(value, field, where)
     if k == "bool":
         if not isinstance(value, bool):
             raise ConfigError(f"{where}: expected true or false, got {value!r}")
@@ -87,11 +104,8 @@ def _check(field: Field, value, where: str):
         if field.length is not None and len(value) != field.length:
             raise ConfigError(f"{where}: expected {field.length} values, got {len(value)}")
         if k == "ints":
-            for v in value:
-                if isinstance(v, bool) or not isinstance(v, int):
-                    raise ConfigError(f"{where}: expected integers, got {v!r}")
-            return list(value)
-        return [_to_float(v, where) for v in value]
+            return [_to_int(v, field, where) for v in value]
+        return [_to_float(v, where, top) for v in value]
     if k == "vec3s":
         if not isinstance(value, list):
             raise ConfigError(f"{where}: expected a list of [x, y, z], got {value!r}")
@@ -99,7 +113,7 @@ def _check(field: Field, value, where: str):
         for v in value:
             if not isinstance(v, list) or len(v) != 3:
                 raise ConfigError(f"{where}: each entry must be [x, y, z], got {v!r}")
-            out.append([_to_float(c, where) for c in v])
+            out.append([_to_float(c, where, top) for c in v])
         return out
     if k == "mount":
         if isinstance(value, str):
@@ -117,7 +131,7 @@ def _check(field: Field, value, where: str):
                 v = value.get(key, [0.0, 0.0, 0.0])
                 if not isinstance(v, list) or len(v) != 3:
                     raise ConfigError(f"{where}.{key}: expected 3 values, got {v!r}")
-                out[key] = [_to_float(c, f"{where}.{key}") for c in v]
+                out[key] = [_to_float(c, f"{where}.{key}", top) for c in v]
             return out
         raise ConfigError(f"{where}: must be thesis-incline, flat or a table; got {value!r}")
     raise AssertionError(k)  # pragma: no cover - schema bug
@@ -266,6 +280,17 @@ def scenario_from_dict(data: dict, source: str) -> Scenario:
 
 
 def _validate_cross(data: dict) -> None:
+    sim = data["sim"]
+    steps = sim["duration"] / sim["dt"]
+    if steps > MAX_STEPS:
+        raise ConfigError(
+            f"sim.duration / sim.dt: {sim['duration']:g} s in steps of {sim['dt']:g} s is "
+            f"{steps:.3g} steps; a run takes at most {MAX_STEPS:,} (its records grow with them)"
+        )
+    if round(steps) < 1:
+        raise ConfigError(
+            f"sim.duration {sim['duration']:g} s is shorter than one step (sim.dt {sim['dt']:g} s)"
+        )
     arm = data["arm"]
     if arm["urdf"] == "":
         nq = 7

@@ -4,20 +4,18 @@ the scenario's mount, a floor, and a differential-drive base with the scenario's
 radius and track, two driven wheels and a caster; the meeting point as a marker.
 
 :class:`Scene` places both robots (``set_state``) and renders offscreen through EGL
-(``MUJOCO_GL=egl``); :func:`gl_available` tells whether this machine can.
+(``MUJOCO_GL=egl``, set by the ``common`` package before mujoco is imported);
+:func:`gl_available` tells whether this machine can.
 """
 
 from __future__ import annotations
 
 import functools
 import math
-import os
 import re
 from pathlib import Path
 
 import numpy as np
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported: offscreen rendering
 
 __all__ = ["Scene", "arm_spec", "gl_available"]
 
@@ -140,7 +138,7 @@ def build(sc, cameras: bool = False):
 
 
 _PROBE = (
-    "import os; os.environ.setdefault('MUJOCO_GL', 'egl'); import mujoco; "
+    "import common, mujoco; "  # common prepares the backend, as in every process
     "m = mujoco.MjModel.from_xml_string('<mujoco><worldbody/></mujoco>'); "
     "r = mujoco.Renderer(m, 8, 8); r.render(); r.close()"
 )

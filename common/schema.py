@@ -23,7 +23,7 @@ from common.registry import (
     TERMINATIONS,
 )
 
-__all__ = ["SCHEMA", "Field"]
+__all__ = ["INT_LIMIT", "LIMIT", "MAX_STEPS", "SCHEMA", "SEED_LIMIT", "Field"]
 
 
 @dataclass(frozen=True)
@@ -37,6 +37,9 @@ class Field:
     length: int | None = None
     minimum: float | None = None
     exclusive_minimum: bool = False
+    # the largest value (lists and tables of numbers: the largest magnitude of an entry);
+    # None: LIMIT (floats) or INT_LIMIT (integers), the bound of every scenario number
+    maximum: float | None = None
 
 
 def F(kind, default, doc, **kw):
@@ -45,6 +48,15 @@ def F(kind, default, doc, **kw):
 
 POS = {"minimum": 0.0, "exclusive_minimum": True}
 NONNEG = {"minimum": 0.0}
+PROB = {"minimum": 0.0, "maximum": 1.0}
+# No quantity of a scenario is physical beyond these (in its unit: m, rad, s, 1/s, ...);
+# a key with a tighter bound says so with ``maximum``.
+LIMIT = 1e6
+INT_LIMIT = 1_000_000
+SEED_LIMIT = 2**32 - 1
+# the most control steps one run may take (sim.duration / sim.dt): what a run records
+# grows with them (≈ 0.5 kB a step with its outputs), so 10^6 steps ≈ 0.5 GB at most
+MAX_STEPS = 1_000_000
 
 SCHEMA: dict = {
     "name": F("str", "custom", "scenario name"),
@@ -57,16 +69,23 @@ SCHEMA: dict = {
             "floats",
             [math.pi / 6, -math.pi / 8, 0.0, -math.pi / 3, 0.0, math.pi / 8, math.pi / 3],
             "initial configuration, one value per joint (rad)",
+            maximum=10.0,
         ),
         "mount": F(
             "mount",
             "thesis-incline",
             "arm base placement: thesis-incline | flat | {rpy = [..], xyz = [..]}",
+            maximum=100.0,
         ),
     },
     "task": {
-        "z_f": F("float", 0.5, "end-effector height at the meeting point (m)"),
-        "phi_d": F("float", math.pi / 4, "angle of the approach axis from straight down (rad)"),
+        "z_f": F("float", 0.5, "end-effector height at the meeting point (m)", maximum=10.0),
+        "phi_d": F(
+            "float",
+            math.pi / 4,
+            "angle of the approach axis from straight down (rad)",
+            maximum=10.0,
+        ),
     },
     "objective": {
         "kind": F(
@@ -80,7 +99,7 @@ SCHEMA: dict = {
         "barrier_k": F("float", 1e-3, "barrier gain k of b(s) = k/s", **NONNEG),
         "barrier_eps": F("float", 0.1, "joint-limit barrier range ε (rad)", **POS),
         "k_J": F("float", 1e-3, "weight of the joint-range penalty HJ", **NONNEG),
-        "obstacles": F("vec3s", [], "obstacle centres [[x, y, z], ...] (m, world)"),
+        "obstacles": F("vec3s", [], "obstacle centres [[x, y, z], ...] (m, world)", maximum=1000.0),
         "obstacle_eps": F("float", 0.15, "obstacle barrier range ε (m)", **POS),
     },
     "planner": {
@@ -99,7 +118,7 @@ SCHEMA: dict = {
         "redundancy": {
             "K": F("floats", [2.0, 2.0], "gains on the z and φ errors (1/s)", length=2),
             "k_H": F("float", 2.0, "gain on the gradient of H", **NONNEG),
-            "alpha": F("float", 0.01, "step α (s), thesis α = dt", **POS),
+            "alpha": F("float", 0.01, "step α (s), thesis α = dt", **POS, maximum=1.0),
             "steps": F("int", 1800, "fixed: number of iterations (thesis 1800)", minimum=1),
             "dls_threshold": F(
                 "float", 1e-3, "smallest singular value of J_zφ below which DLS damps", **NONNEG
@@ -114,7 +133,7 @@ SCHEMA: dict = {
             ),
         },
         "lagrange": {
-            "alpha": F("float", 0.03, "step α", **POS),
+            "alpha": F("float", 0.03, "step α", **POS, maximum=1.0),
             "iterations": F("int", 3000, "fixed: number of iterations (thesis 3000)", minimum=1),
             "lambda0": F("floats", [0.1, -0.1], "initial multipliers", length=2),
             "k_z": F("float", 1.0, "weight of the height constraint", **POS),
@@ -126,8 +145,10 @@ SCHEMA: dict = {
             ),
         },
         "global": {
-            "starts": F("int", 16, "random starts besides the local result and q0", minimum=0),
-            "seed": F("int", 0, "seed of the random starts"),
+            "starts": F(
+                "int", 16, "random starts besides the local result and q0", minimum=0, maximum=1000
+            ),
+            "seed": F("int", 0, "seed of the random starts", minimum=0, maximum=SEED_LIMIT),
             "joint_limits": F("bool", True, "search within the joint limits"),
             "max_iterations": F("int", 200, "SLSQP iterations per start", minimum=1),
             "local": F(
@@ -168,7 +189,13 @@ SCHEMA: dict = {
     },
     "base": {
         "model": F("str", "unicycle", "vehicle model", choices=BASE_MODELS),
-        "start": F("floats", [2.3, -2.3, 0.6], "initial pose [x, y, θ] (m, m, rad)", length=3),
+        "start": F(
+            "floats",
+            [2.3, -2.3, 0.6],
+            "initial pose [x, y, θ] (m, m, rad)",
+            length=3,
+            maximum=1000.0,
+        ),
         "wheel_radius": F("float", 0.05, "diff-drive wheel radius (m)", **POS),
         "track": F("float", 0.3, "diff-drive distance between the wheels (m)", **POS),
         "wheelbase": F("float", 0.3, "car-like distance between the axles l (m)", **POS),
@@ -231,8 +258,10 @@ SCHEMA: dict = {
         "r_min": F("float", 0.01, "θd left uncommanded when r is below", **NONNEG),
     },
     "sim": {
-        "dt": F("float", 0.01, "integration step (s)", **POS),
-        "duration": F("float", 18.0, "simulated time (s)", **POS),
+        "dt": F("float", 0.01, "integration step (s)", **POS, maximum=1.0),
+        "duration": F(
+            "float", 18.0, f"simulated time (s); at most {MAX_STEPS:,} steps of dt", **POS
+        ),
         "compiled": F(
             "bool",
             False,
@@ -250,10 +279,10 @@ SCHEMA: dict = {
         ),
     },
     "camera": {
-        "width": F("int", 640, "image width (px)", **POS),
-        "height": F("int", 480, "image height (px)", **POS),
-        "fovy": F("float", 70.0, "vertical field of view (degrees)", **POS),
-        "fps": F("float", 30.0, "frames per second of each camera", **POS),
+        "width": F("int", 640, "image width (px)", minimum=16, maximum=4096),
+        "height": F("int", 480, "image height (px)", minimum=16, maximum=4096),
+        "fovy": F("float", 70.0, "vertical field of view (degrees)", **POS, maximum=179.0),
+        "fps": F("float", 30.0, "frames per second of each camera", **POS, maximum=1000.0),
         "latency": F("float", 0.05, "capture to estimate: render, detect, hand over (s)", **NONNEG),
         "marker_size": F("float", 0.12, "side of each ArUco marker's black square (m)", **POS),
         "face_size": F("float", 0.14, "side of the marker cube's faces (m)", **POS),
@@ -306,7 +335,7 @@ SCHEMA: dict = {
             "message) or kf (Kalman prediction to now)",
             choices=ESTIMATORS,
         ),
-        "seed": F("int", 0, "seed of every link's fault stream", minimum=0),
+        "seed": F("int", 0, "seed of every link's fault stream", minimum=0, maximum=SEED_LIMIT),
         "watchdog": F(
             "float",
             0.5,
@@ -326,10 +355,10 @@ SCHEMA: dict = {
     "faults": {
         "delay": F("float", 0.0, "fixed delay of every link (s)", **NONNEG),
         "jitter": F("float", 0.0, "uniform jitter ±(s) on the delay", **NONNEG),
-        "drop": F("float", 0.0, "long-run loss rate of every link", **NONNEG),
+        "drop": F("float", 0.0, "long-run loss rate of every link", **PROB),
         "burst": F("float", 1.0, "mean length of loss bursts (1: Bernoulli)", minimum=1.0),
-        "duplicate": F("float", 0.0, "probability that a message arrives twice", **NONNEG),
-        "reorder": F("float", 0.0, "probability that a message is held back", **NONNEG),
+        "duplicate": F("float", 0.0, "probability that a message arrives twice", **PROB),
+        "reorder": F("float", 0.0, "probability that a message is held back", **PROB),
         "reorder_delay": F("float", 0.02, "how long a held-back message waits more (s)", **NONNEG),
         "links": F(
             "strs",

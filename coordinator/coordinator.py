@@ -311,17 +311,18 @@ class Coordinator:
         t_wait = time.monotonic()
         last_resend = t_wait
         arm, base = self.robots["arm"], self.robots["base"]
+        limit, why = self._tick_limit(i)
         with self.cond:
             while not (i in arm.states and i in base.states):
                 if self.lost is not None:
                     return self._fail(rec, f"the {self.lost} agent disappeared at tick {i}")
                 now = time.monotonic()
-                if now - t_wait > self.o.tick_timeout:
+                if now - t_wait > limit:
                     silent = [n for n, r in self.robots.items() if i not in r.states]
                     self.lost = silent[0]
                     return self._fail(
                         rec, f"no state for tick {i} from the {', '.join(silent)} agent within "
-                        f"{self.o.tick_timeout:g} s"
+                        f"{limit:g} s ({why})"
                     )  # fmt: skip
                 if i > 0 and now - last_resend > self.o.retransmit:
                     # a command may have been lost: send the previous tick's again
@@ -341,11 +342,19 @@ class Coordinator:
                     del robot.states[t]
         return a, b
 
+    def _tick_limit(self, i: int) -> tuple[float, str]:
+        """How long tick ``i``'s states may take, and the option that says so: the first
+        tick comes after the agents' start-up (their first frame, a compiled kernel's
+        load), which a loaded machine stretches — awaited as long as their join."""
+        if i == 0 and self.o.wait > self.o.tick_timeout:
+            return self.o.wait, "the agents' start-up: --wait"
+        return self.o.tick_timeout, "--tick-timeout"
+
     def _wait_first_states(self, rec: Recorder) -> dict | None:
         with self.cond:
             ok = self.cond.wait_for(
                 lambda: all(r.latest for r in self.robots.values()) or self.lost,
-                timeout=self.o.tick_timeout,
+                timeout=self._tick_limit(0)[0],
             )
         if not ok or self.lost:
             self.lost = self.lost or next(n for n, r in self.robots.items() if r.latest is None)

@@ -45,6 +45,7 @@ class RunOptions:
     keys: Path | None = None  # a keys folder ('rendezvous keys'); None: see run_distributed
     insecure: bool = False
     describe: object = None  # role -> the run's description for the session claim
+    verbose: bool = False  # say on stderr when the agents joined and the run starts
 
 
 # ------------------------------------------------------------------ processes
@@ -156,12 +157,19 @@ def _open_bus(st: Setup, opts: RunOptions, listen: list):
     with TLS it is the hub and enforces the pair's access control."""
     from common.auth import SecureBus, new_epoch
     from common.security import Security, acl_config
-    from common.transport import ZenohBus, zenoh_config
+    from common.transport import ZenohBus, open_with_retry, zenoh_config
 
     sec = Security("coordinator", opts.pair, opts.keys, opts.insecure).check()
     acl = acl_config([opts.pair], "coordinator") if sec.tls and listen else None
-    conf = zenoh_config(listen, opts.connect, opts.zenoh_config, "peer", sec, acl)
-    return SecureBus(ZenohBus(conf), sec.secret(), new_epoch())
+
+    def conf():
+        return zenoh_config(listen, opts.connect, opts.zenoh_config, "peer", sec, acl)
+
+    if listen or not (opts.connect or opts.zenoh_config):
+        bus = ZenohBus(conf())
+    else:  # a hub (router) started after the coordinator is waited for, as the agents do
+        bus = open_with_retry(ZenohBus, conf, opts.wait, "coordinator")
+    return SecureBus(bus, sec.secret(), new_epoch())
 
 
 class Interrupted(Exception):  # noqa: N818 - a signal, not an error
@@ -231,6 +239,10 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary]:
             with _interruptible():
                 coord.wait_for_agents(opts.wait, procs)
                 startup = time.perf_counter() - t_join
+                if opts.verbose:
+                    n, clock = st.controller.n_steps, opts.clock
+                    coord.log(f"both agents joined pair {opts.pair} ({startup:.2f} s): "
+                              f"running {n} ticks, {clock} clock")  # fmt: skip
                 t_run = time.perf_counter()
                 failure = coord.run_lockstep(rec) if opts.clock == "sim" else coord.run_wall(rec)
         except Interrupted as exc:

@@ -21,7 +21,7 @@ from common.keys import Keys
 from common.messages import ArmCommand, ArmState, BaseCommand, BaseState, encode
 from common.scenario import load_scenario
 from common.sim import simulate
-from common.transport import ZenohBus, free_port, zenoh_config
+from common.transport import ZenohBus, free_port, open_with_retry, zenoh_config
 
 pytestmark = pytest.mark.timeout(120)
 PY = sys.executable
@@ -54,13 +54,46 @@ def pids_with(token: str) -> list[int]:
     return out
 
 
-def wait_until(pred, timeout=20.0, step=0.05):
+def wait_until(pred, timeout=60.0, step=0.05):
+    """Wait for a condition; ``timeout`` is only the stop guarantee (generous: a loaded
+    machine is slow, never wrong)."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if pred():
             return True
         time.sleep(step)
     return False
+
+
+class StderrLines:
+    """A process's stderr lines as they come (read in a thread), to wait on what the
+    process says it did instead of sleeping a fixed time."""
+
+    def __init__(self, proc):
+        self.lines: list[str] = []
+        self.cond = threading.Condition()
+        self.thread = threading.Thread(target=self._read, args=(proc.stderr,), daemon=True)
+        self.thread.start()
+
+    def _read(self, stream):
+        for line in stream:
+            with self.cond:
+                self.lines.append(line)
+                self.cond.notify_all()
+
+    def count(self, text: str) -> int:
+        with self.cond:
+            return sum(text in ln for ln in self.lines)
+
+    def wait_for(self, text: str, n: int = 1, timeout: float = 60.0) -> bool:
+        with self.cond:
+            return self.cond.wait_for(
+                lambda: sum(text in ln for ln in self.lines) >= n, timeout=timeout
+            )
+
+    def text(self) -> str:
+        with self.cond:
+            return "".join(self.lines)
 
 
 def assert_same_trajectory(run_dir: Path, sim):
@@ -138,8 +171,8 @@ def test_queryable_and_garbage_on_every_key(tmp_path):
     bus = None
     procs = []
     try:
-        time.sleep(0.5)
-        bus = ZenohBus(zenoh_config(connect=[ep]))  # an intruder on the coordinator's network
+        # an intruder on the coordinator's network, as soon as it listens
+        bus = open_with_retry(ZenohBus, lambda: zenoh_config(connect=[ep]), 60, "intruder")
         keys = Keys(pair)
         replies = []
         assert wait_until(
@@ -199,8 +232,11 @@ def test_killing_an_agent_mid_run_stops_the_other_and_fails_cleanly(tmp_path):
     same = ("--clock", "wall", "--scenario", "thesis-online", "--set", "sim.duration=20")
     arm = agent("arm", pair, "--connect", ep, *same)
     base = agent("base", pair, "--connect", ep, *same)
+    watch = [StderrLines(arm), StderrLines(base)]
     try:
-        time.sleep(4.0)  # joined and running in real time
+        # joined and running in real time
+        assert all(w.wait_for("moving") for w in watch), [w.text() for w in watch]
+        time.sleep(0.5)  # some ticks of the run behind us (the real-time clock runs on)
         assert coord.poll() is None
         base.send_signal(signal.SIGKILL)
         out, err = coord.communicate(timeout=30)
@@ -261,24 +297,19 @@ def test_no_agent_times_out_with_a_clear_message(tmp_path):
 def test_no_orphans_when_the_coordinator_is_interrupted_or_killed(tmp_path, how):
     pair = f"orph{how.value}x{os.getpid()}"
     coord = subprocess.Popen(
-        rv("run", "online", "--clock", "wall", "--set", "sim.duration=30", "--pair", pair, "--out", str(tmp_path), "--no-plots"),
+        rv("run", "online", "--clock", "wall", "--set", "sim.duration=30", "--pair", pair, "--out", str(tmp_path), "--no-plots", "-v"),
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
+    lines = StderrLines(coord)
     try:
-        assert wait_until(
-            lambda: (
-                len(pids_with(f"agents.arm --pair {pair}"))
-                + len(pids_with(f"agents.base --pair {pair}"))
-                == 2
-            ),
-            30,
-        )
-        time.sleep(1.5)
+        assert lines.wait_for("both agents joined"), lines.text()
+        time.sleep(0.5)  # some ticks of the run behind us (the real-time clock runs on)
         coord.send_signal(how)
         coord.wait(timeout=30)
         assert wait_until(lambda: not pids_with(f"--pair {pair}"), 15), pids_with(f"--pair {pair}")
         if how != signal.SIGKILL:
-            err = coord.stderr.read()
+            lines.thread.join(timeout=30)
+            err = lines.text()
             assert coord.returncode == 128 + how.value and "Traceback" not in err, err
             # nothing lost: the partial trajectory and a summary that says why
             s = json.loads((tmp_path / "summary.json").read_text())
@@ -318,8 +349,7 @@ def test_router_topology_with_two_pairs_and_no_crosstalk(tmp_path):
     cfg.write_text(json.dumps({"mode": "client", "connect": {"endpoints": [f"tcp/127.0.0.1:{port}"]},
                                "scouting": {"multicast": {"enabled": False}}}))  # fmt: skip
     procs, coords = [], {}
-    try:
-        time.sleep(0.5)
+    try:  # the agents and coordinators wait for the router to listen
         for pair, scheme in (("pA", "online"), ("pB", "offline")):
             scen = f"thesis-{scheme}"
             for role in ("arm", "base"):
@@ -464,17 +494,19 @@ def test_a_frozen_agent_stops_the_other_robot_under_the_wall_clock(tmp_path, fre
     pair = f"frz{int(freeze_s * 10)}x{os.getpid()}"
     coord = subprocess.Popen(
         rv("run", "online", "--variant", "improved", "--clock", "wall", "--set", "sim.duration=5",
-           "--pair", pair, "--out", str(tmp_path), "--no-plots", "--json"),
+           "--pair", pair, "--out", str(tmp_path), "--no-plots", "--json", "-v"),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
+    lines = StderrLines(coord)
     try:
-        assert wait_until(lambda: pids_with(f"agents.base --pair {pair}"), 30)
-        time.sleep(2.0)
+        assert lines.wait_for("both agents joined"), lines.text()
+        time.sleep(1.0)  # a second of the 5 s run behind us (the real-time clock runs on)
         (base,) = pids_with(f"agents.base --pair {pair}")
         os.kill(base, signal.SIGSTOP)
         time.sleep(freeze_s)
         os.kill(base, signal.SIGCONT)
-        coord.communicate(timeout=60)
+        coord.stdout.read()  # the summary, read before waiting (a full pipe would block)
+        coord.wait(timeout=60)
     finally:
         for pid in pids_with(f"--pair {pair}"):
             os.kill(pid, signal.SIGKILL)

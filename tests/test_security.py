@@ -20,7 +20,13 @@ from common.messages import ArmCommand, ArmState, BaseCommand, encode
 from common.scenario import load_scenario
 from common.sim import simulate
 from common.transport import free_port
-from tests.test_distributed import assert_same_trajectory, pids_with, rv, wait_until
+from tests.test_distributed import (
+    StderrLines,
+    assert_same_trajectory,
+    pids_with,
+    rv,
+    wait_until,
+)
 
 pytestmark = pytest.mark.timeout(180)
 PY = os.sys.executable
@@ -228,14 +234,16 @@ def test_a_second_coordinator_is_refused_and_moves_nothing(tmp_path, keys):
     first, procs = None, []
     try:
         time.sleep(0.5)
-        procs = _agents(pair, ep, keys)
+        procs = _agents(pair, ep, keys, "--set", "sim.duration=40")
         first = subprocess.Popen(
             rv("run", "online", "--no-spawn", "--keys", str(keys), "--pair", pair, "--connect", ep,
-               "--out", str(tmp_path / "first"), "--no-plots", "--json"),
+               "--out", str(tmp_path / "first"), "--no-plots", "--json", "--set",
+               "sim.duration=40"),
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
-        assert wait_until(lambda: (tmp_path / "first").exists(), 20)
-        time.sleep(1.0)  # the first coordinator holds the pair and runs
+        watch = [StderrLines(p) for p in procs]
+        # the first coordinator holds the pair and runs (40 s of lockstep: seconds more)
+        assert all(w.wait_for("moving") for w in watch), [w.text() for w in watch]
         second = subprocess.run(
             rv("run", "online", "--no-spawn", "--keys", str(keys), "--pair", pair, "--connect", ep,
                "--out", str(tmp_path / "second"), "--no-plots", "--wait", "20"),
@@ -245,9 +253,8 @@ def test_a_second_coordinator_is_refused_and_moves_nothing(tmp_path, keys):
         assert second.stderr.count("\n") == 1 and "held by another coordinator" in second.stderr
         _, err = first.communicate(timeout=120)
         assert first.returncode == 0, err
-        assert_same_trajectory(
-            tmp_path / "first", simulate(load_scenario("thesis-online"), "online")
-        )
+        sc = load_scenario("thesis-online", overrides=["sim.duration=40"])
+        assert_same_trajectory(tmp_path / "first", simulate(sc, "online"))
     finally:
         kill_all(pair, first, *procs, router)
 
@@ -263,12 +270,13 @@ def test_a_restarted_coordinator_claims_the_agents_again(tmp_path, keys):
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     procs = []
     try:
-        time.sleep(0.5)
         procs = _agents(pair, ep, keys, "--clock", "wall", "--set", "sim.duration=3")
-        time.sleep(2.5)
+        watch = [StderrLines(p) for p in procs]
+        assert all(w.wait_for("moving") for w in watch), [w.text() for w in watch]
         first.kill()
         first.wait()
-        time.sleep(1.5)  # beyond the 1 s lease: the agents know it is gone
+        # beyond the 1 s lease: the agents say the coordinator left and hold zero velocity
+        assert all(w.wait_for("the coordinator left") for w in watch), [w.text() for w in watch]
         assert all(p.poll() is None for p in procs), "the agents wait for a new coordinator"
         second = subprocess.run(rv("run", "online", *args, "--out", str(tmp_path / "b"), "--json"),
                                 capture_output=True, text=True, timeout=60)  # fmt: skip

@@ -104,14 +104,23 @@ def output_dir(out: Path | None, label: str) -> Path:
 def write_outputs(out: Path, sc, res, plots: bool, mcap: bool = True) -> dict:
     """Trajectory, scenario, summary, ``run.mcap`` (unless ``mcap`` is false) and (unless
     ``plots`` is false) the figures of one run; returns the summary as written."""
-    from common.output import write_run
+    from common.output import write_run, write_summary
 
     history = res.plan.history if res.plan is not None else None
-    if plots:
-        from coordinator.plots import figures_of_run
+    # what the run measured first: a figure that fails cannot lose it
+    d = write_run(out, res.trajectory, res.summary, sc, history, mcap=mcap)
+    if not plots:
+        return d
+    from coordinator.plots import figures_of_run
 
+    try:
         res.summary.plots = figures_of_run(out, sc, res.trajectory, res.summary, history)
-    return write_run(out, res.trajectory, res.summary, sc, history, mcap=mcap)
+    except Exception as exc:  # a plotting or rendering library's failure, whatever its type
+        raise RendezvousError(
+            f"the figures could not be drawn ({type(exc).__name__}: {exc}); the run's data "
+            f"are complete in {out} ('rendezvous plot {out}' draws them again)"
+        ) from None
+    return write_summary(out, res.summary)
 
 
 def add_simulate_args(p: argparse.ArgumentParser) -> None:

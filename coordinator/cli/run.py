@@ -81,6 +81,12 @@ def register(sub) -> None:
         "--retransmit", type=float, default=0.05, help="lockstep re-send interval (s, default 0.05)"
     )
     p.add_argument(
+        "-v",
+        "--verbose",
+        action="store_true",
+        help="say on stderr when both agents have joined and the run starts",
+    )
+    p.add_argument(
         "--live",
         type=int,
         nargs="?",
@@ -139,6 +145,7 @@ def run_options(args, progress=None):
         progress=progress,
         keys=args.keys,
         insecure=args.insecure,
+        verbose=args.verbose,
     )
 
 
