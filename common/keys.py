@@ -15,13 +15,17 @@ __all__ = ["ROLES", "Keys", "validate_pair"]
 
 ROOT = "rendezvous"
 ROLES = ("arm", "base")
-_PAIR_RE = re.compile(r"^[A-Za-z0-9_\-]{1,64}$")
+# a certificate's common name is at most 64 characters (RFC 5280) and the longest the
+# project issues is "coordinator.<pair>": 12 + 52
+PAIR_MAX = 52
+_PAIR_RE = re.compile(rf"^[A-Za-z0-9_\-]{{1,{PAIR_MAX}}}$")
 
 
 def validate_pair(pair: str) -> str:
-    """A pair id is 1–64 letters, digits, ``_`` or ``-`` (no Zenoh wildcards or ``/``)."""
+    """A pair id is 1–52 letters, digits, ``_`` or ``-`` (no Zenoh wildcards or ``/``;
+    52 so that every certificate name of the pair fits X.509's 64 characters)."""
     if not isinstance(pair, str) or not _PAIR_RE.match(pair):
-        raise ConfigError(f"pair id must be 1-64 letters, digits, '_' or '-'; got {pair!r}")
+        raise ConfigError(f"pair id must be 1-{PAIR_MAX} letters, digits, '_' or '-'; got {pair!r}")
     return pair
 
 

@@ -223,8 +223,7 @@ def load_run(path: Path) -> SavedRun:
         return p
 
     try:
-        with np.load(need("trajectory.npz")) as z:
-            traj = Trajectory(**{f.name: z[f.name] for f in fields(Trajectory)})
+        traj = Trajectory(**_arrays(need("trajectory.npz"), [f.name for f in fields(Trajectory)]))
         summary = RunSummary.from_dict(json.loads(need("summary.json").read_text()))
         saved = json.loads(need("scenario.json").read_text())
         sc = scenario_from_dict(saved["scenario"], saved["source"])
@@ -232,10 +231,33 @@ def load_run(path: Path) -> SavedRun:
             summary.camera_frames = _read_frames(path / "camera_frames.csv")
         history = None
         if (path / "plan_history.npz").is_file():
-            with np.load(path / "plan_history.npz") as z:
-                history = PlanHistory(**{k: z[k] for k in _HISTORY})
+            history = PlanHistory(**_arrays(path / "plan_history.npz", list(_HISTORY)))
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise RendezvousError(
             f"{path}: cannot read the run ({type(exc).__name__}: {exc})"
         ) from None
     return SavedRun(path, traj, summary, sc, history)
+
+
+def _arrays(p: Path, names: list[str]) -> dict:
+    """The named numeric arrays of an .npz a run wrote; a damaged or foreign file (cut
+    short, not a zip, pickled objects, a missing array) is one clear RendezvousError."""
+    import zipfile
+
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            missing = [n for n in names if n not in z.files]
+            if missing:
+                raise RendezvousError(f"{p}: not written by rendezvous (no {missing[0]!r} array)")
+            out = {n: z[n] for n in names}
+    except (zipfile.BadZipFile, EOFError, ValueError, OSError) as exc:
+        why = (
+            "cut short or not an .npz" if not isinstance(exc, ValueError) else "not numeric arrays"
+        )
+        raise RendezvousError(f"{p}: damaged or not written by rendezvous ({why})") from None
+    bad = [n for n, a in out.items() if a.dtype.kind not in "fiub"]
+    if bad:
+        raise RendezvousError(
+            f"{p}: damaged or not written by rendezvous ({bad[0]!r} is not numeric)"
+        )
+    return out

@@ -129,13 +129,28 @@ class _Authority:
         return cert.public_bytes(serialization.Encoding.PEM), pem_key
 
 
-def make_keys(folder: Path, pairs, hosts=("localhost", "127.0.0.1"), viewer: bool = True) -> list:
+def make_keys(
+    folder: Path,
+    pairs,
+    hosts=("localhost", "127.0.0.1"),
+    viewer: bool = True,
+    rotate: bool = False,
+) -> list:
     """Create (or extend) a keys folder: the CA when missing, the router's and viewer's
-    identities when missing, and every pair's identities and secret. Returns the files
+    identities when missing, and every pair's identities and secret. A pair that has its
+    secret already is refused unless ``rotate`` (its processes would no longer trust each
+    other). Everything is checked before the first file is written. Returns the files
     written."""
     from common.auth import new_secret
 
     folder = Path(folder)
+    for pair in pairs:
+        validate_pair(pair)
+        if not rotate and (folder / pair / "pair.key").exists():
+            raise ConfigError(
+                f"{folder / pair}: the pair exists already (its processes hold its keys); "
+                "--rotate replaces its identities and secret"
+            )
     written = []
     if (folder / "ca.pem").exists():
         ca = _Authority.load(folder)
@@ -161,7 +176,6 @@ def make_keys(folder: Path, pairs, hosts=("localhost", "127.0.0.1"), viewer: boo
             _write(folder / f"{who}.key", key, True)
             written += [folder / f"{who}.pem", folder / f"{who}.key"]
     for pair in pairs:
-        validate_pair(pair)
         for role in IDENTITIES:
             cert, key = ca.issue(cert_name(role, pair), hosts)
             _write(folder / pair / f"{role}.pem", cert, False)

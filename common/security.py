@@ -95,11 +95,36 @@ def is_loopback(endpoint: str) -> bool:
         return False
 
 
+PROTOCOLS = ("tcp", "tls", "udp", "quic", "ws", "unixsock-stream")
+
+
+def validate_endpoint(ep: str) -> None:
+    """A Zenoh endpoint ``PROTO/HOST:PORT`` (``unixsock-stream/PATH``), or ConfigError."""
+    proto, sep, addr = str(ep).partition("/")
+    addr = addr.split("?", 1)[0].split("#", 1)[0]
+    if not sep or proto not in PROTOCOLS or not addr:
+        raise ConfigError(
+            f"endpoint {ep!r}: expected PROTO/HOST:PORT with PROTO one of "
+            f"{', '.join(PROTOCOLS)} (e.g. tls/127.0.0.1:7447)"
+        )
+    if proto == "unixsock-stream":
+        return
+    host, colon, port = addr.rpartition(":")
+    if not colon or not host.strip("[]") or not port.isdigit() or not 0 <= int(port) < 65536:
+        raise ConfigError(f"endpoint {ep!r}: expected {proto}/HOST:PORT with a port 0-65535")
+
+
 def check_endpoints(endpoints, sec: Security) -> None:
-    """With keys, every endpoint is TLS; without, every one is on loopback unless
-    ``--insecure``."""
+    """Every endpoint well formed; with keys, every endpoint is TLS; without, none is TLS
+    and every one is on loopback unless ``--insecure``."""
     for ep in endpoints:
+        validate_endpoint(ep)
         proto = ep.split("/", 1)[0]
+        if not sec.tls and proto in ("tls", "quic"):
+            raise ConfigError(
+                f"endpoint {ep}: {proto} needs the certificates of a keys folder "
+                "(--keys DIR from 'rendezvous keys')"
+            )
         if sec.tls and proto != "tls":
             raise ConfigError(
                 f"endpoint {ep}: with --keys the transport is TLS (tls/HOST:PORT); "

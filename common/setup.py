@@ -66,7 +66,17 @@ def setup(
     planner: str | None = None,
     variant: str = "thesis",
 ) -> Setup:
-    """Validate the options and build the arm, objective and controller of a run."""
+    """Validate the options and build the arm, objective and controller of a run. An
+    option that does not apply to the scheme is refused, not ignored."""
+    if scheme == "online":
+        given = [n for n, v in (("--arm-law", arm_law), ("--planner", planner)) if v]
+        if given:
+            raise ConfigError(
+                f"{' and '.join(given)}: for the offline scheme; the online scheme has its own "
+                "arm law (4.46) and no meeting-point planner"
+            )
+    elif scheme == "offline" and variant != "thesis":
+        raise ConfigError(f"--variant {variant}: for the online scheme")
     arm = arm_from_scenario(sc)
     limits_mode = sc.arm_control.joint_limits
     objective = _objective_for_limits(sc, limits_mode)

@@ -79,6 +79,8 @@ def main(argv=None) -> int:
         # everything after the role belongs to the agent's own parser
         return agent.run_agent(parser.parse_args(argv[:2]), argv[2:])
     args = parser.parse_args(argv)
+    from numpy.linalg import LinAlgError
+
     try:
         return args.func(args)
     except ConfigError as exc:
@@ -86,6 +88,17 @@ def main(argv=None) -> int:
         return EXIT_USAGE
     except RendezvousError as exc:
         print(f"rendezvous: error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except (ArithmeticError, LinAlgError) as exc:
+        # the net under the scenario's bounds: numbers within them that a scheme still
+        # cannot compute with (a gain so large the integration overflows) end in one line
+        print(f"rendezvous: error: the computation failed ({type(exc).__name__}: {exc}); "
+              "the scenario's numbers are beyond what the scheme can compute with",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_FAILED
+    except MemoryError:
+        print("rendezvous: error: out of memory (a shorter sim.duration or a larger sim.dt "
+              "records less)", file=sys.stderr)  # fmt: skip
         return EXIT_FAILED
     except KeyboardInterrupt:
         print("rendezvous: interrupted", file=sys.stderr)

@@ -29,6 +29,7 @@ from coordinator.report import fmt_vec, ms, print_table
 __all__ = [
     "PlanFailedError",
     "Progress",
+    "add_out_args",
     "add_simulate_args",
     "fmt_vec",
     "ms",
@@ -80,9 +81,20 @@ def scenario_of(args):
     return scenario_from_args(args)
 
 
-def output_dir(out: Path | None, label: str) -> Path:
+# what a run folder holds (common.output.write_run and the figures): what --force clears
+RUN_FILES = (
+    "trajectory.npz", "trajectory.csv", "scenario.json", "plan_history.npz",
+    "camera_frames.csv", "run.mcap", "summary.json", "scene.gif", "comparison.txt",
+    "sweep.csv", "sweep.json", "table.md",
+)  # fmt: skip
+
+
+def output_dir(out, label: str, force: bool = False, fresh: bool = True) -> Path:
     """The output folder, checked before anything runs: ``--out`` must be (or become) a
-    writable folder; by default a new folder ``runs/<time>-<label>``."""
+    writable folder; by default a new folder ``runs/<time>-<label>``. With ``fresh`` (a
+    run's own folder) a folder that holds files already is refused — an earlier run's
+    figures would stand beside the new summary — unless ``force``, which removes the
+    files a run writes (named on stderr) and keeps everything else."""
     from common.output import new_run_dir
 
     if out is None:
@@ -90,8 +102,18 @@ def output_dir(out: Path | None, label: str) -> Path:
             return new_run_dir(Path("runs"), label)
         except OSError as exc:
             raise ConfigError(f"cannot create a run folder under runs/: {exc.strerror}") from None
+    if not str(out).strip():
+        raise ConfigError("--out: an empty path (give a folder; '.' is the current one)")
+    out = Path(out)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a folder")
+    if fresh and out.is_dir() and any(out.iterdir()):
+        if not force:
+            raise ConfigError(
+                f"--out {out}: the folder holds files already (an earlier run's?); give a new "
+                "folder, or --force to replace the files a run writes"
+            )
+        _clear_run_files(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -99,6 +121,33 @@ def output_dir(out: Path | None, label: str) -> Path:
     if not os.access(out, os.W_OK | os.X_OK):
         raise ConfigError(f"--out {out}: the folder is not writable")
     return out
+
+
+def _clear_run_files(out: Path) -> None:
+    gone = []
+    for p in sorted(out.iterdir()):
+        if p.is_file() and (p.name in RUN_FILES or p.suffix == ".png" or p.name.endswith(".tmp")):
+            try:
+                p.unlink()
+            except OSError as exc:
+                raise ConfigError(f"--force: cannot remove {p} ({exc.strerror})") from None
+            gone.append(p.name)
+    if gone:
+        print(f"rendezvous: --force: removed {len(gone)} files of an earlier run from {out}: "
+              f"{', '.join(gone)}", file=sys.stderr)  # fmt: skip
+
+
+def add_out_args(p: argparse.ArgumentParser, what: str = "output folder") -> None:
+    """``--out DIR`` and ``--force``, the same for every command that writes a folder."""
+    p.add_argument("--out", help=f"{what} (default: a new folder under runs/); refused when "
+                   "it holds files already, unless --force")  # fmt: skip
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into an --out folder that holds files already: the files a run writes "
+        "(its trajectory, summary, recording and figures) are removed first and named; "
+        "anything else stays",
+    )
 
 
 def write_outputs(out: Path, sc, res, plots: bool, mcap: bool = True) -> dict:
@@ -159,7 +208,7 @@ def add_simulate_args(p: argparse.ArgumentParser) -> None:
         help="kinematic: the thesis's integration (default); mujoco: physics — masses, velocity "
         "servos within the iiwa's torque limits, wheels on a floor (sim.plant)",
     )
-    p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/)")
+    add_out_args(p)
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     _add_network_args(p)

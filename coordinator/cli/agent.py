@@ -44,6 +44,23 @@ def run_agent(args, rest=()) -> int:
     return importlib.import_module(f"agents.{args.role}").main(list(rest))
 
 
+def _pairs_of(keys) -> list[str]:
+    """The pairs a keys folder holds (a folder with a pair.key); a folder whose name is no
+    pair id (a wildcard would open every pair) is left out, with one line saying so."""
+    from common.keys import validate_pair
+
+    pairs = []
+    for p in sorted(keys.iterdir()):
+        if not (p / "pair.key").is_file():
+            continue
+        try:
+            pairs.append(validate_pair(p.name))
+        except ConfigError:
+            print(f"rendezvous router: ignoring {p}: {p.name!r} is not a pair id",
+                  file=sys.stderr)  # fmt: skip
+    return pairs
+
+
 def run_router(args) -> int:
     import signal
     import threading
@@ -54,9 +71,7 @@ def run_router(args) -> int:
     if not args.listen:
         raise ConfigError("rendezvous router needs at least one --listen ENDPOINT")
     sec = Security("router", args.pair, args.keys, args.insecure).check()
-    pairs = (
-        sorted(p.name for p in args.keys.iterdir() if (p / "pair.key").is_file()) if sec.tls else []
-    )
+    pairs = _pairs_of(args.keys) if sec.tls else []
     acl = acl_config(pairs, "router") if sec.tls else None
     conf = zenoh_config(args.listen, args.connect, args.zenoh_config, "router", sec, acl)
     bus = ZenohBus(conf)

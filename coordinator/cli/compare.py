@@ -17,9 +17,7 @@ def register(sub) -> None:
         "'faulted' where messages were dropped). Prints a table of their final errors.",
     )
     p.add_argument("run_dirs", type=Path, nargs="+", metavar="RUN_DIR", help="run folders")
-    p.add_argument(
-        "--out", type=Path, help="where to write compare.png (default: a new folder under runs/)"
-    )
+    p.add_argument("--out", help="where to write compare.png (default: a new folder under runs/)")
     p.set_defaults(func=run)
 
 
@@ -32,7 +30,7 @@ def run(args) -> int:
     if len(args.run_dirs) > 10:
         raise ConfigError("compare draws at most 10 runs on one figure")
     runs = [load_run(d) for d in args.run_dirs]
-    out = output_dir(args.out, "compare")
+    out = output_dir(args.out, "compare", fresh=False)
     path = compare_figure(runs, out)
     rows = []
     for r in runs:

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
-from coordinator.cli._common import PlanFailedError, output_dir, write_outputs
+from coordinator.cli._common import PlanFailedError, add_out_args, output_dir, write_outputs
 
 __all__ = ["register"]
 
@@ -27,7 +26,7 @@ def register(sub) -> None:
         "scenario, run.mcap, summary, figures) under --out, print a comparison table and "
         "save it there as comparison.txt.",
     )
-    p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/)")
+    add_out_args(p)
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--json", action="store_true", help="print all summaries as one JSON object")
     p.add_argument(
@@ -56,7 +55,7 @@ def _one(label: str, scenario: str, scheme: str, kw: dict, in_process: bool):
 
 
 def run(args) -> int:
-    root = output_dir(args.out, "demo")
+    root = output_dir(args.out, "demo", args.force)
     results = []
     how = "in one process" if args.in_process else "as distributed agents over Zenoh"
     for k, (label, scenario, scheme, kw) in enumerate(DEMO_RUNS):
@@ -64,7 +63,7 @@ def run(args) -> int:
             print(f"[{k + 1}/{len(DEMO_RUNS)}] {label}: {scenario}, {how} ...", file=sys.stderr,
                   flush=True)  # fmt: skip
         sc, res = _one(label, scenario, scheme, kw, args.in_process)
-        out = output_dir(root / label, label)
+        out = output_dir(root / label, label, args.force)
         written = write_outputs(out, sc, res, not args.no_plots)
         results.append((label, res.summary, written))
     if args.json:

@@ -38,6 +38,12 @@ def register(sub) -> None:
         help="a host name or address the certificates name (repeatable; default localhost and "
         "127.0.0.1; the processes do not check names, they check identities)",
     )
+    p.add_argument(
+        "--rotate",
+        action="store_true",
+        help="replace the identities and the secret of pairs that exist already (every "
+        "process of the pair then needs the new files); without it an existing pair is refused",
+    )
     p.set_defaults(func=run)
 
 
@@ -48,7 +54,10 @@ def run(args) -> int:
         raise ConfigError(f"{args.dir}: exists and is not a folder")
     try:
         written = make_keys(
-            args.dir, args.pairs or ["pair0"], args.hosts or ["localhost", "127.0.0.1"]
+            args.dir,
+            args.pairs or ["pair0"],
+            args.hosts or ["localhost", "127.0.0.1"],
+            rotate=args.rotate,
         )
     except OSError as exc:
         raise ConfigError(f"cannot write {args.dir}: {exc.strerror}") from None

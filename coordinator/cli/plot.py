@@ -17,7 +17,7 @@ def register(sub) -> None:
         "change to the figures.",
     )
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="the run folder")
-    p.add_argument("--out", type=Path, help="where to write the figures (default: RUN_DIR)")
+    p.add_argument("--out", help="where to write the figures (default: RUN_DIR)")
     p.set_defaults(func=run)
 
 
@@ -27,7 +27,7 @@ def run(args) -> int:
     from coordinator.plots import figures_of_run
 
     saved = load_run(args.run_dir)
-    out = output_dir(args.out or args.run_dir, "plot")
+    out = output_dir(args.out if args.out is not None else args.run_dir, "plot", fresh=False)
     files = figures_of_run(out, saved.scenario, saved.trajectory, saved.summary, saved.plan_history)
     for f in files:
         print(f)

@@ -40,6 +40,10 @@ def run(args) -> int:
     if not 0 < args.port < 65536:
         raise ConfigError(f"--port {args.port}: not a TCP port")
     saved = load_run(args.run_dir)
+    t_end = float(saved.trajectory.t[-1])
+    if not 0.0 <= args.at <= t_end:  # nan too
+        raise ConfigError(f"--at {args.at:g}: the run lasts 0 to {t_end:g} s")
+    can_serve(args.host, args.port)
 
     def ready(url: str) -> None:
         print(f"replay of {saved.label}: open {url}  (Ctrl-C stops)", flush=True)
@@ -55,3 +59,24 @@ def run(args) -> int:
     except KeyboardInterrupt:
         print("replay stopped", file=sys.stderr)
     return 0
+
+
+def can_serve(host: str, port: int) -> None:
+    """Fail at once, with one line, where the web server could not listen: a host name
+    that does not resolve, an address that is not this machine's, a port in use (the web
+    server itself would wait on them without a word)."""
+    import socket
+
+    from common.errors import ConfigError, RendezvousError
+
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except (socket.gaierror, UnicodeError) as exc:
+        raise ConfigError(f"--host {host}: cannot resolve it ({exc})") from None
+    family, kind, proto, _, addr = infos[0]
+    with socket.socket(family, kind, proto) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(addr)
+        except OSError as exc:
+            raise RendezvousError(f"cannot serve on {host}:{port}: {exc.strerror}") from None

@@ -160,7 +160,7 @@ def run(args) -> int:
     if args.live is not None and not 0 <= args.live < 65536:
         raise ConfigError(f"--live {args.live}: not a TCP port")
     st = setup(sc, args.scheme, args.arm_law, args.base, args.planner, args.variant)
-    out = output_dir(args.out, f"run-{args.scheme}")
+    out = output_dir(args.out, f"run-{args.scheme}", args.force)
     live = _live(args, sc, st)
     if live is not None:
         opts = replace(opts, listener=live.listener)

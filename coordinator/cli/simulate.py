@@ -40,7 +40,7 @@ def run(args) -> int:
     sc = scenario_of(args)
     t0 = time.perf_counter()
     st = setup(sc, args.scheme, args.arm_law, args.base, args.planner, args.variant)
-    out = output_dir(args.out, f"simulate-{args.scheme}")
+    out = output_dir(args.out, f"simulate-{args.scheme}", args.force)
     progress = Progress("simulating", quiet=args.json)
     res = simulate_setup(st, t0, progress)
     progress.close()

@@ -7,12 +7,11 @@ import math
 import sys
 import time
 from dataclasses import replace
-from pathlib import Path
 
 from common.cliargs import add_set_arg
 from common.errors import ConfigError
 from common.registry import ESTIMATORS, NETWORK_MODES, SCHEMES, VARIANTS
-from coordinator.cli._common import output_dir
+from coordinator.cli._common import add_out_args, output_dir
 
 __all__ = ["register"]
 
@@ -60,7 +59,7 @@ def register(sub) -> None:
         "package installed); the rows are the same as locally (every run seeded by its grid "
         "point); a run that raises is retried twice, then reported with its error",
     )
-    p.add_argument("--out", type=Path, help="output folder (default: a new folder under runs/)")
+    add_out_args(p)
     p.add_argument("--no-plots", action="store_true", help="skip the heatmaps")
     p.add_argument(
         "--record",
@@ -114,7 +113,7 @@ def run(args) -> int:
     if args.workers < 1:
         raise ConfigError("--workers must be >= 1")
     n = len(grid.jobs())
-    out = output_dir(args.out, "sweep")
+    out = output_dir(args.out, "sweep", args.force)
     if args.record:
         grid = replace(grid, record=str((out / "runs").resolve()))
     if not args.json:
@@ -135,7 +134,8 @@ def run(args) -> int:
     else:
         print((out / "table.md").read_text(), end="")
         failed = sum(r["error"] is not None for r in rows)
-        print(f"{n} runs in {result['wall_s']:.1f} s; table and heatmaps in {out}")
+        what = "table" if args.no_plots else "table and heatmaps"
+        print(f"{n} runs in {result['wall_s']:.1f} s; {what} in {out}")
         if failed:
             print(f"rendezvous: {failed} run(s) failed (listed in table.md)", file=sys.stderr)
     return 1 if any(r["error"] is not None for r in rows) else 0
