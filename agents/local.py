@@ -233,8 +233,9 @@ class BaseLocalPolicy(_LocalPolicy):
         return (v, w, steer)
 
     def stats(self) -> dict:
-        if self.camera is not None:
-            return {"camera": self.camera.report(self.view), "missing_peer_ticks": self.missing}
+        if self.camera is not None:  # its report and frames, as the in-process run gives them
+            return {"camera": self.camera.report(self.view), "camera_frames": self.camera.frames,
+                    "missing_peer_ticks": self.missing}  # fmt: skip
         if self.half.online:
             return {"ee_link": self.half.ee_view.stats(), "missing_peer_ticks": self.missing}
         return {"meeting_point_queries": self.half.queries, "failed_gets": self.failed_gets}

@@ -104,6 +104,8 @@ def _check(field: Field, value, where: str):
         if field.length is not None and len(value) != field.length:
             raise ConfigError(f"{where}: expected {field.length} values, got {len(value)}")
         if k == "ints":
+            if any(isinstance(v, bool) or not isinstance(v, int) for v in value):
+                raise ConfigError(f"{where}: expected integers, got {value!r}")
             return [_to_int(v, field, where) for v in value]
         return [_to_float(v, where, top) for v in value]
     if k == "vec3s":

@@ -75,8 +75,6 @@ def setup(
                 f"{' and '.join(given)}: for the offline scheme; the online scheme has its own "
                 "arm law (4.46) and no meeting-point planner"
             )
-    elif scheme == "offline" and variant != "thesis":
-        raise ConfigError(f"--variant {variant}: for the online scheme")
     arm = arm_from_scenario(sc)
     limits_mode = sc.arm_control.joint_limits
     objective = _objective_for_limits(sc, limits_mode)

@@ -47,6 +47,9 @@ class RendezvousResult:
     heading_error: float
     t_switch: float | None
     success: bool
+    # which of the success tolerances failed, each with the measured value and the bound
+    # (empty on success)
+    why_not: list = field(default_factory=list)
 
 
 @dataclass
@@ -105,6 +108,7 @@ class RunSummary:
         """The run could not complete: record why; it is not a success."""
         self.failure = failure
         self.rendezvous.success = False
+        self.rendezvous.why_not.insert(0, f"the run did not complete: {failure.get('reason')}")
 
     @classmethod
     def from_dict(cls, d: dict) -> RunSummary:
@@ -231,25 +235,36 @@ def rendezvous_metrics(st: Setup, T: Trajectory) -> Metrics:
     )
 
 
-def _success(st: Setup, T: Trajectory, pose, xy: float, heading_error: float) -> bool:
+def _success(st: Setup, T: Trajectory, pose, xy: float, heading_error: float) -> list:
+    """The success tolerances that failed at the end of the run, each as one phrase with
+    the measured value and its bound (empty: success)."""
     sc, ok = st.sc, st.sc.success
     p_end, a_end = T.p_e[-1], T.a_e[-1]
-    arm_ok = abs(sc.task.z_f - p_end[2]) < ok.arm_tolerance and abs(T.phi_error[-1]) < (
-        ok.arm_tolerance
-    )
+    why = []
+    z_err, phi_err = abs(sc.task.z_f - p_end[2]), abs(T.phi_error[-1])
+    if not z_err < ok.arm_tolerance:
+        why.append(f"arm z error {z_err:.2e} m > {ok.arm_tolerance:g} (success.arm_tolerance)")
+    if not phi_err < ok.arm_tolerance:
+        why.append(f"arm φ error {phi_err:.2e} rad > {ok.arm_tolerance:g} (success.arm_tolerance)")
     if st.online:
         heading_free = math.hypot(a_end[0], a_end[1]) < sc.online.r_min
-        return bool(
-            arm_ok
-            and xy <= sc.online.b + ok.xy_tolerance
-            and (heading_free or abs(heading_error) <= ok.heading_tolerance)
-        )
+        bound = sc.online.b + ok.xy_tolerance
+        if not xy <= bound:
+            why.append(f"base–end-effector xy {xy * 1e3:.2f} mm > {bound * 1e3:.2f} mm "
+                       "(online.b + success.xy_tolerance)")  # fmt: skip
+        if not (heading_free or abs(heading_error) <= ok.heading_tolerance):
+            why.append(f"heading error {abs(heading_error):.2e} rad > "
+                       f"{ok.heading_tolerance:g} (success.heading_tolerance)")  # fmt: skip
+        return why
     g = st.plan.base_goal
-    return bool(
-        arm_ok
-        and math.hypot(pose[0] - g[0], pose[1] - g[1]) <= ok.offline_xy_tolerance
-        and abs(wrap_angle(pose[2] - g[2])) <= ok.heading_tolerance
-    )
+    d, h = math.hypot(pose[0] - g[0], pose[1] - g[1]), abs(wrap_angle(pose[2] - g[2]))
+    if not d <= ok.offline_xy_tolerance:
+        why.append(f"base to its goal {d * 1e3:.2f} mm > {ok.offline_xy_tolerance * 1e3:.2f} mm "
+                   "(success.offline_xy_tolerance)")  # fmt: skip
+    if not h <= ok.heading_tolerance:
+        why.append(f"base heading to its goal {h:.2e} rad > {ok.heading_tolerance:g} "
+                   "(success.heading_tolerance)")  # fmt: skip
+    return why
 
 
 def summarize(st: Setup, T: Trajectory, elapsed: float) -> RunSummary:
@@ -262,6 +277,7 @@ def summarize(st: Setup, T: Trajectory, elapsed: float) -> RunSummary:
     heading_error = float(wrap_angle(heading_target - pose[2]))
     plan = st.plan
     base = BaseResult(list(pose))
+    why_not = _success(st, T, pose, xy, heading_error)
     if plan is not None:
         g = plan.base_goal
         base.goal = g.tolist()
@@ -293,7 +309,8 @@ def summarize(st: Setup, T: Trajectory, elapsed: float) -> RunSummary:
             xy,
             heading_error,
             st.controller.t_switch,
-            _success(st, T, pose, xy, heading_error),
+            not why_not,
+            why_not,
         ),
         elapsed_s=elapsed,
         metrics=rendezvous_metrics(st, T) if len(T) > 1 else None,

@@ -284,10 +284,14 @@ def _network_summary(summary: RunSummary, st: Setup, coord: Coordinator, agent_s
     """The links as the coordinator's views and each agent's policy saw them."""
     links = coord.unit.stats() if coord.unit is not None else {}
     trips = 0
+    camera: dict = {}
     for role in ROLES:
         network = (agent_stats.get(role) or {}).get("network") or {}
-        links.update({f"{role}:{k}": v for k, v in network.items()})
+        if "camera" in network:  # the base's cameras: where simulate puts them
+            camera = {"camera": network["camera"]}
+            summary.camera_frames = [tuple(f) for f in network.pop("camera_frames", [])]
+        links.update({f"{role}:{k}": v for k, v in network.items() if k != "camera"})
         trips += network.get("link", {}).get("watchdog_trips", 0)
-    summary.network = {**st.network.to_dict(), "links": links, "watchdog_trips": trips}
+    summary.network = {**st.network.to_dict(), "links": links, **camera, "watchdog_trips": trips}
     if summary.metrics is not None:
         summary.metrics.stalled = trips > 0

@@ -162,3 +162,8 @@ def test_over_agent_processes_the_base_agent_sees_as_in_one_process(tmp_path):
     cam = summary["transport"]["agents"]["base"]["network"]["camera"]
     assert cam["frames"] == ref.summary.network["camera"]["frames"]
     assert cam["detected"] == ref.summary.network["camera"]["detected"]
+    # the run folder holds what the simulate folder holds: the camera's report where
+    # simulate puts it, and its frames beside the summary
+    assert summary["network"]["camera"] == ref.summary.network["camera"]
+    assert "base:camera" not in summary["network"]["links"]
+    assert (tmp_path / "camera_frames.csv").is_file() and "camera_frames" in summary["files"]

@@ -171,12 +171,13 @@ def test_version(capsys):
 
 
 def test_the_faithful_online_variant_says_why_it_does_not_succeed(capsys, tmp_path):
-    code, out, _ = run(capsys, "simulate", "online", "--no-plots", "--out", str(tmp_path))
+    code, out, _ = run(capsys, "simulate", "online", "--no-plots", "--out", str(tmp_path / "a"))
     assert code == 0
     assert "success               NO" in out and "drifts after its switch by design" in out
     code, out, _ = run(
-        capsys, "simulate", "online", "--variant", "improved", "--no-plots", "--out", str(tmp_path)
-    )
+        capsys, "simulate", "online", "--variant", "improved", "--no-plots", "--out",
+        str(tmp_path / "b"),
+    )  # fmt: skip
     assert "success               yes" in out and "why not" not in out
 
 
@@ -187,7 +188,7 @@ def test_progress_bar_only_on_a_terminal_and_never_with_json(tmp_path):
     import pty
 
     cmd = [sys.executable, "-m", "coordinator.cli", "simulate", "online", "--no-plots",
-           "--set", "sim.duration=400", "--out", str(tmp_path)]  # fmt: skip
+           "--set", "sim.duration=400", "--out", str(tmp_path), "--force"]  # fmt: skip
     pid, fd = pty.fork()
     if pid == 0:  # pragma: no cover - the child
         os.execv(sys.executable, cmd)

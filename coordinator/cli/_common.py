@@ -75,6 +75,8 @@ class Progress:
 def scenario_of(args):
     """The scenario of a scheme command (default thesis-<scheme>), with the network
     flags as overrides (so spawned agents get them too)."""
+    if args.scheme == "offline" and args.variant != "thesis":
+        raise ConfigError(f"--variant {args.variant}: for the online scheme")
     if args.scenario is None and args.config is None:
         args.scenario = f"thesis-{args.scheme}"
     network_overrides(args)

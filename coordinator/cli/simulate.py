@@ -77,11 +77,14 @@ def result_rows(s) -> list:
         ("heading error", f"{rz.heading_error:.2e} rad"),
         ("success", "yes" if rz.success else "NO"),
     ]
-    if not rz.success and s.scheme == "online" and s.variant == "thesis" and s.failure is None:
-        rows.append(
-            ("why not", "the faithful variant drifts after its switch by design (the arm keeps "
-             "optimising H while the base only rotates); --variant improved holds the point")
-        )  # fmt: skip
+    if not rz.success:
+        why = list(rz.why_not) or ["(not recorded: a summary of an older version)"]
+        drift = any(w.startswith("base–end-effector") for w in why)
+        if drift and s.scheme == "online" and s.variant == "thesis" and rz.t_switch is not None:
+            why.append("the faithful variant drifts after its switch by design (the arm keeps "
+                       "optimising H while the base only rotates); --variant improved holds "
+                       "the point")  # fmt: skip
+        rows += [("why not" if k == 0 else "", w) for k, w in enumerate(why)]
     if rz.t_switch is not None:
         rows.append(("phase switch", f"t = {rz.t_switch:.2f} s"))
     return rows
