@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from common.scene import gl_available  # first: it selects offscreen EGL for mujoco
+from common.scene import gl_available
 
 pytest.importorskip("cv2", reason="the detector needs opencv-python-headless")
 if not gl_available()[0]:

@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import common.scene  # noqa: F401  (first: it selects offscreen EGL for mujoco)
 from common.transport import free_port
 
 pytest.importorskip("websockets", reason="the test client speaks WebSocket")

@@ -11,8 +11,6 @@ import sys
 import numpy as np
 import pytest
 
-from common.scene import gl_available  # noqa: F401 - first: it selects offscreen EGL
-
 pytest.importorskip("mujoco", reason="mujoco simulates the physics plant")
 
 from common.base.models import unicycle_step
@@ -91,8 +89,17 @@ def test_laws_3_and_4_meet_on_physics_with_the_offered_fixes():
     base's polar law spins away at its goal (its angles flip under the slightest slip);
     the joint-limit barrier and the latched arrival fix both."""
     plain = load_scenario("thesis-offline", overrides=['sim.plant="mujoco"'])
-    s = simulate(plain, "offline", arm_law="redundancy").summary
-    assert not s.metrics.met and abs(s.base.goal_error["heading"]) > 0.1
+    r = simulate(plain, "offline", arm_law="redundancy")
+    s, T = r.summary, r.trajectory
+    assert not s.rendezvous.success
+    # (1) joint 4 held at the iiwa's limit: the task is missed by a centimetre
+    lower = arm_from_scenario(plain).lower_full[3]
+    assert abs(T.q[-1][3] - lower) < 1e-3 and abs(s.arm.z_error) > 5e-3
+    # (2) the polar law at its singular goal: the base comes within a millimetre of the
+    # goal, then its angles flip under the slip and it is driven off again
+    d = np.hypot(*(T.base[:, :2] - np.asarray(s.base.goal)[:2]).T)
+    closest = int(np.argmin(d))
+    assert d[closest] < 1e-3 and d[closest:].max() > 2e-3
     fixed = load_scenario("thesis-offline", overrides=[
         'sim.plant="mujoco"', "base_control.arrive_xy=0.002", 'arm_control.joint_limits="barrier"',
     ])  # fmt: skip

@@ -11,7 +11,6 @@ from collections import Counter
 import numpy as np
 import pytest
 
-import common.scene  # noqa: F401  (first: it selects offscreen EGL for mujoco)
 from coordinator.cli import main
 
 mcap_reader = pytest.importorskip("mcap.reader", reason="the mcap reader (dev extra) reads back")

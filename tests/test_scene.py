@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from common.factory import arm_from_scenario
 from common.scenario import load_scenario
-from common.scene import Scene, gl_available  # first: it selects offscreen EGL for mujoco
+from common.scene import Scene, gl_available
 
 MOUNTS = ["thesis-incline", "flat", "{rpy = [0.3, -0.2, 1.1], xyz = [0.4, -0.1, 0.2]}"]
 
