@@ -19,7 +19,7 @@ from common.errors import RendezvousError
 from common.recorder import Trajectory
 from common.summary import RunSummary
 
-__all__ = ["SavedRun", "load_run", "new_run_dir", "write_run", "write_summary"]
+__all__ = ["SavedRun", "conditions", "load_run", "new_run_dir", "write_run", "write_summary"]
 
 
 def new_run_dir(root: Path, label: str) -> Path:
@@ -195,13 +195,35 @@ class SavedRun:
     @property
     def label(self) -> str:
         """A short name of the run for legends: its folder and what it ran."""
-        s = self.summary
-        what = f"{s.scheme} {s.variant}" if s.scheme == "online" else f"{s.scheme} {s.arm_law}"
-        if s.network and s.network.get("mode"):
-            what += f", {s.network['mode']}"
-            if any(v.get("dropped") for v in (s.network.get("links") or {}).values()):
-                what += " faulted"
-        return f"{self.path.name} ({what})"
+        return f"{self.path.name} ({conditions(self.summary, self.scenario)})"
+
+
+def conditions(summary: RunSummary, sc=None) -> str:
+    """What a run ran under, in a few words for titles and legends: the scheme with its
+    law or variant, the plant, the network mode and sensing, the faults, the estimator."""
+    s = summary
+    what = [f"{s.scheme} {s.variant}" if s.scheme == "online" else f"{s.scheme} {s.arm_law}"]
+    if s.base_model not in ("unicycle", None):
+        what.append(f"{s.base_model} base")
+    plant = sc.sim.plant if sc is not None else ("mujoco" if s.physics else "kinematic")
+    if plant != "kinematic":
+        what.append(f"{plant} plant")
+    net = s.network or {}
+    if net.get("mode") == "decentralized":
+        what.append("decentralized")
+    if net.get("sensing", "network") != "network":
+        what.append(f"{net['sensing']} sensing")
+    if sc is not None:
+        f = sc.faults
+        faults = [f"{f.delay * 1e3:g} ms delay" if f.delay else "",
+                  f"±{f.jitter * 1e3:g} ms jitter" if f.jitter else "",
+                  f"{f.drop:.0%} drop" if f.drop else ""]  # fmt: skip
+        what += [x for x in faults if x] + (["per-link faults"] if f.links else [])
+    elif any(v.get("dropped") for v in (net.get("links") or {}).values()):
+        what.append("faulted")
+    if net.get("estimator") not in (None, "none"):
+        what.append(f"{net['estimator'].upper()} estimator")
+    return ", ".join(what)
 
 
 def load_run(path: Path) -> SavedRun:

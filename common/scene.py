@@ -56,14 +56,15 @@ def _quat(R) -> np.ndarray:
     return q
 
 
-def _floor_and_light(spec) -> None:
+def _floor_and_light(spec, half: float = 6.0) -> None:
     mj = _mujoco()
     tex = spec.add_texture(name="grid", type=mj.mjtTexture.mjTEXTURE_2D,
                            builtin=mj.mjtBuiltin.mjBUILTIN_CHECKER, width=512, height=512,
                            rgb1=[0.97, 0.97, 0.97], rgb2=[0.86, 0.87, 0.89])  # fmt: skip
-    mat = spec.add_material(name="floor", texrepeat=[8, 8], reflectance=0.0)
+    repeat = 8 * half / 6.0  # 0.75 m squares whatever the floor's size
+    mat = spec.add_material(name="floor", texrepeat=[repeat, repeat], reflectance=0.0)
     mat.textures[mj.mjtTextureRole.mjTEXROLE_RGB] = tex.name
-    spec.worldbody.add_geom(name="floor", type=mj.mjtGeom.mjGEOM_PLANE, size=[6, 6, 0.1],
+    spec.worldbody.add_geom(name="floor", type=mj.mjtGeom.mjGEOM_PLANE, size=[half, half, 0.1],
                             material="floor", friction=[1.0, 0.005, 0.0001])  # fmt: skip
     spec.add_texture(name="sky", type=mj.mjtTexture.mjTEXTURE_SKYBOX,
                      builtin=mj.mjtBuiltin.mjBUILTIN_GRADIENT, width=256, height=256,
@@ -107,16 +108,40 @@ def _base(spec, radius: float, track: float):
     return body
 
 
-def build(sc, cameras: bool = False):
-    """The whole scene of a scenario as an MjSpec: floor, light, the arm on its mount,
-    the base, and a meeting-point marker; with ``cameras`` the marker cube on the end
-    effector and the base's cameras (:mod:`common.camera`)."""
+def _car(spec, radius: float, track: float, wheelbase: float):
+    """The car-like base as it is seen (no physics plant drives it): its origin the rear
+    axle's midpoint on the ground (the model's point), a body over both axles, four
+    wheels, the front ones at the wheelbase ahead."""
+    mj = _mujoco()
+    body = spec.worldbody.add_body(name="base", pos=[0, 0, 0])
+    body.add_freejoint(name="base_free")
+    hx, hy, hz = wheelbase / 2 + 0.08, track / 2 - WHEEL_WIDTH, CHASSIS[2]
+    body.add_geom(name="chassis", type=mj.mjtGeom.mjGEOM_BOX, size=[hx, hy, hz],
+                  pos=[wheelbase / 2, 0, radius + 0.02 + hz], mass=CHASSIS_MASS,
+                  rgba=[0.15, 0.35, 0.75, 1])  # fmt: skip
+    body.add_geom(name="nose", type=mj.mjtGeom.mjGEOM_BOX, size=[0.04, 0.06, 0.01],
+                  pos=[wheelbase + 0.02, 0, radius + 0.02 + 2 * hz + 0.01], mass=0.1,
+                  rgba=[0.95, 0.8, 0.1, 1])  # fmt: skip
+    for x in (0.0, wheelbase):
+        for y in (track / 2, -track / 2):
+            body.add_geom(type=mj.mjtGeom.mjGEOM_CYLINDER, size=[radius, WHEEL_WIDTH / 2, 0],
+                          pos=[x, y, radius], quat=[math.sqrt(0.5), math.sqrt(0.5), 0, 0],
+                          mass=WHEEL_MASS, rgba=[0.1, 0.1, 0.1, 1], contype=0,
+                          conaffinity=0)  # fmt: skip
+    return body
+
+
+def build(sc, cameras: bool = False, floor: float = 6.0, car: bool = False):
+    """The whole scene of a scenario as an MjSpec: floor (``floor`` m either side of the
+    origin), light, the arm on its mount, the base (the car-like body with ``car``), and
+    a meeting-point marker; with ``cameras`` the marker cube on the end effector and the
+    base's cameras (:mod:`common.camera`)."""
     from common.factory import _mount
 
     mj = _mujoco()
     spec = mj.MjSpec()
     spec.modelname = "rendezvous"
-    _floor_and_light(spec)
+    _floor_and_light(spec, floor)
     mount = _mount(sc.get("arm.mount"))
     q = _quat(mount.rotation)
     # what the arm stands on: a slab under its base plane (the thesis's inclined ground)
@@ -126,7 +151,10 @@ def build(sc, cameras: bool = False):
                             contype=0, conaffinity=0)  # fmt: skip
     frame = spec.worldbody.add_frame(pos=mount.translation, quat=q)
     frame.attach_body(arm_spec(sc).worldbody.first_body(), "arm/", "")
-    base = _base(spec, sc.base.wheel_radius, sc.base.track)
+    if car:
+        base = _car(spec, sc.base.wheel_radius, sc.base.track, sc.base.wheelbase)
+    else:
+        base = _base(spec, sc.base.wheel_radius, sc.base.track)
     if cameras:
         from common.camera import add_to_scene
 
@@ -166,10 +194,10 @@ def gl_available() -> tuple[bool, str]:
 class Scene:
     """Both robots of a scenario in one MuJoCo model, placed by :meth:`set_state`."""
 
-    def __init__(self, sc, cameras: bool = False):
+    def __init__(self, sc, cameras: bool = False, floor: float = 6.0, car: bool = False):
         mj = _mujoco()
         self.mj = mj
-        self.model = build(sc, cameras).compile()
+        self.model = build(sc, cameras, floor, car).compile()
         self.data = mj.MjData(self.model)
         m = self.model
         self.arm_qpos = np.array([m.joint(f"arm/{n}").qposadr[0] for n in _arm_joints(sc)])
@@ -177,8 +205,9 @@ class Scene:
         self.ee = m.body(f"arm/{sc.arm.ee_frame}").id
         self.marker = m.site("meeting_point").id
 
-    def set_state(self, q, pose, meeting_xy=None) -> None:
-        """The arm at ``q`` (full configuration), the base at ``pose = (x, y, θ)``."""
+    def set_state(self, q, pose, meeting_xy=None, show_meeting: bool = True) -> None:
+        """The arm at ``q`` (full configuration), the base at ``pose = (x, y, θ)``, the
+        meeting-point marker at ``meeting_xy`` (hidden without ``show_meeting``)."""
         d = self.data
         d.qpos[self.arm_qpos] = q
         x, y, th = pose
@@ -186,6 +215,7 @@ class Scene:
         d.qpos[a : a + 7] = [x, y, 0.0, math.cos(th / 2), 0.0, 0.0, math.sin(th / 2)]
         if meeting_xy is not None:
             self.model.site_pos[self.marker][:2] = meeting_xy
+        self.model.site_rgba[self.marker][3] = 0.8 if show_meeting else 0.0
         self.mj.mj_kinematics(self.model, d)
 
     def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:

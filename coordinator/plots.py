@@ -16,9 +16,10 @@ from coordinator.figstyle import _plt, _positive
 __all__ = ["write_plots"]
 
 
-def _mark_switch(ax, t_switch):
+def _mark_switch(ax, t_switch, legend: bool = True):
     if t_switch is not None:
-        ax.axvline(t_switch, color="tab:red", ls="--", lw=1, label=f"switch t = {t_switch:.2f} s")
+        ax.axvline(t_switch, color="tab:red", ls="--", lw=1,
+                   label=f"switch t = {t_switch:.2f} s" if legend else None)  # fmt: skip
 
 
 def _vehicle(ax, pose, color, label, size=0.25):
@@ -41,11 +42,15 @@ def _vehicle(ax, pose, color, label, size=0.25):
     ax.plot(pts[:, 0], pts[:, 1], color=color, lw=1)
 
 
-def _title(summary) -> str:
-    """Which run a figure is of: the scheme with its law (offline) or variant (online)."""
-    if summary.scheme == "online":
-        return f"online scheme ({summary.variant} variant)"
-    return f"offline scheme, arm law {summary.arm_law}"
+def _title(summary, sc=None) -> str:
+    """Which run a figure is of: the scheme with its law (offline) or variant (online),
+    and what it ran under (plant, network mode, sensing, faults, estimator)."""
+    from common.output import conditions
+
+    head = (f"online scheme ({summary.variant} variant)" if summary.scheme == "online"
+            else f"offline scheme, arm law {summary.arm_law}")  # fmt: skip
+    rest = conditions(summary, sc).split(", ")[1:]
+    return head + (f"\n{', '.join(rest)}" if rest else "")
 
 
 def _arm_points(arm: ArmModel, q) -> np.ndarray:
@@ -62,6 +67,7 @@ class _Run(NamedTuple):
     goal: object
     b: float | None
     plan_history: object
+    sc: object = None  # the scenario (the conditions in the titles)
 
 
 def figures_of_run(out: Path, sc, traj, summary, plan_history=None) -> list[str]:
@@ -72,7 +78,7 @@ def figures_of_run(out: Path, sc, traj, summary, plan_history=None) -> list[str]
 
     goal = np.asarray(summary.base.goal) if summary.base.goal is not None else None
     b = sc.online.b if summary.scheme == "online" else None
-    files = write_plots(out, traj, summary, arm_from_scenario(sc), goal, b, plan_history)
+    files = write_plots(out, traj, summary, arm_from_scenario(sc), goal, b, plan_history, sc)
     if summary.camera_frames:
         from coordinator.compare import camera_figure
 
@@ -81,7 +87,7 @@ def figures_of_run(out: Path, sc, traj, summary, plan_history=None) -> list[str]
 
 
 def write_plots(
-    out: Path, traj, summary, arm: ArmModel, goal=None, b=None, plan_history=None
+    out: Path, traj, summary, arm: ArmModel, goal=None, b=None, plan_history=None, sc=None
 ) -> list[str]:
     """Write the run's figures into ``out``; returns their paths. ``traj``: the
     :class:`~common.recorder.Trajectory`; ``summary``: the
@@ -99,7 +105,7 @@ def write_plots(
         plt.close(fig)
         files.append(str(p))
 
-    r = _Run(traj, summary, ts, arm, goal, b, plan_history)
+    r = _Run(traj, summary, ts, arm, goal, b, plan_history, sc)
     for figure in (_arm_errors, _arm_cartesian, _base_errors, _plan, _top_view):
         figure(plt, save, r)
     return files
@@ -120,7 +126,7 @@ def _arm_errors(plt, save, r: _Run) -> None:
     for ax in axs:
         ax.grid(True, alpha=0.4)
         _mark_switch(ax, ts)
-    axs[0].set_title(_title(summary))
+    axs[0].set_title(_title(summary, r.sc))
     if ts is not None:
         axs[0].legend(loc="best", fontsize=8)
     save(fig, "arm_errors.png")
@@ -145,12 +151,12 @@ def _arm_cartesian(plt, save, r: _Run) -> None:
     axs[0].plot(t, _positive(traj.z_error), label=r"$|z_d - z_e|$")
     axs[0].set_yscale("log")
     axs[0].set_ylabel("end-effector error (m)")
-    axs[0].legend(fontsize=8)
-    axs[0].set_title(_title(summary))
+    axs[0].set_title(_title(summary, r.sc))
     axs[1].set_xlabel("t (s)")
     for ax in axs:
         ax.grid(True, alpha=0.4)
         _mark_switch(ax, ts)
+    axs[0].legend(fontsize=8)
     save(fig, "arm_cartesian.png")
 
 
@@ -174,14 +180,20 @@ def _base_errors(plt, save, r: _Run) -> None:
         axs[0].axhline(b, color="grey", ls=":", lw=1, label=f"b = {b * 1e3:.0f} mm")
     axs[0].set_yscale("log")
     axs[0].set_ylabel("base xy error (m)")
-    axs[0].legend(fontsize=8)
-    axs[1].plot(t, np.unwrap(dth), color="tab:orange")  # continuous: no jumps at ±π
+    if goal is None:  # online: the target direction turns with the arm; no jumps at ±π,
+        dth = np.unwrap(dth)  # and the final error brought back to (−π, π]
+        dth -= 2 * np.pi * np.round(dth[-1] / (2 * np.pi))
+    else:  # offline: a pose error, wrapped to (−π, π]; no vertical line where it wraps
+        jump = np.flatnonzero(np.abs(np.diff(dth)) > np.pi) + 1
+        t, dth = np.insert(t, jump, np.nan), np.insert(dth, jump, np.nan)
+    axs[1].plot(t, dth, color="tab:orange")
     axs[1].set_ylabel(r"heading error $\theta_d - \theta_m$ (rad)")
-    axs[0].set_title(_title(r.summary))
+    axs[0].set_title(_title(r.summary, r.sc))
     axs[1].set_xlabel("t (s)")
     for ax in axs:
         ax.grid(True, alpha=0.4)
         _mark_switch(ax, ts)
+    axs[0].legend(fontsize=8)  # after the switch line: it is in the legend
     save(fig, "base_errors.png")
 
 
@@ -231,7 +243,7 @@ def _top_view(plt, save, r: _Run) -> None:
     ax.set_ylabel("y (m)")
     ax.grid(True, alpha=0.4)
     ax.legend(fontsize=8, loc="best")
-    ax.set_title(f"top view — {_title(r.summary)}")
+    ax.set_title(f"top view — {_title(r.summary, r.sc)}")
     if goal is None:
         _meeting(zoom, r)
     save(fig, "top_view.png")
@@ -243,15 +255,19 @@ def _meeting(inset, r: _Run) -> None:
     agreed meeting point)."""
     pe, base, t = r.traj.p_e, r.traj.base, r.traj.t
     centre = pe[-1, :2]
-    inset.plot(base[:, 0], base[:, 1], color="tab:blue", lw=1.2)
-    inset.plot(pe[:, 0], pe[:, 1], color="tab:orange", lw=1.2)
-    inset.plot(*base[-1, :2], "o", color="tab:green", ms=5, label="base at end")
-    inset.plot(*pe[-1, :2], "s", color="tab:orange", ms=5, label="end effector at end")
+    inset.plot(base[:, 0], base[:, 1], color="tab:blue", lw=1.2, label="base path")
+    inset.plot(pe[:, 0], pe[:, 1], color="tab:orange", lw=1.2, label="end-effector path (xy)")
+    # hollow markers, the larger ones below: coinciding points stay visible
     if r.ts is not None:
         i = min(round(r.ts / (t[1] - t[0])), len(t) - 1)
-        inset.plot(*base[i, :2], "v", color="tab:red", ms=6, label=f"base at switch ({r.ts:.2f} s)")
         agreed = "agreed point" if r.summary.variant == "improved" else "end effector at switch"
-        inset.plot(*pe[i, :2], "*", color="tab:red", ms=10, label=agreed)
+        inset.plot(*pe[i, :2], "*", color="tab:red", ms=16, mfc="none", mew=1.4, label=agreed,
+                   zorder=3)  # fmt: skip
+        inset.plot(*base[i, :2], "v", color="tab:red", ms=9, mfc="none", mew=1.4,
+                   label=f"base at switch ({r.ts:.2f} s)", zorder=4)  # fmt: skip
+    inset.plot(*pe[-1, :2], "s", color="tab:orange", ms=11, mfc="none", mew=1.6,
+               label="end effector at end", zorder=5)  # fmt: skip
+    inset.plot(*base[-1, :2], "o", color="tab:green", ms=6, label="base at end", zorder=6)
     inset.set_xlim(centre[0] - 0.03, centre[0] + 0.03)
     inset.set_ylim(centre[1] - 0.03, centre[1] + 0.03)
     inset.set_aspect("equal")

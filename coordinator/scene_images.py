@@ -23,7 +23,7 @@ def _camera(mj, traj):
     cam = mj.MjvCamera()
     cam.type = mj.mjtCamera.mjCAMERA_FREE
     cam.lookat[:] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.25]
-    cam.distance = 1.25 * max(float(np.max(hi - lo)), 1.2) + 0.8
+    cam.distance = 1.6 * max(float(np.max(hi - lo)), 1.2) + 0.8  # the whole of both paths
     cam.azimuth, cam.elevation = 150.0, -52.0
     return cam
 
@@ -44,8 +44,11 @@ def _path(mj, scn, points, rgba, segments: int, width=0.006):
 
 
 def _frame(scene, renderer, cam, traj, i: int, meeting, segments: int = 150):
+    """Tick ``i``; ``meeting`` is ``(xy, t_from)``: the marker is shown from ``t_from`` on
+    (online: the switch, when the robots agree on it; never when ``t_from`` is None)."""
     mj = scene.mj
-    scene.set_state(traj.q[i], traj.base[i], meeting)
+    xy, t_from = meeting
+    scene.set_state(traj.q[i], traj.base[i], xy, t_from is not None and traj.t[i] >= t_from)
     renderer.update_scene(scene.data, camera=cam)
     base_path = np.c_[traj.base[: i + 1, :2], np.full(i + 1, 0.004)]
     _path(mj, renderer.scene, base_path, (0.15, 0.35, 0.75, 0.9), segments)
@@ -54,11 +57,22 @@ def _frame(scene, renderer, cam, traj, i: int, meeting, segments: int = 150):
 
 
 def _meeting(summary, traj):
-    """Where the robots meet: the planned point (offline) or the end effector's final
-    floor projection (online)."""
+    """Where the robots meet and from when it is known: the planned point from the start
+    (offline); online the end effector's floor projection at the switch, from the switch
+    on (before it there is no meeting point: the base tracks the moving end effector)."""
     if summary.plan is not None:
-        return np.asarray(summary.plan["p_f"][:2])
-    return traj.p_e[-1, :2]
+        return np.asarray(summary.plan["p_f"][:2]), 0.0
+    ts = summary.rendezvous.t_switch
+    if ts is None:
+        return None, None
+    i = min(round(ts / float(traj.t[1] - traj.t[0])), len(traj.t) - 1)
+    return traj.p_e[i, :2], ts
+
+
+def _floor(traj) -> float:
+    """The floor's half size: the default 6 m, or more for paths that go farther."""
+    far = float(np.max(np.abs(np.vstack([traj.base[:, :2], traj.p_e[:, :2]]))))
+    return max(6.0, far + 1.0)
 
 
 def _rig(scene, sc):
@@ -103,7 +117,7 @@ def write_scene_images(out: Path, sc, traj, summary) -> list[str]:
     from PIL import Image
 
     seeing = sc.network.sensing == "camera"  # the cube and the base's cameras drawn too
-    scene = Scene(sc, cameras=seeing)
+    scene = Scene(sc, cameras=seeing, floor=_floor(traj), car=summary.base_model == "car")
     mj, cam, meeting = scene.mj, _camera(scene.mj, traj), _meeting(summary, traj)
     rig = _rig(scene, sc) if seeing else None
     files = []
@@ -119,8 +133,12 @@ def write_scene_images(out: Path, sc, traj, summary) -> list[str]:
     with mj.Renderer(scene.model, h, w) as r:
         for i in np.linspace(0, n - 1, count).round().astype(int):
             img = Image.fromarray(_frame(scene, r, cam, traj, int(i), meeting, 40))
-            if rig is not None:  # the base's camera view, inset
-                img.paste(_camera_view(rig, traj, int(i)), (w - w // 3 - 4, 4))
+            if rig is not None:  # the base's camera view in a panel beside the scene
+                view = _camera_view(rig, traj, int(i))
+                panel = Image.new("RGB", (w + view.width + 8, h), (24, 24, 28))
+                panel.paste(img, (0, 0))
+                panel.paste(view, (w + 4, (h - view.height) // 2))
+                img = panel
             frames.append(img)
     duration = max(20, int(1000 * traj.t[-1] / count / 4))  # 4x real time
     frames[0].save(out / "scene.gif", save_all=True, append_images=frames[1:], duration=duration,

@@ -282,7 +282,7 @@ def _panel(ax, M, norm, cmap, delays, drops, missing: str) -> object:
                 continue
             r_, g, b_, _ = cm(norm(v))
             dark = 0.299 * r_ + 0.587 * g + 0.114 * b_ < 0.5  # text readable on its cell
-            ax.text(b, a, f"{v:.3g}", ha="center", va="center", fontsize=8,
+            ax.text(b, a, f"{v:.3g}", ha="center", va="center", fontsize=9,
                     color="white" if dark else "black")  # fmt: skip
     return im
 
@@ -310,13 +310,28 @@ def heatmaps(rows: list[dict], out: Path) -> list[str]:
                                 squeeze=False, layout="constrained")  # fmt: skip
         for j, (name, f, log, cmap) in enumerate(_METRICS):
             grids = [_grid(rows, (scheme, *c), f, delays, drops) for c in combos]
-            norm = _norm(grids, log)
+            if name.startswith("met"):  # a rate: 0 to 1 on every sweep, 1 the same green
+                from matplotlib.colors import Normalize
+
+                norm = Normalize(0.0, 1.0)
+            else:
+                norm = _norm(grids, log)
             for i, ((mode, est), M) in enumerate(zip(combos, grids, strict=True)):
                 missing = "never\nmet" if name.startswith("time") else "n/a"
                 im = _panel(axs[i, j], M, norm, cmap, delays, drops, missing)
-                axs[i, j].set_title(f"{name}\n{mode}, estimator {est}", fontsize=8)
-            fig.colorbar(im, ax=axs[:, j].tolist(), shrink=0.6, aspect=40)
-        fig.suptitle(f"sweep: {scheme} scheme (grey: never met, or not defined)")
+                axs[i, j].set_title(f"{name}\n{mode}, estimator {est}", fontsize=11)
+            # under its column, the width of it: which panels the scale is for
+            cb = fig.colorbar(im, ax=axs[:, j].tolist(), location="bottom", shrink=0.9,
+                              aspect=30, label=name)  # fmt: skip
+            if log:  # a narrow log range labels its minor ticks on top of each other
+                from matplotlib.ticker import FixedLocator, FormatStrFormatter, NullFormatter
+
+                cb.ax.xaxis.set_minor_formatter(NullFormatter())
+                if norm.vmax / norm.vmin < 100:  # within two decades: four plain ticks
+                    ticks = np.geomspace(norm.vmin, norm.vmax, 4)
+                    cb.ax.xaxis.set_major_locator(FixedLocator(ticks))
+                    cb.ax.xaxis.set_major_formatter(FormatStrFormatter("%.3g"))
+        fig.suptitle(f"sweep: {scheme} scheme (grey: never met, or not defined)", fontsize=14)
         p = out / f"heatmap_{scheme}.png"
         fig.savefig(p, dpi=90)
         plt.close(fig)
