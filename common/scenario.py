@@ -29,6 +29,7 @@ __all__ = [
     "list_scenarios",
     "load_scenario",
     "parse_override",
+    "scenario_dir",
     "scenario_from_dict",
 ]
 
@@ -195,13 +196,13 @@ class Scenario(Section):
         return node
 
 
-def _scenario_dir() -> Path:
+def scenario_dir() -> Path:
     return Path(str(resources.files("common") / "data" / "scenarios"))
 
 
 def list_scenarios() -> list[str]:
     """Names of the scenarios shipped with the package."""
-    return sorted(p.stem for p in _scenario_dir().glob("*.toml"))
+    return sorted(p.stem for p in scenario_dir().glob("*.toml"))
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:
@@ -251,7 +252,7 @@ def load_scenario(
     data = _defaults(SCHEMA)
     source = "defaults"
     if name is not None:
-        p = _scenario_dir() / f"{name}.toml"
+        p = scenario_dir() / f"{name}.toml"
         if not p.is_file():
             raise ConfigError(f"unknown scenario {name!r} (shipped: {', '.join(list_scenarios())})")
         _merge(data, _read_toml(p), SCHEMA, "")
