@@ -23,7 +23,7 @@ def _camera(mj, traj):
     cam = mj.MjvCamera()
     cam.type = mj.mjtCamera.mjCAMERA_FREE
     cam.lookat[:] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.25]
-    cam.distance = 1.6 * max(float(np.max(hi - lo)), 1.2) + 0.8  # the whole of both paths
+    cam.distance = 1.4 * max(float(np.max(hi - lo)), 1.2) + 0.8  # the whole of both paths
     cam.azimuth, cam.elevation = 150.0, -52.0
     return cam
 
@@ -84,7 +84,7 @@ def _rig(scene, sc):
 
 def _camera_view(rig, traj, i: int):
     """The view of the camera facing the end effector (the up camera near it, the front
-    one farther), a third of the animation's width, with the detected markers outlined."""
+    one farther), half the animation's width, with the detected markers outlined."""
     from PIL import Image, ImageDraw
 
     d = float(np.hypot(*(traj.p_e[i, :2] - traj.base[i, :2])))
@@ -92,7 +92,7 @@ def _camera_view(rig, traj, i: int):
     rig.scene.set_state(traj.q[i], traj.base[i])
     img = rig.render(name)
     det = rig.detect(img, name, traj.base[i])
-    w = ANIMATION[0] // 3
+    w = ANIMATION[0] // 2  # a panel beside the scene
     view = Image.fromarray(img).resize((w, round(w * img.shape[0] / img.shape[1])))
     draw = ImageDraw.Draw(view)
     draw.rectangle((0, 0, view.width - 1, view.height - 1), outline=(255, 255, 255), width=2)
