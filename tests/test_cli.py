@@ -182,15 +182,17 @@ def test_the_faithful_online_variant_says_why_it_does_not_succeed(capsys, tmp_pa
 
 
 def test_progress_bar_only_on_a_terminal_and_never_with_json(tmp_path):
-    """Under a pseudo-terminal a run longer than the threshold draws its bar; --json
-    keeps stdout a single JSON object."""
+    """Under a pseudo-terminal a run longer than the threshold (here 0 s, so that the
+    machine's speed cannot decide it) draws its bar; --json keeps stdout a single JSON
+    object."""
     import os
     import pty
 
     cmd = [sys.executable, "-m", "coordinator.cli", "simulate", "online", "--no-plots",
-           "--set", "sim.duration=400", "--out", str(tmp_path), "--force"]  # fmt: skip
+           "--set", "sim.duration=60", "--out", str(tmp_path), "--force"]  # fmt: skip
     pid, fd = pty.fork()
     if pid == 0:  # pragma: no cover - the child
+        os.environ["RENDEZVOUS_PROGRESS_AFTER"] = "0"
         os.execv(sys.executable, cmd)
     chunks = []
     while True:
@@ -203,8 +205,9 @@ def test_progress_bar_only_on_a_terminal_and_never_with_json(tmp_path):
         chunks.append(data)
     os.waitpid(pid, 0)
     text = b"".join(chunks).decode(errors="replace")
-    assert "simulating [" in text and "/40000" in text
-    p = subprocess.run([*cmd, "--json"], capture_output=True, text=True, timeout=120)
+    assert "simulating [" in text and "/6000" in text
+    env = {**os.environ, "RENDEZVOUS_PROGRESS_AFTER": "0"}
+    p = subprocess.run([*cmd, "--json"], capture_output=True, text=True, timeout=120, env=env)
     assert p.returncode == 0 and "simulating" not in p.stdout
     json.loads(p.stdout)
 

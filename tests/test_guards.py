@@ -161,3 +161,32 @@ def test_why_not_is_the_measured_reason(capsys, tmp_path):
         assert s["rendezvous"]["success"] is False and s["rendezvous"]["why_not"]
     code, out, _ = run(capsys, "simulate", "online", "--no-plots", "--out", tmp_path / "plain")
     assert "drifts after its switch" in out  # the faithful variant without faults: it did
+
+
+def test_start_up_is_not_a_fault():
+    """The first tick comes after the agents' start-up: the coordinator awaits it as long
+    as their join (--wait), the later ticks --tick-timeout; a peer's first message is
+    awaited for the start-up, the later ones for the peer timeout."""
+    import threading
+    import time
+
+    from agents.local import _Peer
+    from common.messages import PhaseState, encode, now_ns
+    from common.transport import MemoryBus, MemoryNetwork
+    from coordinator.coordinator import Coordinator
+    from coordinator.run import RunOptions
+
+    c = Coordinator.__new__(Coordinator)
+    c.o = RunOptions(wait=30.0, tick_timeout=5.0)
+    assert c._tick_limit(0) == (30.0, "the agents' start-up: --wait")
+    assert c._tick_limit(1) == (5.0, "--tick-timeout")
+
+    net = MemoryNetwork()
+    peer = _Peer(MemoryBus(net), "k", PhaseState, timeout=0.05)
+    put = MemoryBus(net).publisher("k", "state")
+    late = threading.Timer(0.5, lambda: put(encode(PhaseState("base", 1, 0, now_ns()))))
+    late.start()  # ten peer timeouts late: still the start-up
+    assert peer.wait(0) is not None
+    t0 = time.monotonic()
+    assert peer.wait(1) is None  # heard once: now the peer timeout holds
+    assert time.monotonic() - t0 < 30

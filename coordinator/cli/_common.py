@@ -47,9 +47,15 @@ class PlanFailedError(RendezvousError):
 
 class Progress:
     """A progress bar on stdout for a long run: only on a terminal, not with --json, and
-    only once the run has taken more than ``after`` seconds."""
+    only once the run has taken more than ``after`` seconds (default 2, or
+    ``RENDEZVOUS_PROGRESS_AFTER``: 0 shows it from the first tick)."""
 
-    def __init__(self, label: str, quiet: bool, after: float = 2.0):
+    def __init__(self, label: str, quiet: bool, after: float | None = None):
+        if after is None:
+            try:
+                after = float(os.environ.get("RENDEZVOUS_PROGRESS_AFTER", "2"))
+            except ValueError:
+                after = 2.0
         self.label, self.after = label, after
         self.on = not quiet and sys.stdout.isatty()
         self.t0 = time.perf_counter()
