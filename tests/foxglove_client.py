@@ -25,7 +25,9 @@ def _decoder(channel: dict):
     return DecoderFactory().decoder_for("protobuf", schema)
 
 
-async def _collect(url: str, topics: set[str], seconds: float, until=None, connect_for=20.0):
+async def _collect(
+    url: str, topics: set[str], seconds: float, until=None, connect_for=20.0, subscribed=None
+):
     import websockets
 
     deadline = time.monotonic() + connect_for
@@ -57,6 +59,8 @@ async def _collect(url: str, topics: set[str], seconds: float, until=None, conne
                             new.append({"id": sid, "channelId": ch["id"]})
                     if new:
                         await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
+                    if subscribed is not None and {t for t, _ in subs.values()} >= topics:
+                        subscribed.set()
                 continue
             if frame[0] != 0x01:  # messageData
                 continue
@@ -68,7 +72,8 @@ async def _collect(url: str, topics: set[str], seconds: float, until=None, conne
     return {ch["topic"]: ch for ch in channels.values()}, got
 
 
-def collect(url: str, topics, seconds: float, until=None):
+def collect(url: str, topics, seconds: float, until=None, subscribed=None):
     """``(advertised channels by topic, {topic: [(log_time, message), ...]})`` heard on
-    ``url`` within ``seconds`` (or until ``until(got)`` is true)."""
-    return asyncio.run(_collect(url, set(topics), seconds, until))
+    ``url`` within ``seconds`` (or until ``until(got)`` is true); ``subscribed`` (a
+    threading.Event) is set once every topic is subscribed to."""
+    return asyncio.run(_collect(url, set(topics), seconds, until, subscribed=subscribed))

@@ -164,6 +164,9 @@ def test_over_agent_processes_the_base_agent_sees_as_in_one_process(tmp_path):
     assert cam["detected"] == ref.summary.network["camera"]["detected"]
     # the run folder holds what the simulate folder holds: the camera's report where
     # simulate puts it, and its frames beside the summary
-    assert summary["network"]["camera"] == ref.summary.network["camera"]
+    measured = {"frame_cost_ms"}  # this machine's time, not the run's
+    assert {k: v for k, v in summary["network"]["camera"].items() if k not in measured} == {
+        k: v for k, v in ref.summary.network["camera"].items() if k not in measured
+    }
     assert "base:camera" not in summary["network"]["links"]
     assert (tmp_path / "camera_frames.csv").is_file() and "camera_frames" in summary["files"]

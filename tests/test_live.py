@@ -112,17 +112,19 @@ def test_view_joins_a_secured_pair_and_serves_what_it_hears(tmp_path, keys):
         text=True,
     )
     result = {}
+    subscribed = threading.Event()
 
     def listen():
         result["v"] = collect(
-            f"ws://127.0.0.1:{port}", [JOINTS, POSE], 50, until=lambda g: len(g[JOINTS]) >= 1801
-        )
+            f"ws://127.0.0.1:{port}", [JOINTS, POSE], 50, until=lambda g: len(g[JOINTS]) >= 1801,
+            subscribed=subscribed,
+        )  # fmt: skip
 
     client = threading.Thread(target=listen)
     client.start()
     out = tmp_path / "run"
     try:
-        time.sleep(1.0)  # the client subscribed before the run starts
+        assert subscribed.wait(60), "the view advertised its channels"  # before the run
         run = subprocess.run(
             rv(
                 "run",

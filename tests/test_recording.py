@@ -179,7 +179,8 @@ def test_compare_overlays_runs_with_a_legend(offline_run, faulted_run, tmp_path,
     assert main(["compare", str(offline_run), str(faulted_run), "--out", str(tmp_path)]) == 0
     assert (tmp_path / "compare.png").stat().st_size > 20_000
     out = capsys.readouterr().out
-    assert load_run(faulted_run).label in out and "decentralized faulted" in out
+    # the legend says what each ran under: mode, the faults with their values
+    assert load_run(faulted_run).label in out and "decentralized, 50 ms delay, 20% drop" in out
     assert "offline z-nullspace" in load_run(offline_run).label
 
 

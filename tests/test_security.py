@@ -25,7 +25,6 @@ from tests.test_distributed import (
     assert_same_trajectory,
     pids_with,
     rv,
-    wait_until,
 )
 
 pytestmark = pytest.mark.timeout(180)
@@ -232,8 +231,7 @@ def test_a_second_coordinator_is_refused_and_moves_nothing(tmp_path, keys):
     router = subprocess.Popen(rv("router", "--keys", str(keys), "--listen", ep),
                               stderr=subprocess.PIPE, text=True)  # fmt: skip
     first, procs = None, []
-    try:
-        time.sleep(0.5)
+    try:  # the agents and the coordinator wait for the router to listen
         procs = _agents(pair, ep, keys, "--set", "sim.duration=40")
         first = subprocess.Popen(
             rv("run", "online", "--no-spawn", "--keys", str(keys), "--pair", pair, "--connect", ep,
@@ -298,8 +296,7 @@ def test_an_agent_with_another_scenario_fails_both_ends(tmp_path, keys):
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     procs = []
-    try:
-        time.sleep(0.5)
+    try:  # the agents wait for the coordinator to listen
         procs = [agent("arm", pair, "--keys", str(keys), "--connect", ep, "--scenario", "thesis-online",
                        "--set", "sim.dt=0.02"),
                  agent("base", pair, "--keys", str(keys), "--connect", ep, "--scenario", "thesis-online")]  # fmt: skip
@@ -322,22 +319,23 @@ def test_agents_memory_stays_flat_over_a_long_wall_clock_run(tmp_path):
     pair = f"mem{os.getpid()}"
     coord = subprocess.Popen(
         rv("run", "online", "--variant", "improved", "--clock", "wall", "--set", "sim.duration=30",
-           "--pair", pair, "--out", str(tmp_path), "--no-plots"),
+           "--pair", pair, "--out", str(tmp_path), "--no-plots", "-v"),
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
+    lines = StderrLines(coord)
     try:
 
         def agent_pids():
             return pids_with(f"agents.arm --pair {pair}") + pids_with(f"agents.base --pair {pair}")
 
-        assert wait_until(lambda: len(agent_pids()) == 2, 30)
-        time.sleep(6.0)
+        assert lines.wait_for("both agents joined"), lines.text()
+        time.sleep(6.0)  # the measurement's window, in the run's real time: past the warm-up
         pids = agent_pids()
         early = {p: _rss_kb(p) for p in pids}
-        time.sleep(22.0)
+        time.sleep(22.0)  # 2200 ticks later
         late = {p: _rss_kb(p) for p in pids}
-        _, err = coord.communicate(timeout=60)
-        assert coord.returncode == 0, err
+        coord.wait(timeout=60)
+        assert coord.returncode == 0, lines.text()
         for p in pids:  # 2200 ticks later: no more than 2 MB more (a command every tick)
             assert late[p] - early[p] < 2048, (early, late)
     finally:
