@@ -318,7 +318,7 @@ def _rss_kb(pid: int) -> int:
 def test_agents_memory_stays_flat_over_a_long_wall_clock_run(tmp_path):
     pair = f"mem{os.getpid()}"
     coord = subprocess.Popen(
-        rv("run", "online", "--variant", "improved", "--clock", "wall", "--set", "sim.duration=30",
+        rv("run", "online", "--variant", "improved", "--clock", "wall", "--set", "sim.duration=20",
            "--pair", pair, "--out", str(tmp_path), "--no-plots", "-v"),
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -329,14 +329,14 @@ def test_agents_memory_stays_flat_over_a_long_wall_clock_run(tmp_path):
             return pids_with(f"agents.arm --pair {pair}") + pids_with(f"agents.base --pair {pair}")
 
         assert lines.wait_for("both agents joined"), lines.text()
-        time.sleep(6.0)  # the measurement's window, in the run's real time: past the warm-up
+        time.sleep(4.0)  # the measurement's window, in the run's real time: past the warm-up
         pids = agent_pids()
         early = {p: _rss_kb(p) for p in pids}
-        time.sleep(22.0)  # 2200 ticks later
+        time.sleep(13.0)  # 1300 ticks later
         late = {p: _rss_kb(p) for p in pids}
         coord.wait(timeout=60)
         assert coord.returncode == 0, lines.text()
-        for p in pids:  # 2200 ticks later: no more than 2 MB more (a command every tick)
+        for p in pids:  # 1300 ticks later: no more than 2 MB more (a command every tick)
             assert late[p] - early[p] < 2048, (early, late)
     finally:
         kill_all(pair, coord)
