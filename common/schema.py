@@ -55,7 +55,8 @@ LIMIT = 1e6
 INT_LIMIT = 1_000_000
 SEED_LIMIT = 2**32 - 1
 # the most control steps one run may take (sim.duration / sim.dt): what a run records
-# grows with them (≈ 0.5 kB a step with its outputs), so 10^6 steps ≈ 0.5 GB at most
+# grows with them — measured ≈ 3 kB of memory a step at the peak (writing its outputs)
+# and ≈ 0.7 kB on disk, so 10^6 steps ≈ 3 GB and 0.7 GB at most
 MAX_STEPS = 1_000_000
 
 SCHEMA: dict = {
