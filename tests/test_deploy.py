@@ -60,4 +60,5 @@ def test_dockerfile_installs_the_project():
     d = (ROOT / "Dockerfile").read_text()
     for pkg in ("common", "agents", "coordinator"):
         assert f"COPY {pkg} ./{pkg}" in d
-    assert "pip install" in d
+    # from the lock: every dependency at its exact version and hash, nothing resolved anew
+    assert "--require-hashes -r requirements.lock" in d and "--no-deps ." in d
