@@ -1,13 +1,13 @@
 """What each robot says on the wire: its command type in, its state out, around its
-plant (:mod:`common.plant`, whose drivers enforce the safety limits)."""
+plant (:mod:`common.sim.plant`, whose drivers enforce the safety limits)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from common.messages import ArmCommand, ArmState, BaseCommand, BaseState, now_ns
-from common.plant import ArmPlant, BasePlant
-from common.robots import measured
+from common.net.messages import ArmCommand, ArmState, BaseCommand, BaseState, now_ns
+from common.sim.plant import ArmPlant, BasePlant
+from common.sim.robots import measured
 
 __all__ = ["ArmAdapter", "BaseAdapter"]
 

@@ -6,7 +6,7 @@ import sys
 
 from agents.adapters import ArmAdapter
 from agents.main import main as _main
-from common.robots import make_arm_plant
+from common.sim.robots import make_arm_plant
 
 __all__ = ["main", "make_adapter"]
 
@@ -16,7 +16,7 @@ def make_adapter(sc, args) -> ArmAdapter:
     at ``arm.q0``; clamps to the URDF limits when ``arm_control.joint_limits`` is not
     ``none`` (as the simulation does); its driver enforces the ``[safety]`` limits
     whatever it is told."""
-    from common.factory import arm_from_scenario
+    from common.arm.factory import arm_from_scenario
 
     arm = arm_from_scenario(sc)
     limits = None if sc.arm_control.joint_limits == "none" else (arm.lower_full, arm.upper_full)

@@ -6,7 +6,7 @@ import sys
 
 from agents.adapters import BaseAdapter
 from agents.main import main as _main
-from common.robots import make_base_plant
+from common.sim.robots import make_base_plant
 
 __all__ = ["main", "make_adapter"]
 

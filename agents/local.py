@@ -1,5 +1,5 @@
 """The decentralized mode over Zenoh: each robot runs its half of the scheme
-(:class:`~common.policies.ArmHalf`, :class:`~common.policies.BaseHalf`) on what it
+(:class:`~common.control.policies.ArmHalf`, :class:`~common.control.policies.BaseHalf`) on what it
 hears of the other, and publishes what the half sends out; the coordinator only ticks
 the clock."""
 
@@ -12,9 +12,9 @@ import msgpack
 import numpy as np
 
 from common.arm.task import task_state
-from common.controllers import EndEffectorInfo
-from common.messages import ArmState, DecodeError, EEState, PhaseState, decode, encode, now_ns
-from common.policies import ArmHalf, BaseHalf, Stamped
+from common.control.controllers import EndEffectorInfo
+from common.control.policies import ArmHalf, BaseHalf, Stamped
+from common.net.messages import ArmState, DecodeError, EEState, PhaseState, decode, encode, now_ns
 
 __all__ = ["ArmLocalPolicy", "BaseLocalPolicy"]
 
@@ -172,7 +172,7 @@ class BaseLocalPolicy(_LocalPolicy):
     def __init__(self, bus, keys, st, read_pose, adapter, timeout: float = 5.0):
         self.camera = self.view = None
         if st.network.sensing == "camera":  # the cameras live here, in the base agent
-            from common.camera_view import CameraEEView, CameraSensor
+            from common.perception.camera_view import CameraEEView, CameraSensor
 
             self.camera = CameraSensor(st.sc, st.controller.dt)
             self.view = CameraEEView(st.sc, st.controller.dt)

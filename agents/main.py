@@ -7,14 +7,14 @@ import argparse
 import sys
 
 from agents.runtime import Agent, AgentOptions
-from common.keys import Keys
-from common.registry import ARM_LAWS, BASE_MODELS, CLOCKS, PLANNERS, SCHEMES, VARIANTS
+from common.core.keys import Keys
+from common.core.registry import ARM_LAWS, BASE_MODELS, CLOCKS, PLANNERS, SCHEMES, VARIANTS
 
 __all__ = ["agent_parser", "main"]
 
 
 def agent_parser(role: str) -> argparse.ArgumentParser:
-    from common.cliargs import add_scenario_args, add_security_args, add_zenoh_args
+    from common.config.cliargs import add_scenario_args, add_security_args, add_zenoh_args
 
     p = argparse.ArgumentParser(
         prog=f"rendezvous agent {role}",
@@ -80,8 +80,8 @@ def agent_parser(role: str) -> argparse.ArgumentParser:
 
 def _description(role: str, sc, args) -> dict:
     """What this agent's run is, for the session handshake."""
-    from common.netconfig import network_config
-    from common.session import describe
+    from common.net.netconfig import network_config
+    from common.net.session import describe
 
     run = {}
     if role == "base":
@@ -95,10 +95,10 @@ def _description(role: str, sc, args) -> dict:
 
 def main(role: str, make_adapter, argv=None) -> int:
     """Entry point of ``rendezvous agent ROLE`` / ``python -m agents.ROLE``."""
-    from common.auth import SecureBus
-    from common.cliargs import scenario_from_args, security_from_args
-    from common.errors import ConfigError, RendezvousError
-    from common.transport import ZenohBus, open_with_retry, zenoh_config
+    from common.config.cliargs import scenario_from_args, security_from_args
+    from common.core.errors import ConfigError, RendezvousError
+    from common.net.transport import ZenohBus, open_with_retry, zenoh_config
+    from common.security.auth import SecureBus
 
     args = agent_parser(role).parse_args(argv)
     try:
@@ -150,7 +150,7 @@ def make_policy(role: str, sc, args, bus, adapter):
     loop), the command through its faulted link (centralized), or its own half of the
     scheme (decentralized)."""
     from agents.policies import DirectPolicy, InboxPolicy
-    from common.netconfig import network_config
+    from common.net.netconfig import network_config
 
     cfg = network_config(sc)
     if cfg.plain:
@@ -158,7 +158,7 @@ def make_policy(role: str, sc, args, bus, adapter):
     if cfg.central:
         return InboxPolicy(role, cfg)
     from agents.local import ArmLocalPolicy, BaseLocalPolicy
-    from common.setup import setup
+    from common.control.setup import setup
 
     base = getattr(args, "base", None)
     st = setup(sc, args.scheme, args.arm_law, base, args.planner, args.variant)

@@ -1,4 +1,4 @@
-"""What an agent applies each tick: the agent-side drivers of :mod:`common.policies`.
+"""What an agent applies each tick: the agent-side drivers of :mod:`common.control.policies`.
 
 Every policy answers ``lockstep(k, cmd, dt)`` (the coordinator's message of tick ``k``
 under the sim clock) and ``wall(cmds, now, k)`` (every message since the last tick,
@@ -6,7 +6,7 @@ under the wall clock) with the values to apply, or None for zero velocity.
 
 - :class:`DirectPolicy`: the command as it came (no network in the loop);
 - :class:`InboxPolicy`: the command stream through its faulted link
-  (:class:`~common.policies.CommandInbox`);
+  (:class:`~common.control.policies.CommandInbox`);
 - the decentralized mode's :class:`~agents.local.ArmLocalPolicy` and
   :class:`~agents.local.BaseLocalPolicy`.
 
@@ -53,8 +53,8 @@ class InboxPolicy:
     """The command stream through its faulted link (see :class:`CommandInbox`)."""
 
     def __init__(self, role: str, cfg):
-        from common.netconfig import make_link
-        from common.policies import CommandInbox
+        from common.control.policies import CommandInbox
+        from common.net.netconfig import make_link
 
         self.role = role
         self.inbox = CommandInbox(make_link(cfg, f"{role}_cmd"), cfg.watchdog)

@@ -5,7 +5,7 @@ Session: the agent declares its liveliness and waits. A coordinator claims it fo
 session (epoch) through the ``join`` queryable with the description of its run; the
 agent joins when the description matches its own and no other live coordinator holds
 it, and from then on accepts only that epoch's messages (authenticated, fresh:
-:class:`~common.auth.SecureBus`). When its coordinator's liveliness token goes, the
+:class:`~common.security.auth.SecureBus`). When its coordinator's liveliness token goes, the
 agent holds zero velocity until a coordinator claims it again (or exits, with
 ``--exit-with-coordinator``).
 
@@ -35,12 +35,12 @@ from dataclasses import dataclass, field
 
 import msgpack
 
-from common.auth import SecureBus
-from common.keys import Keys
-from common.messages import DecodeError, decode, encode
-from common.session import first_difference, join_reply
-from common.stats import percentiles
-from common.watchdog import Watchdog
+from common.core.keys import Keys
+from common.core.stats import percentiles
+from common.core.watchdog import Watchdog
+from common.net.messages import DecodeError, decode, encode
+from common.net.session import first_difference, join_reply
+from common.security.auth import SecureBus
 
 __all__ = ["Agent", "AgentOptions"]
 
@@ -51,7 +51,7 @@ SAMPLES = 65536  # jitter samples kept (the newest)
 @dataclass
 class AgentOptions:
     """How an agent runs (units: seconds); ``description``: what its run is, compared
-    with a claiming coordinator's (:func:`common.session.describe`)."""
+    with a claiming coordinator's (:func:`common.net.session.describe`)."""
 
     role: str
     pair: str = "pair0"

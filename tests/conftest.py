@@ -48,16 +48,16 @@ _STOP = {"termination": "kind", "tolerance": "tolerance", "gradient_tolerance": 
 
 
 def _split(kw: dict):
-    from common.arm.plan import Termination
+    from common.planning.plan import Termination
 
     stop = {_STOP[k]: kw.pop(k) for k in list(kw) if k in _STOP}
     return kw, Termination(**stop)
 
 
 def plan_r(arm, objective, z_f, phi_d, z_reference=None, **kw):
-    from common.arm.plan import RedundancyParams
-    from common.arm.planners import plan_redundancy
     from common.arm.task import TaskTarget
+    from common.planning.plan import RedundancyParams
+    from common.planning.planners import plan_redundancy
 
     kw, stop = _split(kw)
     params = RedundancyParams(**kw)
@@ -65,17 +65,17 @@ def plan_r(arm, objective, z_f, phi_d, z_reference=None, **kw):
 
 
 def plan_l(arm, objective, z_f, phi_d, **kw):
-    from common.arm.plan import LagrangeParams
-    from common.arm.planners import plan_lagrange
     from common.arm.task import TaskTarget
+    from common.planning.plan import LagrangeParams
+    from common.planning.planners import plan_lagrange
 
     kw, stop = _split(kw)
     return plan_lagrange(arm, objective, TaskTarget(z_f, phi_d), LagrangeParams(**kw), stop)
 
 
 def plan_g(arm, objective, z_f, phi_d, local=None, **kw):
-    from common.arm.plan import GlobalParams
-    from common.arm.planners import plan_global
     from common.arm.task import TaskTarget
+    from common.planning.plan import GlobalParams
+    from common.planning.planners import plan_global
 
     return plan_global(arm, objective, TaskTarget(z_f, phi_d), GlobalParams(**kw), local=local)

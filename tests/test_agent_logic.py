@@ -11,11 +11,11 @@ import pytest
 from agents.adapters import ArmAdapter, BaseAdapter
 from agents.policies import DirectPolicy
 from agents.runtime import Agent, AgentOptions
-from common.auth import Envelope, SecureBus, new_epoch, new_secret
-from common.keys import Keys
-from common.messages import ArmCommand, ArmState, BaseCommand, BaseState, decode, encode
-from common.plant import ArmLimits, BaseLimits, SimulatedArm, SimulatedBase
-from common.transport import MemoryBus, MemoryNetwork
+from common.core.keys import Keys
+from common.net.messages import ArmCommand, ArmState, BaseCommand, BaseState, decode, encode
+from common.net.transport import MemoryBus, MemoryNetwork
+from common.security.auth import Envelope, SecureBus, new_epoch, new_secret
+from common.sim.plant import ArmLimits, BaseLimits, SimulatedArm, SimulatedBase
 
 K = Keys("t")
 SECRET = new_secret()

@@ -12,13 +12,13 @@ import sys
 import numpy as np
 import pytest
 
-from common.scene import gl_available
+from common.sim.scene import gl_available
 
 pytest.importorskip("cv2", reason="the detector needs opencv-python-headless")
 if not gl_available()[0]:
     pytest.skip(f"no offscreen OpenGL: {gl_available()[1]}", allow_module_level=True)
 
-from common.scenario import load_scenario
+from common.config.scenario import load_scenario
 
 CAMERA = ['network.mode="decentralized"', 'network.sensing="camera"']
 START = "base.start=[2.6, 1.2, 3.0]"  # a start from which the cube is in view at once
@@ -26,9 +26,9 @@ START = "base.start=[2.6, 1.2, 3.0]"  # a start from which the cube is in view a
 
 @pytest.fixture(scope="module")
 def rig():
-    from common.camera import CameraRig
-    from common.scene import Scene
-    from common.sim import simulate
+    from common.perception.camera import CameraRig
+    from common.sim.scene import Scene
+    from common.sim.simulate import simulate
 
     sc = load_scenario("thesis-online")
     traj = simulate(sc, "online", variant="improved").trajectory
@@ -37,8 +37,8 @@ def rig():
 
 
 def _truth(rig, q):
+    from common.arm.factory import arm_from_scenario
     from common.arm.task import task_state
-    from common.factory import arm_from_scenario
 
     ts = task_state(arm_from_scenario(load_scenario("thesis-online")), q)
     return ts.p, ts.ae
@@ -91,7 +91,7 @@ def test_a_camera_facing_away_sees_nothing(rig):
 
 @pytest.fixture(scope="module")
 def camera_run():
-    from common.sim import simulate
+    from common.sim.simulate import simulate
 
     sc = load_scenario("thesis-online", overrides=[*CAMERA, START])
     return simulate(sc, "online", variant="improved")
@@ -117,14 +117,14 @@ def test_camera_sensing_is_for_the_decentralized_online_scheme(capsys):
 
 
 def test_the_camera_run_writes_its_frames_and_figure(camera_run, tmp_path):
-    from common.output import load_run
+    from common.io.output import load_run
     from coordinator.cli._common import write_outputs
 
     sc = load_scenario("thesis-online", overrides=[*CAMERA, START])
     write_outputs(tmp_path, sc, camera_run, plots=False)
     saved = load_run(tmp_path)
     assert saved.summary.camera_frames == camera_run.summary.camera_frames
-    from coordinator.compare import camera_figure
+    from coordinator.figures.compare import camera_figure
 
     assert camera_figure(saved.summary.camera_frames, tmp_path).stat().st_size > 20_000
 
@@ -132,7 +132,7 @@ def test_the_camera_run_writes_its_frames_and_figure(camera_run, tmp_path):
 def test_over_agent_processes_the_base_agent_sees_as_in_one_process(tmp_path):
     """The camera lives in the base agent (rendering where the arm agent says its joints
     are); in lockstep the run equals the in-process one."""
-    from common.sim import simulate
+    from common.sim.simulate import simulate
 
     short = [*CAMERA, START, "sim.duration=4"]
     argv = [

@@ -7,8 +7,6 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from common.arm.approach import ApproachProfile
-from common.arm.control import law_redundancy, law_task_space, law_z_nullspace
 from common.arm.objectives import make_objective
 from common.arm.task import task_state
 from common.base.control import (
@@ -20,6 +18,8 @@ from common.base.control import (
     unwrap_near,
 )
 from common.base.models import car_step, diff_drive_wheels, unicycle_from_wheels, unicycle_step
+from common.control.arm_laws import law_redundancy, law_task_space, law_z_nullspace
+from common.planning.approach import ApproachProfile
 from tests.conftest import Q_THESIS
 
 K = (0.8, 2.5, 3.0)

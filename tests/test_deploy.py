@@ -50,7 +50,7 @@ def test_every_service_command_is_a_real_cli_invocation(compose, name):
 
 
 def test_mounted_files_are_valid(compose):
-    from common.scenario import load_scenario
+    from common.config.scenario import load_scenario
 
     sc = load_scenario(path=ROOT / "deploy" / "scenario.toml")
     assert sc.sim.duration == 30.0

@@ -16,12 +16,12 @@ import msgpack
 import numpy as np
 import pytest
 
-from common.auth import Envelope
-from common.keys import Keys
-from common.messages import ArmCommand, ArmState, BaseCommand, BaseState, encode
-from common.scenario import load_scenario
-from common.sim import simulate
-from common.transport import ZenohBus, free_port, open_with_retry, zenoh_config
+from common.config.scenario import load_scenario
+from common.core.keys import Keys
+from common.net.messages import ArmCommand, ArmState, BaseCommand, BaseState, encode
+from common.net.transport import ZenohBus, free_port, open_with_retry, zenoh_config
+from common.security.auth import Envelope
+from common.sim.simulate import simulate
 
 pytestmark = pytest.mark.timeout(120)
 PY = sys.executable

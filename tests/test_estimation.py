@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from common.base.models import unicycle_step
-from common.estimation import ConstantVelocityKF, HoldLast, IntegratorKF, UnicycleEKF
+from common.control.estimation import ConstantVelocityKF, HoldLast, IntegratorKF, UnicycleEKF
 
 DT = 0.01
 

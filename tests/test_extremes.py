@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from common.schema import SCHEMA
+from common.config.schema import SCHEMA
 from coordinator.cli import main
 
 NUMERIC = ("float", "int", "floats", "ints", "vec3s", "mount")

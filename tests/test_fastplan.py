@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from common.arm import fastplan
 from common.arm.model import ArmModel, Mount
 from common.arm.objectives import make_objective
-from common.errors import ConfigError
+from common.compiled import fastplan
+from common.core.errors import ConfigError
 from tests.conftest import DATA, plan_r
 
 pytestmark = pytest.mark.skipif(not fastplan.available(), reason="numba is not installed")

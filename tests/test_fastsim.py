@@ -1,13 +1,13 @@
-"""The compiled runs (common.fastsim) against the numpy path, their reference."""
+"""The compiled runs (common.compiled.fastsim) against the numpy path, their reference."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from common.scenario import load_scenario
-from common.setup import setup
-from common.sim import simulate
+from common.config.scenario import load_scenario
+from common.control.setup import setup
+from common.sim.simulate import simulate
 
 pytest.importorskip("numba", reason="the compiled kernel needs numba")
 
@@ -80,7 +80,7 @@ def test_the_compiled_offline_run_equals_the_numpy_path(law, extra):
 
 
 def test_the_reference_is_the_default_and_the_kernel_says_where_it_applies():
-    from common import fastsim
+    from common.compiled import fastsim
 
     sc = load_scenario("thesis-online")
     assert sc.sim.compiled is False

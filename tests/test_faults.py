@@ -5,8 +5,8 @@ import itertools
 import numpy as np
 import pytest
 
-from common.errors import ConfigError
-from common.faults import FaultSpec, FaultyLink, link_seed
+from common.core.errors import ConfigError
+from common.net.faults import FaultSpec, FaultyLink, link_seed
 
 
 def run(spec, n=20000, seed=1, dt=0.01):

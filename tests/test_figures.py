@@ -8,10 +8,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from common.output import conditions
-from common.scenario import load_scenario
-from common.sim import simulate
-from coordinator.scene_images import _floor, _meeting
+from common.config.scenario import load_scenario
+from common.io.output import conditions
+from common.sim.simulate import simulate
+from coordinator.figures.scene_images import floor_size, meeting_of
 
 
 @pytest.fixture(scope="module")
@@ -34,17 +34,17 @@ def test_titles_and_legends_name_what_the_run_ran_under(online):
 
 def test_the_online_scene_shows_no_meeting_point_before_the_switch(online):
     _, r = online
-    xy, t_from = _meeting(r.summary, r.trajectory)
+    xy, t_from = meeting_of(r.summary, r.trajectory)
     ts = r.summary.rendezvous.t_switch
     assert t_from == ts and ts > 0
     i = round(ts / 0.01)
     np.testing.assert_array_equal(xy, r.trajectory.p_e[i, :2])
     never = SimpleNamespace(plan=None, rendezvous=SimpleNamespace(t_switch=None))
-    assert _meeting(never, r.trajectory) == (None, None)
+    assert meeting_of(never, r.trajectory) == (None, None)
 
 
 def test_the_floor_holds_the_whole_path():
     far = SimpleNamespace(base=np.array([[0.0, 0.0, 0.0], [6.5, -6.4, 0.0]]), p_e=np.zeros((2, 3)))
-    assert _floor(far) >= 7.5
+    assert floor_size(far) >= 7.5
     near = SimpleNamespace(base=np.zeros((2, 3)), p_e=np.zeros((2, 3)))
-    assert _floor(near) == 6.0
+    assert floor_size(near) == 6.0

@@ -52,12 +52,12 @@ def test_rendering_needs_no_mujoco_gl_in_the_environment(tmp_path):
 
 
 def test_a_figure_that_fails_loses_nothing_the_run_measured(capsys, tmp_path, monkeypatch):
-    import coordinator.plots
+    import coordinator.figures.plots
 
     def broken(*a, **k):
         raise RuntimeError("no GL context")
 
-    monkeypatch.setattr(coordinator.plots, "figures_of_run", broken)
+    monkeypatch.setattr(coordinator.figures.plots, "figures_of_run", broken)
     code, _, err = run(capsys, "simulate", "online", "--out", tmp_path / "r", *SHORT)
     assert code == 1 and one_line(err) and "figures could not be drawn" in err, err
     for name in ("trajectory.npz", "trajectory.csv", "scenario.json", "summary.json", "run.mcap"):
@@ -111,13 +111,13 @@ def test_router_endpoints_are_checked(capsys, ep):
 
 
 def test_the_router_ignores_a_keys_entry_that_is_no_pair_id(tmp_path, capsys):
-    from coordinator.cli.agent import _pairs_of
+    from coordinator.cli.agent import pairs_of
 
     assert main(["keys", str(tmp_path), "--pair", "p1"]) == 0
     (tmp_path / "**").mkdir()
     (tmp_path / "**" / "pair.key").write_bytes((tmp_path / "p1" / "pair.key").read_bytes())
     capsys.readouterr()
-    assert _pairs_of(tmp_path) == ["p1"]
+    assert pairs_of(tmp_path) == ["p1"]
     assert "'**' is not a pair id" in capsys.readouterr().err
 
 
@@ -171,10 +171,10 @@ def test_start_up_is_not_a_fault():
     import time
 
     from agents.local import _Peer
-    from common.messages import PhaseState, encode, now_ns
-    from common.transport import MemoryBus, MemoryNetwork
-    from coordinator.coordinator import Coordinator
-    from coordinator.run import RunOptions
+    from common.net.messages import PhaseState, encode, now_ns
+    from common.net.transport import MemoryBus, MemoryNetwork
+    from coordinator.run.central import Coordinator
+    from coordinator.run.driver import RunOptions
 
     c = Coordinator.__new__(Coordinator)
     c.o = RunOptions(wait=30.0, tick_timeout=5.0)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.transport import free_port
+from common.net.transport import free_port
 
 pytest.importorskip("websockets", reason="the test client speaks WebSocket")
 pytest.importorskip("mcap_protobuf.decoder", reason="mcap-protobuf-support decodes the schemas")
@@ -181,11 +181,11 @@ class _Live:
 
 
 def test_the_viewer_only_subscribes_and_drops_forged_or_replayed_states():
-    from common.auth import Envelope
-    from common.factory import arm_from_scenario, objective_from_scenario
-    from common.messages import ArmState, BaseState, encode
-    from common.scenario import load_scenario
-    from coordinator.viewer import PairViewer
+    from common.arm.factory import arm_from_scenario, objective_from_scenario
+    from common.config.scenario import load_scenario
+    from common.net.messages import ArmState, BaseState, encode
+    from common.security.auth import Envelope
+    from coordinator.views.viewer import PairViewer
 
     sc = load_scenario("thesis-online")
     arm = arm_from_scenario(sc)

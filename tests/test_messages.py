@@ -8,9 +8,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from common.errors import ConfigError
-from common.keys import Keys, validate_pair
-from common.messages import (
+from common.core.errors import ConfigError
+from common.core.keys import Keys, validate_pair
+from common.net.messages import (
     ArmCommand,
     ArmState,
     BaseCommand,

@@ -5,7 +5,7 @@ import pinocchio as pin
 import pytest
 
 from common.arm.model import ArmModel, Mount, default_urdf_path
-from common.errors import ModelError
+from common.core.errors import ModelError
 from tests.conftest import DATA, Q_THESIS
 
 

@@ -5,12 +5,12 @@ import json
 import numpy as np
 import pytest
 
-from common.errors import ConfigError
-from common.faults import FaultSpec, FaultyLink
-from common.netconfig import network_config
-from common.policies import CommandInbox
-from common.scenario import load_scenario
-from common.sim import simulate
+from common.config.scenario import load_scenario
+from common.control.policies import CommandInbox
+from common.core.errors import ConfigError
+from common.net.faults import FaultSpec, FaultyLink
+from common.net.netconfig import network_config
+from common.sim.simulate import simulate
 from coordinator.cli import main
 
 FAULTY = ["faults.delay=0.2", "faults.drop=0.3"]
@@ -92,7 +92,7 @@ def test_a_dead_command_link_trips_the_watchdog():
 
 
 def test_command_inbox_applies_only_the_newest_fresh_command():
-    from common.policies import Stamped
+    from common.control.policies import Stamped
 
     inbox = CommandInbox(FaultyLink(FaultSpec(), 0), watchdog=0.05)
     inbox.offer(Stamped(5, "new"), 0.05)

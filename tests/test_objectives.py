@@ -16,7 +16,7 @@ from common.arm.objectives import (
     manipulability_gradient,
 )
 from common.arm.task import task_state
-from common.errors import ConfigError
+from common.core.errors import ConfigError
 from tests.conftest import Q_THESIS
 
 

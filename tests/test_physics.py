@@ -13,11 +13,11 @@ import pytest
 
 pytest.importorskip("mujoco", reason="mujoco simulates the physics plant")
 
+from common.arm.factory import arm_from_scenario
 from common.base.models import unicycle_step
-from common.factory import arm_from_scenario
-from common.physics import MujocoArm, MujocoBase
-from common.scenario import load_scenario
-from common.sim import simulate
+from common.config.scenario import load_scenario
+from common.sim.physics import MujocoArm, MujocoBase
+from common.sim.simulate import simulate
 
 ONLINE = load_scenario("thesis-online", overrides=['sim.plant="mujoco"'])
 

@@ -5,9 +5,9 @@ import pytest
 
 from common.arm.model import ArmModel, Mount
 from common.arm.objectives import make_objective
-from common.arm.plan import dls_pinv
 from common.arm.task import task_state
-from common.errors import ConfigError, InfeasibleError
+from common.core.errors import ConfigError, InfeasibleError
+from common.planning.plan import dls_pinv
 from tests.conftest import Q_LAGRANGE, plan_g, plan_l, plan_r
 
 Z_F, PHI_D = 0.5, np.pi / 4

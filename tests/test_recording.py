@@ -153,8 +153,8 @@ def test_the_scene_shows_the_base_and_the_meeting_point(offline_run):
 
 
 def test_a_saved_run_reads_back_and_replots(offline_run, tmp_path, capsys):
-    from common.output import load_run
-    from common.summary import RunSummary
+    from common.io.output import load_run
+    from common.sim.summary import RunSummary
 
     saved = load_run(offline_run)
     d = json.loads((offline_run / "summary.json").read_text())
@@ -174,7 +174,7 @@ def test_a_saved_run_reads_back_and_replots(offline_run, tmp_path, capsys):
 
 
 def test_compare_overlays_runs_with_a_legend(offline_run, faulted_run, tmp_path, capsys):
-    from common.output import load_run
+    from common.io.output import load_run
 
     assert main(["compare", str(offline_run), str(faulted_run), "--out", str(tmp_path)]) == 0
     assert (tmp_path / "compare.png").stat().st_size > 20_000
@@ -194,7 +194,7 @@ def test_a_folder_that_is_not_a_run_is_one_line(tmp_path, capsys):
 
 
 def test_a_sweep_records_each_run_on_request(tmp_path, capsys):
-    from common.output import load_run
+    from common.io.output import load_run
 
     argv = ["sweep", "--schemes", "online", "--modes", "decentralized", "--delays-ms", "0,100",
             "--drops", "0", "--estimators", "none", "--seeds", "0", "--record", "--no-plots",

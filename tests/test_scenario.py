@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from common.errors import ConfigError
-from common.scenario import SCHEMA, list_scenarios, load_scenario, parse_override
+from common.config.scenario import SCHEMA, list_scenarios, load_scenario, parse_override
+from common.core.errors import ConfigError
 
 
 def test_shipped_scenarios():

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.factory import arm_from_scenario
-from common.scenario import load_scenario
-from common.scene import Scene, gl_available
+from common.arm.factory import arm_from_scenario
+from common.config.scenario import load_scenario
+from common.sim.scene import Scene, gl_available
 
 MOUNTS = ["thesis-incline", "flat", "{rpy = [0.3, -0.2, 1.1], xyz = [0.4, -0.1, 0.2]}"]
 
@@ -50,8 +50,8 @@ def test_the_base_stands_where_its_pose_says():
 def test_the_snapshots_show_both_robots(tmp_path):
     from PIL import Image
 
-    from common.sim import simulate
-    from coordinator.scene_images import write_scene_images
+    from common.sim.simulate import simulate
+    from coordinator.figures.scene_images import write_scene_images
 
     sc = load_scenario("thesis-online")
     r = simulate(sc, "online", variant="improved")

@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 import zenoh
 
-from common.keys import Keys
-from common.messages import ArmCommand, ArmState, BaseCommand, encode
-from common.scenario import load_scenario
-from common.sim import simulate
-from common.transport import free_port
+from common.config.scenario import load_scenario
+from common.core.keys import Keys
+from common.net.messages import ArmCommand, ArmState, BaseCommand, encode
+from common.net.transport import free_port
+from common.sim.simulate import simulate
 from tests.test_distributed import (
     StderrLines,
     assert_same_trajectory,
@@ -163,7 +163,7 @@ def test_a_client_without_certificate_or_with_the_wrong_role_moves_nothing(
 def _capture_and_replay(session_, keys_, stop, log):
     """Record every envelope on the pair's keys, then play each back, and send forged
     envelopes with the session's epoch and huge sequence numbers, unsigned."""
-    from common.auth import Envelope
+    from common.security.auth import Envelope
 
     captured = []
     sub = session_.declare_subscriber(f"rendezvous/{keys_.pair}/**",

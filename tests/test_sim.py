@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from common.scenario import load_scenario
-from common.sim import simulate
+from common.config.scenario import load_scenario
+from common.sim.simulate import simulate
 from coordinator.cli import main
 
 
@@ -140,7 +140,7 @@ def test_simulate_writes_the_figures(tmp_path, capsys):
     s = json.loads(capsys.readouterr().out)
     names = {p.split("/")[-1] for p in s["plots"]}
     figures = {"arm_errors.png", "arm_cartesian.png", "base_errors.png", "top_view.png", "plan.png"}
-    from common.scene import gl_available
+    from common.sim.scene import gl_available
 
     scene = {"scene_start.png", "scene_end.png", "scene.gif"} if gl_available()[0] else set()
     assert names == figures | scene
@@ -174,7 +174,7 @@ NEAR_LIMITS = "arm.q0=[0, 2.0, 0.7, -2.0, 0, 2.0, 1.0]"
 def test_joint_limit_handling_keeps_joints_within_limits(mode):
     """From a start near the limits the thesis law drives joints 2.1 rad past them;
     clamp and barrier keep every joint within its limits and still meet."""
-    from common.factory import arm_from_scenario
+    from common.arm.factory import arm_from_scenario
 
     none = load_scenario("thesis-online", overrides=[NEAR_LIMITS])
     arm = arm_from_scenario(none)
@@ -194,7 +194,7 @@ def test_joint_limit_handling_keeps_joints_within_limits(mode):
 
 def test_barrier_keeps_a_margin_where_the_task_allows():
     ov = ["arm.q0=[0, -2.0, 0.7, -2.05, 0, -2.0, 1.0]"]
-    from common.factory import arm_from_scenario
+    from common.arm.factory import arm_from_scenario
 
     res = {}
     for mode in ("clamp", "barrier"):

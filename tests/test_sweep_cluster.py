@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from common.transport import free_port
+from common.net.transport import free_port
 
 distributed = pytest.importorskip("distributed", reason="needs dask[distributed]")
 
@@ -32,7 +32,7 @@ GRID = dict(
 def _flaky(args):
     """Fails the first attempt of every run (a marker file per run beside the grid's
     record folder), and every attempt of the runs of seed 1."""
-    from coordinator.sweep import _run_one, run_name
+    from coordinator.sweep.grid import run_name, run_one
 
     job, grid = args
     if job["seed"] == 1:
@@ -41,7 +41,7 @@ def _flaky(args):
     if not marker.exists():
         marker.touch()
         raise RuntimeError("the first attempt fails")
-    return _run_one(args)
+    return run_one(args)
 
 
 @pytest.fixture(scope="module")
@@ -104,7 +104,7 @@ def test_the_cluster_gives_the_rows_of_the_local_processes(cluster, tmp_path, ca
     import json
 
     from coordinator.cli import main
-    from coordinator.sweep import SweepGrid, run_sweep
+    from coordinator.sweep.grid import SweepGrid, run_sweep
 
     local = run_sweep(SweepGrid(**GRID), workers=2, progress=False)
     argv = [
@@ -136,7 +136,7 @@ def test_the_cluster_gives_the_rows_of_the_local_processes(cluster, tmp_path, ca
 
 
 def test_a_failing_run_is_retried_then_reported(cluster, tmp_path):
-    from coordinator.sweep import SweepGrid, markdown, run_sweep
+    from coordinator.sweep.grid import SweepGrid, markdown, run_sweep
 
     grid = SweepGrid(
         **{
@@ -158,7 +158,7 @@ def test_a_failing_run_is_retried_then_reported(cluster, tmp_path):
 
 
 def test_a_failing_run_on_local_processes_is_reported_too(tmp_path):
-    from coordinator.sweep import SweepGrid, run_sweep
+    from coordinator.sweep.grid import SweepGrid, run_sweep
 
     grid = SweepGrid(
         **{

@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from common.errors import ModelError
+from common.core.errors import ModelError
 
 __all__ = [
     "DEFAULT_EE_FRAME",

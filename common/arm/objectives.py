@@ -27,8 +27,8 @@ from scipy.linalg.lapack import dpotrs as _dpotrs
 
 from common.arm.model import ArmModel
 from common.arm.task import TaskState, task_state
-from common.errors import ConfigError
-from common.registry import GRADIENTS
+from common.core.errors import ConfigError
+from common.core.registry import GRADIENTS
 
 __all__ = [
     "OBJECTIVES",

@@ -12,7 +12,7 @@ import argparse
 import sys
 from importlib import metadata
 
-from common.errors import ConfigError, RendezvousError
+from common.core.errors import ConfigError, RendezvousError
 from coordinator.cli import (
     agent,
     bench,

@@ -11,9 +11,9 @@ import sys
 import time
 from pathlib import Path
 
-from common.cliargs import add_scenario_args, scenario_from_args
-from common.errors import ConfigError, RendezvousError
-from common.registry import (
+from common.config.cliargs import add_scenario_args, scenario_from_args
+from common.core.errors import ConfigError, RendezvousError
+from common.core.registry import (
     ARM_LAWS,
     BASE_MODELS,
     ESTIMATORS,
@@ -24,7 +24,7 @@ from common.registry import (
     SENSING,
     VARIANTS,
 )
-from coordinator.report import fmt_vec, ms, print_table
+from coordinator.cli.report import fmt_vec, ms, print_table
 
 __all__ = [
     "PlanFailedError",
@@ -89,7 +89,7 @@ def scenario_of(args):
     return scenario_from_args(args)
 
 
-# what a run folder holds (common.output.write_run and the figures): what --force clears
+# what a run folder holds (common.io.output.write_run and the figures): what --force clears
 RUN_FILES = (
     "trajectory.npz", "trajectory.csv", "scenario.json", "plan_history.npz",
     "camera_frames.csv", "run.mcap", "summary.json", "scene.gif", "comparison.txt",
@@ -103,7 +103,7 @@ def output_dir(out, label: str, force: bool = False, fresh: bool = True) -> Path
     run's own folder) a folder that holds files already is refused — an earlier run's
     figures would stand beside the new summary — unless ``force``, which removes the
     files a run writes (named on stderr) and keeps everything else."""
-    from common.output import new_run_dir
+    from common.io.output import new_run_dir
 
     if out is None:
         try:
@@ -161,14 +161,14 @@ def add_out_args(p: argparse.ArgumentParser, what: str = "output folder") -> Non
 def write_outputs(out: Path, sc, res, plots: bool, mcap: bool = True) -> dict:
     """Trajectory, scenario, summary, ``run.mcap`` (unless ``mcap`` is false) and (unless
     ``plots`` is false) the figures of one run; returns the summary as written."""
-    from common.output import write_run, write_summary
+    from common.io.output import write_run, write_summary
 
     history = res.plan.history if res.plan is not None else None
     # what the run measured first: a figure that fails cannot lose it
     d = write_run(out, res.trajectory, res.summary, sc, history, mcap=mcap)
     if not plots:
         return d
-    from coordinator.plots import figures_of_run
+    from coordinator.figures.plots import figures_of_run
 
     try:
         res.summary.plots = figures_of_run(out, sc, res.trajectory, res.summary, history)

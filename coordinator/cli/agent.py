@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import sys
 
-from common.cliargs import add_security_args, add_zenoh_args
-from common.errors import ConfigError
-from common.keys import ROLES
+from common.config.cliargs import add_security_args, add_zenoh_args
+from common.core.errors import ConfigError
+from common.core.keys import ROLES
 
 __all__ = ["register"]
 
@@ -44,10 +44,10 @@ def run_agent(args, rest=()) -> int:
     return importlib.import_module(f"agents.{args.role}").main(list(rest))
 
 
-def _pairs_of(keys) -> list[str]:
+def pairs_of(keys) -> list[str]:
     """The pairs a keys folder holds (a folder with a pair.key); a folder whose name is no
     pair id (a wildcard would open every pair) is left out, with one line saying so."""
-    from common.keys import validate_pair
+    from common.core.keys import validate_pair
 
     pairs = []
     for p in sorted(keys.iterdir()):
@@ -65,13 +65,13 @@ def run_router(args) -> int:
     import signal
     import threading
 
-    from common.security import Security, acl_config
-    from common.transport import ZenohBus, zenoh_config
+    from common.net.transport import ZenohBus, zenoh_config
+    from common.security.policy import Security, acl_config
 
     if not args.listen:
         raise ConfigError("rendezvous router needs at least one --listen ENDPOINT")
     sec = Security("router", args.pair, args.keys, args.insecure).check()
-    pairs = _pairs_of(args.keys) if sec.tls else []
+    pairs = pairs_of(args.keys) if sec.tls else []
     acl = acl_config(pairs, "router") if sec.tls else None
     conf = zenoh_config(args.listen, args.connect, args.zenoh_config, "router", sec, acl)
     bus = ZenohBus(conf)

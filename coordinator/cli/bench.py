@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from common.cliargs import add_scenario_args
+from common.config.cliargs import add_scenario_args
 
 __all__ = ["register"]
 
@@ -89,6 +89,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from coordinator import bench
+    from coordinator.bench import measure as bench
 
     return bench.run(args)

@@ -22,10 +22,10 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from common.errors import ConfigError
-    from common.output import load_run
+    from common.core.errors import ConfigError
+    from common.io.output import load_run
     from coordinator.cli._common import output_dir, print_table
-    from coordinator.compare import compare_figure
+    from coordinator.figures.compare import compare_figure
 
     if len(args.run_dirs) > 10:
         raise ConfigError("compare draws at most 10 runs on one figure")

@@ -38,10 +38,10 @@ def register(sub) -> None:
 
 
 def _one(label: str, scenario: str, scheme: str, kw: dict, in_process: bool):
-    from common.scenario import load_scenario
-    from common.setup import setup
-    from common.sim import SimResult, simulate
-    from coordinator.run import RunOptions, run_distributed
+    from common.config.scenario import load_scenario
+    from common.control.setup import setup
+    from common.sim.simulate import SimResult, simulate
+    from coordinator.run.driver import RunOptions, run_distributed
 
     sc = load_scenario(scenario)
     if in_process:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 import sys
 
-from common.cliargs import add_scenario_args, scenario_from_args
-from common.registry import PLANNERS, TERMINATIONS
+from common.config.cliargs import add_scenario_args, scenario_from_args
+from common.core.registry import PLANNERS, TERMINATIONS
 from coordinator.cli._common import PlanFailedError, fmt_vec, print_table
 
 __all__ = ["register"]
@@ -53,8 +53,8 @@ def _progress(label: str):
 
 
 def run(args) -> int:
-    from common.errors import InfeasibleError
-    from common.factory import arm_from_scenario, objective_from_scenario, plan_from_scenario
+    from common.arm.factory import arm_from_scenario, objective_from_scenario, plan_from_scenario
+    from common.core.errors import InfeasibleError
 
     sc = scenario_from_args(args)
     base_dir = args.config.parent if args.config is not None else None

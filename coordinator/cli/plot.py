@@ -22,9 +22,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from common.output import load_run
+    from common.io.output import load_run
     from coordinator.cli._common import output_dir
-    from coordinator.plots import figures_of_run
+    from coordinator.figures.plots import figures_of_run
 
     saved = load_run(args.run_dir)
     out = output_dir(args.out if args.out is not None else args.run_dir, "plot", fresh=False)

@@ -33,9 +33,9 @@ def register(sub) -> None:
 def run(args) -> int:
     import sys
 
-    from common.errors import ConfigError
-    from common.output import load_run
-    from coordinator.replay import serve
+    from common.core.errors import ConfigError
+    from common.io.output import load_run
+    from coordinator.views.replay import serve
 
     if not 0 < args.port < 65536:
         raise ConfigError(f"--port {args.port}: not a TCP port")
@@ -67,7 +67,7 @@ def can_serve(host: str, port: int) -> None:
     server itself would wait on them without a word)."""
     import socket
 
-    from common.errors import ConfigError, RendezvousError
+    from common.core.errors import ConfigError, RendezvousError
 
     try:
         infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)

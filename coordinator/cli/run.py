@@ -6,9 +6,9 @@ import json
 import sys
 from dataclasses import replace
 
-from common.cliargs import add_security_args, add_zenoh_args
-from common.errors import ConfigError
-from common.registry import CLOCKS
+from common.config.cliargs import add_security_args, add_zenoh_args
+from common.core.errors import ConfigError
+from common.core.registry import CLOCKS
 from coordinator.cli._common import (
     PlanFailedError,
     Progress,
@@ -118,13 +118,13 @@ def _scheme_argv(args) -> list[str]:
 
 
 def run_options(args, progress=None):
-    """The :class:`~coordinator.run.RunOptions` of this command line, validated."""
-    from common.keys import validate_pair
-    from coordinator.run import RunOptions
+    """The :class:`~coordinator.run.driver.RunOptions` of this command line, validated."""
+    from common.core.keys import validate_pair
+    from coordinator.run.driver import RunOptions
 
     validate_pair(args.pair)
     if args.keys is not None:
-        from common.security import Security
+        from common.security.policy import Security
 
         Security("coordinator", args.pair, args.keys, args.insecure).check()
     for name in ("wait", "tick_timeout", "watchdog", "retransmit"):
@@ -150,9 +150,9 @@ def run_options(args, progress=None):
 
 
 def run(args) -> int:
-    from common.setup import setup
-    from common.sim import SimResult
-    from coordinator.run import RunInterruptedError, run_distributed
+    from common.control.setup import setup
+    from common.sim.simulate import SimResult
+    from coordinator.run.driver import RunInterruptedError, run_distributed
 
     sc = scenario_of(args)
     progress = Progress("running", quiet=args.json)
@@ -191,8 +191,8 @@ def _live(args, sc, st):
     """The live server of --live, started before the agents (its address on stderr)."""
     if args.live is None:
         return None
-    from common.errors import RendezvousError
-    from coordinator.live import LiveServer
+    from common.core.errors import RendezvousError
+    from coordinator.views.live import LiveServer
 
     try:
         live = LiveServer(sc, st.arm, args.live)

@@ -36,7 +36,7 @@ def _walk(schema, prefix=""):
 
 def _bounds(spec) -> str:
     """The range a numeric key accepts (every number is bounded: LIMIT by default)."""
-    from common.schema import INT_LIMIT, LIMIT
+    from common.config.schema import INT_LIMIT, LIMIT
 
     if spec.kind not in ("float", "int", "floats", "ints", "vec3s", "mount"):
         return ""
@@ -52,8 +52,8 @@ def _bounds(spec) -> str:
 def _write(name: str, dest: str, force: bool) -> int:
     from pathlib import Path
 
-    from common.errors import ConfigError, RendezvousError
-    from common.scenario import list_scenarios, scenario_dir
+    from common.config.scenario import list_scenarios, scenario_dir
+    from common.core.errors import ConfigError, RendezvousError
 
     src = scenario_dir() / f"{name}.toml"
     if not src.is_file():
@@ -72,7 +72,7 @@ def _write(name: str, dest: str, force: bool) -> int:
 
 
 def run(args) -> int:
-    from common.scenario import SCHEMA, list_scenarios, load_scenario, scenario_dir
+    from common.config.scenario import SCHEMA, list_scenarios, load_scenario, scenario_dir
 
     if args.write:
         return _write(*args.write, args.force)

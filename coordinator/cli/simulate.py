@@ -34,8 +34,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from common.setup import setup
-    from common.sim import simulate_setup
+    from common.control.setup import setup
+    from common.sim.simulate import simulate_setup
 
     sc = scenario_of(args)
     t0 = time.perf_counter()

@@ -8,9 +8,9 @@ import sys
 import time
 from dataclasses import replace
 
-from common.cliargs import add_set_arg
-from common.errors import ConfigError
-from common.registry import ESTIMATORS, NETWORK_MODES, SCHEMES, VARIANTS
+from common.config.cliargs import add_set_arg
+from common.core.errors import ConfigError
+from common.core.registry import ESTIMATORS, NETWORK_MODES, SCHEMES, VARIANTS
 from coordinator.cli._common import add_out_args, output_dir
 
 __all__ = ["register"]
@@ -90,8 +90,8 @@ def _words(text: str, name: str, allowed: tuple) -> tuple:
 
 
 def run(args) -> int:
-    from common.scenario import load_scenario
-    from coordinator.sweep import SweepGrid, heatmaps, run_sweep, write_table
+    from common.config.scenario import load_scenario
+    from coordinator.sweep.grid import SweepGrid, heatmaps, run_sweep, write_table
 
     grid = SweepGrid(
         schemes=_words(args.schemes, "schemes", tuple(reversed(SCHEMES))),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import time
 
-from common.cliargs import add_scenario_args, add_security_args, add_zenoh_args
+from common.config.cliargs import add_scenario_args, add_security_args, add_zenoh_args
 
 __all__ = ["register"]
 
@@ -52,13 +52,13 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from common.cliargs import scenario_from_args, security_from_args
-    from common.errors import ConfigError, RendezvousError
-    from common.factory import arm_from_scenario, objective_from_scenario
-    from common.pki import read_secret
-    from common.transport import ZenohBus, open_with_retry, zenoh_config
-    from coordinator.live import LiveServer
-    from coordinator.viewer import PairViewer
+    from common.arm.factory import arm_from_scenario, objective_from_scenario
+    from common.config.cliargs import scenario_from_args, security_from_args
+    from common.core.errors import ConfigError, RendezvousError
+    from common.net.transport import ZenohBus, open_with_retry, zenoh_config
+    from common.security.pki import read_secret
+    from coordinator.views.live import LiveServer
+    from coordinator.views.viewer import PairViewer
 
     if not 0 <= args.port < 65536:
         raise ConfigError(f"--port {args.port}: not a TCP port")

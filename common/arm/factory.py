@@ -1,0 +1,100 @@
+"""Build the math objects a scenario describes: the arm, the objective, a plan."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from common.arm.model import ArmModel, Mount
+from common.arm.objectives import Objective, make_objective
+from common.arm.task import TaskTarget
+from common.config.scenario import Scenario
+from common.core.errors import ConfigError, ModelError
+from common.planning.plan import (
+    GlobalParams,
+    LagrangeParams,
+    PlanResult,
+    RedundancyParams,
+    Termination,
+)
+from common.planning.planners import plan_global, plan_lagrange, plan_redundancy
+
+__all__ = ["arm_from_scenario", "mount_of", "objective_from_scenario", "plan_from_scenario"]
+
+
+def mount_of(value) -> Mount:
+    if value == "thesis-incline":
+        return Mount.thesis_incline()
+    if value == "flat":
+        return Mount.flat()
+    return Mount.from_rpy_xyz(value["rpy"], value["xyz"])
+
+
+def arm_from_scenario(sc: Scenario, base_dir: Path | None = None) -> ArmModel:
+    """The arm of a scenario (``arm.urdf`` relative paths resolve against ``base_dir``)."""
+    a = sc.arm
+    urdf = None
+    if a.urdf:
+        urdf = Path(a.urdf)
+        if not urdf.is_absolute() and base_dir is not None:
+            urdf = base_dir / urdf
+    try:
+        arm = ArmModel(
+            urdf=urdf,
+            ee_frame=a.ee_frame,
+            mount=mount_of(sc.get("arm.mount")),
+            active_joints=a.active_joints,
+            q0=a.q0,
+        )
+    except ModelError as exc:
+        raise ConfigError(f"arm: {exc}") from None
+    return arm
+
+
+def objective_from_scenario(sc: Scenario) -> Objective:
+    o = sc.objective
+    kw: dict = {}
+    if o.kind == "joint-limit-barrier":
+        kw = {"k": o.barrier_k, "eps": o.barrier_eps}
+    elif o.kind == "joint-limit-penalty":
+        kw = {"k_J": o.k_J}
+    elif o.kind == "obstacle-barrier":
+        kw = {"obstacles": o.obstacles, "k": o.barrier_k, "eps": o.obstacle_eps}
+    return make_objective(o.kind, gradient=o.gradient, fd_step=o.fd_step, **kw)
+
+
+def _local(method: str, sc: Scenario, arm, objective, stop: Termination, kernel=None) -> PlanResult:
+    target = TaskTarget.from_scenario(sc)
+    if method == "redundancy":
+        params = RedundancyParams.from_scenario(sc)
+        if kernel is not None:
+            params = params.replace(kernel=kernel)
+        return plan_redundancy(arm, objective, target, params, stop)
+    if method == "lagrange":
+        return plan_lagrange(arm, objective, target, LagrangeParams.from_scenario(sc), stop)
+    raise ConfigError(f"unknown local planner {method!r}")
+
+
+def plan_from_scenario(
+    sc: Scenario,
+    arm: ArmModel | None = None,
+    objective: Objective | None = None,
+    method: str | None = None,
+    termination: str | None = None,
+    progress=None,
+    kernel: str | None = None,
+) -> PlanResult:
+    """Run the scenario's planner (or ``method``/``termination``/``kernel`` when given)."""
+    arm = arm if arm is not None else arm_from_scenario(sc)
+    objective = objective if objective is not None else objective_from_scenario(sc)
+    method = method or sc.planner.method
+    stop = Termination.from_scenario(sc, termination)
+    if method in ("redundancy", "lagrange"):
+        return _local(method, sc, arm, objective, stop, kernel)
+    if method == "global":
+        g = GlobalParams.from_scenario(sc)
+        local = _local(g.local, sc, arm, objective, stop)
+        target = TaskTarget.from_scenario(sc)
+        return plan_global(
+            arm, objective, target, g, sc.planner.tolerance, local=local, progress=progress
+        )
+    raise ConfigError(f"unknown planner {method!r} (redundancy, lagrange, global)")

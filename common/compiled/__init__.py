@@ -1,0 +1,3 @@
+"""Every numba kernel (the redundancy planner, the in-process runs) and the code that
+decides where a kernel applies.
+"""

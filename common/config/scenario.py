@@ -1,0 +1,312 @@
+"""Typed, validated scenario configuration: TOML files plus ``--set key=value`` overrides.
+
+A scenario is a nested table whose every key is declared in :data:`SCHEMA` with its
+type, default and meaning; unknown keys, wrong types and wrong lengths are rejected
+with one clear :class:`~common.core.errors.ConfigError` line. Scenarios shipped with the
+package live in ``common/data/scenarios/NAME.toml`` and are chosen by name.
+
+Angles may be written as numbers or as simple multiples of π (``"pi/4"``,
+``"-pi/8"``, ``"2*pi/3"``).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import re
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from common.config.schema import INT_LIMIT, LIMIT, MAX_STEPS, SCHEMA, Field
+from common.core.errors import ConfigError
+
+__all__ = [
+    "SCHEMA",
+    "Field",
+    "Scenario",
+    "list_scenarios",
+    "load_scenario",
+    "parse_override",
+    "scenario_dir",
+    "scenario_from_dict",
+]
+
+
+_PI_RE = re.compile(r"^\s*([+-])?\s*(\d+(?:\.\d*)?)?\s*\*?\s*pi\s*(?:/\s*(\d+(?:\.\d*)?))?\s*$")
+
+
+def _to_float(value, where: str, limit: float = LIMIT) -> float:
+    if isinstance(value, bool):
+        raise ConfigError(f"{where}: expected a number, got {value!r}")
+    if isinstance(value, int | float):
+        x = float(value)
+    elif isinstance(value, str) and (m := _PI_RE.match(value)):
+        sign = -1.0 if m.group(1) == "-" else 1.0
+        divisor = float(m.group(3) or 1.0)
+        if divisor == 0.0:
+            raise ConfigError(f"{where}: {value!r} divides by zero")
+        x = sign * float(m.group(2) or 1.0) * math.pi / divisor
+    else:
+        raise ConfigError(f"{where}: expected a number, got {value!r}")
+    if not math.isfinite(x):
+        raise ConfigError(f"{where}: must be finite, got {value!r}")
+    if abs(x) > limit:
+        raise ConfigError(f"{where}: {value!r} is beyond ±{limit:g}, the bound of this key")
+    return x
+
+
+def _to_int(value, field: Field, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"{where}: expected an integer, got {value!r}")
+    if field.minimum is not None and value < field.minimum:
+        raise ConfigError(f"{where}: must be >= {field.minimum:g}, got {value}")
+    top = INT_LIMIT if field.maximum is None else field.maximum
+    if value > top or value < -top:
+        raise ConfigError(f"{where}: {value} is beyond {top:,}, the bound of this key")
+    return value
+
+
+def _check(field: Field, value, where: str):
+    k = field.kind
+    top = LIMIT if field.maximum is None else field.maximum
+    if k == "float":
+        x = _to_float(value, where, math.inf)
+        if field.minimum is None and x < -top:
+            raise ConfigError(f"{where}: must be >= {-top:g}, got {x:g}")
+        if field.minimum is not None:
+            if field.exclusive_minimum and not x > field.minimum:
+                raise ConfigError(f"{where}: must be > {field.minimum:g}, got {x:g}")
+            if not field.exclusive_minimum and x < field.minimum:
+                raise ConfigError(f"{where}: must be >= {field.minimum:g}, got {x:g}")
+        if x > top:
+            raise ConfigError(f"{where}: must be <= {top:g}, got {x:g}")
+        return x
+    if k == "int":
+        return _to_int(value, field, where)
+    if k == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if k == "str":
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        if field.choices and value not in field.choices:
+            raise ConfigError(f"{where}: must be one of {', '.join(field.choices)}; got {value!r}")
+        return value
+    if k == "strs":
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(f"{where}: expected a list of strings, got {value!r}")
+        return list(value)
+    if k in ("floats", "ints"):
+        if not isinstance(value, list):
+            raise ConfigError(f"{where}: expected a list, got {value!r}")
+        if field.length is not None and len(value) != field.length:
+            raise ConfigError(f"{where}: expected {field.length} values, got {len(value)}")
+        if k == "ints":
+            if any(isinstance(v, bool) or not isinstance(v, int) for v in value):
+                raise ConfigError(f"{where}: expected integers, got {value!r}")
+            return [_to_int(v, field, where) for v in value]
+        return [_to_float(v, where, top) for v in value]
+    if k == "vec3s":
+        if not isinstance(value, list):
+            raise ConfigError(f"{where}: expected a list of [x, y, z], got {value!r}")
+        out = []
+        for v in value:
+            if not isinstance(v, list) or len(v) != 3:
+                raise ConfigError(f"{where}: each entry must be [x, y, z], got {v!r}")
+            out.append([_to_float(c, where, top) for c in v])
+        return out
+    if k == "mount":
+        if isinstance(value, str):
+            if value not in ("thesis-incline", "flat"):
+                raise ConfigError(
+                    f"{where}: must be thesis-incline, flat or a table; got {value!r}"
+                )
+            return value
+        if isinstance(value, dict):
+            extra = set(value) - {"rpy", "xyz"}
+            if extra:
+                raise ConfigError(f"{where}: unknown key {sorted(extra)[0]!r} (use rpy, xyz)")
+            out = {}
+            for key in ("rpy", "xyz"):
+                v = value.get(key, [0.0, 0.0, 0.0])
+                if not isinstance(v, list) or len(v) != 3:
+                    raise ConfigError(f"{where}.{key}: expected 3 values, got {v!r}")
+                out[key] = [_to_float(c, f"{where}.{key}", top) for c in v]
+            return out
+        raise ConfigError(f"{where}: must be thesis-incline, flat or a table; got {value!r}")
+    raise AssertionError(k)  # pragma: no cover - schema bug
+
+
+def _defaults(schema: dict) -> dict:
+    return {
+        k: (_defaults(v) if isinstance(v, dict) else copy.deepcopy(v.default))
+        for k, v in schema.items()
+    }
+
+
+def _merge(dst: dict, src: dict, schema: dict, prefix: str) -> None:
+    for key, value in src.items():
+        where = f"{prefix}{key}"
+        if key not in schema:
+            known = ", ".join(sorted(schema))
+            raise ConfigError(f"unknown key {where!r} (known here: {known})")
+        spec = schema[key]
+        if isinstance(spec, dict):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{where}: expected a table, got {value!r}")
+            _merge(dst[key], value, spec, where + ".")
+        else:
+            dst[key] = _check(spec, value, where)
+
+
+class Section:
+    """Attribute access to one validated table of a scenario."""
+
+    def __init__(self, data: dict):
+        self._data = data
+
+    def __getattr__(self, name):
+        try:
+            v = self._data[name]
+        except KeyError:
+            raise AttributeError(name) from None
+        return Section(v) if isinstance(v, dict) else v
+
+    def __getitem__(self, name):
+        return getattr(self, name)
+
+    def to_dict(self) -> dict:
+        return copy.deepcopy(self._data)
+
+
+class Scenario(Section):
+    """A validated scenario; tables and keys read as attributes (``sc.task.z_f``)."""
+
+    def __init__(self, data: dict, source: str):
+        super().__init__(data)
+        self.source = source
+
+    def get(self, dotted: str):
+        node = self._data
+        for part in dotted.split("."):
+            node = node[part]
+        return node
+
+
+def scenario_dir() -> Path:
+    return Path(str(resources.files("common") / "data" / "scenarios"))
+
+
+def list_scenarios() -> list[str]:
+    """Names of the scenarios shipped with the package."""
+    return sorted(p.stem for p in scenario_dir().glob("*.toml"))
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``dotted.key=value`` → (key path, value), the value read as a TOML literal
+    (a bare word that is not TOML is taken as a string: ``arm.mount=flat``)."""
+    if "=" not in text:
+        raise ConfigError(f"--set expects dotted.key=value, got {text!r}")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key or any(not part for part in key.split(".")):
+        raise ConfigError(f"--set expects dotted.key=value, got {text!r}")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        raw = raw.strip()
+        if not raw or any(c in raw for c in "[]{}\"'=,"):
+            raise ConfigError(f"--set {key}: {raw!r} is not a TOML value") from None
+        value = raw
+    return key.split("."), value
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        with path.open("rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"scenario file not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc.strerror}") from None
+
+
+def load_scenario(
+    name: str | None = None, path: str | Path | None = None, overrides=()
+) -> Scenario:
+    """Build a validated scenario from defaults, a shipped name or a file, and overrides.
+
+    Parameters
+    ----------
+    name : shipped scenario name (``thesis-offline``, ...), or None
+    path : a TOML file, or None (exclusive with ``name``)
+    overrides : iterable of ``dotted.key=value`` strings
+    """
+    if name is not None and path is not None:
+        raise ConfigError("give either a scenario name or a config file, not both")
+    data = _defaults(SCHEMA)
+    source = "defaults"
+    if name is not None:
+        p = scenario_dir() / f"{name}.toml"
+        if not p.is_file():
+            raise ConfigError(f"unknown scenario {name!r} (shipped: {', '.join(list_scenarios())})")
+        _merge(data, _read_toml(p), SCHEMA, "")
+        source = name
+    elif path is not None:
+        p = Path(path)
+        _merge(data, _read_toml(p), SCHEMA, "")
+        source = str(p)
+    for text in overrides:
+        keys, value = parse_override(text)
+        nested: dict = value
+        for k in reversed(keys):
+            nested = {k: nested}
+        _merge(data, nested, SCHEMA, "")
+    _validate_cross(data)
+    return Scenario(data, source)
+
+
+def scenario_from_dict(data: dict, source: str) -> Scenario:
+    """A scenario from a saved table (a run folder's ``scenario.json``), validated as a
+    file is."""
+    if not isinstance(data, dict):
+        raise ConfigError("a saved scenario must be a table")
+    merged = _defaults(SCHEMA)
+    _merge(merged, data, SCHEMA, "")
+    _validate_cross(merged)
+    return Scenario(merged, source)
+
+
+def _validate_cross(data: dict) -> None:
+    sim = data["sim"]
+    steps = sim["duration"] / sim["dt"]
+    if steps > MAX_STEPS:
+        raise ConfigError(
+            f"sim.duration / sim.dt: {sim['duration']:g} s in steps of {sim['dt']:g} s is "
+            f"{steps:.3g} steps; a run takes at most {MAX_STEPS:,} (its records grow with them)"
+        )
+    if round(steps) < 1:
+        raise ConfigError(
+            f"sim.duration {sim['duration']:g} s is shorter than one step (sim.dt {sim['dt']:g} s)"
+        )
+    arm = data["arm"]
+    if arm["urdf"] == "":
+        nq = 7
+        if len(arm["q0"]) != nq:
+            raise ConfigError(f"arm.q0: expected {nq} values, got {len(arm['q0'])}")
+        bad = [j for j in arm["active_joints"] if not 1 <= j <= nq]
+        if bad:
+            raise ConfigError(f"arm.active_joints: index out of range 1..{nq}: {bad}")
+    if not arm["active_joints"]:
+        raise ConfigError("arm.active_joints: at least one joint must be active")
+    if len(set(arm["active_joints"])) != len(arm["active_joints"]):
+        raise ConfigError(f"arm.active_joints: an index repeats: {arm['active_joints']}")
+    if sorted(arm["active_joints"]) != arm["active_joints"]:
+        raise ConfigError(
+            f"arm.active_joints: list them in increasing order: {arm['active_joints']}"
+        )

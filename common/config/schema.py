@@ -1,0 +1,392 @@
+"""Every scenario key: its type, default, meaning, choices and bounds (the schema that
+:mod:`common.config.scenario` validates TOML files and ``--set`` overrides against)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from common.core.registry import (
+    ARM_LAWS,
+    BASE_MODELS,
+    ESTIMATORS,
+    GRADIENTS,
+    JOINT_LIMITS,
+    KERNELS,
+    LOCAL_PLANNERS,
+    NETWORK_MODES,
+    OBJECTIVE_KINDS,
+    PLANNERS,
+    PLANTS,
+    SENSING,
+    TERMINATIONS,
+)
+
+__all__ = ["INT_LIMIT", "LIMIT", "MAX_STEPS", "SCHEMA", "SEED_LIMIT", "Field"]
+
+
+@dataclass(frozen=True)
+class Field:
+    """One scenario key: ``kind`` is float, int, bool, str, floats, ints, vec3s or mount."""
+
+    kind: str
+    default: Any
+    doc: str
+    choices: tuple | None = None
+    length: int | None = None
+    minimum: float | None = None
+    exclusive_minimum: bool = False
+    # the largest value (lists and tables of numbers: the largest magnitude of an entry);
+    # None: LIMIT (floats) or INT_LIMIT (integers), the bound of every scenario number
+    maximum: float | None = None
+
+
+def F(kind, default, doc, **kw):
+    return Field(kind, default, doc, **kw)
+
+
+POS = {"minimum": 0.0, "exclusive_minimum": True}
+NONNEG = {"minimum": 0.0}
+PROB = {"minimum": 0.0, "maximum": 1.0}
+# No quantity of a scenario is physical beyond these (in its unit: m, rad, s, 1/s, ...);
+# a key with a tighter bound says so with ``maximum``.
+LIMIT = 1e6
+INT_LIMIT = 1_000_000
+SEED_LIMIT = 2**32 - 1
+# the most control steps one run may take (sim.duration / sim.dt): what a run records
+# grows with them — measured ≈ 3 kB of memory a step at the peak (writing its outputs)
+# and ≈ 0.7 kB on disk, so 10^6 steps ≈ 3 GB and 0.7 GB at most
+MAX_STEPS = 1_000_000
+
+SCHEMA: dict = {
+    "name": F("str", "custom", "scenario name"),
+    "description": F("str", "", "one line on what the scenario reproduces"),
+    "arm": {
+        "urdf": F("str", "", "URDF file of the arm; empty: the packaged iiwa 14"),
+        "ee_frame": F("str", "iiwa_link_ee_kuka", "end-effector frame name in the URDF"),
+        "active_joints": F("ints", [2, 3, 4, 6], "1-based indices of the moving joints"),
+        "q0": F(
+            "floats",
+            [math.pi / 6, -math.pi / 8, 0.0, -math.pi / 3, 0.0, math.pi / 8, math.pi / 3],
+            "initial configuration, one value per joint (rad)",
+            maximum=10.0,
+        ),
+        "mount": F(
+            "mount",
+            "thesis-incline",
+            "arm base placement: thesis-incline | flat | {rpy = [..], xyz = [..]}",
+            maximum=100.0,
+        ),
+    },
+    "task": {
+        "z_f": F("float", 0.5, "end-effector height at the meeting point (m)", maximum=10.0),
+        "phi_d": F(
+            "float",
+            math.pi / 4,
+            "angle of the approach axis from straight down (rad)",
+            maximum=10.0,
+        ),
+    },
+    "objective": {
+        "kind": F(
+            "str",
+            "manipulability",
+            "objective H to maximise",
+            choices=OBJECTIVE_KINDS,
+        ),
+        "gradient": F("str", "exact", "gradient of H", choices=GRADIENTS),
+        "fd_step": F("float", 0.002, "finite-difference step (rad), thesis 0.002", **POS),
+        "barrier_k": F("float", 1e-3, "barrier gain k of b(s) = k/s", **NONNEG),
+        "barrier_eps": F("float", 0.1, "joint-limit barrier range ε (rad)", **POS),
+        "k_J": F("float", 1e-3, "weight of the joint-range penalty HJ", **NONNEG),
+        "obstacles": F("vec3s", [], "obstacle centres [[x, y, z], ...] (m, world)", maximum=1000.0),
+        "obstacle_eps": F("float", 0.15, "obstacle barrier range ε (m)", **POS),
+    },
+    "planner": {
+        "method": F(
+            "str",
+            "redundancy",
+            "meeting-point planner",
+            choices=PLANNERS,
+        ),
+        "termination": F("str", "fixed", "fixed step count or adaptive", choices=TERMINATIONS),
+        "tolerance": F("float", 1e-6, "constraint error counted as met (m, rad)", **POS),
+        "gradient_tolerance": F(
+            "float", 1e-4, "adaptive: stop when the projected gradient is below", **POS
+        ),
+        "max_steps": F("int", 20000, "adaptive: iteration cap", minimum=1),
+        "redundancy": {
+            "K": F("floats", [2.0, 2.0], "gains on the z and φ errors (1/s)", length=2),
+            "k_H": F("float", 2.0, "gain on the gradient of H", **NONNEG),
+            "alpha": F("float", 0.01, "step α (s), thesis α = dt", **POS, maximum=1.0),
+            "steps": F("int", 1800, "fixed: number of iterations (thesis 1800)", minimum=1),
+            "dls_threshold": F(
+                "float", 1e-3, "smallest singular value of J_zφ below which DLS damps", **NONNEG
+            ),
+            "dls_damping": F("float", 1e-2, "maximum DLS damping k (4.26)", **NONNEG),
+            "kernel": F(
+                "str",
+                "auto",
+                "auto: the compiled kernel where it applies (manipulability, exact gradient, "
+                "serial revolute chain), else numpy; numpy: always the numpy path",
+                choices=KERNELS,
+            ),
+        },
+        "lagrange": {
+            "alpha": F("float", 0.03, "step α", **POS, maximum=1.0),
+            "iterations": F("int", 3000, "fixed: number of iterations (thesis 3000)", minimum=1),
+            "lambda0": F("floats", [0.1, -0.1], "initial multipliers", length=2),
+            "k_z": F("float", 1.0, "weight of the height constraint", **POS),
+            "k_a": F("float", 1.0, "weight of the angle constraint", **POS),
+            "k_a_small_phi": F("float", 7.0, "k_a used when φd < small_phi", **POS),
+            "small_phi": F("float", 0.1, "φd below which k_a_small_phi applies (rad)", **NONNEG),
+            "settle_window": F(
+                "float", 0.05, "fraction of final iterations that must meet the tolerance", **POS
+            ),
+        },
+        "global": {
+            "starts": F(
+                "int", 16, "random starts besides the local result and q0", minimum=0, maximum=1000
+            ),
+            "seed": F("int", 0, "seed of the random starts", minimum=0, maximum=SEED_LIMIT),
+            "joint_limits": F("bool", True, "search within the joint limits"),
+            "max_iterations": F("int", 200, "SLSQP iterations per start", minimum=1),
+            "local": F(
+                "str",
+                "redundancy",
+                "local planner compared against",
+                choices=LOCAL_PLANNERS,
+            ),
+        },
+    },
+    "approach": {
+        "lift": F("float", 0.1, "height above max(z_in, z_f) of the approach arc (m)", **NONNEG),
+        "T": F("float", 15.0, "duration of the lift-and-descend profile zd(t) (s)", **POS),
+    },
+    "arm_control": {
+        "law": F(
+            "str",
+            "z-nullspace",
+            "arm control law",
+            choices=ARM_LAWS,
+        ),
+        "joint_limits": F(
+            "str",
+            "none",
+            "joint-limit handling: none (the thesis), clamp in the plant, or barrier "
+            "(manipulability becomes the joint-limit barrier objective; the plant clamps too)",
+            choices=JOINT_LIMITS,
+        ),
+        "task_K": F(
+            "floats", [2.0, 2.0, 15.0, 2.0], "law 1 gains on [x, y, z, φ] errors (1/s)", length=4
+        ),
+        "task_damping": F("float", 5e-4, "law 1 damping k² of J1 (4.31)", **NONNEG),
+        "k_z": F("float", 7.0, "law 2 gain on the z error (1/s)", **NONNEG),
+        "k_q": F("float", 5.0, "law 2 null-space gain towards qf (1/s)", **NONNEG),
+        "K": F("floats", [2.0, 2.0], "law 3 gains on [z, φ] errors (1/s)", length=2),
+        "k_H": F("float", 2.0, "law 3 gain on the gradient of H", **NONNEG),
+        "K_q": F("float", 20.0, "law 4 joint tracking gain (1/s)", **NONNEG),
+    },
+    "base": {
+        "model": F("str", "unicycle", "vehicle model", choices=BASE_MODELS),
+        "start": F(
+            "floats",
+            [2.3, -2.3, 0.6],
+            "initial pose [x, y, θ] (m, m, rad)",
+            length=3,
+            maximum=1000.0,
+        ),
+        "wheel_radius": F("float", 0.05, "diff-drive wheel radius (m)", **POS),
+        "track": F("float", 0.3, "diff-drive distance between the wheels (m)", **POS),
+        "wheelbase": F("float", 0.3, "car-like distance between the axles l (m)", **POS),
+    },
+    "base_control": {
+        "k": F("floats", [0.8, 2.5, 3.0], "unicycle pose regulation gains k1, k2, k3", length=3),
+        "v_max": F("float", 1.0, "linear speed limit (m/s)", **POS),
+        "omega_max": F("float", 0.7, "angular speed limit (rad/s)", **POS),
+        "car_speed": F("float", 0.5, "car-like phase 1 speed |V1| (m/s)", **POS),
+        "car_k": F("floats", [4.0, 3.0, 1.0], "car-like gains k1, k2, k3 (4.42–4.43)", length=3),
+        "car_eps": F("floats", [0.003, 0.005], "car-like phase switch ε1 (m), ε2 (rad)", length=2),
+        "car_steer_max": F("float", 0.7, "car-like steering limit |ψ| (rad)", **POS),
+        "car_redecide": F(
+            "float",
+            0.0,
+            "re-decide the driving direction after this distance (m); 0: never",
+            **NONNEG,
+        ),
+        "arrive_xy": F(
+            "float",
+            0.0,
+            "offline unicycle: stop (latched) once within this distance of the goal and "
+            "arrive_heading of its heading (m); 0: never, as the thesis — on a physical "
+            "base the polar law's angles flip at the goal and it spins away",
+            **NONNEG,
+        ),
+        "arrive_heading": F(
+            "float", 0.005, "offline unicycle: the heading band of arrive_xy (rad)", **POS
+        ),
+    },
+    "safety": {
+        "qdot_scale": F(
+            "float",
+            1.0,
+            "the drivers' joint velocity limits: the URDF's × this (commands beyond are clamped)",
+            **POS,
+        ),
+        "joint_positions": F(
+            "bool", True, "the drivers keep the joints within the URDF's position limits"
+        ),
+        "v_max": F("float", 2.0, "the base driver's |v| limit (m/s)", **POS),
+        "omega_max": F("float", 2.0, "the base driver's |ω| limit (rad/s)", **POS),
+        "accel_max": F("float", 0.0, "the base driver's |dv/dt| limit (m/s²); 0: none", **NONNEG),
+        "refuse_factor": F(
+            "float",
+            10.0,
+            "a command beyond this many times a limit is refused whole (zero velocity)",
+            minimum=1.0,
+        ),
+    },
+    "online": {
+        "b": F("float", 0.005, "offset of the tracked point ahead of the axle (m)", **POS),
+        "k_y": F("float", 1.5, "input–output linearisation gain (1/s)", **POS),
+        "k_theta": F("float", 2.0, "rotate-in-place heading gain (1/s)", **POS),
+        "k_z": F("float", 7.0, "arm law gain on the z error (1/s)", **NONNEG),
+        "k_o": F("float", 2.0, "arm law gain on the φ error (1/s)", **NONNEG),
+        "k_H": F("float", 6.0, "arm law gain on the gradient of H", **NONNEG),
+        "switch_qdot": F("float", 0.02, "phase switch when ‖q̇‖ is below (rad/s)", **POS),
+        "switch_distance": F("float", 0.001, "and ‖yd − y‖ is below (m)", **POS),
+        "r_min": F("float", 0.01, "θd left uncommanded when r is below", **NONNEG),
+    },
+    "sim": {
+        "dt": F("float", 0.01, "integration step (s)", **POS, maximum=1.0),
+        "duration": F(
+            "float", 18.0, f"simulated time (s); at most {MAX_STEPS:,} steps of dt", **POS
+        ),
+        "compiled": F(
+            "bool",
+            False,
+            "true: run the in-process online scheme as one compiled kernel where it applies "
+            "(no network in the loop, kinematic plant, manipulability with the exact "
+            "gradient), ≈ 13× faster, equal to the numpy path to rounding; false: the numpy "
+            "path, bit-for-bit the distributed run's",
+        ),
+        "plant": F(
+            "str",
+            "kinematic",
+            "the robots' plants: kinematic (the thesis's integration) or mujoco (physics: "
+            "masses, velocity servos within torque limits, wheels on a floor)",
+            choices=PLANTS,
+        ),
+    },
+    "camera": {
+        "width": F("int", 640, "image width (px)", minimum=16, maximum=4096),
+        "height": F("int", 480, "image height (px)", minimum=16, maximum=4096),
+        "fovy": F("float", 70.0, "vertical field of view (degrees)", **POS, maximum=179.0),
+        "fps": F("float", 30.0, "frames per second of each camera", **POS, maximum=1000.0),
+        "latency": F("float", 0.05, "capture to estimate: render, detect, hand over (s)", **NONNEG),
+        "marker_size": F("float", 0.12, "side of each ArUco marker's black square (m)", **POS),
+        "face_size": F("float", 0.14, "side of the marker cube's faces (m)", **POS),
+        "switch_speed": F(
+            "float",
+            0.003,
+            "phase switch when the seen end effector's estimated speed is below (m/s)",
+            **POS,
+        ),
+        "switch_distance": F(
+            "float",
+            0.003,
+            "and the tracked point within this of the seen "
+            "end effector (m; online.switch_distance with the network)",
+            **POS,
+        ),
+        "predict_for": F(
+            "float", 1.0, "marker lost: predict for this long, then hold (s)", **NONNEG
+        ),
+        "search_rate": F("float", 0.4, "never seen yet: rotate in place at (rad/s)", **NONNEG),
+        "kf_r": F("float", 1e-6, "measurement variance of a near camera fix (m², rad²)", **POS),
+        "near": F(
+            "float",
+            1.2,
+            "fixes from within this range give the end effector's pose; "
+            "from farther only its position, from the faces' centres (m)",
+            **POS,
+        ),
+    },
+    "network": {
+        "sensing": F(
+            "str",
+            "network",
+            "decentralized online: how the base learns of the end effector — network (the "
+            "arm's messages) or camera (its own cameras and the marker cube; nothing from "
+            "the arm)",
+            choices=SENSING,
+        ),
+        "mode": F(
+            "str",
+            "centralized",
+            "centralized: the coordinator closes both loops; decentralized: each robot runs "
+            "its own law from what it hears of the other",
+            choices=NETWORK_MODES,
+        ),
+        "estimator": F(
+            "str",
+            "none",
+            "what a receiver does with delayed states: none (hold the last "
+            "message) or kf (Kalman prediction to now)",
+            choices=ESTIMATORS,
+        ),
+        "seed": F("int", 0, "seed of every link's fault stream", minimum=0, maximum=SEED_LIMIT),
+        "watchdog": F(
+            "float",
+            0.5,
+            "agents: seconds without a fresh command before zero velocity "
+            "(simulated seconds under the sim clock)",
+            **POS,
+        ),
+        "query_retry": F(
+            "float", 0.5, "decentralized offline: re-ask for the meeting point after (s)", **POS
+        ),
+        "kf_q_arm": F("float", 1e-6, "KF process noise of the arm's joints per step (rad²)", **POS),
+        "kf_q_base": F("float", 1e-6, "EKF process noise of the base pose per step", **POS),
+        "kf_q_ee": F(
+            "float", 1e-2, "KF acceleration noise of the end-effector state per step", **POS
+        ),
+    },
+    "faults": {
+        "delay": F("float", 0.0, "fixed delay of every link (s)", **NONNEG),
+        "jitter": F("float", 0.0, "uniform jitter ±(s) on the delay", **NONNEG),
+        "drop": F("float", 0.0, "long-run loss rate of every link", **PROB),
+        "burst": F("float", 1.0, "mean length of loss bursts (1: Bernoulli)", minimum=1.0),
+        "duplicate": F("float", 0.0, "probability that a message arrives twice", **PROB),
+        "reorder": F("float", 0.0, "probability that a message is held back", **PROB),
+        "reorder_delay": F("float", 0.02, "how long a held-back message waits more (s)", **NONNEG),
+        "links": F(
+            "strs",
+            [],
+            "per-link overrides 'LINK:key=value' (links: arm_state, base_state, arm_cmd, "
+            "base_cmd, ee_state, base_phase)",
+        ),
+    },
+    "success": {
+        "xy_tolerance": F(
+            "float",
+            0.001,
+            "base–end-effector xy distance allowed beyond the expected offset "
+            "(online: b; offline: 0) (m)",
+            **POS,
+        ),
+        "offline_xy_tolerance": F("float", 0.005, "offline: base distance to its goal (m)", **POS),
+        "heading_tolerance": F("float", 0.01, "heading error allowed (rad)", **POS),
+        "arm_tolerance": F("float", 1e-3, "arm z and φ errors allowed (m, rad)", **POS),
+        "meet_xy": F(
+            "float",
+            0.01,
+            "'met' and time to rendezvous: xy error allowed beyond the expected offset (m)",
+            **POS,
+        ),
+        "meet_heading": F(
+            "float", 0.02, "'met' and time to rendezvous: heading error (rad)", **POS
+        ),
+    },
+}

@@ -1,0 +1,362 @@
+"""The schemes' controllers (what a central unit, or each robot for its half, runs):
+both robots' states at tick ``i`` in, both commands out. Gains are read once from the
+scenario into frozen parameter objects.
+
+- :class:`OfflineController`: plan ``qf`` once, then drive both robots to it;
+- :class:`OnlineController`: no meeting point in advance (thesis chapter 5).
+
+Each has an arm half (``arm_step``) and a base half (``base_step``); ``step`` runs both
+as the central unit does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from common.arm.factory import plan_from_scenario
+from common.arm.model import ArmModel
+from common.arm.objectives import Objective
+from common.arm.task import TaskTarget, task_state, wrap_angle
+from common.base.control import (
+    CarParking,
+    io_linearisation,
+    pose_regulation,
+    rotate_in_place,
+    unwrap_near,
+)
+from common.config.scenario import Scenario
+from common.control.arm_laws import (
+    law_joint_tracking,
+    law_redundancy,
+    law_task_space,
+    law_z_nullspace,
+)
+from common.core.errors import ConfigError
+from common.core.registry import ARM_LAWS, VARIANTS
+from common.planning.approach import ApproachProfile
+from common.planning.plan import PlanResult, RedundancyParams, Termination
+from common.planning.planners import plan_redundancy
+
+__all__ = [
+    "Command",
+    "EndEffectorInfo",
+    "OfflineController",
+    "OfflineGains",
+    "OnlineController",
+    "OnlineGains",
+]
+
+
+def _clip(x: float, lim: float) -> float:
+    return min(max(x, -lim), lim)
+
+
+@dataclass
+class Command:
+    """Both robots' commands for one tick: the arm's full joint velocity, the base's
+    ``(v, ω)`` (for the car also its steering angle), and the scheme's phase."""
+
+    qdot: np.ndarray
+    v: float
+    w: float
+    phase: int = 1
+    steer: float = 0.0
+    H: float | None = None  # the objective at the commanded q, when the law computed it
+
+
+@dataclass(frozen=True)
+class OfflineGains:
+    """The offline laws' gains (``arm_control.*``, ``base_control.*``)."""
+
+    phi_d: float
+    task_K: tuple
+    task_damping: float
+    k_z: float
+    k_q: float
+    K: tuple
+    k_H: float
+    K_q: float
+    k: tuple  # unicycle pose regulation k1, k2, k3
+    v_max: float
+    omega_max: float
+    wheelbase: float
+    arrive_xy: float = 0.0  # 0: never stop at the goal (the thesis)
+    arrive_heading: float = 0.005
+
+    @classmethod
+    def from_scenario(cls, sc: Scenario) -> OfflineGains:
+        ac, bc = sc.arm_control, sc.base_control
+        return cls(
+            sc.task.phi_d, tuple(ac.task_K), ac.task_damping, ac.k_z, ac.k_q, tuple(ac.K),
+            ac.k_H, ac.K_q, tuple(bc.k), bc.v_max, bc.omega_max, sc.base.wheelbase,
+            bc.arrive_xy, bc.arrive_heading,
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class OnlineGains:
+    """The online scheme's gains (``online.*``, the task-space hold of ``arm_control``)."""
+
+    phi_d: float
+    K: tuple  # (k_z, k_o)
+    k_H: float
+    b: float
+    k_y: float
+    k_theta: float
+    r_min: float
+    switch_qdot: float
+    switch_distance: float
+    task_K: tuple
+    task_damping: float
+    v_max: float
+    omega_max: float
+
+    @classmethod
+    def from_scenario(cls, sc: Scenario) -> OnlineGains:
+        on, ac, bc = sc.online, sc.arm_control, sc.base_control
+        return cls(
+            sc.task.phi_d, (on.k_z, on.k_o), on.k_H, on.b, on.k_y, on.k_theta, on.r_min,
+            on.switch_qdot, on.switch_distance, tuple(ac.task_K), ac.task_damping,
+            bc.v_max, bc.omega_max,
+        )  # fmt: skip
+
+
+def _profile(sc: Scenario, arm: ArmModel, n_steps: int, dt: float):
+    """The approach profile ``zd(t), żd(t)`` sampled at every tick."""
+    z_in = task_state(arm, arm.q0).z
+    ap = sc.approach
+    return ApproachProfile.make(z_in, sc.task.z_f, ap.lift, ap.T).sample(n_steps, dt)
+
+
+class OfflineController:
+    """Offline scheme: plan ``qf`` once, then drive both robots to it independently.
+
+    The arm's half (:meth:`arm_step`) and the base's half (:meth:`base_step`) share
+    nothing at run time but the plan: in the decentralized mode each robot runs its own.
+    """
+
+    t_switch = None  # the offline scheme has no phase switch
+
+    def __init__(
+        self, sc: Scenario, arm: ArmModel, objective: Objective, law: str, planner: str, base: str
+    ):
+        if law not in ARM_LAWS:
+            raise ConfigError(f"arm law must be one of {', '.join(ARM_LAWS)}; got {law!r}")
+        self.arm, self.objective, self.law = arm, objective, law
+        self.dt = sc.sim.dt
+        self.n_steps = round(sc.sim.duration / self.dt)
+        self.zd, self.zdd = _profile(sc, arm, self.n_steps, self.dt)
+        if law in ("redundancy", "joint-tracking"):
+            # laws 3 and 4 replay the redundancy planner run in time with zd(t), α = dt
+            ac = sc.arm_control
+            params = RedundancyParams.from_scenario(sc).replace(
+                K=tuple(ac.K), k_H=ac.k_H, alpha=self.dt, steps=self.n_steps
+            )
+            stop = Termination("fixed", max(sc.planner.tolerance, 1e-4))
+            self.plan: PlanResult = plan_redundancy(
+                arm, objective, TaskTarget.from_scenario(sc), params, stop,
+                z_reference=(self.zd, self.zdd),
+            )  # fmt: skip
+        else:
+            self.plan = plan_from_scenario(sc, arm, objective, planner)
+        self.qa_f = self.plan.q_f[arm.idx]
+        self.atan_prev = 0.0
+        self.gains = OfflineGains.from_scenario(sc)
+        bc = sc.base_control
+        self._car = (bc.car_speed, bc.car_k, bc.car_eps, sc.base.wheelbase, bc.car_steer_max,
+                     bc.car_redecide)  # fmt: skip
+        self.car: CarParking | None = None
+        self.arrived = False
+        self.base_model = base
+        self.set_goal(self.plan.base_goal)
+
+    def set_goal(self, goal) -> None:
+        """The base's goal pose (from the plan, or from the meeting-point queryable)."""
+        self.goal = np.asarray(goal, dtype=float)
+        if self.base_model == "car":
+            self.car = CarParking(self.goal, *self._car)
+
+    def arm_step(self, i: int, q: np.ndarray, ts=None):
+        """The arm's law at tick ``i``: ``(full q̇, H or None)``."""
+        arm, p = self.arm, self.gains
+        zd, zdd = self.zd[i], self.zdd[i]
+        qa = q[arm.idx]
+        if ts is None and self.law != "joint-tracking":
+            ts = task_state(arm, q)
+        H = None
+        if self.law == "task-space":
+            qd = law_task_space(ts, self.plan.p_f, zd, zdd, p.phi_d, p.task_K, p.task_damping)
+        elif self.law == "z-nullspace":
+            qd = law_z_nullspace(ts, qa, self.qa_f, zd, zdd, p.k_z, p.k_q)
+        elif self.law == "redundancy":
+            H, g = self.objective.evaluate(arm, ts)
+            qd = law_redundancy(ts, g, zd, zdd, p.phi_d, p.K, p.k_H)
+        else:
+            h = self.plan.history
+            qd = law_joint_tracking(qa, h.q[i, arm.idx], h.qdot[i, arm.idx], p.K_q)
+        qdot = np.zeros_like(q)
+        qdot[arm.idx] = qd
+        return qdot, H
+
+    def base_step(self, pose) -> tuple[float, float, int, float]:
+        """The base's controller: ``(v, ω, phase, steering)``."""
+        p = self.gains
+        if self.car is not None:
+            u1, psi = self.car.step(pose, self.dt)
+            u1 = _clip(u1, p.v_max)
+            return u1, u1 * math.tan(psi) / p.wheelbase, self.car.phase, psi
+        if self.arrived or (p.arrive_xy > 0.0 and self._at_goal(pose)):
+            self.arrived = True  # latched: the polar law is singular at the goal
+            return 0.0, 0.0, 1, 0.0
+        v, w, self.atan_prev = pose_regulation(pose, self.goal, p.k, self.atan_prev)
+        return v, _clip(w, p.omega_max), 1, 0.0  # the thesis's offline code saturates ω only
+
+    def _at_goal(self, pose) -> bool:
+        p = self.gains
+        near = math.hypot(pose[0] - self.goal[0], pose[1] - self.goal[1]) < p.arrive_xy
+        return near and abs(wrap_angle(pose[2] - self.goal[2])) < p.arrive_heading
+
+    def step(self, i: int, q: np.ndarray, pose, ts=None) -> Command:
+        """Both commands at tick ``i`` from the arm's ``q`` and the base's pose
+        (``ts``: the task state at ``q`` when the caller has it already)."""
+        qdot, H = self.arm_step(i, q, ts)
+        v, w, phase, steer = self.base_step(pose)
+        return Command(qdot, v, w, phase, steer, H)
+
+
+@dataclass
+class EndEffectorInfo:
+    """What the online arm tells the base each tick (the decentralized message)."""
+
+    px: float
+    py: float
+    theta: float  # atan2(aey, aex), wrapped
+    vx: float  # Jp q̇
+    vy: float
+    theta_dot: float  # θ̇d (4.29)
+    qdot_norm: float
+    commanded: bool  # r >= r_min: θd is defined
+
+
+class OnlineController:
+    """Online scheme (thesis chapter 5, Appendix A.3): no meeting point in advance.
+
+    The arm leads with law (4.23) and the profile ``zd(t)``; the base tracks the end
+    effector's floor projection by input–output linearisation (phase 1), then, once
+    ``‖q̇‖ < switch_qdot`` and ``‖yd − y‖ < switch_distance`` (latched), rotates in
+    place to ``θd`` (phase 2).
+
+    Variants:
+
+    - ``thesis``: as Appendix A.3. After the switch the base no longer translates
+      while the arm keeps optimising H in its null space, so the end effector drifts
+      away from the base (≈ 2 cm by t = 30 s on the thesis scenario), and ``θd`` is
+      taken as 0 (not left free) when ``r`` is small.
+    - ``improved``: at the switch both robots agree on the meeting point: the current
+      end-effector xy. In phase 2 the arm holds it with the task-space law on
+      ``[x, y, z, φ]`` (square for 4 joints: no null space left to drift in), the base
+      rotates in place by the shortest way to ``θd`` (wrapped error), and ``θd`` is left
+      uncommanded (ω = 0) when ``r < r_min``.
+
+    :meth:`arm_step` is the arm's half (it knows of the base only whether it switched and
+    where it holds), :meth:`base_step` the base's half (it knows of the arm only an
+    :class:`EndEffectorInfo`); :meth:`step` runs both as the central unit does.
+    """
+
+    def __init__(self, sc: Scenario, arm: ArmModel, objective: Objective, variant: str):
+        if variant not in VARIANTS:
+            raise ConfigError(
+                f"online variant must be one of {', '.join(VARIANTS)}; got {variant!r}"
+            )
+        self.arm, self.objective, self.variant = arm, objective, variant
+        self.improved = variant == "improved"
+        self.dt = sc.sim.dt
+        self.n_steps = round(sc.sim.duration / self.dt)
+        self.zd, self.zdd = _profile(sc, arm, self.n_steps, self.dt)
+        self.theta_d_prev = 0.0
+        self.switched = False
+        self.t_switch: float | None = None
+        self.hold_xy: np.ndarray | None = None
+        self.gains = OnlineGains.from_scenario(sc)
+        # the compiled tick (sim.compiled): common.compiled.fastsim.OnlineArmKernel
+        self.kernel = None
+        if sc.sim.compiled:
+            from common.compiled.fastsim import OnlineArmKernel
+
+            self.kernel = OnlineArmKernel.maybe(sc, arm, objective, self.gains, self.dt)
+
+    def arm_step(self, i: int, q: np.ndarray, ts, hold_xy=None):
+        """The arm's law at tick ``i``; ``hold_xy``: the agreed meeting point once the
+        base switched (improved variant). Returns ``(full q̇, H or None, info)``."""
+        p = self.gains
+        H = None
+        if self.kernel is not None:
+            hold = hold_xy if self.improved else None
+            ok, qd, H, px, py, th, vx, vy, tdot, nrm, r = self.kernel(
+                q, self.zd[i], self.zdd[i], hold
+            )
+            if ok:
+                qdot = np.zeros_like(q)
+                qdot[self.arm.idx] = qd
+                info = EndEffectorInfo(px, py, th, vx, vy, tdot, nrm, r >= p.r_min)
+                return qdot, (None if hold is not None else H), info
+        if self.improved and hold_xy is not None:
+            qd = law_task_space(
+                ts, hold_xy, self.zd[i], self.zdd[i], p.phi_d, p.task_K, p.task_damping
+            )
+        else:
+            H, g = self.objective.evaluate(self.arm, ts)
+            qd = law_redundancy(ts, g, self.zd[i], self.zdd[i], p.phi_d, p.K, p.k_H)
+        vx, vy = (ts.J[:2] @ qd).tolist()
+        info = EndEffectorInfo(
+            float(ts.p[0]),
+            float(ts.p[1]),
+            math.atan2(ts.ae[1], ts.ae[0]),
+            vx,
+            vy,
+            float(ts.Jtheta @ qd),
+            float(np.linalg.norm(qd)),
+            ts.r >= p.r_min,
+        )
+        qdot = np.zeros_like(q)
+        qdot[self.arm.idx] = qd
+        return qdot, H, info
+
+    def base_step(self, i: int, pose, ee: EndEffectorInfo) -> tuple[float, float, int]:
+        """The base's controller from what it knows of the end effector: ``(v, ω, phase)``."""
+        p = self.gains
+        td = unwrap_near(ee.theta, self.theta_d_prev)
+        if ee.commanded:
+            theta_d = td
+        else:  # thesis: tdang = 0 makes θd = 0; improved: keep the last, leave it free
+            theta_d = self.theta_d_prev if self.improved else 0.0
+        self.theta_d_prev = theta_d
+        v, w = io_linearisation(pose, (ee.px, ee.py), (ee.vx, ee.vy), p.b, p.k_y)
+        th = pose[2]
+        dist = math.hypot(
+            ee.px - pose[0] - p.b * math.cos(th), ee.py - pose[1] - p.b * math.sin(th)
+        )
+        if not self.switched and ee.qdot_norm < p.switch_qdot and dist < p.switch_distance:
+            self.switched = True
+            self.t_switch = i * self.dt
+            self.hold_xy = np.array((ee.px, ee.py))
+        if self.switched:
+            theta_d_dot = ee.theta_dot if ee.commanded else 0.0
+            if not self.improved:
+                v, w = 0.0, rotate_in_place(th, theta_d, theta_d_dot, p.k_theta)
+            elif ee.commanded:  # the shortest way round, by the wrapped heading error
+                v, w = 0.0, rotate_in_place(0.0, wrap_angle(theta_d - th), theta_d_dot, p.k_theta)
+            else:
+                v, w = 0.0, 0.0
+        return _clip(v, p.v_max), _clip(w, p.omega_max), 2 if self.switched else 1
+
+    def step(self, i: int, q: np.ndarray, pose, ts=None) -> Command:
+        """Both commands at tick ``i`` (``ts``: the task state at ``q``, if known)."""
+        if ts is None:
+            ts = task_state(self.arm, q)
+        qdot, H, ee = self.arm_step(i, q, ts, self.hold_xy if self.switched else None)
+        v, w, phase = self.base_step(i, pose, ee)
+        return Command(qdot, v, w, phase, H=H)

@@ -1,0 +1,277 @@
+"""Estimators of the other robot's current state from delayed, timestamped messages.
+
+Every estimator keeps a posterior at the time of the newest measurement it used,
+``update(z, t)`` folds in a measurement taken at time ``t`` (a message's send time, so
+its network delay is accounted for), and ``estimate(now)`` predicts from that
+posterior to ``now`` with the process model and the controls known to have been
+commanded in between. Out-of-order and duplicate messages — those not newer than the
+newest used — are ignored and counted: the newest information always wins, and an old
+message never drags the estimate back.
+
+- :class:`HoldLast` (``none``): the last message as it is, the naive baseline.
+- :class:`IntegratorKF` (``kf``, the arm seen by the coordinator): ``q̇ = u``, a linear
+  Kalman filter (filterpy ``KalmanFilter``) driven by the commanded joint velocities.
+- :class:`UnicycleEKF` (``kf``, the base seen by the coordinator): the unicycle with the
+  thesis's midpoint discretisation, an extended Kalman filter (filterpy
+  ``ExtendedKalmanFilter``) driven by the commanded ``(v, ω)``.
+- :class:`ConstantVelocityKF` (``kf``, the end effector seen by the base in the
+  decentralized mode): position and heading with their rates, whose messages measure
+  both (the arm publishes ``Jp q̇`` and ``θ̇d``).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter
+
+from common.arm.task import wrap_angle
+from common.base.models import unicycle_step
+from common.core.errors import ConfigError
+
+__all__ = [
+    "ConstantVelocityKF",
+    "HoldLast",
+    "IntegratorKF",
+    "UnicycleEKF",
+    "constant_velocity_filter",
+]
+
+
+class _Controls:
+    """Piecewise-constant controls ``u(t)`` from their start times."""
+
+    def __init__(self, dim: int):
+        self.t: list[float] = []
+        self.u: list[np.ndarray] = []
+        self.zero = np.zeros(dim)
+
+    def add(self, t: float, u) -> None:
+        if self.t and t < self.t[-1]:
+            raise ValueError("controls must be added in time order")
+        self.t.append(float(t))
+        self.u.append(np.asarray(u, dtype=float))
+
+    def at(self, t: float) -> np.ndarray:
+        i = bisect.bisect_right(self.t, t + 1e-12) - 1
+        return self.u[i] if i >= 0 else self.zero
+
+    def forget_before(self, t: float) -> None:
+        i = bisect.bisect_right(self.t, t + 1e-12) - 1
+        if i > 0:
+            del self.t[:i], self.u[:i]
+
+
+class _Estimator:
+    """Posterior at ``t_post``; prediction to ``now`` in steps of ``dt``."""
+
+    def __init__(self, dt: float):
+        if not dt > 0:
+            raise ConfigError("estimator dt must be > 0")
+        self.dt = dt
+        self.t_post: float | None = None
+        self.used = 0
+        self.ignored = 0
+
+    def _fresh(self, t: float) -> bool:
+        if self.t_post is not None and t <= self.t_post + 1e-12:
+            self.ignored += 1  # out of order, duplicate, or no newer than what we have
+            return False
+        self.used += 1
+        return True
+
+    def _steps(self, t0: float, t1: float) -> int:
+        return max(0, round((t1 - t0) / self.dt))
+
+    def stats(self) -> dict:
+        return {"used": self.used, "ignored": self.ignored}
+
+
+class HoldLast(_Estimator):
+    """The newest message as it is (``--estimator none``)."""
+
+    def __init__(self, dt: float = 0.01):
+        super().__init__(dt)
+        self.z = None
+
+    def control(self, t, u) -> None:
+        pass
+
+    def update(self, z, t: float) -> bool:
+        if not self._fresh(t):
+            return False
+        self.z, self.t_post = np.asarray(z, dtype=float), t
+        return True
+
+    def estimate(self, now: float):
+        return self.z
+
+
+class _Kalman(_Estimator):
+    """The update shared by the Kalman estimators: the first measurement initialises the
+    filter (``x = z``, ``P = R``); each later one is predicted to its own time and folded in
+    by :meth:`_correct`; controls older than the new posterior are forgotten."""
+
+    kf: object  # the filterpy filter
+    controls: _Controls | None = None
+
+    def _correct(self, z: np.ndarray, t: float) -> None:
+        raise NotImplementedError
+
+    def update(self, z, t: float) -> bool:
+        if not self._fresh(t):
+            return False
+        z = np.asarray(z, dtype=float)
+        if self.t_post is None:
+            self.kf.x = z.copy()
+            self.kf.P = self.kf.R.copy()
+        else:
+            self._correct(z, t)
+        self.t_post = t
+        if self.controls is not None:
+            self.controls.forget_before(t)
+        return True
+
+
+class IntegratorKF(_Kalman):
+    """Joint positions under commanded joint velocities: ``q_{k+1} = q_k + u_k dt``.
+
+    Parameters
+    ----------
+    dt : step (s); q_var : process noise per step (rad², commands not applied as
+    sent); r_var : measurement noise (rad²; the states are exact, so small).
+    """
+
+    def __init__(self, n: int, dt: float, q_var: float = 1e-6, r_var: float = 1e-10):
+        super().__init__(dt)
+        kf = KalmanFilter(dim_x=n, dim_z=n, dim_u=n)
+        kf.F = np.eye(n)
+        kf.B = dt * np.eye(n)
+        kf.H = np.eye(n)
+        kf.Q = q_var * np.eye(n)
+        kf.R = r_var * np.eye(n)
+        kf.P = 1e3 * np.eye(n)
+        self.kf = kf
+        self.controls = _Controls(n)
+
+    def control(self, t: float, u) -> None:
+        self.controls.add(t, u)
+
+    def _predict_to(self, x, P, t0, t1):
+        for k in range(self._steps(t0, t1)):
+            x = x + self.controls.at(t0 + k * self.dt) * self.dt
+            P = P + self.kf.Q
+        return x, P
+
+    def _correct(self, z, t):
+        kf = self.kf
+        kf.x, kf.P = self._predict_to(kf.x, kf.P, self.t_post, t)
+        kf.update(z)
+
+    def estimate(self, now: float):
+        if self.t_post is None:
+            return None
+        return self._predict_to(self.kf.x, self.kf.P, self.t_post, now)[0]
+
+
+class UnicycleEKF(_Kalman):
+    """Base pose ``[x, y, θ]`` under commanded ``(v, ω)``, midpoint discretisation.
+
+    Parameters: dt (s), q_var (process noise per step, m² and rad²), r_var
+    (measurement noise).
+    """
+
+    def __init__(self, dt: float, q_var: float = 1e-6, r_var: float = 1e-10):
+        super().__init__(dt)
+        ekf = ExtendedKalmanFilter(dim_x=3, dim_z=3, dim_u=2)
+        ekf.Q = q_var * np.eye(3)
+        ekf.R = r_var * np.eye(3)
+        ekf.P = 1e3 * np.eye(3)
+        self.kf = ekf
+        self.controls = _Controls(2)
+
+    def control(self, t: float, u) -> None:
+        self.controls.add(t, u)
+
+    def _predict_to(self, x, P, t0, t1, with_cov=True):
+        dt = self.dt
+        for k in range(self._steps(t0, t1)):
+            v, w = self.controls.at(t0 + k * dt)
+            h = x[2] + 0.5 * w * dt
+            if with_cov:
+                F = np.array(
+                    [
+                        [1.0, 0.0, -v * math.sin(h) * dt],
+                        [0.0, 1.0, v * math.cos(h) * dt],
+                        [0.0, 0.0, 1.0],
+                    ]
+                )
+                P = F @ P @ F.T + self.kf.Q
+            x = np.array(unicycle_step(x, v, w, dt))
+        return x, P
+
+    @staticmethod
+    def _residual(a, b):
+        r = np.subtract(a, b)
+        r[2] = wrap_angle(float(r[2]))
+        return r
+
+    def _correct(self, z, t):
+        ekf = self.kf
+        ekf.x, ekf.P = self._predict_to(ekf.x, ekf.P, self.t_post, t)
+        ekf.x[2] = z[2] + wrap_angle(float(ekf.x[2] - z[2]))  # on the same branch as z
+        ekf.update(z, HJacobian=lambda x: np.eye(3), Hx=lambda x: x, residual=self._residual)
+
+    def estimate(self, now: float):
+        if self.t_post is None:
+            return None
+        return self._predict_to(self.kf.x, self.kf.P, self.t_post, now, with_cov=False)[0]
+
+
+def constant_velocity_filter(dt: float, q_var: float, dim_z: int):
+    """A Kalman filter of ``[px, py, θ, vx, vy, θ̇]`` with constant rates (white
+    acceleration noise ``q_var`` per step) measuring the first ``dim_z`` states, with a
+    vague prior."""
+    kf = KalmanFilter(dim_x=6, dim_z=dim_z)
+    F = np.eye(6)
+    F[0, 3] = F[1, 4] = F[2, 5] = dt
+    kf.F = F
+    kf.H = np.eye(dim_z, 6)
+    G = np.vstack((0.5 * dt * dt * np.eye(3), dt * np.eye(3)))
+    kf.Q = q_var * (G @ G.T) + 1e-12 * np.eye(6)
+    kf.P = 1e3 * np.eye(6)
+    return kf
+
+
+class ConstantVelocityKF(_Kalman):
+    """``[px, py, θ, vx, vy, θ̇]`` with constant rates; messages measure all six.
+
+    Parameters: dt (s), q_var (acceleration noise per step), r_var (measurement noise).
+    """
+
+    def __init__(self, dt: float, q_var: float = 1e-4, r_var: float = 1e-8):
+        super().__init__(dt)
+        kf = constant_velocity_filter(dt, q_var, dim_z=6)
+        kf.R = r_var * np.eye(6)
+        self.kf = kf
+
+    def control(self, t, u) -> None:
+        pass
+
+    def _correct(self, z, t):
+        kf = self.kf
+        for _ in range(self._steps(self.t_post, t)):
+            kf.predict()
+        z = z.copy()
+        z[2] = kf.x[2] + wrap_angle(float(z[2] - kf.x[2]))  # heading on the filter's branch
+        kf.update(z)
+
+    def estimate(self, now: float):
+        if self.t_post is None:
+            return None
+        x = self.kf.x.copy()
+        tau = self._steps(self.t_post, now) * self.dt
+        x[:3] += tau * x[3:]
+        return x

@@ -1,0 +1,1 @@
+"""Run folders (atomic writes, reading back) and the MCAP recording."""

@@ -1,0 +1,285 @@
+"""Writing a run's outputs — the full trajectory (.npz and .csv), the scenario it ran,
+the offline planner's history, ``run.mcap`` and summary.json, each written under a
+temporary name and renamed, so a full disk never leaves a half file — and reading them
+back (:func:`load_run`, for ``rendezvous plot``, ``compare`` and ``replay``)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import time
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from common.core.errors import RendezvousError
+from common.sim.recorder import Trajectory
+from common.sim.summary import RunSummary
+
+__all__ = ["SavedRun", "conditions", "load_run", "new_run_dir", "write_run", "write_summary"]
+
+
+def new_run_dir(root: Path, label: str) -> Path:
+    """A new, unique folder ``root/YYYYmmdd-HHMMSS-label[-k]``."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    for k in range(1000):
+        d = root / (f"{stamp}-{label}" + (f"-{k}" if k else ""))
+        try:
+            d.mkdir(parents=True)
+            return d
+        except FileExistsError:
+            continue
+    raise RendezvousError(f"cannot create a new run folder under {root}")
+
+
+def _columns(traj: dict) -> tuple[list[str], np.ndarray]:
+    names, cols = [], []
+    for key, arr in traj.items():
+        a = np.asarray(arr, dtype=float)
+        if a.ndim == 1:
+            names.append(key)
+            cols.append(a[:, None])
+        else:
+            names += [f"{key}_{j}" for j in range(a.shape[1])]
+            cols.append(a)
+    return names, np.hstack(cols)
+
+
+def _atomic(path: Path, write) -> None:
+    """``write(file)`` into ``path.tmp``, then rename it to ``path``."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        with tmp.open("wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+_HISTORY = ("q", "qdot", "H", "z_error", "phi_error")
+_FRAME_COLUMNS = (
+    "t",
+    "camera",
+    "detected",
+    "faces",
+    "position_error_m",
+    "axis_error_deg",
+    "range_m",
+)
+
+
+def _frames_csv(frames: list) -> bytes:
+    rows = io.StringIO(newline="")
+    w = csv.writer(rows)
+    w.writerow(_FRAME_COLUMNS)
+    for t, cam, seen, faces, perr, aerr, rng in frames:
+        w.writerow(
+            (
+                t,
+                cam,
+                int(seen),
+                " ".join(map(str, faces)),
+                "" if perr is None else perr,
+                "" if aerr is None else aerr,
+                rng,
+            )
+        )
+    return rows.getvalue().encode()
+
+
+def _read_frames(path: Path) -> list:
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    return [
+        (
+            float(r["t"]),
+            r["camera"],
+            r["detected"] == "1",
+            [int(x) for x in r["faces"].split()],
+            float(r["position_error_m"]) if r["position_error_m"] else None,
+            float(r["axis_error_deg"]) if r["axis_error_deg"] else None,
+            float(r["range_m"]),
+        )
+        for r in rows
+    ]
+
+
+def _write_mcap(path: Path, traj: Trajectory, summary: RunSummary, sc) -> None:
+    from common.arm.factory import arm_from_scenario
+    from common.io.recording import write_mcap
+
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        write_mcap(tmp, traj, summary, sc, arm_from_scenario(sc))
+        os.replace(tmp, path)
+    except RuntimeError as exc:  # foxglove-sdk reports I/O errors as RuntimeError
+        raise OSError(0, f"run.mcap: {exc}") from None
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_run(
+    out: Path, traj: Trajectory, summary: RunSummary, sc=None, plan_history=None, mcap=True
+) -> dict:
+    """Write ``trajectory.npz``, ``trajectory.csv``, ``scenario.json`` (the scenario ``sc``
+    as run), ``plan_history.npz`` (offline), ``run.mcap`` (unless ``mcap`` is false) and
+    last ``summary.json`` into ``out``; returns the summary as written (with its
+    ``files``)."""
+    arrays = traj.to_dict()
+    names, table = _columns(arrays)
+
+    rows = io.StringIO(newline="")
+    w = csv.writer(rows)
+    w.writerow(names)
+    w.writerows(table.tolist())
+    csv_bytes = rows.getvalue().encode()
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        _atomic(out / "trajectory.npz", lambda f: np.savez_compressed(f, **arrays))
+        _atomic(out / "trajectory.csv", lambda f: f.write(csv_bytes))
+        files = {
+            "trajectory_npz": str(out / "trajectory.npz"),
+            "trajectory_csv": str(out / "trajectory.csv"),
+        }
+        if sc is not None:
+            saved = {"source": sc.source, "scenario": sc.to_dict()}
+            text = (json.dumps(saved, indent=1) + "\n").encode()
+            _atomic(out / "scenario.json", lambda f: f.write(text))
+            files["scenario"] = str(out / "scenario.json")
+        if plan_history is not None:
+            h = {k: getattr(plan_history, k) for k in _HISTORY}
+            _atomic(out / "plan_history.npz", lambda f: np.savez_compressed(f, **h))
+            files["plan_history"] = str(out / "plan_history.npz")
+        if summary.camera_frames:
+            text = _frames_csv(summary.camera_frames)
+            _atomic(out / "camera_frames.csv", lambda f: f.write(text))
+            files["camera_frames"] = str(out / "camera_frames.csv")
+        if mcap and sc is not None:
+            _write_mcap(out / "run.mcap", traj, summary, sc)
+            files["run_mcap"] = str(out / "run.mcap")
+        summary.files = {**files, "summary": str(out / "summary.json")}
+        return write_summary(out, summary)
+    except OSError as exc:
+        raise RendezvousError(f"cannot write run outputs to {out}: {exc.strerror}") from None
+
+
+def write_summary(out: Path, summary: RunSummary) -> dict:
+    """(Re)write ``summary.json`` alone — after the figures, to list them; returns it."""
+    d = summary.to_dict()
+    text = (json.dumps(d, indent=2) + "\n").encode()
+    try:
+        _atomic(out / "summary.json", lambda f: f.write(text))
+    except OSError as exc:
+        raise RendezvousError(f"cannot write {out / 'summary.json'}: {exc.strerror}") from None
+    return d
+
+
+@dataclass
+class SavedRun:
+    """A run read back from its folder."""
+
+    path: Path
+    trajectory: Trajectory
+    summary: RunSummary
+    scenario: object  # common.config.scenario.Scenario
+    plan_history: object | None  # common.planning.plan.PlanHistory
+
+    @property
+    def label(self) -> str:
+        """A short name of the run for legends: its folder and what it ran."""
+        return f"{self.path.name} ({conditions(self.summary, self.scenario)})"
+
+
+def conditions(summary: RunSummary, sc=None) -> str:
+    """What a run ran under, in a few words for titles and legends: the scheme with its
+    law or variant, the plant, the network mode and sensing, the faults, the estimator."""
+    s = summary
+    what = [f"{s.scheme} {s.variant}" if s.scheme == "online" else f"{s.scheme} {s.arm_law}"]
+    if s.base_model not in ("unicycle", None):
+        what.append(f"{s.base_model} base")
+    plant = sc.sim.plant if sc is not None else ("mujoco" if s.physics else "kinematic")
+    if plant != "kinematic":
+        what.append(f"{plant} plant")
+    net = s.network or {}
+    if net.get("mode") == "decentralized":
+        what.append("decentralized")
+    if net.get("sensing", "network") != "network":
+        what.append(f"{net['sensing']} sensing")
+    if sc is not None:
+        f = sc.faults
+        faults = [f"{f.delay * 1e3:g} ms delay" if f.delay else "",
+                  f"±{f.jitter * 1e3:g} ms jitter" if f.jitter else "",
+                  f"{f.drop:.0%} drop" if f.drop else ""]  # fmt: skip
+        what += [x for x in faults if x] + (["per-link faults"] if f.links else [])
+    elif any(v.get("dropped") for v in (net.get("links") or {}).values()):
+        what.append("faulted")
+    if net.get("estimator") not in (None, "none"):
+        what.append(f"{net['estimator'].upper()} estimator")
+    return ", ".join(what)
+
+
+def load_run(path: Path) -> SavedRun:
+    """Read a run folder written by ``simulate``, ``run`` or ``demo``; a missing or
+    unreadable file is one :class:`RendezvousError` naming it."""
+    from common.config.scenario import scenario_from_dict
+    from common.planning.plan import PlanHistory
+
+    path = Path(path)
+    if not path.is_dir():
+        raise RendezvousError(f"{path}: not a run folder")
+
+    def need(name: str) -> Path:
+        p = path / name
+        if not p.is_file():
+            raise RendezvousError(
+                f"{path}: no {name} (not a run folder, or written by an older version)"
+            )
+        return p
+
+    try:
+        traj = Trajectory(**_arrays(need("trajectory.npz"), [f.name for f in fields(Trajectory)]))
+        summary = RunSummary.from_dict(json.loads(need("summary.json").read_text()))
+        saved = json.loads(need("scenario.json").read_text())
+        sc = scenario_from_dict(saved["scenario"], saved["source"])
+        if (path / "camera_frames.csv").is_file():
+            summary.camera_frames = _read_frames(path / "camera_frames.csv")
+        history = None
+        if (path / "plan_history.npz").is_file():
+            history = PlanHistory(**_arrays(path / "plan_history.npz", list(_HISTORY)))
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise RendezvousError(
+            f"{path}: cannot read the run ({type(exc).__name__}: {exc})"
+        ) from None
+    return SavedRun(path, traj, summary, sc, history)
+
+
+def _arrays(p: Path, names: list[str]) -> dict:
+    """The named numeric arrays of an .npz a run wrote; a damaged or foreign file (cut
+    short, not a zip, pickled objects, a missing array) is one clear RendezvousError."""
+    import zipfile
+
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            missing = [n for n in names if n not in z.files]
+            if missing:
+                raise RendezvousError(f"{p}: not written by rendezvous (no {missing[0]!r} array)")
+            out = {n: z[n] for n in names}
+    except (zipfile.BadZipFile, EOFError, ValueError, OSError) as exc:
+        why = (
+            "cut short or not an .npz" if not isinstance(exc, ValueError) else "not numeric arrays"
+        )
+        raise RendezvousError(f"{p}: damaged or not written by rendezvous ({why})") from None
+    bad = [n for n, a in out.items() if a.dtype.kind not in "fiub"]
+    if bad:
+        raise RendezvousError(
+            f"{p}: damaged or not written by rendezvous ({bad[0]!r} is not numeric)"
+        )
+    return out

@@ -1,0 +1,1 @@
+"""The base's cameras, the marker cube, and the camera's view of the end effector."""

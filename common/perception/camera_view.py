@@ -1,0 +1,198 @@
+"""The base's view of the end effector from its cameras (``network.sensing = "camera"``):
+the sensor that renders and detects at the cameras' rate, and the Kalman filter that
+fuses its fixes — each with its latency — with the base's odometry.
+
+The filter is the constant-velocity model of the network view
+(:class:`~common.control.estimation.ConstantVelocityKF`, ``[px, py, θ, vx, vy, θ̇]``) measuring
+only ``[px, py, θ]``, with a variance that grows with the range (a marker's pose from
+far is poor); beyond ``camera.near`` a fix is the faces' centre with the cube's size as
+its uncertainty, and no heading. A fix is folded in at its capture time once its
+latency has passed; the estimate is predicted to now. What the base does without a fix:
+
+- never seen yet: **search** — rotate in place at ``camera.search_rate``;
+- lost for less than ``camera.predict_for``: **predict** — the filter's extrapolation;
+- lost for longer: **hold** — the last estimate with its rates zeroed (the end effector
+  is taken to stand where it was last seen).
+
+Every frame is counted (detected or not) with the ground truth beside what was seen.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from common.control.controllers import EndEffectorInfo
+
+__all__ = ["CameraEEView", "CameraSensor"]
+
+
+class CameraEEView:
+    """The base's estimate of the end effector from camera fixes."""
+
+    def __init__(self, sc, dt: float):
+        from common.control.estimation import constant_velocity_filter
+
+        cam, self.dt = sc.camera, dt
+        self.r_min, self.switch_qdot = sc.online.r_min, sc.online.switch_qdot
+        self.switch_speed, self.predict_for = cam.switch_speed, cam.predict_for
+        self.search_rate, self.latency, self.r0 = cam.search_rate, cam.latency, cam.kf_r
+        self.frame = 1.0 / cam.fps
+        self.near, self.far_var = cam.near, cam.face_size**2
+        self.kf = constant_velocity_filter(dt, sc.network.kf_q_ee, dim_z=3)
+        self.t_post: float | None = None
+        self.pending: list = []  # (t_capture, z, r, range)
+        self.last_fix: float | None = None
+        self.commanded = True
+        self.counts = {
+            "fixes": 0,
+            "search_ticks": 0,
+            "predict_ticks": 0,
+            "hold_ticks": 0,
+        }
+
+    def offer(self, t_capture: float, det, rng: float) -> None:
+        """A fix (a :class:`~common.perception.camera.Detection`) captured at ``t_capture`` from
+        ``rng`` metres; usable once the latency has passed. Near, the end effector's
+        position and heading; far, the faces' centre as its position, no heading."""
+        near = rng <= self.near
+        p = det.p if near else det.centres
+        theta = math.atan2(det.a[1], det.a[0])
+        r = math.hypot(det.a[0], det.a[1]) if near else None
+        self.pending.append((t_capture, np.array((p[0], p[1], theta)), r, rng))
+
+    def _fold(self, now: float) -> None:
+        ready = [f for f in self.pending if f[0] + self.latency <= now + 1e-9]
+        self.pending = [f for f in self.pending if f[0] + self.latency > now + 1e-9]
+        for t, z, r, rng in sorted(ready, key=lambda f: f[0]):
+            kf = self.kf
+            if self.t_post is None:
+                kf.x = np.r_[z, 0.0, 0.0, 0.0]
+                kf.P = np.diag(np.r_[np.diag(self._variance(r, rng)), 1.0, 1.0, 1.0])
+            else:
+                if t <= self.t_post + 1e-12:
+                    continue
+                for _ in range(max(0, round((t - self.t_post) / self.dt))):
+                    kf.predict()
+                z = z.copy()
+                z[2] = kf.x[2] + math.remainder(float(z[2] - kf.x[2]), 2 * math.pi)
+                kf.update(z, R=self._variance(r, rng))
+            self.t_post, self.last_fix = t, t
+            if r is not None:
+                self.commanded = r >= self.r_min
+            self.counts["fixes"] += 1
+
+    def _variance(self, r, rng: float) -> np.ndarray:
+        """A fix's measurement covariance: near, ``camera.kf_r`` growing with the range⁴;
+        far, the cube's size for the position and no heading at all."""
+        if r is None:
+            return np.diag((self.far_var, self.far_var, 1e6))
+        return self.r0 * max(1.0, (rng / 0.5) ** 4) * np.eye(3)
+
+    def estimate(self, now: float):
+        """``(EndEffectorInfo, mode)``: mode ``track``/``predict``/``hold``, or ``(None,
+        "search")`` before the first fix."""
+        self._fold(now)
+        if self.t_post is None:
+            self.counts["search_ticks"] += 1
+            return None, "search"
+        x = self.kf.x.copy()
+        lost = now - self.last_fix
+        mode = "track" if lost <= 3.0 * self.frame + self.latency else "predict"
+        if lost > self.predict_for + self.latency:
+            mode = "hold"
+            x[3:] = 0.0
+        else:
+            x[:3] += round((now - self.t_post) / self.dt) * self.dt * x[3:]
+        if mode != "track":
+            self.counts[f"{mode}_ticks"] += 1
+        speed = math.hypot(x[3], x[4])
+        # the base's switch test reads ‖q̇‖ < online.switch_qdot: the camera's stand-in is
+        # the end effector's estimated speed against camera.switch_speed
+        qdot_norm = speed * self.switch_qdot / self.switch_speed
+        info = EndEffectorInfo(
+            float(x[0]),
+            float(x[1]),
+            float(math.remainder(x[2], 2 * math.pi)),
+            float(x[3]),
+            float(x[4]),
+            float(x[5]),
+            qdot_norm,
+            self.commanded,
+        )
+        return info, mode
+
+
+class CameraSensor:
+    """The base's cameras in the simulation: every ``1 / camera.fps`` s one camera (the
+    two alternate) is rendered at the true state of both robots and searched for the
+    marker cube; what it sees, measured from the base's odometry, goes to the view. The
+    ground truth is kept beside every frame."""
+
+    def __init__(self, sc, dt: float):
+        from common.perception.camera import CAMERAS, CameraRig
+        from common.sim.scene import Scene, gl_available
+
+        ok, why = gl_available()
+        if not ok:
+            from common.core.errors import RendezvousError
+
+            raise RendezvousError(f"camera sensing needs offscreen OpenGL: {why}")
+        self.scene = Scene(sc, cameras=True)
+        self.rig = CameraRig(self.scene, sc)
+        self.names = list(CAMERAS)
+        self.period = max(1, round(1.0 / (sc.camera.fps * dt)))
+        # (t, camera, detected, faces, error of the position used, axis error (near), range)
+        self.frames: list = []
+        self.cost_s = 0.0
+
+    def due(self, tick: int) -> bool:
+        return tick % self.period == 0
+
+    def capture(self, tick: int, t: float, q, pose, truth_p, truth_a, view: CameraEEView):
+        """Render and detect at tick ``tick`` (``pose``: the base's odometry, which is
+        its true pose in the simulation); hand a fix to ``view``."""
+        t0 = time.perf_counter()
+        name = self.names[(tick // self.period) % len(self.names)]
+        self.scene.set_state(q, pose)
+        det = self.rig.detect(self.rig.render(name), name, pose)
+        self.cost_s += time.perf_counter() - t0
+        rng = float(np.linalg.norm(np.asarray(truth_p) - self.rig.camera_pose(name, pose)[1]))
+        if det is None:
+            self.frames.append((t, name, False, [], None, None, rng))
+            return
+        near = rng <= view.near  # what the view takes of the fix: see CameraEEView.offer
+        perr = float(np.linalg.norm((det.p if near else det.centres) - truth_p))
+        aerr = float(np.degrees(np.arccos(np.clip(det.a @ np.asarray(truth_a), -1.0, 1.0))))
+        self.frames.append((t, name, True, det.faces, perr, aerr if near else None, rng))
+        view.offer(t, det, rng)
+
+    def report(self, view: CameraEEView) -> dict:
+        """The camera's part of the summary: detection rate, pose errors, gaps, cost."""
+        from common.core.stats import percentiles
+
+        n = len(self.frames)
+        seen = [f for f in self.frames if f[2]]
+        gap = longest = 0
+        for f in self.frames:
+            gap = 0 if f[2] else gap + 1
+            longest = max(longest, gap)
+        period = self.period * view.dt
+        return {
+            "frames": n,
+            "rate_hz": 1.0 / period,
+            "cameras": self.names,
+            "detected": len(seen),
+            "detection_rate": len(seen) / n if n else 0.0,
+            "frames_without_detection": n - len(seen),
+            "longest_gap_s": longest * period,
+            "first_fix_s": seen[0][0] if seen else None,
+            "position_error_m": percentiles([f[4] for f in seen]),
+            "axis_error_deg": percentiles([f[5] for f in seen if f[5] is not None]),
+            "near_fixes": sum(f[5] is not None for f in seen),
+            "latency_s": view.latency,
+            "frame_cost_ms": 1e3 * self.cost_s / n if n else None,
+            **view.counts,
+        }

@@ -1,0 +1,197 @@
+"""Key material of a deployment, made with ``cryptography``: a certificate authority,
+one certificate per process identity (common name ``ROLE.PAIR``, the router's
+``router``, an observer's ``viewer``) and the pair's message secret.
+
+Layout of a keys folder (``rendezvous keys DIR --pair P``)::
+
+    DIR/ca.pem                     the CA certificate (every process trusts it)
+    DIR/ca.key                     the CA's private key (keep it offline; it signs more)
+    DIR/router.pem, router.key     the router's identity
+    DIR/viewer.pem, viewer.key     a read-only observer's identity
+    DIR/P/coordinator.pem|.key     the coordinator of pair P
+    DIR/P/arm.pem|.key, base.pem|.key
+    DIR/P/pair.key                 the pair's HMAC secret (32 random bytes, hex)
+
+Private keys and secrets are written with mode 0600.
+"""
+
+from __future__ import annotations
+
+import datetime
+import ipaddress
+import os
+from pathlib import Path
+
+from common.core.errors import ConfigError
+from common.core.keys import validate_pair
+
+__all__ = ["IDENTITIES", "cert_name", "make_keys", "read_secret"]
+
+IDENTITIES = ("coordinator", "arm", "base")
+DAYS = 365
+
+
+def cert_name(role: str, pair: str) -> str:
+    """The certificate common name of ``role`` in ``pair``."""
+    return f"{role}.{pair}"
+
+
+def _write(path: Path, data: bytes, private: bool) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600 if private else 0o644)
+    with os.fdopen(fd, "wb") as f:
+        f.write(data)
+    os.replace(tmp, path)
+
+
+class _Authority:
+    def __init__(self, key, cert):
+        self.key, self.cert = key, cert
+
+    @classmethod
+    def new(cls):
+        from cryptography import x509
+        from cryptography.hazmat.primitives import hashes
+        from cryptography.hazmat.primitives.asymmetric import ec
+        from cryptography.x509.oid import NameOID
+
+        key = ec.generate_private_key(ec.SECP256R1())
+        name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "rendezvous-ca")])
+        now = datetime.datetime.now(datetime.UTC)
+        cert = (
+            x509.CertificateBuilder()
+            .subject_name(name)
+            .issuer_name(name)
+            .public_key(key.public_key())
+            .serial_number(x509.random_serial_number())
+            .not_valid_before(now - datetime.timedelta(minutes=5))
+            .not_valid_after(now + datetime.timedelta(days=DAYS))
+            .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
+            .add_extension(
+                x509.KeyUsage(False, False, False, False, False, True, True, False, False),
+                critical=True,
+            )
+            .sign(key, hashes.SHA256())
+        )
+        return cls(key, cert)
+
+    @classmethod
+    def load(cls, folder: Path):
+        from cryptography import x509
+        from cryptography.hazmat.primitives import serialization
+
+        try:
+            cert = x509.load_pem_x509_certificate((folder / "ca.pem").read_bytes())
+            key = serialization.load_pem_private_key((folder / "ca.key").read_bytes(), None)
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"{folder}: no usable CA (ca.pem, ca.key): {exc}") from None
+        return cls(key, cert)
+
+    def issue(self, cn: str, hosts=("localhost", "127.0.0.1")) -> tuple[bytes, bytes]:
+        """A certificate for ``cn`` (client and server use) and its private key, PEM."""
+        from cryptography import x509
+        from cryptography.hazmat.primitives import hashes, serialization
+        from cryptography.hazmat.primitives.asymmetric import ec
+        from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
+
+        key = ec.generate_private_key(ec.SECP256R1())
+        now = datetime.datetime.now(datetime.UTC)
+        alt = []
+        for h in hosts:
+            try:
+                alt.append(x509.IPAddress(ipaddress.ip_address(h)))
+            except ValueError:
+                alt.append(x509.DNSName(h))
+        cert = (
+            x509.CertificateBuilder()
+            .subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, cn)]))
+            .issuer_name(self.cert.subject)
+            .public_key(key.public_key())
+            .serial_number(x509.random_serial_number())
+            .not_valid_before(now - datetime.timedelta(minutes=5))
+            .not_valid_after(now + datetime.timedelta(days=DAYS))
+            .add_extension(x509.SubjectAlternativeName(alt), critical=False)
+            .add_extension(
+                x509.ExtendedKeyUsage(
+                    [ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH]
+                ),
+                critical=False,
+            )
+            .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
+            .sign(self.key, hashes.SHA256())
+        )
+        pem_key = key.private_bytes(
+            serialization.Encoding.PEM,
+            serialization.PrivateFormat.PKCS8,
+            serialization.NoEncryption(),
+        )
+        return cert.public_bytes(serialization.Encoding.PEM), pem_key
+
+
+def make_keys(
+    folder: Path,
+    pairs,
+    hosts=("localhost", "127.0.0.1"),
+    viewer: bool = True,
+    rotate: bool = False,
+) -> list:
+    """Create (or extend) a keys folder: the CA when missing, the router's and viewer's
+    identities when missing, and every pair's identities and secret. A pair that has its
+    secret already is refused unless ``rotate`` (its processes would no longer trust each
+    other). Everything is checked before the first file is written. Returns the files
+    written."""
+    from common.security.auth import new_secret
+
+    folder = Path(folder)
+    for pair in pairs:
+        validate_pair(pair)
+        if not rotate and (folder / pair / "pair.key").exists():
+            raise ConfigError(
+                f"{folder / pair}: the pair exists already (its processes hold its keys); "
+                "--rotate replaces its identities and secret"
+            )
+    written = []
+    if (folder / "ca.pem").exists():
+        ca = _Authority.load(folder)
+    else:
+        from cryptography.hazmat.primitives import serialization
+
+        ca = _Authority.new()
+        _write(folder / "ca.pem", ca.cert.public_bytes(serialization.Encoding.PEM), False)
+        _write(
+            folder / "ca.key",
+            ca.key.private_bytes(
+                serialization.Encoding.PEM,
+                serialization.PrivateFormat.PKCS8,
+                serialization.NoEncryption(),
+            ),
+            True,
+        )
+        written += [folder / "ca.pem", folder / "ca.key"]
+    for who in ("router", "viewer") if viewer else ("router",):
+        if not (folder / f"{who}.pem").exists():
+            cert, key = ca.issue(who, hosts)
+            _write(folder / f"{who}.pem", cert, False)
+            _write(folder / f"{who}.key", key, True)
+            written += [folder / f"{who}.pem", folder / f"{who}.key"]
+    for pair in pairs:
+        for role in IDENTITIES:
+            cert, key = ca.issue(cert_name(role, pair), hosts)
+            _write(folder / pair / f"{role}.pem", cert, False)
+            _write(folder / pair / f"{role}.key", key, True)
+            written += [folder / pair / f"{role}.pem", folder / pair / f"{role}.key"]
+        _write(folder / pair / "pair.key", new_secret().hex().encode() + b"\n", True)
+        written.append(folder / pair / "pair.key")
+    return written
+
+
+def read_secret(path: Path) -> bytes:
+    """A pair secret file (hex)."""
+    try:
+        secret = bytes.fromhex(Path(path).read_text().strip())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"cannot read the pair secret {path}: {exc}") from None
+    if len(secret) < 16:
+        raise ConfigError(f"{path}: the pair secret must be at least 16 bytes")
+    return secret

@@ -1,0 +1,212 @@
+"""Who may say what on a pair's network: the process's identity and secret from a keys
+folder (:mod:`common.security.pki`), Zenoh's TLS with mutual authentication, and access control
+by certificate common name — only the coordinator may put commands, only the arm its
+state, only the base its own; an observer may subscribe, nothing more.
+
+Where no keys are given the transport is plain TCP, and only on loopback unless the
+operator says ``--insecure``. The pair secret, when known, authenticates every message
+whatever the transport (:mod:`common.security.auth`).
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from common.core.errors import ConfigError
+from common.security.pki import cert_name, read_secret
+
+__all__ = ["Security", "acl_config", "check_endpoints", "is_loopback"]
+
+
+@dataclass(frozen=True)
+class Security:
+    """One process's security settings: its ``role`` (coordinator, arm, base, router,
+    viewer) in ``pair``, the ``keys`` folder (None: none), and ``insecure``: plain TCP
+    allowed beyond loopback (and no TLS even with keys: their secret still signs)."""
+
+    role: str
+    pair: str
+    keys: Path | None = None
+    insecure: bool = False
+
+    @property
+    def tls(self) -> bool:
+        return self.keys is not None and not self.insecure
+
+    def _files(self) -> tuple[Path, Path]:
+        if self.role in ("router", "viewer"):
+            return self.keys / f"{self.role}.pem", self.keys / f"{self.role}.key"
+        return (
+            self.keys / self.pair / f"{self.role}.pem",
+            self.keys / self.pair / f"{self.role}.key",
+        )
+
+    def check(self) -> Security:
+        """Fail with one line when the keys folder lacks what this process needs."""
+        if self.keys is None:
+            return self
+        need = [self.keys / "ca.pem", *self._files()]
+        if self.role not in ("router", "viewer"):
+            need.append(self.keys / self.pair / "pair.key")
+        missing = [str(p) for p in need if not p.is_file()]
+        if missing:
+            raise ConfigError(
+                f"--keys {self.keys}: missing {missing[0]} (make the material with "
+                f"'rendezvous keys {self.keys} --pair {self.pair}')"
+            )
+        return self
+
+    def secret(self) -> bytes | None:
+        """The pair's message secret (None without keys, or for the router)."""
+        if self.keys is None or self.role in ("router", "viewer"):
+            return None
+        return read_secret(self.keys / self.pair / "pair.key")
+
+    def tls_config(self, listening: bool, connecting: bool) -> dict:
+        """``transport/link/tls`` of this process: mutual TLS under the keys' CA (the
+        peer's name is its certificate's, not its address: no name check on connect)."""
+        cert, key = self._files()
+        conf = {
+            "root_ca_certificate": str(self.keys / "ca.pem"),
+            "enable_mtls": True,
+            "verify_name_on_connect": False,
+        }
+        if listening:
+            conf.update(listen_certificate=str(cert), listen_private_key=str(key))
+        if connecting:
+            conf.update(connect_certificate=str(cert), connect_private_key=str(key))
+        return conf
+
+
+def is_loopback(endpoint: str) -> bool:
+    """Whether a Zenoh endpoint (``proto/host:port``) stays on this machine."""
+    try:
+        host = endpoint.split("/", 1)[1].rsplit(":", 1)[0].strip("[]")
+    except IndexError:
+        return False
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+PROTOCOLS = ("tcp", "tls", "udp", "quic", "ws", "unixsock-stream")
+
+
+def validate_endpoint(ep: str) -> None:
+    """A Zenoh endpoint ``PROTO/HOST:PORT`` (``unixsock-stream/PATH``), or ConfigError."""
+    proto, sep, addr = str(ep).partition("/")
+    addr = addr.split("?", 1)[0].split("#", 1)[0]
+    if not sep or proto not in PROTOCOLS or not addr:
+        raise ConfigError(
+            f"endpoint {ep!r}: expected PROTO/HOST:PORT with PROTO one of "
+            f"{', '.join(PROTOCOLS)} (e.g. tls/127.0.0.1:7447)"
+        )
+    if proto == "unixsock-stream":
+        return
+    host, colon, port = addr.rpartition(":")
+    if not colon or not host.strip("[]") or not port.isdigit() or not 0 <= int(port) < 65536:
+        raise ConfigError(f"endpoint {ep!r}: expected {proto}/HOST:PORT with a port 0-65535")
+
+
+def check_endpoints(endpoints, sec: Security) -> None:
+    """Every endpoint well formed; with keys, every endpoint is TLS; without, none is TLS
+    and every one is on loopback unless ``--insecure``."""
+    for ep in endpoints:
+        validate_endpoint(ep)
+        proto = ep.split("/", 1)[0]
+        if not sec.tls and proto in ("tls", "quic"):
+            raise ConfigError(
+                f"endpoint {ep}: {proto} needs the certificates of a keys folder "
+                "(--keys DIR from 'rendezvous keys')"
+            )
+        if sec.tls and proto != "tls":
+            raise ConfigError(
+                f"endpoint {ep}: with --keys the transport is TLS (tls/HOST:PORT); "
+                "plain tcp needs --insecure"
+            )
+        if not sec.tls and not sec.insecure and not is_loopback(ep):
+            raise ConfigError(
+                f"refusing {ep} without keys: anyone who reaches it could drive the robots "
+                "(give --keys DIR from 'rendezvous keys', or --insecure)"
+            )
+
+
+_SUBSCRIBE = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"]
+_ALL = ["put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
+        "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"]  # fmt: skip
+
+
+def _agent_rules(p: str, role: str) -> list:
+    """What agent ``role`` of pair prefix ``p`` may send into the network."""
+    peer_out, peer_in = ("ee_state", "base_phase") if role == "arm" else ("base_phase", "ee_state")
+    served = [f"{p}/{role}/stats", f"{p}/{role}/join"]
+    if role == "arm":  # decentralized offline: the arm serves the meeting point
+        served.append(f"{p}/coordinator/meeting_point")
+    # peer/arm_world: the arm's joints for the base's simulated cameras (sensing = camera:
+    # the simulator's ground truth to render, never the base controller's input)
+    out, inp = ([f"{p}/peer/arm_world"], []) if role == "arm" else ([], [f"{p}/peer/arm_world"])
+    rules = [
+        (["put"], [f"{p}/{role}/state", f"{p}/peer/{peer_out}", *out]),
+        (["liveliness_token"], [f"{p}/{role}/alive"]),
+        (_SUBSCRIBE, [f"{p}/{role}/cmd", f"{p}/peer/{peer_in}", f"{p}/coordinator/alive/*", *inp]),
+        (["declare_queryable", "reply"], served),
+    ]
+    if role == "base":
+        rules.append((["query"], [f"{p}/coordinator/meeting_point"]))
+    return rules
+
+
+def _coordinator_rules(p: str) -> list:
+    return [
+        (["put"], [f"{p}/arm/cmd", f"{p}/base/cmd"]),
+        (["liveliness_token"], [f"{p}/coordinator/alive/*"]),
+        (_SUBSCRIBE, [f"{p}/arm/state", f"{p}/base/state", f"{p}/*/alive", f"{p}/peer/*"]),
+        (["query"], [f"{p}/arm/stats", f"{p}/base/stats", f"{p}/arm/join", f"{p}/base/join"]),
+        (["declare_queryable", "reply"], [f"{p}/coordinator/meeting_point"]),
+    ]
+
+
+def acl_config(pairs, hub: str) -> dict:
+    """Zenoh ``access_control`` for the node every process connects to: ``hub`` is
+    ``coordinator`` (the embedded topology: the coordinator listens, the agents are its
+    clients) or ``router`` (every process a client of a router). Everything not
+    allowed is denied; an authenticated peer receives what is routed to it on its
+    pair's keys; ``viewer`` may only subscribe."""
+    rules, subjects, policies = [], [], []
+
+    def add(subject_id: str, cn: str, grants: list) -> None:
+        subjects.append({"id": subject_id, "cert_common_names": [cn]})
+        ids = []
+        for k, (messages, keys) in enumerate(grants):
+            rid = f"{subject_id}-in-{k}"
+            rules.append({"id": rid, "permission": "allow", "flows": ["ingress"],
+                          "messages": messages, "key_exprs": keys})  # fmt: skip
+            ids.append(rid)
+        policies.append({"subjects": [subject_id], "rules": [*ids, "egress"]})
+
+    for pair in pairs:
+        p = f"rendezvous/{pair}"
+        for role in ("arm", "base"):
+            add(f"{role}-{pair}", cert_name(role, pair), _agent_rules(p, role))
+        if hub == "router":
+            add(f"coordinator-{pair}", cert_name("coordinator", pair), _coordinator_rules(p))
+    add("viewer", "viewer", [(_SUBSCRIBE, [f"rendezvous/{pair}/**" for pair in pairs])])
+    rules.append({"id": "egress", "permission": "allow", "flows": ["egress"], "messages": _ALL,
+                  "key_exprs": [f"rendezvous/{pair}/**" for pair in pairs]})  # fmt: skip
+    return {
+        "enabled": True,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    }
+
+
+def acl_json5(pairs, hub: str) -> str:
+    return json.dumps(acl_config(pairs, hub), indent=2)

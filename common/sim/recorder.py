@@ -1,0 +1,115 @@
+"""The trajectory of a run, one row per tick, filled identically by the in-process
+simulation and by the coordinator of a distributed run."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from common.arm.task import task_state
+from common.base.models import diff_drive_wheels
+from common.control.controllers import Command
+from common.control.setup import Setup
+
+__all__ = ["Recorder", "Trajectory"]
+
+
+@dataclass
+class Trajectory:
+    """Every tick of a run: time, the arm's q, q̇, end-effector position and approach
+    axis, H, the base pose, v, ω, wheel speeds, steering, the z and φ errors and the
+    scheme's phase (``trajectory.npz`` holds these arrays under these names)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    p_e: np.ndarray
+    a_e: np.ndarray
+    H: np.ndarray
+    base: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+    wheels: np.ndarray
+    steer: np.ndarray
+    z_error: np.ndarray
+    phi_error: np.ndarray
+    phase: np.ndarray
+
+    @classmethod
+    def empty(cls, n: int, nq: int, dt: float) -> Trajectory:
+        return cls(
+            t=np.arange(n + 1) * dt,
+            q=np.empty((n + 1, nq)),
+            qdot=np.zeros((n + 1, nq)),
+            p_e=np.empty((n + 1, 3)),
+            a_e=np.empty((n + 1, 3)),
+            H=np.empty(n + 1),
+            base=np.empty((n + 1, 3)),
+            v=np.zeros(n + 1),
+            omega=np.zeros(n + 1),
+            wheels=np.zeros((n + 1, 2)),
+            steer=np.zeros(n + 1),
+            z_error=np.empty(n + 1),
+            phi_error=np.empty(n + 1),
+            phase=np.ones(n + 1, dtype=int),
+        )
+
+    def to_dict(self) -> dict:
+        """The arrays by name, in the order of the files."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def head(self, rows: int) -> Trajectory:
+        """The first ``rows`` ticks."""
+        return Trajectory(**{k: v[:rows] for k, v in self.to_dict().items()})
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+class Recorder:
+    """Fills a :class:`Trajectory` tick by tick: the states, then the commands."""
+
+    def __init__(self, st: Setup, progress=None, listener=None):
+        """``progress(done, total)`` every 100 ticks; ``listener(T, i)`` once row ``i``
+        is complete (state and command: when the state of tick i + 1 is recorded, and
+        for the last row with its state)."""
+        self.st, self.progress, self.listener = st, progress, listener
+        self.n = st.controller.n_steps
+        self.T = Trajectory.empty(self.n, st.arm.nq, st.controller.dt)
+        self.z_f, self.phi_d = st.sc.task.z_f, st.sc.task.phi_d
+        self.radius, self.track = st.sc.base.wheel_radius, st.sc.base.track
+        self.rows = 0
+
+    def state(self, i: int, q: np.ndarray, pose):
+        """Record both robots' states at tick ``i``; returns the task state at ``q``."""
+        st, T = self.st, self.T
+        ts = task_state(st.arm, q)
+        T.q[i], T.p_e[i], T.a_e[i] = q, ts.p, ts.ae
+        T.base[i] = pose
+        T.z_error[i] = (st.controller.zd[i] if i < self.n else self.z_f) - ts.z
+        T.phi_error[i] = self.phi_d - ts.phi
+        if i == self.n:
+            T.H[i] = st.objective.value(st.arm, ts)
+            T.phase[i] = T.phase[i - 1] if i > 0 else 1
+        self.rows = i + 1
+        if self.listener is not None:
+            if i > 0:
+                self.listener(T, i - 1)
+            if i == self.n:
+                self.listener(T, i)
+        if self.progress is not None and (i % 100 == 0 or i == self.n):
+            self.progress(i, self.n)
+        return ts
+
+    def command(self, i: int, cmd: Command, ts) -> None:
+        """Record the commands computed (or applied) at tick ``i``."""
+        T, st = self.T, self.st
+        T.H[i] = cmd.H if cmd.H is not None else st.objective.value(st.arm, ts)
+        T.qdot[i], T.v[i], T.omega[i], T.phase[i] = cmd.qdot, cmd.v, cmd.w, cmd.phase
+        T.steer[i] = cmd.steer
+        T.wheels[i] = diff_drive_wheels(cmd.v, cmd.w, self.radius, self.track)
+
+    def trajectory(self) -> Trajectory:
+        """The rows recorded so far (all of them after a complete run)."""
+        return self.T.head(self.rows)

@@ -1,0 +1,35 @@
+"""The robots a scenario asks for: the kinematic plants of :mod:`common.sim.plant` or the
+physics plants of :mod:`common.sim.physics` (``sim.plant``), each within its driver's
+limits — the same for the in-process simulation and for the agents."""
+
+from __future__ import annotations
+
+from common.sim.plant import ArmLimits, BaseLimits, SimulatedArm, SimulatedBase
+
+__all__ = ["make_arm_plant", "make_base_plant", "measured"]
+
+
+def make_arm_plant(sc, arm, limits=None):
+    """The arm's plant of a scenario (``sim.plant``), within its driver's limits."""
+    safety = ArmLimits.from_scenario(sc, arm)
+    if sc.sim.plant == "mujoco":
+        from common.sim.physics import MujocoArm
+
+        return MujocoArm(sc, safety)
+    return SimulatedArm(arm.q0, limits, safety)
+
+
+def make_base_plant(sc):
+    """The base's plant of a scenario (``sim.plant``), within its driver's limits."""
+    safety = BaseLimits.from_scenario(sc)
+    if sc.sim.plant == "mujoco":
+        from common.sim.physics import MujocoBase
+
+        return MujocoBase(sc, safety, sc.sim.dt)
+    return SimulatedBase(sc.base.start, safety, sc.sim.dt)
+
+
+def measured(plant) -> dict:
+    """What a plant measured of its physics (empty for a kinematic plant)."""
+    report = getattr(plant, "physics", None)
+    return report() if report is not None else {}

@@ -1,0 +1,297 @@
+"""The orchestration of ``rendezvous run``: spawn the agents (or join those started
+separately), wait for their liveliness, run the coordinator
+(:mod:`coordinator.run.central`), gather the statistics, tear everything down."""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+from common.control.setup import Setup
+from common.core.keys import ROLES
+from common.sim.recorder import Recorder, Trajectory
+from common.sim.summary import RunSummary, physics_report, summarize
+from coordinator.run.central import Coordinator, RunFailedError
+
+__all__ = ["RunFailedError", "RunInterruptedError", "RunOptions", "run_distributed"]
+
+
+@dataclass
+class RunOptions:
+    """How ``rendezvous run`` runs (seconds)."""
+
+    clock: str = "sim"
+    pair: str = "pair0"
+    zenoh_config: Path | None = None
+    spawn: bool = True
+    listen: list = field(default_factory=list)
+    connect: list = field(default_factory=list)
+    wait: float = 30.0  # for the agents' liveliness
+    tick_timeout: float = 5.0  # lockstep: silence after which the run fails
+    retransmit: float = 0.05
+    watchdog: float = 0.5
+    agent_args: list = field(default_factory=list)  # scenario arguments for spawned agents
+    log: object = None
+    progress: object = None  # progress(done, total) every 100 ticks
+    listener: object = None  # listener(trajectory, i) once row i is recorded (run --live)
+    keys: Path | None = None  # a keys folder ('rendezvous keys'); None: see run_distributed
+    insecure: bool = False
+    describe: object = None  # role -> the run's description for the session claim
+    verbose: bool = False  # say on stderr when the agents joined and the run starts
+
+
+# ------------------------------------------------------------------ processes
+def _die_with_parent():  # pragma: no cover - runs in the child before exec
+    """Linux: the child gets SIGTERM when the coordinator dies, even by SIGKILL."""
+    with contextlib.suppress(Exception):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+def spawn_agent(role: str, opts: RunOptions, endpoint: str | None, base_model: str | None):
+    cmd = [sys.executable, "-m", f"agents.{role}", "--pair", opts.pair, "--clock", opts.clock]
+    if opts.keys is not None:
+        cmd += ["--keys", str(opts.keys)]
+    if opts.insecure:
+        cmd += ["--insecure"]
+    cmd += [
+        "--exit-with-coordinator",
+        "--quiet",
+        "--watchdog",
+        str(opts.watchdog),
+        "--retransmit",
+        str(opts.retransmit),
+    ]
+    if opts.zenoh_config is not None:
+        cmd += ["--zenoh-config", str(opts.zenoh_config)]
+    elif endpoint is not None:
+        cmd += ["--connect", endpoint]
+    if role == "base" and base_model:
+        cmd += ["--base", base_model]
+    cmd += list(opts.agent_args)
+    env = dict(os.environ)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return subprocess.Popen(
+        cmd,
+        stdin=subprocess.DEVNULL,
+        preexec_fn=_die_with_parent if sys.platform == "linux" else None,
+        env=env,
+    )
+
+
+def terminate(procs: dict, grace: float = 3.0) -> dict:
+    """Wait for the agents to exit, then SIGTERM, then SIGKILL; returns exit codes."""
+    deadline = time.monotonic() + grace
+    for p in procs.values():
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            p.wait(timeout=max(0.0, deadline - time.monotonic()))
+    for p in procs.values():
+        if p.poll() is None:
+            p.terminate()
+    for p in procs.values():
+        try:
+            p.wait(timeout=2.0)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+    return {r: p.returncode for r, p in procs.items()}
+
+
+def _endpoints(opts: RunOptions, tls: bool):
+    """``(endpoint the spawned agents connect to, endpoints to listen on)``."""
+    listen = list(opts.listen)
+    if opts.zenoh_config is None and not listen and not opts.connect:
+        from common.net.transport import free_port
+
+        endpoint = f"{'tls' if tls else 'tcp'}/127.0.0.1:{free_port()}"
+        return endpoint, [endpoint]
+    return (listen[0] if listen else None), listen
+
+
+def _describe(st: Setup, opts: RunOptions):
+    """What each agent must run alike (:func:`common.net.session.describe`)."""
+    from common.net.session import describe
+
+    run = {}
+    if not st.network.central:
+        run = {"scheme": st.scheme, "variant": st.variant, "arm_law": st.arm_law,
+               "planner": st.planner}  # fmt: skip
+
+    def of(role: str) -> dict:
+        extra = {"base_model": st.base_model} if role == "base" else {}
+        return describe(st.sc, opts.clock, **run, **extra)
+
+    return of
+
+
+@contextlib.contextmanager
+def _session_material(opts: RunOptions):
+    """The default spawned run is secure without set-up: ephemeral keys (a CA, the three
+    identities, the pair secret) in a private temporary folder, removed afterwards."""
+    default = opts.spawn and opts.keys is None and opts.zenoh_config is None
+    if not (default and not opts.listen and not opts.connect and not opts.insecure):
+        yield opts.keys
+        return
+    import shutil
+    import tempfile
+
+    from common.security.pki import make_keys
+
+    folder = Path(tempfile.mkdtemp(prefix="rendezvous-keys-"))
+    try:
+        make_keys(folder, [opts.pair], viewer=False)
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _open_bus(st: Setup, opts: RunOptions, listen: list):
+    """The coordinator's authenticated bus for a fresh session epoch; when it listens
+    with TLS it is the hub and enforces the pair's access control."""
+    from common.net.transport import ZenohBus, open_with_retry, zenoh_config
+    from common.security.auth import SecureBus, new_epoch
+    from common.security.policy import Security, acl_config
+
+    sec = Security("coordinator", opts.pair, opts.keys, opts.insecure).check()
+    acl = acl_config([opts.pair], "coordinator") if sec.tls and listen else None
+
+    def conf():
+        return zenoh_config(listen, opts.connect, opts.zenoh_config, "peer", sec, acl)
+
+    if listen or not (opts.connect or opts.zenoh_config):
+        bus = ZenohBus(conf())
+    else:  # a hub (router) started after the coordinator is waited for, as the agents do
+        bus = open_with_retry(ZenohBus, conf, opts.wait, "coordinator")
+    return SecureBus(bus, sec.secret(), new_epoch())
+
+
+class Interrupted(Exception):  # noqa: N818 - a signal, not an error
+    """SIGINT or SIGTERM arrived during the run."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+class RunInterruptedError(RunFailedError):
+    """Interrupted before anything was recorded."""
+
+    def __init__(self, message: str, signum: int):
+        super().__init__(message)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _interruptible():
+    """SIGINT and SIGTERM raise :class:`Interrupted` in the run (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    sigs = (signal.SIGINT, signal.SIGTERM)
+    old = {s: signal.getsignal(s) for s in sigs}
+
+    def handler(signum, frame):
+        raise Interrupted(signum)
+
+    for s in sigs:
+        signal.signal(s, handler)
+    try:
+        yield
+    finally:
+        for s in sigs:
+            signal.signal(s, old[s])
+
+
+def run_distributed(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary]:
+    """Spawn (or join) the agents, run the scheme, tear everything down.
+
+    Returns ``(trajectory, summary)``; the summary has ``failure`` set when the run
+    could not complete (its trajectory then stops at the failing tick) — also when
+    SIGINT or SIGTERM interrupts it: what was recorded is returned, not lost.
+    """
+    with _session_material(opts) as keys:
+        opts = replace(opts, keys=keys, describe=opts.describe or _describe(st, opts))
+        return _run(st, opts)
+
+
+def _run(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary]:
+    t0 = time.perf_counter()
+    endpoint, listen = _endpoints(opts, opts.keys is not None and not opts.insecure)
+    bus = _open_bus(st, opts, listen)
+    procs: dict = {}
+    failure = None
+    rec = Recorder(st, opts.progress, opts.listener)
+    startup = run_s = 0.0
+    try:
+        coord = Coordinator(st, bus, opts)
+        if opts.spawn:
+            for role in ROLES:
+                procs[role] = spawn_agent(role, opts, endpoint, st.base_model)
+        t_join = t_run = time.perf_counter()
+        try:
+            with _interruptible():
+                coord.wait_for_agents(opts.wait, procs)
+                startup = time.perf_counter() - t_join
+                if opts.verbose:
+                    n, clock = st.controller.n_steps, opts.clock
+                    coord.log(f"both agents joined pair {opts.pair} ({startup:.2f} s): "
+                              f"running {n} ticks, {clock} clock")  # fmt: skip
+                t_run = time.perf_counter()
+                failure = coord.run_lockstep(rec) if opts.clock == "sim" else coord.run_wall(rec)
+        except Interrupted as exc:
+            failure = coord.interrupted(rec, exc.signum)
+        run_s = time.perf_counter() - t_run
+        agent_stats = coord.query_stats()
+        coord.stop_all("shutdown")
+        transport = coord.transport_stats()
+    finally:
+        codes = terminate(procs) if procs else {}
+        bus.close()
+    T = rec.trajectory()
+    if rec.rows == 0:
+        if failure and "signal" in failure:
+            raise RunInterruptedError(failure["reason"], failure["signal"])
+        raise RunFailedError(failure["reason"] if failure else "no state was received")
+    summary = summarize(st, T, time.perf_counter() - t0)
+    summary.distributed = {
+        "clock": opts.clock,
+        "pair": opts.pair,
+        "spawned": opts.spawn,
+        "startup_s": startup,
+        "run_s": run_s,
+        "ticks_per_s": (rec.rows - 1) / run_s if run_s > 0 else None,
+        "agent_exit_codes": codes,
+    }
+    summary.transport = {"coordinator": transport, "agents": agent_stats}
+    summary.physics = physics_report(
+        *(((agent_stats.get(r) or {}).get("physics")) or {} for r in ROLES)
+    )
+    if not st.network.plain:
+        _network_summary(summary, st, coord, agent_stats)
+    if failure is not None:
+        summary.fail(failure)
+    return T, summary
+
+
+def _network_summary(summary: RunSummary, st: Setup, coord: Coordinator, agent_stats) -> None:
+    """The links as the coordinator's views and each agent's policy saw them."""
+    links = coord.unit.stats() if coord.unit is not None else {}
+    trips = 0
+    camera: dict = {}
+    for role in ROLES:
+        network = (agent_stats.get(role) or {}).get("network") or {}
+        if "camera" in network:  # the base's cameras: where simulate puts them
+            camera = {"camera": network["camera"]}
+            summary.camera_frames = [tuple(f) for f in network.pop("camera_frames", [])]
+        links.update({f"{role}:{k}": v for k, v in network.items() if k != "camera"})
+        trips += network.get("link", {}).get("watchdog_trips", 0)
+    summary.network = {**st.network.to_dict(), "links": links, **camera, "watchdog_trips": trips}
+    if summary.metrics is not None:
+        summary.metrics.stalled = trips > 0

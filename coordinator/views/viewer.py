@@ -1,0 +1,114 @@
+"""``rendezvous view``: a pair's robots seen from its Zenoh keys by a plain subscriber —
+a run started anywhere on the network — served live over Foxglove's WebSocket protocol
+(:class:`~coordinator.views.live.LiveServer`). The viewer only subscribes: it declares no
+publisher, no token, no queryable on the robots' keys (and the hub's access control
+lets the ``viewer`` identity do nothing else).
+
+A row is published once both robots' states of the same tick are heard. Each state
+carries the velocities its robot applied during the last tick, so the commands shown
+are the applied ones; the task errors are to the final targets (``z_f``, ``φ_d``) — the
+coordinator's profile ``z_d(t)`` is not on the network.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from common.arm.task import task_state
+from common.base.models import diff_drive_wheels
+from common.core.keys import Keys
+from common.io.recording import Row
+from common.net.messages import ArmState, BaseState, DecodeError, decode
+from common.security.auth import SecureBus
+
+__all__ = ["PairViewer"]
+
+WINDOW = 256  # ticks kept waiting for the other robot's state of the same tick
+
+
+class PairViewer:
+    """Hear pair ``pair`` on ``bus`` and publish its rows on ``live``. ``secret``: the
+    pair's message key when the operator has it (then forged or replayed messages are
+    dropped as the robots drop them); None: envelopes are read unverified."""
+
+    def __init__(self, bus, pair: str, sc, arm, objective, live, secret: bytes | None = None):
+        self.keys, self.sc, self.arm, self.objective, self.live = (
+            Keys(pair),
+            sc,
+            arm,
+            objective,
+            live,
+        )
+        # authenticity and freshness as the robots check them (unverified without the key)
+        self.secure = SecureBus(bus, secret, verify=secret is not None)
+        self.dt = float(sc.sim.dt)
+        self.z_f, self.phi_d = float(sc.task.z_f), float(sc.task.phi_d)
+        self.lock = threading.Lock()
+        self.pending: dict = {"arm": {}, "base": {}}
+        self.epoch = None
+        self.heard = self.published = 0
+        self.malformed: dict = {}  # 'malformed: why' -> count
+        for role, cls in (("arm", ArmState), ("base", BaseState)):
+            bus.subscribe(self.keys.state(role), self._on(role, cls))
+
+    @property
+    def rejected(self) -> dict:
+        """What was dropped, by reason."""
+        return {**self.secure.rejected, **self.malformed}
+
+    def _on(self, role: str, cls):
+        nq = self.arm.nq if role == "arm" else None
+
+        def callback(key: str, payload: bytes) -> None:
+            with self.lock:
+                opened = self.secure.open(key, payload, any_epoch=True)
+                if opened is None:
+                    return
+                epoch, body = opened
+                try:
+                    msg = decode(body, cls, nq)
+                except DecodeError as exc:
+                    why = f"malformed: {exc}"
+                    self.malformed[why] = self.malformed.get(why, 0) + 1
+                    return
+                if epoch != self.epoch:  # a new session: start over
+                    self.epoch = epoch
+                    self.pending = {"arm": {}, "base": {}}
+                    self.live.new_session()
+                self.heard += 1
+                mine, other = self.pending[role], self.pending["base" if role == "arm" else "arm"]
+                if msg.tick in other:
+                    pair = {role: msg, ("base" if role == "arm" else "arm"): other.pop(msg.tick)}
+                    self._publish(pair["arm"], pair["base"])
+                else:
+                    mine[msg.tick] = msg
+                    while len(mine) > WINDOW:
+                        mine.pop(min(mine))
+
+        return callback
+
+    def _publish(self, a: ArmState, b: BaseState) -> None:
+        q = np.array(a.q, float)
+        ts = task_state(self.arm, q)
+        v, w = float(b.v), float(b.w)
+        wheels = diff_drive_wheels(v, w, self.sc.base.wheel_radius, self.sc.base.track)
+        r = Row(
+            t=a.tick * self.dt,
+            q=q,
+            qdot=np.array(a.qdot, float),
+            p_e=ts.p,
+            a_e=ts.ae,
+            H=float(self.objective.value(self.arm, ts)),
+            base=np.array(b.pose, float),
+            v=v,
+            omega=w,
+            steer=float(b.steer),
+            wheels=np.asarray(wheels, float),
+            z_error=self.z_f - ts.z,
+            phi_error=self.phi_d - ts.phi,
+            phase=int(b.phase),
+        )
+        self.live.publish(r)
+        self.published += 1
