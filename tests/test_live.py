@@ -214,9 +214,10 @@ def test_the_viewer_only_subscribes_and_drops_forged_or_replayed_states():
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 
-def _screenshot(url: str, shot: Path, attempts: int = 3) -> None:
-    """A screenshot of ``url`` by headless Chromium; a start that hangs (seen once on a
-    loaded machine) is killed after 60 s and tried again."""
+def _screenshot(url: str, shot: Path, attempts: int = 3, budget_ms: int = 15000) -> None:
+    """A screenshot of ``url`` by headless Chromium after ``budget_ms`` of the page's
+    virtual time; a start that hangs (seen once on a loaded machine) is killed after
+    60 s and tried again."""
     errors = []
     for _ in range(attempts):
         with tempfile.TemporaryDirectory() as profile:
@@ -236,13 +237,13 @@ def _screenshot(url: str, shot: Path, attempts: int = 3) -> None:
                         "--enable-unsafe-swiftshader",
                         "--use-angle=swiftshader",
                         "--window-size=1000,700",
-                        "--virtual-time-budget=15000",
-                        "--timeout=30000",
+                        f"--virtual-time-budget={budget_ms}",
+                        f"--timeout={2 * budget_ms}",
                         f"--screenshot={shot}",
                         url,
                     ],
                     capture_output=True,
-                    timeout=60,
+                    timeout=60 + 2 * budget_ms / 1000,
                     check=True,
                 )
                 return
@@ -277,14 +278,26 @@ def test_replay_draws_both_robots_in_a_real_browser(tmp_path):
         while not any(url in ln for ln in lines):
             assert time.monotonic() < end and server.poll() is None, lines
             time.sleep(0.1)
-        _screenshot(f"http://127.0.0.1:{port}/", shot)
+        # a loaded machine renders in software slowly (the scene first drawn pale, its
+        # lights and materials later): look again with more of the page's time, up to a
+        # generous stop guarantee, instead of judging the first picture
+        for budget in (15000, 30000, 60000, 90000):
+            _screenshot(url, shot, budget_ms=budget)
+            orange, blue = _robots_drawn(Image.open(shot))
+            if orange > 300 and blue > 300:
+                break
     finally:
         server.terminate()
         server.wait(timeout=20)
-    img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    assert orange > 300, orange  # the iiwa's links
+    assert blue > 300, blue  # the base's chassis
+
+
+def _robots_drawn(image) -> tuple[int, int]:
+    """How many pixels of the screenshot are the iiwa's orange and the base's blue."""
+    img = np.asarray(image.convert("RGB")).astype(int)
     img[:200, 640:] = 255  # the control panel (top right) is not the scene
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    orange = (r > 170) & (g > 50) & (g < 150) & (b < 80)  # the iiwa's links
-    blue = (b > 140) & (r < 110) & (g < 150)  # the base's chassis
-    assert orange.sum() > 300, orange.sum()
-    assert blue.sum() > 300, blue.sum()
+    orange = (r > 170) & (g > 50) & (g < 150) & (b < 80)
+    blue = (b > 140) & (r < 110) & (g < 150)
+    return int(orange.sum()), int(blue.sum())
