@@ -121,7 +121,7 @@ class ArmLocalPolicy(_LocalPolicy):
         peer = _Peer(bus, keys.peer("base_phase"), PhaseState, timeout) if half.online else None
         super().__init__(half, peer, st.controller.n_steps)
         self.arm, self.read_q = st.arm, read_q
-        self.needs_ts = half.online or st.controller.law != "joint-tracking"
+        self.needs_ts = half.online or st.controller.law_obj.needs_task_state
         self.camera = st.network.sensing == "camera"  # the base sees; it hears nothing
         self.pub = bus.publisher(keys.peer("arm_world" if self.camera else "ee_state"), "state")
         if not half.online:  # the arm plans and serves the meeting point

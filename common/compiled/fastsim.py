@@ -34,7 +34,7 @@ def applies(st) -> str | None:
     sc = st.sc
     if not sc.sim.compiled:
         return "sim.compiled is false"
-    if not st.online and st.arm_law not in ("task-space", "z-nullspace"):
+    if not st.online and st.controller.law_obj.kernel_mode is None:
         return f"offline arm law {st.arm_law} (the kernel runs laws 1 and 2)"
     if not st.network.plain:
         return "a network in the loop runs the numpy path"
@@ -182,7 +182,7 @@ def run(st, rec, arm_limits) -> bool:
     n = ctl.n_steps
     phase = np.ones(n + 1, dtype=np.int64)
     out = (T.q, T.qdot, T.p_e, T.a_e, T.H, T.base, T.v, T.omega, T.z_error, T.phi_error, phase)
-    mode = (st.variant == "improved") if st.online else (1 if st.arm_law == "task-space" else 2)
+    mode = (st.variant == "improved") if st.online else st.controller.law_obj.kernel_mode
     args = (
         np.asarray(arm.q0, float),
         np.asarray(st.sc.base.start, float),

@@ -28,14 +28,10 @@ from common.base.control import (
     unwrap_near,
 )
 from common.config.scenario import Scenario
-from common.control.arm_laws import (
-    law_joint_tracking,
-    law_redundancy,
-    law_task_space,
-    law_z_nullspace,
-)
+from common.control.arm_laws import law_redundancy, law_task_space
+from common.control.laws import LawInput, arm_law
 from common.core.errors import ConfigError
-from common.core.registry import ARM_LAWS, VARIANTS
+from common.core.registry import VARIANTS
 from common.planning.approach import ApproachProfile
 from common.planning.plan import PlanResult, RedundancyParams, Termination
 from common.planning.planners import plan_redundancy
@@ -143,13 +139,12 @@ class OfflineController:
     def __init__(
         self, sc: Scenario, arm: ArmModel, objective: Objective, law: str, planner: str, base: str
     ):
-        if law not in ARM_LAWS:
-            raise ConfigError(f"arm law must be one of {', '.join(ARM_LAWS)}; got {law!r}")
+        self.law_obj = arm_law(law)  # a ConfigError naming the choices when unknown
         self.arm, self.objective, self.law = arm, objective, law
         self.dt = sc.sim.dt
         self.n_steps = round(sc.sim.duration / self.dt)
         self.zd, self.zdd = _profile(sc, arm, self.n_steps, self.dt)
-        if law in ("redundancy", "joint-tracking"):
+        if self.law_obj.replays_plan:
             # laws 3 and 4 replay the redundancy planner run in time with zd(t), α = dt
             ac = sc.arm_control
             params = RedundancyParams.from_scenario(sc).replace(
@@ -181,22 +176,12 @@ class OfflineController:
 
     def arm_step(self, i: int, q: np.ndarray, ts=None):
         """The arm's law at tick ``i``: ``(full q̇, H or None)``."""
-        arm, p = self.arm, self.gains
-        zd, zdd = self.zd[i], self.zdd[i]
-        qa = q[arm.idx]
-        if ts is None and self.law != "joint-tracking":
+        arm, law = self.arm, self.law_obj
+        if ts is None and law.needs_task_state:
             ts = task_state(arm, q)
-        H = None
-        if self.law == "task-space":
-            qd = law_task_space(ts, self.plan.p_f, zd, zdd, p.phi_d, p.task_K, p.task_damping)
-        elif self.law == "z-nullspace":
-            qd = law_z_nullspace(ts, qa, self.qa_f, zd, zdd, p.k_z, p.k_q)
-        elif self.law == "redundancy":
-            H, g = self.objective.evaluate(arm, ts)
-            qd = law_redundancy(ts, g, zd, zdd, p.phi_d, p.K, p.k_H)
-        else:
-            h = self.plan.history
-            qd = law_joint_tracking(qa, h.q[i, arm.idx], h.qdot[i, arm.idx], p.K_q)
+        x = LawInput(i, q, q[arm.idx], ts, self.zd[i], self.zdd[i], self.gains, self.plan,
+                     self.qa_f, self.objective, arm)  # fmt: skip
+        qd, H = law.qdot(x)
         qdot = np.zeros_like(q)
         qdot[arm.idx] = qd
         return qdot, H

@@ -1,9 +1,13 @@
 """The names of every choice the project offers, in one place: the scenario schema, the
 command line, the agents' parsers and the math modules all take them from here (this
-module imports nothing, so a parser does not pay for the math)."""
+module imports nothing, so a parser does not pay for the math).
 
-__all__ = [
-    "ARM_LAWS",
+Choices that are behaviours registered in their own table give their names from it:
+``ARM_LAWS`` is the names of :mod:`common.control.laws` (its modules import no math at
+module level), read when it is first asked for.
+"""
+
+__all__ = [  # and ARM_LAWS, given by __getattr__ below
     "BASE_MODELS",
     "CLOCKS",
     "ESTIMATORS",
@@ -21,7 +25,6 @@ __all__ = [
 ]
 
 SCHEMES = ("offline", "online")
-ARM_LAWS = ("task-space", "z-nullspace", "redundancy", "joint-tracking")
 PLANNERS = ("redundancy", "lagrange", "global")
 LOCAL_PLANNERS = ("redundancy", "lagrange")
 TERMINATIONS = ("fixed", "adaptive")
@@ -42,3 +45,11 @@ OBJECTIVE_KINDS = (
     "task-manipulability",
 )
 GRADIENTS = ("exact", "finite-difference")
+
+
+def __getattr__(name: str):
+    if name == "ARM_LAWS":
+        from common.control.laws import names
+
+        return names()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,19 @@
+"""Law 4 (4.37): joint-space tracking of the redundancy run's recorded qd(t), q̇d(t)."""
+
+from __future__ import annotations
+
+from common.control.laws.law import ArmLaw, LawInput, register
+
+
+@register
+class JointTracking(ArmLaw):
+    name = "joint-tracking"
+    order = 4
+    replays_plan = True
+    needs_task_state = False
+
+    def qdot(self, x: LawInput):
+        from common.control.arm_laws import law_joint_tracking
+
+        h, idx = x.plan.history, x.arm.idx
+        return law_joint_tracking(x.qa, h.q[x.i, idx], h.qdot[x.i, idx], x.gains.K_q), None

@@ -1,0 +1,94 @@
+"""The behaviour registries: every table's names are the choices offered everywhere, and
+a new arm law is one file plus one registration — also from outside the package,
+through the ``rendezvous.arm_laws`` entry-point group."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+
+from common.control import laws
+from common.core.registry import ARM_LAWS
+
+PLUGIN = '''
+"""A law of a third party: law 2 with half its null-space gain."""
+
+from common.control.laws import ArmLaw, LawInput
+
+
+class SlowNullspace(ArmLaw):
+    name = "z-nullspace-slow"
+    order = 5
+
+    def qdot(self, x: LawInput):
+        from dataclasses import replace
+
+        from common.control.arm_laws import law_z_nullspace
+
+        p = replace(x.gains, k_q=x.gains.k_q / 2)
+        return law_z_nullspace(x.ts, x.qa, x.qa_f, x.zd, x.zdd, p.k_z, p.k_q), None
+'''
+
+
+def _choices(parser, dest: str, command=None):
+    import argparse
+
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            return _choices(a.choices[command], dest)
+        if a.dest == dest:
+            return tuple(a.choices)
+    raise AssertionError(dest)
+
+
+def test_the_arm_laws_are_one_table_read_everywhere():
+    from agents.main import agent_parser
+    from common.config.schema import SCHEMA
+    from coordinator.cli import build_parser
+
+    assert ARM_LAWS == laws.names() == ("task-space", "z-nullspace", "redundancy", "joint-tracking")
+    assert SCHEMA["arm_control"]["law"].choices == ARM_LAWS
+    for command in ("simulate", "run"):
+        assert _choices(build_parser(), "arm_law", command) == ARM_LAWS
+    assert _choices(agent_parser("arm"), "arm_law") == ARM_LAWS
+    for name, law in laws.TABLE.items():
+        assert law.name == name and isinstance(law, laws.ArmLaw)
+
+
+def test_a_law_is_one_file_and_one_registration_also_from_outside(tmp_path):
+    """A package on the path with an entry point in ``rendezvous.arm_laws``: its law is
+    a choice of the command line and the scenario, and runs."""
+    pkg = tmp_path / "slowlaw"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text(textwrap.dedent(PLUGIN))
+    dist = tmp_path / "slowlaw-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: slowlaw\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text(
+        "[rendezvous.arm_laws]\nz-nullspace-slow = slowlaw:SlowNullspace\n"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
+
+    def cli(*argv):
+        return subprocess.run([sys.executable, "-m", "coordinator.cli", *argv],
+                              capture_output=True, text=True, timeout=180, env=env)  # fmt: skip
+
+    assert "z-nullspace-slow" in cli("scenarios", "--keys").stdout
+    out = {}
+    for law in ("z-nullspace", "z-nullspace-slow"):
+        p = cli("simulate", "offline", "--arm-law", law, "--no-plots", "--json",
+                "--out", str(tmp_path / law))  # fmt: skip
+        assert p.returncode == 0, p.stderr
+        out[law] = json.loads(p.stdout)
+        assert out[law]["arm_law"] == law
+    a = np.load(tmp_path / "z-nullspace" / "trajectory.npz")["q"]
+    b = np.load(tmp_path / "z-nullspace-slow" / "trajectory.npz")["q"]
+    assert not np.array_equal(a, b)  # its own law ran, and it still meets
+    assert abs(out["z-nullspace-slow"]["arm"]["z_error"]) < 1e-3
+    p = cli("simulate", "offline", "--arm-law", "no-such-law", "--no-plots")
+    assert p.returncode == 2 and "z-nullspace-slow" in p.stderr  # named among the choices
