@@ -7,8 +7,9 @@ import argparse
 import sys
 
 from agents.runtime import Agent, AgentOptions
+from common.control.laws import names as arm_law_names
 from common.core.keys import Keys
-from common.core.registry import ARM_LAWS, BASE_MODELS, CLOCKS, PLANNERS, SCHEMES, VARIANTS
+from common.core.registry import BASE_MODELS, CLOCKS, PLANNERS, SCHEMES, VARIANTS
 
 __all__ = ["agent_parser", "main"]
 
@@ -60,7 +61,7 @@ def agent_parser(role: str) -> argparse.ArgumentParser:
     )
     g.add_argument("--scheme", choices=SCHEMES, default="online", help="default online")
     g.add_argument("--variant", choices=VARIANTS, default="thesis", help="online variant")
-    g.add_argument("--arm-law", choices=ARM_LAWS, help="offline arm law")
+    g.add_argument("--arm-law", choices=arm_law_names(), help="offline arm law")
     g.add_argument("--planner", choices=PLANNERS, help="offline planner")
     p.add_argument(
         "--connect-timeout",

@@ -13,7 +13,8 @@ import textwrap
 import numpy as np
 
 from common.control import laws
-from common.core.registry import ARM_LAWS
+
+ARM_LAWS = laws.names()
 
 PLUGIN = '''
 """A law of a third party: law 2 with half its null-space gain."""

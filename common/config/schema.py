@@ -7,8 +7,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from common.control.laws import names as arm_law_names
 from common.core.registry import (
-    ARM_LAWS,
     BASE_MODELS,
     ESTIMATORS,
     GRADIENTS,
@@ -169,7 +169,7 @@ SCHEMA: dict = {
             "str",
             "z-nullspace",
             "arm control law",
-            choices=ARM_LAWS,
+            choices=arm_law_names(),
         ),
         "joint_limits": F(
             "str",

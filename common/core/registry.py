@@ -2,12 +2,12 @@
 command line, the agents' parsers and the math modules all take them from here (this
 module imports nothing, so a parser does not pay for the math).
 
-Choices that are behaviours registered in their own table give their names from it:
-``ARM_LAWS`` is the names of :mod:`common.control.laws` (its modules import no math at
-module level), read when it is first asked for.
+Choices that are behaviours registered in their own table give their names from it
+instead: the arm laws are ``common.control.laws.names()`` (its modules import no math at
+module level).
 """
 
-__all__ = [  # and ARM_LAWS, given by __getattr__ below
+__all__ = [
     "BASE_MODELS",
     "CLOCKS",
     "ESTIMATORS",
@@ -45,11 +45,3 @@ OBJECTIVE_KINDS = (
     "task-manipulability",
 )
 GRADIENTS = ("exact", "finite-difference")
-
-
-def __getattr__(name: str):
-    if name == "ARM_LAWS":
-        from common.control.laws import names
-
-        return names()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -12,9 +12,9 @@ import time
 from pathlib import Path
 
 from common.config.cliargs import add_scenario_args, scenario_from_args
+from common.control.laws import names as arm_law_names
 from common.core.errors import ConfigError, RendezvousError
 from common.core.registry import (
-    ARM_LAWS,
     BASE_MODELS,
     ESTIMATORS,
     NETWORK_MODES,
@@ -190,7 +190,7 @@ def add_simulate_args(p: argparse.ArgumentParser) -> None:
     add_scenario_args(p, "thesis-offline for offline, thesis-online for online")
     p.add_argument(
         "--arm-law",
-        choices=ARM_LAWS,
+        choices=arm_law_names(),
         help="offline arm law (default: the scenario's arm_control.law)",
     )
     p.add_argument(
