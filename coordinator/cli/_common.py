@@ -208,7 +208,7 @@ def add_simulate_args(p: argparse.ArgumentParser) -> None:
         choices=VARIANTS,
         default="thesis",
         help="online variant: thesis (Appendix A.3, faithful) or improved (agree on the "
-        "meeting point at the phase switch; see README)",
+        "meeting point at the phase switch; see docs/reproduction.md)",
     )
     p.add_argument(
         "--plant",

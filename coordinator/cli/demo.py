@@ -98,6 +98,6 @@ def _comparison(results: list) -> str:
         "",
         "offline: base distance to its planned goal pose; online: base–end-effector xy "
         "distance (the base tracks a point b = 5 mm ahead of its axle). online-thesis is the "
-        "faithful variant: it drifts after its switch by design (see README).",
+        "faithful variant: it drifts after its switch by design (see docs/reproduction.md).",
     ]
     return "\n".join(lines) + "\n"

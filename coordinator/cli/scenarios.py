@@ -34,7 +34,7 @@ def _walk(schema, prefix=""):
             yield f"{prefix}{key}", spec
 
 
-def _bounds(spec) -> str:
+def bounds_of(spec) -> str:
     """The range a numeric key accepts (every number is bounded: LIMIT by default)."""
     from common.config.schema import INT_LIMIT, LIMIT
 
@@ -83,7 +83,7 @@ def run(args) -> int:
             choices = f" ({' | '.join(spec.choices)})" if spec.choices else ""
             print(
                 f"{key:<{width}}  {spec.kind:<6}  default {spec.default!r:<22} {spec.doc}{choices}"
-                f"{_bounds(spec)}"
+                f"{bounds_of(spec)}"
             )
         return 0
     for name in list_scenarios():
