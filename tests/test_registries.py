@@ -93,3 +93,20 @@ def test_a_law_is_one_file_and_one_registration_also_from_outside(tmp_path):
     assert abs(out["z-nullspace-slow"]["arm"]["z_error"]) < 1e-3
     p = cli("simulate", "offline", "--arm-law", "no-such-law", "--no-plots")
     assert p.returncode == 2 and "z-nullspace-slow" in p.stderr  # named among the choices
+
+
+def test_the_objectives_are_one_table_read_everywhere():
+    """The objective kinds the schema offers are the table's; each reads its own
+    parameters from the scenario."""
+    from common.arm.factory import objective_from_scenario
+    from common.arm.objectives import OBJECTIVES
+    from common.config.scenario import load_scenario
+    from common.config.schema import SCHEMA
+    from common.core.registry import OBJECTIVE_KINDS
+
+    assert set(OBJECTIVE_KINDS) == set(OBJECTIVES)
+    assert SCHEMA["objective"]["kind"].choices == OBJECTIVE_KINDS
+    for kind, cls in OBJECTIVES.items():
+        sc = load_scenario("thesis-offline", overrides=[f'objective.kind="{kind}"'])
+        obj = objective_from_scenario(sc)
+        assert type(obj) is cls and obj.name == kind

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from common.arm.model import ArmModel, Mount
-from common.arm.objectives import Objective, make_objective
+from common.arm.objectives import OBJECTIVES, Objective, make_objective
 from common.arm.task import TaskTarget
 from common.config.scenario import Scenario
 from common.core.errors import ConfigError, ModelError
@@ -51,14 +51,12 @@ def arm_from_scenario(sc: Scenario, base_dir: Path | None = None) -> ArmModel:
 
 
 def objective_from_scenario(sc: Scenario) -> Objective:
+    """The scenario's objective: its class from the table ``OBJECTIVES``, which reads its
+    own parameters from ``[objective]`` (``scenario_params``)."""
     o = sc.objective
-    kw: dict = {}
-    if o.kind == "joint-limit-barrier":
-        kw = {"k": o.barrier_k, "eps": o.barrier_eps}
-    elif o.kind == "joint-limit-penalty":
-        kw = {"k_J": o.k_J}
-    elif o.kind == "obstacle-barrier":
-        kw = {"obstacles": o.obstacles, "k": o.barrier_k, "eps": o.obstacle_eps}
+    if o.kind not in OBJECTIVES:
+        raise ConfigError(f"objective.kind must be one of {sorted(OBJECTIVES)}, got {o.kind!r}")
+    kw = OBJECTIVES[o.kind].scenario_params(o)
     return make_objective(o.kind, gradient=o.gradient, fd_step=o.fd_step, **kw)
 
 

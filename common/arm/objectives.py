@@ -145,6 +145,12 @@ class Objective:
 
     name = "objective"
 
+    @staticmethod
+    def scenario_params(o) -> dict:
+        """This objective's own keyword arguments from the scenario's ``[objective]``
+        table ``o`` (none for the plain ones)."""
+        return {}
+
     def __init__(self, gradient: str = "exact", fd_step: float = 0.002):
         if gradient not in GRADIENTS:
             raise ConfigError(f"objective.gradient must be one of {GRADIENTS}, got {gradient!r}")
@@ -258,6 +264,10 @@ class JointLimitBarrier(_Penalized):
 
     name = "joint-limit-barrier"
 
+    @staticmethod
+    def scenario_params(o) -> dict:
+        return {"k": o.barrier_k, "eps": o.barrier_eps}
+
     def __init__(self, k: float = 1e-3, eps: float = 0.1, **kw):
         super().__init__(**kw)
         self.barrier = _Barrier(k, eps)
@@ -284,6 +294,10 @@ class JointLimitPenalty(_Penalized):
     """
 
     name = "joint-limit-penalty"
+
+    @staticmethod
+    def scenario_params(o) -> dict:
+        return {"k_J": o.k_J}
 
     def __init__(self, k_J: float = 1e-3, **kw):
         super().__init__(**kw)
@@ -317,6 +331,10 @@ class ObstacleBarrier(_Penalized):
     """
 
     name = "obstacle-barrier"
+
+    @staticmethod
+    def scenario_params(o) -> dict:
+        return {"obstacles": o.obstacles, "k": o.barrier_k, "eps": o.obstacle_eps}
 
     def __init__(self, obstacles=(), k: float = 1e-3, eps: float = 0.15, **kw):
         super().__init__(**kw)
