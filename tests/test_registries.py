@@ -110,3 +110,30 @@ def test_the_objectives_are_one_table_read_everywhere():
         sc = load_scenario("thesis-offline", overrides=[f'objective.kind="{kind}"'])
         obj = objective_from_scenario(sc)
         assert type(obj) is cls and obj.name == kind
+
+
+def test_a_fault_parameter_is_declared_once():
+    """FaultSpec's fields are the scenario's [faults] keys (with their bounds), the keys a
+    per-link override accepts, and — where a field declares one — a command-line flag."""
+    from dataclasses import fields
+
+    from common.config.scenario import load_scenario
+    from common.config.schema import SCHEMA
+    from common.net.faults import FaultSpec
+    from common.net.netconfig import network_config
+    from coordinator.cli import build_parser
+
+    names = [f.name for f in fields(FaultSpec)]
+    assert [k for k in SCHEMA["faults"] if k != "links"] == names
+    for f in fields(FaultSpec):
+        assert SCHEMA["faults"][f.name].default == f.default
+        sc = load_scenario("thesis-online", overrides=[f'faults.links=["arm_cmd:{f.name}=0.5"]'
+                                                       if f.name != "burst" else
+                                                       'faults.links=["arm_cmd:burst=2"]'])  # fmt: skip
+        link = network_config(sc).links["arm_cmd"]
+        assert getattr(link, f.name) == (2.0 if f.name == "burst" else 0.5)
+    flags = {a.option_strings[0] for a in build_parser()._subparsers._group_actions[0]
+             .choices["simulate"]._actions if a.option_strings}  # fmt: skip
+    for f in fields(FaultSpec):
+        if f.metadata["flag"] is not None:
+            assert f"--{f.metadata['flag'][0]}" in flags

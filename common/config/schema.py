@@ -22,6 +22,7 @@ from common.core.registry import (
     SENSING,
     TERMINATIONS,
 )
+from common.net.faults import fault_parameters
 
 __all__ = ["INT_LIMIT", "LIMIT", "MAX_STEPS", "SCHEMA", "SEED_LIMIT", "Field"]
 
@@ -49,6 +50,7 @@ def F(kind, default, doc, **kw):
 POS = {"minimum": 0.0, "exclusive_minimum": True}
 NONNEG = {"minimum": 0.0}
 PROB = {"minimum": 0.0, "maximum": 1.0}
+_FAULT_BOUNDS = {"seconds": NONNEG, "probability": PROB, "burst": {"minimum": 1.0}}
 # No quantity of a scenario is physical beyond these (in its unit: m, rad, s, 1/s, ...);
 # a key with a tighter bound says so with ``maximum``.
 LIMIT = 1e6
@@ -354,13 +356,11 @@ SCHEMA: dict = {
         ),
     },
     "faults": {
-        "delay": F("float", 0.0, "fixed delay of every link (s)", **NONNEG),
-        "jitter": F("float", 0.0, "uniform jitter ±(s) on the delay", **NONNEG),
-        "drop": F("float", 0.0, "long-run loss rate of every link", **PROB),
-        "burst": F("float", 1.0, "mean length of loss bursts (1: Bernoulli)", minimum=1.0),
-        "duplicate": F("float", 0.0, "probability that a message arrives twice", **PROB),
-        "reorder": F("float", 0.0, "probability that a message is held back", **PROB),
-        "reorder_delay": F("float", 0.02, "how long a held-back message waits more (s)", **NONNEG),
+        # every fault parameter as FaultSpec declares it (common.net.faults)
+        **{
+            name: F("float", default, doc, **_FAULT_BOUNDS[kind])
+            for name, default, doc, kind, _ in fault_parameters()
+        },
         "links": F(
             "strs",
             [],

@@ -16,19 +16,32 @@ import heapq
 import itertools
 import math
 import zlib
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
 from common.core.errors import ConfigError
 from common.core.stats import percentiles
 
-__all__ = ["LINKS", "FaultSpec", "FaultyLink", "link_seed"]
+__all__ = ["LINKS", "FaultSpec", "FaultyLink", "fault_parameters", "link_seed"]
 
 LINKS = ("arm_state", "base_state", "arm_cmd", "base_cmd", "ee_state", "base_phase")
 """The streams faults can be put on: each robot's state to whoever consumes it, the
 commands to each agent, and (decentralized) the arm's end-effector state to the base
 and the base's phase to the arm."""
+
+
+def _fault(default: float, doc: str, kind: str, flag: tuple | None = None):
+    """A fault parameter: its default, meaning, kind (``seconds`` ≥ 0, ``probability`` in
+    [0, 1], ``burst`` ≥ 1) and its command-line flag ``(name, scale to the key's unit,
+    help)``, if it has one."""
+    return field(default=default, metadata={"doc": doc, "kind": kind, "flag": flag})
+
+
+def fault_parameters() -> list:
+    """``[(name, default, doc, kind, flag)]`` of every fault parameter, in order."""
+    return [(f.name, f.default, f.metadata["doc"], f.metadata["kind"], f.metadata["flag"])
+            for f in fields(FaultSpec)]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -43,23 +56,53 @@ class FaultSpec:
     it). Delay of a delivered message: ``delay + U(−jitter, +jitter)``, at least 0.
     """
 
-    delay: float = 0.0
-    jitter: float = 0.0
-    drop: float = 0.0
-    burst: float = 1.0
-    duplicate: float = 0.0
-    reorder: float = 0.0
-    reorder_delay: float = 0.02
+    # each fault parameter is declared once, here: the scenario's [faults] keys, their
+    # bounds, the per-link overrides and the command-line flags are read from these
+    delay: float = _fault(
+        0.0,
+        "fixed delay of every link (s)",
+        "seconds",
+        flag=("delay-ms", 1e-3, "fixed delay of every link (faults.delay)"),
+    )
+    jitter: float = _fault(
+        0.0,
+        "uniform jitter ±(s) on the delay",
+        "seconds",
+        flag=("jitter-ms", 1e-3, "uniform ± jitter of every link (faults.jitter)"),
+    )
+    drop: float = _fault(
+        0.0,
+        "long-run loss rate of every link",
+        "probability",
+        flag=("drop", 1.0, "loss rate of every link (faults.drop)"),
+    )
+    burst: float = _fault(
+        1.0,
+        "mean length of loss bursts (1: Bernoulli)",
+        "burst",
+        flag=("burst", 1.0, "mean loss burst length, Gilbert-Elliott (faults.burst)"),
+    )
+    duplicate: float = _fault(
+        0.0,
+        "probability that a message arrives twice",
+        "probability",
+        flag=("duplicate", 1.0, "duplication probability (faults.duplicate)"),
+    )
+    reorder: float = _fault(
+        0.0,
+        "probability that a message is held back",
+        "probability",
+        flag=("reorder", 1.0, "hold-back probability (faults.reorder)"),
+    )
+    reorder_delay: float = _fault(0.02, "how long a held-back message waits more (s)", "seconds")
 
     def __post_init__(self):
-        for name in ("delay", "jitter", "reorder_delay"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ConfigError(f"faults.{name} must be >= 0 s, got {v}")
-        for name in ("drop", "duplicate", "reorder"):
-            v = getattr(self, name)
-            if not 0.0 <= v <= 1.0:
-                raise ConfigError(f"faults.{name} must be in [0, 1], got {v}")
+        for f in fields(self):
+            v, kind = getattr(self, f.name), f.metadata["kind"]
+            if kind == "seconds" and not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"faults.{f.name} must be >= 0 s, got {v}")
+            if kind == "probability" and not 0.0 <= v <= 1.0:
+                raise ConfigError(f"faults.{f.name} must be in [0, 1], got {v}")
         if self.drop >= 1.0 and self.burst > 1.0:
             raise ConfigError("faults.drop = 1 with bursts is a dead link: use drop = 1 alone")
         if not self.burst >= 1.0:

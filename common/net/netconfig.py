@@ -6,11 +6,11 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from common.core.errors import ConfigError
-from common.net.faults import LINKS, FaultSpec, FaultyLink, link_seed
+from common.net.faults import LINKS, FaultSpec, FaultyLink, fault_parameters, link_seed
 
 __all__ = ["NetworkConfig", "make_link", "network_config"]
 
-_FIELDS = ("delay", "jitter", "drop", "burst", "duplicate", "reorder", "reorder_delay")
+_FIELDS = tuple(name for name, *_ in fault_parameters())  # declared once, in FaultSpec
 
 
 @dataclass(frozen=True)

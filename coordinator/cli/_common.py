@@ -24,6 +24,7 @@ from common.core.registry import (
     SENSING,
     VARIANTS,
 )
+from common.net.faults import fault_parameters
 from coordinator.cli.report import fmt_vec, ms, print_table
 
 __all__ = [
@@ -244,14 +245,8 @@ def _add_network_args(p: argparse.ArgumentParser) -> None:
         "arm's messages) or camera (its cameras and the marker cube, nothing from the arm; "
         "camera.*) (network.sensing)",
     )
-    g.add_argument("--delay-ms", type=float, help="fixed delay of every link (faults.delay)")
-    g.add_argument("--jitter-ms", type=float, help="uniform ± jitter of every link (faults.jitter)")
-    g.add_argument("--drop", type=float, help="loss rate of every link (faults.drop)")
-    g.add_argument(
-        "--burst", type=float, help="mean loss burst length, Gilbert-Elliott (faults.burst)"
-    )
-    g.add_argument("--duplicate", type=float, help="duplication probability (faults.duplicate)")
-    g.add_argument("--reorder", type=float, help="hold-back probability (faults.reorder)")
+    for flag, _, _, text in _SCALED:  # a flag per fault parameter that declares one
+        g.add_argument(f"--{flag}", type=float, help=text)
     g.add_argument("--seed", type=int, help="seed of the fault streams (network.seed)")
     g.add_argument(
         "--link",
@@ -263,13 +258,11 @@ def _add_network_args(p: argparse.ArgumentParser) -> None:
     )
 
 
-_SCALED = (
-    ("delay_ms", "faults.delay", 1e-3),
-    ("jitter_ms", "faults.jitter", 1e-3),
-    ("drop", "faults.drop", 1.0),
-    ("burst", "faults.burst", 1.0),
-    ("duplicate", "faults.duplicate", 1.0),
-    ("reorder", "faults.reorder", 1.0),
+# (flag, scenario key, scale to the key's unit, help) of each fault parameter with a flag
+_SCALED = tuple(
+    (flag[0], f"faults.{name}", flag[1], flag[2])
+    for name, _, _, _, flag in fault_parameters()
+    if flag is not None
 )
 
 
@@ -284,11 +277,11 @@ def network_overrides(args) -> None:
         ov.append(f'network.estimator="{args.estimator}"')
     if getattr(args, "sensing", None):
         ov.append(f'network.sensing="{args.sensing}"')
-    for flag, key, scale in _SCALED:
-        v = getattr(args, flag, None)
+    for flag, key, scale, _ in _SCALED:
+        v = getattr(args, flag.replace("-", "_"), None)
         if v is not None:
             if not math.isfinite(v):
-                raise ConfigError(f"--{flag.replace('_', '-')} must be finite")
+                raise ConfigError(f"--{flag} must be finite")
             ov.append(f"{key}={v * scale!r}")
     if getattr(args, "seed", None) is not None:
         ov.append(f"network.seed={args.seed}")
