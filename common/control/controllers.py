@@ -43,6 +43,7 @@ __all__ = [
     "OfflineGains",
     "OnlineController",
     "OnlineGains",
+    "plan_offline",
 ]
 
 
@@ -127,6 +128,27 @@ def _profile(sc: Scenario, arm: ArmModel, n_steps: int, dt: float):
     return ApproachProfile.make(z_in, sc.task.z_f, ap.lift, ap.T).sample(n_steps, dt)
 
 
+def plan_offline(
+    sc: Scenario, arm: ArmModel, objective: Objective, law: str, planner: str
+) -> PlanResult:
+    """The offline scheme's plan for arm law ``law``: laws that replay the planner (3
+    and 4) get the redundancy planner run in time with zd(t) and α = dt; the others the
+    plan of ``planner``."""
+    if arm_law(law).replays_plan:
+        dt = sc.sim.dt
+        n_steps = round(sc.sim.duration / dt)
+        zd, zdd = _profile(sc, arm, n_steps, dt)
+        ac = sc.arm_control
+        params = RedundancyParams.from_scenario(sc).replace(
+            K=tuple(ac.K), k_H=ac.k_H, alpha=dt, steps=n_steps
+        )
+        stop = Termination("fixed", max(sc.planner.tolerance, 1e-4))
+        return plan_redundancy(
+            arm, objective, TaskTarget.from_scenario(sc), params, stop, z_reference=(zd, zdd)
+        )
+    return plan_from_scenario(sc, arm, objective, planner)
+
+
 class OfflineController:
     """Offline scheme: plan ``qf`` once, then drive both robots to it independently.
 
@@ -137,26 +159,17 @@ class OfflineController:
     t_switch = None  # the offline scheme has no phase switch
 
     def __init__(
-        self, sc: Scenario, arm: ArmModel, objective: Objective, law: str, planner: str, base: str
-    ):
+        self, sc: Scenario, arm: ArmModel, objective: Objective, law: str, plan: PlanResult,
+        base: str,
+    ):  # fmt: skip
+        """``plan``: the meeting point and, for laws that replay it, the run to follow
+        (:func:`plan_offline` makes it); the controller does not plan."""
         self.law_obj = arm_law(law)  # a ConfigError naming the choices when unknown
         self.arm, self.objective, self.law = arm, objective, law
         self.dt = sc.sim.dt
         self.n_steps = round(sc.sim.duration / self.dt)
         self.zd, self.zdd = _profile(sc, arm, self.n_steps, self.dt)
-        if self.law_obj.replays_plan:
-            # laws 3 and 4 replay the redundancy planner run in time with zd(t), α = dt
-            ac = sc.arm_control
-            params = RedundancyParams.from_scenario(sc).replace(
-                K=tuple(ac.K), k_H=ac.k_H, alpha=self.dt, steps=self.n_steps
-            )
-            stop = Termination("fixed", max(sc.planner.tolerance, 1e-4))
-            self.plan: PlanResult = plan_redundancy(
-                arm, objective, TaskTarget.from_scenario(sc), params, stop,
-                z_reference=(self.zd, self.zdd),
-            )  # fmt: skip
-        else:
-            self.plan = plan_from_scenario(sc, arm, objective, planner)
+        self.plan: PlanResult = plan
         self.qa_f = self.plan.q_f[arm.idx]
         self.atan_prev = 0.0
         self.gains = OfflineGains.from_scenario(sc)

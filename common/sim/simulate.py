@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from common.config.scenario import Scenario
 from common.control.controllers import Command
 from common.control.policies import ArmHalf, BaseHalf, CentralUnit, CommandInbox, Stamped
-from common.control.setup import Setup, setup
+from common.control.setup import RunSpec, Setup, setup
 from common.net.netconfig import make_link
 from common.planning.plan import PlanResult
 from common.sim.plant import ArmPlant, BasePlant, SimulatedArm
@@ -37,15 +37,22 @@ class SimResult:
 
 def simulate(
     sc: Scenario,
-    scheme: str,
+    spec: RunSpec | str,
     arm_law: str | None = None,
     base_model: str | None = None,
     planner: str | None = None,
     variant: str = "thesis",
 ) -> SimResult:
-    """Run a whole scenario in one process and return its trajectory and summary."""
+    """Run a whole scenario in one process and return its trajectory and summary.
+
+    Args:
+        sc: the scenario.
+        spec: what the run is (:class:`~common.control.spec.RunSpec`), or a scheme's name
+            with the options of :meth:`RunSpec.of` (the arm law, base model, planner and
+            online variant; None: the scenario's).
+    """
     t0 = time.perf_counter()
-    return simulate_setup(setup(sc, scheme, arm_law, base_model, planner, variant), t0)
+    return simulate_setup(setup(sc, spec, arm_law, base_model, planner, variant), t0)
 
 
 def simulate_setup(st: Setup, t0: float | None = None, progress=None) -> SimResult:
