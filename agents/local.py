@@ -15,6 +15,7 @@ from common.arm.task import task_state
 from common.control.controllers import EndEffectorInfo
 from common.control.policies import ArmHalf, BaseHalf, Stamped
 from common.net.messages import ArmState, DecodeError, EEState, PhaseState, decode, encode, now_ns
+from common.perception.sensing import sensing_mode
 
 __all__ = ["ArmLocalPolicy", "BaseLocalPolicy"]
 
@@ -122,8 +123,10 @@ class ArmLocalPolicy(_LocalPolicy):
         super().__init__(half, peer, st.controller.n_steps)
         self.arm, self.read_q = st.arm, read_q
         self.needs_ts = half.online or st.controller.law_obj.needs_task_state
-        self.camera = st.network.sensing == "camera"  # the base sees; it hears nothing
-        self.pub = bus.publisher(keys.peer("arm_world" if self.camera else "ee_state"), "state")
+        # what the base gets of the arm: its end effector, or (a sensing base, which hears
+        # nothing) its joints for the simulator that renders what the base films
+        self.stream = sensing_mode(st.spec.sensing).arm_stream
+        self.pub = bus.publisher(keys.peer(self.stream), "state")
         if not half.online:  # the arm plans and serves the meeting point
             payload = msgpack.packb(st.plan.to_dict(), use_bin_type=True)
             bus.queryable(keys.meeting_point, lambda body, epoch: payload)
@@ -135,7 +138,7 @@ class ArmLocalPolicy(_LocalPolicy):
             (Stamped(m.tick, (m.hold_x, m.hold_y) if m.switched else None), t) for m, t in heard
         ]
         qdot, info = self.half.step(k, now, q, phases, ts)
-        if self.camera:  # the simulator's world: where the base's cameras render the arm
+        if self.stream == "arm_world":  # the simulator's world: where the base's cameras render
             self.seq += 1
             self.pub(
                 encode(
@@ -170,18 +173,14 @@ class BaseLocalPolicy(_LocalPolicy):
     arm's queryable for the meeting point."""
 
     def __init__(self, bus, keys, st, read_pose, adapter, timeout: float = 5.0):
-        self.camera = self.view = None
-        if st.network.sensing == "camera":  # the cameras live here, in the base agent
-            from common.perception.camera_view import CameraEEView, CameraSensor
-
-            self.camera = CameraSensor(st.sc, st.controller.dt)
-            self.view = CameraEEView(st.sc, st.controller.dt)
-            self.arm = st.arm
+        mode = sensing_mode(st.spec.sensing)  # its sensors live here, in the base agent
+        self.camera, self.view = mode.base_sensor(st.sc, st.controller.dt) or (None, None)
+        self.arm = st.arm
         half = BaseHalf(st.controller, st.network, ask=self._ask, camera_view=self.view)
         peer = None
         if half.online:
-            key, cls = ("arm_world", ArmState) if self.camera else ("ee_state", EEState)
-            peer = _Peer(bus, keys.peer(key), cls, timeout)
+            cls = ArmState if mode.arm_stream == "arm_world" else EEState
+            peer = _Peer(bus, keys.peer(mode.arm_stream), cls, timeout)
         super().__init__(half, peer, st.controller.n_steps)
         self.bus, self.keys, self.read_pose, self.adapter = bus, keys, read_pose, adapter
         self.pub = bus.publisher(keys.peer("base_phase"), "state") if half.online else None

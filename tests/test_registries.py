@@ -137,3 +137,15 @@ def test_a_fault_parameter_is_declared_once():
     for f in fields(FaultSpec):
         if f.metadata["flag"] is not None:
             assert f"--{f.metadata['flag'][0]}" in flags
+
+
+def test_the_sensing_modes_are_one_table_read_everywhere():
+    from common.config.schema import SCHEMA
+    from common.core.registry import SENSING
+    from common.perception.sensing import TABLE, names
+    from coordinator.cli import build_parser
+
+    assert names() == SENSING == SCHEMA["network"]["sensing"].choices
+    assert _choices(build_parser(), "sensing", "simulate") == SENSING
+    for name, mode in TABLE.items():
+        assert mode.name == name and mode.arm_stream in ("ee_state", "arm_world")

@@ -14,6 +14,7 @@ from common.control.spec import RunSpec
 from common.core.errors import ConfigError
 from common.core.registry import JOINT_LIMITS
 from common.net.netconfig import NetworkConfig, network_config
+from common.perception.sensing import sensing_mode
 from common.planning.plan import PlanResult
 
 __all__ = ["RunSpec", "Setup", "setup"]
@@ -97,8 +98,5 @@ def setup(
         ctl = OfflineController(sc, arm, objective, spec.arm_law, plan, spec.base_model)
     else:
         ctl = OnlineController(sc, arm, objective, spec.variant)
-        if spec.sensing == "camera":  # the switch's distance test on what is seen
-            from dataclasses import replace
-
-            ctl.gains = replace(ctl.gains, switch_distance=sc.camera.switch_distance)
+        ctl.gains = sensing_mode(spec.sensing).adjust_gains(sc, ctl.gains)
     return Setup(sc, spec, arm, objective, ctl, limits_mode, limits, network_config(sc))

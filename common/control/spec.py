@@ -68,10 +68,14 @@ class RunSpec:
             raise ConfigError(
                 "the online scheme drives a unicycle or a differential drive, not a car"
             )
+        from common.perception.sensing import sensing_mode
+
         sensing = sc.network.sensing
-        if sensing == "camera" and (scheme != "online" or sc.network.mode != "decentralized"):
+        if sensing_mode(sensing).decentralized_online_only and (
+            scheme != "online" or sc.network.mode != "decentralized"
+        ):
             raise ConfigError(
-                "network.sensing = camera is for the decentralized online scheme "
+                f"network.sensing = {sensing} is for the decentralized online scheme "
                 "(--mode decentralized, online)"
             )
         law = arm_law or sc.arm_control.law

@@ -18,6 +18,7 @@ from common.control.controllers import Command
 from common.control.policies import ArmHalf, BaseHalf, CentralUnit, CommandInbox, Stamped
 from common.control.setup import RunSpec, Setup, setup
 from common.net.netconfig import make_link
+from common.perception.sensing import sensing_mode
 from common.planning.plan import PlanResult
 from common.sim.plant import ArmPlant, BasePlant, SimulatedArm
 from common.sim.recorder import Recorder, Trajectory
@@ -145,11 +146,8 @@ def _decentralized(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> 
     objective is recorded at q, as a distributed coordinator does."""
     ctl, plan = st.controller, st.plan
     arm_half = ArmHalf(ctl, st.network)
-    camera = view = None
-    if st.network.sensing == "camera":  # the base sees the arm; it hears nothing of it
-        from common.perception.camera_view import CameraEEView, CameraSensor
-
-        camera, view = CameraSensor(st.sc, ctl.dt), CameraEEView(st.sc, ctl.dt)
+    # a sensing base sees the arm (it hears nothing of it)
+    camera, view = sensing_mode(st.spec.sensing).base_sensor(st.sc, ctl.dt) or (None, None)
     base_half = BaseHalf(ctl, st.network, ask=lambda: plan.base_goal, camera_view=view)
     to_arm: list = []  # what the base told the arm last tick
     for i, t, q, pose, ts in _ticks(st, rec, arm, base):

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from common.perception.sensing import sensing_mode
+
 __all__ = ["write_scene_images"]
 
 SIZE = (640, 480)  # width, height of the snapshots (shadows, multisampling)
@@ -116,7 +118,7 @@ def write_scene_images(out: Path, sc, traj, summary) -> list[str]:
         return []
     from PIL import Image
 
-    seeing = sc.network.sensing == "camera"  # the cube and the base's cameras drawn too
+    seeing = sensing_mode(sc.network.sensing).scene_cameras  # the cube and the cameras too
     scene = Scene(sc, cameras=seeing, floor=floor_size(traj), car=summary.base_model == "car")
     mj, cam, meeting = scene.mj, _camera(scene.mj, traj), meeting_of(summary, traj)
     rig = _rig(scene, sc) if seeing else None

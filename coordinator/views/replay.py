@@ -16,6 +16,8 @@ import time
 
 import numpy as np
 
+from common.perception.sensing import sensing_mode
+
 __all__ = ["ReplayFrames", "serve"]
 
 FPS = 30  # frames per second of the run's clock that the timeline holds
@@ -31,7 +33,8 @@ class ReplayFrames:
 
         T = saved.trajectory
         sc = saved.scenario
-        self.scene = Scene(sc, cameras=sc.network.sensing == "camera")  # the cube, the mast
+        # the cube, the mast where the base senses with cameras
+        self.scene = Scene(sc, cameras=sensing_mode(sc.network.sensing).scene_cameras)
         mj, model = self.scene.mj, self.scene.model
         dt = float(T.t[1] - T.t[0]) if len(T) > 1 else 1.0
         step = max(1, round(1.0 / (FPS * dt)))

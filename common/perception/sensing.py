@@ -1,0 +1,93 @@
+"""How the decentralized base learns of the end effector: each sensing mode is one
+object registered in one table (:data:`TABLE`), which the scenario's choices, the run's
+validation, both drivers (in-process and the agents), the scene and the replay read.
+
+Adding a mode is a subclass of :class:`SensingMode` with ``@register`` here (or in a
+module imported below it)."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+__all__ = ["TABLE", "SensingMode", "names", "register", "sensing_mode"]
+
+
+class SensingMode:
+    """A way for the base to learn of the end effector.
+
+    Class attributes:
+        name: the choice (``network.sensing``, ``--sensing``).
+        decentralized_online_only: the mode exists only in the decentralized online
+            scheme (the base then runs its own half).
+        arm_stream: what the arm publishes for the base in the decentralized mode:
+            ``ee_state`` (its end effector, the controller's input) or ``arm_world``
+            (its joints, for a simulator to render what the base films: never the
+            controller's input).
+        scene_cameras: the MuJoCo scene carries the marker cube and the base's cameras.
+    """
+
+    name: ClassVar[str] = ""
+    decentralized_online_only: ClassVar[bool] = False
+    arm_stream: ClassVar[str] = "ee_state"
+    scene_cameras: ClassVar[bool] = False
+
+    def adjust_gains(self, sc, gains):
+        """The online gains under this mode (unchanged by default)."""
+        return gains
+
+    def base_sensor(self, sc, dt: float):
+        """``(sensor, view)`` the base senses with, or None (it hears the arm)."""
+        return None
+
+
+TABLE: dict[str, SensingMode] = {}
+
+
+def register(cls):
+    """Add a :class:`SensingMode` subclass to the table under its ``name``."""
+    TABLE[cls.name] = cls()
+    return cls
+
+
+def names() -> tuple[str, ...]:
+    return tuple(TABLE)
+
+
+def sensing_mode(name: str) -> SensingMode:
+    from common.core.errors import ConfigError
+
+    try:
+        return TABLE[name]
+    except KeyError:
+        raise ConfigError(
+            f"network.sensing must be one of {', '.join(TABLE)}; got {name!r}"
+        ) from None
+
+
+@register
+class NetworkSensing(SensingMode):
+    """The arm's messages over the (faulted) network."""
+
+    name = "network"
+
+
+@register
+class CameraSensing(SensingMode):
+    """The base's own cameras and the marker cube on the end effector; nothing of the
+    arm over the network (:mod:`common.perception.camera_view`)."""
+
+    name = "camera"
+    decentralized_online_only = True
+    arm_stream = "arm_world"
+    scene_cameras = True
+
+    def adjust_gains(self, sc, gains):
+        from dataclasses import replace
+
+        # the switch's distance test on what is seen
+        return replace(gains, switch_distance=sc.camera.switch_distance)
+
+    def base_sensor(self, sc, dt: float):
+        from common.perception.camera_view import CameraEEView, CameraSensor
+
+        return CameraSensor(sc, dt), CameraEEView(sc, dt)
