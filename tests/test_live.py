@@ -4,6 +4,7 @@ replay through a real headless Chromium."""
 
 from __future__ import annotations
 
+import contextlib
 import shutil
 import subprocess
 import sys
@@ -216,39 +217,35 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 def _screenshot(url: str, shot: Path, attempts: int = 3, budget_ms: int = 15000) -> None:
     """A screenshot of ``url`` by headless Chromium after ``budget_ms`` of the page's
-    virtual time; a start that hangs (seen once on a loaded machine) is killed after
-    60 s and tried again."""
+    virtual time. Chromium runs in its own process group, ended whole when it is done or
+    hangs (a start that hangs was seen once on a loaded machine: killed and tried again),
+    so no helper of it outlives the call or keeps writing into its profile."""
+    import os
+    import signal
+
     errors = []
     for _ in range(attempts):
-        with tempfile.TemporaryDirectory() as profile:
-            try:
-                subprocess.run(
-                    [
-                        CHROMIUM,
-                        "--headless",
-                        "--no-sandbox",
-                        "--disable-gpu",
-                        "--disable-quic",
-                        "--no-first-run",
-                        "--disable-background-networking",
-                        "--disable-component-update",
-                        "--disable-sync",
-                        f"--user-data-dir={profile}",
-                        "--enable-unsafe-swiftshader",
-                        "--use-angle=swiftshader",
-                        "--window-size=1000,700",
-                        f"--virtual-time-budget={budget_ms}",
-                        f"--timeout={2 * budget_ms}",
-                        f"--screenshot={shot}",
-                        url,
-                    ],
-                    capture_output=True,
-                    timeout=60 + 2 * budget_ms / 1000,
-                    check=True,
-                )
+        profile = tempfile.mkdtemp(prefix="chromium-")
+        argv = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                "--no-first-run", "--disable-background-networking",
+                "--disable-component-update", "--disable-sync", f"--user-data-dir={profile}",
+                "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
+                "--window-size=1000,700", f"--virtual-time-budget={budget_ms}",
+                f"--timeout={2 * budget_ms}", f"--screenshot={shot}", url]  # fmt: skip
+        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                start_new_session=True)  # fmt: skip
+        try:
+            _, err = proc.communicate(timeout=60 + 2 * budget_ms / 1000)
+            if proc.returncode == 0:
                 return
-            except (subprocess.TimeoutExpired, subprocess.CalledProcessError) as exc:
-                errors.append(f"{type(exc).__name__}: {(exc.stderr or b'')[-300:]!r}")
+            errors.append(f"exit {proc.returncode}: {err[-300:]!r}")
+        except subprocess.TimeoutExpired:
+            errors.append("timed out")
+        finally:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            shutil.rmtree(profile, ignore_errors=True)
     pytest.fail("headless Chromium gave no screenshot: " + " | ".join(errors))
 
 
