@@ -48,3 +48,52 @@ def test_the_floor_holds_the_whole_path():
     assert floor_size(far) >= 7.5
     near = SimpleNamespace(base=np.zeros((2, 3)), p_e=np.zeros((2, 3)))
     assert floor_size(near) == 6.0
+
+
+def test_the_met_rate_is_on_zero_to_one_whatever_the_sweep_found():
+    from coordinator.sweep.grid import metric_norm
+
+    all_met = [np.ones((2, 2)), np.ones((2, 2))]
+    n = metric_norm("met (1 cm, 0.02 rad) rate", all_met, False)
+    assert (n.vmin, n.vmax) == (0.0, 1.0)
+    e = metric_norm("final xy error (mm)", [np.array([[0.1, 10.0]])], True)
+    assert (e.vmin, e.vmax) == (0.1, 10.0)
+
+
+def test_base_errors_puts_the_switch_in_its_legend_and_wraps_the_offline_heading(online):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from common.arm.factory import arm_from_scenario
+    from coordinator.figures.plots import _base_errors, _Run
+
+    sc, r = online
+    figs = []
+    run = _Run(r.trajectory, r.summary, r.summary.rendezvous.t_switch, arm_from_scenario(sc),
+               None, sc.online.b, None, sc)  # fmt: skip
+    _base_errors(plt, lambda fig, name: figs.append(fig), run)
+    labels = [t.get_text() for t in figs[0].axes[0].get_legend().get_texts()]
+    assert any(lb.startswith("switch t =") for lb in labels), labels
+    off = load_scenario("thesis-offline")
+    ro = simulate(off, "offline")
+    run = _Run(ro.trajectory, ro.summary, None, arm_from_scenario(off),
+               np.asarray(ro.summary.base.goal), None, None, off)  # fmt: skip
+    _base_errors(plt, lambda fig, name: figs.append(fig), run)
+    y = figs[1].axes[1].lines[0].get_ydata()
+    assert np.nanmax(np.abs(y)) <= np.pi + 1e-9  # wrapped, not unwrapped to −4.8 rad
+    plt.close("all")
+
+
+def test_a_car_is_drawn_with_four_wheels_over_its_wheelbase():
+    from common.sim.scene import Scene, gl_available  # noqa: F401
+
+    sc = load_scenario("thesis-offline")
+    car = Scene(sc, car=True).model
+    drive = Scene(sc).model
+    wheels = lambda m: sum(  # noqa: E731
+        1 for g in range(m.ngeom)
+        if m.geom_type[g] == 5 and m.geom_bodyid[g] == m.body("base").id  # cylinders on the body
+    )  # fmt: skip
+    assert wheels(car) == 4 and wheels(drive) == 0  # the drive's wheels are bodies of their own

@@ -142,6 +142,15 @@ def test_sweep_writes_its_table(tmp_path, capsys):
     assert "| online | centralized | kf | 200 | 0.3 |" in (tmp_path / "table.md").read_text()
 
 
+def test_sweep_no_plots_says_it_wrote_the_table_only(tmp_path, capsys):
+    code = main(["sweep", "--schemes", "online", "--modes", "centralized", "--delays-ms", "0",
+                 "--drops", "0", "--estimators", "none", "--seeds", "0", "--no-plots",
+                 "--out", str(tmp_path)])  # fmt: skip
+    out = capsys.readouterr().out
+    assert code == 0 and "; table in" in out and "heatmaps" not in out.splitlines()[-1]
+    assert not list(tmp_path.glob("heatmap_*.png"))
+
+
 def test_sweep_bad_arguments(capsys):
     assert main(["sweep", "--drops", "2"]) == 2
     assert main(["sweep", "--modes", "anarchic"]) == 2

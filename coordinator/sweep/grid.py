@@ -265,6 +265,17 @@ def _norm(grids: list, log: bool):
     return Normalize(lo, hi if hi > lo else lo + 1.0)
 
 
+def metric_norm(name: str, grids: list, log: bool):
+    """The colour scale of a metric across the panels: a rate on 0 to 1 whatever the
+    sweep found (100 % met is the same green on every sweep), the others from the values
+    (log for errors)."""
+    if name.startswith("met"):
+        from matplotlib.colors import Normalize
+
+        return Normalize(0.0, 1.0)
+    return _norm(grids, log)
+
+
 def _panel(ax, M, norm, cmap, delays, drops, missing: str) -> object:
     import matplotlib.pyplot as plt
 
@@ -310,12 +321,7 @@ def heatmaps(rows: list[dict], out: Path) -> list[str]:
                                 squeeze=False, layout="constrained")  # fmt: skip
         for j, (name, f, log, cmap) in enumerate(_METRICS):
             grids = [_grid(rows, (scheme, *c), f, delays, drops) for c in combos]
-            if name.startswith("met"):  # a rate: 0 to 1 on every sweep, 1 the same green
-                from matplotlib.colors import Normalize
-
-                norm = Normalize(0.0, 1.0)
-            else:
-                norm = _norm(grids, log)
+            norm = metric_norm(name, grids, log)
             for i, ((mode, est), M) in enumerate(zip(combos, grids, strict=True)):
                 missing = "never\nmet" if name.startswith("time") else "n/a"
                 im = _panel(axs[i, j], M, norm, cmap, delays, drops, missing)
