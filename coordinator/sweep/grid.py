@@ -104,7 +104,8 @@ def run_name(job: dict) -> str:
     )
 
 
-def _progress(done: int, total: int, t0: float, stream=sys.stderr) -> None:
+def _progress(done: int, total: int, t0: float, stream=None) -> None:
+    stream = stream if stream is not None else sys.stderr  # the current one, not an import's
     width = 30
     filled = int(width * done / total)
     rate = done / max(time.perf_counter() - t0, 1e-9)
