@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from common.config.schema import SCHEMA
+from common.config.schema import schema_keys
 from coordinator.cli import main
 
 NUMERIC = ("float", "int", "floats", "ints", "vec3s", "mount")
@@ -21,17 +21,7 @@ EXTREMES = ["0", "-0.0", "1e308", "-1e308", "nan", "inf", "-inf", "1e-300", "-1e
             "1" + "0" * 30, "-" + "1" + "0" * 30, "9223372036854775807", "'pi/0'", "'-pi/0'"]  # fmt: skip
 
 
-def _keys(schema: dict, prefix: str = "") -> list:
-    out = []
-    for name, f in schema.items():
-        if isinstance(f, dict):
-            out += _keys(f, f"{prefix}{name}.")
-        elif f.kind in NUMERIC:
-            out.append((f"{prefix}{name}", f))
-    return out
-
-
-KEYS = _keys(SCHEMA)
+KEYS = [(name, f) for name, f in schema_keys() if f.kind in NUMERIC]
 
 
 def _literal(field, x: str) -> str:

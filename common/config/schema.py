@@ -24,7 +24,7 @@ from common.core.registry import (
 )
 from common.net.faults import fault_parameters
 
-__all__ = ["INT_LIMIT", "LIMIT", "MAX_STEPS", "SCHEMA", "SEED_LIMIT", "Field"]
+__all__ = ["INT_LIMIT", "LIMIT", "MAX_STEPS", "SCHEMA", "SEED_LIMIT", "Field", "schema_keys"]
 
 
 @dataclass(frozen=True)
@@ -390,3 +390,13 @@ SCHEMA: dict = {
         ),
     },
 }
+
+
+def schema_keys(schema: dict | None = None, prefix: str = ""):
+    """Every key of the schema (default :data:`SCHEMA`) as ``(dotted.key, Field)``, in
+    the schema's order."""
+    for key, spec in (SCHEMA if schema is None else schema).items():
+        if isinstance(spec, dict):
+            yield from schema_keys(spec, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", spec

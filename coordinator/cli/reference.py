@@ -44,17 +44,9 @@ def cli_page() -> str:
     return "\n".join(out) + "\n"
 
 
-def _walk(schema: dict, prefix: str = ""):
-    for key, spec in schema.items():
-        if isinstance(spec, dict):
-            yield from _walk(spec, f"{prefix}{key}.")
-        else:
-            yield f"{prefix}{key}", spec
-
-
 def keys_page() -> str:
     """Every scenario key: type, default, bounds or choices, meaning."""
-    from common.config.schema import SCHEMA
+    from common.config.schema import schema_keys
     from coordinator.cli.scenarios import bounds_of
 
     out = ["# Scenario keys", "",
@@ -63,7 +55,7 @@ def keys_page() -> str:
            "chosen: [scenarios.md](scenarios.md).", "",
            "| key | type | default | accepts | meaning |",
            "| --- | --- | --- | --- | --- |"]  # fmt: skip
-    for key, f in _walk(SCHEMA):
+    for key, f in schema_keys():
         accepts = " \\| ".join(f.choices) if f.choices else bounds_of(f).strip() or "—"
         doc = f.doc.replace("|", "\\|")
         default = repr(f.default).replace("|", "\\|")

@@ -26,14 +26,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _walk(schema, prefix=""):
-    for key, spec in schema.items():
-        if isinstance(spec, dict):
-            yield from _walk(spec, f"{prefix}{key}.")
-        else:
-            yield f"{prefix}{key}", spec
-
-
 def bounds_of(spec) -> str:
     """The range a numeric key accepts (every number is bounded: LIMIT by default)."""
     from common.config.schema import INT_LIMIT, LIMIT
@@ -43,9 +35,9 @@ def bounds_of(spec) -> str:
     top = spec.maximum if spec.maximum is not None else (
         INT_LIMIT if spec.kind in ("int", "ints") else LIMIT)  # fmt: skip
     if spec.kind in ("float", "int"):
-        low = "-" if spec.minimum is None else ("(" if spec.exclusive_minimum else "[")
-        lo = f"{-top:g}" if spec.minimum is None else f"{spec.minimum:g}"
-        return f" [{lo}, {top:g}]" if low in "-[" else f" ({lo}, {top:g}]"
+        if spec.minimum is None:
+            return f" [{-top:g}, {top:g}]"
+        return f" {'(' if spec.exclusive_minimum else '['}{spec.minimum:g}, {top:g}]"
     return f" [each within ±{top:g}]"
 
 
@@ -72,12 +64,13 @@ def _write(name: str, dest: str, force: bool) -> int:
 
 
 def run(args) -> int:
-    from common.config.scenario import SCHEMA, list_scenarios, load_scenario, scenario_dir
+    from common.config.scenario import list_scenarios, load_scenario, scenario_dir
+    from common.config.schema import schema_keys
 
     if args.write:
         return _write(*args.write, args.force)
     if args.keys:
-        rows = list(_walk(SCHEMA))
+        rows = list(schema_keys())
         width = max(len(k) for k, _ in rows)
         for key, spec in rows:
             choices = f" ({' | '.join(spec.choices)})" if spec.choices else ""
