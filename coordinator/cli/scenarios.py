@@ -8,7 +8,7 @@ __all__ = ["register"]
 def register(sub) -> None:
     p = sub.add_parser(
         "scenarios",
-        help="list the shipped scenarios",
+        help="list the shipped scenarios or their keys, or copy one as a template",
         description="List the scenarios shipped with the package (use with --scenario NAME) "
         "and the folder they are in, or with --keys every scenario key with its type, default, "
         "bounds and meaning, or with --write NAME FILE copy a shipped scenario to FILE as the "
