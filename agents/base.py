@@ -15,7 +15,7 @@ def make_adapter(sc, args) -> BaseAdapter:
     """The vehicle of the scenario (``sim.plant``: kinematic or its MuJoCo physics),
     starting at ``base.start``; its driver enforces the ``[safety]`` limits whatever it
     is told."""
-    return BaseAdapter(make_base_plant(sc))
+    return BaseAdapter(make_base_plant(sc, getattr(args, "base", None)))
 
 
 def main(argv=None) -> int:

@@ -7,9 +7,10 @@ import argparse
 import sys
 
 from agents.runtime import Agent, AgentOptions
+from common.base import names as base_models
 from common.control.laws import names as arm_law_names
 from common.core.keys import Keys
-from common.core.registry import BASE_MODELS, CLOCKS, PLANNERS, SCHEMES, VARIANTS
+from common.core.registry import CLOCKS, PLANNERS, SCHEMES, VARIANTS
 
 __all__ = ["agent_parser", "main"]
 
@@ -41,7 +42,7 @@ def agent_parser(role: str) -> argparse.ArgumentParser:
     if role == "base":
         p.add_argument(
             "--base",
-            choices=BASE_MODELS,
+            choices=base_models(),
             help="vehicle model (default: base.model); all are driven through (v, ω)",
         )
     p.add_argument(

@@ -17,7 +17,7 @@ from common.base.control import (
     sincos_over,
     unwrap_near,
 )
-from common.base.models import car_step, diff_drive_wheels, unicycle_from_wheels, unicycle_step
+from common.base.kinematics import car_step, diff_drive_wheels, unicycle_from_wheels, unicycle_step
 from common.control.arm_laws import law_redundancy, law_task_space, law_z_nullspace
 from common.planning.approach import ApproachProfile
 from tests.conftest import Q_THESIS

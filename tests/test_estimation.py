@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from common.base.models import unicycle_step
+from common.base.kinematics import unicycle_step
 from common.control.estimation import ConstantVelocityKF, HoldLast, IntegratorKF, UnicycleEKF
 
 DT = 0.01

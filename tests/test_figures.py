@@ -90,7 +90,7 @@ def test_a_car_is_drawn_with_four_wheels_over_its_wheelbase():
     from common.sim.scene import Scene, gl_available  # noqa: F401
 
     sc = load_scenario("thesis-offline")
-    car = Scene(sc, car=True).model
+    car = Scene(sc, body="car").model
     drive = Scene(sc).model
     wheels = lambda m: sum(  # noqa: E731
         1 for g in range(m.ngeom)

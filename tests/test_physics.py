@@ -14,7 +14,7 @@ import pytest
 pytest.importorskip("mujoco", reason="mujoco simulates the physics plant")
 
 from common.arm.factory import arm_from_scenario
-from common.base.models import unicycle_step
+from common.base.kinematics import unicycle_step
 from common.config.scenario import load_scenario
 from common.sim.physics import MujocoArm, MujocoBase
 from common.sim.simulate import simulate

@@ -11,6 +11,7 @@ import sys
 import textwrap
 
 import numpy as np
+import pytest
 
 from common.control import laws
 
@@ -61,37 +62,45 @@ def test_the_arm_laws_are_one_table_read_everywhere():
         assert law.name == name and isinstance(law, laws.ArmLaw)
 
 
+def _plugin(tmp_path, name: str, code: str, group: str, entry: str) -> dict:
+    """A package ``name`` on a path of its own, offering ``entry`` (``choice = module:obj``)
+    in the entry-point group ``group``; the environment of a process that sees it."""
+    root = tmp_path / "site"
+    (root / name).mkdir(parents=True)
+    (root / name / "__init__.py").write_text(textwrap.dedent(code))
+    dist = root / f"{name}-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text(f"[{group}]\n{entry}\n")
+    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), *sys.path])}
+
+
+def _cli(env, *argv):
+    return subprocess.run([sys.executable, "-m", "coordinator.cli", *argv],
+                          capture_output=True, text=True, timeout=300, env=env)  # fmt: skip
+
+
+def _run_json(env, tmp_path, tag: str, *argv) -> dict:
+    p = _cli(env, *argv, "--no-plots", "--json", "--out", str(tmp_path / tag))
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout)
+
+
 def test_a_law_is_one_file_and_one_registration_also_from_outside(tmp_path):
     """A package on the path with an entry point in ``rendezvous.arm_laws``: its law is
     a choice of the command line and the scenario, and runs."""
-    pkg = tmp_path / "slowlaw"
-    pkg.mkdir()
-    (pkg / "__init__.py").write_text(textwrap.dedent(PLUGIN))
-    dist = tmp_path / "slowlaw-0.1.dist-info"
-    dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: slowlaw\nVersion: 0.1\n")
-    (dist / "entry_points.txt").write_text(
-        "[rendezvous.arm_laws]\nz-nullspace-slow = slowlaw:SlowNullspace\n"
-    )
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
-
-    def cli(*argv):
-        return subprocess.run([sys.executable, "-m", "coordinator.cli", *argv],
-                              capture_output=True, text=True, timeout=180, env=env)  # fmt: skip
-
-    assert "z-nullspace-slow" in cli("scenarios", "--keys").stdout
+    env = _plugin(tmp_path, "slowlaw", PLUGIN, "rendezvous.arm_laws",
+                  "z-nullspace-slow = slowlaw:SlowNullspace")  # fmt: skip
+    assert "z-nullspace-slow" in _cli(env, "scenarios", "--keys").stdout
     out = {}
     for law in ("z-nullspace", "z-nullspace-slow"):
-        p = cli("simulate", "offline", "--arm-law", law, "--no-plots", "--json",
-                "--out", str(tmp_path / law))  # fmt: skip
-        assert p.returncode == 0, p.stderr
-        out[law] = json.loads(p.stdout)
+        out[law] = _run_json(env, tmp_path, law, "simulate", "offline", "--arm-law", law)
         assert out[law]["arm_law"] == law
     a = np.load(tmp_path / "z-nullspace" / "trajectory.npz")["q"]
     b = np.load(tmp_path / "z-nullspace-slow" / "trajectory.npz")["q"]
     assert not np.array_equal(a, b)  # its own law ran, and it still meets
     assert abs(out["z-nullspace-slow"]["arm"]["z_error"]) < 1e-3
-    p = cli("simulate", "offline", "--arm-law", "no-such-law", "--no-plots")
+    p = _cli(env, "simulate", "offline", "--arm-law", "no-such-law", "--no-plots")
     assert p.returncode == 2 and "z-nullspace-slow" in p.stderr  # named among the choices
 
 
@@ -140,12 +149,203 @@ def test_a_fault_parameter_is_declared_once():
 
 
 def test_the_sensing_modes_are_one_table_read_everywhere():
+    from agents.main import agent_parser
     from common.config.schema import SCHEMA
-    from common.core.registry import SENSING
     from common.perception.sensing import TABLE, names
     from coordinator.cli import build_parser
 
-    assert names() == SENSING == SCHEMA["network"]["sensing"].choices
-    assert _choices(build_parser(), "sensing", "simulate") == SENSING
+    assert names() == ("network", "camera") == SCHEMA["network"]["sensing"].choices
+    assert _choices(build_parser(), "sensing", "simulate") == names()
     for name, mode in TABLE.items():
         assert mode.name == name and mode.arm_stream in ("ee_state", "arm_world")
+    assert "sensing" not in {a.dest for a in agent_parser("base")._actions}  # the scenario's
+
+
+def test_the_base_models_are_one_table_read_everywhere():
+    from agents.main import agent_parser
+    from common import base
+    from common.config.schema import SCHEMA
+    from coordinator.cli import build_parser
+
+    assert base.names() == ("unicycle", "diff-drive", "car") == SCHEMA["base"]["model"].choices
+    for command in ("simulate", "run"):
+        assert _choices(build_parser(), "base", command) == base.names()
+    assert _choices(agent_parser("base"), "base") == base.names()
+    for name, model in base.TABLE.items():
+        assert model.name == name and isinstance(model, base.BaseModel)
+        assert model.body in ("diff-drive", "car")
+
+
+def test_what_a_base_model_cannot_do_is_refused_by_its_table():
+    """The online scheme, the physics plant and the compiled path ask the model."""
+    from common.config.scenario import load_scenario
+    from common.control.setup import setup
+    from common.core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="online scheme drives a unicycle or diff-drive"):
+        setup(load_scenario("thesis-online"), "online", base_model="car")
+    sc = load_scenario("thesis-offline", overrides=['sim.plant="mujoco"'])
+    with pytest.raises(ConfigError, match="mujoco models a differential drive, not a car"):
+        setup(sc, "offline", base_model="car")
+    from common.compiled.fastsim import applies
+
+    st = setup(load_scenario("thesis-offline", overrides=["sim.compiled=true"]), "offline",
+               base_model="car")  # fmt: skip
+    assert "base model car" in applies(st)
+
+
+BASE_PLUGIN = '''
+"""A base of a third party: the unicycle integrated exactly (along the arc), not by the
+thesis's midpoint rule."""
+
+import math
+
+from common.base import BaseModel
+from common.base.unicycle import PoseRegulator
+
+
+class ArcUnicycle(BaseModel):
+    name = "arc-unicycle"
+    order = 10
+    online = True
+
+    def step(self, sc, pose, v, w, steer, dt):
+        x, y, th = pose
+        if abs(w) < 1e-9:
+            return x + v * math.cos(th) * dt, y + v * math.sin(th) * dt, th
+        return (x + v / w * (math.sin(th + w * dt) - math.sin(th)),
+                y - v / w * (math.cos(th + w * dt) - math.cos(th)), th + w * dt)
+
+    def offline_controller(self, sc, gains, goal):
+        return PoseRegulator(gains, goal)
+'''
+
+
+def test_a_base_model_is_one_file_and_one_registration_also_from_outside(tmp_path):
+    """A model from an entry point in ``rendezvous.base_models``: a choice of the scenario
+    and the command line, integrated by its own plant step in one process and in the
+    base agent, driven by its own controller, refused where it declares it cannot go."""
+    env = _plugin(tmp_path, "arcbase", BASE_PLUGIN, "rendezvous.base_models",
+                  "arc-unicycle = arcbase:ArcUnicycle")  # fmt: skip
+    assert "arc-unicycle" in _cli(env, "scenarios", "--keys").stdout
+    _run_json(env, tmp_path, "mid", "simulate", "offline")
+    arc = _run_json(env, tmp_path, "arc", "simulate", "offline", "--base", "arc-unicycle")
+    assert arc["base_model"] == "arc-unicycle" and arc["rendezvous"]["success"]
+    a = np.load(tmp_path / "mid" / "trajectory.npz")["base"]
+    b = np.load(tmp_path / "arc" / "trajectory.npz")["base"]
+    assert 0 < np.abs(a - b).max() < 1e-3  # its own integration ran: close, not the same
+    dist = _run_json(env, tmp_path, "dist", "run", "offline", "--base", "arc-unicycle")
+    c = np.load(tmp_path / "dist" / "trajectory.npz")["base"]
+    assert dist["base_model"] == "arc-unicycle"
+    np.testing.assert_array_equal(b, c)  # the base agent's plant is the same model
+    p = _cli(env, "simulate", "offline", "--base", "no-such-base", "--no-plots")
+    assert p.returncode == 2 and "arc-unicycle" in p.stderr
+    p = _cli(env, "simulate", "offline", "--base", "arc-unicycle", "--plant", "mujoco",
+             "--no-plots")  # fmt: skip
+    assert p.returncode == 2 and "not a arc-unicycle" in p.stderr
+
+
+FAULT_PLUGIN = '''
+"""A fault of a third party: an outage of the link during a window of time."""
+
+from common.net.faults import FaultModel, param
+
+
+class Outage(FaultModel):
+    name = "outage"
+    order = 10
+    params = (
+        param("outage_start", 0.0, "when the outage begins (s)", "seconds"),
+        param("outage_length", 0.0, "how long the link is down (s); 0: never",
+              "seconds", flag=("outage-s", 1.0, "link outage length (faults.outage_length)")),
+    )
+    switches = ("outage_length",)
+
+    def copies(self, spec, state, rng, n, t_sent, stats):
+        start = spec.outage_start
+        return 0 if start <= t_sent < start + spec.outage_length - 1e-9 else n
+'''
+
+
+def test_a_fault_model_is_one_file_and_one_registration_also_from_outside(tmp_path):
+    """A model from an entry point in ``rendezvous.fault_models``: its parameters are
+    scenario keys, per-link overrides and a flag, and it acts on the links it is put on
+    — on nothing else, and on each exactly in its window."""
+    env = _plugin(tmp_path, "outage", FAULT_PLUGIN, "rendezvous.fault_models",
+                  "outage = outage:Outage")  # fmt: skip
+    keys = _cli(env, "scenarios", "--keys").stdout
+    assert "faults.outage_start" in keys and "faults.outage_length" in keys
+    assert "--outage-s" in _cli(env, "simulate", "--help").stdout
+    out = _run_json(env, tmp_path, "out", "simulate", "online", "--mode", "decentralized",
+                    "--link", "ee_state:outage_length=2", "--set", "faults.outage_start=5")  # fmt: skip
+    links = out["network"]["links"]
+    assert links["ee_state"]["dropped"] == 200  # 2 s of 100 Hz messages, sent in [5, 7)
+    assert links["base_phase"]["dropped"] == 0
+    assert links["ee_state"]["delivered"] == links["ee_state"]["offered"] - 200
+    whole = _run_json(env, tmp_path, "whole", "simulate", "online", "--mode", "decentralized",
+                      "--outage-s", "1")  # fmt: skip
+    assert all(s["dropped"] == 100 for s in whole["network"]["links"].values())
+    p = _cli(env, "simulate", "online", "--set", "faults.outage_length=-1", "--no-plots")
+    assert p.returncode == 2 and "faults.outage_length" in p.stderr
+
+
+SENSING_PLUGIN = '''
+"""A sensing mode of a third party: a motion-capture system that measures the end
+effector's pose at camera.fps with 1 mm of noise, after camera.latency — through the
+camera's filter (its view), with no rendering."""
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from common.perception.sensing import SensingMode
+
+
+class Mocap:
+    def __init__(self, sc, dt):
+        self.period = max(1, round(1.0 / (sc.camera.fps * dt)))
+        self.rng = np.random.default_rng(sc.network.seed)
+        self.frames = []
+
+    def due(self, tick):
+        return tick % self.period == 0
+
+    def capture(self, tick, t, q, pose, truth_p, truth_a, view):
+        p = np.asarray(truth_p) + self.rng.normal(0.0, 1e-3, 3)
+        self.frames.append((t, "mocap", True, [], float(np.linalg.norm(p - truth_p)), 0.0, 0.0))
+        view.offer(t, SimpleNamespace(p=p, centres=p, a=np.asarray(truth_a)), 0.0)
+
+    def report(self, view):
+        return {"frames": len(self.frames), **view.counts}
+
+
+class MocapSensing(SensingMode):
+    name = "mocap"
+    order = 10
+    decentralized_online_only = True
+    arm_stream = "arm_world"
+
+    def base_sensor(self, sc, dt):
+        from common.perception.camera_view import CameraEEView
+
+        return Mocap(sc, dt), CameraEEView(sc, dt)
+'''
+
+
+def test_a_sensing_mode_is_one_file_and_one_registration_also_from_outside(tmp_path):
+    """A mode from an entry point in ``rendezvous.sensing_modes``: a choice of the
+    scenario and the command line, refused outside the decentralized online scheme, and
+    the base's only source of the end effector, in one process and in the agents."""
+    env = _plugin(tmp_path, "mocap", SENSING_PLUGIN, "rendezvous.sensing_modes",
+                  "mocap = mocap:MocapSensing")  # fmt: skip
+    assert "mocap" in _cli(env, "scenarios", "--keys").stdout
+    argv = ("online", "--variant", "improved", "--mode", "decentralized", "--sensing", "mocap")
+    one = _run_json(env, tmp_path, "one", "simulate", *argv)
+    assert one["rendezvous"]["success"], one["rendezvous"]
+    cam = one["network"]["camera"]
+    assert cam["frames"] == 1000 and cam["fixes"] > 990  # every 3rd tick of 3000 (30 fps)
+    assert "ee_state" not in one["network"]["links"]  # nothing of the arm heard
+    dist = _run_json(env, tmp_path, "dist", "run", *argv)
+    assert dist["rendezvous"]["success"]
+    p = _cli(env, "simulate", "offline", "--sensing", "mocap", "--no-plots")
+    assert p.returncode == 2 and "decentralized online" in p.stderr

@@ -7,7 +7,6 @@ from pathlib import Path
 from common.arm.model import ArmModel, Mount
 from common.arm.objectives import OBJECTIVES, Objective, make_objective
 from common.arm.task import TaskTarget
-from common.config.scenario import Scenario
 from common.core.errors import ConfigError, ModelError
 from common.planning.plan import (
     GlobalParams,
@@ -29,7 +28,7 @@ def mount_of(value) -> Mount:
     return Mount.from_rpy_xyz(value["rpy"], value["xyz"])
 
 
-def arm_from_scenario(sc: Scenario, base_dir: Path | None = None) -> ArmModel:
+def arm_from_scenario(sc, base_dir: Path | None = None) -> ArmModel:
     """The arm of a scenario (``arm.urdf`` relative paths resolve against ``base_dir``)."""
     a = sc.arm
     urdf = None
@@ -50,7 +49,7 @@ def arm_from_scenario(sc: Scenario, base_dir: Path | None = None) -> ArmModel:
     return arm
 
 
-def objective_from_scenario(sc: Scenario) -> Objective:
+def objective_from_scenario(sc) -> Objective:
     """The scenario's objective: its class from the table ``OBJECTIVES``, which reads its
     own parameters from ``[objective]`` (``scenario_params``)."""
     o = sc.objective
@@ -60,7 +59,7 @@ def objective_from_scenario(sc: Scenario) -> Objective:
     return make_objective(o.kind, gradient=o.gradient, fd_step=o.fd_step, **kw)
 
 
-def _local(method: str, sc: Scenario, arm, objective, stop: Termination, kernel=None) -> PlanResult:
+def _local(method: str, sc, arm, objective, stop: Termination, kernel=None) -> PlanResult:
     target = TaskTarget.from_scenario(sc)
     if method == "redundancy":
         params = RedundancyParams.from_scenario(sc)
@@ -73,7 +72,7 @@ def _local(method: str, sc: Scenario, arm, objective, stop: Termination, kernel=
 
 
 def plan_from_scenario(
-    sc: Scenario,
+    sc,
     arm: ArmModel | None = None,
     objective: Objective | None = None,
     method: str | None = None,

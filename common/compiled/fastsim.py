@@ -40,8 +40,10 @@ def applies(st) -> str | None:
         return "a network in the loop runs the numpy path"
     if sc.sim.plant != "kinematic":
         return "the physics plant runs the numpy path"
-    if st.base_model not in ("unicycle", "diff-drive"):
-        return f"base model {st.base_model}"
+    from common.base import base_model
+
+    if not base_model(st.base_model).compiled:
+        return f"base model {st.base_model} (the kernel runs the unicycle's kinematics)"
     if st.limits_mode not in ("none", "clamp"):
         return f"joint limits {st.limits_mode}"
     return _arm_declines(st.arm, st.objective, exact=st.online)
@@ -197,7 +199,7 @@ def run(st, rec, arm_limits) -> bool:
         code, arrived = _RUN["offline"](*args, _offline_target(st), out)
         if code != 0:
             return False
-        ctl.arrived = bool(arrived)
+        ctl.base_ctl.arrived = bool(arrived)
         _finish(st, rec, phase)
         return True
     code, k_switch, hx, hy, theta_d = _RUN["online"](*args, out)

@@ -7,9 +7,9 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from common.base import names as base_models
 from common.control.laws import names as arm_law_names
 from common.core.registry import (
-    BASE_MODELS,
     ESTIMATORS,
     GRADIENTS,
     JOINT_LIMITS,
@@ -19,10 +19,10 @@ from common.core.registry import (
     OBJECTIVE_KINDS,
     PLANNERS,
     PLANTS,
-    SENSING,
     TERMINATIONS,
 )
 from common.net.faults import fault_parameters
+from common.perception.sensing import names as sensing_modes
 
 __all__ = ["INT_LIMIT", "LIMIT", "MAX_STEPS", "SCHEMA", "SEED_LIMIT", "Field", "schema_keys"]
 
@@ -191,7 +191,7 @@ SCHEMA: dict = {
         "K_q": F("float", 20.0, "law 4 joint tracking gain (1/s)", **NONNEG),
     },
     "base": {
-        "model": F("str", "unicycle", "vehicle model", choices=BASE_MODELS),
+        "model": F("str", "unicycle", "vehicle model", choices=base_models()),
         "start": F(
             "floats",
             [2.3, -2.3, 0.6],
@@ -322,7 +322,7 @@ SCHEMA: dict = {
             "decentralized online: how the base learns of the end effector — network (the "
             "arm's messages) or camera (its own cameras and the marker cube; nothing from "
             "the arm)",
-            choices=SENSING,
+            choices=sensing_modes(),
         ),
         "mode": F(
             "str",

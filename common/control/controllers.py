@@ -20,14 +20,8 @@ from common.arm.factory import plan_from_scenario
 from common.arm.model import ArmModel
 from common.arm.objectives import Objective
 from common.arm.task import TaskTarget, task_state, wrap_angle
-from common.base.control import (
-    CarParking,
-    io_linearisation,
-    pose_regulation,
-    rotate_in_place,
-    unwrap_near,
-)
-from common.config.scenario import Scenario
+from common.base import base_model
+from common.base.control import io_linearisation, rotate_in_place, unwrap_near
 from common.control.arm_laws import law_redundancy, law_task_space
 from common.control.laws import LawInput, arm_law
 from common.core.errors import ConfigError
@@ -84,7 +78,7 @@ class OfflineGains:
     arrive_heading: float = 0.005
 
     @classmethod
-    def from_scenario(cls, sc: Scenario) -> OfflineGains:
+    def from_scenario(cls, sc) -> OfflineGains:
         ac, bc = sc.arm_control, sc.base_control
         return cls(
             sc.task.phi_d, tuple(ac.task_K), ac.task_damping, ac.k_z, ac.k_q, tuple(ac.K),
@@ -112,7 +106,7 @@ class OnlineGains:
     omega_max: float
 
     @classmethod
-    def from_scenario(cls, sc: Scenario) -> OnlineGains:
+    def from_scenario(cls, sc) -> OnlineGains:
         on, ac, bc = sc.online, sc.arm_control, sc.base_control
         return cls(
             sc.task.phi_d, (on.k_z, on.k_o), on.k_H, on.b, on.k_y, on.k_theta, on.r_min,
@@ -121,23 +115,41 @@ class OnlineGains:
         )  # fmt: skip
 
 
-def _profile(sc: Scenario, arm: ArmModel, n_steps: int, dt: float):
-    """The approach profile ``zd(t), żd(t)`` sampled at every tick."""
+def approach_profile(sc, arm: ArmModel):
+    """The approach profile of the scenario's run, sampled at every tick.
+
+    Returns:
+        ``(zd, żd)``: arrays of ``round(sim.duration / sim.dt) + 1`` heights (m) and
+        rates (m/s), from the arm's start height to ``task.z_f``.
+    """
+    dt = sc.sim.dt
     z_in = task_state(arm, arm.q0).z
     ap = sc.approach
-    return ApproachProfile.make(z_in, sc.task.z_f, ap.lift, ap.T).sample(n_steps, dt)
+    return ApproachProfile.make(z_in, sc.task.z_f, ap.lift, ap.T).sample(
+        round(sc.sim.duration / dt), dt
+    )
 
 
 def plan_offline(
-    sc: Scenario, arm: ArmModel, objective: Objective, law: str, planner: str
+    sc, arm: ArmModel, objective: Objective, law: str, planner: str, profile=None
 ) -> PlanResult:
-    """The offline scheme's plan for arm law ``law``: laws that replay the planner (3
-    and 4) get the redundancy planner run in time with zd(t) and α = dt; the others the
-    plan of ``planner``."""
+    """The offline scheme's plan for arm law ``law``.
+
+    Laws that replay the planner (3 and 4) get the redundancy planner run in time with
+    zd(t) and α = dt; the others the plan of ``planner``.
+
+    Args:
+        sc: the scenario; arm: the arm; objective: the objective H.
+        law: the arm law's name; planner: the meeting-point planner's name.
+        profile: ``(zd, żd)`` from :func:`approach_profile`, when the caller has it.
+
+    Returns:
+        The :class:`~common.planning.plan.PlanResult` (``q_f``, ``p_f``, ``base_goal``).
+    """
     if arm_law(law).replays_plan:
         dt = sc.sim.dt
         n_steps = round(sc.sim.duration / dt)
-        zd, zdd = _profile(sc, arm, n_steps, dt)
+        zd, zdd = profile or approach_profile(sc, arm)
         ac = sc.arm_control
         params = RedundancyParams.from_scenario(sc).replace(
             K=tuple(ac.K), k_H=ac.k_H, alpha=dt, steps=n_steps
@@ -159,33 +171,40 @@ class OfflineController:
     t_switch = None  # the offline scheme has no phase switch
 
     def __init__(
-        self, sc: Scenario, arm: ArmModel, objective: Objective, law: str, plan: PlanResult,
-        base: str,
+        self, sc, arm: ArmModel, objective: Objective, law: str, plan: PlanResult,
+        base: str, profile=None,
     ):  # fmt: skip
-        """``plan``: the meeting point and, for laws that replay it, the run to follow
-        (:func:`plan_offline` makes it); the controller does not plan."""
-        self.law_obj = arm_law(law)  # a ConfigError naming the choices when unknown
+        """Args:
+            sc: the scenario.
+            arm: the arm model.
+            objective: the objective H the laws optimise.
+            law: the arm law's name (:mod:`common.control.laws`).
+            plan: the meeting point and, for laws that replay it, the run to follow
+                (:func:`plan_offline` makes it); the controller does not plan.
+            base: the base model's name (:mod:`common.base`).
+            profile: the approach profile ``(zd, żd)`` per tick (m, m/s) when the caller
+                has it already (:func:`approach_profile`).
+
+        Raises:
+            ConfigError: an unknown law or base model (the message names the choices).
+        """
+        self.law_obj = arm_law(law)
         self.arm, self.objective, self.law = arm, objective, law
         self.dt = sc.sim.dt
         self.n_steps = round(sc.sim.duration / self.dt)
-        self.zd, self.zdd = _profile(sc, arm, self.n_steps, self.dt)
+        self.zd, self.zdd = profile or approach_profile(sc, arm)
         self.plan: PlanResult = plan
         self.qa_f = self.plan.q_f[arm.idx]
-        self.atan_prev = 0.0
         self.gains = OfflineGains.from_scenario(sc)
-        bc = sc.base_control
-        self._car = (bc.car_speed, bc.car_k, bc.car_eps, sc.base.wheelbase, bc.car_steer_max,
-                     bc.car_redecide)  # fmt: skip
-        self.car: CarParking | None = None
-        self.arrived = False
         self.base_model = base
-        self.set_goal(self.plan.base_goal)
+        self.goal = np.asarray(self.plan.base_goal, dtype=float)
+        self.base_ctl = base_model(base).offline_controller(sc, self.gains, self.goal)
 
     def set_goal(self, goal) -> None:
-        """The base's goal pose (from the plan, or from the meeting-point queryable)."""
+        """The base's goal pose ``(x m, y m, θ rad)`` (from the plan, or from the
+        meeting-point queryable)."""
         self.goal = np.asarray(goal, dtype=float)
-        if self.base_model == "car":
-            self.car = CarParking(self.goal, *self._car)
+        self.base_ctl.set_goal(self.goal)
 
     def arm_step(self, i: int, q: np.ndarray, ts=None):
         """The arm's law at tick ``i``: ``(full q̇, H or None)``."""
@@ -200,22 +219,9 @@ class OfflineController:
         return qdot, H
 
     def base_step(self, pose) -> tuple[float, float, int, float]:
-        """The base's controller: ``(v, ω, phase, steering)``."""
-        p = self.gains
-        if self.car is not None:
-            u1, psi = self.car.step(pose, self.dt)
-            u1 = _clip(u1, p.v_max)
-            return u1, u1 * math.tan(psi) / p.wheelbase, self.car.phase, psi
-        if self.arrived or (p.arrive_xy > 0.0 and self._at_goal(pose)):
-            self.arrived = True  # latched: the polar law is singular at the goal
-            return 0.0, 0.0, 1, 0.0
-        v, w, self.atan_prev = pose_regulation(pose, self.goal, p.k, self.atan_prev)
-        return v, _clip(w, p.omega_max), 1, 0.0  # the thesis's offline code saturates ω only
-
-    def _at_goal(self, pose) -> bool:
-        p = self.gains
-        near = math.hypot(pose[0] - self.goal[0], pose[1] - self.goal[1]) < p.arrive_xy
-        return near and abs(wrap_angle(pose[2] - self.goal[2])) < p.arrive_heading
+        """The base model's controller (:meth:`~common.base.model.BaseModel.offline_controller`):
+        ``(v m/s, ω rad/s, phase, steering rad)``."""
+        return self.base_ctl.step(pose, self.dt)
 
     def step(self, i: int, q: np.ndarray, pose, ts=None) -> Command:
         """Both commands at tick ``i`` from the arm's ``q`` and the base's pose
@@ -264,7 +270,7 @@ class OnlineController:
     :class:`EndEffectorInfo`); :meth:`step` runs both as the central unit does.
     """
 
-    def __init__(self, sc: Scenario, arm: ArmModel, objective: Objective, variant: str):
+    def __init__(self, sc, arm: ArmModel, objective: Objective, variant: str):
         if variant not in VARIANTS:
             raise ConfigError(
                 f"online variant must be one of {', '.join(VARIANTS)}; got {variant!r}"
@@ -273,7 +279,7 @@ class OnlineController:
         self.improved = variant == "improved"
         self.dt = sc.sim.dt
         self.n_steps = round(sc.sim.duration / self.dt)
-        self.zd, self.zdd = _profile(sc, arm, self.n_steps, self.dt)
+        self.zd, self.zdd = approach_profile(sc, arm)
         self.theta_d_prev = 0.0
         self.switched = False
         self.t_switch: float | None = None

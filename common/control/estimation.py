@@ -28,7 +28,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter
 
 from common.arm.task import wrap_angle
-from common.base.models import unicycle_step
+from common.base.kinematics import unicycle_step
 from common.core.errors import ConfigError
 
 __all__ = [

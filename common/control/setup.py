@@ -9,7 +9,12 @@ from common.arm.factory import arm_from_scenario, objective_from_scenario
 from common.arm.model import ArmModel
 from common.arm.objectives import JointLimitBarrier, Objective
 from common.config.scenario import Scenario
-from common.control.controllers import OfflineController, OnlineController, plan_offline
+from common.control.controllers import (
+    OfflineController,
+    OnlineController,
+    approach_profile,
+    plan_offline,
+)
 from common.control.spec import RunSpec
 from common.core.errors import ConfigError
 from common.core.registry import JOINT_LIMITS
@@ -94,8 +99,9 @@ def setup(
     # a null-space barrier cannot override the task: "barrier" clamps in the plant too
     limits = (arm.lower_full, arm.upper_full) if limits_mode != "none" else None
     if spec.scheme == "offline":
-        plan = plan_offline(sc, arm, objective, spec.arm_law, spec.planner)
-        ctl = OfflineController(sc, arm, objective, spec.arm_law, plan, spec.base_model)
+        profile = approach_profile(sc, arm)  # once, for the plan and the controller
+        plan = plan_offline(sc, arm, objective, spec.arm_law, spec.planner, profile)
+        ctl = OfflineController(sc, arm, objective, spec.arm_law, plan, spec.base_model, profile)
     else:
         ctl = OnlineController(sc, arm, objective, spec.variant)
         ctl.gains = sensing_mode(spec.sensing).adjust_gains(sc, ctl.gains)

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from common.core.errors import ConfigError
-from common.core.registry import BASE_MODELS, PLANNERS, SCHEMES, VARIANTS
+from common.core.registry import PLANNERS, SCHEMES, VARIANTS
 
 __all__ = ["RunSpec"]
 
@@ -19,7 +19,7 @@ class RunSpec:
         scheme: ``offline`` (a meeting point planned in advance) or ``online``.
         arm_law: the offline arm law (a name of :mod:`common.control.laws`); online the
             scheme's own law, ``redundancy`` (4.46).
-        base_model: ``unicycle``, ``diff-drive`` or ``car`` (offline only).
+        base_model: a name of :mod:`common.base` (``unicycle``, ``diff-drive``, ``car``).
         planner: the offline meeting-point planner (``planner.method`` by default).
         variant: the online variant, ``thesis`` or ``improved``.
         sensing: how the decentralized base learns of the end effector (``network``,
@@ -52,11 +52,10 @@ class RunSpec:
                     f"{' and '.join(given)}: for the offline scheme; the online scheme has "
                     "its own arm law (4.46) and no meeting-point planner"
                 )
+        from common.base import TABLE as BASES
+
         base_model = base_model or sc.base.model
-        if base_model not in BASE_MODELS:
-            raise ConfigError(
-                f"base model must be one of {', '.join(BASE_MODELS)}; got {base_model!r}"
-            )
+        model = BASES.get(base_model)  # a ConfigError naming the choices when unknown
         if variant not in VARIANTS:
             raise ConfigError(
                 f"online variant must be one of {', '.join(VARIANTS)}; got {variant!r}"
@@ -64,10 +63,11 @@ class RunSpec:
         planner = planner or sc.planner.method
         if planner not in PLANNERS:
             raise ConfigError(f"planner must be one of {', '.join(PLANNERS)}; got {planner!r}")
-        if scheme == "online" and base_model == "car":
-            raise ConfigError(
-                "the online scheme drives a unicycle or a differential drive, not a car"
-            )
+        if scheme == "online" and not model.online:
+            online = " or ".join(n for n, m in BASES.items() if m.online)
+            raise ConfigError(f"the online scheme drives a {online} base, not a {base_model}")
+        if sc.sim.plant == "mujoco" and not model.physics:
+            raise ConfigError(f"sim.plant = mujoco models a differential drive, not a {base_model}")
         from common.perception.sensing import sensing_mode
 
         sensing = sc.network.sensing

@@ -2,13 +2,16 @@
 command line, the agents' parsers and the math modules all take them from here (this
 module imports nothing, so a parser does not pay for the math).
 
-Choices that are behaviours registered in their own table give their names from it
-instead: the arm laws are ``common.control.laws.names()`` (its modules import no math at
-module level).
+Choices that are behaviours — an arm law, a base model, a fault model, a sensing mode —
+are objects registered in a :class:`Table` of their kind instead, and every reader takes
+their names from it: ``common.control.laws``, ``common.base.kinds``,
+``common.net.fault_models`` and ``common.perception.sensing`` (their modules import no
+math at module level, so a parser that reads the names does not pay for it).
 """
 
+from __future__ import annotations
+
 __all__ = [
-    "BASE_MODELS",
     "CLOCKS",
     "ESTIMATORS",
     "GRADIENTS",
@@ -22,6 +25,7 @@ __all__ = [
     "SCHEMES",
     "TERMINATIONS",
     "VARIANTS",
+    "Table",
 ]
 
 SCHEMES = ("offline", "online")
@@ -29,11 +33,9 @@ PLANNERS = ("redundancy", "lagrange", "global")
 LOCAL_PLANNERS = ("redundancy", "lagrange")
 TERMINATIONS = ("fixed", "adaptive")
 KERNELS = ("auto", "numpy", "compiled")
-BASE_MODELS = ("unicycle", "diff-drive", "car")
 VARIANTS = ("thesis", "improved")
 JOINT_LIMITS = ("none", "clamp", "barrier")
 NETWORK_MODES = ("centralized", "decentralized")
-SENSING = ("network", "camera")  # how the decentralized base learns of the end effector
 ESTIMATORS = ("none", "kf")
 CLOCKS = ("sim", "wall")
 PLANTS = ("kinematic", "mujoco")
@@ -45,3 +47,88 @@ OBJECTIVE_KINDS = (
     "task-manipulability",
 )
 GRADIENTS = ("exact", "finite-difference")
+
+
+class Table:
+    """The behaviours of one kind, each an object registered under its ``name``.
+
+    An entry is an instance of ``base`` (a class given to :meth:`register` is
+    instantiated); its class attributes ``name`` (the choice users type) and ``order``
+    (where it is listed, then by name) are read. Packages outside the project add
+    entries through the entry-point group ``group`` (:meth:`load_plugins`).
+
+    Args:
+        kind: what an entry is, for messages ("arm law").
+        key: the scenario key or option that chooses one, for messages.
+        base: the class every entry is an instance of.
+        group: the entry-point group of third-party entries, or None.
+    """
+
+    def __init__(self, kind: str, key: str, base: type, group: str | None = None):
+        self.kind, self.key, self.base, self.group = kind, key, base, group
+        self.entries: dict = {}
+
+    def register(self, entry):
+        """Add ``entry`` (an instance of ``base``, or a subclass: instantiated) under its
+        ``name``; returns what it was given, so it serves as a class decorator.
+
+        Raises:
+            TypeError: not an instance or subclass of ``base`` with a name.
+            ValueError: another class is registered under that name already.
+        """
+        obj = entry() if isinstance(entry, type) else entry
+        if not isinstance(obj, self.base) or not getattr(obj, "name", ""):
+            raise TypeError(f"{entry!r} is not a {self.base.__name__} with a name")
+        old = self.entries.get(obj.name)
+        if old is not None and type(old) is not type(obj):
+            raise ValueError(f"a {self.kind} named {obj.name!r} is registered already")
+        self.entries[obj.name] = obj
+        return entry
+
+    def names(self) -> tuple[str, ...]:
+        """The registered names, by ``order`` then name."""
+        e = self.entries
+        return tuple(sorted(e, key=lambda n: (getattr(e[n], "order", 100), n)))
+
+    def get(self, name: str):
+        """The entry registered as ``name``.
+
+        Raises:
+            ConfigError: none is; the message names the choices.
+        """
+        try:
+            return self.entries[name]
+        except (KeyError, TypeError):
+            from common.core.errors import ConfigError
+
+            raise ConfigError(
+                f"{self.key} must be one of {', '.join(self.names())}; got {name!r}"
+            ) from None
+
+    def items(self):
+        return [(n, self.entries[n]) for n in self.names()]
+
+    def __contains__(self, name) -> bool:
+        return name in self.entries
+
+    def __iter__(self):
+        return iter(self.names())
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def load_plugins(self) -> None:
+        """Register what installed packages offer in the entry-point group; one that fails
+        to load is reported on stderr and left out (a third party's bug must not stop the
+        project's own entries)."""
+        if self.group is None:
+            return
+        import sys
+        from importlib.metadata import entry_points
+
+        for ep in entry_points(group=self.group):
+            try:
+                self.register(ep.load())
+            except Exception as exc:
+                print(f"rendezvous: the {self.kind} {ep.name!r} ({ep.value}) could not be "
+                      f"loaded: {type(exc).__name__}: {exc}", file=sys.stderr)  # fmt: skip

@@ -2,12 +2,15 @@
 object registered in one table (:data:`TABLE`), which the scenario's choices, the run's
 validation, both drivers (in-process and the agents), the scene and the replay read.
 
-Adding a mode is a subclass of :class:`SensingMode` with ``@register`` here (or in a
-module imported below it)."""
+Adding a mode is a subclass of :class:`SensingMode` with ``@register`` (here, or in a
+module of its own imported at the end of this one); a package outside the project
+registers one through the entry-point group ``rendezvous.sensing_modes``."""
 
 from __future__ import annotations
 
 from typing import ClassVar
+
+from common.core.registry import Table
 
 __all__ = ["TABLE", "SensingMode", "names", "register", "sensing_mode"]
 
@@ -17,6 +20,7 @@ class SensingMode:
 
     Class attributes:
         name: the choice (``network.sensing``, ``--sensing``).
+        order: where it is listed among the choices.
         decentralized_online_only: the mode exists only in the decentralized online
             scheme (the base then runs its own half).
         arm_stream: what the arm publishes for the base in the decentralized mode:
@@ -27,6 +31,7 @@ class SensingMode:
     """
 
     name: ClassVar[str] = ""
+    order: ClassVar[int] = 100
     decentralized_online_only: ClassVar[bool] = False
     arm_stream: ClassVar[str] = "ee_state"
     scene_cameras: ClassVar[bool] = False
@@ -40,28 +45,12 @@ class SensingMode:
         return None
 
 
-TABLE: dict[str, SensingMode] = {}
+TABLE = Table("sensing mode", "network.sensing", SensingMode, group="rendezvous.sensing_modes")
+"""The sensing modes, by name (:class:`~common.core.registry.Table`)."""
 
-
-def register(cls):
-    """Add a :class:`SensingMode` subclass to the table under its ``name``."""
-    TABLE[cls.name] = cls()
-    return cls
-
-
-def names() -> tuple[str, ...]:
-    return tuple(TABLE)
-
-
-def sensing_mode(name: str) -> SensingMode:
-    from common.core.errors import ConfigError
-
-    try:
-        return TABLE[name]
-    except KeyError:
-        raise ConfigError(
-            f"network.sensing must be one of {', '.join(TABLE)}; got {name!r}"
-        ) from None
+register = TABLE.register
+names = TABLE.names
+sensing_mode = TABLE.get
 
 
 @register
@@ -69,6 +58,7 @@ class NetworkSensing(SensingMode):
     """The arm's messages over the (faulted) network."""
 
     name = "network"
+    order = 1
 
 
 @register
@@ -77,6 +67,7 @@ class CameraSensing(SensingMode):
     arm over the network (:mod:`common.perception.camera_view`)."""
 
     name = "camera"
+    order = 2
     decentralized_online_only = True
     arm_stream = "arm_world"
     scene_cameras = True
@@ -91,3 +82,6 @@ class CameraSensing(SensingMode):
         from common.perception.camera_view import CameraEEView, CameraSensor
 
         return CameraSensor(sc, dt), CameraEEView(sc, dt)
+
+
+TABLE.load_plugins()

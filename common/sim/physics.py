@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from common.base.models import diff_drive_wheels
+from common.base.kinematics import diff_drive_wheels
 from common.sim.plant import ArmLimits, BaseLimits
 
 __all__ = ["MujocoArm", "MujocoBase"]

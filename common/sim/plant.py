@@ -15,8 +15,6 @@ from typing import Protocol
 
 import numpy as np
 
-from common.base.models import unicycle_step
-
 __all__ = [
     "ArmLimits",
     "ArmPlant",
@@ -155,14 +153,25 @@ class SimulatedArm:
 
 
 class SimulatedBase:
-    """The base driven through ``(v, ω)`` with the thesis's midpoint heading rule: the
-    unicycle, the differential drive (whose wheel speeds give ``v, ω`` by 3.8) and the
-    car (its steering angle ``ψ`` arrives with ``ω = v tan ψ / l``)."""
+    """The base model's kinematics (:meth:`~common.base.model.BaseModel.step`) under the
+    commands its driver applies within its ``[safety]`` limits.
 
-    def __init__(self, start, safety: BaseLimits | None = None, dt: float = 0.01):
+    Args:
+        start: the start pose ``(x m, y m, θ rad)``.
+        safety: the driver's limits, or None.
+        dt: the tick (s), for the acceleration limit.
+        model: the base model's name (:mod:`common.base`).
+        sc: the scenario, for a model's geometry.
+    """
+
+    def __init__(self, start, safety: BaseLimits | None = None, dt: float = 0.01,
+                 model: str = "unicycle", sc=None):  # fmt: skip
+        from common.base import base_model
+
         self.pose = tuple(float(x) for x in start)
         self.v = self.w = self.steer = 0.0
         self.safety, self.dt = safety, dt
+        self.model, self.sc = base_model(model), sc
 
     def command(self, v: float, w: float, steer: float = 0.0) -> None:
         v, w = float(v), float(w)
@@ -171,7 +180,7 @@ class SimulatedBase:
         self.v, self.w, self.steer = v, w, float(steer)
 
     def advance(self, dt: float) -> None:
-        self.pose = unicycle_step(self.pose, self.v, self.w, dt)
+        self.pose = self.model.step(self.sc, self.pose, self.v, self.w, self.steer, dt)
 
     def read(self) -> tuple[float, float, float]:
         return self.pose

@@ -8,7 +8,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from common.arm.task import task_state
-from common.base.models import diff_drive_wheels
+from common.base.kinematics import diff_drive_wheels
 from common.control.controllers import Command
 from common.control.setup import Setup
 

@@ -19,14 +19,26 @@ def make_arm_plant(sc, arm, limits=None):
     return SimulatedArm(arm.q0, limits, safety)
 
 
-def make_base_plant(sc):
-    """The base's plant of a scenario (``sim.plant``), within its driver's limits."""
+def make_base_plant(sc, model: str | None = None):
+    """The base's plant of a scenario (``sim.plant``) for base model ``model`` (the
+    scenario's ``base.model`` by default), within its driver's limits.
+
+    Raises:
+        ConfigError: the physics plant does not model this base.
+    """
+    from common.base import base_model
+
+    model = model or sc.base.model
     safety = BaseLimits.from_scenario(sc)
     if sc.sim.plant == "mujoco":
         from common.sim.physics import MujocoBase
 
+        if not base_model(model).physics:
+            from common.core.errors import ConfigError
+
+            raise ConfigError(f"sim.plant = mujoco models a differential drive, not the {model}")
         return MujocoBase(sc, safety, sc.sim.dt)
-    return SimulatedBase(sc.base.start, safety, sc.sim.dt)
+    return SimulatedBase(sc.base.start, safety, sc.sim.dt, model, sc)
 
 
 def measured(plant) -> dict:

@@ -127,11 +127,11 @@ def _car(spec, radius: float, track: float, wheelbase: float):
     return body
 
 
-def build(sc, cameras: bool = False, floor: float = 6.0, car: bool = False):
+def build(sc, cameras: bool = False, floor: float = 6.0, body: str = "diff-drive"):
     """The whole scene of a scenario as an MjSpec: floor (``floor`` m either side of the
-    origin), light, the arm on its mount, the base (the car-like body with ``car``), and
-    a meeting-point marker; with ``cameras`` the marker cube on the end effector and the
-    base's cameras (:mod:`common.perception.camera`)."""
+    origin), light, the arm on its mount, the base (``body``: a base model's,
+    ``diff-drive`` or ``car``), and a meeting-point marker; with ``cameras`` the marker
+    cube on the end effector and the base's cameras (:mod:`common.perception.camera`)."""
     from common.arm.factory import mount_of
 
     mj = _mujoco()
@@ -147,7 +147,7 @@ def build(sc, cameras: bool = False, floor: float = 6.0, car: bool = False):
                             contype=0, conaffinity=0)  # fmt: skip
     frame = spec.worldbody.add_frame(pos=mount.translation, quat=q)
     frame.attach_body(arm_spec(sc).worldbody.first_body(), "arm/", "")
-    if car:
+    if body == "car":
         base = _car(spec, sc.base.wheel_radius, sc.base.track, sc.base.wheelbase)
     else:
         base = add_diff_drive(spec, sc.base.wheel_radius, sc.base.track)
@@ -190,10 +190,10 @@ def gl_available() -> tuple[bool, str]:
 class Scene:
     """Both robots of a scenario in one MuJoCo model, placed by :meth:`set_state`."""
 
-    def __init__(self, sc, cameras: bool = False, floor: float = 6.0, car: bool = False):
+    def __init__(self, sc, cameras: bool = False, floor: float = 6.0, body: str = "diff-drive"):
         mj = _mujoco()
         self.mj = mj
-        self.model = build(sc, cameras, floor, car).compile()
+        self.model = build(sc, cameras, floor, body).compile()
         self.data = mj.MjData(self.model)
         m = self.model
         self.arm_qpos = np.array([m.joint(f"arm/{n}").qposadr[0] for n in _arm_joints(sc)])

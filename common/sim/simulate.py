@@ -62,7 +62,7 @@ def simulate_setup(st: Setup, t0: float | None = None, progress=None) -> SimResu
     t0 = time.perf_counter() if t0 is None else t0
     cfg = st.network
     arm = make_arm_plant(st.sc, st.arm, st.limits)
-    base = make_base_plant(st.sc)
+    base = make_base_plant(st.sc, st.base_model)
     rec = Recorder(st, progress)
     if cfg.plain:
         _plain(st, rec, arm, base)

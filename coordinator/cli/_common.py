@@ -11,20 +11,20 @@ import sys
 import time
 from pathlib import Path
 
+from common.base import names as base_models
 from common.config.cliargs import add_scenario_args, scenario_from_args
 from common.control.laws import names as arm_law_names
 from common.core.errors import ConfigError, RendezvousError
 from common.core.registry import (
-    BASE_MODELS,
     ESTIMATORS,
     NETWORK_MODES,
     PLANNERS,
     PLANTS,
     SCHEMES,
-    SENSING,
     VARIANTS,
 )
 from common.net.faults import fault_parameters
+from common.perception.sensing import names as sensing_modes
 from coordinator.cli.report import fmt_vec, ms, print_table
 
 __all__ = [
@@ -196,7 +196,7 @@ def add_simulate_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--base",
-        choices=BASE_MODELS,
+        choices=base_models(),
         help="base model (default: base.model); car: offline only (two-phase parking)",
     )
     p.add_argument(
@@ -240,7 +240,7 @@ def _add_network_args(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--sensing",
-        choices=SENSING,
+        choices=sensing_modes(),
         help="decentralized online: how the base learns of the end effector — network (the "
         "arm's messages) or camera (its cameras and the marker cube, nothing from the arm; "
         "camera.*) (network.sensing)",

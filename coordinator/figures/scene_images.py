@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from common.base import TABLE as BASES
 from common.perception.sensing import sensing_mode
 
 __all__ = ["write_scene_images"]
@@ -119,7 +120,9 @@ def write_scene_images(out: Path, sc, traj, summary) -> list[str]:
     from PIL import Image
 
     seeing = sensing_mode(sc.network.sensing).scene_cameras  # the cube and the cameras too
-    scene = Scene(sc, cameras=seeing, floor=floor_size(traj), car=summary.base_model == "car")
+    model = BASES.entries.get(summary.base_model)  # a third party's, if installed still
+    body = model.body if model is not None else "diff-drive"
+    scene = Scene(sc, cameras=seeing, floor=floor_size(traj), body=body)
     mj, cam, meeting = scene.mj, _camera(scene.mj, traj), meeting_of(summary, traj)
     rig = _rig(scene, sc) if seeing else None
     files = []

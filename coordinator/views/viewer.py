@@ -17,7 +17,7 @@ import threading
 import numpy as np
 
 from common.arm.task import task_state
-from common.base.models import diff_drive_wheels
+from common.base.kinematics import diff_drive_wheels
 from common.core.keys import Keys
 from common.io.recording import Row
 from common.net.messages import ArmState, BaseState, DecodeError, decode

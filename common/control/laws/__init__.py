@@ -23,22 +23,7 @@ from common.control.laws.law import TABLE, ArmLaw, LawInput, arm_law, names, reg
 
 __all__ = ["TABLE", "ArmLaw", "LawInput", "arm_law", "load_plugins", "names", "register"]
 
-ENTRY_POINTS = "rendezvous.arm_laws"
-
-
-def load_plugins() -> None:
-    """Register the laws that installed packages offer in ``rendezvous.arm_laws``; one
-    that fails to load is reported on stderr and left out."""
-    import sys
-    from importlib.metadata import entry_points
-
-    for ep in entry_points(group=ENTRY_POINTS):
-        try:
-            obj = ep.load()
-            register(obj() if isinstance(obj, type) else obj)
-        except Exception as exc:  # a third party's bug must not stop the project's own laws
-            print(f"rendezvous: the arm law {ep.name!r} ({ep.value}) could not be loaded: "
-                  f"{type(exc).__name__}: {exc}", file=sys.stderr)  # fmt: skip
-
+ENTRY_POINTS = TABLE.group
+load_plugins = TABLE.load_plugins
 
 load_plugins()

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+from common.core.registry import Table
+
 __all__ = ["TABLE", "ArmLaw", "LawInput", "arm_law", "names", "register"]
 
 
@@ -62,31 +64,9 @@ class ArmLaw:
         raise NotImplementedError
 
 
-TABLE: dict[str, ArmLaw] = {}
+TABLE = Table("arm law", "arm law", ArmLaw, group="rendezvous.arm_laws")
+"""The arm laws, by name (:class:`~common.core.registry.Table`)."""
 
-
-def register(law):
-    """Add an :class:`ArmLaw` (a subclass, instantiated, or an instance) to the table
-    under its ``name``; returns what it was given (a class decorator)."""
-    obj = law() if isinstance(law, type) else law
-    if not isinstance(obj, ArmLaw) or not obj.name:
-        raise TypeError(f"{law!r} is not an ArmLaw with a name")
-    if obj.name in TABLE and type(TABLE[obj.name]) is not type(obj):
-        raise ValueError(f"an arm law named {obj.name!r} is registered already")
-    TABLE[obj.name] = obj
-    return law
-
-
-def names() -> tuple[str, ...]:
-    """The registered laws' names, the thesis's four first (by ``order``, then name)."""
-    return tuple(sorted(TABLE, key=lambda n: (TABLE[n].order, n)))
-
-
-def arm_law(name: str) -> ArmLaw:
-    """The law registered as ``name`` (a ConfigError naming the choices if none)."""
-    from common.core.errors import ConfigError
-
-    try:
-        return TABLE[name]
-    except KeyError:
-        raise ConfigError(f"arm law must be one of {', '.join(names())}; got {name!r}") from None
+register = TABLE.register
+names = TABLE.names
+arm_law = TABLE.get

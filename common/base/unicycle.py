@@ -1,0 +1,68 @@
+"""The unicycle (thesis 3.7): ``(v, ω)`` in, the midpoint heading rule, steered offline
+by the polar pose regulation (4.39)."""
+
+from __future__ import annotations
+
+import math
+
+from common.base.model import BaseModel, register
+
+__all__ = ["PoseRegulator", "Unicycle"]
+
+
+class PoseRegulator:
+    """The offline base controller of a unicycle: the pose regulation (4.39) with the
+    thesis's ``|ω| ≤ ω_max`` (``base_control.omega_max``; ``v`` is not saturated, as in
+    the thesis's code) and, with ``base_control.arrive_xy > 0``, a latched stop at the
+    goal (the polar law is singular there).
+
+    Args:
+        gains: the offline gains (``k``, ``omega_max``, ``arrive_xy``, ``arrive_heading``).
+        goal: the goal pose ``(x m, y m, θ rad)``.
+    """
+
+    def __init__(self, gains, goal):
+        self.gains = gains
+        self.goal = tuple(goal)
+        self.atan_prev = 0.0  # the unwrapped bearing of the previous tick
+        self.arrived = False
+
+    def set_goal(self, goal) -> None:
+        self.goal = tuple(goal)
+
+    def _at_goal(self, pose) -> bool:
+        from common.arm.task import wrap_angle
+
+        p, g = self.gains, self.goal
+        near = math.hypot(pose[0] - g[0], pose[1] - g[1]) < p.arrive_xy
+        return near and abs(wrap_angle(pose[2] - g[2])) < p.arrive_heading
+
+    def step(self, pose, dt: float) -> tuple[float, float, int, float]:
+        from common.base.control import pose_regulation
+
+        p = self.gains
+        if self.arrived or (p.arrive_xy > 0.0 and self._at_goal(pose)):
+            self.arrived = True
+            return 0.0, 0.0, 1, 0.0
+        v, w, self.atan_prev = pose_regulation(pose, self.goal, p.k, self.atan_prev)
+        return v, min(max(w, -p.omega_max), p.omega_max), 1, 0.0
+
+
+@register
+class Unicycle(BaseModel):
+    """``ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω`` (3.7), integrated by the thesis's midpoint
+    heading rule."""
+
+    name = "unicycle"
+    order = 1
+    online = True
+    compiled = True
+    physics = True  # the physics plant is a differential drive, driven through (v, ω)
+
+    def step(self, sc, pose, v, w, steer, dt):
+        from common.base.kinematics import unicycle_step
+
+        return unicycle_step(pose, v, w, dt)
+
+    def offline_controller(self, sc, gains, goal):
+        return PoseRegulator(gains, goal)

@@ -1,0 +1,41 @@
+"""Seeded network faults: one :class:`~common.net.faults.link.FaultyLink` per stream,
+applying the fault models of one table (:data:`TABLE`) — delay and jitter, loss
+(Bernoulli or in bursts), duplication, reordering — one module each.
+
+Adding a fault model is one new module here (a subclass of
+:class:`~common.net.faults.model.FaultModel` with ``@register``, declaring its
+parameters) plus its import below: its parameters become ``[faults]`` keys, per-link
+overrides and (with a ``flag``) command-line options. A model from outside the package
+registers through the entry-point group ``rendezvous.fault_models``.
+"""
+
+from __future__ import annotations
+
+# the project's fault models (in their ``order``), one line each; importing registers
+from common.net.faults import delay, duplicate, loss, reorder  # noqa: F401
+from common.net.faults.model import TABLE, FaultModel, Param, param, register
+
+TABLE.load_plugins()  # before the link's FaultSpec is made of the models' parameters
+
+from common.net.faults.link import (  # noqa: E402
+    LINKS,
+    FaultSpec,
+    FaultStats,
+    FaultyLink,
+    fault_parameters,
+    link_seed,
+)
+
+__all__ = [
+    "LINKS",
+    "TABLE",
+    "FaultModel",
+    "FaultSpec",
+    "FaultStats",
+    "FaultyLink",
+    "Param",
+    "fault_parameters",
+    "link_seed",
+    "param",
+    "register",
+]
