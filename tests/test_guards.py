@@ -69,6 +69,10 @@ def test_out_empty_and_reused_folders(capsys, tmp_path):
     assert code == 2 and one_line(err) and "empty path" in err
     d = tmp_path / "r"
     assert run(capsys, "simulate", "online", "--out", d, *SHORT)[0] == 0
+    from coordinator.cli._common import run_files
+
+    written = {p.name for p in d.iterdir()}
+    assert {n for n in written if not n.endswith(".png")} <= run_files()  # --force knows them
     (d / "notes.txt").write_text("mine")
     code, _, err = run(capsys, "simulate", "online", "--no-plots", "--out", d, *SHORT)
     assert code == 2 and one_line(err) and "--force" in err

@@ -48,8 +48,9 @@ def _columns(traj: dict) -> tuple[list[str], np.ndarray]:
     return names, np.hstack(cols)
 
 
-def _atomic(path: Path, write) -> None:
-    """``write(file)`` into ``path.tmp``, then rename it to ``path``."""
+def atomic_write(path: Path, write) -> None:
+    """``write(file)`` (a binary file) into ``path.tmp``, synced, then renamed to ``path``:
+    ``path`` is the old file or the whole new one, never a part (a full disk, a kill)."""
     tmp = path.with_name(path.name + ".tmp")
     try:
         with tmp.open("wb") as f:
@@ -125,6 +126,18 @@ def _write_mcap(path: Path, traj: Trajectory, summary: RunSummary, sc) -> None:
             tmp.unlink()
 
 
+FILES = {
+    "trajectory_npz": "trajectory.npz",
+    "trajectory_csv": "trajectory.csv",
+    "scenario": "scenario.json",
+    "plan_history": "plan_history.npz",
+    "camera_frames": "camera_frames.csv",
+    "run_mcap": "run.mcap",
+    "summary": "summary.json",
+}
+"""What :func:`write_run` writes: the summary's ``files`` key → the file's name."""
+
+
 def write_run(
     out: Path, traj: Trajectory, summary: RunSummary, sc=None, plan_history=None, mcap=True
 ) -> dict:
@@ -141,31 +154,32 @@ def write_run(
     w.writerows(table.tolist())
     csv_bytes = rows.getvalue().encode()
 
+    p = {key: out / name for key, name in FILES.items()}
     try:
         out.mkdir(parents=True, exist_ok=True)
-        _atomic(out / "trajectory.npz", lambda f: np.savez_compressed(f, **arrays))
-        _atomic(out / "trajectory.csv", lambda f: f.write(csv_bytes))
+        atomic_write(p["trajectory_npz"], lambda f: np.savez_compressed(f, **arrays))
+        atomic_write(p["trajectory_csv"], lambda f: f.write(csv_bytes))
         files = {
-            "trajectory_npz": str(out / "trajectory.npz"),
-            "trajectory_csv": str(out / "trajectory.csv"),
+            "trajectory_npz": str(p["trajectory_npz"]),
+            "trajectory_csv": str(p["trajectory_csv"]),
         }
         if sc is not None:
             saved = {"source": sc.source, "scenario": sc.to_dict()}
             text = (json.dumps(saved, indent=1) + "\n").encode()
-            _atomic(out / "scenario.json", lambda f: f.write(text))
-            files["scenario"] = str(out / "scenario.json")
+            atomic_write(p["scenario"], lambda f: f.write(text))
+            files["scenario"] = str(p["scenario"])
         if plan_history is not None:
             h = {k: getattr(plan_history, k) for k in _HISTORY}
-            _atomic(out / "plan_history.npz", lambda f: np.savez_compressed(f, **h))
-            files["plan_history"] = str(out / "plan_history.npz")
+            atomic_write(p["plan_history"], lambda f: np.savez_compressed(f, **h))
+            files["plan_history"] = str(p["plan_history"])
         if summary.camera_frames:
             text = _frames_csv(summary.camera_frames)
-            _atomic(out / "camera_frames.csv", lambda f: f.write(text))
-            files["camera_frames"] = str(out / "camera_frames.csv")
+            atomic_write(p["camera_frames"], lambda f: f.write(text))
+            files["camera_frames"] = str(p["camera_frames"])
         if mcap and sc is not None:
-            _write_mcap(out / "run.mcap", traj, summary, sc)
-            files["run_mcap"] = str(out / "run.mcap")
-        summary.files = {**files, "summary": str(out / "summary.json")}
+            _write_mcap(p["run_mcap"], traj, summary, sc)
+            files["run_mcap"] = str(p["run_mcap"])
+        summary.files = {**files, "summary": str(p["summary"])}
         return write_summary(out, summary)
     except OSError as exc:
         raise RendezvousError(f"cannot write run outputs to {out}: {exc.strerror}") from None
@@ -176,9 +190,9 @@ def write_summary(out: Path, summary: RunSummary) -> dict:
     d = summary.to_dict()
     text = (json.dumps(d, indent=2) + "\n").encode()
     try:
-        _atomic(out / "summary.json", lambda f: f.write(text))
+        atomic_write(out / FILES["summary"], lambda f: f.write(text))
     except OSError as exc:
-        raise RendezvousError(f"cannot write {out / 'summary.json'}: {exc.strerror}") from None
+        raise RendezvousError(f"cannot write {out / FILES['summary']}: {exc.strerror}") from None
     return d
 
 
@@ -245,15 +259,16 @@ def load_run(path: Path) -> SavedRun:
         return p
 
     try:
-        traj = Trajectory(**_arrays(need("trajectory.npz"), [f.name for f in fields(Trajectory)]))
-        summary = RunSummary.from_dict(json.loads(need("summary.json").read_text()))
-        saved = json.loads(need("scenario.json").read_text())
+        columns = [f.name for f in fields(Trajectory)]
+        traj = Trajectory(**_arrays(need(FILES["trajectory_npz"]), columns))
+        summary = RunSummary.from_dict(json.loads(need(FILES["summary"]).read_text()))
+        saved = json.loads(need(FILES["scenario"]).read_text())
         sc = scenario_from_dict(saved["scenario"], saved["source"])
         if (path / "camera_frames.csv").is_file():
             summary.camera_frames = _read_frames(path / "camera_frames.csv")
         history = None
-        if (path / "plan_history.npz").is_file():
-            history = PlanHistory(**_arrays(path / "plan_history.npz", list(_HISTORY)))
+        if (path / FILES["plan_history"]).is_file():
+            history = PlanHistory(**_arrays(path / FILES["plan_history"], list(_HISTORY)))
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise RendezvousError(
             f"{path}: cannot read the run ({type(exc).__name__}: {exc})"

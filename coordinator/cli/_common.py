@@ -90,12 +90,18 @@ def scenario_of(args):
     return scenario_from_args(args)
 
 
-# what a run folder holds (common.io.output.write_run and the figures): what --force clears
-RUN_FILES = (
-    "trajectory.npz", "trajectory.csv", "scenario.json", "plan_history.npz",
-    "camera_frames.csv", "run.mcap", "summary.json", "scene.gif", "comparison.txt",
-    "sweep.csv", "sweep.json", "table.md",
-)  # fmt: skip
+COMPARISON = "comparison.txt"  # the demo's table of its runs
+
+
+def run_files() -> set[str]:
+    """What a command writes into its folder, as the writers name it — the run's data
+    (``common.io.output.FILES``), a sweep's tables, the scene animation, the demo's
+    comparison — and so what ``--force`` clears (with every ``.png`` and ``.tmp``)."""
+    from common.io.output import FILES
+    from coordinator.figures.scene_images import GIF
+    from coordinator.sweep.grid import FILES as SWEEP
+
+    return {*FILES.values(), *SWEEP.values(), GIF, COMPARISON}
 
 
 def output_dir(out, label: str, force: bool = False, fresh: bool = True) -> Path:
@@ -133,9 +139,9 @@ def output_dir(out, label: str, force: bool = False, fresh: bool = True) -> Path
 
 
 def _clear_run_files(out: Path) -> None:
-    gone = []
+    gone, ours = [], run_files()
     for p in sorted(out.iterdir()):
-        if p.is_file() and (p.name in RUN_FILES or p.suffix == ".png" or p.name.endswith(".tmp")):
+        if p.is_file() and (p.name in ours or p.suffix == ".png" or p.name.endswith(".tmp")):
             try:
                 p.unlink()
             except OSError as exc:

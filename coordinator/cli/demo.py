@@ -5,7 +5,13 @@ from __future__ import annotations
 import json
 import sys
 
-from coordinator.cli._common import PlanFailedError, add_out_args, output_dir, write_outputs
+from coordinator.cli._common import (
+    COMPARISON,
+    PlanFailedError,
+    add_out_args,
+    output_dir,
+    write_outputs,
+)
 
 __all__ = ["register"]
 
@@ -70,7 +76,7 @@ def run(args) -> int:
         print(json.dumps({"out": str(root), "runs": {label: w for label, _, w in results}}))
         return 0
     table = _comparison([(label, s) for label, s, _ in results])
-    (root / "comparison.txt").write_text(table)
+    (root / COMPARISON).write_text(table)
     print(table, end="")
     print(f"figures, trajectories and summaries: {root}/<run>/ (this table: comparison.txt)")
     return 0

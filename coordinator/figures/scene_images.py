@@ -16,6 +16,7 @@ from common.perception.sensing import sensing_mode
 __all__ = ["write_scene_images"]
 
 SIZE = (640, 480)  # width, height of the snapshots (shadows, multisampling)
+GIF = "scene.gif"  # the animation's file
 ANIMATION = (400, 300, 48)  # width, height, frames of the animation (plain: software GL)
 
 
@@ -146,7 +147,7 @@ def write_scene_images(out: Path, sc, traj, summary) -> list[str]:
                 img = panel
             frames.append(img)
     duration = max(20, int(1000 * traj.t[-1] / count / 4))  # 4x real time
-    frames[0].save(out / "scene.gif", save_all=True, append_images=frames[1:], duration=duration,
+    frames[0].save(out / GIF, save_all=True, append_images=frames[1:], duration=duration,
                    loop=0)  # fmt: skip
-    files.append(str(out / "scene.gif"))
+    files.append(str(out / GIF))
     return files

@@ -158,21 +158,31 @@ def _add_ratios(rows: list[dict]) -> None:
         r["ttr_ratio"] = ttr / b if (ttr is not None and b) else None
 
 
+FILES = {"csv": "sweep.csv", "json": "sweep.json", "markdown": "table.md"}
+"""What :func:`write_table` writes: its key in the sweep's output → the file's name."""
+
+
 def write_table(rows: list[dict], out: Path) -> dict:
+    """The sweep's table as CSV, JSON and Markdown in ``out`` (each written whole or not
+    at all); returns ``{key: path}``."""
+    import io
+
+    from common.io.output import atomic_write
+
     out.mkdir(parents=True, exist_ok=True)
-    keys = list(rows[0].keys())
-    with (out / "sweep.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
-    (out / "sweep.json").write_text(json.dumps(rows, indent=1) + "\n")
-    md = markdown(rows)
-    (out / "table.md").write_text(md)
-    return {
-        "csv": str(out / "sweep.csv"),
-        "json": str(out / "sweep.json"),
-        "markdown": str(out / "table.md"),
+    text = io.StringIO(newline="")
+    w = csv.DictWriter(text, fieldnames=list(rows[0].keys()))
+    w.writeheader()
+    w.writerows(rows)
+    content = {
+        "csv": text.getvalue(),
+        "json": json.dumps(rows, indent=1) + "\n",
+        "markdown": markdown(rows),
     }
+    paths = {key: out / name for key, name in FILES.items()}
+    for key, body in content.items():
+        atomic_write(paths[key], lambda f, b=body: f.write(b.encode()))
+    return {key: str(p) for key, p in paths.items()}
 
 
 def _key(r) -> tuple:
