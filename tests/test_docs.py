@@ -30,3 +30,42 @@ def test_the_readme_is_a_front_page_and_every_link_resolves():
             if "://" in target:
                 continue
             assert (page.parent / target).exists(), f"{page.name} links to a missing {target}"
+
+
+API = (
+    "common.arm.factory",
+    "common.arm.objectives",
+    "common.arm.task",
+    "common.base.control",
+    "common.base.kinematics",
+    "common.config.scenario",
+    "common.control.arm_laws",
+    "common.control.setup",
+    "common.io.output",
+    "common.net.faults.link",
+    "common.planning.plan",
+    "common.planning.planners",
+    "common.sim.simulate",
+)
+"""The modules whose functions a user of the math calls: each public one documents its
+arguments and what it returns (Google style, with units)."""
+
+
+@pytest.mark.parametrize("name", API)
+def test_the_public_api_documents_its_arguments_and_results(name):
+    import importlib
+    import inspect
+
+    mod = importlib.import_module(name)
+    undocumented = []
+    for attr in mod.__all__:
+        fn = getattr(mod, attr)
+        if not inspect.isfunction(fn) or fn.__module__ != name:
+            continue
+        doc, sig = fn.__doc__ or "", inspect.signature(fn)
+        if any(p not in ("self", "cls") for p in sig.parameters) and "Args:" not in doc:
+            undocumented.append(f"{attr}: no Args")
+        returns = sig.return_annotation not in ("None", None)
+        if returns and "Returns:" not in doc:
+            undocumented.append(f"{attr}: no Returns")
+    assert not undocumented, undocumented

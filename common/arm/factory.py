@@ -21,6 +21,14 @@ __all__ = ["arm_from_scenario", "mount_of", "objective_from_scenario", "plan_fro
 
 
 def mount_of(value) -> Mount:
+    """The arm's mount of a scenario's ``arm.mount``.
+
+    Args:
+        value: ``"thesis-incline"``, ``"flat"`` or ``{"rpy": [rad × 3], "xyz": [m × 3]}``.
+
+    Returns:
+        The :class:`~common.arm.model.Mount` (the base frame in the world).
+    """
     if value == "thesis-incline":
         return Mount.thesis_incline()
     if value == "flat":
@@ -29,7 +37,18 @@ def mount_of(value) -> Mount:
 
 
 def arm_from_scenario(sc, base_dir: Path | None = None) -> ArmModel:
-    """The arm of a scenario (``arm.urdf`` relative paths resolve against ``base_dir``)."""
+    """The arm of a scenario.
+
+    Args:
+        sc: the scenario (``[arm]``: URDF, end-effector frame, mount, active joints, q0).
+        base_dir: the folder a relative ``arm.urdf`` resolves against.
+
+    Returns:
+        The :class:`~common.arm.model.ArmModel`.
+
+    Raises:
+        ConfigError: the URDF, frame or joints do not make an arm.
+    """
     a = sc.arm
     urdf = None
     if a.urdf:
@@ -51,7 +70,14 @@ def arm_from_scenario(sc, base_dir: Path | None = None) -> ArmModel:
 
 def objective_from_scenario(sc) -> Objective:
     """The scenario's objective: its class from the table ``OBJECTIVES``, which reads its
-    own parameters from ``[objective]`` (``scenario_params``)."""
+    own parameters from ``[objective]`` (``scenario_params``).
+
+    Args:
+        sc: the scenario.
+
+    Returns:
+        The :class:`~common.arm.objectives.Objective` with its gradient mode.
+    """
     o = sc.objective
     if o.kind not in OBJECTIVES:
         raise ConfigError(f"objective.kind must be one of {sorted(OBJECTIVES)}, got {o.kind!r}")
@@ -80,7 +106,20 @@ def plan_from_scenario(
     progress=None,
     kernel: str | None = None,
 ) -> PlanResult:
-    """Run the scenario's planner (or ``method``/``termination``/``kernel`` when given)."""
+    """Run the scenario's meeting-point planner.
+
+    Args:
+        sc: the scenario.
+        arm, objective: made from the scenario when None.
+        method: ``redundancy``, ``lagrange`` or ``global`` (None: ``planner.method``).
+        termination: ``fixed`` or ``adaptive`` (None: ``planner.termination``).
+        progress: ``progress(done, total)``, called as the global planner's starts end.
+        kernel: ``auto``, ``numpy`` or ``compiled`` for the redundancy planner.
+
+    Returns:
+        The :class:`~common.planning.plan.PlanResult`: ``q_f``, ``p_f``, the base's goal,
+        the constraint errors, ``H`` and the history.
+    """
     arm = arm if arm is not None else arm_from_scenario(sc)
     objective = objective if objective is not None else objective_from_scenario(sc)
     method = method or sc.planner.method

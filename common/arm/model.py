@@ -99,19 +99,14 @@ class Kinematics(NamedTuple):
 class ArmModel:
     """A serial arm with some joints active and the others frozen.
 
-    Parameters
-    ----------
-    urdf : path, optional
-        URDF file; the packaged iiwa 14 by default.
-    ee_frame : str
-        Name of the end-effector frame in the URDF.
-    mount : Mount, optional
-        Placement of the arm base in the world; flat by default.
-    active_joints : sequence of int
-        1-based indices of the joints that move (the others stay at ``q0``).
-    q0 : sequence of float, optional
-        Full initial configuration (rad); zeros by default. Frozen joints keep
-        these values.
+    Args:
+        urdf (path, optional): URDF file; the packaged iiwa 14 by default.
+        ee_frame (str): Name of the end-effector frame in the URDF.
+        mount (Mount, optional): Placement of the arm base in the world; flat by default.
+        active_joints (sequence of int): 1-based indices of the joints that move (the
+            others stay at ``q0``).
+        q0 (sequence of float, optional): Full initial configuration (rad); zeros by
+            default. Frozen joints keep these values.
 
     Configurations passed to the methods are always *full* (``nq`` values); the
     Jacobians have one column per *active* joint.

@@ -59,7 +59,14 @@ def _gram_cholesky(J: np.ndarray):
 
 
 def manipulability(J: np.ndarray) -> float:
-    """``sqrt(det(JᵀJ))`` if J has fewer columns than rows, else ``sqrt(det(JJᵀ))``."""
+    """The manipulability μ (4.5).
+
+    Args:
+        J: a Jacobian (rows × joints).
+
+    Returns:
+        ``sqrt(det(JᵀJ))`` if J has fewer columns than rows, else ``sqrt(det(JJᵀ))``.
+    """
     fac = _gram_cholesky(J)
     if fac is not None:
         return fac[0]
@@ -75,8 +82,15 @@ def _manip_grad_svd(J: np.ndarray, dJ: np.ndarray) -> tuple[float, np.ndarray]:
 
 
 def manipulability_gradient(J: np.ndarray, dJ: np.ndarray) -> tuple[float, np.ndarray]:
-    """μ and ``∂μ/∂q_k = μ tr(J⁺ ∂J/∂q_k)`` from the Jacobian derivative tensor
-    ``dJ[k] = ∂J/∂q_k``."""
+    """μ and its gradient ``∂μ/∂q_k = μ tr(J⁺ ∂J/∂q_k)``.
+
+    Args:
+        J: the Jacobian (rows × joints).
+        dJ: its derivative tensor, ``dJ[k] = ∂J/∂q_k`` (per rad).
+
+    Returns:
+        ``(μ, ∂μ/∂q)`` (the gradient per rad, one entry per joint of J).
+    """
     fac = _gram_cholesky(J)
     if fac is None:
         return _manip_grad_svd(J, dJ)
@@ -135,12 +149,9 @@ def _manip_grad_chain(J: np.ndarray) -> tuple[float, np.ndarray | None]:
 class Objective:
     """Base class: an objective ``H(q)`` to maximise.
 
-    Parameters
-    ----------
-    gradient : {"exact", "finite-difference"}
-        How :meth:`evaluate` computes the gradient.
-    fd_step : float, rad
-        Forward-difference step (thesis: 0.002).
+    Args:
+        gradient ({"exact", "finite-difference"}): How :meth:`evaluate` computes the gradient.
+        fd_step (float, rad): Forward-difference step (thesis: 0.002).
     """
 
     name = "objective"
@@ -254,12 +265,9 @@ class _Penalized(Manipulability):
 class JointLimitBarrier(_Penalized):
     """``μ − Σ b(min(qM − q, q − qm))`` (4.6).
 
-    Parameters
-    ----------
-    k : float
-        Barrier gain (units of μ · rad).
-    eps : float, rad
-        Distance to a limit below which the barrier acts.
+    Args:
+        k (float): Barrier gain (units of μ · rad).
+        eps (float, rad): Distance to a limit below which the barrier acts.
     """
 
     name = "joint-limit-barrier"
@@ -287,10 +295,8 @@ class JointLimitBarrier(_Penalized):
 class JointLimitPenalty(_Penalized):
     """``μ − kJ · HJ``, ``HJ = Σ (qM − qm) / ((qM − q)(q − qm))``.
 
-    Parameters
-    ----------
-    k_J : float
-        Weight of the joint-range penalty (units of μ · rad).
+    Args:
+        k_J (float): Weight of the joint-range penalty (units of μ · rad).
     """
 
     name = "joint-limit-penalty"
@@ -320,14 +326,10 @@ class JointLimitPenalty(_Penalized):
 class ObstacleBarrier(_Penalized):
     """``μ − Σ_i Σ_j b(‖o_j − p_i(q)‖)`` over joint origins and the end effector.
 
-    Parameters
-    ----------
-    obstacles : sequence of [x, y, z], metres
-        Obstacle centres in the world frame.
-    k : float
-        Barrier gain (units of μ · m).
-    eps : float, metres
-        Distance below which an obstacle repels.
+    Args:
+        obstacles (sequence of [x, y, z], metres): Obstacle centres in the world frame.
+        k (float): Barrier gain (units of μ · m).
+        eps (float, metres): Distance below which an obstacle repels.
     """
 
     name = "obstacle-barrier"
@@ -406,7 +408,17 @@ OBJECTIVES = {
 
 
 def make_objective(kind: str, gradient: str = "exact", fd_step: float = 0.002, **params):
-    """Build an objective by name; ``params`` are its own keyword arguments."""
+    """Build an objective by name.
+
+    Args:
+        kind: a name of :data:`OBJECTIVES`.
+        gradient: ``exact`` or ``finite-difference``.
+        fd_step: the forward-difference step (rad).
+        **params: the objective's own keyword arguments (e.g. ``k``, ``eps``).
+
+    Returns:
+        The :class:`Objective`.
+    """
     if kind not in OBJECTIVES:
         raise ConfigError(f"objective.kind must be one of {sorted(OBJECTIVES)}, got {kind!r}")
     return OBJECTIVES[kind](gradient=gradient, fd_step=fd_step, **params)

@@ -39,7 +39,14 @@ AD = np.array([0.0, 0.0, -1.0])
 
 
 def wrap_angle(a):
-    """Wrap an angle (or array of angles) to (−π, π]."""
+    """Wrap angles to (−π, π].
+
+    Args:
+        a: an angle or an array of angles (rad).
+
+    Returns:
+        The same angles (rad), wrapped; a float for a float.
+    """
     if isinstance(a, float | int):
         w = math.remainder(a, 2.0 * math.pi)
         return math.pi if w <= -math.pi else w
@@ -124,7 +131,16 @@ class TaskTarget:
 
 
 def task_state(arm: ArmModel, q) -> TaskState:
-    """Evaluate the task quantities at full configuration ``q``."""
+    """The task quantities at a configuration.
+
+    Args:
+        arm: the arm.
+        q: the full configuration (rad).
+
+    Returns:
+        The :class:`TaskState`: position (m), rotation, Jacobian, approach axis, z (m),
+        φ (rad) and their Jacobian rows.
+    """
     q = np.asarray(q, dtype=float)
     p, R, J = arm.kinematics(q)
     return TaskState(q, p, R, J)

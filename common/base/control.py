@@ -24,20 +24,41 @@ __all__ = [
 
 
 def sincos_over(g: float) -> float:
-    """``sin γ cos γ / γ`` with its limit 1 at γ → 0."""
+    """``sin γ cos γ / γ`` with its limit 1 at γ → 0.
+
+    Args:
+        g: γ (rad).
+
+    Returns:
+        The value (its series ``1 − 2γ²/3`` below 1e-6 rad).
+    """
     if abs(g) < 1e-6:
         return 1.0 - (2.0 / 3.0) * g * g
     return math.sin(g) * math.cos(g) / g
 
 
 def unwrap_near(angle: float, previous: float) -> float:
-    """``angle`` shifted by a multiple of 2π to lie within π of ``previous``."""
+    """An angle made continuous with the one before.
+
+    Args:
+        angle: the angle (rad); previous: the last value of the continuous angle (rad).
+
+    Returns:
+        ``angle`` shifted by a multiple of 2π to lie within π of ``previous``.
+    """
     return previous + wrap_angle(angle - previous)
 
 
 def polar_errors(pose, goal, atan_prev: float) -> tuple[float, float, float, float]:
-    """``ρ, γ, δ`` of (4.39) with ``em = xm − xd`` as in the thesis code, and the
-    unwrapped ``atan2(emy, emx)`` (continuous from ``atan_prev``)."""
+    """The polar errors of (4.39), with ``em = xm − xd`` as in the thesis code.
+
+    Args:
+        pose: the base's pose ``(x m, y m, θ rad)``; goal: the goal pose.
+        atan_prev: the previous tick's bearing (rad), to unwrap from.
+
+    Returns:
+        ``(ρ m, γ rad, δ rad, bearing rad)`` — the bearing ``atan2(emy, emx)`` unwrapped.
+    """
     ex, ey = pose[0] - goal[0], pose[1] - goal[1]
     rho = math.hypot(ex, ey)
     a = unwrap_near(math.atan2(ey, ex), atan_prev)
@@ -50,8 +71,15 @@ def pose_regulation(pose, goal, k, atan_prev: float = 0.0):
     """Unicycle pose regulation (4.39): ``v = k1 ρ cos γ``,
     ``ω = k2 γ + k1 (sin γ cos γ / γ)(γ + k3 δ)``.
 
-    Returns ``(v, ω, atan_now)``; feed ``atan_now`` back as ``atan_prev`` next step.
     No saturation here (the caller applies the thesis's ``|ω| ≤ 0.7``).
+
+    Args:
+        pose: the base's pose ``(x m, y m, θ rad)``; goal: the goal pose.
+        k: ``(k1 1/s, k2 1/s, k3)``.
+        atan_prev: the previous tick's bearing (rad).
+
+    Returns:
+        ``(v m/s, ω rad/s, bearing rad)``; feed the bearing back as ``atan_prev``.
     """
     k1, k2, k3 = k
     rho, gamma, delta, a = polar_errors(pose, goal, atan_prev)
@@ -61,14 +89,32 @@ def pose_regulation(pose, goal, k, atan_prev: float = 0.0):
 
 
 def lyapunov(pose, goal, k3: float, atan_prev: float = 0.0) -> float:
-    """``V = ½(ρ² + γ² + k3 δ²)``, non-increasing under (4.39) without saturation."""
+    """The Lyapunov function of (4.39), non-increasing under it without saturation.
+
+    Args:
+        pose, goal: poses ``(x m, y m, θ rad)``; k3: the gain on δ.
+        atan_prev: the previous tick's bearing (rad).
+
+    Returns:
+        ``V = ½(ρ² + γ² + k3 δ²)``.
+    """
     rho, gamma, delta, _ = polar_errors(pose, goal, atan_prev)
     return 0.5 * (rho * rho + gamma * gamma + k3 * delta * delta)
 
 
 def io_linearisation(pose, yd, yd_dot, b: float, k_y: float) -> tuple[float, float]:
-    """Track ``yd`` with the point ``y = [x + b cos θ, y + b sin θ]``:
-    ``[v, ω] = T(θ)⁻¹ (ẏd + k_y (yd − y))``."""
+    """Track ``yd`` with the point ``y = [x + b cos θ, y + b sin θ]`` (5.4–5.8):
+    ``[v, ω] = T(θ)⁻¹ (ẏd + k_y (yd − y))``.
+
+    Args:
+        pose: the base's pose ``(x m, y m, θ rad)``.
+        yd: the point to track (m); yd_dot: its velocity (m/s).
+        b: the distance of the tracked point ahead of the axle (m, > 0).
+        k_y: the gain (1/s).
+
+    Returns:
+        ``(v m/s, ω rad/s)``.
+    """
     x, y, th = pose
     c, s = math.cos(th), math.sin(th)
     ux = yd_dot[0] + k_y * (yd[0] - (x + b * c))
@@ -77,7 +123,15 @@ def io_linearisation(pose, yd, yd_dot, b: float, k_y: float) -> tuple[float, flo
 
 
 def rotate_in_place(theta: float, theta_d: float, theta_d_dot: float, k_theta: float) -> float:
-    """Second online phase: ``v = 0``, ``ω = θ̇d + k_θ (θd − θ)`` (5.10)."""
+    """Second online phase (5.10): ``v = 0``, ``ω = θ̇d + k_θ (θd − θ)``.
+
+    Args:
+        theta: the heading (rad); theta_d: its reference (rad); theta_d_dot: its rate.
+        k_theta: the gain (1/s).
+
+    Returns:
+        ω (rad/s).
+    """
     return theta_d_dot + k_theta * (theta_d - theta)
 
 
@@ -91,10 +145,14 @@ class CarParking:
     ``redecide`` metres. Phase 2: ``u1 = −k3 x``, ``tan ψ = −u1 θ`` (4.43). Coordinates
     are the car's pose in the goal frame. Holds the phase and travelled distance.
 
-    Parameters
-    ----------
-    speed : |V1| (m/s); k : (k1 (1/m²), k2 (1/s), k3 (1/s)); eps : (ε1 m, ε2 rad);
-    wheelbase : l (m); steer_max : |ψ| limit (rad); redecide : metres, 0 = never.
+    Args:
+        goal: the goal pose ``(x m, y m, θ rad)``.
+        speed: |V1| (m/s).
+        k: ``(k1 1/m², k2 1/s, k3 1/s)``.
+        eps: ``(ε1 m, ε2 rad)``.
+        wheelbase: l (m).
+        steer_max: the |ψ| limit (rad).
+        redecide: metres after which the direction is chosen again; 0: never.
     """
 
     def __init__(self, goal, speed, k, eps, wheelbase, steer_max, redecide=0.0):

@@ -8,27 +8,57 @@ __all__ = ["car_step", "diff_drive_wheels", "unicycle_from_wheels", "unicycle_st
 
 
 def unicycle_step(pose, v: float, w: float, dt: float) -> tuple[float, float, float]:
-    """One step of ``ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω`` with the thesis's midpoint heading
-    rule: ``x += v cos(θ + ω dt/2) dt``, ``y += v sin(θ + ω dt/2) dt``, ``θ += ω dt``."""
+    """One step of ``ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω`` (3.7) with the thesis's midpoint
+    heading rule: ``x += v cos(θ + ω dt/2) dt``, ``y += v sin(θ + ω dt/2) dt``,
+    ``θ += ω dt``.
+
+    Args:
+        pose: ``(x m, y m, θ rad)``; v: m/s; w: rad/s; dt: s.
+
+    Returns:
+        The next pose.
+    """
     x, y, th = pose
     h = th + 0.5 * w * dt
     return x + v * math.cos(h) * dt, y + v * math.sin(h) * dt, th + w * dt
 
 
 def diff_drive_wheels(v: float, w: float, radius: float, track: float) -> tuple[float, float]:
-    """Wheel speeds ``(ωR, ωL)`` (rad/s) that give ``v = r(ωR + ωL)/2``,
-    ``ω = r(ωR − ωL)/d`` (3.8)."""
+    """The wheel speeds of a differential drive (3.8): ``v = r(ωR + ωL)/2``,
+    ``ω = r(ωR − ωL)/d``.
+
+    Args:
+        v: m/s; w: rad/s; radius: the wheels' r (m); track: their distance d (m).
+
+    Returns:
+        ``(ωR, ωL)`` (rad/s).
+    """
     return (v + 0.5 * w * track) / radius, (v - 0.5 * w * track) / radius
 
 
 def unicycle_from_wheels(wr: float, wl: float, radius: float, track: float) -> tuple[float, float]:
-    """``(v, ω)`` of a differential drive from its wheel speeds (3.8)."""
+    """The body speeds of a differential drive from its wheel speeds (3.8).
+
+    Args:
+        wr, wl: the right and left wheel speeds (rad/s); radius: r (m); track: d (m).
+
+    Returns:
+        ``(v m/s, ω rad/s)``.
+    """
     return radius * (wr + wl) / 2.0, radius * (wr - wl) / track
 
 
 def car_step(state, u1: float, psi: float, dt: float, wheelbase: float):
-    """Rear-wheel-drive car (4.40) with the steering angle ``ψ`` as input:
-    ``ẋ = u1 cos θ, ẏ = u1 sin θ, θ̇ = u1 tan ψ / l`` (midpoint heading rule)."""
+    """One step of the rear-wheel-drive car (4.40), the steering angle ``ψ`` as input:
+    ``ẋ = u1 cos θ, ẏ = u1 sin θ, θ̇ = u1 tan ψ / l`` (midpoint heading rule).
+
+    Args:
+        state: ``(x m, y m, θ rad)``; u1: the speed (m/s); psi: ψ (rad); dt: s.
+        wheelbase: l (m).
+
+    Returns:
+        The next pose.
+    """
     x, y, th = state
     w = u1 * math.tan(psi) / wheelbase
     return unicycle_step((x, y, th), u1, w, dt)

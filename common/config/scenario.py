@@ -197,17 +197,36 @@ class Scenario(Section):
 
 
 def scenario_dir() -> Path:
+    """Where the shipped scenarios are.
+
+    Returns:
+        The installed package's ``common/data/scenarios`` folder.
+    """
     return Path(str(resources.files("common") / "data" / "scenarios"))
 
 
 def list_scenarios() -> list[str]:
-    """Names of the scenarios shipped with the package."""
+    """The shipped scenarios.
+
+    Returns:
+        Their names (what ``--scenario`` and :func:`load_scenario` accept), sorted.
+    """
     return sorted(p.stem for p in scenario_dir().glob("*.toml"))
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:
-    """``dotted.key=value`` → (key path, value), the value read as a TOML literal
-    (a bare word that is not TOML is taken as a string: ``arm.mount=flat``)."""
+    """One ``--set`` override.
+
+    Args:
+        text: ``dotted.key=value``; the value a TOML literal (a bare word that is not
+            TOML is taken as a string: ``arm.mount=flat``).
+
+    Returns:
+        ``(key path, value)``.
+
+    Raises:
+        ConfigError: not ``dotted.key=value``.
+    """
     if "=" not in text:
         raise ConfigError(f"--set expects dotted.key=value, got {text!r}")
     key, raw = text.split("=", 1)
@@ -241,11 +260,16 @@ def load_scenario(
 ) -> Scenario:
     """Build a validated scenario from defaults, a shipped name or a file, and overrides.
 
-    Parameters
-    ----------
-    name : shipped scenario name (``thesis-offline``, ...), or None
-    path : a TOML file, or None (exclusive with ``name``)
-    overrides : iterable of ``dotted.key=value`` strings
+    Args:
+        name: a shipped scenario's name (``thesis-offline``, ...), or None.
+        path: a TOML file, or None (exclusive with ``name``).
+        overrides: ``dotted.key=value`` strings (TOML values), applied in order.
+
+    Returns:
+        The :class:`Scenario`: every key of the schema, checked (types, bounds, choices).
+
+    Raises:
+        ConfigError: an unknown key, a bad value or an unreadable file (one line).
     """
     if name is not None and path is not None:
         raise ConfigError("give either a scenario name or a config file, not both")
@@ -272,8 +296,17 @@ def load_scenario(
 
 
 def scenario_from_dict(data: dict, source: str) -> Scenario:
-    """A scenario from a saved table (a run folder's ``scenario.json``), validated as a
-    file is."""
+    """A scenario from a saved table, validated as a file is.
+
+    Args:
+        data: the table (a run folder's ``scenario.json``); source: where it came from.
+
+    Returns:
+        The :class:`Scenario`.
+
+    Raises:
+        ConfigError: not a table, or a key or value the schema refuses.
+    """
     if not isinstance(data, dict):
         raise ConfigError("a saved scenario must be a table")
     merged = _defaults(SCHEMA)

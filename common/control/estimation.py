@@ -138,10 +138,11 @@ class _Kalman(_Estimator):
 class IntegratorKF(_Kalman):
     """Joint positions under commanded joint velocities: ``q_{k+1} = q_k + u_k dt``.
 
-    Parameters
-    ----------
-    dt : step (s); q_var : process noise per step (rad², commands not applied as
-    sent); r_var : measurement noise (rad²; the states are exact, so small).
+    Args:
+        n: the number of joints.
+        dt: the step (s).
+        q_var: process noise per step (rad²: commands are not applied as sent).
+        r_var: measurement noise (rad²; the states are exact, so small).
     """
 
     def __init__(self, n: int, dt: float, q_var: float = 1e-6, r_var: float = 1e-10):
@@ -179,8 +180,10 @@ class IntegratorKF(_Kalman):
 class UnicycleEKF(_Kalman):
     """Base pose ``[x, y, θ]`` under commanded ``(v, ω)``, midpoint discretisation.
 
-    Parameters: dt (s), q_var (process noise per step, m² and rad²), r_var
-    (measurement noise).
+    Args:
+        dt: the step (s).
+        q_var: process noise per step (m² and rad²).
+        r_var: measurement noise (m² and rad²).
     """
 
     def __init__(self, dt: float, q_var: float = 1e-6, r_var: float = 1e-10):
@@ -248,7 +251,10 @@ def constant_velocity_filter(dt: float, q_var: float, dim_z: int):
 class ConstantVelocityKF(_Kalman):
     """``[px, py, θ, vx, vy, θ̇]`` with constant rates; messages measure all six.
 
-    Parameters: dt (s), q_var (acceleration noise per step), r_var (measurement noise).
+    Args:
+        dt: the step (s).
+        q_var: acceleration noise per step.
+        r_var: measurement noise (m², rad²).
     """
 
     def __init__(self, dt: float, q_var: float = 1e-4, r_var: float = 1e-8):

@@ -89,8 +89,21 @@ def setup(
     planner: str | None = None,
     variant: str = "thesis",
 ) -> Setup:
-    """Build the arm, objective, plan and controller of the run ``spec`` of scenario
-    ``sc``. ``spec`` may be a scheme's name, with the options of :meth:`RunSpec.of`."""
+    """Build the arm, objective, plan and controller of a run.
+
+    Args:
+        sc: the scenario.
+        spec: what the run is (:class:`RunSpec`), or a scheme's name with the options
+            of :meth:`RunSpec.of` (arm law, base model, planner, online variant; None:
+            the scenario's).
+
+    Returns:
+        The validated :class:`Setup`.
+
+    Raises:
+        ConfigError: a choice that is unknown or does not apply to the scheme.
+        InfeasibleError: the planner cannot reach the target.
+    """
     if isinstance(spec, str):
         spec = RunSpec.of(sc, spec, arm_law, base_model, planner, variant)
     arm = arm_from_scenario(sc)

@@ -23,7 +23,14 @@ __all__ = ["SavedRun", "conditions", "load_run", "new_run_dir", "write_run", "wr
 
 
 def new_run_dir(root: Path, label: str) -> Path:
-    """A new, unique folder ``root/YYYYmmdd-HHMMSS-label[-k]``."""
+    """A new, unique run folder.
+
+    Args:
+        root: where it is made; label: what ran (the folder name's tail).
+
+    Returns:
+        ``root/YYYYmmdd-HHMMSS-label[-k]``, made.
+    """
     stamp = time.strftime("%Y%m%d-%H%M%S")
     for k in range(1000):
         d = root / (f"{stamp}-{label}" + (f"-{k}" if k else ""))
@@ -141,10 +148,23 @@ FILES = {
 def write_run(
     out: Path, traj: Trajectory, summary: RunSummary, sc=None, plan_history=None, mcap=True
 ) -> dict:
-    """Write ``trajectory.npz``, ``trajectory.csv``, ``scenario.json`` (the scenario ``sc``
-    as run), ``plan_history.npz`` (offline), ``run.mcap`` (unless ``mcap`` is false) and
-    last ``summary.json`` into ``out``; returns the summary as written (with its
-    ``files``)."""
+    """Write a run's folder, each file whole or not at all, the summary last.
+
+    Args:
+        out: the folder (made if missing).
+        traj: the trajectory (``trajectory.npz``, ``trajectory.csv``).
+        summary: the summary (``summary.json``; its ``camera_frames`` also as
+            ``camera_frames.csv``).
+        sc: the scenario as run (``scenario.json``, and the ``run.mcap``), or None.
+        plan_history: the planner's history (``plan_history.npz``, offline), or None.
+        mcap: write ``run.mcap`` (with ``sc``).
+
+    Returns:
+        The summary as written, with its ``files``.
+
+    Raises:
+        RendezvousError: a file cannot be written (what was written whole stays).
+    """
     arrays = traj.to_dict()
     names, table = _columns(arrays)
 
@@ -186,7 +206,17 @@ def write_run(
 
 
 def write_summary(out: Path, summary: RunSummary) -> dict:
-    """(Re)write ``summary.json`` alone — after the figures, to list them; returns it."""
+    """(Re)write ``summary.json`` alone — after the figures, to list them.
+
+    Args:
+        out: the run's folder; summary: the summary.
+
+    Returns:
+        The summary as written.
+
+    Raises:
+        RendezvousError: it cannot be written (the old file stays whole).
+    """
     d = summary.to_dict()
     text = (json.dumps(d, indent=2) + "\n").encode()
     try:
@@ -213,8 +243,15 @@ class SavedRun:
 
 
 def conditions(summary: RunSummary, sc=None) -> str:
-    """What a run ran under, in a few words for titles and legends: the scheme with its
-    law or variant, the plant, the network mode and sensing, the faults, the estimator."""
+    """What a run ran under, in a few words for titles and legends.
+
+    Args:
+        summary: the run's summary; sc: its scenario, when known (for the plant).
+
+    Returns:
+        The scheme with its law or variant, the base, the plant, the network mode and
+        sensing, the faults and the estimator, comma-separated.
+    """
     s = summary
     what = [f"{s.scheme} {s.variant}" if s.scheme == "online" else f"{s.scheme} {s.arm_law}"]
     if s.base_model not in ("unicycle", None):
@@ -241,8 +278,17 @@ def conditions(summary: RunSummary, sc=None) -> str:
 
 
 def load_run(path: Path) -> SavedRun:
-    """Read a run folder written by ``simulate``, ``run`` or ``demo``; a missing or
-    unreadable file is one :class:`RendezvousError` naming it."""
+    """Read back a run folder written by ``simulate``, ``run`` or ``demo``.
+
+    Args:
+        path: the folder.
+
+    Returns:
+        The :class:`SavedRun`: trajectory, summary, scenario and plan history.
+
+    Raises:
+        RendezvousError: a missing or unreadable file, named.
+    """
     from common.config.scenario import scenario_from_dict
     from common.planning.plan import PlanHistory
 

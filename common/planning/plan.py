@@ -233,8 +233,17 @@ def dls_pinv(A: np.ndarray, threshold: float = 0.0, damping: float = 0.0) -> np.
 
     ``Aᵀ(AAᵀ + k²I)⁻¹`` with ``k² = (1 − (σ/σ0)²) k_max²`` when the smallest singular
     value ``σ`` is below ``σ0 = threshold`` (no damping, the exact pseudo-inverse,
-    otherwise). ``threshold = 0`` gives the thesis's undamped inverse. Raises
-    ``numpy.linalg.LinAlgError`` when undamped and singular.
+    otherwise). ``threshold = 0`` gives the thesis's undamped inverse.
+
+    Args:
+        A: a wide matrix (rows ≤ columns).
+        threshold: ``σ0``; damping: ``k_max`` (A's units).
+
+    Returns:
+        The right pseudo-inverse (columns × rows).
+
+    Raises:
+        numpy.linalg.LinAlgError: undamped and singular.
     """
     G = A @ A.T
     if A.shape[0] == 2:  # the planners' case: closed form, no LAPACK call
@@ -269,8 +278,13 @@ def _arm_reach(arm: ArmModel) -> float:
 def check_reachable(arm: ArmModel, target: TaskTarget) -> None:
     """Reject targets no configuration can reach, before iterating.
 
-    Raises :class:`InfeasibleError` when ``z_f`` is farther from the shoulder (the
-    second joint's origin) than the chain's total length, or ``φd`` is outside [0, π].
+    Args:
+        arm: the arm.
+        target: the meeting point's height ``z_f`` (m) and approach angle ``φd`` (rad).
+
+    Raises:
+        InfeasibleError: ``z_f`` is farther from the shoulder (the second joint's origin)
+            than the chain's total length, or ``φd`` is outside [0, π].
     """
     z_f, phi_d = target.z_f, target.phi_d
     if not 0.0 <= phi_d <= np.pi:

@@ -76,6 +76,19 @@ def plan_redundancy(
     manipulability objective with its exact gradient on a serial revolute chain, and
     the numpy path otherwise; ``numpy`` forces the numpy path; ``compiled`` requires
     the kernel.
+
+    Args:
+        arm: the arm; objective: the objective H to maximise.
+        target: the meeting point's height ``z_f`` (m) and approach angle ``φd`` (rad).
+        params: the planner's parameters (from the scenario: ``*.from_scenario``).
+        stop: fixed step count or adaptive (:class:`~common.planning.plan.Termination`).
+        q0: the start configuration (rad; None: the arm's q0).
+        z_reference: ``(zd m, żd m/s)`` per iteration, or None.
+        record: keep the history of every iteration.
+
+    Returns:
+        The :class:`~common.planning.plan.PlanResult` (``q_f`` rad, ``p_f`` m, the
+        base's goal pose, the constraint errors, H, converged or not, the history).
     """
     check_reachable(arm, target)
     t0 = time.perf_counter()
@@ -208,6 +221,17 @@ def plan_lagrange(
     Only locally convergent: the run counts as converged only if both constraint
     errors stay below ``tolerance`` over the last ``settle_window`` fraction of the
     iterations (so an oscillation that has not died out is reported, not hidden).
+
+    Args:
+        arm: the arm; objective: the objective H to maximise.
+        target: the meeting point's height ``z_f`` (m) and approach angle ``φd`` (rad).
+        params: the planner's parameters (from the scenario: ``*.from_scenario``).
+        stop: fixed step count or adaptive (:class:`~common.planning.plan.Termination`).
+        q0: the start configuration (rad; None: the arm's q0).
+
+    Returns:
+        The :class:`~common.planning.plan.PlanResult` (``q_f`` rad, ``p_f`` m, the
+        base's goal pose, the constraint errors, H, converged or not, the history).
     """
     check_reachable(arm, target)
     t0 = time.perf_counter()
@@ -328,6 +352,19 @@ def plan_global(
     configurations drawn uniformly within the joint limits with ``seed``. With
     ``joint_limits`` the search is bounded by them. The result's ``info`` reports how
     far the local planner's ``H`` is from the best found.
+
+    Args:
+        arm: the arm; objective: the objective H to maximise.
+        target: the meeting point's height ``z_f`` (m) and approach angle ``φd`` (rad).
+        params: the planner's parameters (from the scenario: ``*.from_scenario``).
+        tolerance: the constraint error counted as met (m, rad).
+        q0: a start configuration (rad; None: the arm's q0).
+        local: the local planner's result, the first start.
+        progress: ``progress(done, total)`` as the starts end.
+
+    Returns:
+        The :class:`~common.planning.plan.PlanResult` (``q_f`` rad, ``p_f`` m, the
+        base's goal pose, the constraint errors, H, converged or not, the history).
     """
     check_reachable(arm, target)
     t0 = time.perf_counter()

@@ -51,14 +51,28 @@ def simulate(
         spec: what the run is (:class:`~common.control.spec.RunSpec`), or a scheme's name
             with the options of :meth:`RunSpec.of` (the arm law, base model, planner and
             online variant; None: the scenario's).
+
+    Returns:
+        The :class:`SimResult`: trajectory, summary and set-up.
+
+    Raises:
+        ConfigError: a choice that is unknown or does not apply to the scheme.
     """
     t0 = time.perf_counter()
     return simulate_setup(setup(sc, spec, arm_law, base_model, planner, variant), t0)
 
 
 def simulate_setup(st: Setup, t0: float | None = None, progress=None) -> SimResult:
-    """Run a set-up scheme (``t0``: when the run's wall time started; ``progress(done,
-    total)`` is called every 100 ticks)."""
+    """Run a set-up scheme in one process.
+
+    Args:
+        st: the run (:func:`~common.control.setup.setup`).
+        t0: when the run's wall time started (``time.perf_counter()``; None: now).
+        progress: ``progress(done, total)``, called every 100 ticks.
+
+    Returns:
+        The :class:`SimResult`: trajectory, summary and set-up.
+    """
     t0 = time.perf_counter() if t0 is None else t0
     cfg = st.network
     arm = make_arm_plant(st.sc, st.arm, st.limits)

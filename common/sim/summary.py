@@ -268,7 +268,16 @@ def _success(st: Setup, T: Trajectory, pose, xy: float, heading_error: float) ->
 
 
 def summarize(st: Setup, T: Trajectory, elapsed: float) -> RunSummary:
-    """The summary of a (complete or partial) trajectory."""
+    """The summary of a (complete or partial) trajectory.
+
+    Args:
+        st: the run's set-up.
+        T: its trajectory (the rows recorded so far).
+        elapsed: the wall time it took (s).
+
+    Returns:
+        The :class:`RunSummary` (its ``to_dict()`` is the run's JSON).
+    """
     sc = st.sc
     q, pose = T.q[-1], tuple(float(x) for x in T.base[-1])
     p_end, a_end = T.p_e[-1], T.a_e[-1]

@@ -34,8 +34,13 @@ and the base's phase to the arm."""
 
 
 def fault_parameters() -> list:
-    """``[(name, default, doc, kind, flag)]`` of every fault parameter, the models' in
-    their order (:mod:`common.net.faults.model`)."""
+    """Every fault parameter, the models' in their order (:mod:`common.net.faults.model`).
+
+    Returns:
+        ``[(name, default, doc, kind, flag)]``: the ``[faults]`` key, its default, its
+        meaning with its unit, its kind (:data:`~common.net.faults.model.KINDS`) and its
+        command-line flag ``(name, scale to the key's unit, help)`` or None.
+    """
     return [(f.name, f.default, f.metadata["doc"], f.metadata["kind"], f.metadata["flag"])
             for f in fields(FaultSpec)]  # fmt: skip
 
@@ -86,7 +91,14 @@ FaultSpec = _spec_class()
 
 
 def link_seed(seed: int, link: str, pair: str = "") -> int:
-    """A per-link seed derived from the run's seed (stable across processes)."""
+    """A link's seed, derived from the run's (stable across processes and runs).
+
+    Args:
+        seed: the run's ``network.seed``; link: the link's name; pair: the pair's id.
+
+    Returns:
+        A seed in [0, 2⁶³).
+    """
     return (int(seed) * 1_000_003 + zlib.crc32(f"{pair}/{link}".encode())) % (2**63)
 
 
