@@ -39,7 +39,7 @@ from common.core.keys import Keys
 from common.core.stats import percentiles
 from common.core.watchdog import Watchdog
 from common.net.messages import DecodeError, decode, encode
-from common.net.session import first_difference, join_reply
+from common.net.session import SessionGate
 from common.security.auth import SecureBus
 
 __all__ = ["Agent", "AgentOptions"]
@@ -110,7 +110,8 @@ class Agent:
         self.stop_event = threading.Event()
         self.exit_reason = ""
         self.exit_code = 0
-        self.bound: int | None = None  # the epoch of the session joined
+        # the session claim: the epoch joined, its challenges, the sessions left
+        self.gate = SessionGate(opts.pair, opts.role, opts.description)
         self.alive_epochs: set = set()  # coordinators whose liveliness token is up
         self.log = log or (lambda msg: print(f"[{opts.role}] {msg}", file=sys.stderr, flush=True))
         self._lock = threading.Lock()
@@ -124,6 +125,7 @@ class Agent:
             self.keys.state(role), "state" if opts.clock == "sim" else "state-latest"
         )
         self.bus.subscribe(self.keys.command(role), self._on_command)
+        self.bus.subscribe(self.keys.heartbeat, self._on_heartbeat)
         self.bus.watch(self.keys.coordinator_alive_any, self._on_coordinator)
         self.bus.queryable(self.keys.stats(role), self._stats_reply)
         self.bus.queryable(self.keys.join(role), self._on_join, any_epoch=True)
@@ -137,6 +139,15 @@ class Agent:
             with self._lock:
                 self.stats.dropped_full_inbox += 1
 
+    @property
+    def bound(self) -> int | None:
+        """The epoch of the session joined (None: none)."""
+        return self.gate.bound
+
+    def _on_heartbeat(self, key: str, body: bytes) -> None:
+        with self._lock:  # the bus delivers only the bound session's, authentic, fresh
+            self.gate.heard(self.bus.epoch)
+
     def _on_command(self, key: str, body: bytes) -> None:
         try:
             cmd = decode(body, self.a.command_type, nq=self.a.nq)
@@ -146,6 +157,7 @@ class Agent:
             return
         with self._lock:
             self.stats.received += 1
+            self.gate.heard(self.bus.epoch)
         self._put(cmd)
 
     def _on_coordinator(self, key: str, alive: bool) -> None:
@@ -155,11 +167,12 @@ class Agent:
                 self.alive_epochs.add(epoch)
                 return
             self.alive_epochs.discard(epoch)
-            ours = epoch is not None and epoch == self.bound
+            ours = epoch is not None and epoch == self.gate.bound
             if ours:
-                self.bound = None
+                self.gate.end(epoch)
         if not ours:
             return
+        self.bus.set_epoch(0)  # nothing of the ended session is accepted any more
         if self.o.exit_with_coordinator:
             self._stop("the coordinator left")
         else:
@@ -167,32 +180,25 @@ class Agent:
             self._put(("unbind", epoch))
 
     def _on_join(self, body: bytes | None, epoch: int):
-        """A coordinator claims this agent for session ``epoch``."""
-        try:
-            run = msgpack.unpackb(body, raw=False)["run"] if body else None
-            if not isinstance(run, dict):
-                raise ValueError
-        except (ValueError, KeyError, TypeError, msgpack.UnpackException):
-            return join_reply(False, "malformed claim")
+        """A coordinator asks for a challenge, or claims this agent for session ``epoch``
+        with the answer to one (:class:`~common.net.session.SessionGate`)."""
         with self._lock:
-            if self.bound == epoch:  # the same claim again (a lost reply): joined already
-                return join_reply(True)
-            held = self.bound is not None and self.bound != epoch
-            if held and self.bound in self.alive_epochs:
-                self.stats.refused_claims += 1
-                return join_reply(False, f"pair {self.o.pair!r} is held by another coordinator")
-            diff = first_difference(self.o.description, run)
-            if diff is None:
-                self.bound = epoch
+            before = self.gate.bound
+            reply, what = self.gate.answer(body, epoch, self.alive_epochs)
+            self.stats.refused_claims = self.gate.refused
+            if what == "bound":
                 self.stats.sessions += 1
-        if diff is not None:
-            self.log(f"error: the coordinator's run differs from this agent's: {diff}")
+                if before is not None:
+                    self.gate.end(before)  # the coordinator it followed is gone
+        if what == "mismatch":
+            self.log(f"error: the coordinator's run differs from this agent's: "
+                     f"{msgpack.unpackb(reply)['reason'].split(': ', 1)[1]}")  # fmt: skip
             self.exit_code = 2
             self._stop("scenario mismatch")
-            return join_reply(False, f"the {self.o.role} agent runs another scenario: {diff}")
-        self.bus.set_epoch(epoch)
-        self._put(("bind", epoch))
-        return join_reply(True)
+        elif what == "bound":
+            self.bus.set_epoch(epoch)
+            self._put(("bind", epoch))
+        return reply
 
     def _stats_reply(self, body, epoch) -> bytes:
         with self._lock:

@@ -13,6 +13,7 @@ from agents.policies import DirectPolicy
 from agents.runtime import Agent, AgentOptions
 from common.core.keys import Keys
 from common.net.messages import ArmCommand, ArmState, BaseCommand, BaseState, decode, encode
+from common.net.session import challenge_request, claim_request
 from common.net.transport import MemoryBus, MemoryNetwork
 from common.security.auth import Envelope, SecureBus, new_epoch, new_secret
 from common.sim.plant import ArmLimits, BaseLimits, SimulatedArm, SimulatedBase
@@ -36,13 +37,21 @@ class Coordinator:
         self.bus.token(K.coordinator_alive(self.bus.epoch))
 
     def claim(self) -> dict:
-        body = msgpack.packb({"run": self.run}, use_bin_type=True)
+        """The two steps of a claim: the agent's challenge, then the claim with it."""
         for _ in range(100):
-            replies = self.bus.query(K.join(self.role), body)
+            replies = self.bus.query(K.join(self.role), challenge_request())
             if replies:
-                return msgpack.unpackb(replies[0], raw=False)
+                nonce = msgpack.unpackb(replies[0], raw=False)["nonce"]
+                break
             time.sleep(0.01)
-        raise AssertionError("no reply to the claim")
+        else:
+            raise AssertionError("no reply to the challenge request")
+        replies = self.bus.query(K.join(self.role), claim_request(self.run, nonce))
+        assert replies, "no reply to the claim"
+        return msgpack.unpackb(replies[0], raw=False)
+
+    def heartbeat(self) -> None:
+        self.bus.publisher(K.heartbeat, "state-latest")(b"")
 
     def send(self, msg) -> None:
         self.send_body(encode(msg))

@@ -340,3 +340,163 @@ def test_agents_memory_stays_flat_over_a_long_wall_clock_run(tmp_path):
             assert late[p] - early[p] < 2048, (early, late)
     finally:
         kill_all(pair, coord)
+
+
+# ---------------------------------------------------------------- round 2: fresh claims
+# The claim, over the in-memory bus (the agents' logic, no processes): a participant with
+# no key material that records a whole session — the join queries (the hub sees them)
+# and the signed commands — and plays it back.
+
+
+def _tap_queries(net, key):
+    """What a hub in the middle records of the queries on ``key``."""
+    seen, handler = [], net.queryables[key]
+
+    def tap(payload):
+        seen.append(payload)
+        return handler(payload)
+
+    net.queryables[key] = tap
+    return seen
+
+
+def _recorded_session(net):
+    """A whole real session of ``role_agent`` (ticks 0-1 at 1 rad/s), recorded: the
+    sealed claim queries and every sealed command."""
+    from tests.test_agent_logic import Coordinator
+
+    coord = Coordinator(net, "arm", ArmState, nq=7)
+    claims = _tap_queries(net, Keys("t").join("arm"))
+    cmds: list = []
+    from common.net.transport import MemoryBus
+
+    MemoryBus(net).subscribe(Keys("t").command("arm"), lambda k, p: cmds.append(p))
+    assert coord.claim()["ok"]
+    coord.wait(lambda g: any(m.tick == 0 for m in g))
+    coord.send(ArmCommand("c", 1, 0, 0, (1.0,) + (0.0,) * 6, "run"))
+    coord.wait(lambda g: any(m.tick == 1 for m in g))
+    coord.send(ArmCommand("c", 2, 1, 0, (1.0,) + (0.0,) * 6, "run"))
+    coord.wait(lambda g: any(m.tick == 2 for m in g))
+    return coord, claims, cmds
+
+
+def _replay(net, claims, cmds) -> list:
+    """Play a recording back: every claim query (the answers, opened), then every
+    command; returns the answers."""
+    import msgpack
+
+    from common.net.transport import MemoryBus
+    from common.security.auth import peek
+
+    raw = MemoryBus(net)
+    answers = []
+    for payload in list(claims):  # (the tap records the replay too)
+        for reply in raw.query(Keys("t").join("arm"), payload=payload):
+            answers.append(msgpack.unpackb(peek(reply)[2], raw=False))
+    put = raw.publisher(Keys("t").command("arm"), "command")
+    for payload in list(cmds):
+        put(payload)
+    return answers
+
+
+def test_a_recorded_session_replayed_into_restarted_agents_moves_nothing():
+    """Attack 1 (fresh agents): the recorded claim answers a challenge this agent never
+    issued, so it is refused; the recorded commands are of no session it joined."""
+    from common.net.transport import MemoryNetwork
+    from tests.test_agent_logic import Coordinator, arm_agent, start
+
+    net = MemoryNetwork()
+    first, _ = arm_agent(net)
+    th = start(first)
+    coord, claims, cmds = _recorded_session(net)
+    coord.send(ArmCommand("c", 3, 0, 0, (0.0,) * 7, "shutdown"))
+    th.join(timeout=3)
+    coord.bus.close()  # the session is over; the operator starts the agents again
+    agent, arm = arm_agent(net)
+    th = start(agent)
+    n_cmds = len(cmds)
+    answers = _replay(net, claims, cmds)
+    claimed = [a for a in answers if "nonce" not in a]
+    assert claimed and not any(a["ok"] for a in claimed), answers
+    assert all("challenge" in a["reason"] for a in claimed), claimed
+    time.sleep(0.1)
+    assert agent.bound is None and np.all(arm.q == 0.0)
+    assert agent.bus.rejected.get("wrong epoch", 0) == n_cmds
+    # a real coordinator still claims it
+    fresh = Coordinator(net, "arm", ArmState, nq=7)
+    assert fresh.claim()["ok"]
+    fresh.send(ArmCommand("c", 1, 0, 0, (0.0,) * 7, "shutdown"))
+    th.join(timeout=3)
+
+
+def test_a_recorded_session_replayed_into_long_lived_agents_moves_nothing():
+    """Attack 1 (after the coordinator died): the agent left that session for good — its
+    claim is refused and its commands are no longer accepted, from where it stands."""
+    from common.net.transport import MemoryNetwork
+    from tests.test_agent_logic import Coordinator, arm_agent, start
+
+    net = MemoryNetwork()
+    agent, arm = arm_agent(net)
+    th = start(agent)
+    coord, claims, cmds = _recorded_session(net)
+    coord.bus.close()  # SIGKILL: its token goes; the agent holds zero velocity
+    where, n_cmds = arm.q.copy(), len(cmds)
+    answers = _replay(net, claims, cmds)
+    assert not any(a["ok"] and "nonce" not in a for a in answers), answers
+    assert agent.bus.rejected.get("replayed", 0) >= len(claims) // 2  # seen in the session
+    time.sleep(0.1)
+    assert np.array_equal(arm.q, where) and agent.bound is None
+    assert agent.bus.rejected.get("wrong epoch", 0) == n_cmds  # no session now
+    # a fake liveliness token of the old session locks nobody out
+    from common.net.transport import MemoryBus
+
+    MemoryBus(net).token(Keys("t").coordinator_alive(coord.bus.epoch))
+    fresh = Coordinator(net, "arm", ArmState, nq=7)
+    assert fresh.claim()["ok"]
+    fresh.send(ArmCommand("c", 9, 0, 0, (0.0,) * 7, "shutdown"))
+    th.join(timeout=3)
+
+
+def test_an_agent_never_rejoins_a_session_it_has_left():
+    """Even a claim that answers a fresh challenge (a coordinator restarted with its old
+    epoch, or a forger with the secret) does not bring back an ended session."""
+    import msgpack
+
+    from common.net.session import SessionGate, challenge_request, claim_request
+
+    gate = SessionGate("t", "arm", {"k": 1})
+    nonce = msgpack.unpackb(gate.answer(challenge_request(), 7, set())[0])["nonce"]
+    assert gate.answer(claim_request({"k": 1}, nonce), 7, set())[1] == "bound"
+    gate.end()
+    nonce = msgpack.unpackb(gate.answer(challenge_request(), 7, set())[0])["nonce"]
+    reply, what = gate.answer(claim_request({"k": 1}, nonce), 7, set())
+    assert what is None and "has ended" in msgpack.unpackb(reply)["reason"]
+    reply, _ = gate.answer(claim_request({"k": 1}, nonce), 8, set())  # another epoch's nonce
+    assert "not an answer to this agent's challenge" in msgpack.unpackb(reply)["reason"]
+
+
+def test_a_liveliness_token_without_a_fresh_heartbeat_holds_no_pair():
+    """A coordinator that is heard (its heartbeat) holds the pair; one whose token is up
+    but that says nothing signed for HELD_FOR s does not — a token alone proves nothing."""
+    from common.net.session import HELD_FOR
+    from common.net.transport import MemoryNetwork
+    from tests.test_agent_logic import Coordinator, arm_agent, start
+
+    net = MemoryNetwork()
+    agent, _ = arm_agent(net)
+    now = [1000.0]
+    agent.gate.clock = lambda: now[0]
+    th = start(agent)
+    first = Coordinator(net, "arm", ArmState, nq=7)
+    assert first.claim()["ok"]
+    now[0] += HELD_FOR * 0.9
+    first.heartbeat()
+    now[0] += HELD_FOR * 0.9  # heard 0.9 HELD_FOR ago: held
+    second = Coordinator(net, "arm", ArmState, nq=7)
+    answer = second.claim()
+    assert not answer["ok"] and "held by another coordinator" in answer["reason"]
+    now[0] += HELD_FOR * 0.2  # silent for longer than HELD_FOR, its token still up
+    assert second.claim()["ok"]
+    assert agent.bound == second.bus.epoch
+    second.send(ArmCommand("c", 1, 0, 0, (0.0,) * 7, "shutdown"))
+    th.join(timeout=3)

@@ -89,6 +89,11 @@ class Keys:
         return f"{self.prefix}/peer/{stream}"
 
     @property
+    def heartbeat(self) -> str:
+        """The claiming coordinator's signed heartbeat (its session's epoch)."""
+        return f"{self.prefix}/coordinator/heartbeat"
+
+    @property
     def meeting_point(self) -> str:
         """Queryable with the planned meeting point (offline scheme)."""
         return f"{self.prefix}/coordinator/meeting_point"

@@ -154,7 +154,16 @@ def _agent_rules(p: str, role: str) -> list:
     rules = [
         (["put"], [f"{p}/{role}/state", f"{p}/peer/{peer_out}", *out]),
         (["liveliness_token"], [f"{p}/{role}/alive"]),
-        (_SUBSCRIBE, [f"{p}/{role}/cmd", f"{p}/peer/{peer_in}", f"{p}/coordinator/alive/*", *inp]),
+        (
+            _SUBSCRIBE,
+            [
+                f"{p}/{role}/cmd",
+                f"{p}/peer/{peer_in}",
+                f"{p}/coordinator/alive/*",
+                f"{p}/coordinator/heartbeat",
+                *inp,
+            ],
+        ),  # fmt: skip
         (["declare_queryable", "reply"], served),
     ]
     if role == "base":
@@ -164,7 +173,7 @@ def _agent_rules(p: str, role: str) -> list:
 
 def _coordinator_rules(p: str) -> list:
     return [
-        (["put"], [f"{p}/arm/cmd", f"{p}/base/cmd"]),
+        (["put"], [f"{p}/arm/cmd", f"{p}/base/cmd", f"{p}/coordinator/heartbeat"]),
         (["liveliness_token"], [f"{p}/coordinator/alive/*"]),
         (_SUBSCRIBE, [f"{p}/arm/state", f"{p}/base/state", f"{p}/*/alive", f"{p}/peer/*"]),
         (["query"], [f"{p}/arm/stats", f"{p}/base/stats", f"{p}/arm/join", f"{p}/base/join"]),

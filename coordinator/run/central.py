@@ -34,7 +34,13 @@ from common.net.messages import (
     encode,
     now_ns,
 )
-from common.net.session import PairClaimedError, ScenarioMismatchError
+from common.net.session import (
+    HEARTBEAT,
+    PairClaimedError,
+    ScenarioMismatchError,
+    challenge_request,
+    claim_request,
+)
 from common.sim.recorder import Recorder
 
 __all__ = ["Coordinator", "RunFailedError"]
@@ -101,6 +107,22 @@ class Coordinator:
             payload = msgpack.packb(st.plan.to_dict(), use_bin_type=True)
             bus.queryable(self.keys.meeting_point, lambda body, epoch: payload)
         bus.token(self.keys.coordinator_alive(bus.epoch))
+        # the signed heartbeat that proves this coordinator alive to the agents it claims
+        # (a liveliness token alone is not proof: anyone allowed could declare one)
+        self._beat = bus.publisher(self.keys.heartbeat, "state-latest")
+        self.closed = threading.Event()
+        threading.Thread(target=self._heartbeat, name="heartbeat", daemon=True).start()
+
+    def _heartbeat(self) -> None:
+        while not self.closed.wait(HEARTBEAT):
+            try:
+                self._beat(b"")
+            except Exception:  # the bus closed under it: the run is over
+                return
+
+    def close(self) -> None:
+        """Stop the heartbeat (before the bus closes)."""
+        self.closed.set()
 
     # ----------------------------------------------------------- callbacks
     def _on_state(self, role, cls):
@@ -210,7 +232,10 @@ class Coordinator:
             for role in ROLES:
                 if role in joined:
                     continue
-                request = msgpack.packb({"run": self.o.describe(role)}, use_bin_type=True)
+                nonce = self._challenge(role)
+                if nonce is None:
+                    continue
+                request = claim_request(self.o.describe(role), nonce)
                 for reply in self.bus.query(self.keys.join(role), request, timeout=1.0):
                     try:
                         answer = msgpack.unpackb(reply, raw=False)
@@ -226,6 +251,17 @@ class Coordinator:
             if len(joined) < len(ROLES) and time.monotonic() >= deadline:
                 missing = " and ".join(r for r in ROLES if r not in joined)
                 raise RunFailedError(f"the {missing} agent did not answer the session claim")
+
+    def _challenge(self, role: str) -> bytes | None:
+        """The agent's nonce for this session's claim (None: no answer yet)."""
+        for reply in self.bus.query(self.keys.join(role), challenge_request(), timeout=1.0):
+            try:
+                nonce = msgpack.unpackb(reply, raw=False).get("nonce")
+            except (ValueError, TypeError, AttributeError, msgpack.UnpackException):
+                continue
+            if isinstance(nonce, bytes):
+                return nonce
+        return None
 
     def _fail(self, rec: Recorder, message: str) -> dict:
         self.log(message)

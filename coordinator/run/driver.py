@@ -229,6 +229,7 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary]:
     failure = None
     rec = Recorder(st, opts.progress, opts.listener)
     startup = run_s = 0.0
+    coord = None
     try:
         coord = Coordinator(st, bus, opts)
         if opts.spawn:
@@ -253,6 +254,8 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary]:
         transport = coord.transport_stats()
     finally:
         codes = terminate(procs) if procs else {}
+        if coord is not None:
+            coord.close()
         bus.close()
     T = rec.trajectory()
     if rec.rows == 0:
