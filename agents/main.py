@@ -35,7 +35,13 @@ def agent_parser(role: str) -> argparse.ArgumentParser:
         "the agent is then a Zenoh client of the endpoint it connects to)",
         connect_help="endpoint to connect to, e.g. tls/127.0.0.1:7447 (repeatable)",
     )
-    add_security_args(p)
+    add_security_args(p, robot=True)
+    p.add_argument(
+        "--keys-stdin",
+        action="store_true",
+        help="read this agent's key material from stdin (how 'rendezvous run' hands its "
+        "ephemeral keys to the agents it spawns: never on a disk)",
+    )
     p.add_argument(
         "--clock", choices=CLOCKS, default="sim", help="lockstep (sim) or real time (wall)"
     )

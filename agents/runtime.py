@@ -125,7 +125,7 @@ class Agent:
             self.keys.state(role), "state" if opts.clock == "sim" else "state-latest"
         )
         self.bus.subscribe(self.keys.command(role), self._on_command)
-        self.bus.subscribe(self.keys.heartbeat, self._on_heartbeat)
+        self.bus.subscribe(self.keys.heartbeat, self._on_heartbeat, quiet=True)
         self.bus.watch(self.keys.coordinator_alive_any, self._on_coordinator)
         self.bus.queryable(self.keys.stats(role), self._stats_reply)
         self.bus.queryable(self.keys.join(role), self._on_join, any_epoch=True)

@@ -32,8 +32,10 @@ def rv(*args) -> list[str]:
 
 
 def agent(role, pair, *args) -> subprocess.Popen:
+    """An agent started by hand; without ``--keys`` it runs ``--unsigned`` (loopback)."""
+    unsigned = () if "--keys" in args else ("--unsigned",)
     return subprocess.Popen(
-        [PY, "-m", f"agents.{role}", "--pair", pair, "--exit-with-coordinator", *args],
+        [PY, "-m", f"agents.{role}", "--pair", pair, "--exit-with-coordinator", *unsigned, *args],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
@@ -165,7 +167,7 @@ def test_queryable_and_garbage_on_every_key(tmp_path):
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"
     coord = subprocess.Popen(
-        rv("run", "offline", "--no-spawn", "--pair", pair, "--listen", ep, "--out", str(tmp_path), "--no-plots", "--json", "--wait", "60"),
+        rv("run", "offline", "--no-spawn", "--unsigned", "--pair", pair, "--listen", ep, "--out", str(tmp_path), "--no-plots", "--json", "--wait", "60"),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     bus = None
@@ -225,7 +227,7 @@ def test_killing_an_agent_mid_run_stops_the_other_and_fails_cleanly(tmp_path):
     pair = f"kill{os.getpid()}"
     ep = f"tcp/127.0.0.1:{free_port()}"
     coord = subprocess.Popen(
-        rv("run", "online", "--clock", "wall", "--set", "sim.duration=20", "--no-spawn", "--pair", pair,
+        rv("run", "online", "--clock", "wall", "--set", "sim.duration=20", "--no-spawn", "--unsigned", "--pair", pair,
            "--listen", ep, "--out", str(tmp_path), "--no-plots", "--json"),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -259,7 +261,7 @@ def test_agents_started_late_are_waited_for(tmp_path):
     pair = f"late{os.getpid()}"
     ep = f"tcp/127.0.0.1:{free_port()}"
     coord = subprocess.Popen(
-        rv("run", "online", "--no-spawn", "--pair", pair, "--listen", ep, "--wait", "60",
+        rv("run", "online", "--no-spawn", "--unsigned", "--pair", pair, "--listen", ep, "--wait", "60",
            "--out", str(tmp_path), "--no-plots"),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -286,7 +288,7 @@ def test_agents_started_late_are_waited_for(tmp_path):
 
 def test_no_agent_times_out_with_a_clear_message(tmp_path):
     p = subprocess.run(
-        rv("run", "online", "--no-spawn", "--pair", f"none{os.getpid()}", "--wait", "1.5", "--out", str(tmp_path)),
+        rv("run", "online", "--no-spawn", "--unsigned", "--pair", f"none{os.getpid()}", "--wait", "1.5", "--out", str(tmp_path)),
         capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert p.returncode == 1
@@ -359,7 +361,7 @@ def test_router_topology_with_two_pairs_and_no_crosstalk(tmp_path):
                     )
                 )
             coords[scheme] = subprocess.Popen(
-                rv("run", scheme, "--no-spawn", "--zenoh-config", str(cfg), "--pair", f"{pair}{os.getpid()}",
+                rv("run", scheme, "--no-spawn", "--unsigned", "--zenoh-config", str(cfg), "--pair", f"{pair}{os.getpid()}",
                    "--out", str(tmp_path / pair), "--no-plots"),
                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
             )  # fmt: skip

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,6 +26,7 @@ from tests.test_distributed import (
     assert_same_trajectory,
     pids_with,
     rv,
+    wait_until,
 )
 
 pytestmark = pytest.mark.timeout(180)
@@ -184,14 +186,20 @@ def _capture_and_replay(session_, keys_, stop, log):
     log.append(sent)
 
 
-def test_forged_and_replayed_messages_inside_an_insecure_deployment(tmp_path, keys, online_sim):
-    """Plain tcp (--insecure) but every message signed: a rogue on the bus replays every
-    envelope it hears and forges unsigned ones with the session's epoch — nothing it
-    sends is acted on, the run equals simulate, and the refusals are counted."""
-    pair, port = "sec2", free_port()
+@pytest.mark.parametrize("material", ["keys", "ephemeral"])
+def test_forged_and_replayed_messages_inside_an_insecure_deployment(
+    tmp_path, keys, online_sim, material
+):
+    """Plain tcp (--insecure) but every message signed — with a keys folder's secret, or
+    (attack 4) with the ephemeral one a spawned run makes itself, which --insecure no
+    longer switches off: a rogue on the bus replays every envelope it hears and forges
+    unsigned ones with the session's epoch — nothing it sends is acted on, the run
+    equals simulate, and the refusals are counted."""
+    pair, port = ("sec2", free_port()) if material == "keys" else (f"eph{os.getpid()}", free_port())
     ep = f"tcp/127.0.0.1:{port}"
+    given = ["--keys", str(keys)] if material == "keys" else []
     coord = subprocess.Popen(
-        rv("run", "online", "--variant", "improved", "--keys", str(keys), "--insecure", "--pair",
+        rv("run", "online", "--variant", "improved", *given, "--insecure", "--pair",
            pair, "--listen", ep, "--out", str(tmp_path), "--no-plots", "--json"),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -500,3 +508,56 @@ def test_a_liveliness_token_without_a_fresh_heartbeat_holds_no_pair():
     assert agent.bound == second.bus.epoch
     second.send(ArmCommand("c", 1, 0, 0, (0.0,) * 7, "shutdown"))
     th.join(timeout=3)
+
+
+# -------------------------------------------- round 2: no unsigned footgun, no leftovers
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["agent", "arm", "--pair", "u1", "--connect", "tcp/127.0.0.1:1"],
+        ["run", "online", "--no-spawn", "--pair", "u1"],
+        ["run", "online", "--unsigned", "--insecure", "--listen", "tcp/0.0.0.0:17999"],
+        ["agent", "base", "--pair", "u1", "--unsigned", "--insecure", "--connect",
+         "tcp/10.1.2.3:7447"],
+    ],
+)  # fmt: skip
+def test_unsigned_messages_need_the_flag_and_stay_on_loopback(argv):
+    """Attack 4: a robot process with no key material refuses to start unless told
+    --unsigned, and --unsigned is refused beyond loopback, --insecure or not."""
+    p = subprocess.run(rv(*argv), capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
+    assert "--unsigned" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_the_default_run_leaves_no_key_material_even_when_killed(tmp_path):
+    """The spawned run's ephemeral keys are made in memory and handed to the agents on
+    their stdin: no folder in the temporary directory while it runs or after a
+    SIGKILL, and no secret in any process's arguments or environment."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    pair = f"left{os.getpid()}"
+    env = {**os.environ, "TMPDIR": str(tmp)}
+    coord = subprocess.Popen(
+        rv("run", "online", "--clock", "wall", "--set", "sim.duration=30", "--pair", pair,
+           "--out", str(tmp_path / "out"), "--no-plots", "-v"),
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env,
+    )  # fmt: skip
+    lines = StderrLines(coord)
+    try:
+        assert lines.wait_for("both agents joined"), lines.text()
+        assert not list(tmp.iterdir())  # nothing on the disk while it runs
+        for pid in pids_with(f"--pair {pair}"):
+            proc = Path(f"/proc/{pid}")
+            cmdline = (proc / "cmdline").read_bytes().replace(b"\0", b" ")
+            environ = (proc / "environ").read_bytes()
+            assert b"BEGIN" not in cmdline + environ and b"--keys " not in cmdline
+            if b"agents." in cmdline:
+                assert b"--keys-stdin" in cmdline
+        coord.kill()
+        coord.wait(timeout=30)
+        assert wait_until(lambda: not pids_with(f"--pair {pair}"), 15)
+        assert not list(tmp.iterdir())  # and nothing after a SIGKILL
+    finally:
+        kill_all(pair, coord)

@@ -60,7 +60,10 @@ def add_zenoh_args(p: argparse.ArgumentParser, listen_help: str, connect_help: s
     p.add_argument("--connect", metavar="ENDPOINT", action="append", default=[], help=connect_help)
 
 
-def add_security_args(p: argparse.ArgumentParser) -> None:
+def add_security_args(p: argparse.ArgumentParser, robot: bool = False) -> None:
+    """``--keys`` and ``--insecure``; for a process that signs (``robot``: the
+    coordinator and the agents) also ``--unsigned`` and, for the agents,
+    ``--keys-stdin``."""
     g = p.add_argument_group("security")
     g.add_argument(
         "--keys",
@@ -75,6 +78,13 @@ def add_security_args(p: argparse.ArgumentParser) -> None:
         help="allow plain tcp beyond loopback (and no TLS even with --keys, whose secret "
         "still signs every message)",
     )
+    if robot:
+        g.add_argument(
+            "--unsigned",
+            action="store_true",
+            help="UNSAFE: run with no pair secret: messages unsigned, anyone on the bus "
+            "can drive the robots; refused beyond loopback",
+        )
 
 
 def security_from_args(args, role: str):
@@ -83,4 +93,27 @@ def security_from_args(args, role: str):
     from common.security.policy import Security
 
     validate_pair(args.pair)
-    return Security(role, args.pair, args.keys, args.insecure).check()
+    material = None
+    if getattr(args, "keys_stdin", False):
+        material = _material_from_stdin(role)
+    return Security(role, args.pair, args.keys, args.insecure, material,
+                    getattr(args, "unsigned", False)).check()  # fmt: skip
+
+
+def _material_from_stdin(role: str) -> dict:
+    """The key material ``rendezvous run`` hands a spawned agent on its stdin (msgpack),
+    read to the end; never on a disk, never in the process's arguments or environment."""
+    import sys
+
+    import msgpack
+
+    from common.core.errors import ConfigError
+
+    try:
+        m = msgpack.unpackb(sys.stdin.buffer.read(), raw=False)
+        parts = ("ca", "cert", "key", "secret")
+        if not isinstance(m, dict) or not all(isinstance(m.get(k), bytes) for k in parts):
+            raise ValueError
+    except (ValueError, TypeError, OSError, msgpack.UnpackException):
+        raise ConfigError(f"--keys-stdin: no key material for the {role} on stdin") from None
+    return m

@@ -140,8 +140,10 @@ class SecureBus:
             ep = self.epoch if epoch is None else epoch
         return self.env.seal(key, ep, seq, body)
 
-    def open(self, key: str, payload: bytes, any_epoch: bool = False):
-        """``(epoch, body)``, or None (counted) when it must not be acted on."""
+    def open(self, key: str, payload: bytes, any_epoch: bool = False, quiet: bool = False):
+        """``(epoch, body)``, or None (counted) when it must not be acted on; with
+        ``quiet`` an authentic message of another epoch is dropped uncounted (another
+        session's heartbeat is traffic, not an attack)."""
         try:
             epoch, seq, body = self.env.open(key, payload)
         except AuthError as exc:
@@ -149,6 +151,8 @@ class SecureBus:
             return None
         with self._lock:
             if not any_epoch and epoch != self.epoch:
+                if quiet:
+                    return None
                 reason = "wrong epoch"
             else:
                 last = self._seen.get(key)
@@ -165,11 +169,12 @@ class SecureBus:
         put = self.bus.publisher(key, kind)
         return lambda body: put(self.seal(key, body))
 
-    def subscribe(self, key: str, callback, any_epoch: bool = False) -> None:
-        """``callback(key, body)`` for every authentic, fresh message on ``key``."""
+    def subscribe(self, key: str, callback, any_epoch: bool = False, quiet: bool = False):
+        """``callback(key, body)`` for every authentic, fresh message on ``key``
+        (``quiet``: see :meth:`open`)."""
 
         def cb(k, payload):
-            opened = self.open(k, payload, any_epoch)
+            opened = self.open(k, payload, any_epoch, quiet)
             if opened is not None:
                 callback(k, opened[1])
 

@@ -25,7 +25,7 @@ from pathlib import Path
 from common.core.errors import ConfigError
 from common.core.keys import validate_pair
 
-__all__ = ["IDENTITIES", "cert_name", "make_keys", "read_secret"]
+__all__ = ["IDENTITIES", "cert_name", "ephemeral_material", "make_keys", "read_secret"]
 
 IDENTITIES = ("coordinator", "arm", "base")
 DAYS = 365
@@ -184,6 +184,33 @@ def make_keys(
         _write(folder / pair / "pair.key", new_secret().hex().encode() + b"\n", True)
         written.append(folder / pair / "pair.key")
     return written
+
+
+def ephemeral_material(pair: str, hosts=("localhost", "127.0.0.1")) -> dict:
+    """Key material of one run that never touches a disk: a fresh CA, the pair's three
+    identities and its secret, in memory (the default spawned run hands each agent its
+    part on an inherited pipe, so nothing can outlive a killed run).
+
+    Args:
+        pair: the pair's name; hosts: the names and addresses in the certificates.
+
+    Returns:
+        ``{role: {"ca": PEM, "cert": PEM, "key": PEM, "secret": bytes}}`` for the
+        coordinator, the arm and the base.
+    """
+    from cryptography.hazmat.primitives import serialization
+
+    from common.security.auth import new_secret
+
+    validate_pair(pair)
+    ca = _Authority.new()
+    ca_pem = ca.cert.public_bytes(serialization.Encoding.PEM)
+    secret = new_secret()
+    out = {}
+    for role in IDENTITIES:
+        cert, key = ca.issue(cert_name(role, pair), hosts)
+        out[role] = {"ca": ca_pem, "cert": cert, "key": key, "secret": secret}
+    return out
 
 
 def read_secret(path: Path) -> bytes:

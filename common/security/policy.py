@@ -4,12 +4,14 @@ by certificate common name — only the coordinator may put commands, only the a
 state, only the base its own; an observer may subscribe, nothing more.
 
 Where no keys are given the transport is plain TCP, and only on loopback unless the
-operator says ``--insecure``. The pair secret, when known, authenticates every message
-whatever the transport (:mod:`common.security.auth`).
+operator says ``--insecure``. The pair secret authenticates every message whatever the
+transport (:mod:`common.security.auth`); a robot process without one refuses to start
+unless told ``--unsigned``, which is refused beyond loopback.
 """
 
 from __future__ import annotations
 
+import base64
 import ipaddress
 import json
 from dataclasses import dataclass
@@ -21,19 +23,36 @@ from common.security.pki import cert_name, read_secret
 __all__ = ["Security", "acl_config", "check_endpoints", "is_loopback"]
 
 
+SIGNING_ROLES = ("coordinator", "arm", "base")
+
+
 @dataclass(frozen=True)
 class Security:
-    """One process's security settings: its ``role`` (coordinator, arm, base, router,
-    viewer) in ``pair``, the ``keys`` folder (None: none), and ``insecure``: plain TCP
-    allowed beyond loopback (and no TLS even with keys: their secret still signs)."""
+    """One process's security settings.
+
+    Attributes:
+        role: coordinator, arm, base, router or viewer; pair: its pair.
+        keys: the keys folder (None: none).
+        insecure: plain TCP allowed beyond loopback, and no TLS even with keys (their
+            secret still signs every message).
+        material: key material held in memory instead of a folder
+            (:func:`~common.security.pki.ephemeral_material`'s part of this role, with
+            ``"tls"``: whether the transport is TLS).
+        unsigned: no secret on purpose — messages carry epoch and sequence number
+            unsigned; loopback only.
+    """
 
     role: str
     pair: str
     keys: Path | None = None
     insecure: bool = False
+    material: dict | None = None
+    unsigned: bool = False
 
     @property
     def tls(self) -> bool:
+        if self.material is not None:
+            return bool(self.material.get("tls")) and not self.insecure
         return self.keys is not None and not self.insecure
 
     def _files(self) -> tuple[Path, Path]:
@@ -45,7 +64,18 @@ class Security:
         )
 
     def check(self) -> Security:
-        """Fail with one line when the keys folder lacks what this process needs."""
+        """Fail with one line when the keys folder lacks what this process needs, or a
+        robot process would sign nothing without being told ``--unsigned``."""
+        if self.unsigned and (self.keys is not None or self.material is not None):
+            raise ConfigError("--unsigned with --keys: the keys' secret would sign nothing")
+        if self.keys is None and self.material is None:
+            if self.role in SIGNING_ROLES and not self.unsigned:
+                raise ConfigError(
+                    "no key material: every message would be unsigned, and anyone on the "
+                    "bus could drive the robots (give --keys DIR from 'rendezvous keys'; "
+                    "--unsigned runs without, on loopback only)"
+                )
+            return self
         if self.keys is None:
             return self
         need = [self.keys / "ca.pem", *self._files()]
@@ -60,20 +90,34 @@ class Security:
         return self
 
     def secret(self) -> bytes | None:
-        """The pair's message secret (None without keys, or for the router)."""
-        if self.keys is None or self.role in ("router", "viewer"):
+        """The pair's message secret (None without keys, or for the router and viewer)."""
+        if self.role in ("router", "viewer"):
+            return None
+        if self.material is not None:
+            return bytes(self.material["secret"])
+        if self.keys is None:
             return None
         return read_secret(self.keys / self.pair / "pair.key")
 
     def tls_config(self, listening: bool, connecting: bool) -> dict:
         """``transport/link/tls`` of this process: mutual TLS under the keys' CA (the
-        peer's name is its certificate's, not its address: no name check on connect)."""
+        peer's name is its certificate's, not its address: no name check on connect;
+        the hub's identity is checked apart, :mod:`common.security.hub`)."""
+        conf = {"enable_mtls": True, "verify_name_on_connect": False}
+        if self.material is not None:  # in memory: handed to zenoh as base64
+            m = {
+                k: base64.b64encode(bytes(self.material[k])).decode() for k in ("ca", "cert", "key")
+            }
+            conf["root_ca_certificate_base64"] = m["ca"]
+            if listening:
+                conf.update(listen_certificate_base64=m["cert"], listen_private_key_base64=m["key"])
+            if connecting:
+                conf.update(
+                    connect_certificate_base64=m["cert"], connect_private_key_base64=m["key"]
+                )
+            return conf
         cert, key = self._files()
-        conf = {
-            "root_ca_certificate": str(self.keys / "ca.pem"),
-            "enable_mtls": True,
-            "verify_name_on_connect": False,
-        }
+        conf["root_ca_certificate"] = str(self.keys / "ca.pem")
         if listening:
             conf.update(listen_certificate=str(cert), listen_private_key=str(key))
         if connecting:
@@ -130,6 +174,11 @@ def check_endpoints(endpoints, sec: Security) -> None:
                 f"endpoint {ep}: with --keys the transport is TLS (tls/HOST:PORT); "
                 "plain tcp needs --insecure"
             )
+        if sec.unsigned and not is_loopback(ep):
+            raise ConfigError(
+                f"refusing {ep} with --unsigned: unsigned messages stay on loopback "
+                "(give --keys DIR from 'rendezvous keys')"
+            )
         if not sec.tls and not sec.insecure and not is_loopback(ep):
             raise ConfigError(
                 f"refusing {ep} without keys: anyone who reaches it could drive the robots "
@@ -163,7 +212,7 @@ def _agent_rules(p: str, role: str) -> list:
                 f"{p}/coordinator/heartbeat",
                 *inp,
             ],
-        ),  # fmt: skip
+        ),
         (["declare_queryable", "reply"], served),
     ]
     if role == "base":

@@ -51,7 +51,7 @@ def register(sub) -> None:
         "which the spawned agents connect to); repeatable",
         connect_help="endpoint the coordinator connects to (e.g. a router); repeatable",
     )
-    add_security_args(p)
+    add_security_args(p, robot=True)
     p.add_argument(
         "--no-spawn",
         action="store_true",
@@ -123,10 +123,11 @@ def run_options(args, progress=None):
     from coordinator.run.driver import RunOptions
 
     validate_pair(args.pair)
-    if args.keys is not None:
-        from common.security.policy import Security
+    if args.keys is not None or args.unsigned or args.no_spawn or args.zenoh_config:
+        from common.security.policy import Security  # the spawned default makes its own
 
-        Security("coordinator", args.pair, args.keys, args.insecure).check()
+        Security("coordinator", args.pair, args.keys, args.insecure,
+                 unsigned=args.unsigned).check()  # fmt: skip
     for name in ("wait", "tick_timeout", "watchdog", "retransmit"):
         if not getattr(args, name) > 0:
             raise ConfigError(f"--{name.replace('_', '-')} must be > 0")
@@ -145,6 +146,7 @@ def run_options(args, progress=None):
         progress=progress,
         keys=args.keys,
         insecure=args.insecure,
+        unsigned=args.unsigned,
         verbose=args.verbose,
     )
 

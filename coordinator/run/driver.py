@@ -44,6 +44,8 @@ class RunOptions:
     listener: object = None  # listener(trajectory, i) once row i is recorded (run --live)
     keys: Path | None = None  # a keys folder ('rendezvous keys'); None: see run_distributed
     insecure: bool = False
+    unsigned: bool = False  # no pair secret at all (loopback only)
+    material: dict | None = None  # role -> in-memory key material (the spawned default)
     describe: object = None  # role -> the run's description for the session claim
     verbose: bool = False  # say on stderr when the agents joined and the run starts
 
@@ -56,11 +58,17 @@ def _die_with_parent():  # pragma: no cover - runs in the child before exec
 
 
 def spawn_agent(role: str, opts: RunOptions, endpoint: str | None, base_model: str | None):
+    """Start agent ``role``; with in-memory key material, hand it its part on its stdin
+    (a pipe: the material is on no disk and in no argument or environment)."""
     cmd = [sys.executable, "-m", f"agents.{role}", "--pair", opts.pair, "--clock", opts.clock]
     if opts.keys is not None:
         cmd += ["--keys", str(opts.keys)]
+    if opts.material is not None:
+        cmd += ["--keys-stdin"]
     if opts.insecure:
         cmd += ["--insecure"]
+    if opts.unsigned:
+        cmd += ["--unsigned"]
     cmd += [
         "--exit-with-coordinator",
         "--quiet",
@@ -78,12 +86,21 @@ def spawn_agent(role: str, opts: RunOptions, endpoint: str | None, base_model: s
     cmd += list(opts.agent_args)
     env = dict(os.environ)
     env.setdefault("PYTHONUNBUFFERED", "1")
-    return subprocess.Popen(
+    proc = subprocess.Popen(
         cmd,
-        stdin=subprocess.DEVNULL,
+        stdin=subprocess.DEVNULL if opts.material is None else subprocess.PIPE,
         preexec_fn=_die_with_parent if sys.platform == "linux" else None,
         env=env,
     )
+    if opts.material is not None:
+        import msgpack
+
+        try:
+            proc.stdin.write(msgpack.packb(opts.material[role], use_bin_type=True))
+            proc.stdin.close()
+        except OSError:  # it died at start: its exit code says why
+            pass
+    return proc
 
 
 def terminate(procs: dict, grace: float = 3.0) -> dict:
@@ -131,25 +148,21 @@ def _describe(st: Setup, opts: RunOptions):
     return of
 
 
-@contextlib.contextmanager
-def _session_material(opts: RunOptions):
-    """The default spawned run is secure without set-up: ephemeral keys (a CA, the three
-    identities, the pair secret) in a private temporary folder, removed afterwards."""
-    default = opts.spawn and opts.keys is None and opts.zenoh_config is None
-    if not (default and not opts.listen and not opts.connect and not opts.insecure):
-        yield opts.keys
-        return
-    import shutil
-    import tempfile
+def _session_material(opts: RunOptions) -> dict | None:
+    """A spawned run without ``--keys`` is signed without set-up: ephemeral key material
+    (a CA, the three identities, the pair secret) made in memory and handed to the
+    agents on their stdin — nothing on a disk, so nothing a SIGKILL could leave behind.
+    Its own hub on loopback speaks TLS; with ``--listen``/``--connect`` or
+    ``--insecure`` the transport is tcp, still every message signed. ``--unsigned``
+    alone removes the signing."""
+    if not opts.spawn or opts.keys is not None or opts.zenoh_config is not None:
+        return None
+    if opts.unsigned:
+        return None
+    from common.security.pki import ephemeral_material
 
-    from common.security.pki import make_keys
-
-    folder = Path(tempfile.mkdtemp(prefix="rendezvous-keys-"))
-    try:
-        make_keys(folder, [opts.pair], viewer=False)
-        yield folder
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
+    tls = not (opts.listen or opts.connect or opts.insecure)
+    return {role: {**m, "tls": tls} for role, m in ephemeral_material(opts.pair).items()}
 
 
 def _open_bus(st: Setup, opts: RunOptions, listen: list):
@@ -159,7 +172,9 @@ def _open_bus(st: Setup, opts: RunOptions, listen: list):
     from common.security.auth import SecureBus, new_epoch
     from common.security.policy import Security, acl_config
 
-    sec = Security("coordinator", opts.pair, opts.keys, opts.insecure).check()
+    material = opts.material["coordinator"] if opts.material is not None else None
+    sec = Security("coordinator", opts.pair, opts.keys, opts.insecure, material,
+                   opts.unsigned).check()  # fmt: skip
     acl = acl_config([opts.pair], "coordinator") if sec.tls and listen else None
 
     def conf():
@@ -216,14 +231,17 @@ def run_distributed(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary
     could not complete (its trajectory then stops at the failing tick) — also when
     SIGINT or SIGTERM interrupts it: what was recorded is returned, not lost.
     """
-    with _session_material(opts) as keys:
-        opts = replace(opts, keys=keys, describe=opts.describe or _describe(st, opts))
-        return _run(st, opts)
+    material = _session_material(opts)
+    opts = replace(opts, material=material, describe=opts.describe or _describe(st, opts))
+    return _run(st, opts)
 
 
 def _run(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary]:
     t0 = time.perf_counter()
-    endpoint, listen = _endpoints(opts, opts.keys is not None and not opts.insecure)
+    tls = not opts.insecure and (
+        opts.keys is not None or (opts.material is not None and opts.material["arm"]["tls"])
+    )
+    endpoint, listen = _endpoints(opts, tls)
     bus = _open_bus(st, opts, listen)
     procs: dict = {}
     failure = None
