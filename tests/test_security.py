@@ -561,3 +561,64 @@ def test_the_default_run_leaves_no_key_material_even_when_killed(tmp_path):
         assert not list(tmp.iterdir())  # and nothing after a SIGKILL
     finally:
         kill_all(pair, coord)
+
+
+# ---------------------------------------------------------- round 2: writes, on purpose
+
+
+def test_planted_links_in_a_keys_folder_catch_no_secret(tmp_path):
+    """Attack 5: links planted at every name a writer used to open (NAME.tmp) and at the
+    final names themselves: the pair secret and the CA key land in the keys folder as
+    new 0600 files, the files the links point to are untouched."""
+    d = tmp_path / "keys"
+    (d / "p1").mkdir(parents=True, mode=0o700)
+    d.chmod(0o700)
+    victim = tmp_path / "victim.txt"
+    victim.write_text("theirs")
+    for name in ("ca.key", "ca.key.tmp", "p1/pair.key", "p1/pair.key.tmp", "p1/arm.key.tmp"):
+        (d / name).symlink_to(victim)
+    p = subprocess.run(rv("keys", str(d), "--pair", "p1", "--rotate"), capture_output=True,
+                       text=True, timeout=60)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    assert victim.read_text() == "theirs"
+    for name in ("ca.key", "p1/pair.key", "p1/arm.key"):
+        f = d / name
+        assert not f.is_symlink() and f.stat().st_mode & 0o777 == 0o600, name
+
+
+@pytest.mark.parametrize("mode", [0o777, 0o770, 0o1777])
+def test_a_keys_folder_others_can_write_is_refused(tmp_path, mode):
+    d = tmp_path / "keys"
+    d.mkdir()
+    d.chmod(mode)
+    p = subprocess.run(rv("keys", str(d), "--pair", "p1"), capture_output=True, text=True,
+                       timeout=60)  # fmt: skip
+    assert p.returncode == 2 and "writable by other users" in p.stderr, p.stderr
+    assert not any(d.iterdir())
+    d.chmod(0o700)
+    assert subprocess.run(rv("keys", str(d), "--pair", "p1"), capture_output=True).returncode == 0
+    d.chmod(mode)  # and a process given it refuses to start
+    p = subprocess.run([PY, "-m", "agents.arm", "--pair", "p1", "--keys", str(d), "--connect",
+                        "tls/127.0.0.1:1"], capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert p.returncode == 2 and "writable by other users" in p.stderr, p.stderr
+    d.chmod(0o700)
+
+
+def test_a_run_folder_write_never_follows_a_planted_link(tmp_path):
+    """Attack 5 (--out): the run's files are written through fresh, exclusively created
+    temporary files — links at the old temporary names and at the final names are
+    replaced, never written through."""
+    from common.io.output import atomic_write
+
+    victim = tmp_path / "victim.txt"
+    victim.write_text("theirs")
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in ("summary.json", "summary.json.tmp", "trajectory.npz.tmp"):
+        (out / name).symlink_to(victim)
+    atomic_write(out / "summary.json", lambda f: f.write(b"{}"))
+    atomic_write(out / "trajectory.npz", lambda f: f.write(b"npz"))
+    assert victim.read_text() == "theirs"
+    assert (out / "summary.json").read_bytes() == b"{}" and not (out / "summary.json").is_symlink()
+    assert {p.name for p in out.iterdir()} == {"summary.json", "summary.json.tmp",
+                                               "trajectory.npz.tmp", "trajectory.npz"}  # fmt: skip

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from common.core.errors import RendezvousError
+from common.core.files import safe_write
 from common.sim.recorder import Trajectory
 from common.sim.summary import RunSummary
 
@@ -56,18 +57,10 @@ def _columns(traj: dict) -> tuple[list[str], np.ndarray]:
 
 
 def atomic_write(path: Path, write) -> None:
-    """``write(file)`` (a binary file) into ``path.tmp``, synced, then renamed to ``path``:
-    ``path`` is the old file or the whole new one, never a part (a full disk, a kill)."""
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with tmp.open("wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    """``write(file)`` (a binary file) to ``path``: the old file or the whole new one,
+    never a part (a full disk, a kill), and never through a planted link
+    (:func:`~common.core.files.safe_write`)."""
+    safe_write(path, write, 0o644)
 
 
 _HISTORY = ("q", "qdot", "H", "z_error", "phi_error")
@@ -119,12 +112,18 @@ def _read_frames(path: Path) -> list:
 
 
 def _write_mcap(path: Path, traj: Trajectory, summary: RunSummary, sc) -> None:
+    import tempfile
+
     from common.arm.factory import arm_from_scenario
     from common.io.recording import write_mcap
 
-    tmp = path.with_name(path.name + ".tmp")
+    # the writer opens a path: a fresh one, made exclusively (no planted link to follow)
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    tmp = Path(name)
     try:
         write_mcap(tmp, traj, summary, sc, arm_from_scenario(sc))
+        os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except RuntimeError as exc:  # foxglove-sdk reports I/O errors as RuntimeError
         raise OSError(0, f"run.mcap: {exc}") from None

@@ -30,6 +30,7 @@ __all__ = [
     "ScenarioMismatchError",
     "SessionGate",
     "challenge_request",
+    "claim",
     "claim_request",
     "describe",
     "first_difference",
@@ -192,3 +193,54 @@ class SessionGate:
             self.ended.popitem(last=False)
         if self.bound == epoch:
             self.bound = None
+
+
+def _answer(reply: bytes) -> dict | None:
+    try:
+        answer = msgpack.unpackb(reply, raw=False)
+        return answer if isinstance(answer, dict) else None
+    except (ValueError, TypeError, msgpack.UnpackException):
+        return None  # not an answer (an unsigned deployment's noise)
+
+
+def claim(bus, keys, roles, describe, deadline: float) -> list:
+    """The coordinator's half: claim every agent of ``roles`` for the bus's epoch, each
+    with the answer to its challenge and the description of its run.
+
+    Args:
+        bus: the coordinator's :class:`~common.security.auth.SecureBus`.
+        keys: the pair's :class:`~common.core.keys.Keys`.
+        roles: the agents to claim; describe: ``describe(role) -> dict``.
+        deadline: ``time.monotonic()`` after which the unanswered are given up.
+
+    Returns:
+        The roles that did not answer by the deadline (empty: all joined).
+
+    Raises:
+        PairClaimedError: an agent is held by another live coordinator.
+        ScenarioMismatchError: an agent runs another scenario (the key is named).
+    """
+    joined: set = set()
+    while True:
+        for role in (r for r in roles if r not in joined):
+            nonce = None
+            for reply in bus.query(keys.join(role), challenge_request(), timeout=1.0):
+                got = (_answer(reply) or {}).get("nonce")
+                nonce = got if isinstance(got, bytes) else nonce
+            if nonce is None:
+                continue
+            for reply in bus.query(
+                keys.join(role), claim_request(describe(role), nonce), timeout=1.0
+            ):
+                answer = _answer(reply)
+                if answer is None:
+                    continue
+                if answer.get("ok"):
+                    joined.add(role)
+                elif "another coordinator" in str(answer.get("reason", "")):
+                    raise PairClaimedError(answer["reason"])
+                else:
+                    raise ScenarioMismatchError(str(answer.get("reason", "refused")))
+        missing = [r for r in roles if r not in joined]
+        if not missing or time.monotonic() >= deadline:
+            return missing

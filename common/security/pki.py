@@ -19,10 +19,10 @@ from __future__ import annotations
 
 import datetime
 import ipaddress
-import os
 from pathlib import Path
 
 from common.core.errors import ConfigError
+from common.core.files import refuse_shared_folder, safe_write
 from common.core.keys import validate_pair
 
 __all__ = ["IDENTITIES", "cert_name", "ephemeral_material", "make_keys", "read_secret"]
@@ -37,12 +37,11 @@ def cert_name(role: str, pair: str) -> str:
 
 
 def _write(path: Path, data: bytes, private: bool) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600 if private else 0o644)
-    with os.fdopen(fd, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)
+    """One file of a keys folder (0600 for a secret), written safely
+    (:func:`~common.core.files.safe_write`) in a folder no other user can write."""
+    path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+    refuse_shared_folder(path.parent, "the keys folder")
+    safe_write(path, lambda f: f.write(data), 0o600 if private else 0o644)
 
 
 class _Authority:

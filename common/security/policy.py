@@ -78,6 +78,11 @@ class Security:
             return self
         if self.keys is None:
             return self
+        from common.core.files import refuse_shared_folder
+
+        refuse_shared_folder(self.keys, "--keys")
+        if self.role not in ("router", "viewer"):
+            refuse_shared_folder(self.keys / self.pair, "--keys")
         need = [self.keys / "ca.pem", *self._files()]
         if self.role not in ("router", "viewer"):
             need.append(self.keys / self.pair / "pair.key")

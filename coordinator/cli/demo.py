@@ -75,8 +75,10 @@ def run(args) -> int:
     if args.json:
         print(json.dumps({"out": str(root), "runs": {label: w for label, _, w in results}}))
         return 0
+    from common.io.output import atomic_write
+
     table = _comparison([(label, s) for label, s, _ in results])
-    (root / COMPARISON).write_text(table)
+    atomic_write(root / COMPARISON, lambda f: f.write(table.encode()))
     print(table, end="")
     print(f"figures, trajectories and summaries: {root}/<run>/ (this table: comparison.txt)")
     return 0

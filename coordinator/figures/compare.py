@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coordinator.figures.style import positive, pyplot
+from coordinator.figures.style import positive, pyplot, save_figure
 
 __all__ = ["camera_figure", "compare_figure", "target_distance"]
 
@@ -71,7 +71,7 @@ def compare_figure(runs: list, out: Path) -> Path:
     )
     fig.tight_layout(rect=(0, 0, 1, 0.985 - 0.03 * rows))
     path = Path(out) / "compare.png"
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -125,6 +125,6 @@ def camera_figure(frames: list, out: Path, t_switch=None) -> Path:
             ax.axvline(t_switch, color="tab:red", ls="--", lw=1)
     fig.tight_layout()
     path = Path(out) / "camera.png"
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
     plt.close(fig)
     return path

@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 
 from common.arm.model import ArmModel
-from coordinator.figures.style import positive, pyplot
+from coordinator.figures.style import positive, pyplot, save_figure
 
 __all__ = ["write_plots"]
 
@@ -102,7 +102,7 @@ def write_plots(
     def save(fig, name):
         p = out / name
         fig.tight_layout()
-        fig.savefig(p, dpi=110)
+        save_figure(fig, p)
         plt.close(fig)
         files.append(str(p))
 

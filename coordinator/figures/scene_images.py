@@ -12,6 +12,7 @@ import numpy as np
 
 from common.base import TABLE as BASES
 from common.perception.sensing import sensing_mode
+from coordinator.figures.style import save_image
 
 __all__ = ["write_scene_images"]
 
@@ -130,7 +131,7 @@ def write_scene_images(out: Path, sc, traj, summary) -> list[str]:
     n = len(traj.t)
     with mj.Renderer(scene.model, SIZE[1], SIZE[0]) as r:
         for name, i in (("scene_start.png", 0), ("scene_end.png", n - 1)):
-            Image.fromarray(_frame(scene, r, cam, traj, i, meeting)).save(out / name)
+            save_image(Image.fromarray(_frame(scene, r, cam, traj, i, meeting)), out / name)
             files.append(str(out / name))
     w, h, count = ANIMATION
     scene.model.light_castshadow[:] = 0  # software rendering: shadows double a frame's cost
@@ -147,7 +148,7 @@ def write_scene_images(out: Path, sc, traj, summary) -> list[str]:
                 img = panel
             frames.append(img)
     duration = max(20, int(1000 * traj.t[-1] / count / 4))  # 4x real time
-    frames[0].save(out / GIF, save_all=True, append_images=frames[1:], duration=duration,
-                   loop=0)  # fmt: skip
+    save_image(frames[0], out / GIF, save_all=True, append_images=frames[1:],
+               duration=duration, loop=0)  # fmt: skip
     files.append(str(out / GIF))
     return files

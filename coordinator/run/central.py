@@ -34,13 +34,7 @@ from common.net.messages import (
     encode,
     now_ns,
 )
-from common.net.session import (
-    HEARTBEAT,
-    PairClaimedError,
-    ScenarioMismatchError,
-    challenge_request,
-    claim_request,
-)
+from common.net.session import HEARTBEAT, claim
 from common.sim.recorder import Recorder
 
 __all__ = ["Coordinator", "RunFailedError"]
@@ -224,44 +218,13 @@ class Coordinator:
         self._claim(deadline)
 
     def _claim(self, deadline: float) -> None:
-        """Claim both agents for this session (epoch) with the description of the run;
-        a refusal (another coordinator holds the pair, another scenario) fails with one
-        line before anything moves."""
-        joined = set()
-        while len(joined) < len(ROLES):
-            for role in ROLES:
-                if role in joined:
-                    continue
-                nonce = self._challenge(role)
-                if nonce is None:
-                    continue
-                request = claim_request(self.o.describe(role), nonce)
-                for reply in self.bus.query(self.keys.join(role), request, timeout=1.0):
-                    try:
-                        answer = msgpack.unpackb(reply, raw=False)
-                        answer.get("ok")
-                    except (ValueError, TypeError, AttributeError, msgpack.UnpackException):
-                        continue  # not an answer (an unsigned deployment's noise)
-                    if answer.get("ok"):
-                        joined.add(role)
-                    elif "another coordinator" in answer.get("reason", ""):
-                        raise PairClaimedError(answer["reason"])
-                    else:
-                        raise ScenarioMismatchError(answer.get("reason", "refused"))
-            if len(joined) < len(ROLES) and time.monotonic() >= deadline:
-                missing = " and ".join(r for r in ROLES if r not in joined)
-                raise RunFailedError(f"the {missing} agent did not answer the session claim")
-
-    def _challenge(self, role: str) -> bytes | None:
-        """The agent's nonce for this session's claim (None: no answer yet)."""
-        for reply in self.bus.query(self.keys.join(role), challenge_request(), timeout=1.0):
-            try:
-                nonce = msgpack.unpackb(reply, raw=False).get("nonce")
-            except (ValueError, TypeError, AttributeError, msgpack.UnpackException):
-                continue
-            if isinstance(nonce, bytes):
-                return nonce
-        return None
+        """Claim both agents for this session (:func:`common.net.session.claim`); one
+        that does not answer by ``deadline`` fails the run with one line."""
+        missing = claim(self.bus, self.keys, ROLES, self.o.describe, deadline)
+        if missing:
+            raise RunFailedError(
+                f"the {' and '.join(missing)} agent did not answer the session claim"
+            )
 
     def _fail(self, rec: Recorder, message: str) -> dict:
         self.log(message)

@@ -319,6 +319,8 @@ def heatmaps(rows: list[dict], out: Path) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from coordinator.figures.style import save_figure
+
     files = []
     rows = [r for r in rows if r.get("error") is None]  # failed runs: listed in table.md
     if not rows:
@@ -350,7 +352,7 @@ def heatmaps(rows: list[dict], out: Path) -> list[str]:
                     cb.ax.xaxis.set_major_formatter(FormatStrFormatter("%.3g"))
         fig.suptitle(f"sweep: {scheme} scheme (grey: never met, or not defined)", fontsize=14)
         p = out / f"heatmap_{scheme}.png"
-        fig.savefig(p, dpi=90)
+        save_figure(fig, p, dpi=90)
         plt.close(fig)
         files.append(str(p))
     return files
