@@ -107,6 +107,7 @@ def main(role: str, make_adapter, argv=None) -> int:
     from common.core.errors import ConfigError, RendezvousError
     from common.net.transport import ZenohBus, open_with_retry, zenoh_config
     from common.security.auth import SecureBus
+    from common.security.policy import acl_config
 
     args = agent_parser(role).parse_args(argv)
     try:
@@ -130,8 +131,12 @@ def main(role: str, make_adapter, argv=None) -> int:
         # or a router), which then routes between the agents too; one that listens is a peer
         mode = "peer" if args.listen else "client"
 
+        # an agent that listens is a hub: it enforces the pair's access control for
+        # every identity that connects to it, as the router does
+        acl = acl_config([args.pair], "router") if sec.tls and args.listen else None
+
         def conf():
-            return zenoh_config(args.listen, args.connect, args.zenoh_config, mode, sec)
+            return zenoh_config(args.listen, args.connect, args.zenoh_config, mode, sec, acl)
 
         bus = SecureBus(open_with_retry(ZenohBus, conf, args.connect_timeout, role), sec.secret())
     except ConfigError as exc:

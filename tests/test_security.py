@@ -622,3 +622,51 @@ def test_a_run_folder_write_never_follows_a_planted_link(tmp_path):
     assert (out / "summary.json").read_bytes() == b"{}" and not (out / "summary.json").is_symlink()
     assert {p.name for p in out.iterdir()} == {"summary.json", "summary.json.tmp",
                                                "trajectory.npz.tmp", "trajectory.npz"}  # fmt: skip
+
+
+# --------------------------------------------- round 2: every listening process guards
+
+
+def test_an_agent_that_listens_enforces_the_pairs_access_control(tmp_path, keys):
+    """Attack 3: the arm listens (the hub of its pair); a viewer connects to it directly
+    and puts on both robots' command keys and declares a coordinator token. The arm's
+    access control lets nothing of it in: neither agent ever sees those puts (they
+    would be counted as refused), and the pair runs to the end."""
+    pair, port = "sec5", free_port()
+    ep = f"tls/127.0.0.1:{port}"
+    same = ("--keys", str(keys), "--scenario", "thesis-online", "--set", "sim.duration=8")
+    arm = agent("arm", pair, "--listen", ep, "--exit-with-coordinator", *same)
+    base = agent("base", pair, "--connect", ep, "--exit-with-coordinator", *same)
+    coord, rogue, stop = None, None, threading.Event()
+    try:
+        rogue = session_when_up(ep, keys, "viewer")
+        k = Keys(pair)
+
+        def attack():
+            token = rogue.liveliness().declare_token(k.coordinator_alive(7))
+            while not stop.is_set():
+                for role in ("arm", "base"):
+                    rogue.put(k.command(role), b"R0" + bytes(16) + b"garbage")
+                time.sleep(0.005)
+            token.undeclare()
+
+        th = threading.Thread(target=attack)
+        th.start()
+        time.sleep(0.5)  # the rogue's puts are flowing before the session
+        coord = subprocess.run(
+            rv("run", "online", "--no-spawn", "--keys", str(keys), "--pair", pair, "--connect",
+               ep, "--out", str(tmp_path), "--no-plots", "--json", "--set", "sim.duration=8"),
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        stop.set()
+        th.join()
+        assert coord.returncode == 0, coord.stderr
+        s = json.loads(coord.stdout)
+        for role in ("arm", "base"):
+            assert s["transport"]["agents"][role]["reject_reasons"] == {}, role
+        assert s["steps"] == 800
+    finally:
+        stop.set()
+        if rogue is not None:
+            rogue.close()
+        kill_all(pair, arm, base)
