@@ -670,3 +670,31 @@ def test_an_agent_that_listens_enforces_the_pairs_access_control(tmp_path, keys)
         if rogue is not None:
             rogue.close()
         kill_all(pair, arm, base)
+
+
+def test_a_hub_with_another_identity_is_refused(keys):
+    """Attack 2: a plain zenoh router serving the hub's address with a certificate of
+    the CA that is not a hub's (the viewer's): the agents and the coordinator refuse to
+    connect, with one line naming the identity it presented — so it records nothing."""
+    port = free_port()
+    ep = f"tls/127.0.0.1:{port}"
+    c = zenoh.Config()
+    c.insert_json5("mode", '"router"')
+    c.insert_json5("listen/endpoints", json.dumps([ep]))
+    c.insert_json5("scouting/multicast/enabled", "false")
+    tls = {"root_ca_certificate": str(keys / "ca.pem"), "enable_mtls": True,
+           "listen_certificate": str(keys / "viewer.pem"),
+           "listen_private_key": str(keys / "viewer.key")}  # fmt: skip
+    c.insert_json5("transport/link/tls", json.dumps(tls))
+    rogue = zenoh.open(c)
+    try:
+        for argv in (
+            [PY, "-m", "agents.arm", "--pair", "sec6", "--keys", str(keys), "--connect", ep],
+            rv("run", "online", "--no-spawn", "--keys", str(keys), "--pair", "sec6",
+               "--connect", ep, "--no-plots"),
+        ):  # fmt: skip
+            p = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+            assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
+            assert "presents the certificate of 'viewer'" in p.stderr, p.stderr
+    finally:
+        rogue.close()

@@ -11,6 +11,7 @@ __all__ = [
     "ModelError",
     "NotConvergedError",
     "RendezvousError",
+    "TransportError",
 ]
 
 
@@ -32,3 +33,7 @@ class InfeasibleError(RendezvousError):
 
 class NotConvergedError(RendezvousError):
     """An iterative method stopped without satisfying its constraints."""
+
+
+class TransportError(RendezvousError):
+    """The Zenoh session cannot be opened or used (a hub not up yet: retried)."""

@@ -25,7 +25,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from common.core.errors import ConfigError, RendezvousError
+from common.core.errors import ConfigError, TransportError
 
 __all__ = [
     "Bus",
@@ -42,10 +42,6 @@ LEASE_MS = 1000
 REPLY_LINGER = 0.2  # s a closing session waits after its last query reply went out
 """How long a silent Zenoh session is kept (ms): liveliness tokens of a dead or frozen
 process disappear after it."""
-
-
-class TransportError(RendezvousError):
-    """The Zenoh session cannot be opened or used."""
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -80,9 +76,11 @@ def zenoh_config(
     if mode not in ("peer", "client", "router"):
         raise ConfigError(f"zenoh mode must be peer, client or router; got {mode!r}")
     if security is not None:
+        from common.security.hub import check_hubs
         from common.security.policy import check_endpoints
 
         check_endpoints([*listen, *connect], security)
+        check_hubs(connect, security)  # who serves the hub's address (TransportError: retry)
     conf = zenoh.Config()
     try:
         conf.insert_json5("mode", json.dumps(mode))

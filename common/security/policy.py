@@ -55,6 +55,10 @@ class Security:
             return bool(self.material.get("tls")) and not self.insecure
         return self.keys is not None and not self.insecure
 
+    def identity_files(self) -> tuple[Path, Path]:
+        """This process's certificate and private key in the keys folder."""
+        return self._files()
+
     def _files(self) -> tuple[Path, Path]:
         if self.role in ("router", "viewer"):
             return self.keys / f"{self.role}.pem", self.keys / f"{self.role}.key"
