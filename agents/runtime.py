@@ -73,6 +73,7 @@ class Stats:
     watchdog_trips: int = 0
     ticks: int = 0
     missed_deadlines: int = 0
+    dropped_late_ticks: int = 0  # wall clock: ticks whose time had passed (a frozen process)
     dropped_full_inbox: int = 0
     sessions: int = 0
     refused_claims: int = 0
@@ -358,6 +359,17 @@ class Agent:
         self._send_state(k)
         while not self.stop_event.is_set():
             target = t0 + (k + 1) * dt
+            late = time.monotonic() - target
+            if late > dt:  # frozen (SIGSTOP, a stall): the ticks whose time passed are
+                # dropped, not run in a burst with an old command; the next one waits for
+                # what the coordinator says now
+                skip = int(late // dt) + 1
+                k += skip
+                target += skip * dt
+                self.a.zero()
+                batch.clear()
+                with self._lock:
+                    self.stats.dropped_late_ticks += skip
             # wait for the next tick, taking commands as they come
             while (remaining := target - time.monotonic()) > 0:
                 try:

@@ -488,11 +488,13 @@ def test_decentralized_under_the_wall_clock(tmp_path):
     assert d[-1] < d[0] - 0.5
 
 
-@pytest.mark.parametrize("freeze_s", [0.5, 3.0])
+@pytest.mark.parametrize("freeze_s", [0.4, 3.0])
 def test_a_frozen_agent_stops_the_other_robot_under_the_wall_clock(tmp_path, freeze_s):
-    """SIGSTOP of the base for 0.5 s: within 3 periods the arm is commanded to zero, the
-    gap is recorded and the run goes on; for 3 s: its session's lease (1 s) runs out and
-    the run fails with the partial trajectory written."""
+    """SIGSTOP of the base for 0.4 s: within 3 periods the arm is commanded to zero, the
+    gap is recorded and the run goes on — and the base, resumed, drops the ticks whose
+    time passed instead of running them with its last command (no jump); for 3 s: its
+    session's lease (1 s) runs out and the run fails with the partial trajectory
+    written."""
     pair = f"frz{int(freeze_s * 10)}x{os.getpid()}"
     coord = subprocess.Popen(
         rv("run", "online", "--variant", "improved", "--clock", "wall", "--set", "sim.duration=5",
@@ -524,5 +526,8 @@ def test_a_frozen_agent_stops_the_other_robot_under_the_wall_clock(tmp_path, fre
     assert np.all(T["qdot"][i : i + min(gap["ticks"], len(T["qdot"]) - i - 1)] == 0.0)
     if freeze_s < 1.0:
         assert coord.returncode == 0 and "failure" not in s
+        assert s["transport"]["agents"]["base"]["dropped_late_ticks"] >= 0.5 * freeze_s / 0.01
+        step = np.hypot(*np.diff(T["base"][:, :2], axis=0).T)
+        assert step.max() < 0.03, step.max()  # a tick moves it ≤ 1 cm (before: 0.15-0.22 m)
     else:
         assert coord.returncode == 1 and "base agent disappeared" in s["failure"]["reason"]
