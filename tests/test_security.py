@@ -698,3 +698,42 @@ def test_a_hub_with_another_identity_is_refused(keys):
             assert "presents the certificate of 'viewer'" in p.stderr, p.stderr
     finally:
         rogue.close()
+
+
+def test_a_coordinator_that_takes_over_replans_from_where_the_robots_stand(tmp_path, keys):
+    """Safe resumption: the first coordinator of a time-indexed law (law 4, replaying
+    the planner's run) dies mid-run; the second re-plans from where the robots stand
+    instead of restarting the reference at t = 0 (which commanded up to 31.4 rad/s back
+    toward the start): its velocities stay those of a run (≤ 1.8 rad/s here) and the
+    arm's driver never clamps one."""
+    pair, port = "sec1", free_port()
+    ep = f"tls/127.0.0.1:{port}"
+    same = ["--set", "sim.duration=30", "--arm-law", "joint-tracking"]
+    args = ["--no-spawn", "--keys", str(keys), "--pair", pair, "--listen", ep, "--no-plots",
+            "--tick-timeout", "60", *same]  # fmt: skip
+    first = subprocess.Popen(rv("run", "offline", *args, "--out", str(tmp_path / "a")),
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    procs = []
+    try:
+        procs = [agent(r, pair, "--keys", str(keys), "--connect", ep, "--scenario",
+                       "thesis-offline", *same) for r in ("arm", "base")]  # fmt: skip
+        watch = [StderrLines(p) for p in procs]
+        assert all(w.wait_for("moving") for w in watch), [w.text() for w in watch]
+        time.sleep(0.5)  # a part of the run behind us
+        first.kill()
+        first.wait()
+        assert all(w.wait_for("the coordinator left") for w in watch), [w.text() for w in watch]
+        second = subprocess.run(rv("run", "offline", *args, "--out", str(tmp_path / "b"), "--json"),
+                                capture_output=True, text=True, timeout=120)  # fmt: skip
+        assert second.returncode in (0, 1), second.stderr  # the meeting may not be reached
+        assert "taking over" in second.stderr, second.stderr
+        s = json.loads(second.stdout)
+        T = np.load(tmp_path / "b" / "trajectory.npz")
+        q0 = load_scenario("thesis-offline").arm.q0
+        assert not np.allclose(T["q"][0], q0)  # it took over from where the arm stood
+        assert np.abs(T["qdot"]).max() < 2.0, np.abs(T["qdot"]).max()
+        assert s["transport"]["agents"]["arm"]["safety"]["clamped"] == 0
+        saved = json.loads((tmp_path / "b" / "scenario.json").read_text())
+        assert np.allclose(saved["scenario"]["arm"]["q0"], T["q"][0])  # what it ran from
+    finally:
+        kill_all(pair, first, *procs)

@@ -154,7 +154,7 @@ def run_options(args, progress=None):
 def run(args) -> int:
     from common.control.setup import setup
     from common.sim.simulate import SimResult
-    from coordinator.run.driver import RunInterruptedError, run_distributed
+    from coordinator.run.driver import RunInterruptedError, run_session
 
     sc = scenario_of(args)
     progress = Progress("running", quiet=args.json)
@@ -167,7 +167,7 @@ def run(args) -> int:
     if live is not None:
         opts = replace(opts, listener=live.listener)
     try:
-        T, summary = run_distributed(st, opts)
+        st, T, summary = run_session(st, opts)  # st: re-planned if it took over
     except RunInterruptedError as exc:
         print(f"rendezvous: {exc}", file=sys.stderr)
         return 128 + exc.signum
@@ -175,7 +175,8 @@ def run(args) -> int:
         if live is not None:
             live.close()
     progress.close()
-    written = write_outputs(out, sc, SimResult(args.scheme, T, summary, st.plan), not args.no_plots)
+    written = write_outputs(out, st.sc, SimResult(args.scheme, T, summary, st.plan),
+                            not args.no_plots)  # fmt: skip
     if args.json:
         print(json.dumps(written))
     else:

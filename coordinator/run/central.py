@@ -98,8 +98,10 @@ class Coordinator:
         bus.subscribe(self.keys.state("base"), self._on_state("base", BaseState))
         bus.watch(self.keys.alive_any, self._on_alive)
         if st.plan is not None and cfg.central:  # decentralized: the arm serves it
-            payload = msgpack.packb(st.plan.to_dict(), use_bin_type=True)
-            bus.queryable(self.keys.meeting_point, lambda body, epoch: payload)
+            bus.queryable(
+                self.keys.meeting_point,
+                lambda body, epoch: msgpack.packb(self.st.plan.to_dict(), use_bin_type=True),
+            )
         bus.token(self.keys.coordinator_alive(bus.epoch))
         # the signed heartbeat that proves this coordinator alive to the agents it claims
         # (a liveliness token alone is not proof: anyone allowed could declare one)
@@ -348,6 +350,26 @@ class Coordinator:
         if i == 0 and self.o.wait > self.o.tick_timeout:
             return self.o.wait, "the agents' start-up: --wait"
         return self.o.tick_timeout, "--tick-timeout"
+
+    def start_states(self, timeout: float):
+        """Where the robots stand as the session begins: ``(q, pose)`` of their first
+        states, or None when they do not say within ``timeout`` s (the run then fails
+        as it would have)."""
+        with self.cond:
+            if (
+                not self.cond.wait_for(
+                    lambda: all(r.latest for r in self.robots.values()) or self.lost, timeout
+                )
+                or self.lost
+            ):
+                return None
+            return np.array(self.robots["arm"].latest.q), self.robots["base"].latest.pose
+
+    def retarget(self, st: Setup) -> None:
+        """Run set-up ``st`` instead (a take-over re-planned from where the robots are)."""
+        self.st = st
+        if self.unit is not None:
+            self.unit = CentralUnit(st.controller, st.network, st.arm.nq)
 
     def _wait_first_states(self, rec: Recorder) -> dict | None:
         with self.cond:

@@ -21,7 +21,7 @@ from common.sim.recorder import Recorder, Trajectory
 from common.sim.summary import RunSummary, physics_report, summarize
 from coordinator.run.central import Coordinator, RunFailedError
 
-__all__ = ["RunFailedError", "RunInterruptedError", "RunOptions", "run_distributed"]
+__all__ = ["RunFailedError", "RunInterruptedError", "RunOptions", "run_distributed", "run_session"]
 
 
 @dataclass
@@ -231,12 +231,19 @@ def run_distributed(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary
     could not complete (its trajectory then stops at the failing tick) — also when
     SIGINT or SIGTERM interrupts it: what was recorded is returned, not lost.
     """
+    _, T, summary = run_session(st, opts)
+    return T, summary
+
+
+def run_session(st: Setup, opts: RunOptions) -> tuple[Setup, Trajectory, RunSummary]:
+    """:func:`run_distributed`, also returning the set-up that ran: ``st``, or the one
+    re-planned from where the robots stood when this coordinator took over."""
     material = _session_material(opts)
     opts = replace(opts, material=material, describe=opts.describe or _describe(st, opts))
     return _run(st, opts)
 
 
-def _run(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary]:
+def _run(st: Setup, opts: RunOptions) -> tuple[Setup, Trajectory, RunSummary]:
     t0 = time.perf_counter()
     tls = not opts.insecure and (
         opts.keys is not None or (opts.material is not None and opts.material["arm"]["tls"])
@@ -257,6 +264,7 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary]:
         try:
             with _interruptible():
                 coord.wait_for_agents(opts.wait, procs)
+                st, rec = _take_over(st, coord, rec, opts)
                 startup = time.perf_counter() - t_join
                 if opts.verbose:
                     n, clock = st.controller.n_steps, opts.clock
@@ -298,7 +306,36 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary]:
         _network_summary(summary, st, coord, agent_stats)
     if failure is not None:
         summary.fail(failure)
-    return T, summary
+    return st, T, summary
+
+
+def _take_over(st: Setup, coord: Coordinator, rec: Recorder, opts: RunOptions):
+    """A coordinator that claims robots standing elsewhere than the scenario's start (it
+    takes over from one that died) re-plans from where they stand: the scenario with
+    their configuration and pose as the start, so time-indexed references (the arm laws
+    that replay a plan, the approach profile) begin there instead of commanding back to
+    the old start. Returns the set-up and recorder to run."""
+    import numpy as np
+
+    start = coord.start_states(opts.tick_timeout)
+    if start is None or not st.network.central:  # decentralized: each robot's own half
+        return st, rec
+    q, pose = start
+    sc = st.sc
+    # beyond what a plant's start can differ by (a physics base settling on the floor)
+    if np.allclose(q, st.arm.q0, atol=1e-3) and np.allclose(pose, sc.base.start, atol=1e-3):
+        return st, rec
+    from common.config.scenario import scenario_from_dict
+    from common.control.setup import setup
+
+    data = sc.to_dict()
+    data["arm"]["q0"] = [float(x) for x in q]
+    data["base"]["start"] = [float(x) for x in pose]
+    new = setup(scenario_from_dict(data, f"{sc.source} (taken over)"), st.spec)
+    coord.log(f"taking over: the robots stand away from the scenario's start; re-planned "
+              f"from where they are (base at {pose[0]:.3f}, {pose[1]:.3f} m)")  # fmt: skip
+    coord.retarget(new)
+    return new, Recorder(new, opts.progress, opts.listener)
 
 
 def _network_summary(summary: RunSummary, st: Setup, coord: Coordinator, agent_stats) -> None:
