@@ -737,3 +737,52 @@ def test_a_coordinator_that_takes_over_replans_from_where_the_robots_stand(tmp_p
         assert np.allclose(saved["scenario"]["arm"]["q0"], T["q"][0])  # what it ran from
     finally:
         kill_all(pair, first, *procs)
+
+
+# ------------------------------------------------------ round 2: cheap refusal
+
+
+def test_a_flood_of_replays_and_other_epochs_costs_no_signature_check(monkeypatch):
+    """Bad traffic on an allowed key is refused on its clear header before it costs a
+    signature check — replays, other epochs, oversized payloads — counted; only a
+    message that could be fresh is authenticated."""
+    from common.net.transport import MemoryBus, MemoryNetwork
+    from common.security import auth
+
+    net = MemoryNetwork()
+    secret = auth.new_secret()
+    rx = auth.SecureBus(MemoryBus(net), secret, epoch=5)
+    tx = auth.SecureBus(MemoryBus(net), secret, epoch=5)
+    got = []
+    rx.subscribe("k", lambda k, b: got.append(b))
+    good = tx.seal("k", b"state")
+    put = MemoryBus(net).publisher("k", "state")
+    put(good)
+    other = auth.Envelope(secret).seal("k", 6, 10**9, b"state")
+    fresh = tx.seal("k", b"next")
+    checks = []
+    real = auth.Envelope._tag
+    monkeypatch.setattr(auth.Envelope, "_tag", lambda *a: checks.append(1) or real(*a))
+    for _ in range(5000):
+        put(good)  # a replay
+        put(other)  # another session's
+    put(b"R1" + bytes(16) + b"x" * (auth.MAX_PAYLOAD + 1))
+    assert got == [b"state"] and checks == []
+    assert rx.rejected == {"replayed": 5000, "wrong epoch": 5000, "oversized": 1}
+    put(fresh)  # a fresh one is checked, and taken
+    assert got == [b"state", b"next"] and len(checks) == 1
+
+
+def test_the_hub_closes_connections_that_do_not_authenticate():
+    """Idle unauthenticated connections do not pile up: a listener's embedded config
+    closes a connection that has not opened a Zenoh session within 2 s (Zenoh's
+    default: 10 s)."""
+    from common.net.transport import ACCEPT_TIMEOUT_MS, zenoh_config
+    from common.security.policy import Security
+
+    conf = zenoh_config(
+        ["tcp/127.0.0.1:0"], (), security=Security("coordinator", "p", unsigned=True)
+    )
+    assert (
+        json.loads(conf.get_json("transport/unicast/accept_timeout")) == ACCEPT_TIMEOUT_MS == 2000
+    )

@@ -39,6 +39,7 @@ __all__ = [
 
 
 LEASE_MS = 1000
+ACCEPT_TIMEOUT_MS = 2000  # Zenoh's default is 10000
 REPLY_LINGER = 0.2  # s a closing session waits after its last query reply went out
 """How long a silent Zenoh session is kept (ms): liveliness tokens of a dead or frozen
 process disappear after it."""
@@ -90,6 +91,9 @@ def zenoh_config(
         # a dead peer is noticed after 1 s (Zenoh's default lease is 10 s)
         conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
         conf.insert_json5("transport/link/tx/keep_alive", "4")
+        # a connection that has not authenticated (TLS and Zenoh's open) within this
+        # many ms is closed: idle unauthenticated connections do not pile up at a hub
+        conf.insert_json5("transport/unicast/accept_timeout", str(ACCEPT_TIMEOUT_MS))
     except Exception as exc:
         raise ConfigError(
             f"invalid zenoh endpoint in {list(listen) + list(connect)}: {exc}"

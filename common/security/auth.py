@@ -27,6 +27,8 @@ _SIGNED, _PLAIN = b"R1", b"R0"
 _HEAD = struct.Struct(">2sQQ")  # magic, epoch, sequence number
 _TAG = 32
 SECRET_BYTES = 32
+MAX_PAYLOAD = 1 << 20
+"""The largest envelope a receiver looks at (bytes); a bigger one is refused unread."""
 
 
 class AuthError(ValueError):
@@ -142,26 +144,50 @@ class SecureBus:
 
     def open(self, key: str, payload: bytes, any_epoch: bool = False, quiet: bool = False):
         """``(epoch, body)``, or None (counted) when it must not be acted on; with
-        ``quiet`` an authentic message of another epoch is dropped uncounted (another
-        session's heartbeat is traffic, not an attack)."""
+        ``quiet`` a message of another epoch is dropped uncounted (another session's
+        heartbeat is traffic, not an attack).
+
+        The cheap refusals come first, on the clear header alone — an oversized
+        payload, another epoch, a sequence number not newer on its key (a replay) — so
+        a flood of those costs no signature check; only a message that passes them is
+        authenticated, and only an authentic one moves the replay window."""
+        payload = bytes(payload)
+        if len(payload) > MAX_PAYLOAD:
+            self._reject("oversized")
+            return None
+        try:
+            epoch, seq, _ = peek(payload)
+        except AuthError as exc:
+            self._reject(str(exc))
+            return None
+        stale = self._stale(key, epoch, seq, any_epoch, quiet)
+        if stale is not None:
+            if stale != "quiet":
+                self._reject(stale)
+            return None
         try:
             epoch, seq, body = self.env.open(key, payload)
         except AuthError as exc:
             self._reject(str(exc))
             return None
         with self._lock:
-            if not any_epoch and epoch != self.epoch:
-                if quiet:
-                    return None
-                reason = "wrong epoch"
+            last = self._seen.get(key)
+            if last is not None and last[0] == epoch and seq <= last[1]:  # raced a twin
+                reason = "replayed"
             else:
-                last = self._seen.get(key)
-                if last is not None and last[0] == epoch and seq <= last[1]:
-                    reason = "replayed"
-                else:
-                    self._seen[key] = (epoch, seq)
-                    return epoch, body
+                self._seen[key] = (epoch, seq)
+                return epoch, body
         self._reject(reason)
+        return None
+
+    def _stale(self, key: str, epoch: int, seq: int, any_epoch: bool, quiet: bool = False):
+        """Why a header alone says no (None: authenticate it)."""
+        with self._lock:
+            if not any_epoch and epoch != self.epoch:
+                return "quiet" if quiet else "wrong epoch"
+            last = self._seen.get(key)
+            if last is not None and last[0] == epoch and seq <= last[1]:
+                return "replayed"
         return None
 
     # -------------------------------------------------------------- the Bus API
