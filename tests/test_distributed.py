@@ -318,7 +318,7 @@ def test_no_orphans_when_the_coordinator_is_interrupted_or_killed(tmp_path, how)
             assert s["failure"]["reason"] == f"interrupted by {how.name}"
             assert s["rendezvous"]["success"] is False and s["steps"] > 10
             T = np.load(tmp_path / "trajectory.npz")
-            assert len(T.files) == 14 and T["q"].shape[0] == s["steps"] + 1
+            assert len(T.files) == 17 and T["q"].shape[0] == s["steps"] + 1
     finally:
         for pid in pids_with(f"--pair {pair}"):
             os.kill(pid, signal.SIGKILL)

@@ -11,7 +11,7 @@ from common.sim.simulate import simulate
 
 pytest.importorskip("numba", reason="the compiled kernel needs numba")
 
-ARM = ("q", "qdot", "p_e", "a_e", "H", "z_error", "phi_error")
+ARM = ("q", "qdot", "qdot_applied", "p_e", "a_e", "H", "z_error", "phi_error")
 
 
 def _run(overrides, variant, compiled):
@@ -34,7 +34,8 @@ def envelope():
     start = list(load_scenario("thesis-online").base.start)
     start[1] += 1e-15
     moved = _run([f"base.start=[{start[0]!r}, {start[1]!r}, {start[2]!r}]"], "improved", False)
-    return {k: _diff(ref.trajectory, moved.trajectory, k) for k in ("base", "v", "omega", "wheels")}
+    return {k: _diff(ref.trajectory, moved.trajectory, k)
+            for k in ("base", "v", "omega", "wheels", "v_applied", "omega_applied")}  # fmt: skip
 
 
 @pytest.mark.parametrize("variant", ["thesis", "improved"])
@@ -47,7 +48,7 @@ def test_the_compiled_run_equals_the_numpy_path(variant, extra, envelope):
         assert _diff(fast.trajectory, ref.trajectory, key).max() <= 1e-12, key
     for key in ("t", "phase", "steer"):
         np.testing.assert_array_equal(getattr(fast.trajectory, key), getattr(ref.trajectory, key))
-    for key in ("base", "v", "omega", "wheels"):
+    for key in ("base", "v", "omega", "wheels", "v_applied", "omega_applied"):
         d = _diff(fast.trajectory, ref.trajectory, key)
         # no more than what the reference does with a 1e-15 m change of its start
         assert np.all(d <= 10 * envelope[key] + 1e-12), (key, float(d.max()))

@@ -203,3 +203,38 @@ def test_barrier_keeps_a_margin_where_the_task_allows():
         q = simulate(sc, "online", variant="improved").trajectory.q
         res[mode] = np.minimum(arm.upper_full - q, q - arm.lower_full)[:, 5].min()
     assert res["clamp"] < 1e-9 < 0.03 < res["barrier"]  # joint 6: pinned vs kept away
+
+
+def test_the_trajectory_records_what_the_drivers_applied_beside_the_command():
+    """With the arm's limit at a quarter of what the thesis's law commands, the command
+    goes beyond it and the driver clamps: ``qdot`` is what the controller said,
+    ``qdot_applied`` what the joints got (within the limit); unclamped they agree."""
+    from common.config.scenario import load_scenario
+    from common.sim.plant import ArmLimits
+    from common.sim.simulate import simulate
+
+    free = simulate(load_scenario("thesis-online"), "online").trajectory
+    np.testing.assert_array_equal(free.qdot_applied[:-1], free.qdot[:-1])
+    np.testing.assert_array_equal(free.v_applied[:-1], free.v[:-1])
+    sc = load_scenario("thesis-online", overrides=["safety.qdot_scale=0.25"])
+    T = simulate(sc, "online").trajectory
+    from common.arm.factory import arm_from_scenario
+
+    limit = ArmLimits.from_scenario(sc, arm_from_scenario(sc)).qdot_max
+    assert np.any(np.abs(T.qdot) > limit * 1.01)  # commanded beyond the limit
+    assert np.all(np.abs(T.qdot_applied) <= limit + 1e-12)  # applied within it
+
+
+def test_a_run_folder_written_before_the_applied_velocities_still_loads(tmp_path):
+    from common.io.output import load_run, write_run
+
+    sc = load_scenario("thesis-online", overrides=["sim.duration=1"])
+    r = simulate(sc, "online")
+    write_run(tmp_path, r.trajectory, r.summary, sc, mcap=False)
+    with np.load(tmp_path / "trajectory.npz") as z:
+        old = {k: z[k] for k in z.files if not k.endswith("_applied")}
+    np.savez_compressed(tmp_path / "trajectory.npz", **old)
+    saved = load_run(tmp_path)
+    np.testing.assert_array_equal(saved.trajectory.q, r.trajectory.q)
+    assert not saved.trajectory.qdot_applied.any()
+    assert saved.trajectory.qdot_applied.shape == r.trajectory.qdot.shape

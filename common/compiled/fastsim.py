@@ -200,7 +200,7 @@ def run(st, rec, arm_limits) -> bool:
         if code != 0:
             return False
         ctl.base_ctl.arrived = bool(arrived)
-        _finish(st, rec, phase)
+        _finish(st, rec, phase, arm_limits)
         return True
     code, k_switch, hx, hy, theta_d = _RUN["online"](*args, out)
     if code != 0:
@@ -208,14 +208,21 @@ def run(st, rec, arm_limits) -> bool:
     if k_switch >= 0:
         ctl.switched, ctl.t_switch, ctl.hold_xy = True, k_switch * ctl.dt, np.array((hx, hy))
     ctl.theta_d_prev = theta_d
-    _finish(st, rec, phase)
+    _finish(st, rec, phase, arm_limits)
     return True
 
 
-def _finish(st, rec, phase) -> None:
+def _finish(st, rec, phase, arm_limits) -> None:
     """What the kernel leaves to numpy: the phase, steering and wheel speeds (the same
-    element-wise arithmetic as the recorder's), the row count, the progress."""
+    element-wise arithmetic as the recorder's), what the drivers applied (the plants'
+    own limits, row by row), the row count, the progress."""
+    from common.sim.plant import BaseLimits, applied_arm, applied_base
+
     T, n = rec.T, st.controller.n_steps
+    T.qdot_applied[:n] = applied_arm(T.qdot[:n], arm_limits)
+    T.v_applied[:n], T.omega_applied[:n] = applied_base(
+        T.v[:n], T.omega[:n], BaseLimits.from_scenario(st.sc), st.controller.dt
+    )
     T.phase[:] = phase
     T.steer[:] = 0.0
     radius, track = st.sc.base.wheel_radius, st.sc.base.track

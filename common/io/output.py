@@ -304,8 +304,7 @@ def load_run(path: Path) -> SavedRun:
         return p
 
     try:
-        columns = [f.name for f in fields(Trajectory)]
-        traj = Trajectory(**_arrays(need(FILES["trajectory_npz"]), columns))
+        traj = _trajectory(need(FILES["trajectory_npz"]))
         summary = RunSummary.from_dict(json.loads(need(FILES["summary"]).read_text()))
         saved = json.loads(need(FILES["scenario"]).read_text())
         sc = scenario_from_dict(saved["scenario"], saved["source"])
@@ -319,6 +318,24 @@ def load_run(path: Path) -> SavedRun:
             f"{path}: cannot read the run ({type(exc).__name__}: {exc})"
         ) from None
     return SavedRun(path, traj, summary, sc, history)
+
+
+def _trajectory(p: Path) -> Trajectory:
+    """A run's trajectory; arrays added since it was written are read back as zeros."""
+    import zipfile
+
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            have = set(z.files)
+    except (zipfile.BadZipFile, EOFError, ValueError, OSError):
+        have = set()  # _arrays says what is wrong with it
+    names = [f.name for f in fields(Trajectory)]
+    old = [n for n in Trajectory.OPTIONAL if n not in have]
+    arrays = _arrays(p, [n for n in names if n not in old])
+    for n in old:
+        like = arrays["qdot"] if n == "qdot_applied" else arrays["v"]
+        arrays[n] = np.zeros_like(like)
+    return Trajectory(**arrays)
 
 
 def _arrays(p: Path, names: list[str]) -> dict:

@@ -18,8 +18,11 @@ __all__ = ["Recorder", "Trajectory"]
 @dataclass
 class Trajectory:
     """Every tick of a run: time, the arm's q, q̇, end-effector position and approach
-    axis, H, the base pose, v, ω, wheel speeds, steering, the z and φ errors and the
-    scheme's phase (``trajectory.npz`` holds these arrays under these names)."""
+    axis, H, the base pose, v, ω, wheel speeds, steering, the z and φ errors, the
+    scheme's phase, and what each robot's driver applied of the command (``qdot_applied``,
+    ``v_applied``, ``omega_applied``: within its ``[safety]`` limits, zero when it was
+    refused, and — over a network — what the robot says it applied) (``trajectory.npz``
+    holds these arrays under these names)."""
 
     t: np.ndarray
     q: np.ndarray
@@ -35,6 +38,12 @@ class Trajectory:
     z_error: np.ndarray
     phi_error: np.ndarray
     phase: np.ndarray
+    qdot_applied: np.ndarray
+    v_applied: np.ndarray
+    omega_applied: np.ndarray
+
+    OPTIONAL = ("qdot_applied", "v_applied", "omega_applied")
+    """Arrays a run folder written before they existed lacks (read back as zeros)."""
 
     @classmethod
     def empty(cls, n: int, nq: int, dt: float) -> Trajectory:
@@ -53,6 +62,9 @@ class Trajectory:
             z_error=np.empty(n + 1),
             phi_error=np.empty(n + 1),
             phase=np.ones(n + 1, dtype=int),
+            qdot_applied=np.zeros((n + 1, nq)),
+            v_applied=np.zeros(n + 1),
+            omega_applied=np.zeros(n + 1),
         )
 
     def to_dict(self) -> dict:
@@ -109,6 +121,11 @@ class Recorder:
         T.qdot[i], T.v[i], T.omega[i], T.phase[i] = cmd.qdot, cmd.v, cmd.w, cmd.phase
         T.steer[i] = cmd.steer
         T.wheels[i] = diff_drive_wheels(cmd.v, cmd.w, self.radius, self.track)
+
+    def applied(self, i: int, qdot, v: float, w: float) -> None:
+        """Record what the drivers applied of tick ``i``'s commands."""
+        T = self.T
+        T.qdot_applied[i], T.v_applied[i], T.omega_applied[i] = qdot, v, w
 
     def trajectory(self) -> Trajectory:
         """The rows recorded so far (all of them after a complete run)."""

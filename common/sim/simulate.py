@@ -96,9 +96,10 @@ def simulate_setup(st: Setup, t0: float | None = None, progress=None) -> SimResu
     return SimResult(st.scheme, T, summary, st.plan)
 
 
-def _advance(st: Setup, arm: ArmPlant, base: BasePlant, cmd: Command) -> None:
+def _advance(st: Setup, arm: ArmPlant, base: BasePlant, cmd: Command, rec: Recorder, i: int):
     arm.command(cmd.qdot)
     base.command(cmd.v, cmd.w)
+    rec.applied(i, arm.qdot, base.v, base.w)  # what the drivers let through
     arm.advance(st.controller.dt)
     base.advance(st.controller.dt)
 
@@ -124,7 +125,7 @@ def _plain(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> None:
     for i, _, q, pose, ts in _ticks(st, rec, arm, base):
         cmd = ctl.step(i, q, pose, ts)
         rec.command(i, cmd, ts)
-        _advance(st, arm, base, cmd)
+        _advance(st, arm, base, cmd, rec, i)
 
 
 def _centralized(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> dict:
@@ -147,7 +148,7 @@ def _centralized(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> di
         v, w, steer = b.data if b is not None else (0.0, 0.0, 0.0)
         applied = Command(qdot, v, w, cmd.phase, steer, None)
         rec.command(i, applied, ts)
-        _advance(st, arm, base, applied)
+        _advance(st, arm, base, applied, rec, i)
     return {
         "blind_ticks": central.blind,
         "links": {**central.stats(), "arm_cmd": arm_in.stats(), "base_cmd": base_in.stats()},
@@ -173,7 +174,7 @@ def _decentralized(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> 
         to_arm = [(Stamped(i, hold), t)]
         cmd = Command(qdot, v, w, phase, steer, None)
         rec.command(i, cmd, ts)
-        _advance(st, arm, base, cmd)
+        _advance(st, arm, base, cmd, rec, i)
     if camera is not None:
         return {"links": {"base_phase": arm_half.phase_link.stats.to_dict()},
                 "camera": camera.report(view), "camera_frames": camera.frames}  # fmt: skip

@@ -273,12 +273,14 @@ class Coordinator:
                 return got
             a, b = got
             q = np.array(a.q)
-            if prev is not None:
+            if prev is not None:  # the tick whose commands these states say were applied
                 j, ts_j, phase_j = prev
-                applied = Command(
-                    np.array(a.qdot), b.v, b.w, phase_j if self.central else b.phase, b.steer
-                )
-                rec.command(j, applied, ts_j)
+                rec.applied(j, np.array(a.qdot), b.v, b.w)
+                if not self.plain:  # faulted or decentralized: record what really ran
+                    applied = Command(
+                        np.array(a.qdot), b.v, b.w, phase_j if self.central else b.phase, b.steer
+                    )
+                    rec.command(j, applied, ts_j)
             ts = rec.state(i, q, b.pose)
             if i == n:
                 break
@@ -287,8 +289,7 @@ class Coordinator:
                 cmd = self._command(i, i * dt, q, b.pose, ts)
                 if self.plain:
                     rec.command(i, cmd, ts)
-                else:
-                    prev = (i, ts, cmd.phase)
+                prev = (i, ts, cmd.phase)
             else:
                 prev = (i, ts, 1)
             last = {"arm": cmd, "base": cmd}
@@ -447,6 +448,8 @@ class Coordinator:
                     robot.states.clear()
             q = np.array(a.q)
             ts = rec.state(i, q, b.pose)
+            if i > 0:  # what the robots say they apply now: the last tick's commands
+                rec.applied(i - 1, np.array(a.qdot), b.v, b.w)
             if i == n:
                 break
             if not self.central:  # decentralized: record what the robots do, keep ticking
