@@ -59,11 +59,14 @@ def zenoh_config(
     mode: str = "peer",
     security=None,
     acl: dict | None = None,
+    probe: bool = True,
 ):
     """A Zenoh config: the file when given (used as it is), else the embedded one —
     explicit endpoints, no multicast scouting, a 1 s lease, and with ``security``
     (:class:`~common.security.policy.Security`) mutual TLS with its identity and, with
-    ``acl``, access control."""
+    ``acl``, access control. With ``probe`` (and a keys folder's identity) the hubs it
+    connects to are asked who they are first (:func:`common.security.hub.check_hubs`:
+    a TransportError while nothing answers, for :func:`open_with_retry`)."""
     import zenoh
 
     if config_file is not None:
@@ -81,7 +84,8 @@ def zenoh_config(
         from common.security.policy import check_endpoints
 
         check_endpoints([*listen, *connect], security)
-        check_hubs(connect, security)  # who serves the hub's address (TransportError: retry)
+        if probe:  # who serves the hub's address (TransportError: not up, retry)
+            check_hubs(connect, security)
     conf = zenoh.Config()
     try:
         conf.insert_json5("mode", json.dumps(mode))

@@ -73,7 +73,9 @@ def run_router(args) -> int:
     sec = Security("router", args.pair, args.keys, args.insecure).check()
     pairs = pairs_of(args.keys) if sec.tls else []
     acl = acl_config(pairs, "router") if sec.tls else None
-    conf = zenoh_config(args.listen, args.connect, args.zenoh_config, "router", sec, acl)
+    # its --connect peers are routers whose identities its access control already judges
+    conf = zenoh_config(args.listen, args.connect, args.zenoh_config, "router", sec, acl,
+                        probe=False)  # fmt: skip
     bus = ZenohBus(conf)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):

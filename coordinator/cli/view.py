@@ -78,7 +78,8 @@ def run(args) -> int:
     def conf():
         return zenoh_config(args.listen, args.connect, args.zenoh_config, "client", sec)
 
-    conf()  # a bad endpoint or file: one line now, not after the wait
+    # a bad endpoint or file: one line now, not after the wait (the hub may come later)
+    zenoh_config(args.listen, args.connect, args.zenoh_config, "client", sec, probe=False)
     try:
         live = LiveServer(sc, arm, args.port, args.host, name=f"rendezvous {args.pair}")
     except OSError as exc:
