@@ -760,9 +760,9 @@ def test_a_flood_of_replays_and_other_epochs_costs_no_signature_check(monkeypatc
     put(good)
     other = auth.Envelope(secret).seal("k", 6, 10**9, b"state")
     fresh = tx.seal("k", b"next")
-    checks = []
-    real = auth.Envelope._tag
-    monkeypatch.setattr(auth.Envelope, "_tag", lambda *a: checks.append(1) or real(*a))
+    checks = []  # the receiver's own signature checks (other threads of this process
+    real = rx.env._tag  # may be sealing with theirs)
+    monkeypatch.setattr(rx.env, "_tag", lambda *a: checks.append(1) or real(*a))
     for _ in range(5000):
         put(good)  # a replay
         put(other)  # another session's
