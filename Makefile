@@ -4,6 +4,11 @@
 #                 run the test suite on every core
 #   make lock   - refresh requirements.lock on purpose (newest releases pyproject.toml allows),
 #                 reinstall from it and re-run the golden tests
+#   make compose-demo - compose.yaml in containers (podman or docker): the keys, the router,
+#                 the agents and the coordinator, each its own host, over mutual TLS; runs
+#                 the online scheme once, copies its run folder to runs/compose-<time>/
+#   make wheelhouse - every locked wheel and the project's own in build/wheelhouse (the
+#                 image's build installs from it, offline)
 # requirements.lock is the truth: every dependency, direct and transitive, at one exact version
 # with its hashes, compiled by uv for CPython 3.11 on Linux x86_64. The project itself is
 # installed on top of it with --no-deps, so nothing unlocked can slip in.
@@ -15,7 +20,7 @@ PIP_VERSION := 26.3.1
 # the suite's workers: every core (pytest-xdist); PYTEST_WORKERS=0 runs it in one process
 PYTEST_WORKERS ?= auto
 
-.PHONY: demo test lint lock clean
+.PHONY: demo test lint lock clean compose-demo wheelhouse
 
 $(BIN)/activate:
 	$(PYTHON) -m venv $(VENV)
@@ -45,5 +50,11 @@ lock: | $(BIN)/activate
 	touch $(VENV)/.installed
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) tests/test_golden.py tests/test_physics.py
 
+compose-demo: $(VENV)/.installed
+	$(BIN)/python deploy/compose_demo.py
+
+wheelhouse: $(VENV)/.installed
+	$(BIN)/python deploy/compose_demo.py --wheelhouse
+
 clean:
-	rm -rf $(VENV) runs .pytest_cache
+	rm -rf $(VENV) runs build .pytest_cache

@@ -1,21 +1,26 @@
-# The pair as containers: a one-shot key maker, a Zenoh router, the two agents and the
-# coordinator, each its own service, all clients of the router over mutual TLS. The
-# router admits only certificates of the deployment's CA and lets each identity put only
-# what its role may (the coordinator commands, each agent its own state); every message
-# is also signed with the pair's secret. The scenario is mounted as a file. (No Docker
-# engine runs on the project's machines: tests/test_deploy.py checks this file and
-# tests/test_distributed.py runs the same topology as local processes.)
+# The pair as containers, each its own host on the deployment's network: a one-shot key
+# maker, a Zenoh router, the two agents and the coordinator, all clients of the router
+# over mutual TLS. The router admits only certificates of the deployment's CA and lets
+# each identity put only what its role may (the coordinator commands, each agent its
+# own state); every message is also signed with the pair's secret.
 #
-#   docker compose up --build        # runs the online scheme once; outputs in ./runs/compose
+#   make compose-demo     # builds the image, runs the online scheme once, tears down
 #
-# Here every service mounts the whole keys volume; on real machines give each one only
-# its own identity (DIR/ca.pem, DIR/pair0/ROLE.*, DIR/pair0/pair.key) and keep ca.key
-# offline.
+# or by hand (Docker or podman): `make wheelhouse`, then
+#   docker compose run --rm keys && docker compose up router arm base coordinator
+#
+# Each running service mounts only its own material from $KEYS (default
+# ./build/compose/keys, written by the keys service): the CA's certificate, its own
+# certificate and key and, for the pair's processes, the pair secret. ca.key stays with
+# the one-shot keys service.
 name: rendezvous
 
 x-project: &project
-  build: .
-  image: rendezvous:latest
+  build:
+    context: .
+    args:
+      BASE: ${BASE:-python:3.11-slim}
+  image: localhost/rendezvous:latest
   environment:
     MPLBACKEND: Agg
 
@@ -24,83 +29,51 @@ services:
     <<: *project
     command: [rendezvous, keys, /keys, --pair, pair0, --host, router, --host, localhost]
     volumes:
-      - keys:/keys
+      - ${KEYS:-./build/compose/keys}:/keys
 
   router:
     <<: *project
-    command: [rendezvous, router, --keys, /keys, --listen, tls/0.0.0.0:7447]
-    depends_on:
-      keys:
-        condition: service_completed_successfully
-    ports:
-      - "7447:7447"
+    command: [rendezvous, router, --keys, /keys, --pair, pair0, --listen, tls/0.0.0.0:7447]
     volumes:
-      - keys:/keys:ro
+      - ${KEYS:-./build/compose/keys}/ca.pem:/keys/ca.pem:ro
+      - ${KEYS:-./build/compose/keys}/router.pem:/keys/router.pem:ro
+      - ${KEYS:-./build/compose/keys}/router.key:/keys/router.key:ro
 
   arm:
     <<: *project
     depends_on: [router]
-    command:
-      - rendezvous
-      - agent
-      - arm
-      - --pair
-      - pair0
-      - --keys
-      - /keys
-      - --connect
-      - tls/router:7447
-      - --config
-      - /etc/rendezvous/scenario.toml
+    command: [rendezvous, agent, arm, --pair, pair0, --keys, /keys, --connect, tls/router:7447,
+              --config, /etc/rendezvous/scenario.toml, --connect-timeout, "120"]
     volumes:
-      - keys:/keys:ro
+      - ${KEYS:-./build/compose/keys}/ca.pem:/keys/ca.pem:ro
+      - ${KEYS:-./build/compose/keys}/pair0/arm.pem:/keys/pair0/arm.pem:ro
+      - ${KEYS:-./build/compose/keys}/pair0/arm.key:/keys/pair0/arm.key:ro
+      - ${KEYS:-./build/compose/keys}/pair0/pair.key:/keys/pair0/pair.key:ro
       - ./deploy/scenario.toml:/etc/rendezvous/scenario.toml:ro
 
   base:
     <<: *project
     depends_on: [router]
-    command:
-      - rendezvous
-      - agent
-      - base
-      - --pair
-      - pair0
-      - --keys
-      - /keys
-      - --connect
-      - tls/router:7447
-      - --config
-      - /etc/rendezvous/scenario.toml
+    command: [rendezvous, agent, base, --pair, pair0, --keys, /keys, --connect, tls/router:7447,
+              --config, /etc/rendezvous/scenario.toml, --connect-timeout, "120"]
     volumes:
-      - keys:/keys:ro
+      - ${KEYS:-./build/compose/keys}/ca.pem:/keys/ca.pem:ro
+      - ${KEYS:-./build/compose/keys}/pair0/base.pem:/keys/pair0/base.pem:ro
+      - ${KEYS:-./build/compose/keys}/pair0/base.key:/keys/pair0/base.key:ro
+      - ${KEYS:-./build/compose/keys}/pair0/pair.key:/keys/pair0/pair.key:ro
       - ./deploy/scenario.toml:/etc/rendezvous/scenario.toml:ro
 
   coordinator:
     <<: *project
     depends_on: [router, arm, base]
-    command:
-      - rendezvous
-      - run
-      - online
-      - --variant
-      - improved
-      - --no-spawn
-      - --pair
-      - pair0
-      - --keys
-      - /keys
-      - --connect
-      - tls/router:7447
-      - --config
-      - /etc/rendezvous/scenario.toml
-      - --wait
-      - "120"
-      - --out
-      - /runs/compose
+    command: [rendezvous, run, online, --variant, improved, --no-spawn, --pair, pair0,
+              --keys, /keys, --connect, tls/router:7447, --config,
+              /etc/rendezvous/scenario.toml, --wait, "120", --out, /runs/compose, --force,
+              --no-plots, --json]
     volumes:
-      - keys:/keys:ro
+      - ${KEYS:-./build/compose/keys}/ca.pem:/keys/ca.pem:ro
+      - ${KEYS:-./build/compose/keys}/pair0/coordinator.pem:/keys/pair0/coordinator.pem:ro
+      - ${KEYS:-./build/compose/keys}/pair0/coordinator.key:/keys/pair0/coordinator.key:ro
+      - ${KEYS:-./build/compose/keys}/pair0/pair.key:/keys/pair0/pair.key:ro
       - ./deploy/scenario.toml:/etc/rendezvous/scenario.toml:ro
-      - ./runs:/runs
-
-volumes:
-  keys:
+      - ${RUNS:-./build/compose/runs}:/runs

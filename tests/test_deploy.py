@@ -1,6 +1,7 @@
-"""compose.yaml cannot run here (no Docker engine): check what can be checked. The same
-topology runs as local processes in test_distributed.py::test_router_topology... and
-test_security.py::test_the_compose_topology_runs_secured_as_local_processes."""
+"""compose.yaml as text: every service's command is a real invocation, every service
+mounts only its own key material. tests/test_compose.py runs it in containers (podman),
+and test_distributed.py::test_router_topology... runs the same topology as local
+processes."""
 
 from pathlib import Path
 
@@ -24,10 +25,31 @@ def test_services_and_router(compose):
     assert set(s) == {"keys", "router", "arm", "base", "coordinator"}
     router = build_parser().parse_args(s["router"]["command"][1:])
     assert router.keys == Path("/keys") and router.listen == ["tls/0.0.0.0:7447"]
-    assert not router.insecure
+    assert not router.insecure and router.pair == "pair0"
     keys = build_parser().parse_args(s["keys"]["command"][1:])
     assert keys.dir == Path("/keys") and keys.pairs == ["pair0"] and "router" in keys.hosts
-    assert s["router"]["depends_on"]["keys"]["condition"] == "service_completed_successfully"
+
+
+def _mount(v: str) -> tuple[str, str]:
+    """``(source, target)`` of a compose volume (a source may hold ``${VAR:-default}``)."""
+    parts = v.rsplit(":", 2) if v.endswith((":ro", ":rw")) else v.rsplit(":", 1)
+    return parts[0], parts[1]
+
+
+def _mounted_keys(svc) -> set:
+    return {_mount(v)[1] for v in svc["volumes"] if _mount(v)[1].startswith("/keys")}
+
+
+def test_each_running_service_mounts_only_its_own_key_material(compose):
+    s = compose["services"]
+    assert _mounted_keys(s["router"]) == {"/keys/ca.pem", "/keys/router.pem", "/keys/router.key"}
+    for role in ("arm", "base", "coordinator"):
+        assert _mounted_keys(s[role]) == {
+            "/keys/ca.pem", f"/keys/pair0/{role}.pem", f"/keys/pair0/{role}.key",
+            "/keys/pair0/pair.key",
+        }, role  # fmt: skip
+    running = [svc for name, svc in s.items() if name != "keys"]
+    assert not any("ca.key" in v for svc in running for v in svc["volumes"])
 
 
 @pytest.mark.parametrize("name", ["arm", "base", "coordinator"])
@@ -43,10 +65,9 @@ def test_every_service_command_is_a_real_cli_invocation(compose, name):
         assert args.no_spawn, "the coordinator must join the agents' containers, not spawn its own"
     assert args.pair == "pair0" and args.connect == ["tls/router:7447"]
     assert args.keys == Path("/keys") and not args.insecure, "every service is secured"
-    mounts = {v.split(":")[1]: v.split(":")[0] for v in svc["volumes"]}
-    assert mounts["/keys"] == "keys"
+    mounts = {_mount(v)[1]: _mount(v)[0] for v in svc["volumes"]}
     assert (ROOT / mounts[str(args.config)]).is_file()
-    assert svc["build"] == "." and "router" in svc["depends_on"]
+    assert svc["build"]["context"] == "." and "router" in svc["depends_on"]
 
 
 def test_mounted_files_are_valid(compose):
@@ -58,7 +79,8 @@ def test_mounted_files_are_valid(compose):
 
 def test_dockerfile_installs_the_project():
     d = (ROOT / "Dockerfile").read_text()
-    for pkg in ("common", "agents", "coordinator"):
-        assert f"COPY {pkg} ./{pkg}" in d
-    # from the lock: every dependency at its exact version and hash, nothing resolved anew
-    assert "--require-hashes -r requirements.lock" in d and "--no-deps ." in d
+    assert "ARG BASE=" in d and "FROM ${BASE}" in d
+    # from the lock: every dependency at its exact version and hash, from the wheelhouse
+    # (no network in the build), then the project's own wheel without resolving anew
+    assert "--require-hashes -r requirements.lock" in d and "PIP_NO_INDEX=1" in d
+    assert "COPY build/wheelhouse/rendezvous-*.whl" in d and "--no-deps /tmp/wheel/" in d

@@ -71,7 +71,9 @@ def run_router(args) -> int:
     if not args.listen:
         raise ConfigError("rendezvous router needs at least one --listen ENDPOINT")
     sec = Security("router", args.pair, args.keys, args.insecure).check()
-    pairs = pairs_of(args.keys) if sec.tls else []
+    # the pairs whose access control it enforces: every pair folder of the keys that
+    # holds its secret, or — a router given only its own identity — the --pair one
+    pairs = (pairs_of(args.keys) or [args.pair]) if sec.tls else []
     acl = acl_config(pairs, "router") if sec.tls else None
     # its --connect peers are routers whose identities its access control already judges
     conf = zenoh_config(args.listen, args.connect, args.zenoh_config, "router", sec, acl,
