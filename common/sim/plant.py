@@ -121,6 +121,13 @@ def applied_base(V: np.ndarray, W: np.ndarray, limits: BaseLimits, dt: float):
     """What :meth:`BaseLimits.check` lets through of the commanded ``(v, ω)`` rows
     (m/s, rad/s), in order (the acceleration limit reads the previous one), without
     counting. Returns ``(v, ω)`` arrays."""
+    V, W = np.asarray(V, float), np.asarray(W, float)
+    if limits.accel_max <= 0.0:  # no row reads the one before: the same arithmetic at once
+        ratio = np.maximum(np.abs(V) / limits.v_max, np.abs(W) / limits.omega_max)
+        refused = ~(np.isfinite(V) & np.isfinite(W)) | (ratio > limits.refuse_factor)
+        v_out = np.where(refused, 0.0, np.clip(V, -limits.v_max, limits.v_max))
+        w_out = np.where(refused, 0.0, np.clip(W, -limits.omega_max, limits.omega_max))
+        return v_out, w_out
     quiet = BaseLimits(limits.v_max, limits.omega_max, limits.accel_max, limits.refuse_factor)
     v_out, w_out = np.empty(len(V)), np.empty(len(W))
     prev = 0.0
