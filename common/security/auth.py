@@ -160,35 +160,37 @@ class SecureBus:
         except AuthError as exc:
             self._reject(str(exc))
             return None
-        stale = self._stale(key, epoch, seq, any_epoch, quiet)
-        if stale is not None:
-            if stale != "quiet":
-                self._reject(stale)
+        if not self._fresh(key, epoch, seq, any_epoch, quiet, admit=False):
             return None
         try:
             epoch, seq, body = self.env.open(key, payload)
         except AuthError as exc:
             self._reject(str(exc))
             return None
-        with self._lock:
-            last = self._seen.get(key)
-            if last is not None and last[0] == epoch and seq <= last[1]:  # raced a twin
-                reason = "replayed"
-            else:
-                self._seen[key] = (epoch, seq)
-                return epoch, body
-        self._reject(reason)
-        return None
+        # again, now that it is authentic, and taken into the window in the same breath
+        # (a twin may have been admitted, or the epoch changed, since the header check)
+        if not self._fresh(key, epoch, seq, any_epoch, quiet, admit=True):
+            return None
+        return epoch, body
 
-    def _stale(self, key: str, epoch: int, seq: int, any_epoch: bool, quiet: bool = False):
-        """Why a header alone says no (None: authenticate it)."""
+    def _fresh(self, key, epoch, seq, any_epoch, quiet, admit: bool) -> bool:
+        """Whether a message of ``epoch`` and ``seq`` on ``key`` is of the accepted
+        epoch and newer than the last one admitted on its key (else counted, but for a
+        ``quiet`` other epoch); with ``admit`` it becomes the last one admitted."""
         with self._lock:
             if not any_epoch and epoch != self.epoch:
-                return "quiet" if quiet else "wrong epoch"
-            last = self._seen.get(key)
-            if last is not None and last[0] == epoch and seq <= last[1]:
-                return "replayed"
-        return None
+                reason = None if quiet else "wrong epoch"
+            else:
+                last = self._seen.get(key)
+                if last is not None and last[0] == epoch and seq <= last[1]:
+                    reason = "replayed"
+                else:
+                    if admit:
+                        self._seen[key] = (epoch, seq)
+                    return True
+            if reason is not None:
+                self.rejected[reason] = self.rejected.get(reason, 0) + 1
+        return False
 
     # -------------------------------------------------------------- the Bus API
     def publisher(self, key: str, kind: str):

@@ -352,17 +352,16 @@ class Coordinator:
             return self.o.wait, "the agents' start-up: --wait"
         return self.o.tick_timeout, "--tick-timeout"
 
-    def start_states(self, timeout: float):
+    def start_states(self):
         """Where the robots stand as the session begins: ``(q, pose)`` of their first
-        states, or None when they do not say within ``timeout`` s (the run then fails
-        as it would have)."""
+        states, awaited as long as the first tick is, or None when one does not say
+        (or left)."""
         with self.cond:
-            if (
-                not self.cond.wait_for(
-                    lambda: all(r.latest for r in self.robots.values()) or self.lost, timeout
-                )
-                or self.lost
-            ):
+            ok = self.cond.wait_for(
+                lambda: all(r.latest for r in self.robots.values()) or self.lost,
+                timeout=self._tick_limit(0)[0],
+            )
+            if not ok or self.lost:
                 return None
             return np.array(self.robots["arm"].latest.q), self.robots["base"].latest.pose
 
@@ -373,15 +372,11 @@ class Coordinator:
             self.unit = CentralUnit(st.controller, st.network, st.arm.nq)
 
     def _wait_first_states(self, rec: Recorder) -> dict | None:
+        if self.start_states() is not None:
+            return None
         with self.cond:
-            ok = self.cond.wait_for(
-                lambda: all(r.latest for r in self.robots.values()) or self.lost,
-                timeout=self._tick_limit(0)[0],
-            )
-        if not ok or self.lost:
             self.lost = self.lost or next(n for n, r in self.robots.items() if r.latest is None)
-            return self._fail(rec, f"no state from the {self.lost} agent")
-        return None
+        return self._fail(rec, f"no state from the {self.lost} agent")
 
     def _stale(self, i: int, now: float) -> tuple[list, str | None]:
         """Wall clock: the robots whose newest state is older than ``STALE_PERIODS``

@@ -317,7 +317,7 @@ def _take_over(st: Setup, coord: Coordinator, rec: Recorder, opts: RunOptions):
     the old start. Returns the set-up and recorder to run."""
     import numpy as np
 
-    start = coord.start_states(opts.tick_timeout)
+    start = coord.start_states()
     if start is None or not st.network.central:  # decentralized: each robot's own half
         return st, rec
     q, pose = start
