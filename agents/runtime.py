@@ -185,15 +185,14 @@ class Agent:
         with the answer to one (:class:`~common.net.session.SessionGate`)."""
         with self._lock:
             before = self.gate.bound
-            reply, what = self.gate.answer(body, epoch, self.alive_epochs)
+            reply, what, diff = self.gate.answer(body, epoch, self.alive_epochs)
             self.stats.refused_claims = self.gate.refused
             if what == "bound":
                 self.stats.sessions += 1
                 if before is not None:
                     self.gate.end(before)  # the coordinator it followed is gone
         if what == "mismatch":
-            self.log(f"error: the coordinator's run differs from this agent's: "
-                     f"{msgpack.unpackb(reply)['reason'].split(': ', 1)[1]}")  # fmt: skip
+            self.log(f"error: the coordinator's run differs from this agent's: {diff}")
             self.exit_code = 2
             self._stop("scenario mismatch")
         elif what == "bound":

@@ -477,9 +477,9 @@ def test_an_agent_never_rejoins_a_session_it_has_left():
     assert gate.answer(claim_request({"k": 1}, nonce), 7, set())[1] == "bound"
     gate.end()
     nonce = msgpack.unpackb(gate.answer(challenge_request(), 7, set())[0])["nonce"]
-    reply, what = gate.answer(claim_request({"k": 1}, nonce), 7, set())
+    reply, what, _ = gate.answer(claim_request({"k": 1}, nonce), 7, set())
     assert what is None and "has ended" in msgpack.unpackb(reply)["reason"]
-    reply, _ = gate.answer(claim_request({"k": 1}, nonce), 8, set())  # another epoch's nonce
+    reply, _, _ = gate.answer(claim_request({"k": 1}, nonce), 8, set())  # another epoch's nonce
     assert "not an answer to this agent's challenge" in msgpack.unpackb(reply)["reason"]
 
 

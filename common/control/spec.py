@@ -66,8 +66,7 @@ class RunSpec:
         if scheme == "online" and not model.online:
             online = " or ".join(n for n, m in BASES.items() if m.online)
             raise ConfigError(f"the online scheme drives a {online} base, not a {base_model}")
-        if sc.sim.plant == "mujoco" and not model.physics:
-            raise ConfigError(f"sim.plant = mujoco models a differential drive, not a {base_model}")
+        model.check_plant(sc.sim.plant)
         from common.perception.sensing import sensing_mode
 
         sensing = sc.network.sensing

@@ -117,9 +117,10 @@ class SessionGate:
         self.last_heard = -float("inf")
         self.refused = 0
 
-    def answer(self, body: bytes | None, epoch: int, alive: set) -> tuple[bytes, str | None]:
-        """The reply to a ``join`` query of ``epoch`` and what it did: ``"bound"``,
-        ``"mismatch"`` (the run differs: the agent stops) or None.
+    def answer(self, body: bytes | None, epoch: int, alive: set) -> tuple[bytes, str | None, str]:
+        """The reply to a ``join`` query of ``epoch``, what it did — ``"bound"``,
+        ``"mismatch"`` (the run differs: the agent stops) or None — and, for a mismatch,
+        the first differing key as a line.
 
         Args:
             body: the query's body (a challenge request or a claim).
@@ -131,24 +132,24 @@ class SessionGate:
             if not isinstance(msg, dict):
                 raise ValueError
         except (ValueError, TypeError, msgpack.UnpackException):
-            return join_reply(False, "malformed claim"), None
+            return join_reply(False, "malformed claim"), None, ""
         if msg.get("challenge") is True:
-            return self._challenge(epoch), None
+            return self._challenge(epoch), None, ""
         run, nonce = msg.get("run"), msg.get("nonce")
         if not isinstance(run, dict) or not isinstance(nonce, bytes):
-            return join_reply(False, "malformed claim"), None
+            return join_reply(False, "malformed claim"), None, ""
         if self.bound == epoch:  # the same claim again (a lost reply): joined already
-            return join_reply(True), None
+            return join_reply(True), None, ""
         refusal = self._refusal(epoch, nonce, alive)
         if refusal is not None:
             self.refused += 1
-            return join_reply(False, refusal), None
+            return join_reply(False, refusal), None, ""
         diff = first_difference(self.description, run)
         if diff is not None:
             why = f"the {self.role} agent runs another scenario: {diff}"
-            return join_reply(False, why), "mismatch"
+            return join_reply(False, why), "mismatch", diff
         self.bound, self.last_heard = epoch, self.clock()
-        return join_reply(True), "bound"
+        return join_reply(True), "bound", ""
 
     def _challenge(self, epoch: int) -> bytes:
         nonce = secrets.token_bytes(NONCE_BYTES)

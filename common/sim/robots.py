@@ -29,14 +29,11 @@ def make_base_plant(sc, model: str | None = None):
     from common.base import base_model
 
     model = model or sc.base.model
+    base_model(model).check_plant(sc.sim.plant)
     safety = BaseLimits.from_scenario(sc)
     if sc.sim.plant == "mujoco":
         from common.sim.physics import MujocoBase
 
-        if not base_model(model).physics:
-            from common.core.errors import ConfigError
-
-            raise ConfigError(f"sim.plant = mujoco models a differential drive, not the {model}")
         return MujocoBase(sc, safety, sc.sim.dt)
     return SimulatedBase(sc.base.start, safety, sc.sim.dt, model, sc)
 
