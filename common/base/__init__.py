@@ -5,8 +5,9 @@
 Adding a model is one new module here (a subclass of
 :class:`~common.base.model.BaseModel` with ``@register``) plus its import below; a model
 from outside the package registers through the entry-point group
-``rendezvous.base_models``. The model modules import no math at module level, so a
-command-line parser that reads the names does not pay for it.
+``rendezvous.base_models``. The model modules import only the kinematics (the standard
+library's math) at module level, so a command-line parser that reads the names does not
+pay for the controllers' math.
 """
 
 from __future__ import annotations

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+from common.base.kinematics import unicycle_step
 from common.base.model import BaseModel, register
 
 __all__ = ["Car", "CarController"]
@@ -51,8 +52,6 @@ class Car(BaseModel):
     body = "car"
 
     def step(self, sc, pose, v, w, steer, dt):
-        from common.base.kinematics import unicycle_step
-
         # ω as the driver applied it: u1 tan ψ / l, or less where [safety] limited it
         return unicycle_step(pose, v, w, dt)
 

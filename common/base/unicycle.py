@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+from common.base.kinematics import unicycle_step
 from common.base.model import BaseModel, register
 
 __all__ = ["PoseRegulator", "Unicycle"]
@@ -22,6 +23,11 @@ class PoseRegulator:
     """
 
     def __init__(self, gains, goal):
+        # the law's module imports the task's math: once here, not on every tick
+        from common.arm.task import wrap_angle
+        from common.base.control import pose_regulation
+
+        self._law, self._wrap = pose_regulation, wrap_angle
         self.gains = gains
         self.goal = tuple(goal)
         self.atan_prev = 0.0  # the unwrapped bearing of the previous tick
@@ -31,20 +37,16 @@ class PoseRegulator:
         self.goal = tuple(goal)
 
     def _at_goal(self, pose) -> bool:
-        from common.arm.task import wrap_angle
-
         p, g = self.gains, self.goal
         near = math.hypot(pose[0] - g[0], pose[1] - g[1]) < p.arrive_xy
-        return near and abs(wrap_angle(pose[2] - g[2])) < p.arrive_heading
+        return near and abs(self._wrap(pose[2] - g[2])) < p.arrive_heading
 
     def step(self, pose, dt: float) -> tuple[float, float, int, float]:
-        from common.base.control import pose_regulation
-
         p = self.gains
         if self.arrived or (p.arrive_xy > 0.0 and self._at_goal(pose)):
             self.arrived = True
             return 0.0, 0.0, 1, 0.0
-        v, w, self.atan_prev = pose_regulation(pose, self.goal, p.k, self.atan_prev)
+        v, w, self.atan_prev = self._law(pose, self.goal, p.k, self.atan_prev)
         return v, min(max(w, -p.omega_max), p.omega_max), 1, 0.0
 
 
@@ -60,8 +62,6 @@ class Unicycle(BaseModel):
     physics = True  # the physics plant is a differential drive, driven through (v, ω)
 
     def step(self, sc, pose, v, w, steer, dt):
-        from common.base.kinematics import unicycle_step
-
         return unicycle_step(pose, v, w, dt)
 
     def offline_controller(self, sc, gains, goal):

@@ -12,7 +12,22 @@ import stat
 import tempfile
 from pathlib import Path
 
-__all__ = ["refuse_shared_folder", "safe_write"]
+__all__ = ["refuse_shared_folder", "safe_write", "safe_write_path"]
+
+
+@contextlib.contextmanager
+def _temp_beside(path: Path, mode: int):
+    """``(fd, tmp)``: a fresh temporary file next to ``path`` (exclusive, random name,
+    ``mode``); renamed over ``path`` when the block ends, removed if it raises."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        os.fchmod(fd, mode)
+        yield fd, Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 
 def safe_write(path: Path, write, mode: int = 0o644) -> None:
@@ -28,19 +43,25 @@ def safe_write(path: Path, write, mode: int = 0o644) -> None:
         OSError: it could not be written; the target is then untouched and no
             temporary file is left.
     """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.fchmod(fd, mode)
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
+    with _temp_beside(Path(path), mode) as (fd, _), os.fdopen(fd, "wb") as f:
+        write(f)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def safe_write_path(path: Path, produce, mode: int = 0o644) -> None:
+    """:func:`safe_write` for a writer that opens a path itself: ``produce(tmp)`` writes
+    the fresh temporary file by its name (made exclusively, so no planted link is
+    there to follow); it is synced and renamed over ``path``.
+
+    Raises:
+        OSError: as :func:`safe_write`; what ``produce`` raises passes through.
+    """
+    with _temp_beside(Path(path), mode) as (fd, tmp):
+        os.close(fd)
+        produce(tmp)
+        with open(tmp, "rb") as f:
             os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
 
 
 def refuse_shared_folder(folder: Path, what: str) -> None:

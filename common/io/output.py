@@ -8,7 +8,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import time
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -16,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from common.core.errors import RendezvousError
-from common.core.files import safe_write
+from common.core.files import safe_write, safe_write_path
 from common.sim.recorder import Trajectory
 from common.sim.summary import RunSummary
 
@@ -112,24 +111,16 @@ def _read_frames(path: Path) -> list:
 
 
 def _write_mcap(path: Path, traj: Trajectory, summary: RunSummary, sc) -> None:
-    import tempfile
-
     from common.arm.factory import arm_from_scenario
     from common.io.recording import write_mcap
 
-    # the writer opens a path: a fresh one, made exclusively (no planted link to follow)
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    tmp = Path(name)
-    try:
-        write_mcap(tmp, traj, summary, sc, arm_from_scenario(sc))
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except RuntimeError as exc:  # foxglove-sdk reports I/O errors as RuntimeError
-        raise OSError(0, f"run.mcap: {exc}") from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    def produce(tmp: Path) -> None:
+        try:
+            write_mcap(tmp, traj, summary, sc, arm_from_scenario(sc))
+        except RuntimeError as exc:  # foxglove-sdk reports I/O errors as RuntimeError
+            raise OSError(0, f"run.mcap: {exc}") from None
+
+    safe_write_path(path, produce)
 
 
 FILES = {
