@@ -427,63 +427,56 @@ def _print_run(out: dict) -> None:
     )
 
 
+def _print_plan(out: dict, source: str, repeat: int) -> None:
+    iters = out["exact"]["iterations"]
+    print(f"redundancy planning, {source}, {iters} iterations, best of {repeat}")
+    print(f"{'gradient / path':<28} {'total':>10} {'per iteration':>15} {'vs FD':>8} {'H':>10}")
+    for key, label in (
+        ("finite_difference", "finite-difference / numpy"),
+        ("exact", "exact / numpy"),
+        ("exact_compiled", "exact / compiled kernel"),
+    ):
+        r = out[key]
+        if "seconds" not in r:
+            print(f"{label:<28} unavailable: {r['unavailable']}")
+            continue
+        print(
+            f"{label:<28} {r['seconds'] * 1e3:>8.1f} ms {r['us_per_iteration']:>12.1f} µs "
+            f"{r['speedup_vs_fd']:>7.1f}x {r['H']:>10.6f}"
+        )
+    print(
+        f"target: {out['target_seconds'] * 1e3:.0f} ms with the exact gradient "
+        f"({'met' if out['target_met'] else 'not met'})"
+    )
+
+
 def run(args) -> int:
+    import functools
+
     from common.config.cliargs import scenario_from_args
 
     if getattr(args, "repeat", 1) < 1:
         raise ConfigError("--repeat must be >= 1")
-    if args.target == "plan":
-        sc = scenario_from_args(args)
-        out = bench_plan(sc, args.repeat)
-        if args.json:
-            print(json.dumps(out))
-            return 0
-        iters = out["exact"]["iterations"]
-        print(f"redundancy planning, {sc.source}, {iters} iterations, best of {args.repeat}")
-        print(f"{'gradient / path':<28} {'total':>10} {'per iteration':>15} {'vs FD':>8} {'H':>10}")
-        for key, label in (
-            ("finite_difference", "finite-difference / numpy"),
-            ("exact", "exact / numpy"),
-            ("exact_compiled", "exact / compiled kernel"),
-        ):
-            r = out[key]
-            if "seconds" not in r:
-                print(f"{label:<28} unavailable: {r['unavailable']}")
-                continue
-            print(
-                f"{label:<28} {r['seconds'] * 1e3:>8.1f} ms {r['us_per_iteration']:>12.1f} µs "
-                f"{r['speedup_vs_fd']:>7.1f}x {r['H']:>10.6f}"
-            )
-        print(
-            f"target: {out['target_seconds'] * 1e3:.0f} ms with the exact gradient "
-            f"({'met' if out['target_met'] else 'not met'})"
-        )
-        return 0
-    if args.target == "plants":
-        out = bench_plants()
-        if args.json:
-            print(json.dumps(out))
-        else:
-            _print_plants(out)
-        return 0
-    if args.target == "simulate":
-        out = bench_simulate(args.repeat)
-        if args.json:
-            print(json.dumps(out))
-        else:
-            _print_simulate(out)
-        return 0
-    if args.target == "run":
-        if not args.wall_seconds > 0:
-            raise ConfigError("--wall-seconds must be > 0")
-        out = bench_run(args.wall_seconds)
-        if args.json:
-            print(json.dumps(out))
-        else:
-            _print_run(out)
-        return 0
     if args.target in ("pairs", "sweep", "camera"):
         from coordinator.bench.scale import run_target
 
         return run_target(args)
-    raise ConfigError(f"unknown benchmark {args.target!r}")
+    if args.target == "plan":
+        sc = scenario_from_args(args)
+        out = bench_plan(sc, args.repeat)
+        show = functools.partial(_print_plan, source=sc.source, repeat=args.repeat)
+    elif args.target == "plants":
+        out, show = bench_plants(), _print_plants
+    elif args.target == "simulate":
+        out, show = bench_simulate(args.repeat), _print_simulate
+    elif args.target == "run":
+        if not args.wall_seconds > 0:
+            raise ConfigError("--wall-seconds must be > 0")
+        out, show = bench_run(args.wall_seconds), _print_run
+    else:
+        raise ConfigError(f"unknown benchmark {args.target!r}")
+    if args.json:
+        print(json.dumps(out))
+    else:
+        show(out)
+    return 0
