@@ -125,8 +125,10 @@ def deploy(eng, base: str) -> dict:
     say("the router and the two agents, each its own container")
     run([*compose, "up", "-d", *SERVICES], eng, **quiet)
     say("the coordinator: the online scheme once, through the router (30 s simulated)")
-    p = run([*compose, "run", "--rm", "coordinator"], eng, check=False, capture_output=True,
-            text=True)  # fmt: skip
+    # --no-deps: the services it depends on are up; compose would otherwise recreate them
+    # (the router too, under the agents' feet)
+    p = run([*compose, "run", "--rm", "--no-deps", "coordinator"], eng, check=False,
+            capture_output=True, text=True)  # fmt: skip
     lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
     if not lines:
         raise RuntimeError(f"the coordinator wrote no summary (exit {p.returncode}): "

@@ -23,7 +23,9 @@ KEYS = ROOT / "build" / "compose" / "keys"
 IMAGE = "localhost/rendezvous:latest"
 NETWORK = "rendezvous_default"
 
-pytestmark = pytest.mark.timeout(900)
+# one deployment for the module (a machine-wide project name, network and build folder):
+# its tests run in one worker, one after the other
+pytestmark = [pytest.mark.timeout(900), pytest.mark.xdist_group("compose")]
 
 
 def _missing() -> str | None:
@@ -106,7 +108,10 @@ def test_a_viewer_container_hears_the_states_and_moves_nothing(deployment, tmp_p
     lines = StderrLines(viewer)
     try:
         assert lines.wait_for("viewing pair"), lines.text()
-        run = _compose("run", "--rm", "coordinator")
+        # the agents left with the first run's shutdown: start them again, and run the
+        # coordinator without letting compose recreate the router under the viewer
+        assert _podman("start", "rendezvous_arm_1", "rendezvous_base_1").returncode == 0
+        run = _compose("run", "--rm", "--no-deps", "coordinator")
         assert run.returncode == 0, run.stderr
         _podman("kill", "--signal", "INT", name)
         viewer.wait(timeout=60)
