@@ -12,6 +12,12 @@ from common.sim.robots import measured
 __all__ = ["ArmAdapter", "BaseAdapter"]
 
 
+def _close(plant) -> None:
+    close = getattr(plant, "close", None)  # a ROS 2 robot: zero published, the node left
+    if close is not None:
+        close()
+
+
 def _safety(plant) -> dict:
     safety = getattr(plant, "safety", None)
     return {} if safety is None else safety.counts.to_dict()
@@ -49,6 +55,10 @@ class ArmAdapter:
     def safety(self) -> dict:
         return _safety(self.plant)
 
+    def close(self) -> None:
+        """Let go of the robot (a ROS 2 robot: zero published and delivered)."""
+        _close(self.plant)
+
     def physics(self) -> dict:
         return measured(self.plant)
 
@@ -80,6 +90,10 @@ class BaseAdapter:
 
     def safety(self) -> dict:
         return _safety(self.plant)
+
+    def close(self) -> None:
+        """Let go of the robot (a ROS 2 robot: zero published and delivered)."""
+        _close(self.plant)
 
     def physics(self) -> dict:
         return measured(self.plant)

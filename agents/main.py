@@ -10,7 +10,7 @@ from agents.runtime import Agent, AgentOptions
 from common.base import names as base_models
 from common.control.laws import names as arm_law_names
 from common.core.keys import Keys
-from common.core.registry import CLOCKS, PLANNERS, SCHEMES, VARIANTS
+from common.core.registry import CLOCKS, PLANNERS, PLANTS, SCHEMES, VARIANTS
 
 __all__ = ["agent_parser", "main"]
 
@@ -43,7 +43,15 @@ def agent_parser(role: str) -> argparse.ArgumentParser:
         "ephemeral keys to the agents it spawns: never on a disk)",
     )
     p.add_argument(
-        "--clock", choices=CLOCKS, default="sim", help="lockstep (sim) or real time (wall)"
+        "--clock",
+        choices=CLOCKS,
+        help="lockstep (sim) or real time (wall); default sim, wall with --plant ros2",
+    )
+    p.add_argument(
+        "--plant",
+        choices=PLANTS,
+        help="the robot: kinematic or mujoco (simulated by this process) or ros2 (a ROS 2 "
+        "robot over its topics, the scenario's [ros2]; needs the ros2 extra) (sim.plant)",
     )
     if role == "base":
         p.add_argument(
@@ -110,12 +118,16 @@ def main(role: str, make_adapter, argv=None) -> int:
     from common.security.policy import acl_config
 
     args = agent_parser(role).parse_args(argv)
+    adapter = None
     try:
         if not args.watchdog > 0 or not args.retransmit > 0:
             raise ConfigError("--watchdog and --retransmit must be > 0")
         Keys(args.pair)
         sec = security_from_args(args, role)
+        if args.plant:
+            args.overrides = [*args.overrides, f'sim.plant="{args.plant}"']
         sc = scenario_from_args(args)
+        args.clock = resolve_clock(sc, args.clock)
         adapter = make_adapter(sc, args)
         opts = AgentOptions(
             role=role,
@@ -140,9 +152,11 @@ def main(role: str, make_adapter, argv=None) -> int:
 
         bus = SecureBus(open_with_retry(ZenohBus, conf, args.connect_timeout, role), sec.secret())
     except ConfigError as exc:
+        _close(adapter)
         print(f"rendezvous agent {role}: error: {exc}", file=sys.stderr)
         return 2
     except RendezvousError as exc:
+        _close(adapter)
         print(f"rendezvous agent {role}: error: {exc}", file=sys.stderr)
         return 1
     try:
@@ -155,7 +169,32 @@ def main(role: str, make_adapter, argv=None) -> int:
         print(f"rendezvous agent {role}: error: {exc}", file=sys.stderr)
         return 2
     finally:
+        _close(adapter)
         bus.close()
+
+
+def _close(adapter) -> None:
+    if adapter is not None:
+        adapter.close()
+
+
+def resolve_clock(sc, clock: str | None) -> str:
+    """The run's clock: as asked, or the default of the plant (wall for ROS 2 robots).
+
+    Raises:
+        ConfigError: the lockstep clock for ROS 2 robots.
+    """
+    from common.core.errors import ConfigError
+
+    if sc.sim.plant == "ros2":
+        if clock == "sim":
+            raise ConfigError(
+                "sim.plant = ros2 runs on the wall clock only: a ROS 2 robot moves in real "
+                "time by itself, so a lockstep tick cannot hold it between two commands "
+                "(use --clock wall)"
+            )
+        return "wall"
+    return clock or "sim"
 
 
 def make_policy(role: str, sc, args, bus, adapter):

@@ -47,6 +47,7 @@ def F(kind, default, doc, **kw):
     return Field(kind, default, doc, **kw)
 
 
+RELIABILITY = ("reliable", "best_effort")
 POS = {"minimum": 0.0, "exclusive_minimum": True}
 NONNEG = {"minimum": 0.0}
 PROB = {"minimum": 0.0, "maximum": 1.0}
@@ -276,8 +277,9 @@ SCHEMA: dict = {
         "plant": F(
             "str",
             "kinematic",
-            "the robots' plants: kinematic (the thesis's integration) or mujoco (physics: "
-            "masses, velocity servos within torque limits, wheels on a floor)",
+            "the robots' plants: kinematic (the thesis's integration), mujoco (physics: "
+            "masses, velocity servos within torque limits, wheels on a floor) or ros2 (ROS 2 "
+            "robots the agents drive over their topics, [ros2]; 'rendezvous run', wall clock)",
             choices=PLANTS,
         ),
     },
@@ -367,6 +369,55 @@ SCHEMA: dict = {
             "per-link overrides 'LINK:key=value' (links: arm_state, base_state, arm_cmd, "
             "base_cmd, ee_state, base_phase)",
         ),
+    },
+    "ros2": {
+        # sim.plant = ros2: the agents drive ROS 2 robots (common.ros2); topic names
+        # without a leading '/' resolve in the namespace
+        "namespace": F("str", "", "namespace of the agents' ROS 2 nodes (empty: the root)"),
+        "joints": F(
+            "strs",
+            [],
+            "the arm's joint names as the robot reports them, one per URDF joint in the "
+            "URDF's order (empty: the URDF's names); commands hold one velocity per entry",
+        ),
+        "arm_command": F(
+            "str",
+            "forward_velocity_controller/commands",
+            "the arm's joint velocity commands (std_msgs/msg/Float64MultiArray; ros2_control's "
+            "JointGroupVelocityController)",
+        ),
+        "joint_states": F("str", "joint_states", "the arm's state (sensor_msgs/msg/JointState)"),
+        "cmd_vel": F("str", "cmd_vel", "the base's velocity commands (geometry_msgs Twist)"),
+        "twist_stamped": F(
+            "bool",
+            False,
+            "publish geometry_msgs/msg/TwistStamped on cmd_vel (Jazzy's diff_drive_controller) "
+            "instead of Twist",
+        ),
+        "odom": F("str", "odom", "the base's state (nav_msgs/msg/Odometry)"),
+        "world_frame": F("str", "world", "the frame of the arm's mount and of the odometry"),
+        "odom_frame": F("str", "odom", "frame_id of the base's odometry and commands"),
+        "base_frame": F("str", "base_link", "child_frame_id of the base's odometry"),
+        "command_reliability": F(
+            "str", "reliable", "QoS reliability of the commands", choices=RELIABILITY
+        ),
+        "state_reliability": F(
+            "str",
+            "reliable",
+            "QoS reliability the states are read with (best_effort also hears a "
+            "sensor-data publisher)",
+            choices=RELIABILITY,
+        ),
+        "depth": F("int", 10, "QoS history depth of every topic", minimum=1, maximum=1000),
+        "stale_periods": F(
+            "float",
+            2.5,
+            "the robot's state is stale when none came for this many ticks (sim.dt): zero "
+            "velocity, and the agent stops",
+            minimum=1.0,
+            maximum=1000.0,
+        ),
+        "wait": F("float", 10.0, "seconds an agent waits for its robot's first state", **POS),
     },
     "success": {
         "xy_tolerance": F(

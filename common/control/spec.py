@@ -67,6 +67,12 @@ class RunSpec:
             online = " or ".join(n for n, m in BASES.items() if m.online)
             raise ConfigError(f"the online scheme drives a {online} base, not a {base_model}")
         model.check_plant(sc.sim.plant)
+        if sc.sim.plant == "ros2" and sc.network.mode != "centralized":
+            raise ConfigError(
+                "sim.plant = ros2 runs the centralized schemes (network.mode = centralized): "
+                "a decentralized robot would plan from the scenario's start, not from where "
+                "its ROS 2 robot stands"
+            )
         from common.perception.sensing import sensing_mode
 
         sensing = sc.network.sensing

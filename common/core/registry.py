@@ -38,7 +38,7 @@ JOINT_LIMITS = ("none", "clamp", "barrier")
 NETWORK_MODES = ("centralized", "decentralized")
 ESTIMATORS = ("none", "kf")
 CLOCKS = ("sim", "wall")
-PLANTS = ("kinematic", "mujoco")
+PLANTS = ("kinematic", "mujoco", "ros2")
 OBJECTIVE_KINDS = (
     "manipulability",
     "joint-limit-barrier",

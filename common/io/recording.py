@@ -33,7 +33,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["ARM_ROOT", "Row", "RunLog", "meeting_point", "robot_description", "row", "write_mcap"]
+__all__ = [
+    "ARM_ROOT",
+    "ArmFrames",
+    "Row",
+    "RunLog",
+    "meeting_point",
+    "robot_description",
+    "row",
+    "write_mcap",
+]
 
 ARM_ROOT = "arm_mount"  # the URDF's root link as published: world → arm_mount is the mount
 WORLD, BASE = "world", "base_link"
@@ -120,7 +129,7 @@ def _quat_xyzw(R: np.ndarray) -> tuple[float, float, float, float]:
     return float(q.x), float(q.y), float(q.z), float(q.w)
 
 
-class _ArmFrames:
+class ArmFrames:
     """Every URDF link's transform from its parent link, from the arm model's
     kinematics (the model the controllers use: the mount is applied in it)."""
 
@@ -173,7 +182,7 @@ class RunLog:
         from common.sim.scene import CHASSIS
 
         self.m = messages
-        self.frames = _ArmFrames(arm)
+        self.frames = ArmFrames(arm)
         self.arm, self.sc = arm, sc
         self.chassis = CHASSIS
         kw = {"context": context}

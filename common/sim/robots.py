@@ -1,5 +1,6 @@
-"""The robots a scenario asks for: the kinematic plants of :mod:`common.sim.plant` or the
-physics plants of :mod:`common.sim.physics` (``sim.plant``), each within its driver's
+"""The robots a scenario asks for: the kinematic plants of :mod:`common.sim.plant`, the
+physics plants of :mod:`common.sim.physics` or the ROS 2 robots of
+:mod:`common.ros2.plants` (``sim.plant``; the agents only), each within its driver's
 limits — the same for the in-process simulation and for the agents."""
 
 from __future__ import annotations
@@ -12,6 +13,10 @@ __all__ = ["make_arm_plant", "make_base_plant", "measured"]
 def make_arm_plant(sc, arm, limits=None):
     """The arm's plant of a scenario (``sim.plant``), within its driver's limits."""
     safety = ArmLimits.from_scenario(sc, arm)
+    if sc.sim.plant == "ros2":
+        from common.ros2.plants import ros_arm
+
+        return ros_arm(sc, arm, safety)
     if sc.sim.plant == "mujoco":
         from common.sim.physics import MujocoArm
 
@@ -31,6 +36,10 @@ def make_base_plant(sc, model: str | None = None):
     model = model or sc.base.model
     base_model(model).check_plant(sc.sim.plant)
     safety = BaseLimits.from_scenario(sc)
+    if sc.sim.plant == "ros2":
+        from common.ros2.plants import ros_base
+
+        return ros_base(sc, safety)
     if sc.sim.plant == "mujoco":
         from common.sim.physics import MujocoBase
 

@@ -74,6 +74,13 @@ def simulate_setup(st: Setup, t0: float | None = None, progress=None) -> SimResu
         The :class:`SimResult`: trajectory, summary and set-up.
     """
     t0 = time.perf_counter() if t0 is None else t0
+    if st.sc.sim.plant == "ros2":
+        from common.core.errors import ConfigError
+
+        raise ConfigError(
+            "sim.plant = ros2: ROS 2 robots move in real time by themselves; drive them "
+            "with 'rendezvous run --plant ros2' (agents, wall clock), not in one process"
+        )
     cfg = st.network
     arm = make_arm_plant(st.sc, st.arm, st.limits)
     base = make_base_plant(st.sc, st.base_model)

@@ -22,6 +22,7 @@ from coordinator.cli import (
     plan,
     plot,
     replay,
+    ros2,
     run,
     scenarios,
     simulate,
@@ -46,6 +47,7 @@ COMMANDS = (
     compare,
     replay,
     view,
+    ros2,
     scenarios,
 )
 

@@ -221,7 +221,8 @@ def add_simulate_args(p: argparse.ArgumentParser) -> None:
         "--plant",
         choices=PLANTS,
         help="kinematic: the thesis's integration (default); mujoco: physics — masses, velocity "
-        "servos within the iiwa's torque limits, wheels on a floor (sim.plant)",
+        "servos within the iiwa's torque limits, wheels on a floor; ros2: the agents drive ROS 2 "
+        "robots over their topics ('run' only, wall clock; the scenario's [ros2]) (sim.plant)",
     )
     add_out_args(p)
     p.add_argument("--json", action="store_true", help="print the summary as JSON on stdout")

@@ -41,9 +41,9 @@ def register(sub) -> None:
     p.add_argument(
         "--clock",
         choices=CLOCKS,
-        default="sim",
         help="sim: lockstep driven by the coordinator, as fast as possible, deterministic; "
-        "wall: every process keeps real time at 1/dt (default sim)",
+        "wall: every process keeps real time at 1/dt (default sim; wall, the only choice, "
+        "with --plant ros2)",
     )
     add_zenoh_args(
         p,
@@ -96,6 +96,15 @@ def register(sub) -> None:
         "(default 8765; open it in Foxglove: Open connection → Foxglove WebSocket) — the "
         "channels of run.mcap as each tick is recorded; meant for --clock wall",
     )
+    p.add_argument(
+        "--ros2",
+        nargs="?",
+        const="rendezvous",
+        metavar="NAMESPACE",
+        help="publish the run live on ROS 2 under NAMESPACE (default rendezvous): joint "
+        "states, robot_description, odometry, /tf, the commands and the meeting point, for "
+        "rviz2, Foxglove or ros2 bag record (docs/ros2.md; needs the ros2 extra)",
+    )
     p.set_defaults(func=run)
 
 
@@ -117,10 +126,14 @@ def _scheme_argv(args) -> list[str]:
     return out
 
 
-def run_options(args, progress=None):
-    """The :class:`~coordinator.run.driver.RunOptions` of this command line, validated."""
+def run_options(args, progress=None, sc=None):
+    """The :class:`~coordinator.run.driver.RunOptions` of this command line, validated
+    (``sc``: the scenario, for the clock its plant allows)."""
+    from agents.main import resolve_clock
     from common.core.keys import validate_pair
     from coordinator.run.driver import RunOptions
+
+    clock = resolve_clock(sc, args.clock) if sc is not None else (args.clock or "sim")
 
     validate_pair(args.pair)
     if args.keys is not None or args.unsigned or args.no_spawn or args.zenoh_config:
@@ -132,7 +145,7 @@ def run_options(args, progress=None):
         if not getattr(args, name) > 0:
             raise ConfigError(f"--{name.replace('_', '-')} must be > 0")
     return RunOptions(
-        clock=args.clock,
+        clock=clock,
         pair=args.pair,
         zenoh_config=args.zenoh_config,
         spawn=not args.no_spawn,
@@ -158,22 +171,22 @@ def run(args) -> int:
 
     sc = scenario_of(args)
     progress = Progress("running", quiet=args.json)
-    opts = run_options(args, progress)
+    opts = run_options(args, progress, sc)
     if args.live is not None and not 0 <= args.live < 65536:
         raise ConfigError(f"--live {args.live}: not a TCP port")
     st = setup(sc, args.scheme, args.arm_law, args.base, args.planner, args.variant)
     out = output_dir(args.out, f"run-{args.scheme}", args.force)
-    live = _live(args, sc, st)
-    if live is not None:
-        opts = replace(opts, listener=live.listener)
+    sinks = [s for s in (_live(args, sc, st), _ros2(args, sc, st)) if s is not None]
+    if sinks:
+        opts = replace(opts, listener=_fan_out(sinks))
     try:
         st, T, summary = run_session(st, opts)  # st: re-planned if it took over
     except RunInterruptedError as exc:
         print(f"rendezvous: {exc}", file=sys.stderr)
         return 128 + exc.signum
     finally:
-        if live is not None:
-            live.close()
+        for sink in sinks:
+            sink.close()
     progress.close()
     written = write_outputs(out, st.sc, SimResult(args.scheme, T, summary, st.plan),
                             not args.no_plots)  # fmt: skip
@@ -204,6 +217,32 @@ def _live(args, sc, st):
     print(f"rendezvous: live on {live.url} (Foxglove: Open connection → Foxglove WebSocket)",
           file=sys.stderr, flush=True)  # fmt: skip
     return live
+
+
+def _ros2(args, sc, st):
+    """The live ROS 2 bridge of --ros2 (its namespace on stderr)."""
+    if args.ros2 is None:
+        return None
+    from common.ros2.bridge import Ros2Bridge
+
+    bridge = Ros2Bridge(sc, st.arm, args.ros2)
+    tf = "" if bridge.has_tf else "; no /tf (tf2_msgs not installed: see docs/ros2.md)"
+    print(f"rendezvous: live on ROS 2 under {bridge.prefix} (ROS_DOMAIN_ID "
+          f"{bridge.domain}; rviz2: fixed frame {bridge.world}{tf})", file=sys.stderr,
+          flush=True)  # fmt: skip
+    return bridge
+
+
+def _fan_out(sinks):
+    """One recorder listener that hands each row to every live sink."""
+    if len(sinks) == 1:
+        return sinks[0].listener
+
+    def listener(T, i: int) -> None:
+        for sink in sinks:
+            sink.listener(T, i)
+
+    return listener
 
 
 def _print_run(s, out) -> None:

@@ -7,7 +7,7 @@ import time
 
 from common.config.cliargs import add_scenario_args, add_security_args, add_zenoh_args
 
-__all__ = ["register"]
+__all__ = ["add_watch_args", "register", "watch_pair"]
 
 
 def register(sub) -> None:
@@ -23,6 +23,16 @@ def register(sub) -> None:
         "pair.key, drops messages that are not authentic. The scenario tells the arm's "
         "mount and the base's geometry (default thesis-online). Ctrl-C stops.",
     )
+    add_watch_args(p)
+    p.add_argument(
+        "--host", default="127.0.0.1", help="address the WebSocket serves on (default 127.0.0.1)"
+    )
+    p.add_argument("--port", type=int, default=8765, help="WebSocket port (default 8765)")
+    p.set_defaults(func=run)
+
+
+def add_watch_args(p) -> None:
+    """The options of a read-only viewer of a pair: its hub, keys, scenario, --wait, --for."""
     add_zenoh_args(
         p,
         listen_help="endpoint to listen on (rarely needed); repeatable",
@@ -31,10 +41,6 @@ def register(sub) -> None:
     )
     add_security_args(p)
     add_scenario_args(p, "thesis-online")
-    p.add_argument(
-        "--host", default="127.0.0.1", help="address the WebSocket serves on (default 127.0.0.1)"
-    )
-    p.add_argument("--port", type=int, default=8765, help="WebSocket port (default 8765)")
     p.add_argument(
         "--wait",
         type=float,
@@ -48,20 +54,46 @@ def register(sub) -> None:
         metavar="SECONDS",
         help="stop after this many seconds (default: until Ctrl-C)",
     )
-    p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from common.core.errors import ConfigError, RendezvousError
+    from coordinator.views.live import LiveServer
+
+    if not 0 <= args.port < 65536:
+        raise ConfigError(f"--port {args.port}: not a TCP port")
+
+    def sink(sc, arm):
+        try:
+            return LiveServer(sc, arm, args.port, args.host, name=f"rendezvous {args.pair}")
+        except OSError as exc:
+            raise RendezvousError(exc.strerror) from None
+
+    def started(live, check: str) -> str:
+        return (
+            f"viewing pair {args.pair} on {live.url} ({check}); Foxglove: Open connection → "
+            "Foxglove WebSocket"
+        )
+
+    return watch_pair(args, sink, started)
+
+
+def watch_pair(args, make_sink, started) -> int:
+    """Hear a pair as the read-only viewer and hand its rows to a live sink (a
+    :class:`~coordinator.views.live.LiveServer`, a ROS 2 bridge) until Ctrl-C or ``--for``.
+
+    Args:
+        args: the command line (zenoh, security, scenario, ``wait``, ``seconds``).
+        make_sink: ``make_sink(sc, arm)`` → the sink (``publish``, ``new_session``, ``close``).
+        started: ``started(sink, check)`` → the line said once it is up.
+    """
     from common.arm.factory import arm_from_scenario, objective_from_scenario
     from common.config.cliargs import scenario_from_args, security_from_args
     from common.core.errors import ConfigError, RendezvousError
     from common.net.transport import ZenohBus, open_with_retry, zenoh_config
     from common.security.pki import read_secret
-    from coordinator.views.live import LiveServer
     from coordinator.views.viewer import PairViewer
 
-    if not 0 <= args.port < 65536:
-        raise ConfigError(f"--port {args.port}: not a TCP port")
     if not args.wait > 0:
         raise ConfigError("--wait must be > 0")
     if args.seconds is not None and not args.seconds > 0:
@@ -80,10 +112,7 @@ def run(args) -> int:
 
     # a bad endpoint or file: one line now, not after the wait (the hub may come later)
     zenoh_config(args.listen, args.connect, args.zenoh_config, "client", sec, probe=False)
-    try:
-        live = LiveServer(sc, arm, args.port, args.host, name=f"rendezvous {args.pair}")
-    except OSError as exc:
-        raise RendezvousError(exc.strerror) from None
+    live = make_sink(sc, arm)
     try:
         bus = open_with_retry(ZenohBus, conf, args.wait, "view")
     except RendezvousError:
@@ -91,12 +120,7 @@ def run(args) -> int:
         raise
     viewer = PairViewer(bus, args.pair, sc, arm, objective_from_scenario(sc), live, secret)
     check = "messages checked with the pair's key" if secret else "messages not authenticated"
-    print(
-        f"viewing pair {args.pair} on {live.url} ({check}); Foxglove: Open connection → "
-        "Foxglove WebSocket",
-        file=sys.stderr,
-        flush=True,
-    )
+    print(started(live, check), file=sys.stderr, flush=True)
     t_end = None if args.seconds is None else time.monotonic() + args.seconds
     try:
         while t_end is None or time.monotonic() < t_end:

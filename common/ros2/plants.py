@@ -1,0 +1,285 @@
+"""ROS 2 robots as the agents' plants (``sim.plant = "ros2"``): the same interface as the
+simulated plants (:mod:`common.sim.plant`), over the topics a ROS 2 lab's robots already
+speak.
+
+- The arm publishes ``std_msgs/msg/Float64MultiArray`` joint velocities (ros2_control's
+  JointGroupVelocityController, ``lbr_fri_ros2_stack``'s velocity controller) and reads
+  ``sensor_msgs/msg/JointState``, joints matched by name.
+- The base publishes ``geometry_msgs/msg/Twist`` (or ``TwistStamped``) on ``cmd_vel`` and
+  reads ``nav_msgs/msg/Odometry`` (``diff_drive_controller``, Nav2's robots).
+
+Every command passes the driver's limits (:class:`~common.sim.plant.ArmLimits`,
+:class:`~common.sim.plant.BaseLimits`) before anything is published. The robot's state is
+*stale* when none came for ``ros2.stale_periods`` ticks: a guard on the node's own thread
+then publishes zero velocity at once (whatever the agent's loop is doing), every command
+after is replaced by zero, and :meth:`read` raises — the agent stops, the run fails. At
+exit (:meth:`close`) zero is published and its delivery awaited.
+
+The robot moves by itself in real time: :meth:`advance` is a no-op and only the wall clock
+makes sense (a lockstep tick cannot hold a real robot between two commands).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+import time
+
+import numpy as np
+
+from common.core.errors import RendezvousError
+from common.ros2 import messages as m
+from common.ros2.node import OwnNode
+from common.ros2.settings import Ros2Settings
+
+__all__ = ["RobotStateError", "RosArm", "RosBase"]
+
+ZERO_ACK_S = 0.5  # s to wait at exit for the zero command's delivery (reliable QoS)
+
+
+class RobotStateError(RendezvousError):
+    """The robot's state did not come (at start) or stopped coming (stale)."""
+
+
+class _Robot:
+    """What both ROS plants share: the node, the command publisher, the newest state and
+    the stale guard."""
+
+    role = ""
+
+    def __init__(self, settings: Ros2Settings, dt: float, log=None):
+        self.s, self.dt = settings, float(dt)
+        self.stale_after = settings.stale_periods * self.dt
+        self.log = log or (lambda msg: None)
+        self.lock = threading.Lock()
+        self.heard_at = -np.inf  # monotonic time of the newest complete state
+        self.stale = False
+        self.counts = {"states": 0, "ignored_states": 0, "commands": 0, "stale_zeros": 0}
+        self.node = OwnNode(f"rendezvous_{self.role}", settings.namespace)
+        self.node.node.create_timer(self.dt / 2.0, self._guard)
+
+    # ------------------------------------------------------------------ state
+    def _heard(self) -> None:
+        self.heard_at = time.monotonic()
+        self.counts["states"] += 1
+
+    def _age(self) -> float:
+        return time.monotonic() - self.heard_at
+
+    def _guard(self) -> None:
+        """On the node's thread every half tick: zero at once when the state is stale."""
+        with self.lock:
+            if self.stale or self.heard_at == -np.inf or self._age() <= self.stale_after:
+                return
+            self.stale = True
+            self.counts["stale_zeros"] += 1
+            self._publish_zero()
+        self.log(f"the {self.role}'s state stopped coming on {self._state_topic}: zero velocity")
+
+    def wait_first(self) -> None:
+        """Block until the robot's first complete state (``ros2.wait`` seconds).
+
+        Raises:
+            RobotStateError: none came.
+        """
+        t_end = time.monotonic() + self.s.wait
+        while time.monotonic() < t_end:
+            with self.lock:
+                if self.heard_at > -np.inf:
+                    return
+            time.sleep(0.01)
+        self.close(zero=False)
+        raise RobotStateError(
+            f"no {self._state_type} on {self._state_topic} within {self.s.wait:g} s (ros2.wait): "
+            f"is the {self.role} (or 'rendezvous ros2 robot {self.role}') running, in this "
+            "ROS_DOMAIN_ID, with matching QoS (ros2.state_reliability)?"
+        )
+
+    def _check_fresh(self) -> None:
+        age = self._age()
+        if self.stale or age > self.stale_after:
+            self.stale = True
+            raise RobotStateError(
+                f"the {self.role}'s state on {self._state_topic} is stale: none for {age:.3f} s "
+                f"(more than {self.s.stale_periods:g} ticks of {self.dt:g} s); it was commanded "
+                "zero velocity"
+            )
+
+    # --------------------------------------------------------------- commands
+    def advance(self, dt: float) -> None:
+        """The robot moves by itself: nothing to integrate."""
+
+    def ros2_counts(self) -> dict:
+        with self.lock:
+            return dict(self.counts, stale=self.stale)
+
+    def close(self, zero: bool = True) -> None:
+        """Publish zero velocity and wait for its delivery, then leave ROS (idempotent)."""
+        if zero:
+            from rclpy.duration import Duration
+
+            with self.lock:
+                self._publish_zero()
+            with contextlib.suppress(Exception):  # best effort QoS: nothing to wait for
+                self.pub.wait_for_all_acked(Duration(seconds=ZERO_ACK_S))
+        self.node.close()
+
+
+class RosArm(_Robot):
+    """The arm of a ROS 2 robot.
+
+    Args:
+        settings: ``[ros2]`` (:class:`~common.ros2.settings.Ros2Settings`).
+        dt: the tick (s), for the staleness.
+        safety: the driver's limits (:class:`~common.sim.plant.ArmLimits`).
+        log: where the plant says what happened (one line each).
+    """
+
+    role = "arm"
+    _state_type = "sensor_msgs/msg/JointState"
+
+    def __init__(self, settings: Ros2Settings, dt: float, safety, log=None):
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+
+        self.nq = len(settings.joints)
+        self.index = {name: i for i, name in enumerate(settings.joints)}
+        self.q = np.full(self.nq, np.nan)
+        self._fresh_at = np.full(self.nq, -np.inf)
+        self.qdot = np.zeros(self.nq)
+        self.safety = safety
+        self._state_topic = settings.joint_states
+        super().__init__(settings, dt, log)
+        node = self.node.node
+        self.pub = node.create_publisher(
+            Float64MultiArray, settings.arm_command, settings.command_qos
+        )
+        node.create_subscription(JointState, settings.joint_states, self._on_state,
+                                 settings.state_qos)  # fmt: skip
+
+    def _on_state(self, msg) -> None:
+        got = m.joint_positions(msg, self.index)
+        with self.lock:
+            if got is None:
+                self.counts["ignored_states"] += 1
+                return
+            q, seen = got
+            now = time.monotonic()
+            self.q[seen] = q[seen]
+            self._fresh_at[seen] = now
+            if np.all(np.isfinite(self.q)):  # every joint heard, the oldest just now
+                self.heard_at = float(self._fresh_at.min())
+                self.counts["states"] += 1
+
+    def _publish_zero(self) -> None:
+        self.pub.publish(m.float64_array(m.RCLPY, np.zeros(self.nq)))
+
+    def command(self, qdot) -> None:
+        qdot = np.asarray(qdot, dtype=float)
+        qdot = qdot if self.safety is None else self.safety.check(qdot)
+        with self.lock:
+            if self.stale:  # never move on a state that stopped coming
+                qdot = np.zeros(self.nq)
+            self.qdot = qdot
+            self.pub.publish(m.float64_array(m.RCLPY, qdot))
+            self.counts["commands"] += 1
+
+    def read(self) -> np.ndarray:
+        with self.lock:
+            self._check_fresh()
+            return self.q.copy()
+
+
+class RosBase(_Robot):
+    """The base of a ROS 2 robot, driven through ``(v, ω)``.
+
+    Args:
+        settings: ``[ros2]`` (:class:`~common.ros2.settings.Ros2Settings`).
+        dt: the tick (s), for the staleness and the acceleration limit.
+        safety: the driver's limits (:class:`~common.sim.plant.BaseLimits`).
+        log: where the plant says what happened (one line each).
+    """
+
+    role = "base"
+    _state_type = "nav_msgs/msg/Odometry"
+
+    def __init__(self, settings: Ros2Settings, dt: float, safety, log=None):
+        from nav_msgs.msg import Odometry
+
+        self.safety = safety
+        self.v = self.w = self.steer = 0.0
+        self.pose = (np.nan, np.nan, np.nan)
+        self._state_topic = settings.odom
+        super().__init__(settings, dt, log)
+        node = self.node.node
+        cls = m.RCLPY[m.twist_type(settings.twist_stamped)]
+        self.pub = node.create_publisher(cls, settings.cmd_vel, settings.command_qos)
+        node.create_subscription(Odometry, settings.odom, self._on_state, settings.state_qos)
+
+    def _on_state(self, msg) -> None:
+        x, y, yaw = m.planar_pose(msg)
+        with self.lock:
+            if not all(np.isfinite((x, y, yaw))):
+                self.counts["ignored_states"] += 1
+                return
+            prev = self.pose[2]  # the heading kept continuous, as the simulated bases keep it
+            theta = yaw if not np.isfinite(prev) else prev + math.remainder(yaw - prev, math.tau)
+            self.pose = (x, y, theta)
+            self._heard()
+
+    def _twist(self, v: float, w: float):
+        if self.s.twist_stamped:
+            ns = time.time_ns()
+            return m.twist_stamped(m.RCLPY, ns, self.s.base_frame, v, w)
+        return m.twist(m.RCLPY, v, w)
+
+    def _publish_zero(self) -> None:
+        self.pub.publish(self._twist(0.0, 0.0))
+
+    def command(self, v: float, w: float, steer: float = 0.0) -> None:
+        v, w = float(v), float(w)
+        if self.safety is not None:
+            v, w = self.safety.check(v, w, self.v, self.dt)
+        with self.lock:
+            if self.stale:
+                v = w = 0.0
+            self.v, self.w, self.steer = v, w, float(steer)
+            self.pub.publish(self._twist(v, w))
+            self.counts["commands"] += 1
+
+    def read(self) -> tuple[float, float, float]:
+        with self.lock:
+            self._check_fresh()
+            return self.pose
+
+
+def _log(role: str):
+    import sys
+
+    return lambda msg: print(f"[{role}] {msg}", file=sys.stderr, flush=True)
+
+
+def ros_arm(sc, arm, safety) -> RosArm:
+    """The scenario's arm as a ROS 2 robot (``[ros2]``), once its first joint state came.
+
+    Raises:
+        ConfigError: a bad ``[ros2]``.
+        RobotStateError: no joint state within ``ros2.wait``.
+    """
+    names = [arm.model.names[j] for j in range(1, arm.model.njoints)]
+    plant = RosArm(Ros2Settings.from_scenario(sc, names), sc.sim.dt, safety, _log("arm"))
+    plant.wait_first()
+    return plant
+
+
+def ros_base(sc, safety) -> RosBase:
+    """The scenario's base as a ROS 2 robot (``[ros2]``), once its first odometry came.
+
+    Raises:
+        ConfigError: a bad ``[ros2]``.
+        RobotStateError: no odometry within ``ros2.wait``.
+    """
+    plant = RosBase(Ros2Settings.from_scenario(sc), sc.sim.dt, safety, _log("base"))
+    plant.wait_first()
+    return plant
