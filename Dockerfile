@@ -16,7 +16,8 @@ ENV VIRTUAL_ENV=/opt/rendezvous PATH=/opt/rendezvous/bin:$PATH \
 # public one that lacks it (where a registry is reachable, so is its package mirror)
 RUN ldconfig -p | grep -q libgomp.so.1 || { apt-get update -q \
     && apt-get install -y -q --no-install-recommends libgomp1 && rm -rf /var/lib/apt/lists/*; }
-COPY requirements.lock ./
+# (build/wheelhouse/image.lock: requirements.lock without the ros2 extra, same versions)
+COPY build/wheelhouse/image.lock ./requirements.lock
 RUN --mount=type=bind,source=build/wheelhouse,target=/wheels \
     python3 -m venv "$VIRTUAL_ENV" \
     && pip install -q --find-links /wheels --require-hashes -r requirements.lock

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -92,13 +93,53 @@ def base_image(eng) -> str:
     return base
 
 
+def image_lock(lock: str, leave_out: set[str]) -> str:
+    """The lock without what only the packages ``leave_out`` (normalized names) need: the
+    image's lock — the same versions and hashes, every other dependency kept.
+
+    A package is left out when it is one of ``leave_out`` or when everything it is there
+    for (its ``# via`` lines) is left out."""
+    blocks, order = {}, []
+    for block in re.split(r"\n(?=[a-z0-9])", lock.strip("\n")):
+        name = block.split("==", 1)[0].strip()
+        if "==" not in block.splitlines()[0]:  # the header comments
+            order.append((None, block))
+            continue
+        tail = block.split("# via", 1)[-1] if "# via" in block else ""
+        via = re.findall(r"^[\s#]*([a-z0-9][a-z0-9._-]*)", tail, re.M)
+        blocks[name] = set(via)
+        order.append((name, block))
+    out = set(leave_out)
+    grown = True
+    while grown:
+        grown = False
+        for name, parents in blocks.items():
+            if name not in out and parents and parents <= out:
+                out.add(name)
+                grown = True
+    return "\n".join(b for n, b in order if n not in out) + "\n"
+
+
+def _extra(name: str) -> set[str]:
+    """The normalized names of an optional-dependency group of pyproject.toml."""
+    import tomllib
+
+    deps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    return {re.split(r"[\[<>=!~ ;]", d, maxsplit=1)[0].lower().replace("_", "-")
+            for d in deps[name]}  # fmt: skip
+
+
 def wheelhouse(eng) -> None:
-    """Every locked wheel (hashes checked) and the project's own, for an offline build."""
+    """Every wheel of the image's lock (hashes checked) and the project's own, for an
+    offline build. The image leaves out the ros2 extra (the ROS 2 wheels pull sdist-only
+    build tools, and no container here drives a ROS 2 robot)."""
     wh = BUILD / "wheelhouse"
     wh.mkdir(parents=True, exist_ok=True)
     say("the wheelhouse from the lock")
+    lock = image_lock((ROOT / "requirements.lock").read_text(), _extra("ros2"))
+    (wh / "image.lock").write_text(lock)
     pip = [sys.executable, "-m", "pip", "-q"]
-    run([*pip, "download", "--require-hashes", "-r", "requirements.lock", "--only-binary=:all:",
+    run([*pip, "download", "--require-hashes", "-r", wh / "image.lock", "--only-binary=:all:",
          "-d", wh], eng, stderr=subprocess.DEVNULL)  # fmt: skip
     for old in wh.glob("rendezvous-*.whl"):
         old.unlink()
