@@ -57,7 +57,8 @@ class _Robot:
         self.stale = False
         self.counts = {"states": 0, "ignored_states": 0, "commands": 0, "stale_zeros": 0}
         self.node = OwnNode(f"rendezvous_{self.role}", settings.namespace)
-        self.node.node.create_timer(self.dt / 2.0, self._guard)
+        self._closing = threading.Event()
+        self._guard_thread = threading.Thread(target=self._guard, name="stale-guard", daemon=True)
 
     # ------------------------------------------------------------------ state
     def _heard(self) -> None:
@@ -68,14 +69,26 @@ class _Robot:
         return time.monotonic() - self.heard_at
 
     def _guard(self) -> None:
-        """On the node's thread every half tick: zero at once when the state is stale."""
-        with self.lock:
-            if self.stale or self.heard_at == -np.inf or self._age() <= self.stale_after:
-                return
-            self.stale = True
-            self.counts["stale_zeros"] += 1
-            self._publish_zero()
-        self.log(f"the {self.role}'s state stopped coming on {self._state_topic}: zero velocity")
+        """A thread of its own: the moment the newest state is ``stale_after`` old, zero
+        velocity is published (whatever the agent's loop and the node's callbacks do)."""
+        while not self._closing.is_set():
+            with self.lock:
+                armed = self.heard_at > -np.inf and not self.stale
+                wait = self.heard_at + self.stale_after - time.monotonic() if armed else self.dt
+            if wait > 0:  # woken early or late: the deadline is read again
+                self._closing.wait(wait)
+                continue
+            with self.lock:
+                age = self._age()
+                if self.stale or age <= self.stale_after:
+                    continue
+                self.stale = True
+                self._publish_zero()
+                self.counts["stale_zeros"] += 1
+                self.counts["zeroed_after_s"] = age
+            self.log(f"the {self.role}'s state stopped coming on {self._state_topic}: no state "
+                     f"for {age * 1e3:.1f} ms ({age / self.dt:.3f} ticks), zero velocity "
+                     "published")  # fmt: skip
 
     def wait_first(self) -> None:
         """Block until the robot's first complete state (``ros2.wait`` seconds).
@@ -87,6 +100,7 @@ class _Robot:
         while time.monotonic() < t_end:
             with self.lock:
                 if self.heard_at > -np.inf:
+                    self._guard_thread.start()
                     return
             time.sleep(0.01)
         self.close(zero=False)
@@ -116,6 +130,9 @@ class _Robot:
 
     def close(self, zero: bool = True) -> None:
         """Publish zero velocity and wait for its delivery, then leave ROS (idempotent)."""
+        if self._closing.is_set():
+            return
+        self._closing.set()
         if zero:
             from rclpy.duration import Duration
 

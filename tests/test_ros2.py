@@ -1,0 +1,444 @@
+"""ROS 2 with real rclpy nodes over Fast DDS (PyPI's ROS 2 wheels, the ros2 extra): the
+agents driving simulated ROS 2 robots (``rendezvous ros2 robot``) with ``--plant ros2``,
+a plain rclpy node of the test watching a run bridged with ``--ros2``, a robot whose state
+stops, and the rosbag2 export read back with rosbags.
+
+Each test runs in a ROS_DOMAIN_ID of its own, discovery on this host only; the tests of
+this module share one worker (their runs keep real time: one at a time)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip(
+    "rclpy", reason="rclpy is not installed: pip install 'rendezvous[ros2]' (the ros2 extra)"
+)
+
+from common.config.scenario import load_scenario  # noqa: E402
+
+pytestmark = [pytest.mark.timeout(300), pytest.mark.xdist_group("ros2")]
+PY = sys.executable
+# one ROS_DOMAIN_ID per test (1..100), starting where this process's id says: apart from
+# another suite's on the same machine
+_domains = (1 + (os.getpid() + i) % 100 for i in itertools.count())
+
+
+@pytest.fixture
+def domain() -> int:
+    return next(_domains)
+
+
+def ros_env(domain: int) -> dict:
+    return {
+        **os.environ,
+        "ROS_DOMAIN_ID": str(domain),
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+    }
+
+
+def rv(*args) -> list[str]:
+    return [PY, "-m", "coordinator.cli", *args]
+
+
+class Robots:
+    """Two ``rendezvous ros2 robot`` processes (arm, base), stopped at the end."""
+
+    def __init__(self, env, plant="kinematic", arm_args=(), base_args=()):
+        self.procs = {
+            role: subprocess.Popen(
+                rv("ros2", "robot", role, "--plant", plant, *extra),
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            for role, extra in (("arm", arm_args), ("base", base_args))
+        }
+
+    def stop(self) -> dict:
+        out = {}
+        for role, p in self.procs.items():
+            if p.poll() is None:
+                p.send_signal(signal.SIGCONT)
+                p.terminate()
+            try:
+                out[role] = p.communicate(timeout=30)[1]
+            except subprocess.TimeoutExpired:
+                p.kill()
+                out[role] = p.communicate()[1]
+        return out
+
+
+class Watcher:
+    """A plain rclpy node of the test (its own context, the test's domain): it finds
+    topics by type and keeps what it hears."""
+
+    def __init__(self, domain: int):
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        self.ctx = Context()
+        rclpy.init(
+            context=self.ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO
+        )
+        self.node = rclpy.create_node("test_watcher", context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.heard: dict[str, list] = {}
+        self.lock = threading.Lock()
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        while not self.stop.is_set():
+            self.ex.spin_once(timeout_sec=0.05)
+
+    def topic_of_type(self, kind: str, under: str = "/") -> str | None:
+        for name, types in self.node.get_topic_names_and_types():
+            if kind in types and name.startswith(under):
+                return name
+        return None
+
+    def listen(self, topic: str, cls, qos=None):
+        from rclpy.qos import QoSProfile
+
+        self.heard[topic] = []
+
+        def on(msg):
+            with self.lock:
+                self.heard[topic].append((time.monotonic(), msg))
+
+        self.node.create_subscription(cls, topic, on, qos or QoSProfile(depth=1000))
+
+    def got(self, topic: str) -> list:
+        with self.lock:
+            return list(self.heard.get(topic, []))
+
+    def close(self):
+        self.stop.set()
+        self.thread.join(timeout=5)
+        self.ex.shutdown()
+        self.node.destroy_node()
+        self.ctx.shutdown()
+
+
+def wait_until(pred, timeout=120.0, step=0.05) -> bool:
+    """Wait for a condition; ``timeout`` is only the stop guarantee."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(step)
+    return False
+
+
+def _run(env, out: Path, *extra) -> subprocess.CompletedProcess:
+    """The improved online scheme on the ROS 2 robots. A loaded 2-core machine pauses a
+    process for tens of milliseconds, beyond the default staleness bound (2.5 ticks of
+    10 ms): the meeting tests allow 20 ticks; that bound is the stale test's subject."""
+    return subprocess.run(
+        rv("run", "online", "--variant", "improved", "--plant", "ros2", "--out", str(out),
+           "--no-plots", "--json", "--pair", f"ros{os.getpid()}",
+           "--set", "ros2.stale_periods=20", *extra),
+        env=env, capture_output=True, text=True, timeout=240,
+    )  # fmt: skip
+
+
+def _assert_met(summary: dict) -> None:
+    m = summary["metrics"]
+    assert m["met"], summary["rendezvous"]
+    assert abs(m["final_xy_error"]) < 0.01 and abs(m["final_heading_error"]) < 0.02, m
+
+
+def test_agents_drive_ros2_robots_from_where_they_stand_and_a_plain_node_sees_the_run(
+    tmp_path, domain
+):
+    sc = load_scenario("thesis-online")
+    q0 = np.array(sc.arm.q0, float)
+    q0[[1, 2, 3, 5]] += [0.05, -0.04, 0.03, 0.02]  # the robots stand away from the start
+    start = np.array(sc.base.start, float) + np.array([0.1, -0.05, 0.1])
+    env = ros_env(domain)
+    robots = Robots(env, arm_args=("--set", f"arm.q0={q0.tolist()}"),
+                    base_args=("--set", f"base.start={start.tolist()}"))  # fmt: skip
+    watcher = Watcher(domain)
+    found = {}
+    result = {}
+
+    def watch():
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import String
+
+        from common.ros2.settings import Ros2Settings
+
+        # the bridge's joint states, found by their type under its namespace
+        if wait_until(lambda: watcher.topic_of_type("sensor_msgs/msg/JointState", "/rv/")):
+            found["joint_states"] = watcher.topic_of_type("sensor_msgs/msg/JointState", "/rv/")
+            watcher.listen(found["joint_states"], JointState)
+            latched = Ros2Settings.from_scenario(sc).qos("reliable", latched=True)
+            watcher.listen("/rv/robot_description", String, latched)
+            found["all"] = dict(watcher.node.get_topic_names_and_types())
+
+    t = threading.Thread(target=watch, daemon=True)
+    t.start()
+    try:
+        p = _run(env, tmp_path, "--ros2", "rv")
+        result["p"] = p
+        t.join(timeout=60)
+    finally:
+        watcher.close()
+        logs = robots.stop()
+    assert p.returncode == 0, p.stderr + json.dumps(logs)
+    summary = json.loads(p.stdout)
+    _assert_met(summary)
+    T = np.load(tmp_path / "trajectory.npz")
+    # each agent started from the state its robot reported, not the scenario's start
+    np.testing.assert_array_equal(T["q"][0], q0)
+    np.testing.assert_array_equal(T["base"][0], start)
+    assert "taken over" in summary["scenario"]
+    # the plain node found the live topics by type and heard the run's trajectory
+    kinds = found["all"]
+    assert kinds["/rv/odom"] == ["nav_msgs/msg/Odometry"]
+    assert kinds["/rv/robot_description"] == ["std_msgs/msg/String"]
+    assert kinds["/rv/arm/commands"] == ["std_msgs/msg/Float64MultiArray"]
+    assert kinds["/rv/cmd_vel"] == ["geometry_msgs/msg/Twist"]
+    assert kinds["/forward_velocity_controller/commands"] == ["std_msgs/msg/Float64MultiArray"]
+    assert kinds["/joint_states"] == ["sensor_msgs/msg/JointState"]
+    heard = [msg for _, msg in watcher.got(found["joint_states"])]
+    assert len(heard) > 100
+    k = -1
+    for msg in heard:  # every message is a tick of the run, in order
+        assert list(msg.name) == [f"iiwa_joint_{i}" for i in range(1, 8)]
+        rows = np.flatnonzero(np.all(T["q"] == np.asarray(msg.position), axis=1))
+        later = rows[rows > k]
+        assert later.size, f"joint state {list(msg.position)} is no later tick of the run"
+        k = int(later[0])
+    description = watcher.got("/rv/robot_description")
+    assert description and "<robot" in description[0][1].data  # transient local: late, heard
+
+
+def test_agents_drive_mujoco_ros2_robots_to_the_meeting(tmp_path, domain):
+    env = ros_env(domain)
+    robots = Robots(env, plant="mujoco")
+    try:
+        p = _run(env, tmp_path)
+    finally:
+        logs = robots.stop()
+    assert p.returncode == 0, p.stderr + json.dumps(logs)
+    _assert_met(json.loads(p.stdout))
+
+
+def test_a_robot_whose_state_stops_is_commanded_zero_and_the_run_fails_cleanly(tmp_path, domain):
+    from std_msgs.msg import Float64MultiArray
+
+    env = ros_env(domain)
+    # ticks of 50 ms: the default bound (2.5 ticks) is well above how long a loaded machine
+    # pauses a process, and the agent's measured reaction is within 3 ticks by far
+    dt = ("--set", "sim.dt=0.05")
+    robots = Robots(env, arm_args=dt, base_args=dt)
+    watcher = Watcher(domain)
+    watcher.listen("/forward_velocity_controller/commands", Float64MultiArray)
+    run = subprocess.Popen(
+        rv("run", "online", "--variant", "improved", "--plant", "ros2", "--out", str(tmp_path),
+           "--no-plots", "--json", "--pair", f"stale{os.getpid()}", *dt),
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    topic = "/forward_velocity_controller/commands"
+    try:
+        moving = wait_until(
+            lambda: any(np.any(np.asarray(msg.data) != 0) for _, msg in watcher.got(topic))
+        )
+        assert moving, "the arm was never commanded"
+        robots.procs["arm"].send_signal(signal.SIGSTOP)  # its joint states stop
+        stopped_at = time.monotonic()
+        _, err = run.communicate(timeout=120)
+    finally:
+        if run.poll() is None:
+            run.kill()
+        watcher.close()
+        robots.stop()
+    assert run.returncode == 1, err
+    assert "stale" in err and "run failed" in err
+    # the agent measured how long the state had been gone when it published zero
+    line = next(ln for ln in err.splitlines() if "zero velocity published" in ln)
+    ticks = float(line.split(" ticks)")[0].rsplit("(", 1)[1])
+    assert 2.5 <= ticks <= 3.0, line
+    after = [np.asarray(msg.data) for at, msg in watcher.got(topic) if at > stopped_at]
+    assert after and not np.any(after[-1]), "the last command after the stop was not zero"
+    first_zero = next(i for i, d in enumerate(after) if not np.any(d))
+    assert not any(np.any(d) for d in after[first_zero:]), "it moved again after zero"
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["metrics"] is not None and "stale" in json.dumps(summary)
+
+
+# ------------------------------------------------------------------ rosbag2 export
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """A simulated online run and its rosbag2 folder."""
+    base = tmp_path_factory.mktemp("bag")
+    run_dir, bag = base / "run", base / "rosbag"
+    p = subprocess.run(rv("simulate", "online", "--out", str(run_dir), "--no-plots", "--json"),
+                       capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    p = subprocess.run(rv("export", str(run_dir), "--rosbag2", str(bag), "--json"),
+                       capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    return run_dir, bag, json.loads(p.stdout)
+
+
+def _read_bag(bag: Path) -> dict:
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.LATEST)
+    out: dict = {}
+    with Reader(bag) as reader:
+        for conn, stamp, raw in reader.messages():
+            out.setdefault(conn.topic, []).append(
+                (stamp, store.deserialize_cdr(raw, conn.msgtype), raw)
+            )
+    return out
+
+
+def _matrix(tf) -> np.ndarray:
+    q, t = tf.rotation, tf.translation
+    x, y, z, w = q.x, q.y, q.z, q.w
+    R = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])  # fmt: skip
+    M = np.eye(4)
+    M[:3, :3], M[:3, 3] = R, (t.x, t.y, t.z)
+    return M
+
+
+def test_the_rosbag2_folder_holds_the_run_tick_by_tick(exported):
+    run_dir, bag, _ = exported
+    T = np.load(run_dir / "trajectory.npz")
+    n = len(T["t"])
+    msgs = _read_bag(bag)
+    for topic in (
+        "/joint_states",
+        "/tf",
+        "/odom",
+        "/forward_velocity_controller/commands",
+        "/cmd_vel",
+    ):
+        assert len(msgs[topic]) == n, topic  # one message per tick
+        assert [s for s, _, _ in msgs[topic]] == [round(t * 1e9) for t in T["t"]], topic
+    assert (
+        len(msgs["/robot_description"]) == 1 and "<robot" in msgs["/robot_description"][0][1].data
+    )
+    for i, (_, js, _) in enumerate(msgs["/joint_states"]):
+        np.testing.assert_array_equal(js.position, T["q"][i])
+        np.testing.assert_array_equal(js.velocity, T["qdot_applied"][i])
+    for i, (_, od, _) in enumerate(msgs["/odom"]):
+        p, o = od.pose.pose.position, od.pose.pose.orientation
+        assert (p.x, p.y) == (T["base"][i][0], T["base"][i][1])
+        yaw = 2 * math.atan2(o.z, o.w)
+        assert abs(math.remainder(yaw - T["base"][i][2], math.tau)) < 1e-12
+        assert od.twist.twist.linear.x == T["v_applied"][i]
+        assert od.twist.twist.angular.z == T["omega_applied"][i]
+    for i, (_, cmd, _) in enumerate(msgs["/forward_velocity_controller/commands"]):
+        np.testing.assert_array_equal(cmd.data, T["qdot"][i])
+    for i, (_, tw, _) in enumerate(msgs["/cmd_vel"]):
+        assert (tw.linear.x, tw.angular.z) == (T["v"][i], T["omega"][i])
+    # the transforms compose, world → arm_mount → … → the end effector, to p_e
+    for i, (_, tf, _) in enumerate(msgs["/tf"]):
+        edges = {t.child_frame_id: (t.header.frame_id, _matrix(t.transform)) for t in tf.transforms}
+        frame, M = "iiwa_link_ee_kuka", np.eye(4)  # arm.ee_frame
+        while frame != "world":
+            parent, A = edges[frame]
+            M, frame = A @ M, parent
+        assert np.max(np.abs(M[:3, 3] - T["p_e"][i])) < 1e-9, i
+        x, y, th = T["base"][i]
+        B = edges["base_link"][1]
+        assert edges["base_link"][0] == "world"
+        assert np.allclose(B[:3, 3], (x, y, 0.0), atol=1e-12)
+        assert abs(math.remainder(math.atan2(B[1, 0], B[0, 0]) - th, math.tau)) < 1e-9
+
+
+def test_the_bag_speaks_rclpy_cdr_and_type_hashes(exported):
+    """The bytes rclpy writes of the same JointState equal the bag's; the positions it
+    leaves uninitialized (CDR alignment padding, Fast CDR's tail) are found by serializing
+    under two malloc fill patterns, and are zero in the bag. The metadata's type hashes are
+    the ones rclpy's publishers announce."""
+    import yaml
+
+    _, bag, _ = exported
+    msgs = _read_bag(bag)
+    _, js, raw = msgs["/joint_states"][len(msgs["/joint_states"]) // 2]
+    values = {"ns": js.header.stamp.sec * 10**9 + js.header.stamp.nanosec, "names": list(js.name),
+              "q": js.position.tolist(), "qdot": js.velocity.tolist()}  # fmt: skip
+    script = (
+        "import json, sys\n"
+        "from rclpy.serialization import serialize_message\n"
+        "from common.ros2 import messages as m\n"
+        "v = json.loads(sys.argv[1])\n"
+        "msg = m.joint_state(m.RCLPY, v['ns'], v['names'], v['q'], v['qdot'])\n"
+        "print(serialize_message(msg).hex())\n"
+    )
+    outs = []
+    for fill in ("85", "170"):  # 0x55, 0xAA: uninitialized bytes differ between the two
+        p = subprocess.run([PY, "-c", script, json.dumps(values)], capture_output=True, text=True,
+                           env={**os.environ, "MALLOC_PERTURB_": fill}, timeout=60)  # fmt: skip
+        assert p.returncode == 0, p.stderr
+        outs.append(bytes.fromhex(p.stdout.strip()))
+    a, b = outs
+    assert len(a) == len(b) and len(raw) <= len(a) < len(raw) + 8
+    written = [i for i in range(len(a)) if a[i] == b[i]]
+    assert all(i < len(raw) for i in written), "rclpy wrote bytes beyond the bag's message"
+    assert all(a[i] == raw[i] for i in written), "a byte rclpy writes differs from the bag's"
+    assert all(raw[i] == 0 for i in range(len(raw)) if i not in set(written))  # padding
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    back = deserialize_message(bytes(raw), JointState)  # and rclpy reads the bag's bytes
+    assert list(back.position) == js.position.tolist() and list(back.name) == list(js.name)
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    hashes = {t["topic_metadata"]["type"]: t["topic_metadata"]["type_description_hash"]
+              for t in meta["topics_with_message_count"]}  # fmt: skip
+    assert meta["storage_identifier"] == "mcap"
+    from rclpy.context import Context
+
+    from common.ros2 import messages as m
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=next(_domains))
+    try:
+        node = rclpy.create_node("hashes", context=ctx)
+        for kind in ("sensor_msgs/msg/JointState", "nav_msgs/msg/Odometry",
+                     "std_msgs/msg/Float64MultiArray", "geometry_msgs/msg/Twist",
+                     "std_msgs/msg/String"):  # fmt: skip
+            node.create_publisher(m.RCLPY[kind], "/h/" + kind.replace("/", "_"), 1)
+            info = node.get_publishers_info_by_topic("/h/" + kind.replace("/", "_"))
+            assert str(info[0].topic_type_hash) == hashes[kind], kind
+        node.destroy_node()
+    finally:
+        ctx.shutdown()
+
+
+def test_export_refuses_what_it_cannot_do_in_one_line(exported, tmp_path):
+    run_dir, bag, _ = exported
+    p = subprocess.run(rv("export", str(run_dir), "--rosbag2", str(bag)), capture_output=True,
+                       text=True, timeout=60)  # fmt: skip
+    assert p.returncode == 1 and "exists" in p.stderr and "Traceback" not in p.stderr
+    p = subprocess.run(rv("export", str(tmp_path), "--rosbag2", str(tmp_path / "b")),
+                       capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert p.returncode == 1 and "no trajectory.npz" in p.stderr and "Traceback" not in p.stderr
+    assert not (tmp_path / "b").exists() and not list(tmp_path.glob(".b.*"))
