@@ -10,10 +10,12 @@ from __future__ import annotations
 
 from common.core.errors import RendezvousError
 
-__all__ = ["INSTALL", "require_rclpy", "require_rosbags"]
+__all__ = ["INSTALL", "MESSAGE_PACKAGES", "require_rclpy", "require_rosbags"]
 
 INSTALL = "pip install 'rendezvous[ros2]'"
 """What to install for the ROS 2 pieces."""
+MESSAGE_PACKAGES = ("std_msgs", "sensor_msgs", "geometry_msgs", "nav_msgs", "visualization_msgs")
+"""The message packages the live ROS 2 pieces publish and read."""
 
 
 def require_rclpy():
@@ -22,12 +24,17 @@ def require_rclpy():
     Raises:
         RendezvousError: it is not installed (one line: what to install).
     """
+    import importlib
+
     try:
         import rclpy
+
+        for package in MESSAGE_PACKAGES:
+            importlib.import_module(f"{package}.msg")
     except ImportError as exc:
         raise RendezvousError(
-            f"ROS 2 needs rclpy, which is not importable here ({exc}): {INSTALL} "
-            "(PyPI's ROS 2 wheels), or source a ROS 2 install"
+            f"ROS 2 needs rclpy and {', '.join(MESSAGE_PACKAGES)}, not all importable here "
+            f"({exc}): {INSTALL} (PyPI's ROS 2 wheels), or source a ROS 2 install"
         ) from None
     return rclpy
 

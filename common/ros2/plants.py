@@ -30,6 +30,7 @@ import numpy as np
 
 from common.core.errors import RendezvousError
 from common.ros2 import messages as m
+from common.ros2 import require_rclpy
 from common.ros2.node import OwnNode
 from common.ros2.settings import Ros2Settings
 
@@ -284,6 +285,7 @@ def ros_arm(sc, arm, safety) -> RosArm:
         ConfigError: a bad ``[ros2]``.
         RobotStateError: no joint state within ``ros2.wait``.
     """
+    require_rclpy()
     names = [arm.model.names[j] for j in range(1, arm.model.njoints)]
     plant = RosArm(Ros2Settings.from_scenario(sc, names), sc.sim.dt, safety, _log("arm"))
     plant.wait_first()
@@ -297,6 +299,7 @@ def ros_base(sc, safety) -> RosBase:
         ConfigError: a bad ``[ros2]``.
         RobotStateError: no odometry within ``ros2.wait``.
     """
+    require_rclpy()
     plant = RosBase(Ros2Settings.from_scenario(sc), sc.sim.dt, safety, _log("base"))
     plant.wait_first()
     return plant

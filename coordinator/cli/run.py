@@ -175,6 +175,10 @@ def run(args) -> int:
     if args.live is not None and not 0 <= args.live < 65536:
         raise ConfigError(f"--live {args.live}: not a TCP port")
     st = setup(sc, args.scheme, args.arm_law, args.base, args.planner, args.variant)
+    if sc.sim.plant == "ros2":  # a bad [ros2] in one line here, not from both agents
+        from common.ros2.settings import Ros2Settings
+
+        Ros2Settings.from_scenario(sc, list(st.arm.model.names[1:]))
     out = output_dir(args.out, f"run-{args.scheme}", args.force)
     sinks = [s for s in (_live(args, sc, st), _ros2(args, sc, st)) if s is not None]
     if sinks:
@@ -223,8 +227,10 @@ def _ros2(args, sc, st):
     """The live ROS 2 bridge of --ros2 (its namespace on stderr)."""
     if args.ros2 is None:
         return None
+    from common.ros2 import require_rclpy
     from common.ros2.bridge import Ros2Bridge
 
+    require_rclpy()
     bridge = Ros2Bridge(sc, st.arm, args.ros2)
     tf = "" if bridge.has_tf else "; no /tf (tf2_msgs not installed: see docs/ros2.md)"
     print(f"rendezvous: live on ROS 2 under {bridge.prefix} (ROS_DOMAIN_ID "
