@@ -43,7 +43,7 @@ test: lint
 
 lock: | $(BIN)/activate
 	$(BIN)/python -m pip install -q "$$(grep -m1 '^uv==' $(LOCK) || echo uv)"
-	$(BIN)/uv pip compile pyproject.toml --extra dev --extra cluster --python-version 3.11 \
+	$(BIN)/uv pip compile pyproject.toml --extra dev --extra cluster --extra ros2 --python-version 3.11 \
 		--generate-hashes --upgrade --quiet -o $(LOCK)
 	$(BIN)/python -m pip install -q --require-hashes -r $(LOCK)
 	$(BIN)/python -m pip install -q --no-deps -e .

@@ -164,15 +164,27 @@ def _assert_met(summary: dict) -> None:
     assert abs(m["final_xy_error"]) < 0.01 and abs(m["final_heading_error"]) < 0.02, m
 
 
+# an iiwa as lbr_fri_ros2_stack brings it up: joints lbr_A1..A7 under /lbr, commanded
+# through its forward_position_controller (the stack has no velocity command interface)
+LBR = (
+    "--set", 'ros2.arm_command_mode="position"',
+    "--set", 'ros2.arm_command="/lbr/forward_position_controller/commands"',
+    "--set", 'ros2.joint_states="/lbr/joint_states"',
+    "--set", f"ros2.joints={[f'lbr_A{i}' for i in range(1, 8)]}",
+)  # fmt: skip
+
+
 def test_agents_drive_ros2_robots_from_where_they_stand_and_a_plain_node_sees_the_run(
     tmp_path, domain
 ):
+    """An lbr-style arm (positions, its own joint names, its namespace) and a base, both
+    started away from the scenario's start; the run bridged live under /rv."""
     sc = load_scenario("thesis-online")
     q0 = np.array(sc.arm.q0, float)
     q0[[1, 2, 3, 5]] += [0.05, -0.04, 0.03, 0.02]  # the robots stand away from the start
     start = np.array(sc.base.start, float) + np.array([0.1, -0.05, 0.1])
     env = ros_env(domain)
-    robots = Robots(env, arm_args=("--set", f"arm.q0={q0.tolist()}"),
+    robots = Robots(env, arm_args=(*LBR, "--set", f"arm.q0={q0.tolist()}"),
                     base_args=("--set", f"base.start={start.tolist()}"))  # fmt: skip
     watcher = Watcher(domain)
     found = {}
@@ -195,7 +207,7 @@ def test_agents_drive_ros2_robots_from_where_they_stand_and_a_plain_node_sees_th
     t = threading.Thread(target=watch, daemon=True)
     t.start()
     try:
-        p = _run(env, tmp_path, "--ros2", "rv")
+        p = _run(env, tmp_path, "--ros2", "rv", *LBR)
         result["p"] = p
         t.join(timeout=60)
     finally:
@@ -215,8 +227,11 @@ def test_agents_drive_ros2_robots_from_where_they_stand_and_a_plain_node_sees_th
     assert kinds["/rv/robot_description"] == ["std_msgs/msg/String"]
     assert kinds["/rv/arm/commands"] == ["std_msgs/msg/Float64MultiArray"]
     assert kinds["/rv/cmd_vel"] == ["geometry_msgs/msg/Twist"]
-    assert kinds["/forward_velocity_controller/commands"] == ["std_msgs/msg/Float64MultiArray"]
-    assert kinds["/joint_states"] == ["sensor_msgs/msg/JointState"]
+    assert kinds["/lbr/forward_position_controller/commands"] == ["std_msgs/msg/Float64MultiArray"]
+    assert kinds["/lbr/joint_states"] == ["sensor_msgs/msg/JointState"]
+    assert kinds["/cmd_vel"] == ["geometry_msgs/msg/Twist"] and kinds["/odom"] == [
+        "nav_msgs/msg/Odometry"
+    ]
     heard = [msg for _, msg in watcher.got(found["joint_states"])]
     assert len(heard) > 100
     k = -1
@@ -282,6 +297,51 @@ def test_a_robot_whose_state_stops_is_commanded_zero_and_the_run_fails_cleanly(t
     assert not any(np.any(d) for d in after[first_zero:]), "it moved again after zero"
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["metrics"] is not None and "stale" in json.dumps(summary)
+
+
+@pytest.mark.parametrize("how", [signal.SIGTERM, signal.SIGKILL])
+def test_a_coordinator_terminated_or_killed_leaves_the_ros2_robots_commanded_zero(
+    tmp_path, domain, how
+):
+    from geometry_msgs.msg import Twist
+    from std_msgs.msg import Float64MultiArray
+
+    from tests.test_distributed import pids_with
+
+    env = ros_env(domain)
+    robots = Robots(env)
+    watcher = Watcher(domain)
+    arm, base = "/forward_velocity_controller/commands", "/cmd_vel"
+    watcher.listen(arm, Float64MultiArray)
+    watcher.listen(base, Twist)
+    pair = f"kill{os.getpid()}{int(how)}"
+    run = subprocess.Popen(
+        rv("run", "online", "--plant", "ros2", "--out", str(tmp_path), "--no-plots",
+           "--pair", pair, "--set", "ros2.stale_periods=20"),
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        moving = wait_until(
+            lambda: (
+                any(np.any(np.asarray(m.data) != 0) for _, m in watcher.got(arm))
+                and any(m.linear.x != 0 or m.angular.z != 0 for _, m in watcher.got(base))
+            )
+        )
+        assert moving, "the robots were never commanded"
+        run.send_signal(how)
+        run.wait(timeout=60)
+        assert wait_until(lambda: not pids_with(f"--pair {pair}"), 60), "an agent outlived it"
+        last_arm = np.asarray(watcher.got(arm)[-1][1].data)
+        last_base = watcher.got(base)[-1][1]
+    finally:
+        if run.poll() is None:
+            run.kill()
+        for pid in pids_with(f"--pair {pair}"):
+            os.kill(pid, signal.SIGKILL)
+        watcher.close()
+        robots.stop()
+    assert not np.any(last_arm), last_arm  # the agents' last word: zero velocity
+    assert last_base.linear.x == 0 and last_base.angular.z == 0
 
 
 # ------------------------------------------------------------------ rosbag2 export

@@ -386,6 +386,15 @@ SCHEMA: dict = {
             "the arm's joint velocity commands (std_msgs/msg/Float64MultiArray; ros2_control's "
             "JointGroupVelocityController)",
         ),
+        "arm_command_mode": F(
+            "str",
+            "velocity",
+            "what the arm's commands hold: velocity (a JointGroupVelocityController) or "
+            "position (a JointGroupPositionController, e.g. lbr_fri_ros2_stack's "
+            "forward_position_controller: the agent integrates its velocity from the measured "
+            "start, within the URDF's joint limits)",
+            choices=("velocity", "position"),
+        ),
         "joint_states": F("str", "joint_states", "the arm's state (sensor_msgs/msg/JointState)"),
         "cmd_vel": F("str", "cmd_vel", "the base's velocity commands (geometry_msgs Twist)"),
         "twist_stamped": F(

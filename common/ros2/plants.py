@@ -3,8 +3,11 @@ simulated plants (:mod:`common.sim.plant`), over the topics a ROS 2 lab's robots
 speak.
 
 - The arm publishes ``std_msgs/msg/Float64MultiArray`` joint velocities (ros2_control's
-  JointGroupVelocityController, ``lbr_fri_ros2_stack``'s velocity controller) and reads
-  ``sensor_msgs/msg/JointState``, joints matched by name.
+  JointGroupVelocityController) — or, with ``ros2.arm_command_mode = "position"``, the
+  joint positions those velocities reach tick by tick from the measured start (a
+  JointGroupPositionController: ``lbr_fri_ros2_stack``'s iiwa has position and torque
+  command interfaces, no velocity one) — and reads ``sensor_msgs/msg/JointState``, joints
+  matched by name.
 - The base publishes ``geometry_msgs/msg/Twist`` (or ``TwistStamped``) on ``cmd_vel`` and
   reads ``nav_msgs/msg/Odometry`` (``diff_drive_controller``, Nav2's robots).
 
@@ -157,10 +160,13 @@ class RosArm(_Robot):
     role = "arm"
     _state_type = "sensor_msgs/msg/JointState"
 
-    def __init__(self, settings: Ros2Settings, dt: float, safety, log=None):
+    def __init__(self, settings: Ros2Settings, dt: float, safety, log=None, bounds=None):
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
 
+        self.position_mode = settings.arm_command_mode == "position"
+        self.bounds = bounds  # (lower, upper): where position targets are kept
+        self.q_cmd = None  # position mode: the target, integrated from the measured start
         self.nq = len(settings.joints)
         self.index = {name: i for i, name in enumerate(settings.joints)}
         self.q = np.full(self.nq, np.nan)
@@ -191,7 +197,19 @@ class RosArm(_Robot):
                 self.counts["states"] += 1
 
     def _publish_zero(self) -> None:
-        self.pub.publish(m.float64_array(m.RCLPY, np.zeros(self.nq)))
+        """Zero velocity: zeros, or (position mode) the target held where it is."""
+        self.pub.publish(m.float64_array(m.RCLPY, self._data(np.zeros(self.nq))))
+
+    def _data(self, qdot: np.ndarray) -> np.ndarray:
+        """What the command holds for velocities ``qdot`` over one tick (lock held)."""
+        if not self.position_mode:
+            return qdot
+        if self.q_cmd is None:  # from where the robot stands
+            self.q_cmd = self.q.copy()
+        self.q_cmd = self.q_cmd + qdot * self.dt
+        if self.bounds is not None:
+            np.clip(self.q_cmd, self.bounds[0], self.bounds[1], out=self.q_cmd)
+        return self.q_cmd
 
     def command(self, qdot) -> None:
         qdot = np.asarray(qdot, dtype=float)
@@ -200,7 +218,7 @@ class RosArm(_Robot):
             if self.stale:  # never move on a state that stopped coming
                 qdot = np.zeros(self.nq)
             self.qdot = qdot
-            self.pub.publish(m.float64_array(m.RCLPY, qdot))
+            self.pub.publish(m.float64_array(m.RCLPY, self._data(qdot)))
             self.counts["commands"] += 1
 
     def read(self) -> np.ndarray:
@@ -287,7 +305,8 @@ def ros_arm(sc, arm, safety) -> RosArm:
     """
     require_rclpy()
     names = [arm.model.names[j] for j in range(1, arm.model.njoints)]
-    plant = RosArm(Ros2Settings.from_scenario(sc, names), sc.sim.dt, safety, _log("arm"))
+    bounds = (arm.lower_full, arm.upper_full)
+    plant = RosArm(Ros2Settings.from_scenario(sc, names), sc.sim.dt, safety, _log("arm"), bounds)
     plant.wait_first()
     return plant
 

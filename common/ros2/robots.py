@@ -3,7 +3,9 @@ interfaces the agents drive (as ros2_control's mock hardware does), so the ROS p
 tried — and tested — without a robot.
 
 The arm reads ``std_msgs/msg/Float64MultiArray`` joint velocities (one per joint of
-``ros2.joints``, in order) and publishes ``sensor_msgs/msg/JointState``; the base reads
+``ros2.joints``, in order; positions with ``ros2.arm_command_mode = "position"``, reached
+within a tick, as a JointGroupPositionController on an ideal robot) and publishes
+``sensor_msgs/msg/JointState``; the base reads
 ``geometry_msgs/msg/Twist`` (or ``TwistStamped``) and publishes ``nav_msgs/msg/Odometry``.
 Each integrates its plant (``kinematic``: the thesis's integration; ``mujoco``: the physics
 plant) in real time at ``1/sim.dt`` from the scenario's start, within the scenario's
@@ -53,7 +55,8 @@ class SimulatedRobot:
                 None if sc.arm_control.joint_limits == "none" else (arm.lower_full, arm.upper_full)
             )
             self.plant = make_arm_plant(sc, arm, limits)
-            self.cmd = np.zeros(self.plant.nq)
+            position = self.s.arm_command_mode == "position"
+            self.cmd = None if position else np.zeros(self.plant.nq)  # position: no target yet
         else:
             self.s = Ros2Settings.from_scenario(sc)
             self.plant = make_base_plant(sc)
@@ -105,7 +108,12 @@ class SimulatedRobot:
             if not fresh and self.last_cmd_at > -math.inf:
                 self.counts["timeouts"] += 1
                 self.last_cmd_at = -math.inf  # counted once per silence
-        if self.role == "arm":
+        if self.role == "arm" and self.s.arm_command_mode == "position":
+            # a position controller holds its last target (no timeout): the joints go to
+            # it within one tick, as far as the plant's limits let them
+            q = self.plant.read()
+            self.plant.command(np.zeros(self.plant.nq) if cmd is None else (cmd - q) / self.dt)
+        elif self.role == "arm":
             self.plant.command(cmd if fresh else np.zeros(self.plant.nq))
         else:
             v, w = cmd if fresh else (0.0, 0.0)

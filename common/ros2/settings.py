@@ -41,6 +41,7 @@ class Ros2Settings:
     namespace: str
     joints: tuple
     arm_command: str
+    arm_command_mode: str
     joint_states: str
     cmd_vel: str
     twist_stamped: bool
@@ -81,6 +82,7 @@ class Ros2Settings:
         return cls(
             namespace=r.namespace,
             joints=joints,
+            arm_command_mode=r.arm_command_mode,
             twist_stamped=r.twist_stamped,
             world_frame=r.world_frame,
             odom_frame=r.odom_frame,

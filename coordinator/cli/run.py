@@ -86,6 +86,12 @@ def register(sub) -> None:
         action="store_true",
         help="say on stderr when both agents have joined and the run starts",
     )
+    _add_live_args(p)
+    p.set_defaults(func=run)
+
+
+def _add_live_args(p) -> None:
+    """Where the run is shown live: Foxglove's WebSocket, ROS 2."""
     p.add_argument(
         "--live",
         type=int,
@@ -105,7 +111,6 @@ def register(sub) -> None:
         "states, robot_description, odometry, /tf, the commands and the meeting point, for "
         "rviz2, Foxglove or ros2 bag record (docs/ros2.md; needs the ros2 extra)",
     )
-    p.set_defaults(func=run)
 
 
 def _scenario_argv(args) -> list[str]:
