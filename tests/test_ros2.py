@@ -246,14 +246,30 @@ def test_agents_drive_ros2_robots_from_where_they_stand_and_a_plain_node_sees_th
 
 
 def test_agents_drive_mujoco_ros2_robots_to_the_meeting(tmp_path, domain):
+    """The default interfaces (velocities, Twist) on the physics plants; the base's
+    odometry starts at zero where it stands, as a diff_drive_controller's does, and
+    ros2.odom_origin places that frame in the arm's world."""
+    from nav_msgs.msg import Odometry
+
     env = ros_env(domain)
-    robots = Robots(env, plant="mujoco")
+    origin = ("--set", f"ros2.odom_origin={list(load_scenario('thesis-online').base.start)}")
+    robots = Robots(env, plant="mujoco", base_args=origin)
+    watcher = Watcher(domain)
+    watcher.listen("/odom", Odometry)
     try:
-        p = _run(env, tmp_path)
+        assert wait_until(lambda: watcher.got("/odom")), "the base robot was never heard"
+        first = watcher.got("/odom")[0][1].pose.pose.position  # before anything moved it
+        p = _run(env, tmp_path, *origin)
     finally:
+        watcher.close()
         logs = robots.stop()
     assert p.returncode == 0, p.stderr + json.dumps(logs)
     _assert_met(json.loads(p.stdout))
+    assert abs(first.x) < 1e-3 and abs(first.y) < 1e-3  # the odometry's own frame
+    T = np.load(tmp_path / "trajectory.npz")  # the run's: the world's
+    np.testing.assert_allclose(
+        T["base"][0][:2], load_scenario("thesis-online").base.start[:2], atol=1e-3
+    )
 
 
 def test_a_robot_whose_state_stops_is_commanded_zero_and_the_run_fails_cleanly(tmp_path, domain):

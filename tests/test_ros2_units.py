@@ -96,6 +96,19 @@ def test_odometry_carries_the_planar_pose_and_twist_both_ways(x, y, theta, v, w)
     assert od.header.stamp.sec == 0 and od.header.stamp.nanosec == 123
 
 
+@given(
+    origin=st.tuples(st.floats(-50, 50), st.floats(-50, 50), st.floats(-7, 7)),
+    pose=st.tuples(st.floats(-50, 50), st.floats(-50, 50), st.floats(-7, 7)),
+)
+def test_the_odometry_frame_and_the_world_map_both_ways(origin, pose):
+    world = m.compose(origin, pose)
+    back = m.relative(origin, world)
+    assert np.allclose(back, pose, atol=1e-9)
+    # the origin's own pose is the odometry's zero
+    assert np.allclose(m.relative(origin, origin), (0.0, 0.0, 0.0), atol=1e-9)
+    assert np.allclose(m.compose(origin, (0.0, 0.0, 0.0)), origin, atol=1e-12)
+
+
 def test_the_images_lock_leaves_out_only_what_the_ros2_extra_alone_needs():
     sys.path.insert(0, str(ROOT / "deploy"))
     try:

@@ -404,6 +404,13 @@ SCHEMA: dict = {
             "instead of Twist",
         ),
         "odom": F("str", "odom", "the base's state (nav_msgs/msg/Odometry)"),
+        "odom_origin": F(
+            "floats",
+            [0.0, 0.0, 0.0],
+            "the odometry frame's pose [x, y, θ] in the world of the arm's mount (m, m, rad): "
+            "a diff_drive_controller's odometry starts at zero where the base was switched on",
+            length=3,
+        ),
         "world_frame": F("str", "world", "the frame of the arm's mount and of the odometry"),
         "odom_frame": F("str", "odom", "frame_id of the base's odometry and commands"),
         "base_frame": F("str", "base_link", "child_frame_id of the base's odometry"),

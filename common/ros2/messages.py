@@ -19,12 +19,14 @@ import numpy as np
 __all__ = [
     "RCLPY",
     "Types",
+    "compose",
     "float64_array",
     "joint_positions",
     "joint_state",
     "odometry",
     "planar_pose",
     "point_stamped",
+    "relative",
     "rosbags_types",
     "string",
     "tf_message",
@@ -191,6 +193,24 @@ def joint_positions(msg, index: dict) -> tuple[np.ndarray, np.ndarray] | None:
             q[i] = value
     seen = np.isfinite(q)
     return (q, seen) if seen.any() else None
+
+
+def compose(origin, pose) -> tuple[float, float, float]:
+    """``pose`` (x, y, θ) given in the frame at ``origin`` (x, y, θ), in the outer frame."""
+    ox, oy, oth = (float(c) for c in origin)
+    x, y, th = (float(c) for c in pose)
+    c, s = math.cos(oth), math.sin(oth)
+    return ox + c * x - s * y, oy + s * x + c * y, oth + th
+
+
+def relative(origin, pose) -> tuple[float, float, float]:
+    """``pose`` (x, y, θ) of the outer frame, in the frame at ``origin``: the inverse of
+    :func:`compose`."""
+    ox, oy, oth = (float(c) for c in origin)
+    x, y, th = (float(c) for c in pose)
+    c, s = math.cos(oth), math.sin(oth)
+    dx, dy = x - ox, y - oy
+    return c * dx + s * dy, -s * dx + c * dy, th - oth
 
 
 def planar_pose(msg) -> tuple[float, float, float]:

@@ -254,7 +254,7 @@ class RosBase(_Robot):
         node.create_subscription(Odometry, settings.odom, self._on_state, settings.state_qos)
 
     def _on_state(self, msg) -> None:
-        x, y, yaw = m.planar_pose(msg)
+        x, y, yaw = m.compose(self.s.odom_origin, m.planar_pose(msg))  # in the arm's world
         with self.lock:
             if not all(np.isfinite((x, y, yaw))):
                 self.counts["ignored_states"] += 1

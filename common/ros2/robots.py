@@ -124,8 +124,9 @@ class SimulatedRobot:
         if self.role == "arm":
             msg = m.joint_state(m.RCLPY, ns, self.s.joints, self.plant.read(), self.plant.qdot)
         else:
-            msg = m.odometry(m.RCLPY, ns, self.s.odom_frame, self.s.base_frame,
-                             self.plant.read(), self.plant.v, self.plant.w)  # fmt: skip
+            pose = m.relative(self.s.odom_origin, self.plant.read())  # odometry's own frame
+            msg = m.odometry(m.RCLPY, ns, self.s.odom_frame, self.s.base_frame, pose,
+                             self.plant.v, self.plant.w)  # fmt: skip
         self.pub.publish(msg)
         self.counts["states"] += 1
 

@@ -46,6 +46,7 @@ class Ros2Settings:
     cmd_vel: str
     twist_stamped: bool
     odom: str
+    odom_origin: tuple
     world_frame: str
     odom_frame: str
     base_frame: str
@@ -83,6 +84,7 @@ class Ros2Settings:
             namespace=r.namespace,
             joints=joints,
             arm_command_mode=r.arm_command_mode,
+            odom_origin=tuple(float(c) for c in r.odom_origin),
             twist_stamped=r.twist_stamped,
             world_frame=r.world_frame,
             odom_frame=r.odom_frame,
