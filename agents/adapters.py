@@ -76,7 +76,11 @@ class BaseAdapter:
         self.phase = 1
 
     def set(self, values) -> None:
-        v, w, steer = (float(x) for x in values)
+        """Apply ``(v, ω, steer)`` and, where the coordinator said it, its phase (reported
+        back in the base's state, for those who watch)."""
+        v, w, steer = (float(x) for x in values[:3])
+        if len(values) > 3:
+            self.phase = int(values[3])
         self.plant.command(v, w, steer)
         self.v, self.w, self.steer = self.plant.v, self.plant.w, self.plant.steer
 

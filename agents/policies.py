@@ -22,9 +22,10 @@ __all__ = ["DirectPolicy", "InboxPolicy", "payload"]
 
 
 def payload(role: str, cmd):
+    """What a command asks to apply: the arm's q̇; the base's ``(v, ω, steer, phase)``."""
     if role == "arm":
         return np.array(cmd.qdot)
-    return (cmd.v, cmd.w, cmd.steer)
+    return (cmd.v, cmd.w, cmd.steer, cmd.phase)
 
 
 class DirectPolicy:

@@ -360,6 +360,61 @@ def test_a_coordinator_terminated_or_killed_leaves_the_ros2_robots_commanded_zer
     assert last_base.linear.x == 0 and last_base.angular.z == 0
 
 
+def test_the_bridge_joins_a_secured_pair_read_only_and_publishes_its_run(tmp_path, domain):
+    from geometry_msgs.msg import PointStamped
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    from common.net.transport import free_port
+    from common.ros2.settings import Ros2Settings
+
+    keys = tmp_path / "keys"
+    assert (
+        subprocess.run(rv("keys", str(keys), "--pair", "b1"), capture_output=True).returncode == 0
+    )
+    hub = free_port()
+    env = ros_env(domain)
+    bridge = subprocess.Popen(
+        rv("ros2", "bridge", "--pair", "b1", "--keys", str(keys), "--connect",
+           f"tls/127.0.0.1:{hub}", "--namespace", "br", "--for", "120"),
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    watcher = Watcher(domain)
+    latched = Ros2Settings.from_scenario(load_scenario("thesis-online")).qos("reliable", True)
+    try:
+        assert wait_until(lambda: watcher.topic_of_type("std_msgs/msg/String", "/br/"))
+        watcher.listen("/br/robot_description", String, latched)
+        watcher.listen("/br/joint_states", JointState)
+        watcher.listen("/br/meeting_point", PointStamped, latched)
+        assert wait_until(lambda: watcher.got("/br/robot_description")), "the bridge is not up"
+        out = tmp_path / "run"
+        run = subprocess.run(
+            rv("run", "online", "--variant", "improved", "--keys", str(keys), "--pair", "b1",
+               "--listen", f"tls/127.0.0.1:{hub}", "--no-plots", "--out", str(out)),
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+        assert run.returncode == 0, run.stderr
+        T = np.load(out / "trajectory.npz")
+        assert wait_until(lambda: watcher.got("/br/meeting_point"), 30)
+    finally:
+        bridge.terminate()
+        err = bridge.communicate(timeout=30)[1]
+        watcher.close()
+    assert "messages checked with the pair's key" in err, err
+    heard = [msg for _, msg in watcher.got("/br/joint_states")]
+    assert len(heard) >= 50, len(heard)
+    k = -1
+    for msg in heard:  # ticks of the run, in order
+        rows = np.flatnonzero(np.all(T["q"] == np.asarray(msg.position), axis=1))
+        assert rows[rows > k].size, list(msg.position)
+        k = int(rows[rows > k][0])
+    point = watcher.got("/br/meeting_point")[0][1].point
+    # a state carries what its robot applied during the tick before (q̇, and now the phase
+    # the base's command said): heard from the network, the switch shows one tick later
+    switch = int(np.flatnonzero(T["phase"] == 2)[0])
+    np.testing.assert_array_equal([point.x, point.y, point.z], T["p_e"][switch + 1])
+
+
 # ------------------------------------------------------------------ rosbag2 export
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):

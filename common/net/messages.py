@@ -107,6 +107,7 @@ class BaseCommand(_Header):
     w: float = 0.0
     steer: float = 0.0
     mode: str = "run"
+    phase: int = 1  # the scheme's phase the command belongs to (the base reports it back)
     TYPE = "base_cmd"
 
 
@@ -127,7 +128,9 @@ _SPECS = {
     "arm_state": _Spec(vectors={"q": None, "qdot": None}),
     "base_state": _Spec(vectors={"pose": 3}, scalars=("v", "w", "steer"), flags={"phase": (1, 2)}),
     "arm_cmd": _Spec(vectors={"qdot": None}, strings={"mode": MODES}),
-    "base_cmd": _Spec(scalars=("v", "w", "steer"), strings={"mode": MODES}),
+    "base_cmd": _Spec(
+        scalars=("v", "w", "steer"), strings={"mode": MODES}, flags={"phase": (1, 2)}
+    ),
     "ee_state": _Spec(
         scalars=("px", "py", "theta", "vx", "vy", "theta_dot", "qdot_norm"),
         flags={"commanded": (0, 1)},

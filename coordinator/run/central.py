@@ -178,9 +178,9 @@ class Coordinator:
             msg = ArmCommand("coordinator", self.seq, tick, now_ns(), qdot, mode)
         else:
             v, w, steer = (cmd.v, cmd.w, cmd.steer) if cmd is not None else (0.0, 0.0, 0.0)
-            msg = BaseCommand(
-                "coordinator", self.seq, tick, now_ns(), float(v), float(w), float(steer), mode
-            )
+            phase = int(cmd.phase) if cmd is not None else 1
+            msg = BaseCommand("coordinator", self.seq, tick, now_ns(), float(v), float(w),
+                              float(steer), mode, phase)  # fmt: skip
         with self.cond:
             if mode in ("run", "tick") and self.o.clock == "sim":  # round trips: lockstep only
                 self.robots[role].sent_at[tick] = time.perf_counter()
