@@ -27,6 +27,7 @@ rclpy = pytest.importorskip(
 )
 
 from common.config.scenario import load_scenario  # noqa: E402
+from tests.test_distributed import pids_with, wait_until  # noqa: E402
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.xdist_group("ros2")]
 PY = sys.executable
@@ -134,16 +135,6 @@ class Watcher:
         self.ex.shutdown()
         self.node.destroy_node()
         self.ctx.shutdown()
-
-
-def wait_until(pred, timeout=120.0, step=0.05) -> bool:
-    """Wait for a condition; ``timeout`` is only the stop guarantee."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step)
-    return False
 
 
 def _run(env, out: Path, *extra) -> subprocess.CompletedProcess:
@@ -321,8 +312,6 @@ def test_a_coordinator_terminated_or_killed_leaves_the_ros2_robots_commanded_zer
 ):
     from geometry_msgs.msg import Twist
     from std_msgs.msg import Float64MultiArray
-
-    from tests.test_distributed import pids_with
 
     env = ros_env(domain)
     robots = Robots(env)

@@ -80,22 +80,9 @@ class Ros2Settings:
             check_name(f"ros2.{key}", getattr(r, key))
         topics = {k: resolve(r.namespace, getattr(r, k))
                   for k in ("arm_command", "joint_states", "cmd_vel", "odom")}  # fmt: skip
-        return cls(
-            namespace=r.namespace,
-            joints=joints,
-            arm_command_mode=r.arm_command_mode,
-            odom_origin=tuple(float(c) for c in r.odom_origin),
-            twist_stamped=r.twist_stamped,
-            world_frame=r.world_frame,
-            odom_frame=r.odom_frame,
-            base_frame=r.base_frame,
-            command_reliability=r.command_reliability,
-            state_reliability=r.state_reliability,
-            depth=r.depth,
-            stale_periods=r.stale_periods,
-            wait=r.wait,
-            **topics,
-        )
+        data = r.to_dict()  # every key of [ros2] is a field
+        data.update(joints=joints, odom_origin=tuple(float(c) for c in r.odom_origin), **topics)
+        return cls(**data)
 
     def qos(self, reliability: str, latched: bool = False):
         """The rclpy QoS profile of a topic (keep last ``depth``; ``latched``: transient
