@@ -7,8 +7,8 @@ lets the ``viewer`` identity do nothing else).
 A row is published once both robots' states of the same tick are heard. Each state
 carries the velocities its robot applied during the last tick, so the commands shown
 are the applied ones (and the base's, the phase its last command belonged to: the switch
-shows one tick after the coordinator's record of it); the task errors are to the final targets (``z_f``, ``φ_d``) — the
-coordinator's profile ``z_d(t)`` is not on the network.
+shows one tick after the coordinator's record of it); the task errors are to the final
+targets (``z_f``, ``φ_d``) — the coordinator's profile ``z_d(t)`` is not on the network.
 """
 
 from __future__ import annotations
