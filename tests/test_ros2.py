@@ -4,7 +4,7 @@ a plain rclpy node of the test watching a run bridged with ``--ros2``, a robot w
 stops, and the rosbag2 export read back with rosbags.
 
 Each test runs in a ROS_DOMAIN_ID of its own, discovery on this host only; the tests of
-this module share one worker (their runs keep real time: one at a time)."""
+this module share one worker with the compose deployment (see pytestmark)."""
 
 from __future__ import annotations
 
@@ -29,7 +29,9 @@ rclpy = pytest.importorskip(
 from common.config.scenario import load_scenario  # noqa: E402
 from tests.test_distributed import pids_with, wait_until  # noqa: E402
 
-pytestmark = [pytest.mark.timeout(300), pytest.mark.xdist_group("ros2")]
+# one worker for these and the compose deployment: runs that keep real time, one at a time,
+# never beside the image build (whose I/O once held a robot's states back for 200 ms)
+pytestmark = [pytest.mark.timeout(300), pytest.mark.xdist_group("compose")]
 PY = sys.executable
 # one ROS_DOMAIN_ID per test (1..100), starting where this process's id says: apart from
 # another suite's on the same machine
@@ -138,13 +140,14 @@ class Watcher:
 
 
 def _run(env, out: Path, *extra) -> subprocess.CompletedProcess:
-    """The improved online scheme on the ROS 2 robots. A loaded 2-core machine pauses a
-    process for tens of milliseconds, beyond the default staleness bound (2.5 ticks of
-    10 ms): the meeting tests allow 20 ticks; that bound is the stale test's subject."""
+    """The improved online scheme on the ROS 2 robots. A loaded 2-core machine (the
+    suite's other worker, an image build) holds a robot's states back for tens, once
+    200 ms: beyond the default staleness bound (2.5 ticks of 10 ms). The meeting tests
+    allow a second; that bound is the stale test's subject."""
     return subprocess.run(
         rv("run", "online", "--variant", "improved", "--plant", "ros2", "--out", str(out),
            "--no-plots", "--json", "--pair", f"ros{os.getpid()}",
-           "--set", "ros2.stale_periods=20", *extra),
+           "--set", "ros2.stale_periods=100", *extra),
         env=env, capture_output=True, text=True, timeout=240,
     )  # fmt: skip
 
@@ -267,9 +270,9 @@ def test_a_robot_whose_state_stops_is_commanded_zero_and_the_run_fails_cleanly(t
     from std_msgs.msg import Float64MultiArray
 
     env = ros_env(domain)
-    # ticks of 50 ms: the default bound (2.5 ticks) is well above how long a loaded machine
-    # pauses a process, and the agent's measured reaction is within 3 ticks by far
-    dt = ("--set", "sim.dt=0.05")
+    # ticks of 100 ms: the default bound (2.5 ticks) is above how long a loaded machine
+    # holds states back, and the agent's reaction is measured against 3 ticks with room
+    dt = ("--set", "sim.dt=0.1")
     robots = Robots(env, arm_args=dt, base_args=dt)
     watcher = Watcher(domain)
     watcher.listen("/forward_velocity_controller/commands", Float64MultiArray)
@@ -322,7 +325,7 @@ def test_a_coordinator_terminated_or_killed_leaves_the_ros2_robots_commanded_zer
     pair = f"kill{os.getpid()}{int(how)}"
     run = subprocess.Popen(
         rv("run", "online", "--plant", "ros2", "--out", str(tmp_path), "--no-plots",
-           "--pair", pair, "--set", "ros2.stale_periods=20"),
+           "--pair", pair, "--set", "ros2.stale_periods=100"),
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:

@@ -43,7 +43,8 @@ class SimulatedRobot:
         self.timeout = float(command_timeout)
         self.log = log or (lambda msg: print(f"[{role} robot] {msg}", file=sys.stderr, flush=True))
         self.lock = threading.Lock()
-        self.counts = {"commands": 0, "dropped": 0, "states": 0, "timeouts": 0}
+        self.counts = {"commands": 0, "dropped": 0, "states": 0, "timeouts": 0,
+                       "late_ticks": 0, "late_max_s": 0.0}  # fmt: skip
         self.last_cmd_at = -math.inf
         if role == "arm":
             from common.arm.factory import arm_from_scenario
@@ -142,8 +143,10 @@ class SimulatedRobot:
             while (remaining := target - time.monotonic()) > 0 and not stop.is_set():
                 self.own.spin_once(min(remaining, 0.05))
             late = time.monotonic() - target
+            self.counts["late_max_s"] = max(self.counts["late_max_s"], late)
             if late > self.dt:  # frozen (SIGSTOP): no burst of old ticks, real time goes on
                 k += int(late // self.dt)
+                self.counts["late_ticks"] += 1
             self._apply(time.monotonic())
             self.plant.advance(self.dt)
             k += 1

@@ -109,7 +109,8 @@ def run_robot(args) -> int:
         robot.close()
     c = robot.counts
     print(f"[{args.role} robot] stopped: {c['states']} states published, {c['commands']} "
-          f"commands applied, {c['dropped']} dropped, {c['timeouts']} command timeouts",
+          f"commands applied, {c['dropped']} dropped, {c['timeouts']} command timeouts, "
+          f"{c['late_ticks']} ticks over a period late (at most {c['late_max_s'] * 1e3:.1f} ms)",
           file=sys.stderr)  # fmt: skip
     return 0
 
