@@ -154,3 +154,12 @@ def test_without_the_ros2_extra_every_command_says_what_to_install(tmp_path, mis
         assert p.returncode == 1, (argv, p.stderr)
         assert "pip install 'rendezvous[ros2]'" in p.stderr, (argv, p.stderr)
         assert "Traceback" not in p.stderr, (argv, p.stderr)
+
+
+def test_a_bad_namespace_or_domain_is_one_line():
+    pytest.importorskip("rclpy", reason="rclpy is not installed: pip install 'rendezvous[ros2]'")
+    p = rv("ros2", "robot", "arm", "--namespace", "1bad", "--for", "1")
+    assert p.returncode == 2 and "not a ROS 2 name" in p.stderr and "Traceback" not in p.stderr
+    p = rv("ros2", "robot", "arm", "--for", "1", env={**os.environ, "ROS_DOMAIN_ID": "abc"})
+    assert p.returncode == 1 and "ROS 2 did not start" in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr

@@ -69,7 +69,7 @@ class Ros2Bridge:
         s = Ros2Settings.from_scenario(sc)
         body = namespace.strip("/")
         if body:
-            check_name("--ros2 namespace", body)
+            check_name("namespace", body)
         self.prefix = "/" + body if body else "/"
         self.world, self.base_frame = s.world_frame, s.base_frame
         self.domain = int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)

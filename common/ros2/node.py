@@ -6,9 +6,15 @@ from __future__ import annotations
 
 import threading
 
+from common.core.errors import RendezvousError
 from common.ros2 import require_rclpy
 
 __all__ = ["OwnNode"]
+
+
+def _first_line(exc: Exception) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
 
 
 class OwnNode:
@@ -24,7 +30,10 @@ class OwnNode:
         from rclpy.signals import SignalHandlerOptions
 
         self.context = Context()
-        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        try:  # rcl's own errors (a bad ROS_DOMAIN_ID, a bad name) in one line
+            rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        except Exception as exc:
+            raise RendezvousError(f"ROS 2 did not start: {_first_line(exc)}") from None
         try:
             self.node = rclpy.create_node(
                 name,
@@ -33,9 +42,9 @@ class OwnNode:
                 start_parameter_services=False,
                 enable_rosout=False,
             )
-        except Exception:
+        except Exception as exc:
             self.context.shutdown()
-            raise
+            raise RendezvousError(f"ROS 2 node {name!r}: {_first_line(exc)}") from None
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._closed = threading.Event()

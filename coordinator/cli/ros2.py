@@ -89,6 +89,10 @@ def run_robot(args) -> int:
         raise ConfigError("--command-timeout must be >= 0")
     if args.seconds is not None and not args.seconds > 0:
         raise ConfigError("--for must be > 0")
+    if args.namespace:
+        from common.ros2.settings import check_name
+
+        check_name("--namespace", args.namespace)
     require_rclpy()
     args.overrides = [*args.overrides, f'sim.plant="{args.plant}"']
     sc = scenario_from_args(args)
