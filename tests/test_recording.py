@@ -214,3 +214,29 @@ def test_message_counts_are_per_tick_not_per_sink(faulted_run):
     _, _, msgs, _, _ = _read(faulted_run / "run.mcap")
     per_time = Counter(t for t, _ in msgs["/tf"])
     assert max(per_time.values()) == 1
+
+
+def test_the_whole_runs_transforms_at_once_equal_pinocchio_row_by_row():
+    """ArmFrames.all_transforms (A · R(axis, q) · B per link, vectorized) against the
+    per-row forward kinematics, on random configurations and on the thesis's mount."""
+    import pinocchio as pin
+
+    from common.arm.factory import arm_from_scenario
+    from common.config.scenario import load_scenario
+    from common.io.recording import ArmFrames
+
+    for mount in ("thesis-incline", "flat"):
+        arm = arm_from_scenario(load_scenario("thesis-online", overrides=[f'arm.mount="{mount}"']))
+        frames = ArmFrames(arm)
+        Q = np.random.default_rng(7).uniform(arm.lower_full, arm.upper_full, (40, arm.nq))
+        at_once = frames.all_transforms(Q)
+        for i, q in enumerate(Q):
+            for (a, b, xyz, R), (a2, b2, XYZ, QUAT) in zip(
+                frames.transforms(q), at_once, strict=True
+            ):
+                assert (a, b) == (a2, b2)
+                np.testing.assert_allclose(XYZ[i], xyz, atol=1e-12)
+                x, y, z, w = QUAT[i]
+                np.testing.assert_allclose(
+                    pin.Quaternion(w, x, y, z).toRotationMatrix(), R, atol=1e-12
+                )

@@ -25,7 +25,6 @@ import bisect
 import math
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter
 
 from common.arm.task import wrap_angle
 from common.base.kinematics import unicycle_step
@@ -147,6 +146,8 @@ class IntegratorKF(_Kalman):
 
     def __init__(self, n: int, dt: float, q_var: float = 1e-6, r_var: float = 1e-10):
         super().__init__(dt)
+        from filterpy.kalman import KalmanFilter  # on first use: it imports scipy.stats
+
         kf = KalmanFilter(dim_x=n, dim_z=n, dim_u=n)
         kf.F = np.eye(n)
         kf.B = dt * np.eye(n)
@@ -188,6 +189,8 @@ class UnicycleEKF(_Kalman):
 
     def __init__(self, dt: float, q_var: float = 1e-6, r_var: float = 1e-10):
         super().__init__(dt)
+        from filterpy.kalman import ExtendedKalmanFilter
+
         ekf = ExtendedKalmanFilter(dim_x=3, dim_z=3, dim_u=2)
         ekf.Q = q_var * np.eye(3)
         ekf.R = r_var * np.eye(3)
@@ -237,6 +240,8 @@ def constant_velocity_filter(dt: float, q_var: float, dim_z: int):
     """A Kalman filter of ``[px, py, θ, vx, vy, θ̇]`` with constant rates (white
     acceleration noise ``q_var`` per step) measuring the first ``dim_z`` states, with a
     vague prior."""
+    from filterpy.kalman import KalmanFilter
+
     kf = KalmanFilter(dim_x=6, dim_z=dim_z)
     F = np.eye(6)
     F[0, 3] = F[1, 4] = F[2, 5] = dt

@@ -159,6 +159,71 @@ class ArmFrames:
             out.append((parent, child, rel.translation.copy(), rel.rotation.copy()))
         return out
 
+    def all_transforms(self, Q) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
+        """:meth:`transforms` of every row of ``Q`` (full configurations) at once:
+        (parent, child, translations ``(N, 3)``, unit quaternions ``(N, 4)`` as x, y, z, w).
+        A link on a revolute joint about x, y or z is ``A · R(axis, q) · B`` with constant
+        ``A`` and ``B``, so the whole run is a few array operations; another joint type
+        falls back to :meth:`transforms` row by row."""
+        pin, model = self.pin, self.arm.model
+        Q = np.asarray(Q, float)
+        n = len(Q)
+        axes = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
+        frames = model.frames
+        fixed = all(
+            frames[cid].parentJoint == frames[pid].parentJoint
+            or (model.joints[frames[cid].parentJoint].shortname() in axes
+                and model.parents[frames[cid].parentJoint] == frames[pid].parentJoint)
+            for _, _, pid, cid in self.edges
+        )  # fmt: skip
+        if not fixed or n == 0:
+            rows = [self.transforms(q) for q in Q]
+            return [
+                (a, b, np.array([r[k][2] for r in rows]).reshape(n, 3),
+                 np.array([_quat_xyzw(r[k][3]) for r in rows]).reshape(n, 4))
+                for k, (a, b, _, _) in enumerate(self.transforms(self.arm.q0))
+            ]  # fmt: skip
+        pin.framesForwardKinematics(model, self.arm.data, self.arm.q0)
+        M0 = self.arm.data.oMf[self.root_id]
+        out = [(WORLD, ARM_ROOT, np.tile(M0.translation, (n, 1)),
+                np.tile(_quat_xyzw(M0.rotation), (n, 1)))]  # fmt: skip
+        for parent, child, pid, cid in self.edges:
+            fp, fc = frames[pid], frames[cid]
+            if fc.parentJoint == fp.parentJoint:  # a fixed joint: one constant transform
+                rel = fp.placement.actInv(fc.placement)
+                out.append((parent, child, np.tile(rel.translation, (n, 1)),
+                            np.tile(_quat_xyzw(rel.rotation), (n, 1))))  # fmt: skip
+                continue
+            j = fc.parentJoint
+            A = fp.placement.actInv(model.jointPlacements[j])
+            B = fc.placement
+            axis = np.zeros(3)
+            axis[axes[model.joints[j].shortname()]] = 1.0
+            half = Q[:, model.idx_qs[j]] / 2.0
+            qr = np.zeros((n, 4))
+            qr[:, :3], qr[:, 3] = axis * np.sin(half)[:, None], np.cos(half)
+            qa = np.tile(_quat_xyzw(A.rotation), (n, 1))
+            qb = np.tile(_quat_xyzw(B.rotation), (n, 1))
+            quat = _quat_mul(_quat_mul(qa, qr), qb)
+            # translation: A.t + A.R · R(axis, q) · B.t (Rodrigues for the rotation by q)
+            bt = B.translation
+            c, s2 = np.cos(2 * half)[:, None], np.sin(2 * half)[:, None]
+            rb = bt * c + np.cross(axis, bt) * s2 + axis * (axis @ bt) * (1 - c)
+            out.append((parent, child, A.translation + rb @ A.rotation.T, quat))
+        return out
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise Hamilton products of quaternions stored x, y, z, w."""
+    ax, ay, az, aw = a.T
+    bx, by, bz, bw = b.T
+    return np.stack([
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    ], axis=1)  # fmt: skip
+
 
 def _root_frame(model) -> str:
     """The name of the URDF's root link's frame in a Pinocchio model (its first BODY
@@ -296,20 +361,23 @@ class RunLog:
         self.scene.log(m.SceneUpdate(entities=entities), log_time=_ns(t))
 
     # -------------------------------------------------------------------- ticks
-    def tick(self, r: Row, switched: bool = False) -> None:
-        """One row on every per-tick channel."""
+    def tick(self, r: Row, switched: bool = False, transforms=None) -> None:
+        """One row on every per-tick channel (``transforms``: the arm's, as (parent, child,
+        translation, quaternion x y z w), when computed for the whole run beforehand)."""
         m, t = self.m, float(r.t)
         ns, stamp = _ns(t), self._stamp(t)
         q = np.asarray(r.q, float)
+        if transforms is None:
+            transforms = [(a, b, p, _quat_xyzw(R)) for a, b, p, R in self.frames.transforms(q)]
         tfs = [
             m.FrameTransform(
                 timestamp=stamp,
                 parent_frame_id=a,
                 child_frame_id=b,
                 translation=self._vec(p),
-                rotation=self._quat(R),
+                rotation=m.Quaternion(x=float(x), y=float(y), z=float(z), w=float(w)),
             )
-            for a, b, p, R in self.frames.transforms(q)
+            for a, b, p, (x, y, z, w) in transforms
         ]
         x, y, th = (float(v) for v in r.base)
         base_rot = m.Quaternion(x=0.0, y=0.0, z=math.sin(th / 2), w=math.cos(th / 2))
@@ -398,8 +466,10 @@ def write_mcap(path: Path, traj, summary, sc, arm) -> None:
         ts = summary.rendezvous.t_switch
         k_switch = None if ts is None else int(np.searchsorted(traj.t, ts - 1e-9))
         log.paths(t0, traj.p_e, traj.base, meet if summary.plan is not None else None)
+        arm_tf = log.frames.all_transforms(traj.q)  # the whole run's at once
         for i in range(len(traj)):
-            log.tick(row(traj, i), switched=k_switch is not None and i >= k_switch)
+            tf = [(a, b, xyz[i], quat[i]) for a, b, xyz, quat in arm_tf]
+            log.tick(row(traj, i), switched=k_switch is not None and i >= k_switch, transforms=tf)
             if i == k_switch and summary.plan is None:
                 log.paths(float(traj.t[i]), traj.p_e, traj.base, meet)
         if summary.network is not None and summary.network.get("links"):

@@ -133,8 +133,10 @@ def export_rosbag2(run_dir: Path, out: Path, start_ns: int = 0, progress=None) -
 
             write("robot_description", start_ns, m.string(types, frames.urdf))
             n = len(T.t)
+            arm_tf = frames.all_transforms(T.q)  # the whole run's at once
             for i in range(n):
-                _tick(write, types, frames, s, T, i, start_ns + round(float(T.t[i]) * 1e9))
+                tf = [(a, b, xyz[i], quat[i]) for a, b, xyz, quat in arm_tf]
+                _tick(write, types, frames, s, T, i, start_ns + round(float(T.t[i]) * 1e9), tf)
                 if progress is not None and (i % 200 == 0 or i == n - 1):
                     progress(i + 1, n)
         shutil.move(str(bag), str(out))
@@ -149,13 +151,13 @@ def export_rosbag2(run_dir: Path, out: Path, start_ns: int = 0, progress=None) -
     }
 
 
-def _tick(write, types, frames, s, T, i: int, ns: int) -> None:
-    """Every topic's message of tick ``i``."""
+def _tick(write, types, frames, s, T, i: int, ns: int, arm_tf) -> None:
+    """Every topic's message of tick ``i`` (``arm_tf``: the arm's transforms of the tick)."""
     from common.ros2.bridge import arm_transforms
 
     q = np.asarray(T.q[i], float)
     write("joint_states", ns, m.joint_state(types, ns, frames.joint_names, q, T.qdot_applied[i]))
-    tf = arm_transforms(types, frames, ns, q, T.base[i], s.world_frame, s.base_frame)
+    tf = arm_transforms(types, frames, ns, q, T.base[i], s.world_frame, s.base_frame, arm_tf)
     write("tf", ns, m.tf_message(types, tf))
     write("odom", ns, m.odometry(types, ns, s.world_frame, s.base_frame, T.base[i],
                                  float(T.v_applied[i]), float(T.omega_applied[i])))  # fmt: skip

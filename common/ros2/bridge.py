@@ -40,15 +40,20 @@ from common.ros2.settings import Ros2Settings, check_name
 __all__ = ["Ros2Bridge", "arm_transforms"]
 
 
-def arm_transforms(T, frames: ArmFrames, ns: int, q, base, world: str, base_frame: str):
+def arm_transforms(T, frames: ArmFrames, ns: int, q, base, world: str, base_frame: str,
+                   arm=None):  # fmt: skip
     """The ``/tf`` transforms of one tick: world → arm_mount → every URDF link (at full
-    configuration ``q``) and world → the base (planar pose ``base``), stamped ``ns``."""
+    configuration ``q``; or ``arm``, this tick's (parent, child, xyz, quaternion) computed
+    for a whole run by :meth:`~common.io.recording.ArmFrames.all_transforms`) and world →
+    the base (planar pose ``base``), stamped ``ns``."""
     from common.io.recording import _quat_xyzw
 
+    if arm is None:
+        arm = [(a, b, xyz, _quat_xyzw(R)) for a, b, xyz, R in frames.transforms(q)]
     out = []
-    for parent, child, xyz, R in frames.transforms(q):
+    for parent, child, xyz, xyzw in arm:
         parent = world if child == ARM_ROOT else parent
-        out.append(m.transform_stamped(T, ns, parent, child, xyz, _quat_xyzw(R)))
+        out.append(m.transform_stamped(T, ns, parent, child, xyz, xyzw))
     x, y, theta = (float(c) for c in base)
     out.append(m.transform_stamped(T, ns, world, base_frame, (x, y, 0.0),
                                    m.yaw_quaternion(theta)))  # fmt: skip
