@@ -395,6 +395,11 @@ def test_bench_run_reports_the_loop(capsys):
     pp = d["pingpong"]  # the ceiling, measured beside it over the same secured transport
     assert pp["tls"] and pp["round_trips"] >= 2900 and pp["per_s"] > 0
     assert d["lockstep_fraction_of_pingpong"] == pytest.approx(lk["ticks_per_s"] / pp["per_s"])
+    # the bare three-process lockstep (a hub, two robots), every tick answered by both
+    for name, tls in (("lockstep_tls", True), ("lockstep_tcp", False)):
+        assert pp[name]["tls"] is tls and pp[name]["ticks"] == 3000 and pp[name]["per_s"] > 0
+    bare = pp["lockstep_tls"]["per_s"]
+    assert d["lockstep_fraction_of_bare_lockstep"] == pytest.approx(lk["ticks_per_s"] / bare)
     assert d["auth"]["signed"]["seal_us"] > 0
 
 

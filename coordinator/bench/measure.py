@@ -298,19 +298,23 @@ def bench_auth(n: int = 20000) -> dict:
 
 
 def _pingpong() -> dict:
-    """The bare two-process ping-pong over the same transport as the default run (mutual
-    TLS with access control, ephemeral keys), the lockstep's ceiling."""
+    """The ceilings over the same transport as the default run (mutual TLS with access
+    control, ephemeral keys): the bare two-process ping-pong, and the bare three-process
+    lockstep over TLS and over plain tcp."""
     import shutil
     import tempfile
     from pathlib import Path
 
     from common.security.pki import make_keys
-    from coordinator.run.pingpong import pingpong
+    from coordinator.run.pingpong import lockstep_ceiling, pingpong
 
     folder = Path(tempfile.mkdtemp(prefix="rendezvous-keys-"))
     try:
         make_keys(folder, ["pingpong"], viewer=False)
-        return pingpong(3000, folder)
+        out = pingpong(3000, folder)
+        out["lockstep_tls"] = lockstep_ceiling(3000, folder)
+        out["lockstep_tcp"] = lockstep_ceiling(3000)
+        return out
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 
@@ -346,6 +350,10 @@ def bench_run(wall_seconds: float = 3.0) -> dict:
         "auth": bench_auth(),
         "pingpong": pp,
         "lockstep_fraction_of_pingpong": d["ticks_per_s"] / pp["per_s"] if pp["per_s"] else None,
+        # the issue's measure: the run against the bare three-process lockstep over TLS
+        "lockstep_fraction_of_bare_lockstep": (
+            d["ticks_per_s"] / pp["lockstep_tls"]["per_s"] if pp["lockstep_tls"]["per_s"] else None
+        ),
         "baseline": "in-process simulate (thesis-online, best of 3)",
         "simulate_steps_per_s": steps / t,
         "lockstep": {
@@ -396,8 +404,13 @@ def _print_run(out: dict) -> None:
         f"(same payload sizes and QoS, TLS; p50 {pp['p50_s'] * 1e3:.3f} ms)"
     )
     print(
+        f"ceiling, bare zenoh lockstep:   {pp['lockstep_tls']['per_s']:>8.0f} ticks/s, a hub and "
+        f"two processes, TLS ({pp['lockstep_tcp']['per_s']:.0f} over tcp)"
+    )
+    print(
         f"lockstep run (thesis-online):   {lk['ticks_per_s']:>8.0f} ticks/s "
         f"({lk['ratio_to_simulate']:.2f}x the baseline, "
+        f"{out['lockstep_fraction_of_bare_lockstep']:.2f} of the bare lockstep, "
         f"{out['lockstep_fraction_of_pingpong']:.2f} of the ping-pong), {lk['ticks']} ticks in "
         f"{lk['run_s']:.2f} s + {lk['startup_s']:.2f} s start-up; "
         f"equal to simulate: {lk['equal_to_simulate']}"
@@ -417,6 +430,10 @@ def _print_run(out: dict) -> None:
     )
     t = out["targets"]
     jitter_ok = (cj or {}).get("p99", 1.0) <= t["wall_jitter_p99_s"]
+    frac = out["lockstep_fraction_of_bare_lockstep"] or 0.0
+    print(
+        f"target: >= 0.6 of the bare lockstep ({'met' if frac >= 0.6 else 'not met'}: {frac:.2f})"
+    )
     print(
         f"targets: >= {t['lockstep_ticks_per_s']} lockstep ticks/s "
         f"({'met' if lk['ticks_per_s'] >= t['lockstep_ticks_per_s'] else 'not met'}), "

@@ -1,6 +1,7 @@
-"""A bare two-process Zenoh ping-pong with the lockstep's payload sizes and QoS — the
-ceiling a lockstep run is measured against (``rendezvous bench run``). The echo side is
-``python -m coordinator.run.pingpong ENDPOINT KEYS_DIR|- PAIR``."""
+"""The ceilings a lockstep run is measured against (``rendezvous bench run``): a bare
+two-process Zenoh ping-pong and a bare three-process lockstep (a hub and two robots),
+with the lockstep's payload sizes and QoS. The echo side is ``python -m
+coordinator.run.pingpong ENDPOINT KEYS_DIR|- PAIR [ROLE]``."""
 
 from __future__ import annotations
 
@@ -10,35 +11,43 @@ import threading
 import time
 from pathlib import Path
 
-__all__ = ["pingpong"]
+__all__ = ["lockstep_ceiling", "pingpong"]
 
 PING, PONG = "ping", "pong"
 COMMAND_BYTES, STATE_BYTES = 180, 260  # a sealed arm command and arm state, about
 
 
-def _bus(endpoint: str, keys: Path | None, pair: str, listen: bool):
+def _bus(endpoint: str, keys: Path | None, pair: str, listen: bool, role: str = "arm"):
     from common.net.transport import ZenohBus, zenoh_config
     from common.security.policy import Security, acl_config
 
-    role = "coordinator" if listen else "arm"
+    role = "coordinator" if listen else role
     sec = Security(role, pair, keys)
     acl = None
-    if listen and keys is not None:  # the hub, as in a run: the arm may put its pongs
+    if listen and keys is not None:  # the hub, as in a run: each robot its pings and pongs
         acl = acl_config([pair], "coordinator")
         for rule in acl["rules"]:
-            if rule["id"].startswith("arm-") and "put" in rule["messages"]:
-                rule["key_exprs"].append(f"rendezvous/{pair}/{PONG}")
-            if rule["id"].startswith("arm-") and "declare_subscriber" in rule["messages"]:
-                rule["key_exprs"].append(f"rendezvous/{pair}/{PING}")
+            for robot in ("arm", "base"):
+                if not rule["id"].startswith(f"{robot}-"):
+                    continue
+                if "put" in rule["messages"]:
+                    rule["key_exprs"] += [f"rendezvous/{pair}/{PONG}",
+                                          f"rendezvous/{pair}/{robot}/{PONG}"]  # fmt: skip
+                if "declare_subscriber" in rule["messages"]:
+                    rule["key_exprs"] += [f"rendezvous/{pair}/{PING}",
+                                          f"rendezvous/{pair}/{robot}/{PING}"]  # fmt: skip
     ep = [endpoint]
     conf = zenoh_config(ep if listen else [], [] if listen else ep, None,
                         "peer" if listen else "client", sec, acl)  # fmt: skip
     return ZenohBus(conf)
 
 
-def _echo(endpoint: str, keys: str, pair: str) -> None:
-    bus = _bus(endpoint, None if keys == "-" else Path(keys), pair, listen=False)
-    pong = bus.publisher(f"rendezvous/{pair}/{PONG}", "state")
+def _echo(endpoint: str, keys: str, pair: str, role: str = "") -> None:
+    """Answer every ping with a state-sized pong (``role``: a robot of the three-process
+    lockstep, on its own keys; empty: the ping-pong's one echo)."""
+    bus = _bus(endpoint, None if keys == "-" else Path(keys), pair, False, role or "arm")
+    at = f"rendezvous/{pair}/{role}/" if role else f"rendezvous/{pair}/"
+    pong = bus.publisher(at + PONG, "state")
     done = threading.Event()
 
     def on_ping(key, payload):
@@ -47,7 +56,7 @@ def _echo(endpoint: str, keys: str, pair: str) -> None:
             return
         pong(b"s" * STATE_BYTES)
 
-    bus.subscribe(f"rendezvous/{pair}/{PING}", on_ping)
+    bus.subscribe(at + PING, on_ping)
     print("ready", flush=True)
     done.wait(120)
     bus.close()
@@ -93,5 +102,61 @@ def pingpong(n: int = 3000, keys: Path | None = None, pair: str = "pingpong") ->
     }
 
 
+def lockstep_ceiling(n: int = 3000, keys: Path | None = None, pair: str = "pingpong") -> dict:
+    """The bare three-process lockstep: this process (the hub) puts a command-sized ping
+    to each of two children (arm, base), each answers with a state-sized pong, and the
+    next tick starts when both came — the run's message pattern with nothing else (no
+    envelope, no codec, no recorder, no control law). ``n`` ticks after 200 of warm-up;
+    TLS and access control when ``keys`` is given."""
+    from common.net.transport import free_port
+
+    endpoint = f"{'tls' if keys else 'tcp'}/127.0.0.1:{free_port()}"
+    bus = _bus(endpoint, keys, pair, listen=True)
+    cond = threading.Condition()
+    heard: set = set()
+
+    def on_pong(role):
+        def callback(key, payload):
+            with cond:
+                heard.add(role)
+                cond.notify()
+
+        return callback
+
+    children, pings = [], {}
+    try:
+        for role in ("arm", "base"):
+            bus.subscribe(f"rendezvous/{pair}/{role}/{PONG}", on_pong(role))
+            pings[role] = bus.publisher(f"rendezvous/{pair}/{role}/{PING}", "command")
+            children.append(subprocess.Popen(
+                [sys.executable, "-m", "coordinator.run.pingpong", endpoint, str(keys or "-"),
+                 pair, role], stdout=subprocess.PIPE, text=True,
+            ))  # fmt: skip
+        for child in children:
+            child.stdout.readline()  # ready
+        ticks, t_start = 0, None
+        for k in range(n + 200):
+            if k == 200:
+                t_start = time.perf_counter()
+            with cond:
+                heard.clear()
+            for role in ("arm", "base"):
+                pings[role](b"c" * COMMAND_BYTES)
+            with cond:
+                if cond.wait_for(lambda: len(heard) == 2, timeout=2.0) and k >= 200:
+                    ticks += 1
+        elapsed = time.perf_counter() - t_start
+        for role in ("arm", "base"):
+            pings[role](b"stop")
+        for child in children:
+            child.wait(timeout=10)
+    finally:
+        for child in children:
+            if child.poll() is None:
+                child.kill()
+        bus.close()
+    return {"ticks": ticks, "per_s": ticks / elapsed if elapsed else 0.0, "tls": keys is not None}
+
+
 if __name__ == "__main__":  # pragma: no cover - the echo child
-    _echo(*sys.argv[1:4])
+    _echo(*sys.argv[1:5])
