@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from common.base.kinematics import unicycle_step
 from common.control.estimation import ConstantVelocityKF, HoldLast, IntegratorKF, UnicycleEKF
@@ -93,3 +95,35 @@ def test_heading_wraps_in_the_ekf():
     est.update([0.0, 0.0, -math.pi + 0.01], 0.01)
     x = est.estimate(0.01)
     assert math.cos(x[2]) == pytest.approx(-1.0, abs=1e-3)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    events=st.lists(
+        st.tuples(st.sampled_from(["tick", "update", "late"]), st.floats(-1, 1), st.floats(-1, 1)),
+        min_size=5, max_size=60,
+    ),
+    delay=st.integers(0, 25),
+)  # fmt: skip
+def test_a_prediction_carried_on_from_the_last_tick_equals_one_integrated_afresh(events, delay):
+    """The estimators keep their prediction of the posterior and go on from it tick by
+    tick: bit for bit the prediction integrated over the whole delay each time."""
+    dt = 0.01
+    kf, ekf = IntegratorKF(2, dt), UnicycleEKF(dt)
+    history: list = []
+    for k, (what, a, b) in enumerate(events):
+        t = k * dt
+        kf.control(t, (a, b))
+        ekf.control(t, (a, b))
+        history.append((t, np.array([a, b, a * b])))
+        if what == "update" and k >= delay:  # a measurement of `delay` ticks ago
+            t_m, z = history[k - delay]
+            kf.update(z[:2], t_m)
+            ekf.update(z, t_m)
+        if kf.t_post is not None:
+            got = kf.estimate(t)
+            want = kf._predict_to(kf.kf.x, kf.kf.P, kf.t_post, t)[0]
+            assert np.array_equal(got, want)
+            got = ekf.estimate(t)
+            want = ekf._predict_to(ekf.kf.x, ekf.kf.P, ekf.t_post, t, with_cov=False)[0]
+            assert np.array_equal(got, want)

@@ -115,9 +115,36 @@ class _Kalman(_Estimator):
 
     kf: object  # the filterpy filter
     controls: _Controls | None = None
+    # the prediction of the posterior, ``(t_post, steps, x)``: ticks later the estimate
+    # goes on from it instead of integrating the whole delay again — the same steps in the
+    # same order, so the same bits
+    _ahead: tuple | None = None
 
     def _correct(self, z: np.ndarray, t: float) -> None:
         raise NotImplementedError
+
+    def _step(self, x, k: int):
+        """The state one step on from step ``k`` after the posterior (no covariance)."""
+        raise NotImplementedError
+
+    def control(self, t: float, u) -> None:
+        self.controls.add(t, u)
+        a = self._ahead
+        if a is not None and t <= a[0] + (a[1] - 1) * self.dt + 1e-12:
+            self._ahead = None  # a control for a time already predicted through
+
+    def estimate(self, now: float):
+        if self.t_post is None:
+            return None
+        steps = self._steps(self.t_post, now)
+        a = self._ahead
+        if a is None or a[0] != self.t_post or a[1] > steps:
+            a = (self.t_post, 0, self.kf.x)
+        x = a[2]
+        for k in range(a[1], steps):
+            x = self._step(x, k)
+        self._ahead = (self.t_post, steps, x)
+        return np.array(x, dtype=float)  # the caller's own: the cache stays as computed
 
     def update(self, z, t: float) -> bool:
         if not self._fresh(t):
@@ -158,24 +185,19 @@ class IntegratorKF(_Kalman):
         self.kf = kf
         self.controls = _Controls(n)
 
-    def control(self, t: float, u) -> None:
-        self.controls.add(t, u)
-
     def _predict_to(self, x, P, t0, t1):
         for k in range(self._steps(t0, t1)):
             x = x + self.controls.at(t0 + k * self.dt) * self.dt
             P = P + self.kf.Q
         return x, P
 
+    def _step(self, x, k: int):
+        return x + self.controls.at(self.t_post + k * self.dt) * self.dt
+
     def _correct(self, z, t):
         kf = self.kf
         kf.x, kf.P = self._predict_to(kf.x, kf.P, self.t_post, t)
         kf.update(z)
-
-    def estimate(self, now: float):
-        if self.t_post is None:
-            return None
-        return self._predict_to(self.kf.x, self.kf.P, self.t_post, now)[0]
 
 
 class UnicycleEKF(_Kalman):
@@ -197,9 +219,6 @@ class UnicycleEKF(_Kalman):
         ekf.P = 1e3 * np.eye(3)
         self.kf = ekf
         self.controls = _Controls(2)
-
-    def control(self, t: float, u) -> None:
-        self.controls.add(t, u)
 
     def _predict_to(self, x, P, t0, t1, with_cov=True):
         dt = self.dt
@@ -230,10 +249,9 @@ class UnicycleEKF(_Kalman):
         ekf.x[2] = z[2] + wrap_angle(float(ekf.x[2] - z[2]))  # on the same branch as z
         ekf.update(z, HJacobian=lambda x: np.eye(3), Hx=lambda x: x, residual=self._residual)
 
-    def estimate(self, now: float):
-        if self.t_post is None:
-            return None
-        return self._predict_to(self.kf.x, self.kf.P, self.t_post, now, with_cov=False)[0]
+    def _step(self, x, k: int):
+        v, w = self.controls.at(self.t_post + k * self.dt)
+        return np.array(unicycle_step(x, v, w, self.dt))
 
 
 def constant_velocity_filter(dt: float, q_var: float, dim_z: int):
