@@ -43,7 +43,8 @@ def agent(role, pair, *args) -> subprocess.Popen:
 
 
 def pids_with(token: str) -> list[int]:
-    """Processes whose command line contains ``token`` (Linux /proc)."""
+    """Processes whose command line contains ``token`` as whole words (Linux /proc):
+    ``--pair sec1`` is not ``--pair sec10``."""
     out = []
     for d in Path("/proc").iterdir():
         if d.name.isdigit():
@@ -51,7 +52,7 @@ def pids_with(token: str) -> list[int]:
                 cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
             except OSError:
                 continue
-            if token in cmd and int(d.name) != os.getpid():
+            if f" {token} " in f" {cmd} " and int(d.name) != os.getpid():
                 out.append(int(d.name))
     return out
 

@@ -81,11 +81,14 @@ def agent(role, pair, *args) -> subprocess.Popen:
 
 
 def kill_all(pair, *procs):
+    """The test's processes, then any agent of ``pair`` left behind — agents only: another
+    worker's ``rendezvous keys --pair sec1 …`` names the same pair and is not ours."""
     for p in procs:
         if p is not None and p.poll() is None:
             p.kill()
-    for pid in pids_with(f"--pair {pair}"):
-        os.kill(pid, signal.SIGKILL)
+    for role in ("arm", "base"):
+        for pid in pids_with(f"agents.{role} --pair {pair}"):
+            os.kill(pid, signal.SIGKILL)
 
 
 def test_keys_command_writes_the_material(keys):
