@@ -79,12 +79,45 @@ def figures_of_run(out: Path, sc, traj, summary, plan_history=None) -> list[str]
 
     goal = np.asarray(summary.base.goal) if summary.base.goal is not None else None
     b = sc.online.b if summary.scheme == "online" else None
-    files = write_plots(out, traj, summary, arm_from_scenario(sc), goal, b, plan_history, sc)
-    if summary.camera_frames:
-        from coordinator.figures.compare import camera_figure
+    # the scene's images on a thread of their own while the plots are drawn: MuJoCo's
+    # rendering and Pillow's encoding leave the interpreter to matplotlib (measured here:
+    # 2.4 s for both instead of 3.8 s one after the other)
+    scene = _Beside(write_scene_images, out, sc, traj, summary)
+    try:
+        files = write_plots(out, traj, summary, arm_from_scenario(sc), goal, b, plan_history, sc)
+        if summary.camera_frames:
+            from coordinator.figures.compare import camera_figure
 
-        files.append(str(camera_figure(summary.camera_frames, out, summary.rendezvous.t_switch)))
-    return files + write_scene_images(out, sc, traj, summary)
+            ts = summary.rendezvous.t_switch
+            files.append(str(camera_figure(summary.camera_frames, out, ts)))
+    finally:
+        images = scene.result()  # joined whatever happened: never left writing
+    return files + images
+
+
+class _Beside:
+    """``fn(*args)`` on a thread of its own; :meth:`result` joins it and returns what it
+    returned, or raises what it raised."""
+
+    def __init__(self, fn, *args):
+        import threading
+
+        self._out, self._exc = None, None
+
+        def run():
+            try:
+                self._out = fn(*args)
+            except BaseException as exc:  # handed to the caller in result()
+                self._exc = exc
+
+        self._thread = threading.Thread(target=run, name=fn.__name__, daemon=True)
+        self._thread.start()
+
+    def result(self):
+        self._thread.join()
+        if self._exc is not None:
+            raise self._exc
+        return self._out
 
 
 def write_plots(
