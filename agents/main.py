@@ -116,6 +116,7 @@ def main(role: str, make_adapter, argv=None) -> int:
     from common.net.transport import ZenohBus, open_with_retry, zenoh_config
     from common.security.auth import SecureBus
     from common.security.policy import acl_config
+    from common.sim.robots import clock_for
 
     args = agent_parser(role).parse_args(argv)
     adapter = None
@@ -127,7 +128,7 @@ def main(role: str, make_adapter, argv=None) -> int:
         if args.plant:
             args.overrides = [*args.overrides, f'sim.plant="{args.plant}"']
         sc = scenario_from_args(args)
-        args.clock = resolve_clock(sc, args.clock)
+        args.clock = clock_for(sc, args.clock)
         adapter = make_adapter(sc, args)
         opts = AgentOptions(
             role=role,
@@ -176,25 +177,6 @@ def main(role: str, make_adapter, argv=None) -> int:
 def _close(adapter) -> None:
     if adapter is not None:
         adapter.close()
-
-
-def resolve_clock(sc, clock: str | None) -> str:
-    """The run's clock: as asked, or the default of the plant (wall for ROS 2 robots).
-
-    Raises:
-        ConfigError: the lockstep clock for ROS 2 robots.
-    """
-    from common.core.errors import ConfigError
-
-    if sc.sim.plant == "ros2":
-        if clock == "sim":
-            raise ConfigError(
-                "sim.plant = ros2 runs on the wall clock only: a ROS 2 robot moves in real "
-                "time by itself, so a lockstep tick cannot hold it between two commands "
-                "(use --clock wall)"
-            )
-        return "wall"
-    return clock or "sim"
 
 
 def make_policy(role: str, sc, args, bus, adapter):

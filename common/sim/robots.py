@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from common.sim.plant import ArmLimits, BaseLimits, SimulatedArm, SimulatedBase
 
-__all__ = ["make_arm_plant", "make_base_plant", "measured"]
+__all__ = ["clock_for", "make_arm_plant", "make_base_plant", "measured"]
 
 
 def make_arm_plant(sc, arm, limits=None):
@@ -51,3 +51,22 @@ def measured(plant) -> dict:
     """What a plant measured of its physics (empty for a kinematic plant)."""
     report = getattr(plant, "physics", None)
     return report() if report is not None else {}
+
+
+def clock_for(sc, clock: str | None) -> str:
+    """The run's clock: as asked, or the default of the plant (wall for ROS 2 robots).
+
+    Raises:
+        ConfigError: the lockstep clock for ROS 2 robots.
+    """
+    from common.core.errors import ConfigError
+
+    if sc.sim.plant == "ros2":
+        if clock == "sim":
+            raise ConfigError(
+                "sim.plant = ros2 runs on the wall clock only: a ROS 2 robot moves in real "
+                "time by itself, so a lockstep tick cannot hold it between two commands "
+                "(use --clock wall)"
+            )
+        return "wall"
+    return clock or "sim"

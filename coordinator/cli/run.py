@@ -134,11 +134,11 @@ def _scheme_argv(args) -> list[str]:
 def run_options(args, progress=None, sc=None):
     """The :class:`~coordinator.run.driver.RunOptions` of this command line, validated
     (``sc``: the scenario, for the clock its plant allows)."""
-    from agents.main import resolve_clock
     from common.core.keys import validate_pair
+    from common.sim.robots import clock_for
     from coordinator.run.driver import RunOptions
 
-    clock = resolve_clock(sc, args.clock) if sc is not None else (args.clock or "sim")
+    clock = clock_for(sc, args.clock) if sc is not None else (args.clock or "sim")
 
     validate_pair(args.pair)
     if args.keys is not None or args.unsigned or args.no_spawn or args.zenoh_config:
