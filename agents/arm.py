@@ -16,11 +16,10 @@ def make_adapter(sc, args) -> ArmAdapter:
     at ``arm.q0``; clamps to the URDF limits when ``arm_control.joint_limits`` is not
     ``none`` (as the simulation does); its driver enforces the ``[safety]`` limits
     whatever it is told."""
-    from common.arm.factory import arm_from_scenario
+    from common.arm.factory import arm_from_scenario, joint_bounds
 
     arm = arm_from_scenario(sc)
-    limits = None if sc.arm_control.joint_limits == "none" else (arm.lower_full, arm.upper_full)
-    return ArmAdapter(make_arm_plant(sc, arm, limits))
+    return ArmAdapter(make_arm_plant(sc, arm, joint_bounds(sc, arm)))
 
 
 def main(argv=None) -> int:

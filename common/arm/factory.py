@@ -68,6 +68,13 @@ def arm_from_scenario(sc, base_dir: Path | None = None) -> ArmModel:
     return arm
 
 
+def joint_bounds(sc, arm: ArmModel) -> tuple | None:
+    """The full-configuration bounds ``(lower, upper)`` an arm plant clamps to
+    (``arm_control.joint_limits`` other than ``none``: clamp, or barrier, which a null-space
+    objective cannot make hold on its own), else None."""
+    return (arm.lower_full, arm.upper_full) if sc.arm_control.joint_limits != "none" else None
+
+
 def objective_from_scenario(sc) -> Objective:
     """The scenario's objective: its class from the table ``OBJECTIVES``, which reads its
     own parameters from ``[objective]`` (``scenario_params``).

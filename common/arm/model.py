@@ -139,6 +139,8 @@ class ArmModel:
         self.data = model.createData()
         self.frame_id = model.getFrameId(ee_frame)
         self.nq = model.nq
+        # the URDF's movable joints in chain order (the configuration's order)
+        self.joint_names = [model.names[j] for j in range(1, model.njoints)]
 
         active = [int(j) for j in active_joints]
         if not active:

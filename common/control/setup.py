@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from common.arm.factory import arm_from_scenario, objective_from_scenario
+from common.arm.factory import arm_from_scenario, joint_bounds, objective_from_scenario
 from common.arm.model import ArmModel
 from common.arm.objectives import JointLimitBarrier, Objective
 from common.config.scenario import Scenario
@@ -109,8 +109,7 @@ def setup(
     arm = arm_from_scenario(sc)
     limits_mode = sc.arm_control.joint_limits
     objective = _objective_for_limits(sc, limits_mode)
-    # a null-space barrier cannot override the task: "barrier" clamps in the plant too
-    limits = (arm.lower_full, arm.upper_full) if limits_mode != "none" else None
+    limits = joint_bounds(sc, arm)
     if spec.scheme == "offline":
         profile = approach_profile(sc, arm)  # once, for the plan and the controller
         plan = plan_offline(sc, arm, objective, spec.arm_law, spec.planner, profile)

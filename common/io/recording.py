@@ -139,7 +139,7 @@ class ArmFrames:
         self.pin, self.arm = pin, arm
         self.urdf, joints = robot_description(arm.urdf_path)
         model = arm.model
-        self.joint_names = [model.names[j] for j in range(1, model.njoints)]
+        self.joint_names = arm.joint_names
 
         def fid(link):
             return model.getFrameId(link if link != ARM_ROOT else _root_frame(model))

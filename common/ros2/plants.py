@@ -304,9 +304,9 @@ def ros_arm(sc, arm, safety) -> RosArm:
         RobotStateError: no joint state within ``ros2.wait``.
     """
     require_rclpy()
-    names = [arm.model.names[j] for j in range(1, arm.model.njoints)]
     bounds = (arm.lower_full, arm.upper_full)
-    plant = RosArm(Ros2Settings.from_scenario(sc, names), sc.sim.dt, safety, _log("arm"), bounds)
+    settings = Ros2Settings.from_scenario(sc, arm.joint_names)
+    plant = RosArm(settings, sc.sim.dt, safety, _log("arm"), bounds)
     plant.wait_first()
     return plant
 

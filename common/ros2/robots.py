@@ -47,15 +47,11 @@ class SimulatedRobot:
                        "late_ticks": 0, "late_max_s": 0.0}  # fmt: skip
         self.last_cmd_at = -math.inf
         if role == "arm":
-            from common.arm.factory import arm_from_scenario
+            from common.arm.factory import arm_from_scenario, joint_bounds
 
             arm = arm_from_scenario(sc)
-            urdf = [arm.model.names[j] for j in range(1, arm.model.njoints)]
-            self.s = Ros2Settings.from_scenario(sc, urdf)
-            limits = (
-                None if sc.arm_control.joint_limits == "none" else (arm.lower_full, arm.upper_full)
-            )
-            self.plant = make_arm_plant(sc, arm, limits)
+            self.s = Ros2Settings.from_scenario(sc, arm.joint_names)
+            self.plant = make_arm_plant(sc, arm, joint_bounds(sc, arm))
             position = self.s.arm_command_mode == "position"
             self.cmd = None if position else np.zeros(self.plant.nq)  # position: no target yet
         else:

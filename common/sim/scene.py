@@ -223,5 +223,4 @@ def _arm_joints(sc) -> list[str]:
     """The URDF's movable joints in chain order (the Pinocchio configuration order)."""
     from common.arm.factory import arm_from_scenario
 
-    model = arm_from_scenario(sc).model
-    return [model.names[j] for j in range(1, model.njoints)]
+    return arm_from_scenario(sc).joint_names

@@ -183,7 +183,7 @@ def run(args) -> int:
     if sc.sim.plant == "ros2":  # a bad [ros2] in one line here, not from both agents
         from common.ros2.settings import Ros2Settings
 
-        Ros2Settings.from_scenario(sc, list(st.arm.model.names[1:]))
+        Ros2Settings.from_scenario(sc, st.arm.joint_names)
     out = output_dir(args.out, f"run-{args.scheme}", args.force)
     sinks = [s for s in (_live(args, sc, st), _ros2(args, sc, st)) if s is not None]
     if sinks:
