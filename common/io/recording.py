@@ -170,13 +170,13 @@ class ArmFrames:
         n = len(Q)
         axes = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2}
         frames = model.frames
-        fixed = all(
+        supported = all(
             frames[cid].parentJoint == frames[pid].parentJoint
             or (model.joints[frames[cid].parentJoint].shortname() in axes
                 and model.parents[frames[cid].parentJoint] == frames[pid].parentJoint)
             for _, _, pid, cid in self.edges
         )  # fmt: skip
-        if not fixed or n == 0:
+        if not supported or n == 0:
             rows = [self.transforms(q) for q in Q]
             return [
                 (a, b, np.array([r[k][2] for r in rows]).reshape(n, 3),
@@ -279,10 +279,6 @@ class RunLog:
     def _pose(self, p, xyzw=(0.0, 0.0, 0.0, 1.0)):
         x, y, z, w = xyzw
         return self.m.Pose(position=self._vec(p), orientation=self.m.Quaternion(x=x, y=y, z=z, w=w))
-
-    def _quat(self, R):
-        x, y, z, w = _quat_xyzw(R)
-        return self.m.Quaternion(x=x, y=y, z=z, w=w)
 
     def _color(self, r, g, b, a=1.0):
         return self.m.Color(r=r, g=g, b=b, a=a)

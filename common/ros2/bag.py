@@ -36,6 +36,7 @@ import numpy as np
 from common.core.errors import RendezvousError
 from common.ros2 import messages as m
 from common.ros2 import require_rosbags
+from common.ros2.bridge import arm_transforms
 
 __all__ = ["export_rosbag2", "ros2_topics"]
 
@@ -153,8 +154,6 @@ def export_rosbag2(run_dir: Path, out: Path, start_ns: int = 0, progress=None) -
 
 def _tick(write, types, frames, s, T, i: int, ns: int, arm_tf) -> None:
     """Every topic's message of tick ``i`` (``arm_tf``: the arm's transforms of the tick)."""
-    from common.ros2.bridge import arm_transforms
-
     q = np.asarray(T.q[i], float)
     write("joint_states", ns, m.joint_state(types, ns, frames.joint_names, q, T.qdot_applied[i]))
     tf = arm_transforms(types, frames, ns, q, T.base[i], s.world_frame, s.base_frame, arm_tf)

@@ -128,9 +128,10 @@ class Ros2Bridge:
     def _meeting(self, ns: int, point) -> None:
         from visualization_msgs.msg import Marker
 
-        self.pub["meeting"].publish(m.point_stamped(m.RCLPY, ns, self.world, point))
+        stamped = m.point_stamped(m.RCLPY, ns, self.world, point)
+        self.pub["meeting"].publish(stamped)
         marker = Marker(ns="rendezvous", id=0, type=Marker.SPHERE, action=Marker.ADD)
-        marker.header = m.point_stamped(m.RCLPY, ns, self.world, point).header
+        marker.header = stamped.header
         marker.pose.position.x, marker.pose.position.y = float(point[0]), float(point[1])
         marker.pose.position.z = float(point[2])
         marker.pose.orientation.w = 1.0
