@@ -125,5 +125,5 @@ def test_a_prediction_carried_on_from_the_last_tick_equals_one_integrated_afresh
             want = kf._predict_to(kf.kf.x, kf.kf.P, kf.t_post, t)[0]
             assert np.array_equal(got, want)
             got = ekf.estimate(t)
-            want = ekf._predict_to(ekf.kf.x, ekf.kf.P, ekf.t_post, t, with_cov=False)[0]
+            want = ekf._predict_to(ekf.kf.x, ekf.kf.P, ekf.t_post, t)[0]
             assert np.array_equal(got, want)

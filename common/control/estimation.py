@@ -123,8 +123,8 @@ class _Kalman(_Estimator):
     def _correct(self, z: np.ndarray, t: float) -> None:
         raise NotImplementedError
 
-    def _step(self, x, k: int):
-        """The state one step on from step ``k`` after the posterior (no covariance)."""
+    def _step(self, x, u):
+        """The state one step on under control ``u`` (the covariance: ``_predict_to``'s)."""
         raise NotImplementedError
 
     def control(self, t: float, u) -> None:
@@ -142,7 +142,7 @@ class _Kalman(_Estimator):
             a = (self.t_post, 0, self.kf.x)
         x = a[2]
         for k in range(a[1], steps):
-            x = self._step(x, k)
+            x = self._step(x, self.controls.at(self.t_post + k * self.dt))
         self._ahead = (self.t_post, steps, x)
         return np.array(x, dtype=float)  # the caller's own: the cache stays as computed
 
@@ -187,12 +187,12 @@ class IntegratorKF(_Kalman):
 
     def _predict_to(self, x, P, t0, t1):
         for k in range(self._steps(t0, t1)):
-            x = x + self.controls.at(t0 + k * self.dt) * self.dt
+            x = self._step(x, self.controls.at(t0 + k * self.dt))
             P = P + self.kf.Q
         return x, P
 
-    def _step(self, x, k: int):
-        return x + self.controls.at(self.t_post + k * self.dt) * self.dt
+    def _step(self, x, u):
+        return x + u * self.dt
 
     def _correct(self, z, t):
         kf = self.kf
@@ -220,21 +220,20 @@ class UnicycleEKF(_Kalman):
         self.kf = ekf
         self.controls = _Controls(2)
 
-    def _predict_to(self, x, P, t0, t1, with_cov=True):
+    def _predict_to(self, x, P, t0, t1):
         dt = self.dt
         for k in range(self._steps(t0, t1)):
             v, w = self.controls.at(t0 + k * dt)
             h = x[2] + 0.5 * w * dt
-            if with_cov:
-                F = np.array(
-                    [
-                        [1.0, 0.0, -v * math.sin(h) * dt],
-                        [0.0, 1.0, v * math.cos(h) * dt],
-                        [0.0, 0.0, 1.0],
-                    ]
-                )
-                P = F @ P @ F.T + self.kf.Q
-            x = np.array(unicycle_step(x, v, w, dt))
+            F = np.array(
+                [
+                    [1.0, 0.0, -v * math.sin(h) * dt],
+                    [0.0, 1.0, v * math.cos(h) * dt],
+                    [0.0, 0.0, 1.0],
+                ]
+            )
+            P = F @ P @ F.T + self.kf.Q
+            x = self._step(x, (v, w))
         return x, P
 
     @staticmethod
@@ -249,8 +248,8 @@ class UnicycleEKF(_Kalman):
         ekf.x[2] = z[2] + wrap_angle(float(ekf.x[2] - z[2]))  # on the same branch as z
         ekf.update(z, HJacobian=lambda x: np.eye(3), Hx=lambda x: x, residual=self._residual)
 
-    def _step(self, x, k: int):
-        v, w = self.controls.at(self.t_post + k * self.dt)
+    def _step(self, x, u):
+        v, w = u
         return np.array(unicycle_step(x, v, w, self.dt))
 
 
