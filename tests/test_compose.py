@@ -110,7 +110,11 @@ def test_a_viewer_container_hears_the_states_and_moves_nothing(deployment, tmp_p
         assert lines.wait_for("viewing pair"), lines.text()
         # the agents left with the first run's shutdown: start them again, and run the
         # coordinator without letting compose recreate the router under the viewer
-        assert _podman("start", "rendezvous_arm_1", "rendezvous_base_1").returncode == 0
+        # (`podman start` of one still on its way out would do nothing: wait for the exit)
+        agents = ("rendezvous_arm_1", "rendezvous_base_1")
+        gone = _podman("wait", "--condition", "exited", *agents, timeout=120)
+        assert gone.returncode == 0, f"the first run's agents did not exit: {gone.stderr}"
+        assert _podman("start", *agents).returncode == 0
         run = _compose("run", "--rm", "--no-deps", "coordinator")
         assert run.returncode == 0, run.stderr
         _podman("kill", "--signal", "INT", name)

@@ -276,7 +276,7 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Setup, Trajectory, RunSummary]:
             failure = coord.interrupted(rec, exc.signum)
         run_s = time.perf_counter() - t_run
         agent_stats = coord.query_stats()
-        coord.stop_all("shutdown")
+        _shut_down(coord)
         transport = coord.transport_stats()
     finally:
         codes = terminate(procs) if procs else {}
@@ -307,6 +307,27 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Setup, Trajectory, RunSummary]:
     if failure is not None:
         summary.fail(failure)
     return st, T, summary
+
+
+def _shut_down(coord: Coordinator, bound: float = 3.0) -> None:
+    """Shut the agents down and see them go: the command is re-sent until each agent's
+    liveliness token is gone (at most ``bound`` seconds), so one lost message does not
+    leave an agent waiting, holding its robot, for a coordinator that will never come —
+    the next one would take it over from where this run left it."""
+    deadline = time.monotonic() + bound
+    while True:
+        with coord.cond:
+            left = [role for role, r in coord.robots.items() if r.alive]
+        if not left or time.monotonic() >= deadline:
+            break
+        coord.stop_all("shutdown", left)
+        with coord.cond:
+            coord.cond.wait_for(
+                lambda roles=left: not any(coord.robots[r].alive for r in roles), 0.25
+            )
+    if left:
+        coord.log(f"the {' and '.join(left)} agent(s) did not leave within {bound:g} s of "
+                  "the shutdown command")  # fmt: skip
 
 
 def _take_over(st: Setup, coord: Coordinator, rec: Recorder, opts: RunOptions):
