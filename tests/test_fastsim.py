@@ -7,6 +7,7 @@ import pytest
 
 from common.config.scenario import load_scenario
 from common.control.setup import setup
+from common.compiled import fastsim
 from common.sim.simulate import simulate
 
 pytest.importorskip("numba", reason="the compiled kernel needs numba")
@@ -80,14 +81,14 @@ def test_the_compiled_offline_run_equals_the_numpy_path(law, extra):
     assert runs[0].summary.metrics.time_to_rendezvous == runs[1].summary.metrics.time_to_rendezvous
 
 
-def test_the_reference_is_the_default_and_the_kernel_says_where_it_applies():
+def test_compiled_is_the_default_and_the_kernel_says_where_it_applies():
     from common.compiled import fastsim
 
     sc = load_scenario("thesis-online")
-    assert sc.sim.compiled is False
-    assert fastsim.applies(setup(sc, "online")) == "sim.compiled is false"
-    on = load_scenario("thesis-online", overrides=["sim.compiled=true"])
-    assert fastsim.applies(setup(on, "online")) is None
+    assert sc.sim.compiled is True
+    assert fastsim.applies(setup(sc, "online")) is None
+    ref = load_scenario("thesis-online", overrides=["sim.compiled=false"])
+    assert fastsim.applies(setup(ref, "online")) == "sim.compiled is false"
     off = load_scenario("thesis-offline", overrides=["sim.compiled=true"])
     assert fastsim.applies(setup(off, "offline")) is None
     assert "law redundancy" in fastsim.applies(setup(off, "offline", arm_law="redundancy"))
@@ -122,3 +123,66 @@ def test_the_compiled_tick_in_networked_runs_follows_the_numpy_path(variant, net
     for key in ("q", "p_e", "z_error", "phi_error"):
         assert _diff(fast.trajectory, ref.trajectory, key).max() <= 1e-9, key
     assert abs(fast.summary.metrics.final_xy_error - ref.summary.metrics.final_xy_error) <= 1e-9
+
+
+def _plain_run(sc, scheme, tick_by_tick: bool, **kw):
+    """The in-process run: the whole-run kernel, or the tick-by-tick loop every other
+    driver runs (a listener on the recorder keeps the kernel out) with the compiled ticks
+    in it. ``(trajectory, the drivers' verdicts)``."""
+    from common.sim import simulate as sim
+    from common.sim.recorder import Recorder
+    from common.sim.robots import make_arm_plant, make_base_plant
+
+    st = setup(sc, scheme, **kw)
+    arm, base = make_arm_plant(st.sc, st.arm, st.limits), make_base_plant(st.sc, st.base_model)
+    assert arm.ticks is not None and base.ticks is not None
+    if tick_by_tick:
+        rec = Recorder(st, None, lambda T, i: None)
+        sim._plain(st, rec, arm, base)
+    else:
+        rec = Recorder(st)
+        assert fastsim.run(st, rec, arm, base)
+    return rec.trajectory(), (arm.safety.counts.to_dict(), base.safety.counts.to_dict())
+
+
+@pytest.mark.parametrize(
+    "scheme, kw, extra",
+    [
+        ("online", {"variant": "thesis"}, []),
+        ("online", {"variant": "improved"}, ['arm_control.joint_limits="clamp"']),
+        ("online", {"variant": "improved"}, ['base.model="diff-drive"', "safety.accel_max=0.5"]),
+        ("offline", {"arm_law": "z-nullspace"}, ["base_control.arrive_xy=0.002"]),
+        ("offline", {"arm_law": "task-space"}, ['base.model="diff-drive"']),
+    ],
+)
+def test_the_whole_run_is_the_loop_over_the_ticks_bit_for_bit(scheme, kw, extra):
+    """The whole-run kernel calls the ticks the coordinator and the agents call: every
+    array of the two equal to the last bit, and the drivers' verdicts the same."""
+    sc = load_scenario(f"thesis-{scheme}", overrides=extra)
+    st = setup(sc, scheme, **kw)
+    assert fastsim.applies(st) is None
+    whole, whole_counts = _plain_run(sc, scheme, False, **kw)
+    ticks, tick_counts = _plain_run(sc, scheme, True, **kw)
+    for key, want in ticks.to_dict().items():
+        np.testing.assert_array_equal(getattr(whole, key), want, err_msg=key)
+    assert whole_counts == tick_counts and sum(tick_counts[0].values()) == len(ticks) - 1
+    np.testing.assert_array_equal(whole.q, simulate(sc, scheme, **kw).trajectory.q)
+
+
+def test_an_edited_kernel_source_clears_every_kernel_cache(tmp_path, monkeypatch):
+    """numba keys a cache by the kernel's own file: a kernel calling another module's
+    would keep the old callee. The sources' hash clears them all."""
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+    for f in fastsim._SOURCES:
+        (tmp_path / f).write_text("# v1\n")
+        (cache / f"{f[:-3]}.online_run-1.py311.nbi").write_text("index")
+    monkeypatch.setattr(fastsim, "__file__", str(tmp_path / "fastsim.py"))
+    fastsim._clear_stale_cache()  # no stamp yet: cleared, stamped
+    assert not list(cache.glob("*.nbi")) and (cache / "kernels.sha256").exists()
+    (cache / "step_kernels.online_run-1.py311.nbi").write_text("index")
+    fastsim._clear_stale_cache()  # unchanged sources: kept
+    assert list(cache.glob("*.nbi"))
+    (tmp_path / "plan_kernels.py").write_text("# v2\n")
+    fastsim._clear_stale_cache()  # a callee's source changed: cleared
+    assert not list(cache.glob("*.nbi"))

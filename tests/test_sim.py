@@ -162,9 +162,11 @@ def test_demo_compares_the_schemes(tmp_path, capsys):
 def test_bench_simulate_reports_real_time_factor(capsys):
     assert main(["bench", "simulate", "--repeat", "1", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
-    on = d["runs"]["thesis-online"]
+    on = d["runs"]["thesis-online, numpy path"]
     assert on["steps"] == 3000 and on["real_time_factor"] == pytest.approx(30.0 / on["wall_s"])
-    assert on["step_cost_ratio_to_baseline"] > 1.0
+    assert on["step_cost_ratio_to_baseline"] > 1.0  # a numpy step costs more than one FK
+    fast = d["runs"]["thesis-online improved, compiled"]
+    assert fast["steps"] == 3000 and fast["numpy_wall_s"] > 0 and fast["speedup_vs_numpy"] > 0
 
 
 NEAR_LIMITS = "arm.q0=[0, 2.0, 0.7, -2.0, 0, 2.0, 1.0]"

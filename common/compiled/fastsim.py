@@ -1,17 +1,18 @@
-"""The in-process schemes as one compiled kernel (numba), the way the planner's
-iteration is (:mod:`common.compiled.fastplan`): the arm's task state, H and its exact
-gradient, law (4.23) and the improved variant's hold (online) or laws 1 and 2 and the
-pose regulation (offline, after the plan), the base's controllers, both kinematic
-plants within their ``[safety]`` limits, and the recorder's rows — every tick of a run
-in one call.
+"""The compiled online scheme (numba): each robot's tick
+(:mod:`common.compiled.step_kernels`), called by every driver — the in-process simulation,
+the coordinator and the agents' kinematic plants — and the whole in-process run, a
+compiled loop over those same ticks. ``sim.compiled = true`` (the default) runs them
+wherever they apply, so a lockstep distributed run equals ``simulate`` bit for bit; where
+they do not, and with ``sim.compiled = false``, the numpy path runs (the readable
+reference: the tests hold the two to rounding).
 
-It runs with ``sim.compiled = true``, where the numpy path runs nothing it does not: no
-network in the loop, the kinematic plant, a unicycle or differential-drive base, the
-manipulability objective (online with its exact gradient), offline arm laws 1 and 2,
-joint limits ``none`` or ``clamp``. Everything else runs the numpy path — the reference, and
-the default, because it is bit-for-bit what a lockstep distributed run computes tick by
-tick. The two agree to rounding (the tests: the arm's arrays to 1e-12; the base where
-the reference itself amplifies a 1e-15 m change of its start, no more than that).
+The online ticks take: the manipulability objective with its exact gradient and a serial
+revolute chain (:class:`OnlineKernel`); the kinematic plants' drivers and integration take
+a unicycle or differential-drive base (:func:`plant_ticks`). The whole run also needs no
+network in the loop and joint limits ``none`` or ``clamp``. The offline scheme's whole-run
+kernel (laws 1 and 2 and the pose regulation after the plan) has no per-tick twin in the
+controllers yet, so it runs only with ``sim.compiled = "whole"``, where ``simulate``
+equals a distributed run to rounding, not bit for bit.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["LOAD_S", "applies", "load", "run"]
+__all__ = ["LOAD_S", "OnlineKernel", "applies", "load", "plant_ticks", "run"]
 
 _RUN = None
 LOAD_S = 0.0
@@ -30,14 +31,14 @@ LOAD_S = 0.0
 
 
 def applies(st) -> str | None:
-    """None when the compiled run takes this set-up, else why not."""
+    """None when the compiled whole run takes this set-up, else why not."""
     sc = st.sc
     if not sc.sim.compiled:
         return "sim.compiled is false"
     if not st.online and st.controller.law_obj.kernel_mode is None:
         return f"offline arm law {st.arm_law} (the kernel runs laws 1 and 2)"
     if not st.network.plain:
-        return "a network in the loop runs the numpy path"
+        return "a network in the loop: the ticks run one by one"
     if sc.sim.plant != "kinematic":
         return "the physics plant runs the numpy path"
     from common.base import base_model
@@ -70,28 +71,62 @@ def _chain(arm) -> tuple:
     return placements, axes, ee, np.asarray(arm.idx, np.int64)
 
 
+_SOURCES = ("plan_kernels.py", "step_kernels.py", "sim_kernels.py")
+
+
 def _compiled_before() -> bool:
     cache = Path(__file__).parent / "__pycache__"
-    return any(cache.glob("sim_kernels.online_run-*.nbi"))
+    return any(cache.glob("step_kernels.online_run-*.nbi"))
+
+
+def _clear_stale_cache() -> None:
+    """numba keys a kernel's cache by its own file only: a kernel calling one of another
+    module would keep running the old callee after an edit. The sources' hash, kept
+    beside the cache, clears every kernel's cache when any of them changed."""
+    import hashlib
+
+    here = Path(__file__).parent
+    digest = hashlib.sha256(b"".join((here / f).read_bytes() for f in _SOURCES)).hexdigest()
+    cache = here / "__pycache__"
+    stamp = cache / "kernels.sha256"
+    try:
+        if stamp.read_text() == digest:
+            return
+    except OSError:
+        pass
+    try:
+        for f in _SOURCES:
+            for old in cache.glob(f"{f[:-3]}.*.nb[ic]"):
+                old.unlink()
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:  # a read-only install: numba keeps its cache elsewhere
+        pass
 
 
 def load() -> float:
-    """Load the kernel now; the seconds it took (0 once loaded)."""
+    """Load the kernels now; the seconds it took (0 once loaded)."""
     global _RUN, LOAD_S
     if _RUN is not None:
         return 0.0
+    _clear_stale_cache()
     if not _compiled_before():
         print(
-            "rendezvous: compiling the simulation kernel (numba), once per installation, "
-            "≈ 15 s ...",
+            "rendezvous: compiling the simulation kernels (numba), once per installation, "
+            "≈ 20 s ...",
             file=sys.stderr,
             flush=True,
         )
     t0 = time.perf_counter()
-    from common.compiled.sim_kernels import offline_run, online_arm_step, online_run, warm_up
+    from common.compiled import sim_kernels, step_kernels
 
-    warm_up()
-    _RUN = {"online": online_run, "offline": offline_run, "online_arm_step": online_arm_step}
+    sim_kernels.warm_up()
+    _RUN = {
+        "online": step_kernels.online_run,
+        "offline": sim_kernels.offline_run,
+        "steps": step_kernels,
+        "offline_ticks": (sim_kernels.offline_arm_tick, sim_kernels.pose_regulation_tick),
+    }
     LOAD_S = time.perf_counter() - t0
     return LOAD_S
 
@@ -133,29 +168,110 @@ def _gains(st) -> np.ndarray:
     return _pack(ctl.gains, st.sc, ctl.dt, (0.0,) * 9, (0.0, ctl.gains.omega_max))
 
 
-class OnlineArmKernel:
-    """The online arm's tick (:meth:`~common.control.controllers.OnlineController.arm_step`)
-    compiled, for the runs with a network in the loop (in process and over Zenoh):
-    ``kernel(q, zd, żd, hold_xy)`` → ``(ok, q̇ active, H, px, py, θ, vx, vy, θ̇d, ‖q̇‖,
-    r)``; ``ok`` False leaves the tick to the numpy path."""
+class OnlineKernel:
+    """The online scheme's compiled ticks for one set-up
+    (:mod:`common.compiled.step_kernels`), as the controller and the recorder call them."""
 
     def __init__(self, sc, arm, gains, dt: float):
         load()
         self.chain = _chain(arm)
         self.g = online_gains(gains, sc, dt)
-        self.fn = _RUN["online_arm_step"]
+        steps = _RUN["steps"]
+        self._state, self._arm, self._base = (
+            steps.arm_state,
+            steps.online_arm_tick,
+            steps.online_base_tick,
+        )
         self._free = np.zeros(3)
 
     @classmethod
     def maybe(cls, sc, arm, objective, gains, dt: float):
-        """The kernel when ``sim.compiled`` is true and it applies, else None."""
+        """The ticks when ``sim.compiled`` is true and they apply, else None."""
         if not sc.sim.compiled or _arm_declines(arm, objective, exact=True) is not None:
             return None
         return cls(sc, arm, gains, dt)
 
-    def __call__(self, q, zd: float, zdd: float, hold_xy=None):
+    def state(self, q) -> tuple:
+        """``(p, aₑ, φ, H)`` at full ``q`` (:func:`~common.compiled.step_kernels.arm_state`)."""
+        return self._state(np.asarray(q, float), self.chain)
+
+    def arm(self, q, zd: float, zdd: float, hold_xy=None) -> tuple:
+        """:func:`~common.compiled.step_kernels.online_arm_tick`: ``(ok, q̇ active, H, px,
+        py, θ, vx, vy, θ̇d, ‖q̇‖, r)``; ``ok`` False leaves the tick to the numpy path."""
         hold = self._free if hold_xy is None else np.array((1.0, hold_xy[0], hold_xy[1]))
-        return self.fn(np.asarray(q, float), self.chain, float(zd), float(zdd), self.g, hold)
+        return self._arm(np.asarray(q, float), self.chain, float(zd), float(zdd), self.g, hold)
+
+    def base(self, pose, ee, theta_d_prev: float, switched: bool, improved: bool) -> tuple:
+        """:func:`~common.compiled.step_kernels.online_base_tick`: ``(v, ω, θd, switched)``
+        from an :class:`~common.control.controllers.EndEffectorInfo` ``ee``."""
+        info = (float(ee.px), float(ee.py), float(ee.theta), float(ee.vx), float(ee.vy),
+                float(ee.theta_dot), float(ee.qdot_norm), bool(ee.commanded))  # fmt: skip
+        pose = np.array((float(pose[0]), float(pose[1]), float(pose[2])))
+        return self._base(pose, info, float(theta_d_prev), bool(switched), bool(improved), self.g)
+
+
+class OfflineKernel:
+    """The offline scheme's compiled ticks for one controller
+    (:func:`~common.compiled.sim_kernels.offline_arm_tick` for laws 1 and 2,
+    :func:`~common.compiled.sim_kernels.pose_regulation_tick` for a unicycle's pose
+    regulation), as :class:`~common.control.controllers.OfflineController` and the
+    recorder call them; ``arm_mode`` / ``base`` None where the numpy path runs."""
+
+    def __init__(self, sc, ctl):
+        from common.base.unicycle import PoseRegulator
+
+        load()
+        self.chain = _chain(ctl.arm)
+        p = ctl.gains
+        self.g = _pack(p, sc, ctl.dt, (0.0,) * 9, (0.0, p.omega_max))
+        self.bg = np.array((*p.k, p.omega_max, p.arrive_xy, p.arrive_heading, p.k_z, p.k_q),
+                           dtype=float)  # fmt: skip
+        self.qa_f = np.asarray(ctl.qa_f, float)
+        self.p_f = np.asarray(ctl.plan.p_f, float)
+        self.arm_mode = ctl.law_obj.kernel_mode
+        ticks = _RUN["offline_ticks"]
+        self._state, self._arm, self._base = _RUN["steps"].arm_state, ticks[0], ticks[1]
+        self.base = self._pose if type(ctl.base_ctl) is PoseRegulator else None
+
+    @classmethod
+    def maybe(cls, sc, ctl):
+        """The ticks when ``sim.compiled`` is true and the arm's law has them, else None."""
+        if not sc.sim.compiled or ctl.law_obj.kernel_mode is None:
+            return None
+        if _arm_declines(ctl.arm, ctl.objective, exact=False) is not None:
+            return None
+        return cls(sc, ctl)
+
+    def state(self, q) -> tuple:
+        """``(p, aₑ, φ, H)`` at full ``q`` (:func:`~common.compiled.step_kernels.arm_state`)."""
+        return self._state(np.asarray(q, float), self.chain)
+
+    def arm(self, q, zd: float, zdd: float) -> tuple:
+        """``(ok, q̇ active, H)``; ``ok`` False leaves the tick to the numpy path."""
+        q = np.asarray(q, float)
+        return self._arm(q, self.chain, self.arm_mode, float(zd), float(zdd), self.g,
+                         self.qa_f, self.p_f, self.bg)  # fmt: skip
+
+    def _pose(self, reg, pose) -> tuple[float, float]:
+        """The pose regulator ``reg`` one tick on at ``pose``: ``(v, ω)``."""
+        pose = np.array((float(pose[0]), float(pose[1]), float(pose[2])))
+        goal = np.asarray(reg.goal, float)
+        v, w, reg.atan_prev, reg.arrived = self._base(pose, goal, reg.atan_prev, reg.arrived,
+                                                      self.bg)  # fmt: skip
+        return v, w
+
+
+def plant_ticks():
+    """The compiled drivers and integration of the kinematic plants (``(arm_driver,
+    arm_integrate, base_driver, unicycle_integrate)`` of
+    :mod:`~common.compiled.step_kernels`), or None without numba."""
+    from common.compiled import fastplan
+
+    if not fastplan.available():
+        return None
+    load()
+    steps = _RUN["steps"]
+    return steps.arm_driver, steps.arm_integrate, steps.base_driver, steps.unicycle_integrate
 
 
 def _offline_target(st) -> tuple:
@@ -171,63 +287,76 @@ def _offline_target(st) -> tuple:
     )
 
 
-def run(st, rec, arm_limits) -> bool:
-    """Fill recorder ``rec`` with the whole run of set-up ``st`` (the arm plant's
-    ``[safety]`` limits: ``arm_limits``); False when the kernel met a case it leaves
-    to the numpy path (a singular task Jacobian: nothing of it is kept)."""
+def _drivers(arm_limits, base_limits) -> tuple:
+    """The kernels' ``(q̇ max, [v max, ω max, accel max, refuse factor])``."""
+    b = base_limits
+    limits = np.array((b.v_max, b.omega_max, b.accel_max, b.refuse_factor), dtype=float)
+    return np.asarray(arm_limits.qdot_max, float), limits
+
+
+def run(st, rec, arm, base) -> bool:
+    """Fill recorder ``rec`` with the whole run of set-up ``st`` on the kinematic plants
+    ``arm`` and ``base`` (their drivers' ``[safety]`` limits and verdicts; they are left
+    where the run ends); False when the kernel met a tick it leaves to the tick-by-tick
+    loop (a singular task Jacobian: nothing of it is kept)."""
     load()
-    ctl, T, arm = st.controller, rec.T, st.arm
-    bounds = st.limits if st.limits is not None else arm_limits.q_bounds
+    ctl, T = st.controller, rec.T
+    arm_limits, base_limits = arm.safety, base.safety
+    bounds = arm.limits
     clamp = bounds is not None
     if bounds is None:
-        bounds = (np.zeros(arm.nq), np.zeros(arm.nq))
+        bounds = (np.zeros(st.arm.nq), np.zeros(st.arm.nq))
     n = ctl.n_steps
     phase = np.ones(n + 1, dtype=np.int64)
-    out = (T.q, T.qdot, T.p_e, T.a_e, T.H, T.base, T.v, T.omega, T.z_error, T.phi_error, phase)
+    out = (T.q, T.qdot, T.p_e, T.a_e, T.H, T.base, T.v, T.omega, T.z_error, T.phi_error, phase,
+           T.qdot_applied, T.v_applied, T.omega_applied)  # fmt: skip
     mode = (st.variant == "improved") if st.online else st.controller.law_obj.kernel_mode
     args = (
-        np.asarray(arm.q0, float),
-        np.asarray(st.sc.base.start, float),
-        _chain(arm),
+        np.asarray(arm.q, float),
+        np.asarray(base.pose, float),
+        _chain(st.arm),
         (np.ascontiguousarray(ctl.zd), np.ascontiguousarray(ctl.zdd)),
         _gains(st),
         np.array((n, mode, clamp), dtype=np.int64),
-        np.asarray(arm_limits.qdot_max, float),
+        _drivers(arm_limits, base_limits),
         (np.asarray(bounds[0], float), np.asarray(bounds[1], float)),
     )
     if not st.online:
-        code, arrived = _RUN["offline"](*args, _offline_target(st), out)
+        code, arrived, atan_prev, verdicts = _RUN["offline"](*args, _offline_target(st), out)
         if code != 0:
             return False
-        ctl.base_ctl.arrived = bool(arrived)
-        _finish(st, rec, phase, arm_limits)
-        return True
-    code, k_switch, hx, hy, theta_d = _RUN["online"](*args, out)
-    if code != 0:
-        return False
-    if k_switch >= 0:
-        ctl.switched, ctl.t_switch, ctl.hold_xy = True, k_switch * ctl.dt, np.array((hx, hy))
-    ctl.theta_d_prev = theta_d
-    _finish(st, rec, phase, arm_limits)
+        ctl.base_ctl.arrived, ctl.base_ctl.atan_prev = bool(arrived), float(atan_prev)
+    else:
+        code, k_switch, hx, hy, theta_d, verdicts = _RUN["online"](*args, out)
+        if code != 0:
+            return False
+        if k_switch >= 0:
+            ctl.switched, ctl.t_switch = True, k_switch * ctl.dt
+            ctl.hold_xy = np.array((hx, hy))
+        ctl.theta_d_prev = theta_d
+    _finish(st, rec, phase, (arm, base), verdicts)
     return True
 
 
-def _finish(st, rec, phase, arm_limits) -> None:
-    """What the kernel leaves to numpy: the phase, steering and wheel speeds (the same
-    element-wise arithmetic as the recorder's), what the drivers applied (the plants'
-    own limits, row by row), the row count, the progress."""
-    from common.sim.plant import BaseLimits, applied_arm, applied_base
-
+def _finish(st, rec, phase, plants, verdicts) -> None:
+    """What the kernel leaves to numpy: the phase, steering and wheel speeds (the
+    recorder's arithmetic), the drivers' verdicts, the plants' end state, the row count,
+    the progress."""
     T, n = rec.T, st.controller.n_steps
-    T.qdot_applied[:n] = applied_arm(T.qdot[:n], arm_limits)
-    T.v_applied[:n], T.omega_applied[:n] = applied_base(
-        T.v[:n], T.omega[:n], BaseLimits.from_scenario(st.sc), st.controller.dt
-    )
     T.phase[:] = phase
     T.steer[:] = 0.0
     radius, track = st.sc.base.wheel_radius, st.sc.base.track
-    T.wheels[:, 0] = (T.v + 0.5 * T.omega * track) / radius
-    T.wheels[:, 1] = (T.v - 0.5 * T.omega * track) / radius
+    T.wheels[:n, 0] = (T.v[:n] + 0.5 * T.omega[:n] * track) / radius
+    T.wheels[:n, 1] = (T.v[:n] - 0.5 * T.omega[:n] * track) / radius
+    arm, base = plants
+    for counts, (ok, clamped, refused) in ((arm.safety.counts, verdicts[:3]),
+                                          (base.safety.counts, verdicts[3:])):  # fmt: skip
+        counts.ok += int(ok)
+        counts.clamped += int(clamped)
+        counts.refused += int(refused)
+    arm.q, arm.qdot = T.q[n].copy(), T.qdot_applied[n - 1].copy()
+    base.pose = tuple(float(x) for x in T.base[n])
+    base.v, base.w = float(T.v_applied[n - 1]), float(T.omega_applied[n - 1])
     rec.rows = n + 1
     if rec.progress is not None:
         rec.progress(n, n)

@@ -268,11 +268,14 @@ SCHEMA: dict = {
         ),
         "compiled": F(
             "bool",
-            False,
-            "true: run the in-process online scheme as one compiled kernel where it applies "
-            "(no network in the loop, kinematic plant, manipulability with the exact "
-            "gradient), ≈ 13× faster, equal to the numpy path to rounding; false: the numpy "
-            "path, bit-for-bit the distributed run's",
+            True,
+            "true: every driver (in process, coordinator, agents) runs the compiled ticks "
+            "where they apply (the online laws with manipulability and its exact gradient, "
+            "offline laws 1 and 2, the kinematic plants of a unicycle or differential-drive "
+            "base), and simulate runs the whole run as one compiled loop over them where it "
+            "can (no network in the loop): a distributed run still equals simulate bit for "
+            "bit; false: the numpy path everywhere, the readable reference (equal to the "
+            "compiled one to rounding)",
         ),
         "plant": F(
             "str",

@@ -199,6 +199,12 @@ class OfflineController:
         self.base_model = base
         self.goal = np.asarray(self.plan.base_goal, dtype=float)
         self.base_ctl = base_model(base).offline_controller(sc, self.gains, self.goal)
+        # the compiled ticks (sim.compiled, laws 1 and 2): common.compiled.fastsim.OfflineKernel
+        self.kernel = None
+        if sc.sim.compiled and self.law_obj.kernel_mode is not None:
+            from common.compiled.fastsim import OfflineKernel
+
+            self.kernel = OfflineKernel.maybe(sc, self)
 
     def set_goal(self, goal) -> None:
         """The base's goal pose ``(x m, y m, θ rad)`` (from the plan, or from the
@@ -209,6 +215,12 @@ class OfflineController:
     def arm_step(self, i: int, q: np.ndarray, ts=None):
         """The arm's law at tick ``i``: ``(full q̇, H or None)``."""
         arm, law = self.arm, self.law_obj
+        if self.kernel is not None:
+            ok, qd, H = self.kernel.arm(q, self.zd[i], self.zdd[i])
+            if ok:
+                qdot = np.zeros_like(q)
+                qdot[arm.idx] = qd
+                return qdot, H
         if ts is None and law.needs_task_state:
             ts = task_state(arm, q)
         x = LawInput(i, q, q[arm.idx], ts, self.zd[i], self.zdd[i], self.gains, self.plan,
@@ -221,6 +233,9 @@ class OfflineController:
     def base_step(self, pose) -> tuple[float, float, int, float]:
         """The base model's controller (:meth:`~common.base.model.BaseModel.offline_controller`):
         ``(v m/s, ω rad/s, phase, steering rad)``."""
+        if self.kernel is not None and self.kernel.base is not None:
+            v, w = self.kernel.base(self.base_ctl, pose)
+            return v, w, 1, 0.0
         return self.base_ctl.step(pose, self.dt)
 
     def step(self, i: int, q: np.ndarray, pose, ts=None) -> Command:
@@ -285,12 +300,12 @@ class OnlineController:
         self.t_switch: float | None = None
         self.hold_xy: np.ndarray | None = None
         self.gains = OnlineGains.from_scenario(sc)
-        # the compiled tick (sim.compiled): common.compiled.fastsim.OnlineArmKernel
+        # the compiled ticks (sim.compiled, the default): common.compiled.fastsim.OnlineKernel
         self.kernel = None
         if sc.sim.compiled:
-            from common.compiled.fastsim import OnlineArmKernel
+            from common.compiled.fastsim import OnlineKernel
 
-            self.kernel = OnlineArmKernel.maybe(sc, arm, objective, self.gains, self.dt)
+            self.kernel = OnlineKernel.maybe(sc, arm, objective, self.gains, self.dt)
 
     def arm_step(self, i: int, q: np.ndarray, ts, hold_xy=None):
         """The arm's law at tick ``i``; ``hold_xy``: the agreed meeting point once the
@@ -299,14 +314,13 @@ class OnlineController:
         H = None
         if self.kernel is not None:
             hold = hold_xy if self.improved else None
-            ok, qd, H, px, py, th, vx, vy, tdot, nrm, r = self.kernel(
+            ok, qd, H, px, py, th, vx, vy, tdot, nrm, r = self.kernel.arm(
                 q, self.zd[i], self.zdd[i], hold
             )
             if ok:
                 qdot = np.zeros_like(q)
                 qdot[self.arm.idx] = qd
-                info = EndEffectorInfo(px, py, th, vx, vy, tdot, nrm, r >= p.r_min)
-                return qdot, (None if hold is not None else H), info
+                return qdot, H, EndEffectorInfo(px, py, th, vx, vy, tdot, nrm, r >= p.r_min)
         if self.improved and hold_xy is not None:
             qd = law_task_space(
                 ts, hold_xy, self.zd[i], self.zdd[i], p.phi_d, p.task_K, p.task_damping
@@ -332,6 +346,14 @@ class OnlineController:
     def base_step(self, i: int, pose, ee: EndEffectorInfo) -> tuple[float, float, int]:
         """The base's controller from what it knows of the end effector: ``(v, ω, phase)``."""
         p = self.gains
+        if self.kernel is not None:
+            v, w, self.theta_d_prev, switched = self.kernel.base(
+                pose, ee, self.theta_d_prev, self.switched, self.improved
+            )
+            if switched and not self.switched:
+                self.switched, self.t_switch = True, i * self.dt
+                self.hold_xy = np.array((ee.px, ee.py))
+            return v, w, 2 if self.switched else 1
         td = unwrap_near(ee.theta, self.theta_d_prev)
         if ee.commanded:
             theta_d = td

@@ -39,6 +39,15 @@ class _Verdicts:
     def to_dict(self) -> dict:
         return dict(self.__dict__)
 
+    def count(self, verdict: int) -> None:
+        """Count a compiled driver's verdict (0 ok, 1 clamped, 2 refused)."""
+        if verdict == 0:
+            self.ok += 1
+        elif verdict == 1:
+            self.clamped += 1
+        else:
+            self.refused += 1
+
 
 @dataclass
 class ArmLimits:
@@ -163,9 +172,11 @@ def arm_plant_step(q: np.ndarray, qdot: np.ndarray, dt: float, limits=None) -> n
 
 class SimulatedArm:
     """Joint integration ``q += q̇ dt`` (clamped to ``limits`` when given), within the
-    driver's ``safety`` limits (:class:`ArmLimits`) when given."""
+    driver's ``safety`` limits (:class:`ArmLimits`) when given. With ``ticks`` (the
+    compiled ``(arm_driver, arm_integrate, …)`` of :func:`common.compiled.fastsim.plant_ticks`)
+    the driver and the integration are those every compiled run uses."""
 
-    def __init__(self, q0, limits=None, safety: ArmLimits | None = None):
+    def __init__(self, q0, limits=None, safety: ArmLimits | None = None, ticks=None):
         self.q = np.array(q0, dtype=float)
         self.nq = self.q.size
         self.qdot = np.zeros(self.nq)
@@ -173,12 +184,24 @@ class SimulatedArm:
         if safety is not None and safety.q_bounds is not None and limits is None:
             limits = safety.q_bounds
         self.limits = limits
+        self.ticks = ticks if safety is not None else None
+        if self.ticks is not None:
+            lo, hi = limits if limits is not None else (self.q, self.q)
+            self._bounds = (np.asarray(lo, float), np.asarray(hi, float), limits is not None)
 
     def command(self, qdot) -> None:
         qdot = np.asarray(qdot, dtype=float)
+        if self.ticks is not None:
+            self.qdot, verdict = self.ticks[0](qdot, self.safety.qdot_max,
+                                               self.safety.refuse_factor)  # fmt: skip
+            self.safety.counts.count(verdict)
+            return
         self.qdot = qdot if self.safety is None else self.safety.check(qdot)
 
     def advance(self, dt: float) -> None:
+        if self.ticks is not None:
+            self.q = self.ticks[1](self.q, self.qdot, dt, *self._bounds)
+            return
         self.q = arm_plant_step(self.q, self.qdot, dt, self.limits)
 
     def read(self) -> np.ndarray:
@@ -198,21 +221,32 @@ class SimulatedBase:
     """
 
     def __init__(self, start, safety: BaseLimits | None = None, dt: float = 0.01,
-                 model: str = "unicycle", sc=None):  # fmt: skip
+                 model: str = "unicycle", sc=None, ticks=None):  # fmt: skip
         from common.base import base_model
 
         self.pose = tuple(float(x) for x in start)
         self.v = self.w = self.steer = 0.0
         self.safety, self.dt = safety, dt
         self.model, self.sc = base_model(model), sc
+        # the compiled driver and unicycle (a model with the unicycle's kinematics only)
+        self.ticks = ticks if safety is not None and self.model.compiled else None
+        if self.ticks is not None:
+            s = safety
+            self._limits = np.array((s.v_max, s.omega_max, s.accel_max, s.refuse_factor))
 
     def command(self, v: float, w: float, steer: float = 0.0) -> None:
         v, w = float(v), float(w)
-        if self.safety is not None:
+        if self.ticks is not None:
+            v, w, verdict = self.ticks[2](v, w, self.v, self._limits, self.dt)
+            self.safety.counts.count(verdict)
+        elif self.safety is not None:
             v, w = self.safety.check(v, w, self.v, self.dt)
         self.v, self.w, self.steer = v, w, float(steer)
 
     def advance(self, dt: float) -> None:
+        if self.ticks is not None:
+            self.pose = self.ticks[3](*self.pose, self.v, self.w, dt)
+            return
         self.pose = self.model.step(self.sc, self.pose, self.v, self.w, self.steer, dt)
 
     def read(self) -> tuple[float, float, float]:

@@ -79,6 +79,20 @@ class Trajectory:
         return len(self.t)
 
 
+class _TaskStateOnDemand:
+    """The :class:`~common.arm.task.TaskState` at ``q``, computed when first read."""
+
+    __slots__ = ("_arm", "_q", "_ts")
+
+    def __init__(self, arm, q):
+        self._arm, self._q, self._ts = arm, q, None
+
+    def __getattr__(self, name):
+        if self._ts is None:
+            self._ts = task_state(self._arm, self._q)
+        return getattr(self._ts, name)
+
+
 class Recorder:
     """Fills a :class:`Trajectory` tick by tick: the states, then the commands."""
 
@@ -92,17 +106,27 @@ class Recorder:
         self.z_f, self.phi_d = st.sc.task.z_f, st.sc.task.phi_d
         self.radius, self.track = st.sc.base.wheel_radius, st.sc.base.track
         self.rows = 0
+        self.kernel = getattr(st.controller, "kernel", None)
 
     def state(self, i: int, q: np.ndarray, pose):
-        """Record both robots' states at tick ``i``; returns the task state at ``q``."""
+        """Record both robots' states at tick ``i``; returns the task state at ``q``
+        (computed when first read where the compiled ticks run: they need none)."""
         st, T = self.st, self.T
-        ts = task_state(st.arm, q)
-        T.q[i], T.p_e[i], T.a_e[i] = q, ts.p, ts.ae
+        zd = st.controller.zd[i] if i < self.n else self.z_f
+        if self.kernel is not None:  # the compiled ticks' own kinematics
+            p, ae, phi, H = self.kernel.state(q)
+            ts = _TaskStateOnDemand(st.arm, q)
+            T.q[i], T.p_e[i], T.a_e[i] = q, p, ae
+            T.z_error[i] = zd - p[2]
+        else:
+            ts = task_state(st.arm, q)
+            T.q[i], T.p_e[i], T.a_e[i] = q, ts.p, ts.ae
+            T.z_error[i] = zd - ts.z
+            phi = ts.phi
         T.base[i] = pose
-        T.z_error[i] = (st.controller.zd[i] if i < self.n else self.z_f) - ts.z
-        T.phi_error[i] = self.phi_d - ts.phi
+        T.phi_error[i] = self.phi_d - phi
         if i == self.n:
-            T.H[i] = st.objective.value(st.arm, ts)
+            T.H[i] = H if self.kernel is not None else st.objective.value(st.arm, ts)
             T.phase[i] = T.phase[i - 1] if i > 0 else 1
         self.rows = i + 1
         if self.listener is not None:

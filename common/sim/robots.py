@@ -21,7 +21,7 @@ def make_arm_plant(sc, arm, limits=None):
         from common.sim.physics import MujocoArm
 
         return MujocoArm(sc, safety)
-    return SimulatedArm(arm.q0, limits, safety)
+    return SimulatedArm(arm.q0, limits, safety, _ticks(sc))
 
 
 def make_base_plant(sc, model: str | None = None):
@@ -44,7 +44,17 @@ def make_base_plant(sc, model: str | None = None):
         from common.sim.physics import MujocoBase
 
         return MujocoBase(sc, safety, sc.sim.dt)
-    return SimulatedBase(sc.base.start, safety, sc.sim.dt, model, sc)
+    return SimulatedBase(sc.base.start, safety, sc.sim.dt, model, sc, _ticks(sc))
+
+
+def _ticks(sc):
+    """The compiled drivers and integration of the kinematic plants (``sim.compiled``),
+    or None."""
+    if not sc.sim.compiled:
+        return None
+    from common.compiled.fastsim import plant_ticks
+
+    return plant_ticks()
 
 
 def measured(plant) -> dict:

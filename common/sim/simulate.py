@@ -124,10 +124,11 @@ def _ticks(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant):
 
 def _plain(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> None:
     ctl = st.controller
-    if rec.listener is None and isinstance(arm, SimulatedArm):
+    compiled_plants = getattr(arm, "ticks", None) is not None and getattr(base, "ticks", None)
+    if rec.listener is None and isinstance(arm, SimulatedArm) and compiled_plants:
         from common.compiled import fastsim
 
-        if fastsim.applies(st) is None and fastsim.run(st, rec, arm.safety):
+        if fastsim.applies(st) is None and fastsim.run(st, rec, arm, base):
             return  # the compiled kernel ran every tick
     for i, _, q, pose, ts in _ticks(st, rec, arm, base):
         cmd = ctl.step(i, q, pose, ts)

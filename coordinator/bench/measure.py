@@ -103,8 +103,8 @@ def _compiled_rows(out: dict, fk: float, repeat: int) -> float:
         ("thesis-online thesis", "online", "thesis"),
         ("thesis-online improved", "online", "improved"),
     ):
-        sc = load_scenario(f"thesis-{scheme}", overrides=["sim.compiled=true"])
-        ref = load_scenario(f"thesis-{scheme}")
+        sc = load_scenario(f"thesis-{scheme}")  # the default: compiled
+        ref = load_scenario(f"thesis-{scheme}", overrides=["sim.compiled=false"])
         t, res = _best(lambda sc=sc, s=scheme, v=variant: simulate(sc, s, variant=v), repeat)
         numpy_t, _ = _best(lambda r=ref, s=scheme, v=variant: simulate(r, s, variant=v), repeat)
         compiled_runs[f"{name}, compiled"] = {
@@ -136,15 +136,15 @@ def bench_simulate(repeat: int = 3) -> dict:
         "runs": {},
     }
     for name, scheme in (("thesis-offline", "offline"), ("thesis-online", "online")):
-        sc = load_scenario(name)
+        sc = load_scenario(name, overrides=["sim.compiled=false"])
         simulate(sc, scheme)  # warm-up
         t, res = _best(lambda sc=sc, scheme=scheme: simulate(sc, scheme), repeat)
-        out["runs"][name] = _row(scheme, res, t, fk)
+        out["runs"][f"{name}, numpy path"] = _row(scheme, res, t, fk)
     out["compiled_load_s"] = _compiled_rows(out, fk, repeat)
     physics = load_scenario("thesis-online", overrides=['sim.plant="mujoco"'])
     simulate(physics, "online")  # warm-up
     t, res = _best(lambda: simulate(physics, "online"), repeat)
-    kin = out["runs"]["thesis-online"]
+    kin = out["runs"]["thesis-online, numpy path"]  # the physics plant runs numpy
     out["runs"]["thesis-online, mujoco plant"] = {
         **_row("online", res, t, fk),
         "wall_ratio_to_kinematic": t / kin["wall_s"],
