@@ -173,7 +173,10 @@ def _capture_and_replay(session_, keys_, stop, log):
     captured = []
     sub = session_.declare_subscriber(f"rendezvous/{keys_.pair}/**",
                                       lambda s: captured.append((str(s.key_expr), s.payload.to_bytes())))  # fmt: skip
-    time.sleep(0.3)
+    # from the run's first command on (not a fixed time: the agents' start-up varies)
+    command = keys_.command("arm")
+    while not stop.is_set() and not any(k == command for k, _ in list(captured)):
+        time.sleep(0.005)
     sent = 0
     while not stop.is_set() and sent < 30000:
         for key, payload in list(captured[-50:]):
