@@ -1,5 +1,6 @@
 """Estimators against synthetic moving targets with known delay (seeded)."""
 
+import bisect
 import math
 
 import numpy as np
@@ -8,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common.base.kinematics import unicycle_step
+from common.compiled import fastplan
 from common.control.estimation import ConstantVelocityKF, HoldLast, IntegratorKF, UnicycleEKF
 
 DT = 0.01
@@ -101,7 +103,7 @@ def test_heading_wraps_in_the_ekf():
 @given(
     events=st.lists(
         st.tuples(st.sampled_from(["tick", "update", "late"]), st.floats(-1, 1), st.floats(-1, 1)),
-        min_size=5, max_size=60,
+        min_size=5, max_size=200,
     ),
     delay=st.integers(0, 25),
 )  # fmt: skip
@@ -109,21 +111,51 @@ def test_a_prediction_carried_on_from_the_last_tick_equals_one_integrated_afresh
     """The estimators keep their prediction of the posterior and go on from it tick by
     tick: bit for bit the prediction integrated over the whole delay each time."""
     dt = 0.01
-    kf, ekf = IntegratorKF(2, dt), UnicycleEKF(dt)
+    pairs = [(IntegratorKF(2, dt), UnicycleEKF(dt))]
+    if fastplan.available():  # and the compiled predictions (the compiled default's)
+        pairs.append((IntegratorKF(2, dt, compiled=True), UnicycleEKF(dt, compiled=True)))
+        assert pairs[1][0].predict is not None and pairs[1][1].predict is not None
     history: list = []
     for k, (what, a, b) in enumerate(events):
         t = k * dt
-        kf.control(t, (a, b))
-        ekf.control(t, (a, b))
         history.append((t, np.array([a, b, a * b])))
-        if what == "update" and k >= delay:  # a measurement of `delay` ticks ago
-            t_m, z = history[k - delay]
-            kf.update(z[:2], t_m)
-            ekf.update(z, t_m)
-        if kf.t_post is not None:
-            got = kf.estimate(t)
-            want = kf._predict_to(kf.kf.x, kf.kf.P, kf.t_post, t)[0]
-            assert np.array_equal(got, want)
-            got = ekf.estimate(t)
-            want = ekf._predict_to(ekf.kf.x, ekf.kf.P, ekf.t_post, t)[0]
-            assert np.array_equal(got, want)
+        for kf, ekf in pairs:
+            kf.control(t, (a, b))
+            ekf.control(t, (a, b))
+            if what == "update" and k >= delay:  # a measurement of `delay` ticks ago
+                t_m, z = history[k - delay]
+                kf.update(z[:2], t_m)
+                ekf.update(z, t_m)
+            if kf.t_post is not None:
+                got = kf.estimate(t)
+                want = kf._predict_to(kf.kf.x, kf.kf.P, kf.t_post, t)[0]
+                assert np.array_equal(got, want)
+                got = ekf.estimate(t)
+                want = ekf._predict_to(ekf.kf.x, ekf.kf.P, ekf.t_post, t)[0]
+                assert np.array_equal(got, want)
+
+
+def test_the_controls_kept_in_arrays_read_as_the_list_they_replace():
+    """Appended in time order, forgotten from the front, compacted and grown in place:
+    every read equals the plain list's."""
+    from common.control.estimation import _Controls
+
+    rng = np.random.default_rng(3)
+    c, ts, us = _Controls(2), [], []
+    for k in range(1000):
+        t, u = k * 0.01, rng.normal(size=2)
+        c.add(t, u)
+        ts.append(t)
+        us.append(u)
+        if rng.random() < 0.3:  # forget what is older than a few ticks ago
+            cut = t - 0.01 * rng.integers(0, 40)
+            c.forget_before(cut)
+            i = bisect.bisect_right(ts, cut + 1e-12) - 1
+            if i > 0:
+                del ts[:i], us[:i]
+        assert c.t.tolist() == ts and np.array_equal(c.u, np.array(us))
+        probe = t - 0.01 * rng.integers(0, 50)
+        i = bisect.bisect_right(ts, probe + 1e-12) - 1
+        assert np.array_equal(c.at(probe), us[i] if i >= 0 else np.zeros(2))
+    with pytest.raises(ValueError, match="time order"):
+        c.add(0.0, (0.0, 0.0))

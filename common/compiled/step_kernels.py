@@ -373,3 +373,35 @@ def online_run(q0, pose0, chain, zref, g, flags, drivers, bounds, out):
         pose[0], pose[1], pose[2] = unicycle_integrate(pose[0], pose[1], pose[2], va, wa, dt)
         v_prev = va
     return 0, k_switch, hold_x, hold_y, theta_d, verdicts
+
+
+@_njit
+def _control_at(ct, t):
+    """The index of the control in force at ``t`` (−1: none yet), as
+    ``common.control.estimation._Controls.at``."""
+    return np.searchsorted(ct, t + 1e-12, side="right") - 1
+
+
+@_njit
+def predict_integrator(x, t0, k0, k1, dt, ct, cu):
+    """The integrator's state ``x`` (at step ``k0`` after ``t0``) predicted to step
+    ``k1`` under the controls ``cu`` starting at times ``ct``: ``x + u dt`` a step at a
+    time (the estimators' prediction through the delay,
+    :class:`common.control.estimation.IntegratorKF`)."""
+    zero = np.zeros(x.size)
+    for k in range(k0, k1):
+        i = _control_at(ct, t0 + k * dt)
+        x = x + (cu[i] if i >= 0 else zero) * dt
+    return x
+
+
+@_njit
+def predict_unicycle(x, t0, k0, k1, dt, ct, cu):
+    """The unicycle's pose predicted as :func:`predict_integrator`, under ``(v, ω)``
+    controls (:class:`common.control.estimation.UnicycleEKF`)."""
+    x = x.copy()
+    for k in range(k0, k1):
+        i = _control_at(ct, t0 + k * dt)
+        v, w = (cu[i, 0], cu[i, 1]) if i >= 0 else (0.0, 0.0)
+        x[0], x[1], x[2] = unicycle_integrate(x[0], x[1], x[2], v, w, dt)
+    return x

@@ -308,8 +308,9 @@ class OnlineController:
             self.kernel = OnlineKernel.maybe(sc, arm, objective, self.gains, self.dt)
 
     def arm_step(self, i: int, q: np.ndarray, ts, hold_xy=None):
-        """The arm's law at tick ``i``; ``hold_xy``: the agreed meeting point once the
-        base switched (improved variant). Returns ``(full q̇, H or None, info)``."""
+        """The arm's law at tick ``i`` (``ts``: the task state at ``q``, or None to compute
+        it where needed); ``hold_xy``: the agreed meeting point once the base switched
+        (improved variant). Returns ``(full q̇, H or None, info)``."""
         p = self.gains
         H = None
         if self.kernel is not None:
@@ -321,6 +322,8 @@ class OnlineController:
                 qdot = np.zeros_like(q)
                 qdot[self.arm.idx] = qd
                 return qdot, H, EndEffectorInfo(px, py, th, vx, vy, tdot, nrm, r >= p.r_min)
+        if ts is None:
+            ts = task_state(self.arm, q)
         if self.improved and hold_xy is not None:
             qd = law_task_space(
                 ts, hold_xy, self.zd[i], self.zdd[i], p.phi_d, p.task_K, p.task_damping
@@ -380,9 +383,8 @@ class OnlineController:
         return _clip(v, p.v_max), _clip(w, p.omega_max), 2 if self.switched else 1
 
     def step(self, i: int, q: np.ndarray, pose, ts=None) -> Command:
-        """Both commands at tick ``i`` (``ts``: the task state at ``q``, if known)."""
-        if ts is None:
-            ts = task_state(self.arm, q)
+        """Both commands at tick ``i`` (``ts``: the task state at ``q``, if known; the
+        compiled ticks need none)."""
         qdot, H, ee = self.arm_step(i, q, ts, self.hold_xy if self.switched else None)
         v, w, phase = self.base_step(i, pose, ee)
         return Command(qdot, v, w, phase, H=H)

@@ -40,18 +40,37 @@ __all__ = [
 
 
 class _Controls:
-    """Piecewise-constant controls ``u(t)`` from their start times."""
+    """Piecewise-constant controls ``u(t)`` from their start times, in arrays (the
+    compiled predictions read them as they are)."""
 
     def __init__(self, dim: int):
-        self.t: list[float] = []
-        self.u: list[np.ndarray] = []
+        self._t = np.empty(64)
+        self._u = np.empty((64, dim))
+        self.start = self.n = 0
         self.zero = np.zeros(dim)
 
+    @property
+    def t(self) -> np.ndarray:
+        return self._t[self.start : self.n]
+
+    @property
+    def u(self) -> np.ndarray:
+        return self._u[self.start : self.n]
+
     def add(self, t: float, u) -> None:
-        if self.t and t < self.t[-1]:
+        if self.n > self.start and t < self._t[self.n - 1]:
             raise ValueError("controls must be added in time order")
-        self.t.append(float(t))
-        self.u.append(np.asarray(u, dtype=float))
+        if self.n == len(self._t):  # full: drop what is forgotten, or grow
+            live = self.n - self.start
+            if live * 2 > len(self._t):
+                self._t = np.concatenate((self._t, np.empty(len(self._t))))
+                self._u = np.concatenate((self._u, np.empty_like(self._u)))
+            live_t, live_u = self.t.copy(), self.u.copy()
+            self._t[:live], self._u[:live] = live_t, live_u
+            self.start, self.n = 0, live
+        self._t[self.n] = t
+        self._u[self.n] = u
+        self.n += 1
 
     def at(self, t: float) -> np.ndarray:
         i = bisect.bisect_right(self.t, t + 1e-12) - 1
@@ -60,7 +79,22 @@ class _Controls:
     def forget_before(self, t: float) -> None:
         i = bisect.bisect_right(self.t, t + 1e-12) - 1
         if i > 0:
-            del self.t[:i], self.u[:i]
+            self.start += i
+
+
+def _compiled(name: str):
+    """The compiled prediction ``name`` of :mod:`common.compiled.step_kernels` (None
+    without numba)."""
+    from common.compiled import fastplan
+
+    if not fastplan.available():
+        return None
+    from common.compiled import fastsim
+
+    fastsim.load()
+    from common.compiled import step_kernels
+
+    return getattr(step_kernels, name)
 
 
 class _Estimator:
@@ -119,6 +153,8 @@ class _Kalman(_Estimator):
     # goes on from it instead of integrating the whole delay again — the same steps in the
     # same order, so the same bits
     _ahead: tuple | None = None
+    # the compiled prediction (common.compiled.step_kernels.predict_*), or None
+    predict = None
 
     def _correct(self, z: np.ndarray, t: float) -> None:
         raise NotImplementedError
@@ -141,7 +177,10 @@ class _Kalman(_Estimator):
         if a is None or a[0] != self.t_post or a[1] > steps:
             a = (self.t_post, 0, self.kf.x)
         x = a[2]
-        for k in range(a[1], steps):
+        if self.predict is not None and steps > a[1]:  # the compiled loop: the same bits
+            x = self.predict(x, self.t_post, a[1], steps, self.dt, self.controls.t,
+                             self.controls.u)  # fmt: skip
+        for k in range(a[1], steps if self.predict is None else 0):
             x = self._step(x, self.controls.at(self.t_post + k * self.dt))
         self._ahead = (self.t_post, steps, x)
         return np.array(x, dtype=float)  # the caller's own: the cache stays as computed
@@ -171,8 +210,10 @@ class IntegratorKF(_Kalman):
         r_var: measurement noise (rad²; the states are exact, so small).
     """
 
-    def __init__(self, n: int, dt: float, q_var: float = 1e-6, r_var: float = 1e-10):
+    def __init__(self, n: int, dt: float, q_var: float = 1e-6, r_var: float = 1e-10,
+                 compiled: bool = False):  # fmt: skip
         super().__init__(dt)
+        self.predict = _compiled("predict_integrator") if compiled else None
         from filterpy.kalman import KalmanFilter  # on first use: it imports scipy.stats
 
         kf = KalmanFilter(dim_x=n, dim_z=n, dim_u=n)
@@ -209,8 +250,10 @@ class UnicycleEKF(_Kalman):
         r_var: measurement noise (m² and rad²).
     """
 
-    def __init__(self, dt: float, q_var: float = 1e-6, r_var: float = 1e-10):
+    def __init__(self, dt: float, q_var: float = 1e-6, r_var: float = 1e-10,
+                 compiled: bool = False):  # fmt: skip
         super().__init__(dt)
+        self.predict = _compiled("predict_unicycle") if compiled else None
         from filterpy.kalman import ExtendedKalmanFilter
 
         ekf = ExtendedKalmanFilter(dim_x=3, dim_z=3, dim_u=2)

@@ -149,11 +149,14 @@ class CentralUnit:
         dt = ctl.dt
         kf = cfg.estimator == "kf"
         self.ctl = ctl
+        fast = getattr(ctl, "kernel", None) is not None  # the compiled ticks: predictions too
         self.arm = StateView(
-            make_link(cfg, "arm_state"), IntegratorKF(nq, dt, cfg.kf_q_arm) if kf else HoldLast(dt)
+            make_link(cfg, "arm_state"),
+            IntegratorKF(nq, dt, cfg.kf_q_arm, compiled=fast) if kf else HoldLast(dt),
         )
         self.base = StateView(
-            make_link(cfg, "base_state"), UnicycleEKF(dt, cfg.kf_q_base) if kf else HoldLast(dt)
+            make_link(cfg, "base_state"),
+            UnicycleEKF(dt, cfg.kf_q_base, compiled=fast) if kf else HoldLast(dt),
         )
         self.zero_q = np.zeros(nq)
         self.blind = 0

@@ -115,6 +115,7 @@ class Recorder:
         zd = st.controller.zd[i] if i < self.n else self.z_f
         if self.kernel is not None:  # the compiled ticks' own kinematics
             p, ae, phi, H = self.kernel.state(q)
+            self._H = H  # the objective at q, for a command that does not carry it
             ts = _TaskStateOnDemand(st.arm, q)
             T.q[i], T.p_e[i], T.a_e[i] = q, p, ae
             T.z_error[i] = zd - p[2]
@@ -141,7 +142,10 @@ class Recorder:
     def command(self, i: int, cmd: Command, ts) -> None:
         """Record the commands computed (or applied) at tick ``i``."""
         T, st = self.T, self.st
-        T.H[i] = cmd.H if cmd.H is not None else st.objective.value(st.arm, ts)
+        if cmd.H is not None:
+            T.H[i] = cmd.H
+        else:  # H at the true q (a command over a network carries none)
+            T.H[i] = self._H if self.kernel is not None else st.objective.value(st.arm, ts)
         T.qdot[i], T.v[i], T.omega[i], T.phase[i] = cmd.qdot, cmd.v, cmd.w, cmd.phase
         T.steer[i] = cmd.steer
         T.wheels[i] = diff_drive_wheels(cmd.v, cmd.w, self.radius, self.track)
