@@ -84,6 +84,13 @@ def agent_parser(role: str) -> argparse.ArgumentParser:
         default=30.0,
         help="seconds to keep trying to reach the --connect endpoint (default 30)",
     )
+    p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="wall clock: the control thread at SCHED_FIFO priority where the OS allows "
+        "(root or CAP_SYS_NICE; said otherwise), the set-up's objects frozen out of the "
+        "garbage collector",
+    )
     p.add_argument("--quiet", action="store_true", help="do not log the end-of-run line")
     p.add_argument(
         "--exit-with-coordinator",
@@ -138,6 +145,7 @@ def main(role: str, make_adapter, argv=None) -> int:
             watchdog=args.watchdog,
             retransmit=args.retransmit,
             exit_with_coordinator=args.exit_with_coordinator,
+            realtime=args.realtime,
             description=_description(role, sc, args),
         )
         # an agent that only connects is a client of what it connects to (the coordinator

@@ -60,6 +60,7 @@ class AgentOptions:
     watchdog: float = 0.5
     retransmit: float = 0.05
     exit_with_coordinator: bool = False
+    realtime: bool = False  # wall clock: the control thread at SCHED_FIFO
     description: dict = field(default_factory=dict)
 
 
@@ -110,6 +111,7 @@ class Agent:
         self.inbox: queue.Queue = queue.Queue(maxsize=INBOX_SIZE)
         self.stop_event = threading.Event()
         self.exit_reason = ""
+        self._realtime = False
         self.exit_code = 0
         # the session claim: the epoch joined, its challenges, the sessions left
         self.gate = SessionGate(opts.pair, opts.role, opts.description)
@@ -353,6 +355,11 @@ class Agent:
     def _wall(self) -> None:
         dt = self.o.dt
         k = 0
+        if self.o.realtime and not self._realtime:  # once: the thread keeps it
+            from common.core.realtime import make_realtime
+
+            self._realtime = True
+            self.log(f"realtime: {make_realtime()}")
         batch: list = []  # every command since the last tick, handed to the policy
         t0 = time.monotonic()
         self._send_state(k)

@@ -3,6 +3,7 @@ with its own ports and a timeout."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -537,3 +538,55 @@ def test_a_frozen_agent_stops_the_other_robot_under_the_wall_clock(tmp_path, fre
         assert step.max() < 0.03, step.max()  # a tick moves it ≤ 1 cm (before: 0.15-0.22 m)
     else:
         assert coord.returncode == 1 and "base agent disappeared" in s["failure"]["reason"]
+
+
+def test_make_realtime_says_when_the_os_refuses(monkeypatch):
+    from common.core import realtime
+
+    def refuse(*_):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(realtime.os, "sched_setscheduler", refuse)
+    said = realtime.make_realtime()
+    assert said.startswith("normal priority") and "Operation not permitted" in said
+    assert "CAP_SYS_NICE" in said
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="SCHED_FIFO needs root or CAP_SYS_NICE here")
+def test_realtime_puts_every_wall_clock_control_thread_at_sched_fifo(tmp_path):
+    """``run --realtime --clock wall``: the coordinator's control thread and each
+    spawned agent's (their main threads) run under SCHED_FIFO while the run goes on;
+    the transport's threads are left as they were."""
+    pair = f"rt{os.getpid()}"
+    coord = subprocess.Popen(
+        rv("run", "online", "--variant", "improved", "--clock", "wall", "--realtime",
+           "--pair", pair, "--out", str(tmp_path), "--no-plots", "--set", "sim.duration=60"),
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    lines = StderrLines(coord)
+    try:
+        assert lines.wait_for("realtime: SCHED_FIFO", timeout=120), lines.text()
+
+        def policies():
+            agents = pids_with(f"agents.arm --pair {pair}") + pids_with(
+                f"agents.base --pair {pair}"
+            )
+            got = {}
+            for pid in [coord.pid, *agents]:
+                with contextlib.suppress(OSError):  # gone meanwhile
+                    got[pid] = os.sched_getscheduler(pid)  # the main thread's
+            return got
+
+        def all_fifo():
+            got = policies()
+            return len(got) == 3 and set(got.values()) == {os.SCHED_FIFO}
+
+        assert wait_until(all_fifo, timeout=60), policies()
+        others = [int(t.name) for t in Path(f"/proc/{coord.pid}/task").iterdir()]
+        normal = [t for t in others if t != coord.pid and os.sched_getscheduler(t) != os.SCHED_FIFO]
+        assert normal, "the transport's threads keep their normal priority"
+    finally:
+        coord.kill()
+        coord.wait(timeout=60)
+        for pid in pids_with(f"--pair {pair}"):
+            os.kill(pid, signal.SIGKILL)

@@ -81,6 +81,13 @@ def register(sub) -> None:
         "--retransmit", type=float, default=0.05, help="lockstep re-send interval (s, default 0.05)"
     )
     p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="wall clock: run the coordinator's and the spawned agents' control threads at "
+        "SCHED_FIFO priority where the OS allows (root or CAP_SYS_NICE; said otherwise) and "
+        "freeze the set-up's objects out of the garbage collector — for 1 kHz loops",
+    )
+    p.add_argument(
         "-v",
         "--verbose",
         action="store_true",
@@ -166,6 +173,7 @@ def run_options(args, progress=None, sc=None):
         insecure=args.insecure,
         unsigned=args.unsigned,
         verbose=args.verbose,
+        realtime=args.realtime,
     )
 
 

@@ -424,6 +424,10 @@ class Coordinator:
         failed = self._wait_first_states(rec)
         if failed is not None:
             return failed
+        if self.o.realtime:
+            from common.core.realtime import make_realtime
+
+            self.log(f"realtime: {make_realtime()}")
         t0 = time.monotonic()
         zero = Command(np.zeros(self.nq), 0.0, 0.0)
         for i in range(n + 1):

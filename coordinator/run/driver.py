@@ -48,6 +48,7 @@ class RunOptions:
     material: dict | None = None  # role -> in-memory key material (the spawned default)
     describe: object = None  # role -> the run's description for the session claim
     verbose: bool = False  # say on stderr when the agents joined and the run starts
+    realtime: bool = False  # wall clock: the control threads at SCHED_FIFO (common.core.realtime)
 
 
 # ------------------------------------------------------------------ processes
@@ -61,6 +62,8 @@ def spawn_agent(role: str, opts: RunOptions, endpoint: str | None, base_model: s
     """Start agent ``role``; with in-memory key material, hand it its part on its stdin
     (a pipe: the material is on no disk and in no argument or environment)."""
     cmd = [sys.executable, "-m", f"agents.{role}", "--pair", opts.pair, "--clock", opts.clock]
+    if opts.realtime:
+        cmd += ["--realtime"]
     if opts.keys is not None:
         cmd += ["--keys", str(opts.keys)]
     if opts.material is not None:

@@ -1,0 +1,42 @@
+"""The wall clock's control threads at a real-time priority, where the OS allows it
+(``--realtime`` of ``rendezvous run`` and ``rendezvous agent``).
+
+At 1 kHz on a machine whose cores the three processes and their transport threads
+share, a tick's deadline is missed not by the work of the tick but by the thread not
+being scheduled in time (a woken thread waits behind others for its core) and by the
+garbage collector's full passes over everything the set-up imported. Here the calling
+thread — only it: the transport's threads keep their normal priority — is put under
+``SCHED_FIFO`` (Linux: root, or ``CAP_SYS_NICE``, or a ``rtprio`` limit), and the objects
+alive after the set-up are frozen out of the collector's passes (``gc.freeze``). (A
+shorter GIL switch interval was tried: at 0.1 ms the GIL's hand-offs between the control
+thread and the transport's callbacks cost more than they save — 1.1 % missed, p99 1.2 ms.)
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+
+__all__ = ["DEFAULT_PRIORITY", "make_realtime"]
+
+DEFAULT_PRIORITY = 10
+"""SCHED_FIFO priority (1–99): above every normal thread, below the kernel's own."""
+
+
+def make_realtime(priority: int = DEFAULT_PRIORITY) -> str:
+    """Put the calling thread at real-time ``priority`` and freeze the set-up's objects
+    out of the collector; returns what was applied, for the log (a refusal by the OS is
+    said, not raised: the run goes on at normal priority)."""
+    gc.collect()
+    gc.freeze()
+    if not hasattr(os, "sched_setscheduler"):
+        return "normal priority (no SCHED_FIFO on this OS); garbage collector frozen"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        return (
+            f"normal priority (SCHED_FIFO refused: {why}; run as root, or grant "
+            "CAP_SYS_NICE or an rtprio limit); garbage collector frozen"
+        )
+    return f"SCHED_FIFO priority {priority} for the control thread; garbage collector frozen"
