@@ -319,10 +319,12 @@ def _pingpong() -> dict:
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def bench_run(wall_seconds: float = 3.0) -> dict:
+def bench_run(wall_seconds: float = 3.0, wall_hz: float | None = None,
+              realtime: bool = False) -> dict:  # fmt: skip
     """The three-process loop: lockstep ticks/s and round trips of the 30 s online
     scenario, the in-process simulation's rate as the baseline, and a short wall-clock
-    run at 1/dt for tick jitter."""
+    run at ``wall_hz`` (default 1/dt) for tick jitter, ``realtime`` as ``run
+    --realtime``."""
     from common.config.scenario import load_scenario
     from common.control.setup import setup
     from common.sim.simulate import simulate
@@ -336,11 +338,15 @@ def bench_run(wall_seconds: float = 3.0) -> dict:
     T_lock, lock = run_distributed(setup(sc, "online"), opts)
     d = lock.distributed
     tr = lock.transport["coordinator"]
-    wall_sc = load_scenario("thesis-online", overrides=[f"sim.duration={wall_seconds}"])
+    wall_set = [f"sim.duration={wall_seconds}"]
+    if wall_hz is not None:
+        wall_set.append(f"sim.dt={1.0 / wall_hz!r}")
+    wall_sc = load_scenario("thesis-online", overrides=wall_set)
     wopts = RunOptions(
         clock="wall",
         pair="benchwall",
-        agent_args=["--scenario", "thesis-online", "--set", f"sim.duration={wall_seconds}"],
+        agent_args=["--scenario", "thesis-online", *(a for o in wall_set for a in ("--set", o))],
+        realtime=realtime,
     )
     _, wall = run_distributed(setup(wall_sc, "online"), wopts)
     wt = wall.transport
@@ -371,7 +377,8 @@ def bench_run(wall_seconds: float = 3.0) -> dict:
         },
         "wall": {
             "seconds": wall_seconds,
-            "hz": 1.0 / sc.sim.dt,
+            "hz": 1.0 / wall_sc.sim.dt,
+            "realtime": realtime,
             "coordinator_jitter_s": wt["coordinator"].get("tick_jitter_s"),
             "coordinator_missed": wt["coordinator"].get("missed_deadlines"),
             "arm_jitter_s": (wt["agents"].get("arm") or {}).get("tick_jitter_s"),
@@ -383,6 +390,9 @@ def bench_run(wall_seconds: float = 3.0) -> dict:
             "lockstep_ticks_per_s": 1000,
             "online_30s_run_s": 3.0,
             "wall_jitter_p99_s": 1e-3,
+            # at 1 kHz (the KUKA FRI's rate), every process
+            "khz_missed_fraction": 1e-3,
+            "khz_jitter_p99_s": 2e-4,
         },
     }
 
@@ -418,7 +428,8 @@ def _print_run(out: dict) -> None:
     print(f"  round trip command→state, arm:  {ms(lk['round_trip_s']['arm'], detail=True)}")
     print(f"  round trip command→state, base: {ms(lk['round_trip_s']['base'], detail=True)}")
     print(f"  state latency (one way), arm:   {ms(lk['state_latency_s']['arm'], detail=True)}")
-    print(f"wall clock at {w['hz']:.0f} Hz for {w['seconds']:g} s:")
+    how = ", --realtime" if w.get("realtime") else ""
+    print(f"wall clock at {w['hz']:.0f} Hz for {w['seconds']:g} s{how}:")
     cj = w["coordinator_jitter_s"]
     print(f"  coordinator tick jitter: {ms(cj, detail=True)}; missed {w['coordinator_missed']}")
     print(
@@ -442,6 +453,23 @@ def _print_run(out: dict) -> None:
         f"wall jitter p99 <= 1 ms "
         f"({'met' if jitter_ok else 'not met'})"
     )
+    if w["hz"] >= 1000:
+        print(f"1 kHz target, every process: {_khz_verdict(w, t)}")
+
+
+def _khz_verdict(w: dict, t: dict) -> str:
+    """Whether every process of the wall run missed at most 0.1 % of its deadlines with
+    tick jitter p99 <= 0.2 ms, with each one's figures."""
+    parts, ok = [], True
+    for who in ("coordinator", "arm", "base"):
+        j = w[f"{who}_jitter_s"] or {}
+        n, missed = j.get("n") or 0, w[f"{who}_missed"] or 0
+        frac = missed / n if n else 1.0
+        good = frac <= t["khz_missed_fraction"] and j.get("p99", 1.0) <= t["khz_jitter_p99_s"]
+        ok = ok and good
+        p99 = j.get("p99", float("nan")) * 1e3
+        parts.append(f"{who} {100 * frac:.2f} % missed, p99 {p99:.3f} ms")
+    return f"{'met' if ok else 'not met'} ({'; '.join(parts)})"
 
 
 def _print_plan(out: dict, source: str, repeat: int) -> None:
@@ -489,7 +517,7 @@ def run(args) -> int:
     elif args.target == "run":
         if not args.wall_seconds > 0:
             raise ConfigError("--wall-seconds must be > 0")
-        out, show = bench_run(args.wall_seconds), _print_run
+        out, show = bench_run(args.wall_seconds, args.wall_hz, args.realtime), _print_run
     else:
         raise ConfigError(f"unknown benchmark {args.target!r}")
     if args.json:

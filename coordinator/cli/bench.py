@@ -45,6 +45,17 @@ def register(sub) -> None:
     b.add_argument(
         "--wall-seconds", type=float, default=3.0, help="length of the wall-clock run (default 3)"
     )
+    b.add_argument(
+        "--wall-hz",
+        type=float,
+        help="rate of the wall-clock run (default 1/sim.dt = 100 Hz; 1000: the KUKA FRI's, "
+        "with its targets of <= 0.1 %% missed deadlines and tick jitter p99 <= 0.2 ms)",
+    )
+    b.add_argument(
+        "--realtime",
+        action="store_true",
+        help="the wall-clock run as 'run --realtime' (SCHED_FIFO control threads)",
+    )
     bsub.add_parser(
         "plants",
         help="the thesis's schemes on the kinematic and the MuJoCo physics plant, side by side",
