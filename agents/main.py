@@ -15,6 +15,29 @@ from common.core.registry import CLOCKS, PLANNERS, PLANTS, SCHEMES, VARIANTS
 __all__ = ["agent_parser", "main"]
 
 
+def _add_runtime_args(p) -> None:
+    """The watchdog, the lockstep re-send, the wall clock's real-time priority."""
+    p.add_argument(
+        "--watchdog",
+        type=float,
+        default=0.5,
+        help="seconds without a valid command before zero velocity (default 0.5)",
+    )
+    p.add_argument(
+        "--retransmit",
+        type=float,
+        default=0.05,
+        help="lockstep: re-publish the state after this many seconds of silence (default 0.05)",
+    )
+    p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="wall clock: the control thread at SCHED_FIFO priority where the OS allows "
+        "(root or CAP_SYS_NICE; said otherwise), the set-up's objects frozen out of the "
+        "garbage collector",
+    )
+
+
 def agent_parser(role: str) -> argparse.ArgumentParser:
     from common.config.cliargs import add_scenario_args, add_security_args, add_zenoh_args
 
@@ -59,18 +82,7 @@ def agent_parser(role: str) -> argparse.ArgumentParser:
             choices=base_models(),
             help="vehicle model (default: base.model); all are driven through (v, ω)",
         )
-    p.add_argument(
-        "--watchdog",
-        type=float,
-        default=0.5,
-        help="seconds without a valid command before zero velocity (default 0.5)",
-    )
-    p.add_argument(
-        "--retransmit",
-        type=float,
-        default=0.05,
-        help="lockstep: re-publish the state after this many seconds of silence (default 0.05)",
-    )
+    _add_runtime_args(p)
     g = p.add_argument_group(
         "decentralized mode (network.mode = decentralized): the scheme this robot runs"
     )
@@ -83,13 +95,6 @@ def agent_parser(role: str) -> argparse.ArgumentParser:
         type=float,
         default=30.0,
         help="seconds to keep trying to reach the --connect endpoint (default 30)",
-    )
-    p.add_argument(
-        "--realtime",
-        action="store_true",
-        help="wall clock: the control thread at SCHED_FIFO priority where the OS allows "
-        "(root or CAP_SYS_NICE; said otherwise), the set-up's objects frozen out of the "
-        "garbage collector",
     )
     p.add_argument("--quiet", action="store_true", help="do not log the end-of-run line")
     p.add_argument(

@@ -34,28 +34,7 @@ def register(sub) -> None:
         "evaluation measured in the same process.",
     )
     b.add_argument("--repeat", type=int, default=3, help="runs of each scenario (default 3)")
-    b = bsub.add_parser(
-        "run",
-        help="the three-process loop: lockstep ticks/s, round trips, wall-clock jitter",
-        description="Run thesis-online as three processes in lockstep (ticks/s, command→state "
-        "round-trip percentiles, equality with simulate), with the in-process simulate rate "
-        "measured beside it as the baseline, then a short wall-clock run at 1/dt for the "
-        "tick jitter and missed deadlines of every process.",
-    )
-    b.add_argument(
-        "--wall-seconds", type=float, default=3.0, help="length of the wall-clock run (default 3)"
-    )
-    b.add_argument(
-        "--wall-hz",
-        type=float,
-        help="rate of the wall-clock run (default 1/sim.dt = 100 Hz; 1000: the KUKA FRI's, "
-        "with its targets of <= 0.1 %% missed deadlines and tick jitter p99 <= 0.2 ms)",
-    )
-    b.add_argument(
-        "--realtime",
-        action="store_true",
-        help="the wall-clock run as 'run --realtime' (SCHED_FIFO control threads)",
-    )
+    _add_run(bsub)
     bsub.add_parser(
         "plants",
         help="the thesis's schemes on the kinematic and the MuJoCo physics plant, side by side",
@@ -103,3 +82,30 @@ def run(args) -> int:
     from coordinator.bench import measure as bench
 
     return bench.run(args)
+
+
+def _add_run(bsub) -> None:
+    """``bench run``'s parser."""
+    b = bsub.add_parser(
+        "run",
+        help="the three-process loop: lockstep ticks/s, round trips, wall-clock jitter",
+        description="Run thesis-online as three processes in lockstep (ticks/s, command→state "
+        "round-trip percentiles, equality with simulate), with the in-process simulate rate "
+        "measured beside it as the baseline and the bare transport's ceilings, then a short "
+        "wall-clock run (at 1/dt, or --wall-hz) for the tick jitter and missed deadlines of "
+        "every process.",
+    )
+    b.add_argument(
+        "--wall-seconds", type=float, default=3.0, help="length of the wall-clock run (default 3)"
+    )
+    b.add_argument(
+        "--wall-hz",
+        type=float,
+        help="rate of the wall-clock run (default 1/sim.dt = 100 Hz; 1000: the KUKA FRI's, "
+        "with its targets of <= 0.1 %% missed deadlines and tick jitter p99 <= 0.2 ms)",
+    )
+    b.add_argument(
+        "--realtime",
+        action="store_true",
+        help="the wall-clock run as 'run --realtime' (SCHED_FIFO control threads)",
+    )

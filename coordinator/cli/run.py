@@ -34,8 +34,9 @@ def register(sub) -> None:
         "their liveliness, runs, writes the same outputs as 'simulate' plus transport "
         "statistics, and tears the agents down, also when interrupted or when an agent "
         "fails. With --clock sim (lockstep) the trajectory is bit-for-bit the one of "
-        "'rendezvous simulate' with the same options (on the numpy path: sim.compiled = "
-        "false, the default).",
+        "'rendezvous simulate' with the same options (the compiled ticks by default, the "
+        "numpy path with --set sim.compiled=false: each driver runs the same one). "
+        "--realtime puts the wall clock's control threads at SCHED_FIFO for 1 kHz loops.",
     )
     add_simulate_args(p)
     p.add_argument(
