@@ -590,3 +590,20 @@ def test_realtime_puts_every_wall_clock_control_thread_at_sched_fifo(tmp_path):
         coord.wait(timeout=60)
         for pid in pids_with(f"--pair {pair}"):
             os.kill(pid, signal.SIGKILL)
+
+
+def test_a_signal_raised_within_a_compiled_kernel_is_still_an_interruption():
+    """A signal handler's exception raised while a numba kernel calls back into Python
+    reaches the caller as a SystemError caused by it: it is found behind it."""
+    from coordinator.run.driver import Interrupted, signal_cause
+
+    def kernel_call():
+        try:
+            raise Interrupted(signal.SIGTERM)
+        except Interrupted as exc:
+            raise SystemError("returned a result with an exception set") from exc
+
+    with pytest.raises(SystemError) as info:
+        kernel_call()
+    assert signal_cause(info.value, Interrupted).signum == signal.SIGTERM
+    assert signal_cause(SystemError("other"), Interrupted) is None

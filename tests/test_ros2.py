@@ -196,7 +196,15 @@ def test_agents_drive_ros2_robots_from_where_they_stand_and_a_plain_node_sees_th
             watcher.listen(found["joint_states"], JointState)
             latched = Ros2Settings.from_scenario(sc).qos("reliable", latched=True)
             watcher.listen("/rv/robot_description", String, latched)
-            found["all"] = dict(watcher.node.get_topic_names_and_types())
+            # every topic of the run, once discovery has seen them all (it takes its time)
+            wanted = ("/rv/odom", "/rv/cmd_vel", "/lbr/forward_position_controller/commands",
+                      "/lbr/joint_states", "/cmd_vel", "/odom")  # fmt: skip
+
+            def topics():
+                found["all"] = dict(watcher.node.get_topic_names_and_types())
+                return all(w in found["all"] for w in wanted)
+
+            wait_until(topics, 60)
 
     t = threading.Thread(target=watch, daemon=True)
     t.start()

@@ -1,18 +1,16 @@
-"""The compiled online scheme (numba): each robot's tick
-(:mod:`common.compiled.step_kernels`), called by every driver — the in-process simulation,
-the coordinator and the agents' kinematic plants — and the whole in-process run, a
-compiled loop over those same ticks. ``sim.compiled = true`` (the default) runs them
-wherever they apply, so a lockstep distributed run equals ``simulate`` bit for bit; where
-they do not, and with ``sim.compiled = false``, the numpy path runs (the readable
-reference: the tests hold the two to rounding).
+"""The compiled schemes (numba): each robot's tick (:mod:`common.compiled.step_kernels`,
+:mod:`common.compiled.sim_kernels`), called by every driver — the in-process simulation,
+the coordinator, the agents' kinematic plants, the estimators, a viewer — and the whole
+in-process run, a compiled loop over those same ticks. ``sim.compiled = true`` (the
+default) runs them wherever they apply, so a lockstep distributed run equals ``simulate``
+bit for bit; where they do not, and with ``sim.compiled = false``, the numpy path runs
+(the readable reference: the tests hold the two to rounding).
 
-The online ticks take: the manipulability objective with its exact gradient and a serial
-revolute chain (:class:`OnlineKernel`); the kinematic plants' drivers and integration take
-a unicycle or differential-drive base (:func:`plant_ticks`). The whole run also needs no
-network in the loop and joint limits ``none`` or ``clamp``. The offline scheme's whole-run
-kernel (laws 1 and 2 and the pose regulation after the plan) has no per-tick twin in the
-controllers yet, so it runs only with ``sim.compiled = "whole"``, where ``simulate``
-equals a distributed run to rounding, not bit for bit.
+The ticks take: online, the manipulability objective with its exact gradient on a serial
+revolute chain (:class:`OnlineKernel`); offline, laws 1 and 2 after the plan and a
+unicycle's pose regulation (:class:`OfflineKernel`); the kinematic plants' drivers and
+integration, a unicycle or differential-drive base (:func:`plant_ticks`). The whole run
+(:func:`run`) also needs no network in the loop and joint limits ``none`` or ``clamp``.
 """
 
 from __future__ import annotations
@@ -23,7 +21,16 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["LOAD_S", "OnlineKernel", "applies", "load", "plant_ticks", "run"]
+__all__ = [
+    "LOAD_S",
+    "OfflineKernel",
+    "OnlineKernel",
+    "StateKernel",
+    "applies",
+    "load",
+    "plant_ticks",
+    "run",
+]
 
 _RUN = None
 LOAD_S = 0.0
@@ -259,6 +266,27 @@ class OfflineKernel:
         v, w, reg.atan_prev, reg.arrived = self._base(pose, goal, reg.atan_prev, reg.arrived,
                                                       self.bg)  # fmt: skip
         return v, w
+
+
+class StateKernel:
+    """The recorder's compiled row alone (:func:`~common.compiled.step_kernels.arm_state`),
+    for a reader of a run that computes it from the states it hears (a viewer)."""
+
+    def __init__(self, arm):
+        load()
+        self.chain = _chain(arm)
+        self._state = _RUN["steps"].arm_state
+
+    @classmethod
+    def maybe(cls, sc, arm, objective):
+        """The row when ``sim.compiled`` is true and the arm and objective take it."""
+        if not sc.sim.compiled or _arm_declines(arm, objective, exact=False) is not None:
+            return None
+        return cls(arm)
+
+    def state(self, q) -> tuple:
+        """``(p, aₑ, φ, H)`` at full ``q``."""
+        return self._state(np.asarray(q, float), self.chain)
 
 
 def plant_ticks():

@@ -107,6 +107,13 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("rendezvous: interrupted", file=sys.stderr)
         return 130
+    except SystemError as exc:  # Ctrl-C within a compiled kernel's call back into Python
+        from coordinator.run.driver import signal_cause
+
+        if signal_cause(exc, KeyboardInterrupt) is None:
+            raise
+        print("rendezvous: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:  # e.g. piped into head: not an error of ours
         import os
 

@@ -132,7 +132,8 @@ def watch_pair(args, make_sink, started) -> int:
         live.close()
     dropped = ", ".join(f"{k}: {v}" for k, v in viewer.rejected.items()) or "none"
     print(
-        f"heard {viewer.heard} states, published {viewer.published} ticks; dropped: {dropped}",
+        f"heard {viewer.heard} states, published {viewer.published} ticks; dropped: {dropped}; "
+        f"re-sent or overtaken: {viewer.overtaken}",
         file=sys.stderr,
     )
     return 0

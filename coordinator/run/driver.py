@@ -206,6 +206,19 @@ class RunInterruptedError(RunFailedError):
         self.signum = signum
 
 
+def signal_cause(exc: BaseException, kind: type):
+    """The exception of ``kind`` behind ``exc`` (its causes and contexts), or None: a
+    signal handler's exception raised while a numba kernel called back into Python (it
+    unpickles its constants there) reaches the caller as a SystemError caused by it."""
+    seen: set = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, kind):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 @contextlib.contextmanager
 def _interruptible():
     """SIGINT and SIGTERM raise :class:`Interrupted` in the run (main thread only)."""
@@ -277,6 +290,11 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Setup, Trajectory, RunSummary]:
                 failure = coord.run_lockstep(rec) if opts.clock == "sim" else coord.run_wall(rec)
         except Interrupted as exc:
             failure = coord.interrupted(rec, exc.signum)
+        except SystemError as exc:  # raised within a compiled kernel's call back into Python
+            cause = signal_cause(exc, Interrupted)
+            if cause is None:
+                raise
+            failure = coord.interrupted(rec, cause.signum)
         run_s = time.perf_counter() - t_run
         agent_stats = coord.query_stats()
         _shut_down(coord)

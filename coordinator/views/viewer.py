@@ -47,9 +47,14 @@ class PairViewer:
         self.dt = float(sc.sim.dt)
         self.z_f, self.phi_d = float(sc.task.z_f), float(sc.task.phi_d)
         self.lock = threading.Lock()
+        from common.compiled.fastsim import StateKernel
+
+        self.kernel = StateKernel.maybe(sc, arm, objective)
         self.pending: dict = {"arm": {}, "base": {}}
         self.epoch = None
         self.heard = self.published = 0
+        self.last_tick = -1  # the newest tick published: older or re-sent states are not
+        self.overtaken = 0
         self.malformed: dict = {}  # 'malformed: why' -> count
         for role, cls in (("arm", ArmState), ("base", BaseState)):
             bus.subscribe(self.keys.state(role), self._on(role, cls))
@@ -77,11 +82,19 @@ class PairViewer:
                 if epoch != self.epoch:  # a new session: start over
                     self.epoch = epoch
                     self.pending = {"arm": {}, "base": {}}
+                    self.last_tick = -1
                     self.live.new_session()
                 self.heard += 1
+                if msg.tick <= self.last_tick:  # a re-sent state, or one overtaken: shown
+                    self.overtaken += 1
+                    return
                 mine, other = self.pending[role], self.pending["base" if role == "arm" else "arm"]
                 if msg.tick in other:
                     pair = {role: msg, ("base" if role == "arm" else "arm"): other.pop(msg.tick)}
+                    self.last_tick = msg.tick
+                    for pending in (mine, other):  # older ticks will never be shown now
+                        for old in [t for t in pending if t < msg.tick]:
+                            del pending[old]
                     self._publish(pair["arm"], pair["base"])
                 else:
                     mine[msg.tick] = msg
@@ -92,23 +105,29 @@ class PairViewer:
 
     def _publish(self, a: ArmState, b: BaseState) -> None:
         q = np.array(a.q, float)
-        ts = task_state(self.arm, q)
+        if self.kernel is not None:  # the row as the run's recorder computes it
+            p_e, a_e, phi, H = self.kernel.state(q)
+            z = float(p_e[2])
+        else:
+            ts = task_state(self.arm, q)
+            p_e, a_e, phi, z = ts.p, ts.ae, ts.phi, ts.z
+            H = self.objective.value(self.arm, ts)
         v, w = float(b.v), float(b.w)
         wheels = diff_drive_wheels(v, w, self.sc.base.wheel_radius, self.sc.base.track)
         r = Row(
             t=a.tick * self.dt,
             q=q,
             qdot=np.array(a.qdot, float),
-            p_e=ts.p,
-            a_e=ts.ae,
-            H=float(self.objective.value(self.arm, ts)),
+            p_e=p_e,
+            a_e=a_e,
+            H=float(H),
             base=np.array(b.pose, float),
             v=v,
             omega=w,
             steer=float(b.steer),
             wheels=np.asarray(wheels, float),
-            z_error=self.z_f - ts.z,
-            phi_error=self.phi_d - ts.phi,
+            z_error=self.z_f - z,
+            phi_error=self.phi_d - phi,
             phase=int(b.phase),
         )
         self.live.publish(r)
