@@ -310,7 +310,24 @@ SCHEMA: dict = {
         "predict_for": F(
             "float", 1.0, "marker lost: predict for this long, then hold (s)", **NONNEG
         ),
-        "search_rate": F("float", 0.4, "never seen yet: rotate in place at (rad/s)", **NONNEG),
+        "search": F(
+            "str",
+            "mount",
+            "never seen yet: mount (face where the arm is bolted down — the base knows it, as it "
+            "knows the floor — scanning ±search_sweep about it while closing to "
+            "search_standoff) or rotate (round 1's: rotate in place at search_rate)",
+            choices=("mount", "rotate"),
+        ),
+        "search_rate": F(
+            "float", 0.4, "the search's turn rate (rad/s; rotate: in place at it)", **NONNEG
+        ),
+        "search_sweep": F(
+            "float", 0.35, "mount search: the scan's half-width about the mount (rad)", **NONNEG
+        ),
+        "search_standoff": F(
+            "float", 1.6, "mount search: close to this distance from the mount (m)", **POS
+        ),
+        "search_speed": F("float", 0.15, "mount search: at most this fast (m/s)", **NONNEG),
         "kf_r": F("float", 1e-6, "measurement variance of a near camera fix (m², rad²)", **POS),
         "near": F(
             "float",

@@ -235,8 +235,8 @@ class BaseHalf:
         what the base tells the arm (the agreed point once switched)."""
         if self.online and self.camera_view is not None:  # what the cameras saw, nothing heard
             ee, _ = self.camera_view.estimate(now)
-            if ee is None:  # never seen yet: rotate in place to search
-                v, w, phase = 0.0, self.camera_view.search_rate, 1
+            if ee is None:  # never seen yet: search (camera.search)
+                (v, w), phase = self.camera_view.search(now, pose), 1
             else:
                 v, w, phase = self.ctl.base_step(k, pose, ee)
             return (v, w, 0.0, phase), (self.ctl.hold_xy if self.ctl.switched else None)

@@ -39,6 +39,11 @@ class CameraEEView:
         self.r_min, self.switch_qdot = sc.online.r_min, sc.online.switch_qdot
         self.switch_speed, self.predict_for = cam.switch_speed, cam.predict_for
         self.search_rate, self.latency, self.r0 = cam.search_rate, cam.latency, cam.kf_r
+        from common.arm.factory import mount_of
+
+        self.search_mode, self.sweep = cam.search, cam.search_sweep
+        self.standoff, self.search_speed = cam.search_standoff, cam.search_speed
+        self.mount_xy = mount_of(sc.arm.mount).translation[:2].astype(float)
         self.frame = 1.0 / cam.fps
         self.near, self.far_var = cam.near, cam.face_size**2
         self.kf = constant_velocity_filter(dt, sc.network.kf_q_ee, dim_z=3)
@@ -83,6 +88,23 @@ class CameraEEView:
             if r is not None:
                 self.commanded = r >= self.r_min
             self.counts["fixes"] += 1
+
+    def search(self, now: float, pose) -> tuple[float, float]:
+        """``(v, ω)`` while the marker was never seen. ``rotate``: in place at
+        ``search_rate``. ``mount``: the front camera turned to where the arm stands, the
+        heading scanning ``±search_sweep`` about it (a 4 s period: the links hide the cube
+        from some bearings while the arm lifts), closing to ``search_standoff`` from the
+        mount at up to ``search_speed`` while facing it."""
+        if self.search_mode == "rotate":
+            return 0.0, self.search_rate
+        x, y, th = (float(v) for v in pose)
+        dx, dy = self.mount_xy[0] - x, self.mount_xy[1] - y
+        aim = math.atan2(dy, dx) + self.sweep * math.sin(2.0 * math.pi * now / 4.0)
+        err = math.remainder(aim - th, 2.0 * math.pi)
+        w = max(-self.search_rate, min(self.search_rate, 2.0 * err))
+        facing = max(0.0, math.cos(err))  # slow down while turning away from the aim
+        v = min(self.search_speed, 0.5 * max(0.0, math.hypot(dx, dy) - self.standoff)) * facing
+        return v, w
 
     def _variance(self, r, rng: float) -> np.ndarray:
         """A fix's measurement covariance: near, ``camera.kf_r`` growing with the range⁴;
