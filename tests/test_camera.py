@@ -170,3 +170,22 @@ def test_over_agent_processes_the_base_agent_sees_as_in_one_process(tmp_path):
     }
     assert "base:camera" not in summary["network"]["links"]
     assert (tmp_path / "camera_frames.csv").is_file() and "camera_frames" in summary["files"]
+
+
+@pytest.mark.parametrize("plant", ["kinematic", "mujoco"])
+def test_from_the_thesis_start_the_search_finds_the_cube_early_and_they_meet(plant):
+    """From the thesis's start the arm hides the cube while it lifts: the mount search
+    (face where the arm stands, scan about it, close in) has the first fix by 8 s (round
+    1's rotation in place: 19.5 s), and the robots meet — on the physics plant too,
+    where the late switch of round 1 left the turn unfinished at 30 s."""
+    from common.sim.simulate import simulate
+
+    extra = [f'sim.plant="{plant}"']
+    s = simulate(load_scenario("thesis-online", overrides=[*CAMERA, *extra]), "online",
+                 variant="improved").summary  # fmt: skip
+    cam = s.network["camera"]
+    assert cam["first_fix_s"] is not None and cam["first_fix_s"] <= 8.0, cam["first_fix_s"]
+    assert s.metrics.met and abs(s.metrics.final_xy_error) <= 0.01
+    assert abs(s.metrics.final_heading_error) <= 0.02
+    assert s.rendezvous.t_switch is not None and s.rendezvous.t_switch <= 22.0
+    assert cam["search_ticks"] < 800  # the search ended with the first fix

@@ -329,6 +329,29 @@ SCHEMA: dict = {
         ),
         "search_speed": F("float", 0.15, "mount search: at most this fast (m/s)", **NONNEG),
         "kf_r": F("float", 1e-6, "measurement variance of a near camera fix (m², rad²)", **POS),
+        "gate": F(
+            "float",
+            16.27,
+            "outlier gate: a fix whose squared Mahalanobis distance to the prediction is above "
+            "this is rejected (16.27: χ² with 3 degrees of freedom, p = 0.999; 0: no gate)",
+            **NONNEG,
+        ),
+        "gate_floor": F(
+            "floats",
+            [0.02, 0.1],
+            "the gate's floor under the prediction's spread, [m, rad]: what the constant-"
+            "velocity model misses of an accelerating end effector between frames (an IPPE "
+            "flip, ≈ 0.8 rad, stays far outside)",
+            maximum=10.0,
+        ),
+        "gate_reinit": F(
+            "int",
+            5,
+            "this many fixes rejected in a row re-initialise the filter on the newest (the "
+            "gate cannot lock onto a wrong track)",
+            minimum=1,
+            maximum=1000,
+        ),
         "near": F(
             "float",
             1.2,

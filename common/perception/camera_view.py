@@ -7,9 +7,14 @@ The filter is the constant-velocity model of the network view
 only ``[px, py, θ]``, with a variance that grows with the range (a marker's pose from
 far is poor); beyond ``camera.near`` a fix is the faces' centre with the cube's size as
 its uncertainty, and no heading. A fix is folded in at its capture time once its
-latency has passed; the estimate is predicted to now. What the base does without a fix:
+latency has passed, unless it is an outlier: a fix whose squared Mahalanobis distance
+to the prediction exceeds ``camera.gate`` is rejected, and ``camera.gate_reinit``
+rejections in a row re-initialise the filter on the newest fix (so the gate cannot lock
+onto a wrong track); the estimate is predicted to now. What the base does without a fix:
 
-- never seen yet: **search** — rotate in place at ``camera.search_rate``;
+- never seen yet: **search** — ``camera.search = "mount"``: turn the front camera to
+  where the arm is bolted down and scan about it while closing in; ``"rotate"``: rotate
+  in place at ``camera.search_rate``;
 - lost for less than ``camera.predict_for``: **predict** — the filter's extrapolation;
 - lost for longer: **hold** — the last estimate with its rates zeroed (the end effector
   is taken to stand where it was last seen).
@@ -44,6 +49,9 @@ class CameraEEView:
         self.search_mode, self.sweep = cam.search, cam.search_sweep
         self.standoff, self.search_speed = cam.search_standoff, cam.search_speed
         self.mount_xy = mount_of(sc.arm.mount).translation[:2].astype(float)
+        self.gate, self.gate_reinit, self.rejected_in_a_row = cam.gate, cam.gate_reinit, 0
+        fp, fh = (float(v) for v in cam.gate_floor)
+        self.gate_floor = np.diag((fp * fp, fp * fp, fh * fh))
         self.frame = 1.0 / cam.fps
         self.near, self.far_var = cam.near, cam.face_size**2
         self.kf = constant_velocity_filter(dt, sc.network.kf_q_ee, dim_z=3)
@@ -53,6 +61,8 @@ class CameraEEView:
         self.commanded = True
         self.counts = {
             "fixes": 0,
+            "gated_out": 0,
+            "reinitialised": 0,
             "search_ticks": 0,
             "predict_ticks": 0,
             "hold_ticks": 0,
@@ -74,16 +84,27 @@ class CameraEEView:
         for t, z, r, rng in sorted(ready, key=lambda f: f[0]):
             kf = self.kf
             if self.t_post is None:
-                kf.x = np.r_[z, 0.0, 0.0, 0.0]
-                kf.P = np.diag(np.r_[np.diag(self._variance(r, rng)), 1.0, 1.0, 1.0])
+                self._initialise(z, r, rng)
             else:
                 if t <= self.t_post + 1e-12:
                     continue
                 for _ in range(max(0, round((t - self.t_post) / self.dt))):
                     kf.predict()
+                self.t_post = t  # the filter stands at t now, fix or not
                 z = z.copy()
                 z[2] = kf.x[2] + math.remainder(float(z[2] - kf.x[2]), 2 * math.pi)
-                kf.update(z, R=self._variance(r, rng))
+                R = self._variance(r, rng)
+                if self._outlier(z, R):
+                    self.counts["gated_out"] += 1
+                    self.rejected_in_a_row += 1
+                    if self.rejected_in_a_row < self.gate_reinit:
+                        continue
+                    # the gate kept refusing: the track is what is wrong, not the fixes
+                    self.counts["reinitialised"] += 1
+                    self._initialise(z, r, rng)
+                else:
+                    kf.update(z, R=R)
+            self.rejected_in_a_row = 0
             self.t_post, self.last_fix = t, t
             if r is not None:
                 self.commanded = r >= self.r_min
@@ -105,6 +126,22 @@ class CameraEEView:
         facing = max(0.0, math.cos(err))  # slow down while turning away from the aim
         v = min(self.search_speed, 0.5 * max(0.0, math.hypot(dx, dy) - self.standoff)) * facing
         return v, w
+
+    def _initialise(self, z, r, rng: float) -> None:
+        """The filter at the fix ``z``, at rest, with the fix's variance."""
+        self.kf.x = np.r_[z, 0.0, 0.0, 0.0]
+        self.kf.P = np.diag(np.r_[np.diag(self._variance(r, rng)), 1.0, 1.0, 1.0])
+
+    def _outlier(self, z, R) -> bool:
+        """The fix's squared Mahalanobis distance to the prediction above ``camera.gate``
+        (an IPPE flip of a marker's orientation, a face mistaken for another), the spread
+        being the prediction's, the fix's and ``camera.gate_floor``'s."""
+        if self.gate <= 0.0:
+            return False
+        kf = self.kf
+        y = z - kf.H @ kf.x
+        S = kf.H @ kf.P @ kf.H.T + R + self.gate_floor
+        return float(y @ np.linalg.solve(S, y)) > self.gate
 
     def _variance(self, r, rng: float) -> np.ndarray:
         """A fix's measurement covariance: near, ``camera.kf_r`` growing with the range⁴;
