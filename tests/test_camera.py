@@ -53,7 +53,8 @@ def test_near_the_detector_gives_the_end_effector_within_3_mm_and_1_degree(rig, 
     scene.set_state(T.q[tick], T.base[tick])
     seen = 0
     for name in ("front", "up"):
-        det = cams.detect(cams.render(name), name, T.base[tick])
+        frame = cams.frame(name, tick, tick * 0.01, float(T.base[tick][2]))  # through the lens
+        det = cams.detect(frame, name, T.base[tick])
         if det is None:
             continue
         seen += 1
@@ -73,7 +74,7 @@ def test_from_far_the_faces_centre_is_within_the_cube(rig, distance):
         x, y = p[0] + distance * math.cos(bearing), p[1] + distance * math.sin(bearing)
         pose = (x, y, math.atan2(p[1] - y, p[0] - x))
         scene.set_state(q, pose)
-        det = cams.detect(cams.render("front"), "front", pose)
+        det = cams.detect(cams.frame("front", 0, 0.0, float(pose[2])), "front", pose)
         if det is not None:
             assert np.linalg.norm(det.centres - p) <= 0.14, bearing
             return
@@ -86,7 +87,7 @@ def test_a_camera_facing_away_sees_nothing(rig):
     p, _ = _truth(rig, q)
     pose = (p[0] + 2.0, p[1], 0.0)  # the arm behind the base
     scene.set_state(q, pose)
-    assert cams.detect(cams.render("front"), "front", pose) is None
+    assert cams.detect(cams.frame("front", 0, 0.0, float(pose[2])), "front", pose) is None
 
 
 @pytest.fixture(scope="module")
@@ -189,3 +190,48 @@ def test_from_the_thesis_start_the_search_finds_the_cube_early_and_they_meet(pla
     assert abs(s.metrics.final_heading_error) <= 0.02
     assert s.rendezvous.t_switch is not None and s.rendezvous.t_switch <= 22.0
     assert cam["search_ticks"] < 800  # the search ended with the first fix
+
+
+def test_the_camera_model_is_seeded_and_ideal_is_the_render_itself(rig):
+    """The flaws: the same tick and seed give the same frame, another tick other noise;
+    ``camera.ideal`` hands the render through untouched; a turning camera smears."""
+    from common.perception.camera_model import CameraModel
+
+    scene, cam_rig, traj = rig
+    scene.set_state(traj.q[2999], traj.base[2999])
+    img = cam_rig.render("up")
+    sc = load_scenario("thesis-online")
+    real = CameraModel(sc, cam_rig.K)
+    a, b = real.apply(img, "up", 7, 0.07, 0.0), real.apply(img, "up", 7, 0.07, 0.0)
+    assert np.array_equal(a, b) and not np.array_equal(a, real.apply(img, "up", 8, 0.08, 0.0))
+    noise = (a.astype(int) - CameraModel(sc, cam_rig.K).apply(img, "up", 7, 0.07, 0.0)).std()
+    assert noise == 0.0  # a second model with the same seed: the same frame
+    ideal = CameraModel(load_scenario("thesis-online", overrides=["camera.ideal=true"]), cam_rig.K)
+    assert ideal.apply(img, "up", 7, 0.07, 0.0) is img and not np.any(ideal.distortion())
+    # 0.5 rad/s of yaw over the 8 ms exposure: f · ω · T px
+    turning = CameraModel(sc, cam_rig.K)
+    turning.blur_px("front", 0.0, 0.0)
+    f = cam_rig.K["front"][0, 0]
+    assert turning.blur_px("front", 0.06, 0.03) == pytest.approx(f * 0.5 * 0.008)
+
+
+@pytest.mark.parametrize("tick", [900, 2999])
+def test_through_the_lens_the_detector_undistorts_with_its_calibration(rig, tick):
+    """The distorted, noisy frame near the marker: the end effector within 3 mm and 1°
+    of the truth with the calibration, and worse without it (the distortion is real)."""
+    scene, cam_rig, traj = rig
+    q, pose = traj.q[tick], traj.base[tick]
+    scene.set_state(q, pose)
+    frame = cam_rig.frame("up", tick, tick * 0.01, float(pose[2]))
+    p, a = _truth(rig, q)
+    det = cam_rig.detect(frame, "up", pose)
+    assert det is not None
+    assert np.linalg.norm(det.p - p) < 3e-3
+    assert math.degrees(math.acos(min(1.0, float(det.a @ a)))) < 1.0
+    calibrated = cam_rig.dist
+    try:
+        cam_rig.dist = np.zeros(5)  # the same frame, the calibration withheld
+        blind = cam_rig.detect(frame, "up", pose)
+    finally:
+        cam_rig.dist = calibrated
+    assert blind is None or np.linalg.norm(blind.p - p) > np.linalg.norm(det.p - p)

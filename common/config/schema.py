@@ -291,6 +291,29 @@ SCHEMA: dict = {
         "height": F("int", 480, "image height (px)", minimum=16, maximum=4096),
         "fovy": F("float", 70.0, "vertical field of view (degrees)", **POS, maximum=179.0),
         "fps": F("float", 30.0, "frames per second of each camera", **POS, maximum=1000.0),
+        "ideal": F(
+            "bool",
+            False,
+            "true: the rendered pinhole image as it is; false: a real camera's flaws "
+            "(distortion, motion blur, noise: common.perception.camera_model)",
+        ),
+        "noise": F(
+            "float", 2.0, "pixel read noise, σ in grey levels of 255", **NONNEG, maximum=255.0
+        ),
+        "distortion": F(
+            "floats",
+            [-0.1, 0.02, 5e-4, -5e-4, 0.0],
+            "lens distortion [k1, k2, p1, p2, k3] (OpenCV's radial–tangential model); the "
+            "detector undistorts with these (its calibration)",
+            maximum=10.0,
+        ),
+        "exposure": F(
+            "float",
+            0.008,
+            "exposure time (s): motion blur from the camera's turn",
+            **NONNEG,
+            maximum=1.0,
+        ),
         "latency": F("float", 0.05, "capture to estimate: render, detect, hand over (s)", **NONNEG),
         "marker_size": F("float", 0.12, "side of each ArUco marker's black square (m)", **POS),
         "face_size": F("float", 0.14, "side of the marker cube's faces (m)", **POS),

@@ -205,7 +205,10 @@ class CameraRig:
         cam = sc.camera
         self.renderer = scene.mj.Renderer(scene.model, cam.height, cam.width)
         self.K = {n: intrinsics(sc, n) for n in CAMERAS}
-        self.dist = np.zeros(5)
+        from common.perception.camera_model import CameraModel
+
+        self.model = CameraModel(sc, self.K)  # a real camera's flaws (camera.ideal: none)
+        self.dist = self.model.distortion()  # the calibration the detector is given
         d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, DICTIONARY))
         params = cv2.aruco.DetectorParameters()
         params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
@@ -224,6 +227,11 @@ class CameraRig:
         flags[mj.mjtRndFlag.mjRND_SHADOW] = flags[mj.mjtRndFlag.mjRND_REFLECTION] = False
         return self.renderer.render()
 
+    def frame(self, name: str, tick: int, t: float, heading: float) -> np.ndarray:
+        """What camera ``name`` delivers at tick ``tick`` (time ``t``, the base's
+        ``heading``): the rendered image through :class:`CameraModel`'s flaws."""
+        return self.model.apply(self.render(name), name, tick, t, heading)
+
     def camera_pose(self, name: str, base_pose) -> tuple[np.ndarray, np.ndarray]:
         """The camera's world rotation (MuJoCo convention) and position, from the base's
         pose (its odometry) and the mount."""
@@ -235,9 +243,20 @@ class CameraRig:
 
     def detect(self, image: np.ndarray, name: str, base_pose) -> Detection | None:
         """The end effector seen in ``image`` of camera ``name`` (None: no face found)."""
+        return self.pose(self.find(image), name, base_pose)
+
+    def find(self, image: np.ndarray):
+        """The markers' corners and ids in ``image`` (``(corners, ids)``, ids None: none)."""
         cv2 = _cv2()
         gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
         corners, ids, _ = self.detector.detectMarkers(gray)
+        return corners, ids
+
+    def pose(self, found, name: str, base_pose) -> Detection | None:
+        """The end effector from the markers :meth:`find` found (each face's pose by
+        ``solvePnP`` with the calibration, distortion included)."""
+        cv2 = _cv2()
+        corners, ids = found
         if ids is None:
             return None
         Rwc, pwc = self.camera_pose(name, base_pose)

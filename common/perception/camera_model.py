@@ -11,8 +11,8 @@ default): a global-shutter 640 × 480 camera's flaws, each with a stated paramet
   horizontally by ``f · ω · exposure`` pixels (a line kernel). The camera's translation
   and the end effector's own motion are not blurred (both are slow beside the turn).
 - **Pixel noise**: Gaussian read noise of ``camera.noise`` grey levels (of 255) on every
-  pixel, from a generator seeded by ``network.seed`` and the frame's tick — the same run
-  gives the same images.
+  pixel, seeded by ``network.seed`` and the frame's tick — the same run gives the same
+  images (a window, at a per-frame offset, of one bank of samples drawn at the start).
 - **Exposure and latency**: the fix is stamped at the middle of the exposure and used
   ``camera.latency`` s after it (:class:`~common.perception.camera_view.CameraEEView`).
 """
@@ -44,6 +44,7 @@ class CameraModel:
         self.K = intrinsics
         self.size = (int(cam.width), int(cam.height))
         self._maps: dict = {}
+        self._bank: np.ndarray | None = None
         self._last: dict = {}  # camera -> (t, heading) of its previous frame
 
     def distortion(self) -> np.ndarray:
@@ -73,6 +74,19 @@ class CameraModel:
         rate = math.remainder(heading - last[1], 2.0 * math.pi) / (t - last[0])
         return float(self.K[name][0, 0] * rate * self.exposure)
 
+    def _noisy(self, image: np.ndarray, tick: int) -> np.ndarray:
+        """``image`` with the read noise: a window of a bank of Gaussian samples (drawn once,
+        rounded to grey levels), at an offset drawn for the frame — a frame's noise costs
+        an addition, not 0.9 M fresh samples."""
+        n = image.size
+        if self._bank is None or self._bank.size < 2 * n:
+            rng = np.random.default_rng((self.seed, 2**31))  # apart from every tick
+            self._bank = np.rint(rng.standard_normal(2 * n) * self.noise).astype(np.int16)
+        start = int(np.random.default_rng((self.seed, tick)).integers(0, self._bank.size - n))
+        out = image.astype(np.int16)
+        out += self._bank[start : start + n].reshape(image.shape)
+        return np.clip(out, 0, 255).astype(np.uint8)
+
     def apply(self, image: np.ndarray, name: str, tick: int, t: float, heading: float):
         """The frame the camera delivers of the rendered ``image`` at tick ``tick``."""
         blur = self.blur_px(name, t, heading)
@@ -84,14 +98,10 @@ class CameraModel:
         if np.any(self.dist):
             mx, my = self._map(name)
             out = cv2.remap(out, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
-        n = int(round(abs(blur)))
+        n = round(abs(blur))
         if n >= 2:
             kernel = np.full((1, n), 1.0 / n, dtype=np.float32)
             out = cv2.filter2D(out, -1, kernel, borderType=cv2.BORDER_REPLICATE)
         if self.noise > 0.0:
-            rng = np.random.default_rng((self.seed, tick))
-            noisy = out.astype(np.float32) + rng.normal(0.0, self.noise, out.shape).astype(
-                np.float32
-            )
-            out = np.clip(noisy, 0.0, 255.0).astype(np.uint8)
+            out = self._noisy(out, tick)
         return out

@@ -216,7 +216,7 @@ class CameraSensor:
         t0 = time.perf_counter()
         name = self.names[(tick // self.period) % len(self.names)]
         self.scene.set_state(q, pose)
-        det = self.rig.detect(self.rig.render(name), name, pose)
+        det = self.rig.detect(self.rig.frame(name, tick, t, float(pose[2])), name, pose)
         self.cost_s += time.perf_counter() - t0
         rng = float(np.linalg.norm(np.asarray(truth_p) - self.rig.camera_pose(name, pose)[1]))
         if det is None:

@@ -254,8 +254,9 @@ def print_sweep(out: dict) -> None:
 
 
 def bench_camera(frames: int = 60) -> dict:
-    """The cost of one camera frame: rendering alone (the baseline) and rendering plus
-    detection and pose, per camera, over ``frames`` frames of the thesis-online run."""
+    """The cost of one camera frame, per camera, over ``frames`` frames of the
+    thesis-online run, from one run: the render (the baseline), the camera's flaws, the
+    marker detection and the pose."""
     from common.config.scenario import load_scenario
     from common.perception.camera import CAMERAS, CameraRig
     from common.sim.scene import Scene
@@ -273,20 +274,26 @@ def bench_camera(frames: int = 60) -> dict:
         "cameras": {},
     }
     for name in CAMERAS:
-        t_render = t_all = 0.0
+        cost = dict.fromkeys(("render", "flaws", "detect", "pose"), 0.0)
         seen = 0
         for i in ticks:
             scene.set_state(T.q[i], T.base[i])
             t0 = time.perf_counter()
             img = rig.render(name)
             t1 = time.perf_counter()
-            seen += rig.detect(img, name, T.base[i]) is not None
+            img = rig.model.apply(img, name, int(i), float(T.t[i]), float(T.base[i][2]))
             t2 = time.perf_counter()
-            t_render, t_all = t_render + (t1 - t0), t_all + (t2 - t0)
+            found = rig.find(img)
+            t3 = time.perf_counter()
+            seen += rig.pose(found, name, T.base[i]) is not None
+            t4 = time.perf_counter()
+            for key, dt in zip(cost, (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
+                cost[key] += dt
+        total = sum(cost.values())
         out["cameras"][name] = {
-            "render_ms": 1e3 * t_render / frames,
-            "frame_ms": 1e3 * t_all / frames,
-            "ratio_to_render": t_all / t_render,
+            **{f"{k}_ms": 1e3 * v / frames for k, v in cost.items()},
+            "frame_ms": 1e3 * total / frames,
+            "ratio_to_render": total / cost["render"],
             "detected": seen,
         }
     per = np.mean([c["frame_ms"] for c in out["cameras"].values()])
@@ -302,8 +309,9 @@ def print_camera(out: dict) -> None:
     )
     for name, c in out["cameras"].items():
         print(
-            f"{name:<6} render {c['render_ms']:6.1f} ms, render + detect + pose "
-            f"{c['frame_ms']:6.1f} ms ({c['ratio_to_render']:.2f}x the render), "
+            f"{name:<6} render {c['render_ms']:5.1f} ms, the camera's flaws {c['flaws_ms']:4.1f} "
+            f"ms, detect {c['detect_ms']:4.1f} ms, pose {c['pose_ms']:4.2f} ms: "
+            f"{c['frame_ms']:5.1f} ms a frame ({c['ratio_to_render']:.2f}x the render), "
             f"{c['detected']}/{out['frames']} frames with the cube"
         )
     print(f"a 30 s camera run spends ≈ {out['camera_s_per_30s_run']:.0f} s on its frames")

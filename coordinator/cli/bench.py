@@ -68,10 +68,11 @@ def register(sub) -> None:
     b.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
     bsub.add_parser(
         "camera",
-        help="the cost of a camera frame: render, detect, pose",
+        help="the cost of a camera frame: render, the camera's flaws, detect, pose",
         description="Render each of the base's cameras (sensing = camera) at 60 states of the "
-        "thesis-online run, time rendering alone (the baseline) and rendering plus marker "
-        "detection and pose, and print both per camera and what a 30 s camera run spends.",
+        "thesis-online run and time, in the same run, the render (the baseline), the "
+        "camera's flaws (distortion, blur, noise), the marker detection and the pose, per "
+        "camera, and what a 30 s camera run spends.",
     )
     for b in bsub.choices.values():
         b.add_argument("--json", action="store_true", help="print one JSON object on stdout")

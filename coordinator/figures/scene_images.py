@@ -95,7 +95,7 @@ def _camera_view(rig, traj, i: int):
     d = float(np.hypot(*(traj.p_e[i, :2] - traj.base[i, :2])))
     name = "up" if d < 0.6 else "front"
     rig.scene.set_state(traj.q[i], traj.base[i])
-    img = rig.render(name)
+    img = rig.frame(name, i, float(traj.t[i]), float(traj.base[i][2]))  # as the camera delivers it
     det = rig.detect(img, name, traj.base[i])
     w = ANIMATION[0] // 2  # a panel beside the scene
     view = Image.fromarray(img).resize((w, round(w * img.shape[0] / img.shape[1])))
