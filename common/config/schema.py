@@ -4,10 +4,20 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any
 
 from common.base import names as base_models
+from common.config.fields import (
+    INT_LIMIT,
+    LIMIT,
+    MAX_STEPS,
+    NONNEG,
+    POS,
+    PROB,
+    SEED_LIMIT,
+    F,
+    Field,
+)
+from common.config.sections import CAMERA, ROS2
 from common.control.laws import names as arm_law_names
 from common.core.registry import (
     ESTIMATORS,
@@ -27,40 +37,7 @@ from common.perception.sensing import names as sensing_modes
 __all__ = ["INT_LIMIT", "LIMIT", "MAX_STEPS", "SCHEMA", "SEED_LIMIT", "Field", "schema_keys"]
 
 
-@dataclass(frozen=True)
-class Field:
-    """One scenario key: ``kind`` is float, int, bool, str, floats, ints, vec3s or mount."""
-
-    kind: str
-    default: Any
-    doc: str
-    choices: tuple | None = None
-    length: int | None = None
-    minimum: float | None = None
-    exclusive_minimum: bool = False
-    # the largest value (lists and tables of numbers: the largest magnitude of an entry);
-    # None: LIMIT (floats) or INT_LIMIT (integers), the bound of every scenario number
-    maximum: float | None = None
-
-
-def F(kind, default, doc, **kw):
-    return Field(kind, default, doc, **kw)
-
-
-RELIABILITY = ("reliable", "best_effort")
-POS = {"minimum": 0.0, "exclusive_minimum": True}
-NONNEG = {"minimum": 0.0}
-PROB = {"minimum": 0.0, "maximum": 1.0}
 _FAULT_BOUNDS = {"seconds": NONNEG, "probability": PROB, "burst": {"minimum": 1.0}}
-# No quantity of a scenario is physical beyond these (in its unit: m, rad, s, 1/s, ...);
-# a key with a tighter bound says so with ``maximum``.
-LIMIT = 1e6
-INT_LIMIT = 1_000_000
-SEED_LIMIT = 2**32 - 1
-# the most control steps one run may take (sim.duration / sim.dt): what a run records
-# grows with them — measured ≈ 3 kB of memory a step at the peak (writing its outputs)
-# and ≈ 0.7 kB on disk, so 10^6 steps ≈ 3 GB and 0.7 GB at most
-MAX_STEPS = 1_000_000
 
 SCHEMA: dict = {
     "name": F("str", "custom", "scenario name"),
@@ -286,103 +263,7 @@ SCHEMA: dict = {
             choices=PLANTS,
         ),
     },
-    "camera": {
-        "width": F("int", 640, "image width (px)", minimum=16, maximum=4096),
-        "height": F("int", 480, "image height (px)", minimum=16, maximum=4096),
-        "fovy": F("float", 70.0, "vertical field of view (degrees)", **POS, maximum=179.0),
-        "fps": F("float", 30.0, "frames per second of each camera", **POS, maximum=1000.0),
-        "ideal": F(
-            "bool",
-            False,
-            "true: the rendered pinhole image as it is; false: a real camera's flaws "
-            "(distortion, motion blur, noise: common.perception.camera_model)",
-        ),
-        "noise": F(
-            "float", 2.0, "pixel read noise, σ in grey levels of 255", **NONNEG, maximum=255.0
-        ),
-        "distortion": F(
-            "floats",
-            [-0.1, 0.02, 5e-4, -5e-4, 0.0],
-            "lens distortion [k1, k2, p1, p2, k3] (OpenCV's radial–tangential model); the "
-            "detector undistorts with these (its calibration)",
-            maximum=10.0,
-        ),
-        "exposure": F(
-            "float",
-            0.008,
-            "exposure time (s): motion blur from the camera's turn",
-            **NONNEG,
-            maximum=1.0,
-        ),
-        "latency": F("float", 0.05, "capture to estimate: render, detect, hand over (s)", **NONNEG),
-        "marker_size": F("float", 0.12, "side of each ArUco marker's black square (m)", **POS),
-        "face_size": F("float", 0.14, "side of the marker cube's faces (m)", **POS),
-        "switch_speed": F(
-            "float",
-            0.003,
-            "phase switch when the seen end effector's estimated speed is below (m/s)",
-            **POS,
-        ),
-        "switch_distance": F(
-            "float",
-            0.003,
-            "and the tracked point within this of the seen "
-            "end effector (m; online.switch_distance with the network)",
-            **POS,
-        ),
-        "predict_for": F(
-            "float", 1.0, "marker lost: predict for this long, then hold (s)", **NONNEG
-        ),
-        "search": F(
-            "str",
-            "mount",
-            "never seen yet: mount (face where the arm is bolted down — the base knows it, as it "
-            "knows the floor — scanning ±search_sweep about it while closing to "
-            "search_standoff) or rotate (round 1's: rotate in place at search_rate)",
-            choices=("mount", "rotate"),
-        ),
-        "search_rate": F(
-            "float", 0.4, "the search's turn rate (rad/s; rotate: in place at it)", **NONNEG
-        ),
-        "search_sweep": F(
-            "float", 0.35, "mount search: the scan's half-width about the mount (rad)", **NONNEG
-        ),
-        "search_standoff": F(
-            "float", 1.6, "mount search: close to this distance from the mount (m)", **POS
-        ),
-        "search_speed": F("float", 0.15, "mount search: at most this fast (m/s)", **NONNEG),
-        "kf_r": F("float", 1e-6, "measurement variance of a near camera fix (m², rad²)", **POS),
-        "gate": F(
-            "float",
-            16.27,
-            "outlier gate: a fix whose squared Mahalanobis distance to the prediction is above "
-            "this is rejected (16.27: χ² with 3 degrees of freedom, p = 0.999; 0: no gate)",
-            **NONNEG,
-        ),
-        "gate_floor": F(
-            "floats",
-            [0.02, 0.1],
-            "the gate's floor under the prediction's spread, [m, rad]: what the constant-"
-            "velocity model misses of an accelerating end effector between frames (an IPPE "
-            "flip, ≈ 0.8 rad, stays far outside)",
-            maximum=10.0,
-        ),
-        "gate_reinit": F(
-            "int",
-            5,
-            "this many fixes rejected in a row re-initialise the filter on the newest (the "
-            "gate cannot lock onto a wrong track)",
-            minimum=1,
-            maximum=1000,
-        ),
-        "near": F(
-            "float",
-            1.2,
-            "fixes from within this range give the end effector's pose; "
-            "from farther only its position, from the faces' centres (m)",
-            **POS,
-        ),
-    },
+    "camera": CAMERA,
     "network": {
         "sensing": F(
             "str",
@@ -436,71 +317,7 @@ SCHEMA: dict = {
             "base_cmd, ee_state, base_phase)",
         ),
     },
-    "ros2": {
-        # sim.plant = ros2: the agents drive ROS 2 robots (common.ros2); topic names
-        # without a leading '/' resolve in the namespace
-        "namespace": F("str", "", "namespace of the agents' ROS 2 nodes (empty: the root)"),
-        "joints": F(
-            "strs",
-            [],
-            "the arm's joint names as the robot reports them, one per URDF joint in the "
-            "URDF's order (empty: the URDF's names); commands hold one velocity per entry",
-        ),
-        "arm_command": F(
-            "str",
-            "forward_velocity_controller/commands",
-            "the arm's joint velocity commands (std_msgs/msg/Float64MultiArray; ros2_control's "
-            "JointGroupVelocityController)",
-        ),
-        "arm_command_mode": F(
-            "str",
-            "velocity",
-            "what the arm's commands hold: velocity (a JointGroupVelocityController) or "
-            "position (a JointGroupPositionController, e.g. lbr_fri_ros2_stack's "
-            "forward_position_controller: the agent integrates its velocity from the measured "
-            "start, within the URDF's joint limits)",
-            choices=("velocity", "position"),
-        ),
-        "joint_states": F("str", "joint_states", "the arm's state (sensor_msgs/msg/JointState)"),
-        "cmd_vel": F("str", "cmd_vel", "the base's velocity commands (geometry_msgs Twist)"),
-        "twist_stamped": F(
-            "bool",
-            False,
-            "publish geometry_msgs/msg/TwistStamped on cmd_vel (Jazzy's diff_drive_controller) "
-            "instead of Twist",
-        ),
-        "odom": F("str", "odom", "the base's state (nav_msgs/msg/Odometry)"),
-        "odom_origin": F(
-            "floats",
-            [0.0, 0.0, 0.0],
-            "the odometry frame's pose [x, y, θ] in the world of the arm's mount (m, m, rad): "
-            "a diff_drive_controller's odometry starts at zero where the base was switched on",
-            length=3,
-        ),
-        "world_frame": F("str", "world", "the frame of the arm's mount and of the odometry"),
-        "odom_frame": F("str", "odom", "frame_id of the base's odometry and commands"),
-        "base_frame": F("str", "base_link", "child_frame_id of the base's odometry"),
-        "command_reliability": F(
-            "str", "reliable", "QoS reliability of the commands", choices=RELIABILITY
-        ),
-        "state_reliability": F(
-            "str",
-            "reliable",
-            "QoS reliability the states are read with (best_effort also hears a "
-            "sensor-data publisher)",
-            choices=RELIABILITY,
-        ),
-        "depth": F("int", 10, "QoS history depth of every topic", minimum=1, maximum=1000),
-        "stale_periods": F(
-            "float",
-            2.5,
-            "the robot's state is stale when none came for this many ticks (sim.dt): zero "
-            "velocity, and the agent stops",
-            minimum=1.0,
-            maximum=1000.0,
-        ),
-        "wait": F("float", 10.0, "seconds an agent waits for its robot's first state", **POS),
-    },
+    "ros2": ROS2,
     "success": {
         "xy_tolerance": F(
             "float",
