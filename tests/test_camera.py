@@ -128,6 +128,44 @@ def test_the_camera_run_writes_its_frames_and_figure(camera_run, tmp_path):
     from coordinator.figures.compare import camera_figure
 
     assert camera_figure(saved.summary.camera_frames, tmp_path).stat().st_size > 20_000
+    _assert_camera_channels(tmp_path / "run.mcap", sc)
+
+
+def _assert_camera_channels(path, sc):
+    """run.mcap holds what the cameras delivered at camera.record_fps: JPEG frames of the
+    camera's size, the calibration the detector used, and the markers it found."""
+    pytest.importorskip("mcap_protobuf.decoder", reason="mcap-protobuf-support decodes them")
+    import cv2
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    from common.perception.camera import intrinsics
+
+    factory, decoders, got = DecoderFactory(), {}, {}
+    with open(path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            if not channel.topic.startswith("/camera/"):
+                continue
+            if schema.id not in decoders:
+                decoders[schema.id] = factory.decoder_for(channel.message_encoding, schema)
+            got.setdefault(channel.topic, []).append(decoders[schema.id](message.data))
+    images = got["/camera/up/image"] + got["/camera/front/image"]
+    # 5 frames a second of 30 s, the cameras together
+    assert abs(len(images) - sc.camera.record_fps * 30) <= 10, len(images)
+    up = got["/camera/up/image"][-1]
+    frame = cv2.imdecode(np.frombuffer(up.data, np.uint8), cv2.IMREAD_COLOR)
+    assert frame.shape == (sc.camera.height, sc.camera.width, 3)
+    assert up.format == "jpeg" and up.frame_id == "cam_up"
+    cal = got["/camera/up/calibration"][-1]
+    np.testing.assert_allclose(np.reshape(cal.K, (3, 3)), intrinsics(sc, "up"))
+    assert cal.distortion_model == "plumb_bob" and list(cal.D) == list(sc.camera.distortion)
+    notes = got["/camera/up/annotations"]
+    assert len(notes) == len(got["/camera/up/image"])
+    marked = [n for n in notes if n.points]
+    assert marked and all(len(p.points) == 4 for n in marked for p in n.points)
+    assert all(t.text.startswith("id ") for n in marked for t in n.texts)
+    tf = got["/camera/tf"][0].transforms
+    assert {t.child_frame_id for t in tf} == {"cam_up", "cam_front"}
 
 
 def test_over_agent_processes_the_base_agent_sees_as_in_one_process(tmp_path):

@@ -12,6 +12,14 @@ CAMERA: dict = {
     "height": F("int", 480, "image height (px)", minimum=16, maximum=4096),
     "fovy": F("float", 70.0, "vertical field of view (degrees)", **POS, maximum=179.0),
     "fps": F("float", 30.0, "frames per second of each camera", **POS, maximum=1000.0),
+    "record_fps": F(
+        "float",
+        5.0,
+        "camera frames kept in run.mcap per second, the cameras together (JPEG, with the "
+        "calibration and the markers found); 0: none",
+        **NONNEG,
+        maximum=1000.0,
+    ),
     "ideal": F(
         "bool",
         False,

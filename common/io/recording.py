@@ -470,6 +470,10 @@ def write_mcap(path: Path, traj, summary, sc, arm) -> None:
                 log.paths(float(traj.t[i]), traj.p_e, traj.base, meet)
         if summary.network is not None and summary.network.get("links"):
             log.network(t_end, summary.network["links"])
+        if getattr(summary, "camera_shots", None):  # what the base's cameras delivered
+            from common.io.camera_record import log_shots
+
+            log_shots(log, ctx, summary.camera_shots, sc, t0)
         writer.attach(
             log_time=0,
             create_time=0,

@@ -206,6 +206,11 @@ class CameraSensor:
         # (t, camera, detected, faces, error of the position used, axis error (near), range)
         self.frames: list = []
         self.cost_s = 0.0
+        # the frames kept for run.mcap (common.io.camera_record): every record_every-th
+        frame_hz = 1.0 / (self.period * dt)
+        rec = sc.camera.record_fps
+        self.record_every = max(1, round(frame_hz / rec)) if rec > 0 else 0
+        self.shots: list = []
 
     def due(self, tick: int) -> bool:
         return tick % self.period == 0
@@ -216,8 +221,14 @@ class CameraSensor:
         t0 = time.perf_counter()
         name = self.names[(tick // self.period) % len(self.names)]
         self.scene.set_state(q, pose)
-        det = self.rig.detect(self.rig.frame(name, tick, t, float(pose[2])), name, pose)
+        image = self.rig.frame(name, tick, t, float(pose[2]))
+        found = self.rig.find(image)
+        det = self.rig.pose(found, name, pose)
         self.cost_s += time.perf_counter() - t0
+        if self.record_every and (tick // self.period) % self.record_every == 0:
+            from common.io.camera_record import shot
+
+            self.shots.append(shot(t, name, image, found))
         rng = float(np.linalg.norm(np.asarray(truth_p) - self.rig.camera_pose(name, pose)[1]))
         if det is None:
             self.frames.append((t, name, False, [], None, None, rng))

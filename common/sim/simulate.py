@@ -96,6 +96,7 @@ def simulate_setup(st: Setup, t0: float | None = None, progress=None) -> SimResu
     summary = summarize(st, T, time.perf_counter() - t0)
     if extra is not None:
         frames = extra.pop("camera_frames", None)
+        summary.camera_shots = extra.pop("camera_shots", None)
         summary.network = {**cfg.to_dict(), **extra}
         summary.camera_frames = frames
         summary.metrics.stalled = extra.get("watchdog_trips", 0) > 0
@@ -185,7 +186,8 @@ def _decentralized(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> 
         _advance(st, arm, base, cmd, rec, i)
     if camera is not None:
         return {"links": {"base_phase": arm_half.phase_link.stats.to_dict()},
-                "camera": camera.report(view), "camera_frames": camera.frames}  # fmt: skip
+                "camera": camera.report(view), "camera_frames": camera.frames,
+                "camera_shots": camera.shots}  # fmt: skip
     if arm_half.online:
         return {
             "links": {

@@ -103,6 +103,8 @@ class RunSummary:
     files: dict | None = field(default=None)
     # the camera's frames (sensing = camera), written beside the summary, not in it
     camera_frames: list | None = field(default=None, repr=False)
+    # the camera frames kept for run.mcap (common.io.camera_record.shot), in process only
+    camera_shots: list | None = field(default=None, repr=False)
 
     def fail(self, failure: dict) -> None:
         """The run could not complete: record why; it is not a success."""

@@ -1,0 +1,90 @@
+"""The base's camera frames in ``run.mcap`` (``--sensing camera``): what each camera
+delivered — as ``foxglove.CompressedImage`` (JPEG) — with its ``foxglove.CameraCalibration``
+(the intrinsics and the distortion the detector was given) and the markers it found as
+``foxglove.ImageAnnotations`` (each marker's outline and id), on
+``/camera/<name>/image``, ``…/calibration`` and ``…/annotations``; each camera's optical
+frame ``cam_<name>`` is placed on the base (``/camera/tf``) so that Foxglove's 3D panel
+draws its frustum on the moving base. The frames are kept at ``camera.record_fps``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["Shot", "log_shots", "shot"]
+
+_OPTICAL = np.diag((1.0, -1.0, -1.0))  # MuJoCo's camera frame (y up, looking along −z) → OpenCV's
+JPEG_QUALITY = 80
+
+
+def shot(t: float, name: str, image: np.ndarray, found) -> dict:
+    """One recorded frame: the JPEG of ``image`` (RGB) and the markers ``found``
+    (``(corners, ids)`` of :meth:`~common.perception.camera.CameraRig.find`)."""
+    import cv2
+
+    ok, jpeg = cv2.imencode(".jpg", image[..., ::-1], (cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY))
+    corners, ids = found
+    markers = []
+    if ids is not None:
+        for c, i in zip(corners, np.asarray(ids).ravel(), strict=True):
+            markers.append((int(i), np.asarray(c, float).reshape(4, 2).tolist()))
+    return {"t": float(t), "camera": name, "jpeg": jpeg.tobytes() if ok else b"",
+            "markers": markers}  # fmt: skip
+
+
+Shot = dict
+"""A recorded frame (:func:`shot`)."""
+
+
+def log_shots(log, context, shots: list, sc, t0: float) -> None:
+    """Write ``shots`` on camera channels in Foxglove ``context`` (the messages built with
+    :class:`~common.io.recording.RunLog` ``log``'s helpers), the cameras' mounts on the
+    base at ``t0``."""
+    from foxglove import channels as ch
+
+    from common.io.recording import BASE, _ns, _quat_xyzw
+    from common.perception.camera import CAMERAS, _look, intrinsics
+    from common.perception.camera_model import CameraModel
+
+    m, ctx = log.m, {"context": context}
+    K = {n: intrinsics(sc, n) for n in CAMERAS}
+    dist = [float(v) for v in CameraModel(sc, K).distortion()]
+    tfs = []
+    for name, (pos, direction, _) in CAMERAS.items():
+        x, y, z, w = (float(v) for v in _quat_xyzw(_look(direction) @ _OPTICAL))
+        tfs.append(m.FrameTransform(
+            timestamp=log._stamp(t0), parent_frame_id=BASE, child_frame_id=f"cam_{name}",
+            translation=log._vec(pos), rotation=m.Quaternion(x=x, y=y, z=z, w=w)))  # fmt: skip
+    ch.FrameTransformsChannel("/camera/tf", **ctx).log(
+        m.FrameTransforms(transforms=tfs), log_time=_ns(t0)
+    )
+    chans = {
+        n: (
+            ch.CompressedImageChannel(f"/camera/{n}/image", **ctx),
+            ch.CameraCalibrationChannel(f"/camera/{n}/calibration", **ctx),
+            ch.ImageAnnotationsChannel(f"/camera/{n}/annotations", **ctx),
+        )
+        for n in CAMERAS
+    }
+    w, h = int(sc.camera.width), int(sc.camera.height)
+    seen = m.Color(r=0.1, g=0.9, b=0.2, a=1.0)
+    for s in shots:
+        name, t = s["camera"], s["t"]
+        image, calib, notes = chans[name]
+        stamp, ns, frame = log._stamp(t), _ns(t), f"cam_{name}"
+        k = K[name]
+        image.log(m.CompressedImage(timestamp=stamp, frame_id=frame, data=s["jpeg"],
+                                    format="jpeg"), log_time=ns)  # fmt: skip
+        calib.log(m.CameraCalibration(
+            timestamp=stamp, frame_id=frame, width=w, height=h, distortion_model="plumb_bob",
+            D=dist, K=[float(v) for v in k.ravel()], R=[1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0],
+            P=[k[0, 0], 0.0, k[0, 2], 0.0, 0.0, k[1, 1], k[1, 2], 0.0, 0.0, 0.0, 1.0, 0.0],
+        ), log_time=ns)  # fmt: skip
+        points = [m.PointsAnnotation(
+            timestamp=stamp, type=m.PointsAnnotationType.LineLoop, outline_color=seen,
+            thickness=2.0, points=[m.Point2(x=float(u), y=float(v)) for u, v in corners])
+            for _, corners in s["markers"]]  # fmt: skip
+        texts = [m.TextAnnotation(
+            timestamp=stamp, position=m.Point2(x=float(c[0][0]), y=float(c[0][1]) - 4.0),
+            text=f"id {i}", font_size=14.0, text_color=seen)
+            for i, c in s["markers"]]  # fmt: skip
+        notes.log(m.ImageAnnotations(points=points, texts=texts), log_time=ns)
