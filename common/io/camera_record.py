@@ -35,13 +35,17 @@ Shot = dict
 """A recorded frame (:func:`shot`)."""
 
 
-def log_shots(log, context, shots: list, sc, t0: float) -> None:
+def _ns(t: float) -> int:
+    return round(float(t) * 1e9)
+
+
+def log_shots(log, context, shots: list, sc, t0: float, parent: str) -> None:
     """Write ``shots`` on camera channels in Foxglove ``context`` (the messages built with
     :class:`~common.io.recording.RunLog` ``log``'s helpers), the cameras' mounts on the
-    base at ``t0``."""
+    base's frame ``parent`` at ``t0``."""
+    import pinocchio as pin
     from foxglove import channels as ch
 
-    from common.io.recording import BASE, _ns, _quat_xyzw
     from common.perception.camera import CAMERAS, _look, intrinsics
     from common.perception.camera_model import CameraModel
 
@@ -50,9 +54,11 @@ def log_shots(log, context, shots: list, sc, t0: float) -> None:
     dist = [float(v) for v in CameraModel(sc, K).distortion()]
     tfs = []
     for name, (pos, direction, _) in CAMERAS.items():
-        x, y, z, w = (float(v) for v in _quat_xyzw(_look(direction) @ _OPTICAL))
+        quat = pin.Quaternion(_look(direction) @ _OPTICAL)
+        quat.normalize()
+        x, y, z, w = (float(v) for v in quat.coeffs())
         tfs.append(m.FrameTransform(
-            timestamp=log._stamp(t0), parent_frame_id=BASE, child_frame_id=f"cam_{name}",
+            timestamp=log._stamp(t0), parent_frame_id=parent, child_frame_id=f"cam_{name}",
             translation=log._vec(pos), rotation=m.Quaternion(x=x, y=y, z=z, w=w)))  # fmt: skip
     ch.FrameTransformsChannel("/camera/tf", **ctx).log(
         m.FrameTransforms(transforms=tfs), log_time=_ns(t0)

@@ -473,7 +473,7 @@ def write_mcap(path: Path, traj, summary, sc, arm) -> None:
         if getattr(summary, "camera_shots", None):  # what the base's cameras delivered
             from common.io.camera_record import log_shots
 
-            log_shots(log, ctx, summary.camera_shots, sc, t0)
+            log_shots(log, ctx, summary.camera_shots, sc, t0, BASE)
         writer.attach(
             log_time=0,
             create_time=0,
