@@ -10,21 +10,16 @@ import math
 import numba
 import numpy as np
 
-from common.compiled.plan_kernels import kin, mu_grad, task_rows, toy_chain
+from common.compiled.plan_kernels import mu_grad, task_rows, toy_chain
 from common.compiled.step_kernels import (
-    AREF,
-    DT,
-    PHI_D,
-    ZF,
     _clip,
+    _kinematics,
     _task_space,
     _wrap,
-    arm_driver,
-    arm_integrate,
-    arm_state,
-    base_driver,
+    full_qdot,
     online_run,
-    unicycle_integrate,
+    plants_tick,
+    record_row,
 )
 
 _njit = numba.njit(cache=True, fastmath=False, nogil=True)
@@ -43,13 +38,9 @@ def offline_arm_tick(q, chain, law, zd, zdd, g, qa_f, p_f, bg):
     ``q``: law 1 (task space, towards the plan's ``p_f``) or law 2 (4.33: ``Jz⁺ (żd + kz
     ez) + kq (I − Jz⁺Jz)(qf − q)``); ``bg`` the base gains of :func:`offline_run`.
     Returns ``(ok, q̇ (active joints), H)``."""
-    placements, axes, ee, idx = chain
+    idx = chain[3]
     n = idx.size
-    J = np.zeros((6, n))
-    p = np.zeros(3)
-    R = np.zeros((3, 3))
-    grad = np.zeros(n)
-    kin(q, placements, axes, ee, idx, J, p, R)
+    J, p, R, grad = _kinematics(q, chain)
     ax, ay, az = R[0, 2], R[1, 2], R[2, 2]
     r = math.hypot(ax, ay)
     z, phi = p[2], math.atan2(r, -az)
@@ -104,40 +95,24 @@ def offline_run(q0, pose0, chain, zref, g, flags, drivers, bounds, target, out):
     n_steps, law, clamp = flags[0], flags[1], flags[2] != 0
     qa_f, p_f, goal, bg = target
     zd_arr, zdd_arr = zref
-    Q, QD, PE, AE, H, BASE, V, W, ZE, PHE, PHASE, QDA, VA, WA = out
-    qdot_max, base_limits = drivers
+    QD, H, V, W, PHASE = out[1], out[4], out[6], out[7], out[10]
     idx = chain[3]
-    dt = g[DT]
     q = q0.copy()
     pose = pose0.copy()
     v_prev, atan_prev, arrived = 0.0, 0.0, False
     verdicts = np.zeros(6, dtype=np.int64)
     for i in range(n_steps + 1):
-        p, ae, phi, mu = arm_state(q, chain)
-        Q[i], PE[i], AE[i], BASE[i] = q, p, ae, pose
-        ZE[i] = (g[ZF] if i == n_steps else zd_arr[i]) - p[2]
-        PHE[i] = g[PHI_D] - phi
-        if i == n_steps:
-            H[i] = mu
-            PHASE[i] = PHASE[i - 1] if i > 0 else 1
+        if record_row(i, i == n_steps, q, pose, chain, zd_arr, g, out):
             break
         ok, qd, h = offline_arm_tick(q, chain, law, zd_arr[i], zdd_arr[i], g, qa_f, p_f, bg)
         if not ok:
             return 1, arrived, atan_prev, verdicts
         H[i] = h
         v, w, atan_prev, arrived = pose_regulation_tick(pose, goal, atan_prev, arrived, bg)
-        qdot = np.zeros(q.size)
-        for k in range(idx.size):
-            qdot[idx[k]] = qd[k]
+        qdot = full_qdot(qd, idx, q.size)
         QD[i], V[i], W[i], PHASE[i] = qdot, v, w, 1
-        qa, verdict = arm_driver(qdot, qdot_max, g[AREF])
-        verdicts[verdict] += 1
-        va, wa, verdict = base_driver(v, w, v_prev, base_limits, dt)
-        verdicts[3 + verdict] += 1
-        QDA[i], VA[i], WA[i] = qa, va, wa
-        q = arm_integrate(q, qa, dt, bounds[0], bounds[1], clamp)
-        pose[0], pose[1], pose[2] = unicycle_integrate(pose[0], pose[1], pose[2], va, wa, dt)
-        v_prev = va
+        q, v_prev = plants_tick(i, q, pose, qdot, v, w, v_prev, drivers, bounds, clamp, g,
+                                verdicts, out)  # fmt: skip
     return 0, arrived, atan_prev, verdicts
 
 

@@ -202,16 +202,22 @@ OK, CLAMPED, REFUSED = 0, 1, 2
 
 
 @_njit
-def arm_state(q, chain):
-    """The recorder's row at full ``q``: ``(p (3), aₑ (3), φ, H)`` — H the manipulability,
-    −1 where ``J Jᵀ`` is not positive."""
+def _kinematics(q, chain):
+    """``(J, p, R, a buffer for H's gradient)`` at full ``q``."""
     placements, axes, ee, idx = chain
     n = idx.size
     J = np.zeros((6, n))
     p = np.zeros(3)
     R = np.zeros((3, 3))
-    grad = np.zeros(n)
     kin(q, placements, axes, ee, idx, J, p, R)
+    return J, p, R, np.zeros(n)
+
+
+@_njit
+def arm_state(q, chain):
+    """The recorder's row at full ``q``: ``(p (3), aₑ (3), φ, H)`` — H the manipulability,
+    −1 where ``J Jᵀ`` is not positive."""
+    J, p, R, grad = _kinematics(q, chain)
     ae = np.array((R[0, 2], R[1, 2], R[2, 2]))
     phi = math.atan2(math.hypot(ae[0], ae[1]), -ae[2])
     return p, ae, phi, mu_grad(J, grad)
@@ -223,13 +229,7 @@ def online_arm_tick(q, chain, zd, zdd, g, hold):
     (on, x, y)`` the agreed point once switched (improved variant). Returns ``(ok, q̇
     (active joints), H, px, py, θ, vx, vy, θ̇d, ‖q̇‖, r)``; ok False: singular (the task
     Jacobian, or ``J Jᵀ`` not positive) — the caller decides."""
-    placements, axes, ee, idx = chain
-    n = idx.size
-    J = np.zeros((6, n))
-    p = np.zeros(3)
-    R = np.zeros((3, 3))
-    grad = np.zeros(n)
-    kin(q, placements, axes, ee, idx, J, p, R)
+    J, p, R, grad = _kinematics(q, chain)
     ax, ay, az = R[0, 2], R[1, 2], R[2, 2]
     r = math.hypot(ax, ay)
     z, phi = p[2], math.atan2(r, -az)
@@ -315,6 +315,45 @@ def unicycle_integrate(x, y, th, v, w, dt):
 
 
 @_njit
+def record_row(i, last, q, pose, chain, zd, g, out) -> bool:
+    """Row ``i`` of a whole run's states (``out``'s Q, PE, AE, BASE, ZE, PHE), as the
+    recorder writes it; the last row also gets H and the phase. Returns ``last``."""
+    p, ae, phi, mu = arm_state(q, chain)
+    out[0][i], out[2][i], out[3][i], out[5][i] = q, p, ae, pose
+    out[8][i] = (g[ZF] if last else zd[i]) - p[2]
+    out[9][i] = g[PHI_D] - phi
+    if last:
+        out[4][i] = mu
+        out[10][i] = out[10][i - 1] if i > 0 else 1
+    return last
+
+
+@_njit
+def full_qdot(qd, idx, nq):
+    """The active joints' ``qd`` as a full ``nq`` vector (zero elsewhere)."""
+    qdot = np.zeros(nq)
+    for k in range(idx.size):
+        qdot[idx[k]] = qd[k]
+    return qdot
+
+
+@_njit
+def plants_tick(i, q, pose, qdot, v, w, v_prev, drivers, bounds, clamp, g, verdicts, out):
+    """Tick ``i`` of a whole run's plants: both drivers' verdicts counted, what they let
+    through recorded (``out``'s QDA, VA, WA), the kinematic plants a tick on (``pose``
+    in place). Returns ``(q, v applied)``."""
+    qdot_max, base_limits = drivers
+    dt = g[DT]
+    qa, verdict = arm_driver(qdot, qdot_max, g[AREF])
+    verdicts[verdict] += 1
+    va, wa, verdict = base_driver(v, w, v_prev, base_limits, dt)
+    verdicts[3 + verdict] += 1
+    out[11][i], out[12][i], out[13][i] = qa, va, wa
+    pose[0], pose[1], pose[2] = unicycle_integrate(pose[0], pose[1], pose[2], va, wa, dt)
+    return arm_integrate(q, qa, dt, bounds[0], bounds[1], clamp), va
+
+
+@_njit
 def _hold(improved, switched, hx, hy):
     out = np.zeros(3)
     if improved and switched:
@@ -331,23 +370,15 @@ def online_run(q0, pose0, chain, zref, g, flags, drivers, bounds, out):
     singular tick (the caller runs the ticks one by one, which decides as they do)."""
     n_steps, improved, clamp = flags[0], flags[1] != 0, flags[2] != 0
     zd_arr, zdd_arr = zref
-    Q, QD, PE, AE, H, BASE, V, W, ZE, PHE, PHASE, QDA, VA, WA = out
-    qdot_max, base_limits = drivers
+    QD, H, V, W, PHASE = out[1], out[4], out[6], out[7], out[10]
     idx = chain[3]
-    dt = g[DT]
     q = q0.copy()
     pose = pose0.copy()
     v_prev = 0.0
     switched, k_switch, hold_x, hold_y, theta_d = False, -1, 0.0, 0.0, 0.0
     verdicts = np.zeros(6, dtype=np.int64)
     for i in range(n_steps + 1):
-        p, ae, phi, mu = arm_state(q, chain)
-        Q[i], PE[i], AE[i], BASE[i] = q, p, ae, pose
-        ZE[i] = (g[ZF] if i == n_steps else zd_arr[i]) - p[2]
-        PHE[i] = g[PHI_D] - phi
-        if i == n_steps:
-            H[i] = mu
-            PHASE[i] = PHASE[i - 1] if i > 0 else 1
+        if record_row(i, i == n_steps, q, pose, chain, zd_arr, g, out):
             break
         hold = _hold(improved, switched, hold_x, hold_y)
         ok, qd, h, px, py, th, vx, vy, tdot, nrm, r = online_arm_tick(
@@ -360,18 +391,10 @@ def online_run(q0, pose0, chain, zref, g, flags, drivers, bounds, out):
         v, w, theta_d, now = online_base_tick(pose, ee, theta_d, switched, improved, g)
         if now and not switched:
             switched, k_switch, hold_x, hold_y = True, i, px, py
-        qdot = np.zeros(q.size)
-        for k in range(idx.size):
-            qdot[idx[k]] = qd[k]
+        qdot = full_qdot(qd, idx, q.size)
         QD[i], V[i], W[i], PHASE[i] = qdot, v, w, 2 if switched else 1
-        qa, verdict = arm_driver(qdot, qdot_max, g[AREF])
-        verdicts[verdict] += 1
-        va, wa, verdict = base_driver(v, w, v_prev, base_limits, dt)
-        verdicts[3 + verdict] += 1
-        QDA[i], VA[i], WA[i] = qa, va, wa
-        q = arm_integrate(q, qa, dt, bounds[0], bounds[1], clamp)
-        pose[0], pose[1], pose[2] = unicycle_integrate(pose[0], pose[1], pose[2], va, wa, dt)
-        v_prev = va
+        q, v_prev = plants_tick(i, q, pose, qdot, v, w, v_prev, drivers, bounds, clamp, g,
+                                verdicts, out)  # fmt: skip
     return 0, k_switch, hold_x, hold_y, theta_d, verdicts
 
 
