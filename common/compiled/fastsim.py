@@ -117,17 +117,21 @@ def load() -> float:
     if _RUN is not None:
         return 0.0
     _clear_stale_cache()
-    if not _compiled_before():
+    fresh = not _compiled_before()
+    if fresh:
         print(
             "rendezvous: compiling the simulation kernels (numba), once per installation, "
-            "≈ 20 s ...",
+            "≈ 40 s ...",
             file=sys.stderr,
             flush=True,
         )
     t0 = time.perf_counter()
     from common.compiled import sim_kernels, step_kernels
 
-    sim_kernels.warm_up()
+    if fresh:  # every tick's signature into the cache, for every process to find
+        sim_kernels.compile_all()
+    else:
+        sim_kernels.warm_up()
     _RUN = {
         "online": step_kernels.online_run,
         "offline": sim_kernels.offline_run,

@@ -149,3 +149,36 @@ def warm_up() -> None:
         (np.zeros(2), np.ones(2)),
         out,
     )
+
+
+def compile_all() -> None:
+    """Compile every kernel's signature once (a fresh installation's first load), so that
+    each process — the coordinator, an agent, an estimator's — finds its own ticks in the
+    cache instead of compiling them on its first tick."""
+    from common.compiled import step_kernels as s
+
+    warm_up()
+    q, chain = np.zeros(2) + 0.3, toy_chain()
+    g, hold, pose = np.ones(24), np.zeros(3), np.zeros(3)
+    s.arm_state(q, chain)
+    s.online_arm_tick(q, chain, 0.0, 0.0, g, hold)
+    s.online_base_tick(pose, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, True), 0.0, False, True, g)
+    s.arm_driver(q, np.ones(2), 1.0)
+    s.arm_integrate(q, q, 0.01, np.zeros(2), np.ones(2), True)
+    s.base_driver(0.0, 0.0, 0.0, np.ones(4), 0.01)
+    s.unicycle_integrate(0.0, 0.0, 0.0, 0.0, 0.0, 0.01)
+    ct, cu = np.zeros(2), np.zeros((2, 2))
+    s.predict_integrator(q, 0.0, 0, 1, 0.01, ct, cu)
+    s.predict_unicycle(pose, 0.0, 0, 1, 0.01, ct, cu)
+    bg = np.ones(8)
+    offline_arm_tick(q, chain, 1, 0.0, 0.0, g, q, pose, bg)
+    pose_regulation_tick(pose, pose + 1.0, 0.0, False, bg)
+    n = 2
+    out = tuple(np.zeros(shape) for shape in (
+        (n + 1, 2), (n + 1, 2), (n + 1, 3), (n + 1, 3), n + 1, (n + 1, 3), n + 1, n + 1,
+        n + 1, n + 1))  # fmt: skip
+    out = (*out, np.ones(n + 1, dtype=np.int64), np.zeros((n + 1, 2)), np.zeros(n + 1),
+           np.zeros(n + 1))  # fmt: skip
+    offline_run(q, pose, chain, (np.zeros(n), np.zeros(n)), g,
+                np.array([n, 1, 0], dtype=np.int64), (np.ones(2), np.ones(4)),
+                (np.zeros(2), np.ones(2)), (q, pose[:2], pose, bg), out)  # fmt: skip
