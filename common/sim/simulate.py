@@ -187,7 +187,7 @@ def _decentralized(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> 
     if camera is not None:
         return {"links": {"base_phase": arm_half.phase_link.stats.to_dict()},
                 "camera": camera.report(view), "camera_frames": camera.frames,
-                "camera_shots": camera.shots}  # fmt: skip
+                "camera_shots": getattr(camera, "shots", None)}  # fmt: skip
     if arm_half.online:
         return {
             "links": {
