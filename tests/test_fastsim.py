@@ -186,3 +186,36 @@ def test_an_edited_kernel_source_clears_every_kernel_cache(tmp_path, monkeypatch
     (tmp_path / "plan_kernels.py").write_text("# v2\n")
     fastsim._clear_stale_cache()  # a callee's source changed: cleared
     assert not list(cache.glob("*.nbi"))
+
+
+@pytest.mark.parametrize("accel_max", [0.0, 1.5])
+def test_the_compiled_drivers_let_through_what_the_reference_drivers_do(accel_max):
+    """The compiled drivers (every compiled run's) against ArmLimits.check and
+    BaseLimits.check tick by tick: the same commands let through — clamps, refusals
+    beyond refuse_factor, non-finite commands — and the same verdicts."""
+    from common.sim.plant import ArmLimits, BaseLimits
+
+    steps = fastsim.plant_ticks()
+    arm_driver, base_driver = steps[0], steps[2]
+    rng = np.random.default_rng(0)
+    V, W = rng.normal(0, 3, 2000), rng.normal(0, 3, 2000)
+    V[5], W[7], V[9] = np.nan, np.inf, 100.0
+    ref = BaseLimits(2.0, 2.0, accel_max, 10.0)
+    limits = np.array((2.0, 2.0, accel_max, 10.0))
+    prev, verdicts = 0.0, [0, 0, 0]
+    for v, w in zip(V, W, strict=True):
+        want = ref.check(float(v), float(w), prev, 0.01)
+        *got, verdict = base_driver(float(v), float(w), prev, limits, 0.01)
+        assert tuple(got) == want
+        verdicts[verdict] += 1
+        prev = want[0]
+    assert verdicts == [ref.counts.ok, ref.counts.clamped, ref.counts.refused]
+    qmax = np.array((1.0, 2.0, 0.5))
+    arm = ArmLimits(qmax, None, 10.0)
+    for qd in [*rng.normal(0, 2, (500, 3)).tolist(), [np.nan, 0, 0], [30.0, 0, 0]]:
+        before = arm.counts.to_dict()
+        want = arm.check(np.array(qd))
+        got, verdict = arm_driver(np.array(qd), qmax, 10.0)
+        np.testing.assert_array_equal(got, want)
+        changed = [k for k in before if arm.counts.to_dict()[k] != before[k]]
+        assert changed == [("ok", "clamped", "refused")[verdict]]

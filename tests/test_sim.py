@@ -240,21 +240,3 @@ def test_a_run_folder_written_before_the_applied_velocities_still_loads(tmp_path
     np.testing.assert_array_equal(saved.trajectory.q, r.trajectory.q)
     assert not saved.trajectory.qdot_applied.any()
     assert saved.trajectory.qdot_applied.shape == r.trajectory.qdot.shape
-
-
-@pytest.mark.parametrize("accel_max", [0.0, 1.5])
-def test_applied_base_is_what_the_drivers_check_lets_through_row_by_row(accel_max):
-    """The compiled path's row-by-row (or, without an acceleration limit, all-at-once)
-    replay of the base driver's limits equals BaseLimits.check tick by tick: clamps,
-    refusals beyond refuse_factor, non-finite commands."""
-    from common.sim.plant import BaseLimits, applied_base
-
-    rng = np.random.default_rng(0)
-    V, W = rng.normal(0, 3, 2000), rng.normal(0, 3, 2000)
-    V[5], W[7], V[9] = np.nan, np.inf, 100.0
-    driver, prev, want = BaseLimits(2.0, 2.0, accel_max, 10.0), 0.0, []
-    for v, w in zip(V, W, strict=True):
-        want.append(driver.check(float(v), float(w), prev, 0.01))
-        prev = want[-1][0]
-    got = applied_base(V, W, BaseLimits(2.0, 2.0, accel_max, 10.0), 0.01)
-    np.testing.assert_array_equal(np.array(got).T, np.array(want))

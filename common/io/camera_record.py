@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Shot", "log_shots", "shot"]
+__all__ = ["log_shots", "shot"]
 
 _OPTICAL = np.diag((1.0, -1.0, -1.0))  # MuJoCo's camera frame (y up, looking along −z) → OpenCV's
 JPEG_QUALITY = 80
@@ -29,10 +29,6 @@ def shot(t: float, name: str, image: np.ndarray, found) -> dict:
             markers.append((int(i), np.asarray(c, float).reshape(4, 2).tolist()))
     return {"t": float(t), "camera": name, "jpeg": jpeg.tobytes() if ok else b"",
             "markers": markers}  # fmt: skip
-
-
-Shot = dict
-"""A recorded frame (:func:`shot`)."""
 
 
 def _ns(t: float) -> int:

@@ -4,8 +4,9 @@ default): a global-shutter 640 × 480 camera's flaws, each with a stated paramet
 - **Lens distortion**, radial–tangential (OpenCV's model, ``camera.distortion = [k1, k2,
   p1, p2, k3]``): the rendered pinhole image is resampled (``cv2.remap``) to where the lens
   puts each point; the detector is given the calibration and undistorts the corners it
-  finds (``solvePnP`` with the coefficients). Barrel distortion leaves the corners of a
-  distorted frame beyond the rendered one: they come out black, as in a rectified image.
+  finds (``solvePnP`` with the coefficients). The lens sees a little more than the rendered
+  pinhole frame, so the distorted frame's rim (≈ 3–5 % of its width with the default
+  coefficients) comes out black.
 - **Motion blur** over the exposure (``camera.exposure`` s): the camera's own yaw during
   it, from the base's heading between two frames of this camera, smears the image
   horizontally by ``f · ω · exposure`` pixels (a line kernel). The camera's translation

@@ -22,8 +22,6 @@ __all__ = [
     "BasePlant",
     "SimulatedArm",
     "SimulatedBase",
-    "applied_arm",
-    "applied_base",
     "arm_plant_step",
 ]
 
@@ -113,37 +111,6 @@ class BaseLimits:
         else:
             self.counts.ok += 1
         return v, w
-
-
-def applied_arm(QD: np.ndarray, limits: ArmLimits) -> np.ndarray:
-    """What :meth:`ArmLimits.check` lets through of each row of commanded joint
-    velocities ``QD`` (rad/s), without counting: for a run whose plant was stepped
-    elsewhere (the compiled kernel)."""
-    QD = np.asarray(QD, float)
-    over = (np.abs(QD) / limits.qdot_max).max(axis=1) if QD.size else np.zeros(len(QD))
-    out = np.clip(QD, -limits.qdot_max, limits.qdot_max)
-    out[(over > limits.refuse_factor) | ~np.all(np.isfinite(QD), axis=1)] = 0.0
-    return out
-
-
-def applied_base(V: np.ndarray, W: np.ndarray, limits: BaseLimits, dt: float):
-    """What :meth:`BaseLimits.check` lets through of the commanded ``(v, ω)`` rows
-    (m/s, rad/s), in order (the acceleration limit reads the previous one), without
-    counting. Returns ``(v, ω)`` arrays."""
-    V, W = np.asarray(V, float), np.asarray(W, float)
-    if limits.accel_max <= 0.0:  # no row reads the one before: the same arithmetic at once
-        ratio = np.maximum(np.abs(V) / limits.v_max, np.abs(W) / limits.omega_max)
-        refused = ~(np.isfinite(V) & np.isfinite(W)) | (ratio > limits.refuse_factor)
-        v_out = np.where(refused, 0.0, np.clip(V, -limits.v_max, limits.v_max))
-        w_out = np.where(refused, 0.0, np.clip(W, -limits.omega_max, limits.omega_max))
-        return v_out, w_out
-    quiet = BaseLimits(limits.v_max, limits.omega_max, limits.accel_max, limits.refuse_factor)
-    v_out, w_out = np.empty(len(V)), np.empty(len(W))
-    prev = 0.0
-    for i, (v, w) in enumerate(zip(V, W, strict=True)):
-        v_out[i], w_out[i] = quiet.check(float(v), float(w), prev, dt)
-        prev = v_out[i]
-    return v_out, w_out
 
 
 class ArmPlant(Protocol):
