@@ -30,6 +30,7 @@ __all__ = [
     "load",
     "plant_ticks",
     "run",
+    "steps",
 ]
 
 _RUN = None
@@ -179,102 +180,10 @@ def _gains(st) -> np.ndarray:
     return _pack(ctl.gains, st.sc, ctl.dt, (0.0,) * 9, (0.0, ctl.gains.omega_max))
 
 
-class OnlineKernel:
-    """The online scheme's compiled ticks for one set-up
-    (:mod:`common.compiled.step_kernels`), as the controller and the recorder call them."""
-
-    def __init__(self, sc, arm, gains, dt: float):
-        load()
-        self.chain = _chain(arm)
-        self.g = online_gains(gains, sc, dt)
-        steps = _RUN["steps"]
-        self._state, self._arm, self._base = (
-            steps.arm_state,
-            steps.online_arm_tick,
-            steps.online_base_tick,
-        )
-        self._free = np.zeros(3)
-
-    @classmethod
-    def maybe(cls, sc, arm, objective, gains, dt: float):
-        """The ticks when ``sim.compiled`` is true and they apply, else None."""
-        if not sc.sim.compiled or _arm_declines(arm, objective, exact=True) is not None:
-            return None
-        return cls(sc, arm, gains, dt)
-
-    def state(self, q) -> tuple:
-        """``(p, aₑ, φ, H)`` at full ``q`` (:func:`~common.compiled.step_kernels.arm_state`)."""
-        return self._state(np.asarray(q, float), self.chain)
-
-    def arm(self, q, zd: float, zdd: float, hold_xy=None) -> tuple:
-        """:func:`~common.compiled.step_kernels.online_arm_tick`: ``(ok, q̇ active, H, px,
-        py, θ, vx, vy, θ̇d, ‖q̇‖, r)``; ``ok`` False leaves the tick to the numpy path."""
-        hold = self._free if hold_xy is None else np.array((1.0, hold_xy[0], hold_xy[1]))
-        return self._arm(np.asarray(q, float), self.chain, float(zd), float(zdd), self.g, hold)
-
-    def base(self, pose, ee, theta_d_prev: float, switched: bool, improved: bool) -> tuple:
-        """:func:`~common.compiled.step_kernels.online_base_tick`: ``(v, ω, θd, switched)``
-        from an :class:`~common.control.controllers.EndEffectorInfo` ``ee``."""
-        info = (float(ee.px), float(ee.py), float(ee.theta), float(ee.vx), float(ee.vy),
-                float(ee.theta_dot), float(ee.qdot_norm), bool(ee.commanded))  # fmt: skip
-        pose = np.array((float(pose[0]), float(pose[1]), float(pose[2])))
-        return self._base(pose, info, float(theta_d_prev), bool(switched), bool(improved), self.g)
-
-
-class OfflineKernel:
-    """The offline scheme's compiled ticks for one controller
-    (:func:`~common.compiled.sim_kernels.offline_arm_tick` for laws 1 and 2,
-    :func:`~common.compiled.sim_kernels.pose_regulation_tick` for a unicycle's pose
-    regulation), as :class:`~common.control.controllers.OfflineController` and the
-    recorder call them; ``arm_mode`` / ``base`` None where the numpy path runs."""
-
-    def __init__(self, sc, ctl):
-        from common.base.unicycle import PoseRegulator
-
-        load()
-        self.chain = _chain(ctl.arm)
-        p = ctl.gains
-        self.g = _pack(p, sc, ctl.dt, (0.0,) * 9, (0.0, p.omega_max))
-        self.bg = np.array((*p.k, p.omega_max, p.arrive_xy, p.arrive_heading, p.k_z, p.k_q),
-                           dtype=float)  # fmt: skip
-        self.qa_f = np.asarray(ctl.qa_f, float)
-        self.p_f = np.asarray(ctl.plan.p_f, float)
-        self.arm_mode = ctl.law_obj.kernel_mode
-        ticks = _RUN["offline_ticks"]
-        self._state, self._arm, self._base = _RUN["steps"].arm_state, ticks[0], ticks[1]
-        self.base = self._pose if type(ctl.base_ctl) is PoseRegulator else None
-
-    @classmethod
-    def maybe(cls, sc, ctl):
-        """The ticks when ``sim.compiled`` is true and the arm's law has them, else None."""
-        if not sc.sim.compiled or ctl.law_obj.kernel_mode is None:
-            return None
-        if _arm_declines(ctl.arm, ctl.objective, exact=False) is not None:
-            return None
-        return cls(sc, ctl)
-
-    def state(self, q) -> tuple:
-        """``(p, aₑ, φ, H)`` at full ``q`` (:func:`~common.compiled.step_kernels.arm_state`)."""
-        return self._state(np.asarray(q, float), self.chain)
-
-    def arm(self, q, zd: float, zdd: float) -> tuple:
-        """``(ok, q̇ active, H)``; ``ok`` False leaves the tick to the numpy path."""
-        q = np.asarray(q, float)
-        return self._arm(q, self.chain, self.arm_mode, float(zd), float(zdd), self.g,
-                         self.qa_f, self.p_f, self.bg)  # fmt: skip
-
-    def _pose(self, reg, pose) -> tuple[float, float]:
-        """The pose regulator ``reg`` one tick on at ``pose``: ``(v, ω)``."""
-        pose = np.array((float(pose[0]), float(pose[1]), float(pose[2])))
-        goal = np.asarray(reg.goal, float)
-        v, w, reg.atan_prev, reg.arrived = self._base(pose, goal, reg.atan_prev, reg.arrived,
-                                                      self.bg)  # fmt: skip
-        return v, w
-
-
 class StateKernel:
-    """The recorder's compiled row alone (:func:`~common.compiled.step_kernels.arm_state`),
-    for a reader of a run that computes it from the states it hears (a viewer)."""
+    """The recorder's compiled row (:func:`~common.compiled.step_kernels.arm_state`) for
+    ``arm``: what the recorder reads of the controllers' kernels below, and what a reader
+    of a run computes from the states it hears (a viewer)."""
 
     def __init__(self, arm):
         load()
@@ -293,17 +202,100 @@ class StateKernel:
         return self._state(np.asarray(q, float), self.chain)
 
 
-def plant_ticks():
-    """The compiled drivers and integration of the kinematic plants (``(arm_driver,
-    arm_integrate, base_driver, unicycle_integrate)`` of
-    :mod:`~common.compiled.step_kernels`), or None without numba."""
+class OnlineKernel(StateKernel):
+    """The online scheme's compiled ticks for one set-up
+    (:mod:`common.compiled.step_kernels`), as the controller and the recorder call them."""
+
+    def __init__(self, sc, arm, gains, dt: float):
+        super().__init__(arm)
+        self.g = online_gains(gains, sc, dt)
+        self._arm, self._base = _RUN["steps"].online_arm_tick, _RUN["steps"].online_base_tick
+        self._free = np.zeros(3)
+
+    @classmethod
+    def maybe(cls, sc, arm, objective, gains, dt: float):
+        """The ticks when ``sim.compiled`` is true and they apply, else None."""
+        if not sc.sim.compiled or _arm_declines(arm, objective, exact=True) is not None:
+            return None
+        return cls(sc, arm, gains, dt)
+
+    def arm(self, q, zd: float, zdd: float, hold_xy=None) -> tuple:
+        """:func:`~common.compiled.step_kernels.online_arm_tick`: ``(ok, q̇ active, H, px,
+        py, θ, vx, vy, θ̇d, ‖q̇‖, r)``; ``ok`` False leaves the tick to the numpy path."""
+        hold = self._free if hold_xy is None else np.array((1.0, hold_xy[0], hold_xy[1]))
+        return self._arm(np.asarray(q, float), self.chain, float(zd), float(zdd), self.g, hold)
+
+    def base(self, pose, ee, theta_d_prev: float, switched: bool, improved: bool) -> tuple:
+        """:func:`~common.compiled.step_kernels.online_base_tick`: ``(v, ω, θd, switched)``
+        from an :class:`~common.control.controllers.EndEffectorInfo` ``ee``."""
+        info = (float(ee.px), float(ee.py), float(ee.theta), float(ee.vx), float(ee.vy),
+                float(ee.theta_dot), float(ee.qdot_norm), bool(ee.commanded))  # fmt: skip
+        pose = np.array((float(pose[0]), float(pose[1]), float(pose[2])))
+        return self._base(pose, info, float(theta_d_prev), bool(switched), bool(improved), self.g)
+
+
+class OfflineKernel(StateKernel):
+    """The offline scheme's compiled ticks for one controller
+    (:func:`~common.compiled.sim_kernels.offline_arm_tick` for laws 1 and 2,
+    :func:`~common.compiled.sim_kernels.pose_regulation_tick` for a unicycle's pose
+    regulation), as :class:`~common.control.controllers.OfflineController` and the
+    recorder call them; ``arm_mode`` / ``base`` None where the numpy path runs."""
+
+    def __init__(self, sc, ctl):
+        from common.base.unicycle import PoseRegulator
+
+        super().__init__(ctl.arm)
+        p = ctl.gains
+        self.g = _pack(p, sc, ctl.dt, (0.0,) * 9, (0.0, p.omega_max))
+        self.bg = np.array((*p.k, p.omega_max, p.arrive_xy, p.arrive_heading, p.k_z, p.k_q),
+                           dtype=float)  # fmt: skip
+        self.qa_f = np.asarray(ctl.qa_f, float)
+        self.p_f = np.asarray(ctl.plan.p_f, float)
+        self.arm_mode = ctl.law_obj.kernel_mode
+        self._arm, self._base = _RUN["offline_ticks"]
+        self.base = self._pose if type(ctl.base_ctl) is PoseRegulator else None
+
+    @classmethod
+    def maybe(cls, sc, ctl):
+        """The ticks when ``sim.compiled`` is true and the arm's law has them, else None."""
+        if not sc.sim.compiled or ctl.law_obj.kernel_mode is None:
+            return None
+        if _arm_declines(ctl.arm, ctl.objective, exact=False) is not None:
+            return None
+        return cls(sc, ctl)
+
+    def arm(self, q, zd: float, zdd: float) -> tuple:
+        """``(ok, q̇ active, H)``; ``ok`` False leaves the tick to the numpy path."""
+        q = np.asarray(q, float)
+        return self._arm(q, self.chain, self.arm_mode, float(zd), float(zdd), self.g,
+                         self.qa_f, self.p_f, self.bg)  # fmt: skip
+
+    def _pose(self, reg, pose) -> tuple[float, float]:
+        """The pose regulator ``reg`` one tick on at ``pose``: ``(v, ω)``."""
+        pose = np.array((float(pose[0]), float(pose[1]), float(pose[2])))
+        goal = np.asarray(reg.goal, float)
+        v, w, reg.atan_prev, reg.arrived = self._base(pose, goal, reg.atan_prev, reg.arrived,
+                                                      self.bg)  # fmt: skip
+        return v, w
+
+
+def steps():
+    """:mod:`common.compiled.step_kernels`, loaded, or None without numba."""
     from common.compiled import fastplan
 
     if not fastplan.available():
         return None
     load()
-    steps = _RUN["steps"]
-    return steps.arm_driver, steps.arm_integrate, steps.base_driver, steps.unicycle_integrate
+    return _RUN["steps"]
+
+
+def plant_ticks():
+    """The compiled drivers and integration of the kinematic plants (``(arm_driver,
+    arm_integrate, base_driver, unicycle_integrate)`` of
+    :mod:`~common.compiled.step_kernels`), or None without numba."""
+    s = steps()
+    return None if s is None else (s.arm_driver, s.arm_integrate, s.base_driver,
+                                   s.unicycle_integrate)  # fmt: skip
 
 
 def _offline_target(st) -> tuple:

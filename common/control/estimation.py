@@ -85,16 +85,10 @@ class _Controls:
 def _compiled(name: str):
     """The compiled prediction ``name`` of :mod:`common.compiled.step_kernels` (None
     without numba)."""
-    from common.compiled import fastplan
-
-    if not fastplan.available():
-        return None
     from common.compiled import fastsim
 
-    fastsim.load()
-    from common.compiled import step_kernels
-
-    return getattr(step_kernels, name)
+    steps = fastsim.steps()
+    return None if steps is None else getattr(steps, name)
 
 
 class _Estimator:
