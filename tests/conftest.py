@@ -16,6 +16,20 @@ settings.register_profile("ci", derandomize=True, print_blob=True)
 settings.register_profile("dev", print_blob=True)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
 
+
+def pytest_configure(config):
+    """The numba kernels compiled (or found in the cache) once, before any worker or
+    spawned agent starts: on a fresh clone every process would otherwise compile them at
+    once (≈ 40 s each on 2 shared cores), inside the tests' stop guarantees."""
+    if hasattr(config, "workerinput"):  # an xdist worker: the controller did it
+        return
+    from common.compiled import fastplan, fastsim
+
+    if fastplan.available():
+        fastplan.load()
+        fastsim.load()
+
+
 DATA = Path(__file__).parent / "data"
 Q_THESIS = np.array([np.pi / 6, -np.pi / 8, 0, -np.pi / 3, 0, np.pi / 8, np.pi / 3])
 Q_LAGRANGE = np.array([np.pi / 3, -np.pi / 8, 0, -np.pi / 2, 0, np.pi / 8, np.pi / 3])
