@@ -224,3 +224,31 @@ def test_agent_exits_when_its_coordinator_leaves():
     probe.bus.close()  # its liveliness token disappears
     th.join(timeout=3)
     assert not th.is_alive() and agent.exit_reason == "the coordinator left"
+
+
+def test_under_the_wall_clock_states_piling_up_before_the_first_tick_keep_the_newest():
+    """A robot whose peer is slow to start sends states long before the coordinator's
+    first tick: the bounded store drops the oldest, so the newest always counts and the
+    robot is not taken for silent (a base building its cameras for 6 s had the arm's
+    states refused after 0.64 s, and the run failed at tick 0)."""
+    from common.config.scenario import load_scenario
+    from common.control.setup import setup
+    from coordinator.run.central import Coordinator as Central
+    from coordinator.run.driver import RunOptions
+
+    st = setup(load_scenario("thesis-online"), "online", variant="improved")
+    net = MemoryNetwork()
+    bus = SecureBus(MemoryBus(net), SECRET, new_epoch())
+    coord = Central(st, bus, RunOptions(clock="wall", pair="t", log=lambda m: None))
+    try:
+        put = SecureBus(MemoryBus(net), SECRET, bus.epoch).publisher(K.state("arm"), "state")
+        n = 3 * Central.WINDOW * 8
+        q = tuple(st.arm.q0.tolist())
+        for k in range(n):
+            put(encode(ArmState("arm", k + 1, k, k, q, (0.0,) * 7)))
+        arm = coord.robots["arm"]
+        assert arm.latest.tick == n - 1 and len(arm.states) == Central.WINDOW * 8
+        assert min(arm.states) == n - Central.WINDOW * 8  # the newest kept
+        assert coord.counts["out_of_window"] == n - Central.WINDOW * 8
+    finally:
+        coord.close()

@@ -140,12 +140,13 @@ class Coordinator:
                 sent = robot.sent_at.pop(msg.tick - 1, None)
                 if sent is not None:
                     robot.rtt.append(time.perf_counter() - sent)
-                if self.lockstep:
-                    ok = self.tick - 1 <= msg.tick <= self.tick + self.WINDOW
-                else:  # real time: each tick takes what arrived since the last one
-                    ok = len(robot.states) < self.WINDOW * 8
-                if not ok:
-                    self.counts["out_of_window"] += 1  # a stale or far-future tick, a flood
+                # real time: each tick takes what arrived since the last one; a flood, or states
+                # piling up before the first tick (a slow peer), drop the oldest, not the newest
+                if not self.lockstep and len(robot.states) >= self.WINDOW * 8:
+                    robot.states.pop(min(robot.states))
+                    self.counts["out_of_window"] += 1
+                elif self.lockstep and not self.tick - 1 <= msg.tick <= self.tick + self.WINDOW:
+                    self.counts["out_of_window"] += 1  # a stale or far-future tick
                     return
                 if msg.tick in robot.states:
                     self.counts["stale"] += 1
