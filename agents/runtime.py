@@ -64,6 +64,9 @@ class AgentOptions:
     description: dict = field(default_factory=dict)
 
 
+STALLS = 20  # the stalls an agent's stats list, the first ones
+
+
 @dataclass
 class Stats:
     sent: int = 0
@@ -75,6 +78,8 @@ class Stats:
     ticks: int = 0
     missed_deadlines: int = 0
     dropped_late_ticks: int = 0  # wall clock: ticks whose time had passed (a frozen process)
+    # wall clock: where they were dropped, the first STALLS: [tick, ticks dropped]
+    stalls: list = field(default_factory=list)
     dropped_full_inbox: int = 0
     sessions: int = 0
     refused_claims: int = 0
@@ -376,6 +381,8 @@ class Agent:
                 batch.clear()
                 with self._lock:
                     self.stats.dropped_late_ticks += skip
+                    if len(self.stats.stalls) < STALLS:
+                        self.stats.stalls.append([k - skip, skip])
             # wait for the next tick, taking commands as they come
             while (remaining := target - time.monotonic()) > 0:
                 try:

@@ -533,7 +533,11 @@ def test_a_frozen_agent_stops_the_other_robot_under_the_wall_clock(tmp_path, fre
     assert np.all(T["qdot"][i : i + min(gap["ticks"], len(T["qdot"]) - i - 1)] == 0.0)
     if freeze_s < 1.0:
         assert coord.returncode == 0 and "failure" not in s
-        assert s["transport"]["agents"]["base"]["dropped_late_ticks"] >= 0.5 * freeze_s / 0.01
+        base = s["transport"]["agents"]["base"]
+        assert base["dropped_late_ticks"] >= 0.5 * freeze_s / 0.01
+        # where: the freeze is the longest stall listed, a second or more into the run
+        tick, ticks = max(base["stalls"], key=lambda st: st[1])
+        assert ticks >= 0.5 * freeze_s / 0.01 and tick >= 100
         step = np.hypot(*np.diff(T["base"][:, :2], axis=0).T)
         assert step.max() < 0.03, step.max()  # a tick moves it ≤ 1 cm (before: 0.15-0.22 m)
     else:

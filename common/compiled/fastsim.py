@@ -289,6 +289,17 @@ def steps():
     return _RUN["steps"]
 
 
+def warm_ticks() -> None:
+    """Every tick kernel's signature loaded now, before a clock starts: numba loads a
+    kernel from its cache on the kernel's first call (≈ 20 ms each), which under the
+    wall clock would be the first tick's — seen as an agent's 3 dropped ticks at its
+    first command. Nothing without numba."""
+    if steps() is not None:
+        from common.compiled import sim_kernels
+
+        sim_kernels.compile_all()  # from the cache: ≈ 0.2 s
+
+
 def plant_ticks():
     """The compiled drivers and integration of the kinematic plants (``(arm_driver,
     arm_integrate, base_driver, unicycle_integrate)`` of
