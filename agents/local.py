@@ -19,6 +19,8 @@ from common.perception.sensing import sensing_mode
 
 __all__ = ["ArmLocalPolicy", "BaseLocalPolicy"]
 
+SHOT_PAGE = 512 * 1024  # bytes of JPEG a reply of camera frames carries at most
+
 
 class _Peer:
     """The other robot's messages by tick (the lockstep barrier), a bounded window."""
@@ -83,6 +85,7 @@ class _LocalPolicy:
     def __init__(self, half, peer: _Peer | None, n_steps: int):
         self.half, self.peer, self.n_steps = half, peer, n_steps
         self.k0 = None  # wall clock: the agent tick of the coordinator's first tick
+        self.t0 = None  # wall clock: the time of that tick
         self.missing = 0
         self.seq = 0
 
@@ -103,7 +106,7 @@ class _LocalPolicy:
         if self.k0 is None:
             if not any(c.mode == "tick" for c in cmds):
                 return None
-            self.k0 = k
+            self.k0, self.t0 = k, now
         heard = [] if self.peer is None else [(m, m.stamp * 1e-9) for m in self.peer.drain()]
         return self._step(min(k - self.k0, self.n_steps - 1), now, heard)
 
@@ -172,10 +175,23 @@ class BaseLocalPolicy(_LocalPolicy):
     """The base's half, run by the base agent (decentralized); offline it asks the
     arm's queryable for the meeting point."""
 
-    def __init__(self, bus, keys, st, read_pose, adapter, timeout: float = 5.0):
+    def __init__(self, bus, keys, st, read_pose, adapter, timeout: float = 5.0, clock="sim",
+                 realtime: bool = False):  # fmt: skip
         mode = sensing_mode(st.spec.sensing)  # its sensors live here, in the base agent
-        self.camera, self.view = mode.base_sensor(st.sc, st.controller.dt) or (None, None)
+        self.worker = None
+        view = mode.base_view(st.sc, st.controller.dt) if clock == "wall" else None
+        if view is not None:  # real time: the frames in a process of their own
+            from common.perception.camera_worker import CameraWorker
+
+            ctl = st.controller
+            self.worker = CameraWorker(st.sc, mode.name, ctl.dt, ctl.n_steps, view,
+                                       realtime=realtime)  # fmt: skip
+            self.camera, self.view = self.worker, view
+        else:
+            self.camera, self.view = mode.base_sensor(st.sc, st.controller.dt) or (None, None)
         self.arm = st.arm
+        self.arm_q = None  # wall clock: (tick, q) of the newest arm state heard
+        self.last_look = -1  # wall clock: the last tick whose frames were considered
         half = BaseHalf(st.controller, st.network, ask=self._ask, camera_view=self.view)
         peer = None
         if half.online:
@@ -202,16 +218,31 @@ class BaseLocalPolicy(_LocalPolicy):
         return None
 
     def _look(self, k: int, now: float, pose, heard: list) -> None:
-        """The cameras' frame of tick ``k``, rendered where the arm says its joints are."""
+        """The cameras' frame of tick ``k``, rendered where the arm says its joints are:
+        in the tick (the sim clock: the arm's state of tick ``k``), or handed to the
+        worker (the wall clock: the newest state heard, a frame due since the last tick)."""
+        if self.worker is None:
+            for m, _ in heard:
+                if m.tick == k and self.camera.due(k):
+                    q = np.array(m.q, float)
+                    ts = task_state(self.arm, q)
+                    self.camera.capture(k, now, q, pose, ts.p, ts.ae, self.view)
+            return
         for m, _ in heard:
-            if m.tick == k and self.camera.due(k):
-                q = np.array(m.q, float)
-                ts = task_state(self.arm, q)
-                self.camera.capture(k, now, q, pose, ts.p, ts.ae, self.view)
+            if self.arm_q is None or m.tick > self.arm_q[0]:
+                self.arm_q = (m.tick, m.q)
+        due = any(self.camera.due(j) for j in range(self.last_look + 1, k + 1))
+        self.last_look = max(self.last_look, k)
+        if due and self.arm_q is not None:
+            q = np.array(self.arm_q[1], float)
+            ts = task_state(self.arm, q)  # the truth kept beside the frame
+            self.worker.submit(k, now, q, pose, ts.p, ts.ae)
 
     def _step(self, k: int, now: float, heard: list):
         pose = self.read_pose()
         if self.camera is not None:
+            if self.t0 is not None:  # the wall clock: the cameras' and the view's times
+                now -= self.t0  # count from the session's first tick
             self._look(k, now, pose, heard)
             heard = []
         ees = [
@@ -230,6 +261,24 @@ class BaseLocalPolicy(_LocalPolicy):
         if self.half.online or self.half.goal_known:
             self.adapter.phase = phase
         return (v, w, steer)
+
+    def shot_page(self, start: int, budget: int = SHOT_PAGE) -> dict:
+        """The recorded frames (``camera.record_fps``) from index ``start`` on, as many as
+        fit in ``budget`` bytes of JPEG (one at least): ``{"shots": [...], "next": the
+        index to ask for next, or None}``. The coordinator pages through them after the
+        run for its ``run.mcap``; a page stays well under the bus's 1 MiB."""
+        shots = list(getattr(self.camera, "shots", None) or [])
+        page, size, i = [], 0, start
+        while i < len(shots) and (not page or size + len(shots[i]["jpeg"]) <= budget):
+            page.append(shots[i])
+            size += len(shots[i]["jpeg"])
+            i += 1
+        return {"shots": page, "next": i if i < len(shots) else None}
+
+    def close(self) -> None:
+        """The end of the session: the cameras' thread stopped."""
+        if self.worker is not None:
+            self.worker.close()
 
     def stats(self) -> dict:
         if self.camera is not None:  # its report and frames, as the in-process run gives them

@@ -216,4 +216,6 @@ def make_policy(role: str, sc, args, bus, adapter):
     keys = Keys(args.pair)
     if role == "arm":
         return ArmLocalPolicy(bus, keys, st, adapter.plant.read)
-    return BaseLocalPolicy(bus, keys, st, adapter.plant.read, adapter)
+    return BaseLocalPolicy(
+        bus, keys, st, adapter.plant.read, adapter, clock=args.clock, realtime=args.realtime
+    )

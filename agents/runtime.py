@@ -207,7 +207,11 @@ class Agent:
             self._put(("bind", epoch))
         return reply
 
-    def _stats_reply(self, body, epoch) -> bytes:
+    def _stats_reply(self, body, epoch) -> bytes | None:
+        """The agent's counts and its policy's report; a body ``{"camera_shots": i}``
+        asks instead for a page of the base's recorded camera frames from ``i`` on."""
+        if body:
+            return self._shots_reply(body)
         with self._lock:
             d = self.stats.to_dict()
         for reason, n in dict(self.bus.rejected).items():  # refused before decoding
@@ -220,6 +224,15 @@ class Agent:
         d["role"] = self.o.role
         d["clock"] = self.o.clock
         return msgpack.packb(d, use_bin_type=True)
+
+    def _shots_reply(self, body: bytes) -> bytes | None:
+        try:
+            start = int(msgpack.unpackb(body, raw=False)["camera_shots"])
+        except (ValueError, TypeError, KeyError, OverflowError, msgpack.UnpackException):
+            return None  # not a request this agent answers
+        page = getattr(self.policy, "shot_page", None)
+        reply = page(max(0, start)) if page is not None else {"shots": [], "next": None}
+        return msgpack.packb(reply, use_bin_type=True)
 
     # ---------------------------------------------------------------- output
     def _send_state(self, tick: int) -> None:
@@ -263,7 +276,10 @@ class Agent:
                     self._moving = False
                     self.policy = self.make_policy()
                     self.watchdog = Watchdog(self.o.watchdog)
-                    session()
+                    try:
+                        session()
+                    finally:  # the policy's own threads (a base's cameras) stopped
+                        getattr(self.policy, "close", lambda: None)()
         finally:
             self.a.zero()
         st = self.stats

@@ -8,6 +8,8 @@ import math
 import os
 import subprocess
 import sys
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -131,24 +133,35 @@ def test_the_camera_run_writes_its_frames_and_figure(camera_run, tmp_path):
     _assert_camera_channels(tmp_path / "run.mcap", sc)
 
 
-def _assert_camera_channels(path, sc):
-    """run.mcap holds what the cameras delivered at camera.record_fps: JPEG frames of the
-    camera's size, the calibration the detector used, and the markers it found."""
+def _camera_messages(path) -> tuple[dict, list]:
+    """run.mcap's camera channels: ``({topic: [decoded messages]}, [(camera, JPEG bytes)
+    of every image in log-time order])``."""
     pytest.importorskip("mcap_protobuf.decoder", reason="mcap-protobuf-support decodes them")
-    import cv2
     from mcap.reader import make_reader
     from mcap_protobuf.decoder import DecoderFactory
 
-    from common.perception.camera import intrinsics
-
-    factory, decoders, got = DecoderFactory(), {}, {}
+    factory, decoders, got, images = DecoderFactory(), {}, {}, []
     with open(path, "rb") as f:
-        for schema, channel, message in make_reader(f).iter_messages():
+        for schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
             if not channel.topic.startswith("/camera/"):
                 continue
             if schema.id not in decoders:
                 decoders[schema.id] = factory.decoder_for(channel.message_encoding, schema)
-            got.setdefault(channel.topic, []).append(decoders[schema.id](message.data))
+            msg = decoders[schema.id](message.data)
+            got.setdefault(channel.topic, []).append(msg)
+            if channel.topic.endswith("/image"):
+                images.append((channel.topic.split("/")[2], bytes(msg.data)))
+    return got, images
+
+
+def _assert_camera_channels(path, sc):
+    """run.mcap holds what the cameras delivered at camera.record_fps: JPEG frames of the
+    camera's size, the calibration the detector used, and the markers it found."""
+    import cv2
+
+    from common.perception.camera import intrinsics
+
+    got, _ = _camera_messages(path)
     images = got["/camera/up/image"] + got["/camera/front/image"]
     # 5 frames a second of 30 s, the cameras together
     assert abs(len(images) - sc.camera.record_fps * 30) <= 10, len(images)
@@ -209,6 +222,128 @@ def test_over_agent_processes_the_base_agent_sees_as_in_one_process(tmp_path):
     }
     assert "base:camera" not in summary["network"]["links"]
     assert (tmp_path / "camera_frames.csv").is_file() and "camera_frames" in summary["files"]
+    # the coordinator's run.mcap has the base agent's camera frames, paged over the bus:
+    # in lockstep the very JPEGs of the in-process run
+    _, images = _camera_messages(tmp_path / "run.mcap")
+    ref_shots = [(s["camera"], s["jpeg"]) for s in ref.summary.camera_shots]
+    assert len(ref_shots) >= 15 and images == ref_shots
+
+
+def _camera_worker(sc):
+    from common.perception.camera_view import CameraEEView
+    from common.perception.camera_worker import CameraWorker
+
+    view = CameraEEView(sc, sc.sim.dt)
+    return CameraWorker(sc, "camera", sc.sim.dt, 3000, view), view
+
+
+def _settled(worker, timeout=120.0):
+    end = time.monotonic() + timeout  # the stop guarantee only
+    while not worker.idle():
+        assert time.monotonic() < end, "the camera worker did not finish its frames"
+        time.sleep(0.01)
+
+
+def test_the_camera_worker_sees_what_the_tick_sees_and_keeps_only_the_newest_frame(rig):
+    """The wall clock's camera process: a frame gives the fix and the frame record the
+    in-tick sensor gives for the same state; frames submitted while it works are
+    replaced by the newest (each submitted one is either processed or counted as
+    dropped, and the last one is always processed)."""
+    from common.perception.camera_view import CameraEEView, CameraSensor
+
+    _, _, T = rig
+    sc = load_scenario("thesis-online", overrides=CAMERA)
+    worker, view = _camera_worker(sc)
+    try:
+        assert worker.due(0) and worker.due(3) and not worker.due(1)  # asked of the sensor
+        tick = 2997
+        q, pose = T.q[tick], T.base[tick]
+        p, a = _truth(rig, q)
+        worker.submit(tick, 29.97, q, pose, p, a)
+        _settled(worker)
+        ref_view = CameraEEView(sc, sc.sim.dt)
+        ref = CameraSensor(sc, sc.sim.dt)
+        ref.capture(tick, 29.97, q, pose, p, a, ref_view)
+        assert worker.frames == ref.frames and worker.frames[0][2]  # the cube seen
+        assert len(view.pending) == len(ref_view.pending) == 1
+        np.testing.assert_array_equal(view.pending[0][1], ref_view.pending[0][1])
+        for k in range(4):  # while the first is being processed, three more come
+            worker.submit(k * 3, k * 0.03, q, pose, p, a)
+        _settled(worker)
+        assert len(worker.delays) + worker.frames_dropped == 5
+        assert worker.frames[-1][0] == 0.09  # the newest was processed
+        report = worker.report(view)
+        assert report["frames"] == len(worker.frames) and report["fixes"] == 0
+        assert report["frames_dropped"] == worker.frames_dropped
+        assert report["fix_delay_ms"]["n"] == len(worker.delays)
+    finally:
+        worker.close()
+    assert not worker._proc.is_alive()
+    assert worker.report(view)["frames"] == len(worker.frames)  # kept after the end
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_setscheduler"), reason="no SCHED_FIFO on this OS")
+def test_the_camera_worker_leaves_a_real_time_agent_at_normal_priority():
+    """Started from a SCHED_FIFO control thread (``--realtime``), the camera process
+    runs at SCHED_OTHER: a frame longer than a tick must not starve the machine."""
+    sc = load_scenario("thesis-online", overrides=CAMERA)
+    out = {}
+
+    def control_thread():
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        except OSError as exc:
+            out["refused"] = exc
+            return
+        out["parent"] = os.sched_getscheduler(0)
+        out["worker"] = _camera_worker(sc)[0]
+
+    t = threading.Thread(target=control_thread)
+    t.start()
+    t.join(180)
+    if "refused" in out:
+        pytest.skip(f"SCHED_FIFO refused here: {out['refused']}")
+    worker = out["worker"]
+    try:
+        assert out["parent"] == os.SCHED_FIFO
+        assert os.sched_getscheduler(worker._proc.pid) == os.SCHED_OTHER
+    finally:
+        worker.close()
+
+
+@pytest.mark.skipif(
+    not hasattr(os, "geteuid") or os.geteuid() != 0,
+    reason="the wall clock's control threads need SCHED_FIFO (root or CAP_SYS_NICE) here",
+)
+def test_under_the_wall_clock_the_frames_leave_the_control_thread_its_deadlines(tmp_path):
+    """A 30 s wall-clock camera run over agent processes (``--realtime``): the frames
+    (30–50 ms each here, more than a 10 ms tick) are rendered and detected in the base
+    agent's camera process, so the camera costs the base's control loop no deadline: it
+    misses or drops no more ticks than the arm agent, which films nothing, on the same
+    machine at the same time (the machine's own hiccups — a virtual machine's stolen
+    time — hit both; with the frame inside the tick the base dropped 133 ticks and the arm
+    none). Here 5 of 6 such runs missed no deadline at all in any of the three processes.
+    The latest estimate steers the base, and they meet. Times in the camera's report
+    count from the session's first tick."""
+    argv = [sys.executable, "-m", "coordinator.cli", "run", "online", "--variant", "improved",
+            "--mode", "decentralized", "--sensing", "camera", "--clock", "wall", "--realtime",
+            "--pair", f"camwall{os.getpid()}", "--out", str(tmp_path), "--no-plots", "--json"]  # fmt: skip
+    p = subprocess.run(argv, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    agents = s["transport"]["agents"]
+    lost = {r: agents[r]["missed_deadlines"] + agents[r]["dropped_late_ticks"] for r in agents}
+    assert lost["base"] <= lost["arm"] + 2, (lost, agents["base"]["stalls"])
+    assert max(lost.values()) <= 30, lost  # 1 % of the ticks: a machine far too loaded
+    r = s["rendezvous"]
+    assert abs(r["xy_distance"]) <= 0.01 and abs(r["heading_error"]) <= 0.02, r
+    cam = s["network"]["camera"]
+    due = 1000  # every 3rd tick of 3000
+    assert 300 <= cam["frames"] <= due and cam["frames"] + cam["frames_dropped"] <= due
+    assert cam["fix_delay_ms"]["n"] == cam["frames"] and cam["fixes"] >= 100
+    assert cam["first_fix_s"] is not None and 0.0 < cam["first_fix_s"] <= 10.0
+    _, images = _camera_messages(tmp_path / "run.mcap")  # the thread's frames recorded
+    assert len(images) >= 50 and {c for c, _ in images} == {"front", "up"}
 
 
 @pytest.mark.parametrize("plant", ["kinematic", "mujoco"])

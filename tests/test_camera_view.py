@@ -88,3 +88,14 @@ def test_the_search_turns_to_the_mount_and_closes_in(heading):
 def test_round_1s_search_stays_selectable():
     view, sc = _view('camera.search="rotate"')
     assert view.search(3.0, (2.0, -2.0, 0.5)) == (0.0, sc.camera.search_rate)
+
+
+def test_a_camera_worker_that_cannot_start_says_why_in_one_line():
+    """The worker process's set-up failing (here: a sensing mode it does not know) is
+    the agent's one-line error, not a traceback or a hang."""
+    from common.core.errors import RendezvousError
+    from common.perception.camera_worker import CameraWorker
+
+    view, sc = _view()
+    with pytest.raises(RendezvousError, match=r"cameras could not start: .*no-such-mode"):
+        CameraWorker(sc, "no-such-mode", sc.sim.dt, 100, view)

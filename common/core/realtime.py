@@ -17,7 +17,7 @@ from __future__ import annotations
 import gc
 import os
 
-__all__ = ["DEFAULT_PRIORITY", "make_realtime"]
+__all__ = ["DEFAULT_PRIORITY", "fifo_thread", "make_realtime", "normal_priority"]
 
 DEFAULT_PRIORITY = 10
 """SCHED_FIFO priority (1–99): above every normal thread, below the kernel's own."""
@@ -29,14 +29,28 @@ def make_realtime(priority: int = DEFAULT_PRIORITY) -> str:
     said, not raised: the run goes on at normal priority)."""
     gc.collect()
     gc.freeze()
+    why = fifo_thread(priority)
+    if why is not None:
+        return f"normal priority ({why}); garbage collector frozen"
+    return f"SCHED_FIFO priority {priority} for the control thread; garbage collector frozen"
+
+
+def fifo_thread(priority: int) -> str | None:
+    """Put the calling thread alone under ``SCHED_FIFO`` at ``priority``; None, or why
+    the OS refused (the thread then stays as it was)."""
     if not hasattr(os, "sched_setscheduler"):
-        return "normal priority (no SCHED_FIFO on this OS); garbage collector frozen"
+        return "no SCHED_FIFO on this OS"
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except OSError as exc:
         why = exc.strerror or type(exc).__name__
-        return (
-            f"normal priority (SCHED_FIFO refused: {why}; run as root, or grant "
-            "CAP_SYS_NICE or an rtprio limit); garbage collector frozen"
-        )
-    return f"SCHED_FIFO priority {priority} for the control thread; garbage collector frozen"
+        return f"SCHED_FIFO refused: {why}; run as root, or grant CAP_SYS_NICE or an rtprio limit"
+    return None
+
+
+def normal_priority() -> None:
+    """Put the calling thread back at normal priority (``SCHED_OTHER``): a thread
+    started by a real-time one inherits its ``SCHED_FIFO``, which work longer than a tick
+    (a camera's frame) must not have. Nothing to do where the OS has no such policy."""
+    if hasattr(os, "sched_setscheduler") and os.sched_getscheduler(0) != os.SCHED_OTHER:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))

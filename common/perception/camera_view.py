@@ -25,6 +25,7 @@ Every frame is counted (detected or not) with the ground truth beside what was s
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 import numpy as np
@@ -57,6 +58,9 @@ class CameraEEView:
         self.kf = constant_velocity_filter(dt, sc.network.kf_q_ee, dim_z=3)
         self.t_post: float | None = None
         self.pending: list = []  # (t_capture, z, r, range)
+        # the wall clock's camera fixes are offered from another thread (camera_worker):
+        # the pending fixes are the only state the two threads share
+        self._lock = threading.Lock()
         self.last_fix: float | None = None
         self.commanded = True
         self.counts = {
@@ -76,11 +80,14 @@ class CameraEEView:
         p = det.p if near else det.centres
         theta = math.atan2(det.a[1], det.a[0])
         r = math.hypot(det.a[0], det.a[1]) if near else None
-        self.pending.append((t_capture, np.array((p[0], p[1], theta)), r, rng))
+        fix = (t_capture, np.array((p[0], p[1], theta)), r, rng)
+        with self._lock:
+            self.pending.append(fix)
 
     def _fold(self, now: float) -> None:
-        ready = [f for f in self.pending if f[0] + self.latency <= now + 1e-9]
-        self.pending = [f for f in self.pending if f[0] + self.latency > now + 1e-9]
+        with self._lock:
+            ready = [f for f in self.pending if f[0] + self.latency <= now + 1e-9]
+            self.pending = [f for f in self.pending if f[0] + self.latency > now + 1e-9]
         for t, z, r, rng in sorted(ready, key=lambda f: f[0]):
             kf = self.kf
             if self.t_post is None:

@@ -44,6 +44,13 @@ class SensingMode:
         """``(sensor, view)`` the base senses with, or None (it hears the arm)."""
         return None
 
+    def base_view(self, sc, dt: float):
+        """The view alone, or None (the wall clock's agent runs the sensor in a process
+        of its own, :mod:`common.perception.camera_worker`); by default the one
+        :meth:`base_sensor` builds."""
+        built = self.base_sensor(sc, dt)
+        return None if built is None else built[1]
+
 
 TABLE = Table("sensing mode", "network.sensing", SensingMode, group="rendezvous.sensing_modes")
 """The sensing modes, by name (:class:`~common.core.registry.Table`)."""
@@ -82,6 +89,11 @@ class CameraSensing(SensingMode):
         from common.perception.camera_view import CameraEEView, CameraSensor
 
         return CameraSensor(sc, dt), CameraEEView(sc, dt)
+
+    def base_view(self, sc, dt: float):
+        from common.perception.camera_view import CameraEEView
+
+        return CameraEEView(sc, dt)  # no renderer here: the sensor lives elsewhere
 
 
 TABLE.load_plugins()

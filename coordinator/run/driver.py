@@ -270,7 +270,7 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Setup, Trajectory, RunSummary]:
     failure = None
     rec = Recorder(st, opts.progress, opts.listener)
     startup = run_s = 0.0
-    coord = None
+    coord = shots = None
     try:
         coord = Coordinator(st, bus, opts)
         if opts.spawn:
@@ -301,6 +301,8 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Setup, Trajectory, RunSummary]:
             failure = coord.interrupted(rec, cause.signum)
         run_s = time.perf_counter() - t_run
         agent_stats = coord.query_stats()
+        if "camera" in ((agent_stats.get("base") or {}).get("network") or {}):
+            shots = _camera_shots(coord)
         _shut_down(coord)
         transport = coord.transport_stats()
     finally:
@@ -324,6 +326,7 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Setup, Trajectory, RunSummary]:
         "agent_exit_codes": codes,
     }
     summary.transport = {"coordinator": transport, "agents": agent_stats}
+    summary.camera_shots = shots
     summary.physics = physics_report(
         *(((agent_stats.get(r) or {}).get("physics")) or {} for r in ROLES)
     )
@@ -332,6 +335,29 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Setup, Trajectory, RunSummary]:
     if failure is not None:
         summary.fail(failure)
     return st, T, summary
+
+
+def _camera_shots(coord: Coordinator, pages: int = 10_000) -> list | None:
+    """The base agent's recorded camera frames, for ``run.mcap``: asked for page by page
+    (each reply under the bus's limit) on its stats key; what could not be had is said
+    and left out, never a failure of the run."""
+    import msgpack
+
+    shots, start = [], 0
+    for _ in range(pages):  # a bound far above a run's pages
+        key = coord.keys.stats("base")
+        replies = coord.bus.query(key, msgpack.packb({"camera_shots": start}), timeout=2.0)
+        try:
+            page = msgpack.unpackb(replies[0], raw=False)
+            shots += [s for s in page["shots"] if isinstance(s, dict) and "jpeg" in s]
+            start = page["next"]
+        except (IndexError, KeyError, TypeError, ValueError, msgpack.UnpackException):
+            coord.log(f"the base's camera frames from {start} on could not be had; "
+                      "run.mcap holds the ones before")  # fmt: skip
+            return shots or None
+        if start is None:
+            return shots
+    return shots
 
 
 def _shut_down(coord: Coordinator, bound: float = 3.0) -> None:
