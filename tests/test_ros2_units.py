@@ -13,7 +13,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from common.config.scenario import load_scenario
@@ -80,6 +80,7 @@ def test_joint_states_are_matched_by_name_whatever_their_order():
     assert m.joint_positions(_js(URDF, [0.0] * 6), index) is None  # a malformed message
 
 
+@settings(deadline=None)  # the first example builds rosbags' type store (≈ 0.3 s loaded)
 @given(
     x=st.floats(-100, 100), y=st.floats(-100, 100), theta=st.floats(-20, 20),
     v=st.floats(-2, 2), w=st.floats(-3, 3),
