@@ -133,6 +133,40 @@ def test_the_camera_run_writes_its_frames_and_figure(camera_run, tmp_path):
     _assert_camera_channels(tmp_path / "run.mcap", sc)
 
 
+def test_the_replay_draws_the_cameras_and_their_fix_beside_the_truth(camera_run, tmp_path):
+    """``rendezvous replay`` of a camera run: each camera's frustum where the base carries
+    it (the camera's pose from the base's pose and the mount, OpenCV's convention), and
+    the view's fix of the end effector shown for 0.3 s after its frame beside the cube
+    (the truth) — near, within millimetres of it."""
+    from common.io.output import load_run
+    from common.perception.camera import CameraRig
+    from common.sim.scene import Scene
+    from coordinator.cli._common import write_outputs
+    from coordinator.views.replay import FIX_HOLD, ReplayFrames
+
+    sc = load_scenario("thesis-online", overrides=[*CAMERA, START])
+    write_outputs(tmp_path, sc, camera_run, plots=False)
+    saved = load_run(tmp_path)
+    frames = ReplayFrames(saved)
+    assert set(frames.cameras) == {"front", "up"}
+    rig, T = CameraRig(Scene(sc, cameras=True), sc), saved.trajectory
+    k = len(frames.rows) // 2
+    for c, name in enumerate(frames.cameras):
+        R, p = rig.camera_pose(name, T.base[frames.rows[k]])
+        np.testing.assert_allclose(frames.cam_pos[k, c], p, atol=1e-9)
+        w, x, y, z = frames.cam_wxyz[k, c]
+        ahead = np.array((2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)))
+        np.testing.assert_allclose(ahead, -R[:, 2], atol=1e-9)  # OpenCV's z: where it looks
+    shown = np.isfinite(frames.fix).all(axis=1)
+    assert 0.2 < shown.mean() < 1.0  # not before the first fix, nor in the gaps
+    seen = [f for f in saved.summary.camera_frames if f[2]]
+    assert all(f[7] is not None for f in seen)
+    last = np.flatnonzero(shown)[-1]  # the end: near fixes, at the cube
+    assert np.linalg.norm(frames.fix[last] - T.p_e[frames.rows[last]]) < 0.01
+    t_first = min(f[0] for f in seen)
+    assert not shown[frames.t < t_first].any() and shown[frames.t <= t_first + FIX_HOLD].any()
+
+
 def _camera_messages(path) -> tuple[dict, list]:
     """run.mcap's camera channels: ``({topic: [decoded messages]}, [(camera, JPEG bytes)
     of every image in log-time order])``."""

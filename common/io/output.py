@@ -71,6 +71,9 @@ _FRAME_COLUMNS = (
     "position_error_m",
     "axis_error_deg",
     "range_m",
+    "fix_x",  # the position the view took of the frame (m), empty when nothing was seen
+    "fix_y",
+    "fix_z",
 )
 
 
@@ -78,7 +81,9 @@ def _frames_csv(frames: list) -> bytes:
     rows = io.StringIO(newline="")
     w = csv.writer(rows)
     w.writerow(_FRAME_COLUMNS)
-    for t, cam, seen, faces, perr, aerr, rng in frames:
+    for f in frames:  # a sensor of a plug-in may give no fix (7 fields)
+        t, cam, seen, faces, perr, aerr, rng = f[:7]
+        fix = f[7] if len(f) > 7 and f[7] is not None else ("", "", "")
         w.writerow(
             (
                 t,
@@ -88,12 +93,15 @@ def _frames_csv(frames: list) -> bytes:
                 "" if perr is None else perr,
                 "" if aerr is None else aerr,
                 rng,
+                *fix,
             )
         )
     return rows.getvalue().encode()
 
 
 def _read_frames(path: Path) -> list:
+    """``camera_frames.csv`` back as the sensor's tuples (a folder written before the
+    fix columns existed: no fix)."""
     with path.open(newline="") as f:
         rows = list(csv.DictReader(f))
     return [
@@ -105,6 +113,7 @@ def _read_frames(path: Path) -> list:
             float(r["position_error_m"]) if r["position_error_m"] else None,
             float(r["axis_error_deg"]) if r["axis_error_deg"] else None,
             float(r["range_m"]),
+            [float(r[k]) for k in ("fix_x", "fix_y", "fix_z")] if r.get("fix_x") else None,
         )
         for r in rows
     ]

@@ -210,7 +210,8 @@ class CameraSensor:
         self.rig = CameraRig(self.scene, sc)
         self.names = list(CAMERAS)
         self.period = max(1, round(1.0 / (sc.camera.fps * dt)))
-        # (t, camera, detected, faces, error of the position used, axis error (near), range)
+        # (t, camera, detected, faces, error of the position used, axis error (near), range,
+        # the position used [x, y, z] or None)
         self.frames: list = []
         self.cost_s = 0.0
         # the frames kept for run.mcap (common.io.camera_record): every record_every-th
@@ -238,12 +239,14 @@ class CameraSensor:
             self.shots.append(shot(t, name, image, found))
         rng = float(np.linalg.norm(np.asarray(truth_p) - self.rig.camera_pose(name, pose)[1]))
         if det is None:
-            self.frames.append((t, name, False, [], None, None, rng))
+            self.frames.append((t, name, False, [], None, None, rng, None))
             return
         near = rng <= view.near  # what the view takes of the fix: see CameraEEView.offer
-        perr = float(np.linalg.norm((det.p if near else det.centres) - truth_p))
+        fix = det.p if near else det.centres
+        perr = float(np.linalg.norm(fix - truth_p))
         aerr = float(np.degrees(np.arccos(np.clip(det.a @ np.asarray(truth_a), -1.0, 1.0))))
-        self.frames.append((t, name, True, det.faces, perr, aerr if near else None, rng))
+        self.frames.append((t, name, True, det.faces, perr, aerr if near else None, rng,
+                            [float(v) for v in fix]))  # fmt: skip
         view.offer(t, det, rng)
 
     def report(self, view: CameraEEView) -> dict:

@@ -68,10 +68,58 @@ class ReplayFrames:
                 self.wxyz[k, j] = quat
         self.ee_path = T.p_e
         self.base_path = np.c_[T.base[:, :2], np.full(len(T), 0.004)]
+        self._cameras(T, sc)
+        self.fix = _fixes(saved.summary.camera_frames, self.t)
+
+    def _cameras(self, T, sc) -> None:
+        """The base's cameras at every frame (a sensing base's scene): ``cameras`` name →
+        (fovy rad, aspect), ``cam_pos``/``cam_wxyz`` (frames × cameras × 3/4) in OpenCV's
+        convention (z ahead, y down), as a frustum is drawn."""
+        model, mj = self.scene.model, self.scene.mj
+        ids = {n: model.camera(f"cam_{n}").id for n in _camera_names(model)}
+        aspect = float(sc.camera.width) / float(sc.camera.height)
+        self.cameras = {n: (np.radians(float(model.cam_fovy[i])), aspect) for n, i in ids.items()}
+        n, k = len(self.rows), len(ids)
+        self.cam_pos, self.cam_wxyz = np.empty((n, k, 3)), np.empty((n, k, 4))
+        if not ids:
+            return
+        quat, flip = np.empty(4), np.diag((1.0, -1.0, -1.0))  # MuJoCo's camera → OpenCV's
+        for j, i in enumerate(self.rows):
+            self.scene.set_state(T.q[i], T.base[i], self.meeting)
+            d = self.scene.data
+            mj.mj_camlight(model, d)
+            for c, cid in enumerate(ids.values()):
+                self.cam_pos[j, c] = d.cam_xpos[cid]
+                mj.mju_mat2Quat(quat, (d.cam_xmat[cid].reshape(3, 3) @ flip).ravel())
+                self.cam_wxyz[j, c] = quat
 
     def frame_at(self, t: float) -> int:
         """The frame shown at run time ``t``."""
         return int(np.clip(np.searchsorted(self.t, t - 1e-9), 0, len(self.t) - 1))
+
+
+FIX_HOLD = 0.3  # s: a camera fix is shown this long after its frame
+
+
+def _camera_names(model) -> list:
+    """The base's cameras in the scene (``cam_<name>``), none without them."""
+    names = [model.camera(i).name for i in range(model.ncam)]
+    return [n[4:] for n in names if n.startswith("cam_")]
+
+
+def _fixes(frames, t: np.ndarray) -> np.ndarray:
+    """At each shown time, the position the base's view took of the newest camera fix
+    at most :data:`FIX_HOLD` old (NaN: none) — the estimate beside the truth (the cube)."""
+    out = np.full((len(t), 3), np.nan)
+    seen = sorted((f[0], f[7]) for f in frames or () if len(f) > 7 and f[7] is not None)
+    if not seen:
+        return out
+    tf = np.array([s[0] for s in seen])
+    xyz = np.array([s[1] for s in seen], float)
+    k = np.searchsorted(tf, t + 1e-9, side="right") - 1
+    ok = (k >= 0) & (t - tf[np.maximum(k, 0)] <= FIX_HOLD)
+    out[ok] = xyz[k[ok]]
+    return out
 
 
 def _rgb(rgba) -> tuple[int, int, int]:
@@ -101,8 +149,10 @@ def _add_geometry(server, frames: ReplayFrames) -> list:
     return handles
 
 
-def _add_static(server, frames: ReplayFrames) -> None:
-    scn = server.scene
+def _add_static(server, frames: ReplayFrames) -> list:
+    """The floor, the paths, the meeting point; and the cameras' frustums and the fix
+    marker, which move (returned: their handles)."""
+    scn, handles = server.scene, []
     scn.add_grid(
         "/floor",
         width=12.0,
@@ -117,6 +167,10 @@ def _add_static(server, frames: ReplayFrames) -> None:
     scn.add_line_segments(
         "/paths/base", _segments(frames.base_path), (38, 89, 191), thickness=0.006
     )
+    for c, (name, (fov, aspect)) in enumerate(frames.cameras.items()):
+        handles.append(scn.add_camera_frustum(
+            f"/cameras/{name}", fov=fov, aspect=aspect, scale=0.15, color=(40, 160, 60),
+            position=frames.cam_pos[0, c], wxyz=frames.cam_wxyz[0, c]))  # fmt: skip
     if frames.meeting is not None:
         x, y = frames.meeting
         scn.add_cylinder(
@@ -126,6 +180,11 @@ def _add_static(server, frames: ReplayFrames) -> None:
             color=(217, 26, 26),
             position=(float(x), float(y), 0.002),
         )
+    if frames.cameras:  # what the cameras saw of the end effector, beside the cube
+        # a cage about the fix: the cube (the truth) sits within it when they agree
+        cage = {"wireframe": True, "subdivisions": 1, "visible": False}
+        handles.append(scn.add_icosphere("/cameras/fix", radius=0.1, color=(40, 200, 60), **cage))
+    return handles
 
 
 def serve(
@@ -145,7 +204,7 @@ def serve(
     with contextlib.redirect_stdout(io.StringIO()):  # viser's banner: the caller says where
         server = viser.ViserServer(host=host, port=port, verbose=False)
     server.scene.set_up_direction("+z")
-    _add_static(server, frames)
+    moving = _add_static(server, frames)
     handles = _add_geometry(server, frames)
     pts = np.vstack([frames.base_path[:, :2], frames.ee_path[:, :2], np.zeros((1, 2))])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
@@ -155,6 +214,11 @@ def serve(
     server.initial_camera.position = tuple(center + reach * np.array([-0.55, -0.7, 0.6]))
     gui = server.gui
     gui.add_markdown(f"**{saved.label}**")
+    if frames.cameras:
+        gui.add_markdown(
+            "green: the base's cameras, and a cage about their newest fix of "
+            "the end effector (the cube is the truth)"
+        )
     t_end = float(frames.t[-1])
     at = min(max(float(at), 0.0), t_end)
     slider = gui.add_slider("t (s)", min=0.0, max=t_end, step=float(1.0 / FPS), initial_value=at)
@@ -170,6 +234,13 @@ def serve(
             for j, h in enumerate(handles):
                 h.position = frames.pos[k, j]
                 h.wxyz = frames.wxyz[k, j]
+            for c in range(len(frames.cameras)):
+                moving[c].position, moving[c].wxyz = frames.cam_pos[k, c], frames.cam_wxyz[k, c]
+            if frames.cameras:
+                fix, marker = frames.fix[k], moving[-1]
+                marker.visible = bool(np.all(np.isfinite(fix)))
+                if marker.visible:
+                    marker.position = fix
 
     slider.on_update(lambda _: show(frames.frame_at(slider.value)))
     show(frames.frame_at(at))
