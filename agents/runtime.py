@@ -301,9 +301,12 @@ class Agent:
                 return True
         return False
 
-    def _apply(self, values) -> None:
-        """Apply a policy's values, or zero velocity for None or a stale coordinator."""
-        if values is None or not self.watchdog.fresh(time.monotonic()):
+    def _apply(self, values, t_cmd: float | None = None) -> None:
+        """Apply a policy's values, or zero velocity for None or a stale coordinator —
+        judged now, or (lockstep) when the tick's command came: the policy's wait for its
+        peer's message of the tick is the run's barrier, not the coordinator's silence."""
+        now = time.monotonic() if t_cmd is None else t_cmd
+        if values is None or not self.watchdog.fresh(now):
             self.a.zero()
         else:
             self.a.set(values)
@@ -362,8 +365,9 @@ class Agent:
                 self._send_state(k)
                 continue
             if cmd.tick == k:
-                self.watchdog.feed(time.monotonic())  # accepted and applied
-                self._apply(self.policy.lockstep(k, cmd, self.o.dt))
+                t_cmd = time.monotonic()
+                self.watchdog.feed(t_cmd)  # accepted and applied
+                self._apply(self.policy.lockstep(k, cmd, self.o.dt), t_cmd)
                 k = self._tick(k)
                 last_send = time.monotonic()
             else:  # a duplicate or a command for another tick: do not act on it

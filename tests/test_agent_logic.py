@@ -252,3 +252,30 @@ def test_under_the_wall_clock_states_piling_up_before_the_first_tick_keep_the_ne
         assert coord.counts["out_of_window"] == n - Central.WINDOW * 8
     finally:
         coord.close()
+
+
+def test_in_lockstep_a_policy_waiting_for_its_peer_longer_than_the_watchdog_still_acts():
+    """A decentralized policy's lockstep waits for the peer's message of the tick (the
+    run's barrier; at the first tick a loaded machine may take a second): the command
+    it then applies came just before, so the watchdog does not zero it (it did: a camera
+    run over agents had the base's first command replaced by zero, one tick behind the
+    in-process run)."""
+
+    class Slow(DirectPolicy):
+        def lockstep(self, k, cmd, dt):
+            time.sleep(0.3)  # > the watchdog: the peer's message is late
+            return super().lockstep(k, cmd, dt)
+
+    net = MemoryNetwork()
+    probe = Coordinator(net, "arm", ArmState, nq=7)
+    opts = AgentOptions("arm", "t", "sim", dt=0.1, retransmit=0.02, watchdog=0.1)
+    arm = SimulatedArm(np.zeros(7))
+    agent = Agent(ArmAdapter(arm), SecureBus(MemoryBus(net), SECRET), opts, lambda: Slow("arm"))
+    th = start(agent)
+    assert probe.claim()["ok"]
+    probe.wait(lambda g: any(m.tick == 0 for m in g))
+    probe.send(ArmCommand("c", 1, 0, 0, (1.0,) + (0.0,) * 6, "run"))
+    probe.wait(lambda g: any(m.tick == 1 for m in g), timeout=30)
+    probe.send(ArmCommand("c", 2, 0, 0, (0.0,) * 7, "shutdown"))
+    th.join(timeout=30)
+    assert arm.q[0] == 0.1 and agent.stats.watchdog_trips == 0
