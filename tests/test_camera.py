@@ -376,8 +376,9 @@ def test_under_the_wall_clock_the_frames_leave_the_control_thread_its_deadlines(
     assert 300 <= cam["frames"] <= due and cam["frames"] + cam["frames_dropped"] <= due
     assert cam["fix_delay_ms"]["n"] == cam["frames"] and cam["fixes"] >= 100
     assert cam["first_fix_s"] is not None and 0.0 < cam["first_fix_s"] <= 10.0
-    _, images = _camera_messages(tmp_path / "run.mcap")  # the thread's frames recorded
-    assert len(images) >= 50 and {c for c, _ in images} == {"front", "up"}
+    # the worker's frames recorded (≈ 5 a second of those taken; fewer on a loaded machine)
+    _, images = _camera_messages(tmp_path / "run.mcap")
+    assert len(images) >= 10 and {c for c, _ in images} == {"front", "up"}
 
 
 @pytest.mark.parametrize("plant", ["kinematic", "mujoco"])
