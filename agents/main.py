@@ -142,7 +142,7 @@ def main(role: str, make_adapter, argv=None) -> int:
         sc = scenario_from_args(args)
         args.clock = clock_for(sc, args.clock)
         adapter = make_adapter(sc, args)
-        if sc.sim.compiled:  # the kernels' first calls before any clock runs
+        if sc.sim.compiled and args.clock == "wall":  # the kernels' first calls, not a tick's
             from common.compiled.fastsim import warm_ticks
 
             warm_ticks()

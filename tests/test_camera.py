@@ -345,6 +345,10 @@ def test_the_camera_worker_leaves_a_real_time_agent_at_normal_priority():
         worker.close()
 
 
+# the compose worker: runs that keep real time, one at a time, never beside the image
+# build (beside it the base lost 18 ticks, the arm 3: a loaded machine's, not the camera's)
+@pytest.mark.xdist_group("compose")
+@pytest.mark.timeout(700)
 @pytest.mark.skipif(
     not hasattr(os, "geteuid") or os.geteuid() != 0,
     reason="the wall clock's control threads need SCHED_FIFO (root or CAP_SYS_NICE) here",

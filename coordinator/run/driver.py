@@ -276,7 +276,7 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Setup, Trajectory, RunSummary]:
         if opts.spawn:
             for role in ROLES:
                 procs[role] = spawn_agent(role, opts, endpoint, st.base_model)
-        if st.sc.sim.compiled:  # while they start: the kernels' first calls, not a tick's
+        if st.sc.sim.compiled and opts.clock == "wall":  # while they start: not a tick's
             from common.compiled.fastsim import warm_ticks
 
             warm_ticks()
