@@ -84,15 +84,21 @@ class _Robot:
                 continue
             with self.lock:
                 age = self._age()
-                if self.stale or age <= self.stale_after:
-                    continue
-                self.stale = True
-                self._publish_zero()
-                self.counts["stale_zeros"] += 1
-                self.counts["zeroed_after_s"] = age
-            self.log(f"the {self.role}'s state stopped coming on {self._state_topic}: no state "
-                     f"for {age * 1e3:.1f} ms ({age / self.dt:.3f} ticks), zero velocity "
-                     "published")  # fmt: skip
+                if not self.stale and age > self.stale_after:
+                    self._zero_stale(age)
+
+    def _zero_stale(self, age: float) -> None:
+        """The newest state is ``age`` old, past the bound (the caller holds the lock):
+        zero velocity published at once, counted and said — by the guard, or by the
+        agent's loop when it reads the state first (a loaded machine may wake the guard
+        late)."""
+        self.stale = True
+        self._publish_zero()
+        self.counts["stale_zeros"] += 1
+        self.counts["zeroed_after_s"] = age
+        self.log(f"the {self.role}'s state stopped coming on {self._state_topic}: no state "
+                 f"for {age * 1e3:.1f} ms ({age / self.dt:.3f} ticks), zero velocity "
+                 "published")  # fmt: skip
 
     def wait_first(self) -> None:
         """Block until the robot's first complete state (``ros2.wait`` seconds).
@@ -116,8 +122,9 @@ class _Robot:
 
     def _check_fresh(self) -> None:
         age = self._age()
-        if self.stale or age > self.stale_after:
-            self.stale = True
+        if not self.stale and age > self.stale_after:
+            self._zero_stale(age)
+        if self.stale:
             raise RobotStateError(
                 f"the {self.role}'s state on {self._state_topic} is stale: none for {age:.3f} s "
                 f"(more than {self.s.stale_periods:g} ticks of {self.dt:g} s); it was commanded "
