@@ -276,7 +276,7 @@ class BaseLocalPolicy(_LocalPolicy):
         return {"shots": page, "next": i if i < len(shots) else None}
 
     def close(self) -> None:
-        """The end of the session: the cameras' thread stopped."""
+        """The end of the session: the cameras' process stopped."""
         if self.worker is not None:
             self.worker.close()
 

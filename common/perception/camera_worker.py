@@ -60,8 +60,7 @@ def _serve(conn, data: dict, source: str, sensing: str, dt: float, n_ticks: int)
         sc = scenario_from_dict(data, source)
         built = sensing_mode(sensing).base_sensor(sc, dt)
         if built is None:
-            conn.send(("ready", None))
-            return
+            raise RendezvousError(f"sensing mode {sensing!r} builds no sensor for the base")
         sensor, view = built
         due = [j for j in range(n_ticks + 1) if sensor.due(j)]
     except Exception as exc:  # said to the agent, which says it in one line
@@ -105,7 +104,6 @@ class CameraWorker:
                  realtime: bool = False):  # fmt: skip
         self.view, self.latency = view, float(sc.camera.latency)
         self.realtime = realtime
-        self.sensor = None  # the worker's sensor exists (False: the mode senses nothing)
         self.frames: list = []  # as the sensor recorded them, mirrored here
         self.shots: list = []
         self.frames_dropped = 0  # superseded by a newer frame before the worker took it
@@ -137,8 +135,7 @@ class CameraWorker:
         if kind == "error":
             self.close()
             raise RendezvousError(f"the cameras could not start: {value}")
-        self._due = None if value is None else frozenset(value)
-        self.sensor = value is not None
+        self._due = frozenset(value)
         self._reader = threading.Thread(target=self._read, name="camera-fixes", daemon=True)
         self._reader.start()
 

@@ -343,9 +343,8 @@ def _camera_shots(coord: Coordinator, pages: int = 10_000) -> list | None:
     and left out, never a failure of the run."""
     import msgpack
 
-    shots, start = [], 0
+    shots, start, key = [], 0, coord.keys.stats("base")
     for _ in range(pages):  # a bound far above a run's pages
-        key = coord.keys.stats("base")
         replies = coord.bus.query(key, msgpack.packb({"camera_shots": start}), timeout=2.0)
         try:
             page = msgpack.unpackb(replies[0], raw=False)

@@ -58,6 +58,7 @@ class ReplayFrames:
         n = len(self.rows)
         self.pos = np.empty((n, len(ids), 3))
         self.wxyz = np.empty((n, len(ids), 4))
+        cam_ids = self._cameras(sc, n)
         quat = np.empty(4)
         for k, i in enumerate(self.rows):
             self.scene.set_state(T.q[i], T.base[i], self.meeting)
@@ -66,32 +67,33 @@ class ReplayFrames:
             for j, g in enumerate(ids):
                 mj.mju_mat2Quat(quat, d.geom_xmat[g])
                 self.wxyz[k, j] = quat
+            if cam_ids:
+                self._camera_poses(k, cam_ids)
         self.ee_path = T.p_e
         self.base_path = np.c_[T.base[:, :2], np.full(len(T), 0.004)]
-        self._cameras(T, sc)
         self.fix = _fixes(saved.summary.camera_frames, self.t)
 
-    def _cameras(self, T, sc) -> None:
-        """The base's cameras at every frame (a sensing base's scene): ``cameras`` name →
-        (fovy rad, aspect), ``cam_pos``/``cam_wxyz`` (frames × cameras × 3/4) in OpenCV's
-        convention (z ahead, y down), as a frustum is drawn."""
-        model, mj = self.scene.model, self.scene.mj
-        ids = {n: model.camera(f"cam_{n}").id for n in _camera_names(model)}
+    def _cameras(self, sc, n: int) -> list:
+        """The base's cameras (a sensing base's scene): ``cameras`` name → (fovy rad,
+        aspect), ``cam_pos``/``cam_wxyz`` (``n`` frames × cameras × 3/4) to be filled by
+        :meth:`_camera_poses`; returns their MuJoCo ids."""
+        model = self.scene.model
+        ids = {name: model.camera(f"cam_{name}").id for name in _camera_names(model)}
         aspect = float(sc.camera.width) / float(sc.camera.height)
-        self.cameras = {n: (np.radians(float(model.cam_fovy[i])), aspect) for n, i in ids.items()}
-        n, k = len(self.rows), len(ids)
-        self.cam_pos, self.cam_wxyz = np.empty((n, k, 3)), np.empty((n, k, 4))
-        if not ids:
-            return
+        self.cameras = {m: (np.radians(float(model.cam_fovy[i])), aspect) for m, i in ids.items()}
+        self.cam_pos, self.cam_wxyz = np.empty((n, len(ids), 3)), np.empty((n, len(ids), 4))
+        return list(ids.values())
+
+    def _camera_poses(self, k: int, cam_ids: list) -> None:
+        """Frame ``k``'s camera poses at the scene's current state, in OpenCV's convention
+        (z ahead, y down), as a frustum is drawn."""
+        mj, d = self.scene.mj, self.scene.data
+        mj.mj_camlight(self.scene.model, d)
         quat, flip = np.empty(4), np.diag((1.0, -1.0, -1.0))  # MuJoCo's camera → OpenCV's
-        for j, i in enumerate(self.rows):
-            self.scene.set_state(T.q[i], T.base[i], self.meeting)
-            d = self.scene.data
-            mj.mj_camlight(model, d)
-            for c, cid in enumerate(ids.values()):
-                self.cam_pos[j, c] = d.cam_xpos[cid]
-                mj.mju_mat2Quat(quat, (d.cam_xmat[cid].reshape(3, 3) @ flip).ravel())
-                self.cam_wxyz[j, c] = quat
+        for c, cid in enumerate(cam_ids):
+            self.cam_pos[k, c] = d.cam_xpos[cid]
+            mj.mju_mat2Quat(quat, (d.cam_xmat[cid].reshape(3, 3) @ flip).ravel())
+            self.cam_wxyz[k, c] = quat
 
     def frame_at(self, t: float) -> int:
         """The frame shown at run time ``t``."""
