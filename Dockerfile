@@ -25,4 +25,8 @@ RUN --mount=type=bind,source=build/wheelhouse,target=/wheels \
 COPY build/wheelhouse/rendezvous-*.whl /tmp/wheel/
 RUN pip install -q --no-deps /tmp/wheel/rendezvous-*.whl && rm -rf /tmp/wheel \
     && rendezvous --help > /dev/null
+# the numba kernels compiled now, into the installed package's cache: an agent started
+# from the image loads them (≈ 0.2 s) instead of compiling them first (≈ 40 s on 2 cores)
+RUN python3 -c "from common.compiled import fastplan, fastsim; fastplan.load(); fastsim.load()" \
+    && ls "$(python3 -c 'import common.compiled, os; print(os.path.dirname(common.compiled.__file__))')"/__pycache__/*.nbi > /dev/null
 CMD ["rendezvous", "--help"]

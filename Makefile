@@ -2,6 +2,10 @@
 #   make demo   - create .venv if missing, install from the lock, run the main job (rendezvous demo)
 #   make test   - create .venv if missing, install from the lock with the dev extras, lint and
 #                 run the test suite on every core
+#   make test-quick - the inner loop (<= 90 s): the math, the command line's errors, one
+#                 spawned run (tests marked "quick")
+#   make test-golden-older-cpu - the golden tests with numpy's AVX-512 kernels off and
+#                 OpenBLAS held to Haswell (part of make test)
 #   make lock   - refresh requirements.lock on purpose (newest releases pyproject.toml allows),
 #                 reinstall from it and re-run the golden tests
 #   make compose-demo - compose.yaml in containers (podman or docker): the keys, the router,
@@ -20,7 +24,15 @@ PIP_VERSION := 26.3.1
 # the suite's workers: every core (pytest-xdist); PYTEST_WORKERS=0 runs it in one process
 PYTEST_WORKERS ?= auto
 
-.PHONY: demo test lint lock clean compose-demo wheelhouse
+# the golden tests' second pass: numpy's newest SIMD kernels switched off and OpenBLAS held to
+# an older core, as on a CPU without them (tests/data/golden/README.md)
+ifeq ($(shell uname -m),aarch64)
+OLDER_DISPATCH := NPY_DISABLE_CPU_FEATURES="ASIMDHP ASIMDDP ASIMDFHM SVE" OPENBLAS_CORETYPE=ARMV8
+else
+OLDER_DISPATCH := NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL AVX512_SPR" OPENBLAS_CORETYPE=Haswell
+endif
+
+.PHONY: demo test test-quick test-golden-older-cpu lint lock clean compose-demo wheelhouse
 
 $(BIN)/activate:
 	$(PYTHON) -m venv $(VENV)
@@ -40,6 +52,11 @@ lint: $(VENV)/.installed
 
 test: lint
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS)
+	$(MAKE) --no-print-directory test-golden-older-cpu
+
+test-golden-older-cpu: $(VENV)/.installed
+	$(OLDER_DISPATCH) $(BIN)/python -m pytest -n $(PYTEST_WORKERS) -p no:cacheprovider \
+		tests/test_golden.py -k "not run-"
 
 lock: | $(BIN)/activate
 	$(BIN)/python -m pip install -q "$$(grep -m1 '^uv==' $(LOCK) || echo uv)"

@@ -125,7 +125,7 @@ def main(role: str, make_adapter, argv=None) -> int:
     """Entry point of ``rendezvous agent ROLE`` / ``python -m agents.ROLE``."""
     from common.config.cliargs import scenario_from_args, security_from_args
     from common.core.errors import ConfigError, RendezvousError
-    from common.net.transport import ZenohBus, open_with_retry, zenoh_config
+    from common.net.transport import ZenohBus, lease_for, open_with_retry, zenoh_config
     from common.security.auth import SecureBus
     from common.security.policy import acl_config
     from common.sim.robots import clock_for
@@ -166,7 +166,8 @@ def main(role: str, make_adapter, argv=None) -> int:
         acl = acl_config([args.pair], "router") if sec.tls and args.listen else None
 
         def conf():
-            return zenoh_config(args.listen, args.connect, args.zenoh_config, mode, sec, acl)
+            return zenoh_config(args.listen, args.connect, args.zenoh_config, mode, sec, acl,
+                                lease_ms=lease_for(args.clock))  # fmt: skip
 
         bus = SecureBus(open_with_retry(ZenohBus, conf, args.connect_timeout, role), sec.secret())
     except ConfigError as exc:

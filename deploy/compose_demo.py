@@ -146,6 +146,16 @@ def wheelhouse(eng) -> None:
     run([*pip, "wheel", "--no-deps", "-w", wh, "."], eng, stdout=subprocess.DEVNULL)
 
 
+IMAGE = "localhost/rendezvous:latest"
+
+
+def _image_id(eng, name: str) -> str | None:
+    """The id of the image tagged ``name``, or None."""
+    p = run([eng["cli"], "image", "inspect", "--format", "{{.Id}}", name], eng, check=False,
+            capture_output=True, text=True)  # fmt: skip
+    return (p.stdout.strip() or None) if p.returncode == 0 else None
+
+
 def deploy(eng, base: str) -> dict:
     """Build, bring up, run once; the coordinator's summary."""
     env = eng["env"]
@@ -153,9 +163,13 @@ def deploy(eng, base: str) -> dict:
     keys, runs = BUILD / "compose" / "keys", BUILD / "compose" / "runs"
     env["KEYS"], env["RUNS"] = str(keys), str(runs)
     compose = [*eng["compose"], "-f", "compose.yaml"]
-    say(f"building the project image on {base}")
-    run([eng["cli"], "build", "-q", "--build-arg", f"BASE={base}", "-t",
-         "localhost/rendezvous:latest", "."], eng, stdout=subprocess.DEVNULL)  # fmt: skip
+    say(f"building the project image on {base} (its numba kernels compiled in it)")
+    before = _image_id(eng, IMAGE)
+    run([eng["cli"], "build", "-q", "--build-arg", f"BASE={base}", "-t", IMAGE, "."], eng,
+        stdout=subprocess.DEVNULL)  # fmt: skip
+    if before and before != _image_id(eng, IMAGE):  # the last build's image, now untagged
+        run([eng["cli"], "rmi", before], eng, check=False, stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL)  # fmt: skip
     shutil.rmtree(keys, ignore_errors=True)
     shutil.rmtree(runs, ignore_errors=True)
     keys.mkdir(parents=True, mode=0o700)

@@ -17,6 +17,18 @@ settings.register_profile("dev", print_blob=True)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
 
 
+def pytest_report_header(config):
+    """Which SIMD kernels numpy dispatches to here: the golden files must hold under each
+    (``make test-golden-older-cpu`` runs them with the newest switched off)."""
+    from numpy._core import _multiarray_umath as um
+
+    found = [f for f in um.__cpu_dispatch__ if um.__cpu_features__.get(f)]
+    off = os.environ.get("NPY_DISABLE_CPU_FEATURES")
+    blas = os.environ.get("OPENBLAS_CORETYPE")
+    return [f"numpy SIMD dispatch: {' '.join(found) or 'baseline only'}"
+            + (f" (disabled: {off})" if off else "") + (f", OpenBLAS core {blas}" if blas else "")]  # fmt: skip
+
+
 def pytest_configure(config):
     """The numba kernels compiled (or found in the cache) once, before any worker or
     spawned agent starts: on a fresh clone every process would otherwise compile them at

@@ -232,3 +232,46 @@ def test_a_full_disk_leaves_no_half_file(tmp_path):
         assert sorted(x.name for x in (mnt / "run").iterdir()) == []
     finally:
         subprocess.run(["umount", str(mnt)], check=False)
+
+
+def _config(tmp_path, data: bytes) -> str:
+    p = tmp_path / "scenario.toml"
+    p.write_bytes(data)
+    return str(p)
+
+
+@pytest.mark.parametrize(
+    ("data", "said"),
+    [
+        ("[sim]\nduration = 5.0\n".encode("utf-16"), "UTF-16 text"),
+        (bytes(range(256)) * 4, "binary data"),
+        (b"[sim]\nduration = 5.0 # \xe9t\xe9 (latin-1)\n", "not UTF-8"),
+        (b"v = " + b"[" * 5000 + b"]" * 5000 + b"\n", "nest too deeply"),
+        (b"# " + b"x" * (2 << 20) + b"\n", "larger than 1 MiB"),
+    ],
+    ids=["utf16", "binary", "latin1", "deep", "huge"],
+)
+def test_a_config_that_is_not_a_toml_file_is_one_line(capsys, tmp_path, data, said):
+    code, _out, err = run(capsys, "plan", "--config", _config(tmp_path, data))
+    assert code == 2 and said in err and "Traceback" not in err
+    assert err.count("\n") == 1 and len(err) < 800, err[:300]
+
+
+def test_a_config_folder_and_a_long_out_component_are_one_line(capsys, tmp_path):
+    code, _out, err = run(capsys, "plan", "--config", str(tmp_path))
+    assert code == 2 and "is a folder" in err and err.count("\n") == 1
+    long = tmp_path / ("x" * 300) / "run"
+    code, _out, err = run(capsys, "simulate", "offline", "--no-plots", "--out", str(long))
+    assert code == 2 and "File name too long" in err and err.count("\n") == 1
+    assert len(err) < 500  # the 300 characters clipped
+
+
+def test_a_huge_value_is_named_not_echoed(capsys):
+    code, _out, err = run(capsys, "plan", "--set", "sim.duration=" + "9" * 100_000 + "x")
+    assert code == 2 and err.count("\n") == 1 and len(err) < 1000 and "more characters" in err
+
+
+@pytest.mark.parametrize("key", ["base.wheel_radius=1e-320", "base.track=1e-9", "base.wheelbase=0"])
+def test_a_robot_smaller_than_any_physical_one_is_refused(capsys, key):
+    code, _out, err = run(capsys, "plan", "--set", key)
+    assert code == 2 and key.split("=")[0] in err and err.count("\n") == 1

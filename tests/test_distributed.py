@@ -544,6 +544,35 @@ def test_a_frozen_agent_stops_the_other_robot_under_the_wall_clock(tmp_path, fre
         assert coord.returncode == 1 and "base agent disappeared" in s["failure"]["reason"]
 
 
+def test_lockstep_waits_for_a_frozen_agent_and_still_equals_simulate(tmp_path):
+    """Lockstep has no deadline: an agent stopped (SIGSTOP) for 2.5 s — longer than the wall
+    clock's 1 s lease, as a process starved on a busy machine may be — is waited for, and
+    the run ends as the in-process one, bit for bit (before, "the arm agent disappeared")."""
+    pair = f"lsfrz{os.getpid()}"
+    coord = subprocess.Popen(
+        rv("run", "online", "--variant", "improved", "--pair", pair, "--out", str(tmp_path),
+           "--no-plots", "--json", "-v"),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    lines = StderrLines(coord)
+    try:
+        assert lines.wait_for("both agents joined"), lines.text()
+        (arm,) = pids_with(f"agents.arm --pair {pair}")
+        os.kill(arm, signal.SIGSTOP)
+        time.sleep(2.5)  # the freeze itself (what is injected), not a wait for a result
+        assert coord.poll() is None, "the run ended before the freeze"
+        os.kill(arm, signal.SIGCONT)
+        out = coord.stdout.read()
+        coord.wait(timeout=100)
+    finally:
+        for pid in pids_with(f"--pair {pair}"):
+            os.kill(pid, signal.SIGKILL)
+    assert coord.returncode == 0, lines.text()
+    assert "failure" not in json.loads(out)
+    sim = simulate(load_scenario("thesis-online"), "online", variant="improved")
+    assert_same_trajectory(tmp_path, sim)
+
+
 def test_make_realtime_says_when_the_os_refuses(monkeypatch):
     from common.core import realtime
 

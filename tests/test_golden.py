@@ -1,8 +1,13 @@
 """The command line's JSON, proved unchanged: ``--json`` of plan, simulate and run on the
 thesis scenarios against golden files recorded before the code was restructured.
 
-Every key (in order) and every number must be the same to the last bit; only what
-measures this machine (wall times, the kernel's load time, message counts and
+Every key (in order), string, flag and integer (step counts, iterations, ticks) must be
+the same; every float within ``ATOL + RTOL·|golden|``, a tolerance derived in
+``tests/data/golden/README.md``: numpy and OpenBLAS dispatch to other SIMD kernels on
+another CPU (AVX-512 or not), whose sums round in another order, so the last bits differ
+between machines and bit-for-bit equality is kept for what runs on one machine (run ==
+simulate, compose == simulate: tests/test_distributed.py, tests/test_compose.py). Only
+what measures this machine (wall times, the kernel's load time, message counts and
 latencies of the transport) is compared by its shape, and the output paths by name.
 Regenerate deliberately with ``RENDEZVOUS_REGEN_GOLDEN=1 pytest tests/test_golden.py``
 and say why in the commit.
@@ -11,6 +16,7 @@ and say why in the commit.
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 
@@ -79,6 +85,11 @@ CASES = [
     ),
 ]
 
+# floats are compared within |got − golden| ≤ ATOL + RTOL·|golden| (tests/data/golden/README.md
+# derives these from the computation); everything else exactly
+RTOL = 1e-9
+ATOL = 1e-9
+
 # measured on this machine, compared by shape only
 VOLATILE = {"elapsed_s", "kernel_load_s", "startup_s", "run_s", "ticks_per_s"}
 SHAPE_ONLY = {"transport"}
@@ -114,16 +125,28 @@ def normalise(d, out_dir: str | None = None):
     return d
 
 
-def _ordered(a, b, where="$"):
-    """Equal with the same key order, naming the first difference."""
+def _close(a: float, b: float) -> bool:
+    return a == b or (math.isfinite(a) and math.isfinite(b) and abs(a - b) <= ATOL + RTOL * abs(b))
+
+
+def _ordered(a, b, where="$", seen=None):
+    """Equal with the same key order, naming the first difference: keys, strings, bools,
+    integers and None exactly, floats within the tolerance above (``seen`` collects each
+    float's deviation for the report)."""
     if isinstance(a, dict) and isinstance(b, dict):
         assert list(a) == list(b), f"{where}: keys {list(a)} != {list(b)}"
         for k in a:
-            _ordered(a[k], b[k], f"{where}.{k}")
+            _ordered(a[k], b[k], f"{where}.{k}", seen)
     elif isinstance(a, list) and isinstance(b, list):
         assert len(a) == len(b), f"{where}: length {len(a)} != {len(b)}"
         for i, (x, y) in enumerate(zip(a, b, strict=True)):
-            _ordered(x, y, f"{where}[{i}]")
+            _ordered(x, y, f"{where}[{i}]", seen)
+    elif isinstance(a, float) and isinstance(b, float):
+        if seen is not None and a != b:
+            seen.append((where, a, b))
+        assert _close(a, b), (
+            f"{where}: {a!r} != {b!r} (|Δ| {abs(a - b):.3g} > {ATOL:g} + {RTOL:g}·|golden|)"
+        )
     else:
         assert type(a) is type(b) and a == b, f"{where}: {a!r} != {b!r}"
 
@@ -147,4 +170,12 @@ def test_json_equals_the_golden_file(name, argv, tmp_path, capsys):
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(got, indent=1) + "\n")
     want = json.loads(path.read_text())
-    _ordered(got, want)
+    seen: list = []
+    try:
+        _ordered(got, want, seen=seen)
+    finally:
+        report = os.environ.get("RENDEZVOUS_GOLDEN_REPORT")
+        if report:  # every float that differs, for measuring the tolerance's margin
+            with open(report, "a") as f:
+                for where, a, b in seen:
+                    f.write(json.dumps([name, where, a, b]) + "\n")

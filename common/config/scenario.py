@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from common.config.schema import INT_LIMIT, LIMIT, MAX_STEPS, SCHEMA, Field
-from common.core.errors import ConfigError
+from common.core.errors import ConfigError, clip
 
 __all__ = [
     "SCHEMA",
@@ -228,31 +228,57 @@ def parse_override(text: str) -> tuple[list[str], Any]:
         ConfigError: not ``dotted.key=value``.
     """
     if "=" not in text:
-        raise ConfigError(f"--set expects dotted.key=value, got {text!r}")
+        raise ConfigError(f"--set expects dotted.key=value, got {clip(repr(text))}")
     key, raw = text.split("=", 1)
     key = key.strip()
     if not key or any(not part for part in key.split(".")):
-        raise ConfigError(f"--set expects dotted.key=value, got {text!r}")
+        raise ConfigError(f"--set expects dotted.key=value, got {clip(repr(text))}")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
+    except RecursionError:
+        raise ConfigError(f"--set {clip(key)}: the value nests too deeply") from None
+    except ValueError as exc:  # an integer of more than 4300 digits (Python's own limit)
+        if not isinstance(exc, tomllib.TOMLDecodeError):
+            raise ConfigError(
+                f"--set {clip(key)}: {clip(repr(raw))} is not a number: {exc}"
+            ) from None
         raw = raw.strip()
         if not raw or any(c in raw for c in "[]{}\"'=,"):
-            raise ConfigError(f"--set {key}: {raw!r} is not a TOML value") from None
+            raise ConfigError(f"--set {clip(key)}: {clip(repr(raw))} is not a TOML value") from None
         value = raw
     return key.split("."), value
 
 
+MAX_SCENARIO_BYTES = 1 << 20  # a scenario is a page of keys; a larger file is not one
+
+
 def _read_toml(path: Path) -> dict:
     try:
+        if path.is_dir():
+            raise ConfigError(f"scenario file {clip(str(path))} is a folder, not a TOML file")
         with path.open("rb") as f:
-            return tomllib.load(f)
+            raw = f.read(MAX_SCENARIO_BYTES + 1)
     except FileNotFoundError:
-        raise ConfigError(f"scenario file not found: {path}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+        raise ConfigError(f"scenario file not found: {clip(str(path))}") from None
     except OSError as exc:
-        raise ConfigError(f"cannot read {path}: {exc.strerror}") from None
+        raise ConfigError(f"cannot read {clip(str(path))}: {exc.strerror}") from None
+    if len(raw) > MAX_SCENARIO_BYTES:
+        mib = MAX_SCENARIO_BYTES >> 20
+        raise ConfigError(f"{path}: larger than {mib} MiB, not a scenario file")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        bom16 = raw.startswith((b"\xff\xfe", b"\xfe\xff"))
+        what = "UTF-16 text" if bom16 else "binary data" if b"\0" in raw[:4096] else "not UTF-8"
+        raise ConfigError(
+            f"{path}: not a TOML file ({what}: byte {exc.start} is not UTF-8; TOML is UTF-8 text)"
+        ) from None
+    try:
+        return tomllib.loads(text)
+    except ValueError as exc:  # TOMLDecodeError, or an integer beyond Python's 4300 digits
+        raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{path}: invalid TOML: its tables or arrays nest too deeply") from None
 
 
 def load_scenario(

@@ -177,9 +177,15 @@ SCHEMA: dict = {
             length=3,
             maximum=1000.0,
         ),
-        "wheel_radius": F("float", 0.05, "diff-drive wheel radius (m)", **POS),
-        "track": F("float", 0.3, "diff-drive distance between the wheels (m)", **POS),
-        "wheelbase": F("float", 0.3, "car-like distance between the axles l (m)", **POS),
+        # physical bounds: a wheel of less than 5 mm or a robot narrower than 1 cm is a typo
+        # (1e-320 ran, wheel speeds overflowing), not a mobile robot
+        "wheel_radius": F("float", 0.05, "diff-drive wheel radius (m)", minimum=0.005, maximum=2.0),
+        "track": F(
+            "float", 0.3, "diff-drive distance between the wheels (m)", minimum=0.01, maximum=10.0
+        ),
+        "wheelbase": F(
+            "float", 0.3, "car-like distance between the axles l (m)", minimum=0.01, maximum=10.0
+        ),
     },
     "base_control": {
         "k": F("floats", [0.8, 2.5, 3.0], "unicycle pose regulation gains k1, k2, k3", length=3),

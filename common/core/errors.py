@@ -12,6 +12,7 @@ __all__ = [
     "NotConvergedError",
     "RendezvousError",
     "TransportError",
+    "clip",
 ]
 
 
@@ -37,3 +38,15 @@ class NotConvergedError(RendezvousError):
 
 class TransportError(RendezvousError):
     """The Zenoh session cannot be opened or used (a hub not up yet: retried)."""
+
+
+MAX_SHOWN = 200  # characters of a user's value an error line quotes
+
+
+def clip(text: str, limit: int = MAX_SHOWN) -> str:
+    """``text`` as an error line quotes it: at most ``limit`` characters, the rest counted
+    (a 100 KB value is named by its start and its size, not echoed whole)."""
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}… ({len(text) - limit} more characters)"

@@ -39,10 +39,20 @@ __all__ = [
 
 
 LEASE_MS = 1000
+LOCKSTEP_LEASE_MS = 30000
 ACCEPT_TIMEOUT_MS = 2000  # Zenoh's default is 10000
 REPLY_LINGER = 0.2  # s a closing session waits after its last query reply went out
 """How long a silent Zenoh session is kept (ms): liveliness tokens of a dead or frozen
-process disappear after it."""
+process disappear after it. A killed process's sessions close at once (its sockets close);
+the lease only judges one that is alive but silent. Under the wall clock that is a robot
+to stop (1 s); in lockstep there is no deadline, and a process starved of the CPU on a busy
+machine is waited for (LOCKSTEP_LEASE_MS: 30 s of total silence — Zenoh's keep-alives
+come from threads of their own, so only a frozen or partitioned process gets there)."""
+
+
+def lease_for(clock: str) -> int:
+    """The Zenoh lease (ms) of a process running under ``clock`` ("sim": lockstep)."""
+    return LOCKSTEP_LEASE_MS if clock == "sim" else LEASE_MS
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -60,13 +70,15 @@ def zenoh_config(
     security=None,
     acl: dict | None = None,
     probe: bool = True,
+    lease_ms: int = LEASE_MS,
 ):
     """A Zenoh config: the file when given (used as it is), else the embedded one —
-    explicit endpoints, no multicast scouting, a 1 s lease, and with ``security``
-    (:class:`~common.security.policy.Security`) mutual TLS with its identity and, with
-    ``acl``, access control. With ``probe`` (and a keys folder's identity) the hubs it
-    connects to are asked who they are first (:func:`common.security.hub.check_hubs`:
-    a TransportError while nothing answers, for :func:`open_with_retry`)."""
+    explicit endpoints, no multicast scouting, a ``lease_ms`` lease (:func:`lease_for`), and
+    with ``security`` (:class:`~common.security.policy.Security`) mutual TLS with its
+    identity and, with ``acl``, access control. With ``probe`` (and a keys folder's
+    identity) the hubs it connects to are asked who they are first
+    (:func:`common.security.hub.check_hubs`: a TransportError while nothing answers, for
+    :func:`open_with_retry`)."""
     import zenoh
 
     if config_file is not None:
@@ -92,8 +104,8 @@ def zenoh_config(
         conf.insert_json5("scouting/multicast/enabled", "false")
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
-        # a dead peer is noticed after 1 s (Zenoh's default lease is 10 s)
-        conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
+        # a silent peer is dropped after the lease (Zenoh's default is 10 s)
+        conf.insert_json5("transport/link/tx/lease", str(int(lease_ms)))
         conf.insert_json5("transport/link/tx/keep_alive", "4")
         # a connection that has not authenticated (TLS and Zenoh's open) within this
         # many ms is closed: idle unauthenticated connections do not pile up at a hub

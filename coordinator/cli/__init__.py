@@ -76,6 +76,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def error_line(exc: Exception) -> str:
+    """An error as its one line: the first line of its message, a quoted value within it
+    clipped (:func:`~common.core.errors.clip`) so that the line stays readable."""
+    from common.core.errors import clip
+
+    return clip(" ".join(str(exc).split()), 600)
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -88,10 +96,10 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except ConfigError as exc:
-        print(f"rendezvous: error: {exc}", file=sys.stderr)
+        print(f"rendezvous: error: {error_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except RendezvousError as exc:
-        print(f"rendezvous: error: {exc}", file=sys.stderr)
+        print(f"rendezvous: error: {error_line(exc)}", file=sys.stderr)
         return EXIT_FAILED
     except (ArithmeticError, LinAlgError) as exc:
         # the net under the scenario's bounds: numbers within them that a scheme still

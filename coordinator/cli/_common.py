@@ -14,7 +14,7 @@ from pathlib import Path
 from common.base import names as base_models
 from common.config.cliargs import add_scenario_args, scenario_from_args
 from common.control.laws import names as arm_law_names
-from common.core.errors import ConfigError, RendezvousError
+from common.core.errors import ConfigError, RendezvousError, clip
 from common.core.registry import (
     ESTIMATORS,
     NETWORK_MODES,
@@ -120,9 +120,14 @@ def output_dir(out, label: str, force: bool = False, fresh: bool = True) -> Path
     if not str(out).strip():
         raise ConfigError("--out: an empty path (give a folder; '.' is the current one)")
     out = Path(out)
-    if out.exists() and not out.is_dir():
+    try:
+        exists, is_dir = out.exists(), out.is_dir()
+        holds = fresh and is_dir and any(out.iterdir())
+    except OSError as exc:  # a name too long, a folder we may not look into
+        raise ConfigError(f"--out {clip(str(out))}: {exc.strerror}") from None
+    if exists and not is_dir:
         raise ConfigError(f"--out {out}: exists and is not a folder")
-    if fresh and out.is_dir() and any(out.iterdir()):
+    if holds:
         if not force:
             raise ConfigError(
                 f"--out {out}: the folder holds files already (an earlier run's?); give a new "
@@ -132,7 +137,9 @@ def output_dir(out, label: str, force: bool = False, fresh: bool = True) -> Path
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise ConfigError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
+        raise ConfigError(
+            f"--out {clip(str(out))}: cannot create the folder ({exc.strerror})"
+        ) from None
     if not os.access(out, os.W_OK | os.X_OK):
         raise ConfigError(f"--out {out}: the folder is not writable")
     return out

@@ -171,7 +171,7 @@ def _session_material(opts: RunOptions) -> dict | None:
 def _open_bus(st: Setup, opts: RunOptions, listen: list):
     """The coordinator's authenticated bus for a fresh session epoch; when it listens
     with TLS it is the hub and enforces the pair's access control."""
-    from common.net.transport import ZenohBus, open_with_retry, zenoh_config
+    from common.net.transport import ZenohBus, lease_for, open_with_retry, zenoh_config
     from common.security.auth import SecureBus, new_epoch
     from common.security.policy import Security, acl_config
 
@@ -181,7 +181,8 @@ def _open_bus(st: Setup, opts: RunOptions, listen: list):
     acl = acl_config([opts.pair], "coordinator") if sec.tls and listen else None
 
     def conf():
-        return zenoh_config(listen, opts.connect, opts.zenoh_config, "peer", sec, acl)
+        return zenoh_config(listen, opts.connect, opts.zenoh_config, "peer", sec, acl,
+                            lease_ms=lease_for(opts.clock))  # fmt: skip
 
     if listen or not (opts.connect or opts.zenoh_config):
         bus = ZenohBus(conf())
