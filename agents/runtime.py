@@ -31,14 +31,14 @@ import sys
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import msgpack
 
 from common.core.keys import Keys
 from common.core.stats import percentiles
 from common.core.watchdog import Watchdog
-from common.net.messages import DecodeError, decode, encode
+from common.net.messages import DecodeError, decode, encode, now_ns
 from common.net.session import SessionGate
 from common.security.auth import SecureBus
 
@@ -128,6 +128,7 @@ class Agent:
         # gone within this many seconds, whatever its shutdown waits on — never an orphan
         self.exit_guarantee: float | None = None
         self.seq = 0
+        self._last_state = None  # the newest state sent (lockstep retransmits say it again)
         role = opts.role
         self._publish = self.bus.publisher(
             self.keys.state(role), "state" if opts.clock == "sim" else "state-latest"
@@ -235,8 +236,17 @@ class Agent:
         return msgpack.packb(reply, use_bin_type=True)
 
     # ---------------------------------------------------------------- output
-    def _send_state(self, tick: int) -> None:
-        msg = self.a.state(self.seq, tick)
+    def _send_state(self, tick: int, again: bool = False) -> None:
+        """Publish the state of ``tick``. With ``again`` (lockstep: a retransmission of the
+        tick's state) it says what it said the first time — the velocities applied during
+        the tick, not the zero a watchdog may have set since, as the coordinator records
+        them — with a new sequence number and stamp."""
+        last = self._last_state
+        if again and last is not None and last.tick == tick:
+            msg = replace(last, seq=self.seq, stamp=now_ns())
+        else:
+            msg = self.a.state(self.seq, tick)
+        self._last_state = msg
         self.seq += 1
         self._publish(encode(msg))
         with self._lock:
@@ -335,6 +345,7 @@ class Agent:
 
     def _lockstep(self) -> None:
         k = 0
+        self._last_state = None  # a new session's tick 0 is not the last one's
         self.watchdog.feed(time.monotonic())
         self._send_state(k)
         last_send = time.monotonic()
@@ -344,7 +355,7 @@ class Agent:
             except queue.Empty:
                 now = time.monotonic()
                 if now - last_send >= self.o.retransmit:
-                    self._send_state(k)
+                    self._send_state(k, again=True)
                     last_send = now
                     with self._lock:
                         self.stats.retransmits += 1
@@ -374,7 +385,7 @@ class Agent:
                 with self._lock:
                     self.stats.stale += 1
                 if cmd.tick < k:
-                    self._send_state(k)  # the coordinator may have missed our state
+                    self._send_state(k, again=True)  # the coordinator may have missed it
                     last_send = time.monotonic()
 
     def _wall(self) -> None:

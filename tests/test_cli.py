@@ -173,12 +173,12 @@ def test_version(capsys):
 def test_the_faithful_online_variant_says_why_it_does_not_succeed(capsys, tmp_path):
     code, out, _ = run(capsys, "simulate", "online", "--no-plots", "--out", str(tmp_path / "a"))
     assert code == 0
-    assert "success               NO" in out and "drifts after its switch by design" in out
+    assert "met                   NO" in out and "drifts after its switch by design" in out
     code, out, _ = run(
         capsys, "simulate", "online", "--variant", "improved", "--no-plots", "--out",
         str(tmp_path / "b"),
     )  # fmt: skip
-    assert "success               yes" in out and "why not" not in out
+    assert "met                   yes" in out and "why not" not in out
 
 
 def test_progress_bar_only_on_a_terminal_and_never_with_json(tmp_path):
@@ -275,3 +275,21 @@ def test_a_huge_value_is_named_not_echoed(capsys):
 def test_a_robot_smaller_than_any_physical_one_is_refused(capsys, key):
     code, _out, err = run(capsys, "plan", "--set", key)
     assert code == 2 and key.split("=")[0] in err and err.count("\n") == 1
+
+
+def test_one_verdict_met_on_the_console_and_in_the_summary(capsys, tmp_path):
+    """The MuJoCo online run (6.76 mm for b = 5 mm) printed "success NO" while its summary
+    said met: one verdict now, the same words and values everywhere."""
+    pytest.importorskip("mujoco", reason="the MuJoCo plant needs the mujoco package")
+    argv = ["simulate", "online", "--variant", "improved", "--plant", "mujoco", "--no-plots"]
+    code, out, err = run(capsys, *argv, "--out", str(tmp_path / "a"))
+    assert code == 0, err
+    assert "met                   yes" in out and "success" not in out
+    s = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert s["rendezvous"]["success"] is s["metrics"]["met"] is True
+    assert s["rendezvous"]["why_not"] == []
+
+
+def test_a_retired_success_key_says_what_replaced_it(capsys):
+    code, _out, err = run(capsys, "plan", "--set", "success.xy_tolerance=0.002")
+    assert code == 2 and "use success.meet_xy" in err and err.count("\n") == 1

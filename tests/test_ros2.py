@@ -278,10 +278,11 @@ def test_a_robot_whose_state_stops_is_commanded_zero_and_the_run_fails_cleanly(t
     from std_msgs.msg import Float64MultiArray
 
     env = ros_env(domain)
-    # ticks of 100 ms: the default bound (2.5 ticks) is above how long a loaded machine
-    # holds states back, and the agent's reaction is measured against 3 ticks with room
+    # ticks of 100 ms and a bound of 2.5 of them (250 ms): above how long a loaded machine
+    # holds states back, and the agent's reaction is measured in ticks with room
     dt = ("--set", "sim.dt=0.1")
     robots = Robots(env, arm_args=dt, base_args=dt)
+    dt = (*dt, "--set", "ros2.stale_periods=2.5")
     watcher = Watcher(domain)
     watcher.listen("/forward_velocity_controller/commands", Float64MultiArray)
     run = subprocess.Popen(
@@ -308,13 +309,46 @@ def test_a_robot_whose_state_stops_is_commanded_zero_and_the_run_fails_cleanly(t
     # the agent measured how long the state had been gone when it published zero
     line = next(ln for ln in err.splitlines() if "zero velocity published" in ln)
     ticks = float(line.split(" ticks)")[0].rsplit("(", 1)[1])
-    assert 2.5 <= ticks <= 3.0, line
+    # never before the bound; how soon after it depends on the machine's load (a loaded
+    # machine wakes the guard late; measured quiet: 2.50–2.51), so only "within a second"
+    assert 2.5 <= ticks <= 10.0, line
     after = [np.asarray(msg.data) for at, msg in watcher.got(topic) if at > stopped_at]
     assert after and not np.any(after[-1]), "the last command after the stop was not zero"
     first_zero = next(i for i, d in enumerate(after) if not np.any(d))
     assert not any(np.any(d) for d in after[first_zero:]), "it moved again after zero"
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["metrics"] is not None and "stale" in json.dumps(summary)
+
+
+def test_the_stale_guard_counts_from_the_first_command_not_from_the_start(domain, monkeypatch):
+    """Before its first command a robot is driven by nothing: an agent held back at its
+    start-up (imports, the Zenoh session, a kernel's load: 65–70 ms here) is no stale
+    robot. From the first command on, a state that stops coming is: zero, and read fails
+    naming the robot and the gap."""
+    from nav_msgs.msg import Odometry
+
+    from common.ros2.plants import RobotStateError, RosBase
+    from common.ros2.settings import Ros2Settings
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    settings = Ros2Settings.from_scenario(load_scenario("thesis-online"))
+    base = RosBase(settings, 0.01, None)
+    try:
+        base._on_state(Odometry())  # the robot's first state, then nothing
+        base.wait_first()
+        t0 = time.monotonic()
+        wait_until(lambda: time.monotonic() - t0 > 3 * base.stale_after)  # an idle start-up
+        assert base.read() == (0.0, 0.0, 0.0) and not base.stale  # not driven: not stale
+        base.command(0.1, 0.0)  # driven from now on, on a state that no longer comes
+        assert wait_until(lambda: base.ros2_counts()["stale"], 30)
+        assert base.ros2_counts()["zeroed_after_s"] >= base.stale_after
+        with pytest.raises(RobotStateError, match=r"base's state on /odom is stale: none for"):
+            base.read()
+        base.command(0.1, 0.0)
+        assert base.v == 0.0  # every command after is zero
+    finally:
+        base.close()
 
 
 @pytest.mark.parametrize("how", [signal.SIGTERM, signal.SIGKILL])

@@ -147,9 +147,19 @@ def _defaults(schema: dict) -> dict:
     }
 
 
+# keys a release removed, and what replaced them (one line instead of "unknown key")
+RETIRED = {
+    "success.xy_tolerance": "success.meet_xy (one verdict, 'met', since 2026-12-20)",
+    "success.offline_xy_tolerance": "success.meet_xy (one verdict, 'met', since 2026-12-20)",
+    "success.heading_tolerance": "success.meet_heading (one verdict, 'met', since 2026-12-20)",
+}
+
+
 def _merge(dst: dict, src: dict, schema: dict, prefix: str) -> None:
     for key, value in src.items():
         where = f"{prefix}{key}"
+        if where in RETIRED:
+            raise ConfigError(f"{where} is no longer a key: use {RETIRED[where]}")
         if key not in schema:
             known = ", ".join(sorted(schema))
             raise ConfigError(f"unknown key {where!r} (known here: {known})")

@@ -325,24 +325,20 @@ SCHEMA: dict = {
     },
     "ros2": ROS2,
     "success": {
-        "xy_tolerance": F(
-            "float",
-            0.001,
-            "base–end-effector xy distance allowed beyond the expected offset "
-            "(online: b; offline: 0) (m)",
-            **POS,
-        ),
-        "offline_xy_tolerance": F("float", 0.005, "offline: base distance to its goal (m)", **POS),
-        "heading_tolerance": F("float", 0.01, "heading error allowed (rad)", **POS),
         "arm_tolerance": F("float", 1e-3, "arm z and φ errors allowed (m, rad)", **POS),
         "meet_xy": F(
             "float",
             0.01,
-            "'met' and time to rendezvous: xy error allowed beyond the expected offset (m)",
+            "the verdict 'met' (and the time to rendezvous): the base's xy error allowed "
+            "beyond the expected offset — online b from the end effector, offline 0 from its "
+            "goal (m)",
             **POS,
         ),
         "meet_heading": F(
-            "float", 0.02, "'met' and time to rendezvous: heading error (rad)", **POS
+            "float",
+            0.02,
+            "the verdict 'met' (and the time to rendezvous): heading error (rad)",
+            **POS,
         ),
     },
 }

@@ -165,9 +165,10 @@ ROS2: dict = {
     "depth": F("int", 10, "QoS history depth of every topic", minimum=1, maximum=1000),
     "stale_periods": F(
         "float",
-        2.5,
-        "the robot's state is stale when none came for this many ticks (sim.dt): zero "
-        "velocity, and the agent stops",
+        10.0,
+        "the robot's state is stale when none came for this many ticks (sim.dt) while the "
+        "agent drives it: zero velocity, and the agent stops (10 ticks of 10 ms: above what a "
+        "busy 2-core host holds a process back, below diff_drive_controller's 0.5 s)",
         minimum=1.0,
         maximum=1000.0,
     ),

@@ -13,9 +13,12 @@ speak.
 
 Every command passes the driver's limits (:class:`~common.sim.plant.ArmLimits`,
 :class:`~common.sim.plant.BaseLimits`) before anything is published. The robot's state is
-*stale* when none came for ``ros2.stale_periods`` ticks: a guard on the node's own thread
-then publishes zero velocity at once (whatever the agent's loop is doing), every command
-after is replaced by zero, and :meth:`read` raises — the agent stops, the run fails. At
+*stale* when none came for ``ros2.stale_periods`` ticks while the agent drives it — counted
+from its first command on (before it, the robot is commanded nothing, and the agent's own
+start-up, which may hold its process for tens of milliseconds, is no robot's fault): a guard
+on the node's own thread then publishes zero velocity at once (whatever the agent's loop is
+doing), every command after is replaced by zero, and :meth:`read` raises — the agent stops,
+the run fails. At
 exit (:meth:`close`) zero is published and its delivery awaited.
 
 The robot moves by itself in real time: :meth:`advance` is a no-op and only the wall clock
@@ -58,6 +61,7 @@ class _Robot:
         self.log = log or (lambda msg: None)
         self.lock = threading.Lock()
         self.heard_at = -np.inf  # monotonic time of the newest complete state
+        self.driven_at: float | None = None  # monotonic time of the first command
         self.stale = False
         self.counts = {"states": 0, "ignored_states": 0, "commands": 0, "stale_zeros": 0}
         self.node = OwnNode(f"rendezvous_{self.role}", settings.namespace)
@@ -70,15 +74,25 @@ class _Robot:
         self.counts["states"] += 1
 
     def _age(self) -> float:
-        return time.monotonic() - self.heard_at
+        """How old the newest state is, as the guard judges it: from the first command on
+        (a state older than that counts from the command), zero before any command."""
+        if self.driven_at is None:
+            return 0.0
+        return time.monotonic() - max(self.heard_at, self.driven_at)
+
+    def _driving(self) -> None:
+        """A command is going out (the caller holds the lock): the guard counts from now."""
+        if self.driven_at is None:
+            self.driven_at = time.monotonic()
 
     def _guard(self) -> None:
         """A thread of its own: the moment the newest state is ``stale_after`` old, zero
         velocity is published (whatever the agent's loop and the node's callbacks do)."""
         while not self._closing.is_set():
             with self.lock:
-                armed = self.heard_at > -np.inf and not self.stale
-                wait = self.heard_at + self.stale_after - time.monotonic() if armed else self.dt
+                armed = self.driven_at is not None and not self.stale
+                since = max(self.heard_at, self.driven_at) if armed else 0.0
+                wait = since + self.stale_after - time.monotonic() if armed else self.dt
             if wait > 0:  # woken early or late: the deadline is read again
                 self._closing.wait(wait)
                 continue
@@ -125,10 +139,12 @@ class _Robot:
         if not self.stale and age > self.stale_after:
             self._zero_stale(age)
         if self.stale:
+            gap = self.counts.get("zeroed_after_s", age)
             raise RobotStateError(
-                f"the {self.role}'s state on {self._state_topic} is stale: none for {age:.3f} s "
-                f"(more than {self.s.stale_periods:g} ticks of {self.dt:g} s); it was commanded "
-                "zero velocity"
+                f"the {self.role}'s state on {self._state_topic} is stale: none for "
+                f"{gap * 1e3:.0f} ms (more than ros2.stale_periods = {self.s.stale_periods:g} "
+                f"ticks of {self.dt * 1e3:g} ms) while it was driven; it was commanded zero "
+                "velocity"
             )
 
     # --------------------------------------------------------------- commands
@@ -222,6 +238,7 @@ class RosArm(_Robot):
         qdot = np.asarray(qdot, dtype=float)
         qdot = qdot if self.safety is None else self.safety.check(qdot)
         with self.lock:
+            self._driving()
             if self.stale:  # never move on a state that stopped coming
                 qdot = np.zeros(self.nq)
             self.qdot = qdot
@@ -285,6 +302,7 @@ class RosBase(_Robot):
         if self.safety is not None:
             v, w = self.safety.check(v, w, self.v, self.dt)
         with self.lock:
+            self._driving()
             if self.stale:
                 v = w = 0.0
             self.v, self.w, self.steer = v, w, float(steer)

@@ -218,7 +218,7 @@ def rendezvous_metrics(st: Setup, T: Trajectory) -> Metrics:
     entries = int(np.sum(inside[1:] & ~inside[:-1]) + (1 if inside[0] else 0))
     finite = bool(np.all(np.isfinite(T.base)) and np.all(np.isfinite(T.q)))
     return Metrics(
-        met=bool(inside[-1]),
+        met=not _success(st, T),
         time_to_rendezvous=ttr,
         tracking_error={
             "rms": float(np.sqrt(np.mean(window**2))) if window.size else None,
@@ -237,35 +237,41 @@ def rendezvous_metrics(st: Setup, T: Trajectory) -> Metrics:
     )
 
 
-def _success(st: Setup, T: Trajectory, pose, xy: float, heading_error: float) -> list:
-    """The success tolerances that failed at the end of the run, each as one phrase with
-    the measured value and its bound (empty: success)."""
+def _success(st: Setup, T: Trajectory) -> list:
+    """The run's one verdict, ``met``, as the criteria that failed at its end, each one
+    phrase with the measured value and its bound (empty: met). The same for the console,
+    summary.json (``rendezvous.success`` and ``metrics.met``), sweeps and benchmarks:
+
+    - the arm at its task: z and φ errors within ``success.arm_tolerance``;
+    - online: the base within ``success.meet_xy`` beyond the offset ``b`` of the end
+      effector, and its heading within ``success.meet_heading`` of the approach axis (free
+      when that axis is near vertical);
+    - offline: the base within ``success.meet_xy`` and ``success.meet_heading`` of its
+      planned goal pose."""
     sc, ok = st.sc, st.sc.success
-    p_end, a_end = T.p_e[-1], T.a_e[-1]
     why = []
-    z_err, phi_err = abs(sc.task.z_f - p_end[2]), abs(T.phi_error[-1])
-    if not z_err < ok.arm_tolerance:
+    z_err, phi_err = abs(sc.task.z_f - T.p_e[-1][2]), abs(T.phi_error[-1])
+    if not z_err <= ok.arm_tolerance:
         why.append(f"arm z error {z_err:.2e} m > {ok.arm_tolerance:g} (success.arm_tolerance)")
-    if not phi_err < ok.arm_tolerance:
+    if not phi_err <= ok.arm_tolerance:
         why.append(f"arm φ error {phi_err:.2e} rad > {ok.arm_tolerance:g} (success.arm_tolerance)")
+    d, head, _, _ = _targets(st, T)
+    d, h = float(d[-1]), abs(float(head[-1]))
     if st.online:
-        heading_free = math.hypot(a_end[0], a_end[1]) < sc.online.r_min
-        bound = sc.online.b + ok.xy_tolerance
-        if not xy <= bound:
-            why.append(f"base–end-effector xy {xy * 1e3:.2f} mm > {bound * 1e3:.2f} mm "
-                       "(online.b + success.xy_tolerance)")  # fmt: skip
-        if not (heading_free or abs(heading_error) <= ok.heading_tolerance):
-            why.append(f"heading error {abs(heading_error):.2e} rad > "
-                       f"{ok.heading_tolerance:g} (success.heading_tolerance)")  # fmt: skip
+        b = sc.online.b
+        if not d <= ok.meet_xy:
+            bound = (b + ok.meet_xy) * 1e3
+            why.append(f"base–end-effector xy {(d + b) * 1e3:.2f} mm > {bound:.2f} mm "
+                       "(online.b + success.meet_xy)")  # fmt: skip
+        if not h <= ok.meet_heading:
+            why.append(f"heading error {h:.2e} rad > {ok.meet_heading:g} (success.meet_heading)")
         return why
-    g = st.plan.base_goal
-    d, h = math.hypot(pose[0] - g[0], pose[1] - g[1]), abs(wrap_angle(pose[2] - g[2]))
-    if not d <= ok.offline_xy_tolerance:
-        why.append(f"base to its goal {d * 1e3:.2f} mm > {ok.offline_xy_tolerance * 1e3:.2f} mm "
-                   "(success.offline_xy_tolerance)")  # fmt: skip
-    if not h <= ok.heading_tolerance:
-        why.append(f"base heading to its goal {h:.2e} rad > {ok.heading_tolerance:g} "
-                   "(success.heading_tolerance)")  # fmt: skip
+    if not d <= ok.meet_xy:
+        why.append(f"base to its goal {d * 1e3:.2f} mm > {ok.meet_xy * 1e3:.2f} mm "
+                   "(success.meet_xy)")  # fmt: skip
+    if not h <= ok.meet_heading:
+        why.append(f"base heading to its goal {h:.2e} rad > {ok.meet_heading:g} "
+                   "(success.meet_heading)")  # fmt: skip
     return why
 
 
@@ -288,7 +294,7 @@ def summarize(st: Setup, T: Trajectory, elapsed: float) -> RunSummary:
     heading_error = float(wrap_angle(heading_target - pose[2]))
     plan = st.plan
     base = BaseResult(list(pose))
-    why_not = _success(st, T, pose, xy, heading_error)
+    why_not = _success(st, T)
     if plan is not None:
         g = plan.base_goal
         base.goal = g.tolist()

@@ -87,7 +87,7 @@ def run(args) -> int:
 def _comparison(results: list) -> str:
     head = (
         f"{'run':<16} {'t_switch':>9} {'xy dist':>10} {'heading':>10} {'|z err|':>9} "
-        f"{'|φ err|':>9} {'success':>8} {'wall':>7}"
+        f"{'|φ err|':>9} {'met':>8} {'wall':>7}"
     )
     lines = [head, "-" * len(head)]
     for label, s in results:

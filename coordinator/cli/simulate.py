@@ -76,7 +76,7 @@ def result_rows(s) -> list:
         ("arm z / φ error", f"{a.z_error:.2e} m / {a.phi_error:.2e} rad"),
         ("base–arm xy distance", f"{rz.xy_distance * 1e3:.2f} mm"),
         ("heading error", f"{rz.heading_error:.2e} rad"),
-        ("success", "yes" if rz.success else "NO"),
+        ("met", "yes" if rz.success else "NO"),
     ]
     if not rz.success:
         why = list(rz.why_not) or ["(not recorded: a summary of an older version)"]

@@ -93,6 +93,7 @@ class Coordinator:
         self.open_gaps: dict = {}
         self.seq = 0
         self.running = False
+        self.claimed = False  # both agents took this session: from then on, one gone is lost
         self.nq = st.arm.nq
         bus.subscribe(self.keys.state("arm"), self._on_state("arm", ArmState))
         bus.subscribe(self.keys.state("base"), self._on_state("base", BaseState))
@@ -167,7 +168,7 @@ class Coordinator:
             robot.alive = alive
             if alive:
                 robot.seen = True
-            elif robot.seen and self.running and self.lost is None:
+            elif robot.seen and (self.running or self.claimed) and self.lost is None:
                 self.lost = role
             self.cond.notify_all()
 
@@ -228,6 +229,11 @@ class Coordinator:
             raise RunFailedError(
                 f"the {' and '.join(missing)} agent did not answer the session claim"
             )
+        with self.cond:
+            self.claimed = True
+            gone = [n for n, r in self.robots.items() if not r.alive]
+            if gone and self.lost is None:  # left between its answer and now
+                self.lost = gone[0]
 
     def _fail(self, rec: Recorder, message: str) -> dict:
         self.log(message)
@@ -376,7 +382,9 @@ class Coordinator:
         if self.start_states() is not None:
             return None
         with self.cond:
-            self.lost = self.lost or next(n for n, r in self.robots.items() if r.latest is None)
+            if self.lost is not None:  # its process ended: what it said is above
+                return self._fail(rec, f"the {self.lost} agent left before its first state")
+            self.lost = next(n for n, r in self.robots.items() if r.latest is None)
         return self._fail(rec, f"no state from the {self.lost} agent")
 
     def _stale(self, i: int, now: float) -> tuple[list, str | None]:
