@@ -2,8 +2,8 @@
 #   make demo   - create .venv if missing, install from the lock, run the main job (rendezvous demo)
 #   make test   - create .venv if missing, install from the lock with the dev extras, lint and
 #                 run the test suite on every core
-#   make test-quick - the inner loop (<= 90 s): the math, the command line's errors, one
-#                 spawned run (tests marked "quick")
+#   make test-quick - the inner loop (<= 90 s): the math, the command line's errors, the
+#                 agents' logic, one spawned run (QUICK below)
 #   make test-golden-older-cpu - the golden tests with numpy's AVX-512 kernels off and
 #                 OpenBLAS held to Haswell (part of make test)
 #   make lock   - refresh requirements.lock on purpose (newest releases pyproject.toml allows),
@@ -53,6 +53,15 @@ lint: $(VENV)/.installed
 test: lint
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS)
 	$(MAKE) --no-print-directory test-golden-older-cpu
+
+# the inner loop: the math, the command line's errors, the agents' logic, one spawned run
+QUICK := tests/test_model.py tests/test_control.py tests/test_objectives.py \
+	tests/test_planners.py tests/test_task.py tests/test_estimation.py tests/test_faults.py \
+	tests/test_agent_logic.py tests/test_cli.py tests/test_scenario.py tests/test_messages.py \
+	"tests/test_distributed.py::test_lockstep_run_equals_simulate_bit_for_bit[online-extra1]"
+
+test-quick: $(VENV)/.installed
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) -p no:cacheprovider -q $(QUICK)
 
 test-golden-older-cpu: $(VENV)/.installed
 	$(OLDER_DISPATCH) $(BIN)/python -m pytest -n $(PYTEST_WORKERS) -p no:cacheprovider \
