@@ -151,7 +151,50 @@ def test_sweep_no_plots_says_it_wrote_the_table_only(tmp_path, capsys):
     assert not list(tmp_path.glob("heatmap_*.png"))
 
 
+def test_ctrl_c_on_a_sweep_keeps_the_finished_runs_and_resume_runs_only_the_rest(tmp_path):
+    """Ctrl-C (SIGINT) after some runs finished: exit 130, the finished rows in
+    sweep.partial.json and the command that goes on; --resume runs only the rest, and the
+    table then holds every run, as an uninterrupted sweep's."""
+    import signal
+    import subprocess
+    import sys
+
+    from tests.test_distributed import StderrLines
+
+    grid = ["--schemes", "offline", "--modes", "centralized", "--delays-ms", "0,100,200",
+            "--drops", "0,0.3", "--estimators", "none", "--seeds", "0,1", "--no-plots",
+            "--workers", "1"]  # fmt: skip
+    cmd = [sys.executable, "-m", "coordinator.cli", "sweep", *grid]
+    p = subprocess.Popen([*cmd, "--out", str(tmp_path)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)  # fmt: skip
+    lines = StderrLines(p)
+    try:
+        assert lines.wait_for("] 2/12 runs"), lines.text()
+        p.send_signal(signal.SIGINT)
+        p.stdout.read()
+        assert p.wait(timeout=60) == 130, lines.text()
+    finally:
+        p.kill()
+    err = lines.text()
+    assert "Traceback" not in err and "sweep interrupted" in err, err
+    kept = json.loads((tmp_path / "sweep.partial.json").read_text())
+    assert 2 <= len(kept) < 12 and not (tmp_path / "table.md").exists()
+    hint = err.split("go on with: rendezvous ", 1)[1].split()
+    assert hint[0] == "sweep" and hint[-2:] == ["--resume", str(tmp_path)]
+    r = subprocess.run([*cmd[:3], *hint], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert f"sweep: 12 runs ({len(kept)} kept from" in r.stderr
+    rows = json.loads((tmp_path / "sweep.json").read_text())
+    assert len(rows) == 12 and not (tmp_path / "sweep.partial.json").exists()
+    by_key = {tuple(x[k] for k in ("delay_ms", "drop", "seed")): x for x in rows}
+    for x in kept:  # the kept rows are in the table as they finished
+        key = (x["delay_ms"], x["drop"], x["seed"])
+        assert by_key[key]["final_xy_error"] == x["final_xy_error"]
+
+
 def test_sweep_bad_arguments(capsys):
+    assert main(["sweep", "--drops", "0.3,,0.5"]) == 2
+    assert "an empty item" in capsys.readouterr().err
     assert main(["sweep", "--drops", "2"]) == 2
     assert main(["sweep", "--modes", "anarchic"]) == 2
     assert main(["sweep", "--delays-ms", "x"]) == 2

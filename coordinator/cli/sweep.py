@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import json
 import math
+import shlex
 import sys
 import time
 from dataclasses import replace
 
 from common.config.cliargs import add_set_arg
-from common.core.errors import ConfigError
+from common.core.errors import ConfigError, clip
 from common.core.registry import ESTIMATORS, NETWORK_MODES, SCHEMES, VARIANTS
 from coordinator.cli._common import add_out_args, output_dir
 
@@ -67,13 +68,59 @@ def register(sub) -> None:
         help="also write every run's folder (trajectory, scenario, summary, run.mcap) under "
         "OUT/runs/ — for 'rendezvous plot', 'compare', 'replay' or Foxglove",
     )
+    p.add_argument(
+        "--resume",
+        metavar="DIR",
+        help="go on with the interrupted sweep in DIR (its sweep.partial.json, written on "
+        "Ctrl-C): its finished runs are kept, the rest run, and the table is written there; "
+        "give the same grid options",
+    )
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.set_defaults(func=run)
 
 
+PARTIAL = "sweep.partial.json"  # the finished rows of an interrupted sweep
+
+
+def _finished(folder) -> list[dict]:
+    """The rows an interrupted sweep kept in ``folder`` (``--resume``)."""
+    from pathlib import Path
+
+    path = Path(folder) / PARTIAL
+    try:
+        rows = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"--resume {folder}: no {PARTIAL} there (nothing to resume)") from None
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"--resume {folder}: {PARTIAL} is unreadable ({exc})") from None
+    if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
+        raise ConfigError(f"--resume {folder}: {PARTIAL} is not a list of rows")
+    return rows
+
+
+def _keep_interrupted(exc, out, argv_hint: str) -> int:
+    """Ctrl-C: the finished rows written to ``out``/sweep.partial.json (atomically), and
+    how to go on."""
+    from common.io.output import atomic_write
+
+    body = (json.dumps(exc.rows, indent=1) + "\n").encode()
+    atomic_write(out / PARTIAL, lambda f: f.write(body))
+    print(f"\nrendezvous: sweep interrupted: {len(exc.rows)} of {exc.total} runs finished, kept "
+          f"in {out / PARTIAL}; go on with: rendezvous sweep {argv_hint}--resume {out}",
+          file=sys.stderr)  # fmt: skip
+    return 130
+
+
+def _items(text: str, name: str) -> list[str]:
+    items = [x.strip() for x in text.split(",")]
+    if any(not x for x in items):
+        raise ConfigError(f"--{name}: an empty item in {clip(repr(text))} (comma-separated values)")
+    return items
+
+
 def _floats(text: str, name: str) -> tuple:
     try:
-        vals = tuple(float(x) for x in text.split(",") if x.strip())
+        vals = tuple(float(x) for x in _items(text, name))
     except ValueError:
         raise ConfigError(f"--{name}: expected comma-separated numbers, got {text!r}") from None
     if not vals or any(not math.isfinite(v) or v < 0 for v in vals):
@@ -82,16 +129,27 @@ def _floats(text: str, name: str) -> tuple:
 
 
 def _words(text: str, name: str, allowed: tuple) -> tuple:
-    vals = tuple(x.strip() for x in text.split(",") if x.strip())
+    vals = tuple(_items(text, name))
     bad = [v for v in vals if v not in allowed]
     if not vals or bad:
         raise ConfigError(f"--{name}: choose from {', '.join(allowed)}; got {text!r}")
     return vals
 
 
+def _same_grid(args) -> str:
+    """The options that make the same grid again (for the resume hint), each followed by a
+    space."""
+    opts = [("--schemes", args.schemes), ("--modes", args.modes),
+            ("--delays-ms", args.delays_ms), ("--drops", args.drops),
+            ("--estimators", args.estimators), ("--seeds", args.seeds),
+            ("--jitter-ms", f"{args.jitter_ms:g}"), ("--burst", f"{args.burst:g}"),
+            ("--variant", args.variant), *(("--set", o) for o in args.overrides)]  # fmt: skip
+    return "".join(f"{k} {shlex.quote(str(v))} " for k, v in opts)
+
+
 def run(args) -> int:
     from common.config.scenario import load_scenario
-    from coordinator.sweep.grid import SweepGrid, heatmaps, run_sweep, write_table
+    from coordinator.sweep.grid import SweepGrid, SweepInterrupted, heatmaps, run_sweep, write_table
 
     grid = SweepGrid(
         schemes=_words(args.schemes, "schemes", tuple(reversed(SCHEMES))),
@@ -113,7 +171,12 @@ def run(args) -> int:
     if args.workers < 1:
         raise ConfigError("--workers must be >= 1")
     n = len(grid.jobs())
-    out = output_dir(args.out, "sweep", args.force)
+    if args.resume is not None:
+        finished = _finished(args.resume)
+        out = output_dir(args.resume, "sweep", fresh=False)
+    else:
+        finished = None
+        out = output_dir(args.out, "sweep", args.force)
     if args.record:
         grid = replace(grid, record=str((out / "runs").resolve()))
     if not args.json:
@@ -122,10 +185,16 @@ def run(args) -> int:
             if args.scheduler
             else (f"{args.workers} workers")
         )
-        print(f"sweep: {n} runs on {where} -> {out}", file=sys.stderr)
+        kept = f" ({len(finished)} kept from {args.resume})" if finished else ""
+        print(f"sweep: {n} runs{kept} on {where} -> {out}", file=sys.stderr)
     t0 = time.perf_counter()
-    rows = run_sweep(grid, args.workers, progress=not args.json, scheduler=args.scheduler)
+    try:
+        rows = run_sweep(grid, args.workers, progress=not args.json, scheduler=args.scheduler,
+                         finished=finished)  # fmt: skip
+    except SweepInterrupted as exc:
+        return _keep_interrupted(exc, out, _same_grid(args))
     files = write_table(rows, out)
+    (out / PARTIAL).unlink(missing_ok=True)  # the table holds every run now
     if not args.no_plots:
         files["heatmaps"] = heatmaps(rows, out)
     result = {"runs": n, "wall_s": time.perf_counter() - t0, "files": files}

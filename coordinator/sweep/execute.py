@@ -48,7 +48,7 @@ def _local(jobs, grid, runner, workers: int, retries: int, on_done) -> list:
     with ctx.Pool(processes=max(1, workers)) as pool:
         for k, row in pool.imap_unordered(_local_one, items):
             rows[k] = row
-            on_done()
+            on_done(k, row)
     return rows
 
 
@@ -82,7 +82,7 @@ def _dask(jobs, grid, runner, scheduler: str, retries: int, on_done, timeout: fl
                 rows[k] = fut.result()
             except Exception as exc:  # raised by the run on its last attempt, or lost
                 rows[k] = failed_row(jobs[k], exc)
-            on_done()
+            on_done(k, rows[k])
     finally:
         client.close()
     return rows
@@ -95,11 +95,12 @@ def run_jobs(
     workers: int = 2,
     scheduler: str | None = None,
     retries: int = RETRIES,
-    on_done=lambda: None,
+    on_done=lambda k, row: None,
     timeout: float = 10.0,
 ) -> list:
     """Every job's row in grid order: ``runner((job, grid))`` on ``workers`` local
-    processes, or on the Dask cluster at ``scheduler``; ``on_done()`` after each."""
+    processes, or on the Dask cluster at ``scheduler``; ``on_done(k, row)`` after each
+    (the caller keeps what finished: an interruption loses no finished row)."""
     if scheduler is None:
         return _local(jobs, grid, runner, workers, retries, on_done)
     return _dask(jobs, grid, runner, scheduler, retries, on_done, timeout)

@@ -118,25 +118,56 @@ def _progress(done: int, total: int, t0: float, stream=None) -> None:
     stream.flush()
 
 
+class SweepInterrupted(Exception):  # noqa: N818 - a signal, not an error
+    """Ctrl-C (or SIGTERM) during a sweep: ``rows`` holds the runs that finished."""
+
+    def __init__(self, rows: list[dict], total: int):
+        super().__init__(f"{len(rows)} of {total} runs finished")
+        self.rows, self.total = rows, total
+
+
+def job_key(row: dict) -> tuple:
+    """A run's grid point: what a resumed sweep matches finished rows by."""
+    return tuple(row[k] for k in ("scheme", "mode", "delay_ms", "drop", "estimator", "seed"))
+
+
 def run_sweep(
-    grid: SweepGrid, workers: int = 2, progress=True, scheduler: str | None = None, runner=None
+    grid: SweepGrid,
+    workers: int = 2,
+    progress=True,
+    scheduler: str | None = None,
+    runner=None,
+    finished: list[dict] | None = None,
 ) -> list[dict]:
     """All the grid's runs, ``workers`` local processes at a time or on the Dask cluster
     at ``scheduler``; rows in grid order, a run that failed (after its retries) as a row
-    with its ``error``. ``runner``: what runs one job (default :func:`run_one`)."""
+    with its ``error``. ``runner``: what runs one job (default :func:`run_one`);
+    ``finished``: rows of an interrupted sweep, whose grid points are not run again.
+
+    Raises:
+        SweepInterrupted: Ctrl-C or SIGTERM; it carries every finished row.
+    """
     from coordinator.sweep.execute import run_jobs
 
     jobs = grid.jobs()
+    kept = {job_key(r): r for r in finished or () if r.get("error") is None}
+    rows: list = [kept.get(job_key(j)) for j in jobs]
+    todo = [k for k, r in enumerate(rows) if r is None]
     t0 = time.perf_counter()
-    done = 0
+    done = len(jobs) - len(todo)
 
-    def on_done():
+    def on_done(i, row):
         nonlocal done
+        rows[todo[i]] = row
         done += 1
         if progress:
             _progress(done, len(jobs), t0)
 
-    rows = run_jobs(jobs, grid, runner or run_one, workers, scheduler, on_done=on_done)
+    try:
+        run_jobs([jobs[k] for k in todo], grid, runner or run_one, workers, scheduler,
+                 on_done=on_done)  # fmt: skip
+    except KeyboardInterrupt:
+        raise SweepInterrupted([r for r in rows if r is not None], len(jobs)) from None
     ok = next((r for r in rows if "error" not in r), None)
     keys = [*(ok or jobs[0]), "error"]
     rows = [{k: r.get(k) for k in keys} for r in rows]  # one set of columns, failed or not
