@@ -212,24 +212,41 @@ def test_progress_bar_only_on_a_terminal_and_never_with_json(tmp_path):
     json.loads(p.stdout)
 
 
-def test_a_full_disk_leaves_no_half_file(tmp_path):
-    """Outputs go to a temporary name and are renamed: on a 64 KiB file system the run
-    fails with one line and leaves no trajectory.npz that would load with missing arrays."""
+@pytest.mark.parametrize(
+    ("size", "lost"),
+    [("64k", {"trajectory.npz", "trajectory.csv", "run.mcap"}), ("3m", {"run.mcap"})],
+)
+def test_a_full_disk_leaves_no_half_file_one_line_and_a_summary_that_says_so(tmp_path, size, lost):
+    """Outputs go to a temporary name and are renamed: on a small file system the run
+    fails with one line, leaves no file that would load with missing arrays, and what
+    still fits is written — the summary last, naming what is not there (or, with no room
+    for it either, an empty INCOMPLETE marks the folder). At 3 MiB the disk fills within
+    run.mcap, whose writer printed a line per message it could not write (19,760)."""
     mnt = tmp_path / "tiny"
     mnt.mkdir()
-    m = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mnt)],
+    m = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(mnt)],
                        capture_output=True, text=True)  # fmt: skip
     if m.returncode != 0:
         pytest.skip(f"cannot mount a small tmpfs here: {m.stderr.strip()}")
     try:
         p = subprocess.run(
-            [sys.executable, "-m", "coordinator.cli", "simulate", "online", "--no-plots",
-             "--out", str(mnt / "run")],
+            [sys.executable, "-m", "coordinator.cli", "simulate", "online", "--variant",
+             "improved", "--no-plots", "--out", str(mnt / "run")],
             capture_output=True, text=True, timeout=120,
         )  # fmt: skip
-        assert p.returncode == 1 and p.stderr.count("\n") == 1, p.stderr
+        assert p.returncode == 1 and p.stderr.count("\n") == 1, p.stderr[:2000]
         assert "No space left on device" in p.stderr
-        assert sorted(x.name for x in (mnt / "run").iterdir()) == []
+        names = {x.name for x in (mnt / "run").iterdir()}
+        assert not any(n.endswith(".tmp") for n in names) and not names & lost, names
+        if "summary.json" in names:
+            s = json.loads((mnt / "run" / "summary.json").read_text())
+            assert set(s["incomplete"]["not_written"]) == lost
+            assert "No space left on device" in s["incomplete"]["reason"]
+            assert set(s["files"]) & {"trajectory_npz", "run_mcap"} == (
+                set() if "trajectory.npz" in lost else {"trajectory_npz"}
+            )
+        else:
+            assert "INCOMPLETE" in names
     finally:
         subprocess.run(["umount", str(mnt)], check=False)
 

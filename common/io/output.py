@@ -5,9 +5,13 @@ back (:func:`load_run`, for ``rendezvous plot``, ``compare`` and ``replay``)."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
+import os
+import sys
+import threading
 import time
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -119,15 +123,59 @@ def _read_frames(path: Path) -> list:
     ]
 
 
+@contextlib.contextmanager
+def _native_stderr_gathered():
+    """File descriptor 2 gathered while the MCAP writer runs: once a disk is full its
+    native code prints a line for every message it can no longer write (19,760 for a
+    30 s run). Yields ``seen``: after the block, ``seen["mcap"]`` counts those lines and
+    ``seen["first"]`` is the first; every other line is passed on to stderr."""
+    seen = {"mcap": 0, "first": None}
+    sys.stderr.flush()
+    r, w = os.pipe()
+    saved = os.dup(2)
+    os.dup2(w, 2)
+    os.close(w)
+    other: list = []
+
+    def drain():
+        with os.fdopen(r, "r", errors="replace") as f:
+            for line in f:
+                if "McapError" in line:
+                    seen["mcap"] += 1
+                    seen["first"] = seen["first"] or line.strip()
+                elif len(other) < 100:
+                    other.append(line)
+
+    t = threading.Thread(target=drain, name="mcap-stderr", daemon=True)
+    t.start()
+    try:
+        yield seen
+    finally:
+        sys.stderr.flush()
+        os.dup2(saved, 2)  # the pipe's last write end closes: the reader ends
+        os.close(saved)
+        t.join(5.0)
+        for line in other:
+            sys.stderr.write(line)
+
+
 def _write_mcap(path: Path, traj: Trajectory, summary: RunSummary, sc) -> None:
     from common.arm.factory import arm_from_scenario
     from common.io.recording import write_mcap
 
     def produce(tmp: Path) -> None:
-        try:
-            write_mcap(tmp, traj, summary, sc, arm_from_scenario(sc))
-        except RuntimeError as exc:  # foxglove-sdk reports I/O errors as RuntimeError
-            raise OSError(0, f"run.mcap: {exc}") from None
+        with _native_stderr_gathered() as seen:
+            try:
+                write_mcap(tmp, traj, summary, sc, arm_from_scenario(sc))
+                failed = None
+            except RuntimeError as exc:  # foxglove-sdk reports I/O errors as RuntimeError
+                failed = str(exc)
+        if failed is not None or seen["mcap"]:
+            first = seen["first"] or failed
+            why = "No space left on device" if "StorageFull" in str(first) else first
+            raise OSError(0, f"run.mcap: {why}" + (
+                f" ({seen['mcap']} write errors of the MCAP writer)" if seen["mcap"] > 1 else ""
+            ))  # fmt: skip
 
     safe_write_path(path, produce)
 
@@ -176,32 +224,68 @@ def write_run(
     p = {key: out / name for key, name in FILES.items()}
     try:
         out.mkdir(parents=True, exist_ok=True)
-        atomic_write(p["trajectory_npz"], lambda f: np.savez_compressed(f, **arrays))
-        atomic_write(p["trajectory_csv"], lambda f: f.write(csv_bytes))
-        files = {
-            "trajectory_npz": str(p["trajectory_npz"]),
-            "trajectory_csv": str(p["trajectory_csv"]),
-        }
-        if sc is not None:
-            saved = {"source": sc.source, "scenario": sc.to_dict()}
-            text = (json.dumps(saved, indent=1) + "\n").encode()
-            atomic_write(p["scenario"], lambda f: f.write(text))
-            files["scenario"] = str(p["scenario"])
-        if plan_history is not None:
-            h = {k: getattr(plan_history, k) for k in _HISTORY}
-            atomic_write(p["plan_history"], lambda f: np.savez_compressed(f, **h))
-            files["plan_history"] = str(p["plan_history"])
-        if summary.camera_frames:
-            text = _frames_csv(summary.camera_frames)
-            atomic_write(p["camera_frames"], lambda f: f.write(text))
-            files["camera_frames"] = str(p["camera_frames"])
-        if mcap and sc is not None:
-            _write_mcap(p["run_mcap"], traj, summary, sc)
-            files["run_mcap"] = str(p["run_mcap"])
-        summary.files = {**files, "summary": str(p["summary"])}
-        return write_summary(out, summary)
     except OSError as exc:
         raise RendezvousError(f"cannot write run outputs to {out}: {exc.strerror}") from None
+    files: dict = {}
+    missing: list = []  # (file name, why): each file is written whole or not at all
+
+    def attempt(key: str, write) -> None:
+        try:
+            write()
+            files[key] = str(p[key])
+        except OSError as exc:  # a full disk: what fits is still written, the summary last
+            missing.append((FILES[key], exc.strerror or str(exc)))
+
+    attempt(
+        "trajectory_npz",
+        lambda: atomic_write(p["trajectory_npz"], lambda f: np.savez_compressed(f, **arrays)),
+    )
+    attempt(
+        "trajectory_csv", lambda: atomic_write(p["trajectory_csv"], lambda f: f.write(csv_bytes))
+    )
+    if sc is not None:
+        saved = {"source": sc.source, "scenario": sc.to_dict()}
+        text = (json.dumps(saved, indent=1) + "\n").encode()
+        attempt("scenario", lambda: atomic_write(p["scenario"], lambda f: f.write(text)))
+    if plan_history is not None:
+        h = {k: getattr(plan_history, k) for k in _HISTORY}
+        attempt(
+            "plan_history",
+            lambda: atomic_write(p["plan_history"], lambda f: np.savez_compressed(f, **h)),
+        )
+    if summary.camera_frames:
+        frames = _frames_csv(summary.camera_frames)
+        attempt(
+            "camera_frames", lambda: atomic_write(p["camera_frames"], lambda f: f.write(frames))
+        )
+    if mcap and sc is not None:
+        attempt("run_mcap", lambda: _write_mcap(p["run_mcap"], traj, summary, sc))
+    if missing:
+        summary.incomplete = {"not_written": [n for n, _ in missing], "reason": missing[0][1]}
+    summary.files = {**files, "summary": str(p["summary"])}
+    try:
+        d = write_summary(out, summary)
+    except RendezvousError:
+        _mark_incomplete(out, missing or [(FILES["summary"], "not written")])
+        names = ", ".join(n for n, _ in missing) or "summary.json"
+        why = missing[0][1] if missing else "the summary could not be written"
+        raise RendezvousError(f"cannot write run outputs to {out}: {why} ({names} and "
+                              f"summary.json not written; {out / INCOMPLETE} marks the folder)"
+                              ) from None  # fmt: skip
+    if missing:
+        names = ", ".join(n for n, _ in missing)
+        raise RendezvousError(f"cannot write run outputs to {out}: {missing[0][1]} ({names} not "
+                              "written; summary.json says so)")  # fmt: skip
+    return d
+
+
+INCOMPLETE = "INCOMPLETE"  # an empty file: a run folder whose summary could not be written
+
+
+def _mark_incomplete(out: Path, missing: list) -> None:
+    """An empty marker (a full disk has room for a name, if not for bytes)."""
+    with contextlib.suppress(OSError):
+        (out / INCOMPLETE).touch()
 
 
 def write_summary(out: Path, summary: RunSummary) -> dict:

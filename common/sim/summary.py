@@ -101,6 +101,7 @@ class RunSummary:
     failure: dict | None = None
     plots: list | None = None
     files: dict | None = field(default=None)
+    incomplete: dict | None = None  # files a full disk kept from the run folder, and why
     # the camera's frames (sensing = camera), written beside the summary, not in it
     camera_frames: list | None = field(default=None, repr=False)
     # the camera frames kept for run.mcap (common.io.camera_record.shot), in process only
@@ -125,7 +126,7 @@ class RunSummary:
             rendezvous=RendezvousResult(**d["rendezvous"]),
             metrics=Metrics(**metrics) if metrics is not None else None,
             **{k: d.get(k) for k in ("plan", "distributed", "transport", "network", "physics",
-                                     "failure", "plots", "files")},
+                                     "failure", "plots", "files", "incomplete")},
         )  # fmt: skip
 
     def to_dict(self) -> dict:
@@ -147,7 +148,7 @@ class RunSummary:
         if self.metrics is not None:
             d["metrics"] = self.metrics.to_dict()
         for key in ("plan", "distributed", "transport", "network", "physics", "failure", "plots",
-                    "files"):  # fmt: skip
+                    "files", "incomplete"):  # fmt: skip
             value = getattr(self, key)
             if value is not None:
                 d[key] = value
