@@ -310,3 +310,14 @@ def test_one_verdict_met_on_the_console_and_in_the_summary(capsys, tmp_path):
 def test_a_retired_success_key_says_what_replaced_it(capsys):
     code, _out, err = run(capsys, "plan", "--set", "success.xy_tolerance=0.002")
     assert code == 2 and "use success.meet_xy" in err and err.count("\n") == 1
+
+
+def test_a_refused_run_leaves_no_empty_run_folder(capsys, tmp_path, monkeypatch):
+    """simulate --plant ros2 is refused after the output folder is chosen: neither the
+    default runs/<time>-… folder nor an --out folder made for it stays behind, empty."""
+    monkeypatch.chdir(tmp_path)
+    code, _out, err = run(capsys, "simulate", "online", "--plant", "ros2", "--no-plots")
+    assert code == 2, err
+    assert (tmp_path / "runs").is_dir() and not any((tmp_path / "runs").iterdir())
+    code, _out, err = run(capsys, "simulate", "online", "--plant", "ros2", "--out", "mine")
+    assert code == 2 and not (tmp_path / "mine").exists(), err

@@ -30,6 +30,7 @@ from coordinator.cli import (
     sweep,
     view,
 )
+from coordinator.cli._common import remove_empty_outputs
 
 __all__ = ["build_parser", "main"]
 
@@ -94,11 +95,16 @@ def main(argv=None) -> int:
     from numpy.linalg import LinAlgError
 
     try:
-        return args.func(args)
+        code = args.func(args)
+        if code:
+            remove_empty_outputs()
+        return code
     except ConfigError as exc:
+        remove_empty_outputs()
         print(f"rendezvous: error: {error_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except RendezvousError as exc:
+        remove_empty_outputs()
         print(f"rendezvous: error: {error_line(exc)}", file=sys.stderr)
         return EXIT_FAILED
     except (ArithmeticError, LinAlgError) as exc:

@@ -4,6 +4,7 @@ one table printer, progress, and the errors that end a command."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -104,6 +105,18 @@ def run_files() -> set[str]:
     return {*FILES.values(), *SWEEP.values(), GIF, COMPARISON}
 
 
+CREATED: list[Path] = []  # the output folders this command made (removed if left empty)
+
+
+def remove_empty_outputs() -> None:
+    """A command refused or failed before writing anything: the folders it made for its
+    outputs are removed again when they are still empty (no litter of empty run folders)."""
+    while CREATED:
+        folder = CREATED.pop()
+        with contextlib.suppress(OSError):
+            folder.rmdir()  # only an empty one
+
+
 def output_dir(out, label: str, force: bool = False, fresh: bool = True) -> Path:
     """The output folder, checked before anything runs: ``--out`` must be (or become) a
     writable folder; by default a new folder ``runs/<time>-<label>``. With ``fresh`` (a
@@ -114,9 +127,11 @@ def output_dir(out, label: str, force: bool = False, fresh: bool = True) -> Path
 
     if out is None:
         try:
-            return new_run_dir(Path("runs"), label)
+            made = new_run_dir(Path("runs"), label)
         except OSError as exc:
             raise ConfigError(f"cannot create a run folder under runs/: {exc.strerror}") from None
+        CREATED.append(made)
+        return made
     if not str(out).strip():
         raise ConfigError("--out: an empty path (give a folder; '.' is the current one)")
     out = Path(out)
@@ -135,6 +150,8 @@ def output_dir(out, label: str, force: bool = False, fresh: bool = True) -> Path
             )
         _clear_run_files(out)
     try:
+        if not exists:
+            CREATED.append(out)
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError(
