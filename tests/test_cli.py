@@ -321,3 +321,37 @@ def test_a_refused_run_leaves_no_empty_run_folder(capsys, tmp_path, monkeypatch)
     assert (tmp_path / "runs").is_dir() and not any((tmp_path / "runs").iterdir())
     code, _out, err = run(capsys, "simulate", "online", "--plant", "ros2", "--out", "mine")
     assert code == 2 and not (tmp_path / "mine").exists(), err
+
+
+def test_a_busy_port_and_a_zenoh_config_folder_are_plain_lines(capsys, tmp_path):
+    """No Rust source paths in the line (".../tcp.rs:61"), and a folder is not "not found"."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        code, _out, err = run(capsys, "run", "online", "--no-spawn", "--unsigned", "--listen",
+                              f"tcp/127.0.0.1:{port}", "--out", str(tmp_path / "a"))  # fmt: skip
+    assert code == 1 and "Address already in use" in err and ".rs:" not in err, err
+    assert err.count("\n") == 1 and not (tmp_path / "a").exists()
+    code, _out, err = run(capsys, "run", "online", "--zenoh-config", str(tmp_path), "--unsigned",
+                          "--no-spawn", "--out", str(tmp_path / "b"))  # fmt: skip
+    assert code == 2 and "is a folder" in err and err.count("\n") == 1, err
+
+
+def test_an_unreadable_or_damaged_trajectory_is_named_for_what_it_is(capsys, tmp_path, monkeypatch):
+    run_dir = tmp_path / "r"
+    assert main(["simulate", "offline", "--no-plots", "--out", str(run_dir)]) == 0
+    capsys.readouterr()
+    npz = run_dir / "trajectory.npz"
+    npz.write_bytes(npz.read_bytes()[:1000])
+    code, _out, err = run(capsys, "plot", str(run_dir))
+    assert code == 1 and "cut short or not an .npz" in err, err
+
+    def refused(*_a, **_k):  # a file of another user's, mode 600 (root reads anything)
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr("numpy.load", refused)
+    code, _out, err = run(capsys, "plot", str(run_dir))
+    assert code == 1 and "not readable (permission denied)" in err, err

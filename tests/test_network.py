@@ -1,6 +1,7 @@
 """The networked simulation: faults, estimators, modes (seeded, in one process)."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -112,13 +113,15 @@ def test_network_config_overrides_and_errors():
     cfg = network_config(sc)
     assert cfg.links["arm_cmd"].drop == 0.5 and cfg.links["base_cmd"].drop == 0.1
     assert cfg.links["ee_state"].delay == 0.3
-    for bad in (
-        'faults.links=["nolink:drop=1"]',
-        'faults.links=["arm_cmd:speed=1"]',
-        'faults.links=["arm_cmd"]',
-        "faults.drop=2",
+    for bad, said in (
+        ('faults.links=["nolink:drop=1"]', "unknown link 'nolink'"),
+        ('faults.links=["arm_cmd:speed=1"]', "unknown key 'speed' in 'arm_cmd:speed=1'"),
+        ('faults.links=["arm_cmd:color=red"]', "unknown key 'color'"),  # it is LINK:key=value
+        ('faults.links=["arm_cmd:drop=lots"]', "arm_cmd:drop takes a number, got 'lots'"),
+        ('faults.links=["arm_cmd"]', "expected 'LINK:key=value'"),
+        ("faults.drop=2", "faults.drop"),
     ):
-        with pytest.raises(ConfigError):
+        with pytest.raises(ConfigError, match=re.escape(said)):
             network_config(load_scenario("thesis-online", overrides=[bad]))
 
 

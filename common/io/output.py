@@ -433,10 +433,17 @@ def _arrays(p: Path, names: list[str]) -> dict:
             if missing:
                 raise RendezvousError(f"{p}: not written by rendezvous (no {missing[0]!r} array)")
             out = {n: z[n] for n in names}
+    except PermissionError:
+        raise RendezvousError(f"{p}: not readable (permission denied)") from None
+    except IsADirectoryError:
+        raise RendezvousError(f"{p}: a folder, not a trajectory file") from None
     except (zipfile.BadZipFile, EOFError, ValueError, OSError) as exc:
-        why = (
-            "cut short or not an .npz" if not isinstance(exc, ValueError) else "not numeric arrays"
-        )
+        if isinstance(exc, ValueError):
+            why = "not numeric arrays"
+        elif isinstance(exc, OSError) and not isinstance(exc, EOFError) and exc.strerror:
+            raise RendezvousError(f"{p}: cannot be read ({exc.strerror})") from None
+        else:
+            why = "cut short or not an .npz"
         raise RendezvousError(f"{p}: damaged or not written by rendezvous ({why})") from None
     bad = [n for n, a in out.items() if a.dtype.kind not in "fiub"]
     if bad:

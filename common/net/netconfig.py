@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from common.core.errors import ConfigError
+from common.core.errors import ConfigError, clip
 from common.net.faults import LINKS, FaultSpec, FaultyLink, fault_parameters, link_seed
 
 __all__ = ["NetworkConfig", "make_link", "network_config"]
@@ -58,17 +58,24 @@ def network_config(sc) -> NetworkConfig:
     base = FaultSpec(**{k: getattr(f, k) for k in _FIELDS})
     links = dict.fromkeys(LINKS, base)
     for item in f.links:
+        shown = clip(repr(item))
         try:
             name, rest = item.split(":", 1)
             key, value = rest.split("=", 1)
-            name, key = name.strip(), key.strip()
+        except ValueError:
+            raise ConfigError(f"faults.links: expected 'LINK:key=value', got {shown}") from None
+        name, key = name.strip(), key.strip()
+        if name not in LINKS:
+            raise ConfigError(f"faults.links: unknown link {clip(repr(name))} in {shown} "
+                              f"(links: {', '.join(LINKS)})")  # fmt: skip
+        if key not in _FIELDS:
+            raise ConfigError(f"faults.links: unknown key {clip(repr(key))} in {shown} "
+                              f"(keys: {', '.join(_FIELDS)})")  # fmt: skip
+        try:
             x = float(value)
         except ValueError:
-            raise ConfigError(f"faults.links: expected 'LINK:key=value', got {item!r}") from None
-        if name not in LINKS:
-            raise ConfigError(f"faults.links: unknown link {name!r} (links: {', '.join(LINKS)})")
-        if key not in _FIELDS:
-            raise ConfigError(f"faults.links: unknown key {key!r} (keys: {', '.join(_FIELDS)})")
+            raise ConfigError(f"faults.links: {name}:{key} takes a number, got "
+                              f"{clip(repr(value.strip()))}") from None  # fmt: skip
         links[name] = replace(links[name], **{key: x})
     n = sc.network
     return NetworkConfig(

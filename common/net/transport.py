@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import re
 import socket
 import threading
 import time
@@ -83,12 +84,14 @@ def zenoh_config(
 
     if config_file is not None:
         p = Path(config_file)
+        if p.is_dir():
+            raise ConfigError(f"zenoh config {p} is a folder, not a config file")
         if not p.is_file():
             raise ConfigError(f"zenoh config file not found: {p}")
         try:
             return zenoh.Config.from_file(str(p))
         except Exception as exc:  # zenoh raises its own ZError
-            raise ConfigError(f"invalid zenoh config {p}: {exc}") from None
+            raise ConfigError(f"invalid zenoh config {p}: {zenoh_reason(exc)}") from None
     if mode not in ("peer", "client", "router"):
         raise ConfigError(f"zenoh mode must be peer, client or router; got {mode!r}")
     if security is not None:
@@ -175,6 +178,18 @@ class Bus:
         raise NotImplementedError
 
 
+_RUST_WHERE = re.compile(r"\s*(\bat /\S+\.rs:\d+\.?|\[|\])")
+
+
+def zenoh_reason(exc: BaseException) -> str:
+    """Zenoh's error without the Rust source paths it appends ("at /root/.cargo/…/tcp.rs:61")
+    and without the brackets around its nested causes: what an operator can act on, e.g.
+    "Can not create a new TCP listener bound to tcp/127.0.0.1:7447: 127.0.0.1:7447: Address
+    already in use (os error 98)"."""
+    text = _RUST_WHERE.sub(" ", str(exc))
+    return " ".join(text.split()).rstrip(" .:") or type(exc).__name__
+
+
 class ZenohBus(Bus):
     """A :class:`Bus` over one Zenoh session; declarations are made once and kept."""
 
@@ -185,7 +200,7 @@ class ZenohBus(Bus):
         try:
             self.session = zenoh.open(config)
         except Exception as exc:
-            raise TransportError(f"cannot open a zenoh session: {exc}") from None
+            raise TransportError(f"cannot open a zenoh session: {zenoh_reason(exc)}") from None
         self._keep: list = []
         self._closed = False
         # queryable handlers running, and when the last reply went out: close() lets
