@@ -97,3 +97,34 @@ def test_a_car_is_drawn_with_four_wheels_over_its_wheelbase():
         if m.geom_type[g] == 5 and m.geom_bodyid[g] == m.body("base").id  # cylinders on the body
     )  # fmt: skip
     assert wheels(car) == 4 and wheels(drive) == 0  # the drive's wheels are bodies of their own
+
+
+def test_ctrl_c_while_the_figures_are_drawn_keeps_the_data_and_leaves_no_temporary(tmp_path):
+    """SIGINT while the animation is encoded (its temporary file is there): exit 130, the
+    run's data whole, and no ``.scene.gif.*.tmp`` or other temporary behind (the images'
+    thread was a daemon the interpreter's exit ended mid-file)."""
+    import signal
+    import subprocess
+    import sys
+
+    from tests.test_distributed import wait_until
+
+    pytest.importorskip("mujoco", reason="the scene's images need MuJoCo")
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "coordinator.cli", "simulate", "offline",
+                          "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)  # fmt: skip
+    try:
+
+        def encoding() -> bool:  # the animation's temporary file is being written
+            return p.poll() is not None or any(out.glob(".scene.gif.*.tmp"))
+
+        assert wait_until(encoding, 120, step=0.005) and p.poll() is None, "no GIF was written"
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=120)
+    finally:
+        p.kill()
+    assert p.returncode == 130 and "Traceback" not in err, err
+    names = {x.name for x in out.iterdir()}
+    assert not [n for n in names if n.endswith(".tmp")], names
+    assert {"trajectory.npz", "summary.json", "run.mcap"} <= names

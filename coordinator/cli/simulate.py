@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 import time
 
 from coordinator.cli._common import (
@@ -45,7 +46,12 @@ def run(args) -> int:
     progress = Progress("simulating", quiet=args.json)
     res = simulate_setup(st, t0, progress)
     progress.close()
+    t_out = time.perf_counter()
+    if not args.json:  # the figures take longer than the run itself (≈ 8 s of 9)
+        what = "the outputs" + ("" if args.no_plots else ", the figures and the scene's images")
+        print(f"rendezvous: writing {what} to {out} ...", file=sys.stderr, flush=True)
     summary = write_outputs(out, sc, res, not args.no_plots)
+    t_written = time.perf_counter() - t_out
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -61,7 +67,11 @@ def run(args) -> int:
     if s.base.goal_error is not None:
         ge = s.base.goal_error
         rows.append(("base to goal", f"{ge['xy'] * 1e3:.2f} mm, {ge['heading']:.2e} rad"))
-    rows += [("wall time", f"{s.elapsed_s:.3f} s"), ("outputs", str(out))]
+    rows += [
+        ("wall time", f"{time.perf_counter() - t0:.1f} s (the run {s.elapsed_s:.2f} s, its "
+                      f"outputs {t_written:.1f} s)"),
+        ("outputs", str(out)),
+    ]  # fmt: skip
     print_table(rows)
     return 0
 

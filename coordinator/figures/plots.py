@@ -90,31 +90,52 @@ def figures_of_run(out: Path, sc, traj, summary, plan_history=None) -> list[str]
 
             ts = summary.rendezvous.t_switch
             files.append(str(camera_figure(summary.camera_frames, out, ts)))
-    finally:
-        images = scene.result()  # joined whatever happened: never left writing
-    return files + images
+    except BaseException:  # Ctrl-C, a failed plot: the images stop and leave no temporary
+        scene.stop()
+        raise
+    return files + scene.result()
 
 
 class _Beside:
-    """``fn(*args)`` on a thread of its own; :meth:`result` joins it and returns what it
-    returned, or raises what it raised."""
+    """``fn(*args, cancel=event)`` on a thread of its own; :meth:`result` joins it and
+    returns what it returned, or raises what it raised; :meth:`stop` asks it to stop and
+    waits until it has (a daemon thread ended by the interpreter's exit would leave its
+    temporary file behind: ``.scene.gif.*.tmp`` after a Ctrl-C)."""
 
     def __init__(self, fn, *args):
         import threading
 
         self._out, self._exc = None, None
+        self.cancel = threading.Event()
+        # its own "done", not Thread.join: an interrupted join marks the thread stopped
+        # while it still runs (CPython 3.11's _wait_for_tstate_lock releases its lock)
+        self._done = threading.Event()
 
         def run():
             try:
-                self._out = fn(*args)
+                self._out = fn(*args, cancel=self.cancel)
             except BaseException as exc:  # handed to the caller in result()
                 self._exc = exc
+            finally:
+                self._done.set()
 
         self._thread = threading.Thread(target=run, name=fn.__name__, daemon=True)
         self._thread.start()
 
+    def stop(self) -> None:
+        self.cancel.set()
+        while not self._done.is_set():
+            try:
+                self._done.wait()
+            except KeyboardInterrupt:  # a second Ctrl-C: still wait for its clean-up
+                continue
+
     def result(self):
-        self._thread.join()
+        try:
+            self._done.wait()
+        except BaseException:
+            self.stop()
+            raise
         if self._exc is not None:
             raise self._exc
         return self._out

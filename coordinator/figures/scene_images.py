@@ -107,9 +107,19 @@ def _camera_view(rig, traj, i: int):
     return view
 
 
-def write_scene_images(out: Path, sc, traj, summary) -> list[str]:
+class Cancelled(Exception):  # noqa: N818 - a request, not an error
+    """The scene's images were asked to stop (``cancel`` set): nothing half-written left."""
+
+
+def write_scene_images(out: Path, sc, traj, summary, cancel=None) -> list[str]:
     """The snapshots at the start and the end and the animation; returns their paths
-    (empty, with a line on stderr, where offscreen OpenGL is not available)."""
+    (empty, with a line on stderr, where offscreen OpenGL is not available). ``cancel``:
+    an event that stops it between frames (raising :class:`Cancelled`)."""
+
+    def check() -> None:
+        if cancel is not None and cancel.is_set():
+            raise Cancelled("the scene's images were interrupted")
+
     import sys
 
     from common.sim.scene import Scene, gl_available
@@ -131,6 +141,7 @@ def write_scene_images(out: Path, sc, traj, summary) -> list[str]:
     n = len(traj.t)
     with mj.Renderer(scene.model, SIZE[1], SIZE[0]) as r:
         for name, i in (("scene_start.png", 0), ("scene_end.png", n - 1)):
+            check()
             save_image(Image.fromarray(_frame(scene, r, cam, traj, i, meeting)), out / name)
             files.append(str(out / name))
     w, h, count = ANIMATION
@@ -139,6 +150,7 @@ def write_scene_images(out: Path, sc, traj, summary) -> list[str]:
     frames = []
     with mj.Renderer(scene.model, h, w) as r:
         for i in np.linspace(0, n - 1, count).round().astype(int):
+            check()
             img = Image.fromarray(_frame(scene, r, cam, traj, int(i), meeting, 40))
             if rig is not None:  # the base's camera view in a panel beside the scene
                 view = _camera_view(rig, traj, int(i))
@@ -148,6 +160,7 @@ def write_scene_images(out: Path, sc, traj, summary) -> list[str]:
                 img = panel
             frames.append(img)
     duration = max(20, int(1000 * traj.t[-1] / count / 4))  # 4x real time
+    check()
     save_image(frames[0], out / GIF, save_all=True, append_images=frames[1:],
                duration=duration, loop=0)  # fmt: skip
     files.append(str(out / GIF))
