@@ -116,13 +116,14 @@ def camera_figure(frames: list, out: Path, t_switch=None) -> Path:
     for name, color in zip(cams, ("tab:purple", "tab:gray", "tab:brown"), strict=False):
         mine = [f for f in frames if f[1] == name]
         axs[3].plot([f[0] for f in mine], [f[6] for f in mine], color=color, label=name)
-    axs[3].legend(loc="upper right", fontsize=8)
     axs[3].set_ylabel("range to the cube (m)")
     axs[3].set_xlabel("t (s)")
-    for ax in axs:
+    for k, ax in enumerate(axs):
         ax.grid(True, alpha=0.4)
-        if t_switch is not None:
-            ax.axvline(t_switch, color="tab:red", ls="--", lw=1)
+        if t_switch is not None:  # named in the last panel's legend
+            name = f"switch t = {t_switch:.2f} s" if k == len(axs) - 1 else None
+            ax.axvline(t_switch, color="tab:red", ls="--", lw=1, label=name)
+    axs[3].legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     path = Path(out) / "camera.png"
     save_figure(fig, path)

@@ -188,30 +188,36 @@ def _arm_errors(plt, save, r: _Run) -> None:
 
 
 def _arm_cartesian(plt, save, r: _Run) -> None:
-    """Cartesian error and ‖qf − q‖ (offline) / base–end-effector distance (both)."""
+    """The end effector's Cartesian path: x, y and z against time, with their targets
+    (offline: the planned p_f; both: the handover height z_d), and below it ‖qf − q‖
+    (offline) or ‖q̇‖ (online)."""
     traj, summary, ts, goal = r.traj, r.summary, r.ts, r.goal
-    t = r.traj.t
-    pe = traj.p_e
+    t, pe = traj.t, traj.p_e
     fig, axs = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    colors = ("tab:blue", "tab:green", "tab:red")
+    pf = np.array(summary.plan["p_f"]) if goal is not None else None
+    for k, (name, color) in enumerate(zip(("x", "y", "z"), colors, strict=True)):
+        axs[0].plot(t, pe[:, k], color=color, label=f"${name}_e$")
+        if pf is not None:
+            axs[0].axhline(pf[k], color=color, ls="--", lw=0.9, alpha=0.7,
+                           label=f"${name}_f$ (planned)")  # fmt: skip
+    if pf is None:
+        axs[0].axhline(r.sc.task.z_f, color="tab:red", ls="--", lw=0.9, alpha=0.7,
+                       label="$z_d$ (handover height)")  # fmt: skip
+    axs[0].set_ylabel("end-effector position (m)")
+    axs[0].set_title(_title(summary, r.sc))
     if goal is not None:
-        pf = np.array(summary.plan["p_f"])
-        axs[0].plot(t, positive(np.linalg.norm(pe[:, :2] - pf[:2], axis=1)),
-                    label=r"$\|p_{f,xy} - p_{e,xy}\|$")  # fmt: skip
         q_f = np.array(summary.plan["q_f"])
         axs[1].plot(t, np.linalg.norm(traj.q - q_f, axis=1), color="tab:purple")
         axs[1].set_ylabel(r"$\|q_f - q\|$ (rad)")
     else:
         axs[1].plot(t, np.linalg.norm(traj.qdot, axis=1), color="tab:purple")
         axs[1].set_ylabel(r"$\|\dot q\|$ (rad/s)")
-    axs[0].plot(t, positive(traj.z_error), label=r"$|z_d - z_e|$")
-    axs[0].set_yscale("log")
-    axs[0].set_ylabel("end-effector error (m)")
-    axs[0].set_title(_title(summary, r.sc))
     axs[1].set_xlabel("t (s)")
     for ax in axs:
         ax.grid(True, alpha=0.4)
         _mark_switch(ax, ts)
-    axs[0].legend(fontsize=8)
+    axs[0].legend(fontsize=8, ncol=2)
     save(fig, "arm_cartesian.png")
 
 
@@ -235,12 +241,10 @@ def _base_errors(plt, save, r: _Run) -> None:
         axs[0].axhline(b, color="grey", ls=":", lw=1, label=f"b = {b * 1e3:.0f} mm")
     axs[0].set_yscale("log")
     axs[0].set_ylabel("base xy error (m)")
-    if goal is None:  # online: the target direction turns with the arm; no jumps at ±π,
-        dth = np.unwrap(dth)  # and the final error brought back to (−π, π]
-        dth -= 2 * np.pi * np.round(dth[-1] / (2 * np.pi))
-    else:  # offline: a pose error, wrapped to (−π, π]; no vertical line where it wraps
-        jump = np.flatnonzero(np.abs(np.diff(dth)) > np.pi) + 1
-        t, dth = np.insert(t, jump, np.nan), np.insert(dth, jump, np.nan)
+    # one continuous curve (the base turns through ±π on its way: wrapped, the error
+    # jumped by 2π there and looked like two jumps), its final value in (−π, π]
+    dth = np.unwrap(dth)
+    dth -= 2 * np.pi * np.round(dth[-1] / (2 * np.pi))
     axs[1].plot(t, dth, color="tab:orange")
     axs[1].set_ylabel(r"heading error $\theta_d - \theta_m$ (rad)")
     axs[0].set_title(_title(r.summary, r.sc))

@@ -318,8 +318,12 @@ def metric_norm(name: str, grids: list, log: bool):
     return _norm(grids, log)
 
 
-def _panel(ax, M, norm, cmap, delays, drops, missing: str) -> object:
+def _panel(ax, M, norm, cmap, delays, drops, missing: str, met=None) -> object:
+    """One delay × drop grid. ``met``: the grid's met rate; a cell where not every seed
+    met is outlined in red and says how many did (a small final error of a run that never
+    met — its heading failed — is not painted as the best cell with nothing said)."""
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
 
     cm = plt.get_cmap(cmap).with_extremes(bad="#d9d9d9")
     im = ax.imshow(np.ma.masked_invalid(M), origin="lower", aspect="auto", cmap=cm, norm=norm)
@@ -335,7 +339,12 @@ def _panel(ax, M, norm, cmap, delays, drops, missing: str) -> object:
                 continue
             r_, g, b_, _ = cm(norm(v))
             dark = 0.299 * r_ + 0.587 * g + 0.114 * b_ < 0.5  # text readable on its cell
-            ax.text(b, a, f"{v:.3g}", ha="center", va="center", fontsize=9,
+            text = f"{v:.3g}"
+            if met is not None and np.isfinite(met[a, b]) and met[a, b] < 1.0:
+                text += "\nnot met" if met[a, b] == 0 else f"\n{met[a, b]:.0%} met"
+                ax.add_patch(Rectangle((b - 0.47, a - 0.47), 0.94, 0.94, fill=False,
+                                       edgecolor="red", lw=2.0))  # fmt: skip
+            ax.text(b, a, text, ha="center", va="center", fontsize=9,
                     color="white" if dark else "black")  # fmt: skip
     return im
 
@@ -363,16 +372,21 @@ def heatmaps(rows: list[dict], out: Path) -> list[str]:
         n = len(_METRICS)
         fig, axs = plt.subplots(len(combos), n, figsize=(4.6 * n, 3.1 * len(combos)),
                                 squeeze=False, layout="constrained")  # fmt: skip
+        rate = [_grid(rows, (scheme, *c), _METRICS[-1][1], delays, drops) for c in combos]
         for j, (name, f, log, cmap) in enumerate(_METRICS):
             grids = [_grid(rows, (scheme, *c), f, delays, drops) for c in combos]
             norm = metric_norm(name, grids, log)
+            # what the xy error is measured from: online the offset b, offline the goal
+            where = "beyond b" if scheme == "online" else "to the goal"
+            label = name.replace("final xy error", f"final xy error {where}")
             for i, ((mode, est), M) in enumerate(zip(combos, grids, strict=True)):
                 missing = "never\nmet" if name.startswith("time") else "n/a"
-                im = _panel(axs[i, j], M, norm, cmap, delays, drops, missing)
-                axs[i, j].set_title(f"{name}\n{mode}, estimator {est}", fontsize=11)
+                flag = rate[i] if not name.startswith("met") else None
+                im = _panel(axs[i, j], M, norm, cmap, delays, drops, missing, flag)
+                axs[i, j].set_title(f"{label}\n{mode}, estimator {est}", fontsize=11)
             # under its column, the width of it: which panels the scale is for
             cb = fig.colorbar(im, ax=axs[:, j].tolist(), location="bottom", shrink=0.9,
-                              aspect=30, label=name)  # fmt: skip
+                              aspect=30, label=label + (" — log scale" if log else ""))  # fmt: skip
             if log:  # a narrow log range labels its minor ticks on top of each other
                 from matplotlib.ticker import FixedLocator, FormatStrFormatter, NullFormatter
 
@@ -381,7 +395,8 @@ def heatmaps(rows: list[dict], out: Path) -> list[str]:
                     ticks = np.geomspace(norm.vmin, norm.vmax, 4)
                     cb.ax.xaxis.set_major_locator(FixedLocator(ticks))
                     cb.ax.xaxis.set_major_formatter(FormatStrFormatter("%.3g"))
-        fig.suptitle(f"sweep: {scheme} scheme (grey: never met, or not defined)", fontsize=14)
+        fig.suptitle(f"sweep: {scheme} scheme (grey: not defined; red outline: not every "
+                     "seed met)", fontsize=14)  # fmt: skip
         p = out / f"heatmap_{scheme}.png"
         save_figure(fig, p, dpi=90)
         plt.close(fig)
