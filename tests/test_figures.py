@@ -60,7 +60,7 @@ def test_the_met_rate_is_on_zero_to_one_whatever_the_sweep_found():
     assert (e.vmin, e.vmax) == (0.1, 10.0)
 
 
-def test_base_errors_puts_the_switch_in_its_legend_and_wraps_the_offline_heading(online):
+def test_base_errors_puts_the_switch_in_its_legend_and_draws_the_heading_continuous(online):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -82,7 +82,10 @@ def test_base_errors_puts_the_switch_in_its_legend_and_wraps_the_offline_heading
                np.asarray(ro.summary.base.goal), None, None, off)  # fmt: skip
     _base_errors(plt, lambda fig, name: figs.append(fig), run)
     y = figs[1].axes[1].lines[0].get_ydata()
-    assert np.nanmax(np.abs(y)) <= np.pi + 1e-9  # wrapped, not unwrapped to −4.8 rad
+    # one continuous curve: the base turns through ±π on its way (the wrapped error jumped
+    # by 2π there, and the gaps left looked like two jumps); it ends in (−π, π]
+    assert np.all(np.isfinite(y)) and np.abs(np.diff(y)).max() < 0.1
+    assert abs(y[-1]) <= np.pi and np.nanmax(np.abs(y)) > np.pi  # it did turn through ±π
     plt.close("all")
 
 
