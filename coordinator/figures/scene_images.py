@@ -21,15 +21,22 @@ GIF = "scene.gif"  # the animation's file
 ANIMATION = (400, 300, 48)  # width, height, frames of the animation (plain: software GL)
 
 
-def _camera(mj, traj):
-    """A fixed camera that frames both robots over the whole run."""
-    pts = np.vstack([traj.base[:, :2], traj.p_e[:, :2], np.zeros((1, 2))])
+def _camera(mj, traj, i: int | None = None):
+    """A fixed camera that frames both robots over the whole run — or, with ``i``, both
+    robots as they stand at tick ``i`` (the end's close-up: over the whole 3 m path the
+    robots filled a tenth of the picture)."""
+    if i is None:
+        pts = np.vstack([traj.base[:, :2], traj.p_e[:, :2], np.zeros((1, 2))])
+        reach = 1.2
+    else:
+        pts = np.vstack([traj.base[i, :2], traj.p_e[i, :2], np.zeros((1, 2))])
+        reach = 1.1  # the arm's pedestal, its reach and the base's body in the picture
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     cam = mj.MjvCamera()
     cam.type = mj.mjtCamera.mjCAMERA_FREE
     cam.lookat[:] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.25]
-    cam.distance = 1.4 * max(float(np.max(hi - lo)), 1.2) + 0.8  # the whole of both paths
-    cam.azimuth, cam.elevation = 150.0, -52.0
+    cam.distance = 1.4 * max(float(np.max(hi - lo)), reach) + (0.8 if i is None else 0.5)
+    cam.azimuth, cam.elevation = 150.0, -52.0 if i is None else -40.0
     return cam
 
 
@@ -140,9 +147,10 @@ def write_scene_images(out: Path, sc, traj, summary, cancel=None) -> list[str]:
     files = []
     n = len(traj.t)
     with mj.Renderer(scene.model, SIZE[1], SIZE[0]) as r:
-        for name, i in (("scene_start.png", 0), ("scene_end.png", n - 1)):
+        close = _camera(mj, traj, n - 1)  # the end: the robots at the handover, close up
+        for name, i, c in (("scene_start.png", 0, cam), ("scene_end.png", n - 1, close)):
             check()
-            save_image(Image.fromarray(_frame(scene, r, cam, traj, i, meeting)), out / name)
+            save_image(Image.fromarray(_frame(scene, r, c, traj, i, meeting)), out / name)
             files.append(str(out / name))
     w, h, count = ANIMATION
     scene.model.light_castshadow[:] = 0  # software rendering: shadows double a frame's cost
