@@ -39,6 +39,7 @@ $(BIN)/activate:
 	$(BIN)/python -m pip install -q pip==$(PIP_VERSION)
 
 $(VENV)/.installed: pyproject.toml $(LOCK) | $(BIN)/activate
+	@echo "make: installing the locked dependencies into $(VENV) (once; about 2 minutes) ..."
 	$(BIN)/python -m pip install -q --require-hashes -r $(LOCK)
 	$(BIN)/python -m pip install -q --no-deps -e .
 	touch $@

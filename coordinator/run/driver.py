@@ -106,8 +106,14 @@ def spawn_agent(role: str, opts: RunOptions, endpoint: str | None, base_model: s
     return proc
 
 
-def terminate(procs: dict, grace: float = 3.0) -> dict:
-    """Wait for the agents to exit, then SIGTERM, then SIGKILL; returns exit codes."""
+EXIT_GRACE = 15.0  # s a spawned agent has to exit after the shutdown, before SIGTERM
+
+
+def terminate(procs: dict, grace: float = EXIT_GRACE) -> dict:
+    """Wait for the agents to exit, then SIGTERM, then SIGKILL; returns exit codes. An
+    agent told to shut down exits at once; a loaded machine may take seconds to let it
+    close its session and its plant (3 s was once too short: exit code -15 for a run that
+    met), so ``grace`` is generous — it costs nothing to an agent that has exited."""
     deadline = time.monotonic() + grace
     for p in procs.values():
         with contextlib.suppress(subprocess.TimeoutExpired):
