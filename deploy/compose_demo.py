@@ -218,7 +218,8 @@ def main(argv=None) -> int:
             say("tearing down")
             run([*compose, "down", "-t", "2"], eng, check=False, stdout=subprocess.DEVNULL,
                 stderr=subprocess.DEVNULL)  # fmt: skip
-    out = ROOT / "runs" / f"compose-{time.strftime('%Y%m%d-%H%M%S')}"
+    runs_root = Path(os.environ.get("RENDEZVOUS_RUNS") or ROOT / "runs")
+    out = runs_root / f"compose-{time.strftime('%Y%m%d-%H%M%S')}"
     shutil.copytree(BUILD / "compose" / "runs" / "compose", out)
     summary = json.loads((out / "summary.json").read_text())
     met = bool(summary["rendezvous"]["success"])

@@ -30,6 +30,26 @@ def pytest_report_header(config):
 
 
 def pytest_configure(config):
+    """Runs without --out land in a temporary folder of the session, not in the
+    checkout's runs/ (the suite left a folder there per such run); every worker and
+    spawned process inherits it."""
+    if not os.environ.get("RENDEZVOUS_RUNS"):
+        import tempfile
+
+        os.environ["RENDEZVOUS_RUNS"] = tempfile.mkdtemp(prefix="rendezvous-test-runs-")
+        config._rendezvous_runs = os.environ["RENDEZVOUS_RUNS"]  # ours: removed at the end
+    _compile_kernels(config)
+
+
+def pytest_unconfigure(config):
+    folder = getattr(config, "_rendezvous_runs", None)
+    if folder is not None:
+        import shutil
+
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _compile_kernels(config):
     """The numba kernels compiled (or found in the cache) once, before any worker or
     spawned agent starts: on a fresh clone every process would otherwise compile them at
     once (≈ 40 s each on 2 shared cores), inside the tests' stop guarantees."""

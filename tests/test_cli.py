@@ -234,7 +234,8 @@ def test_a_full_disk_leaves_no_half_file_one_line_and_a_summary_that_says_so(tmp
              "improved", "--no-plots", "--out", str(mnt / "run")],
             capture_output=True, text=True, timeout=120,
         )  # fmt: skip
-        assert p.returncode == 1 and p.stderr.count("\n") == 1, p.stderr[:2000]
+        said = [ln for ln in p.stderr.splitlines() if not ln.endswith(" ...")]  # progress
+        assert p.returncode == 1 and len(said) == 1, p.stderr[:2000]
         assert "No space left on device" in p.stderr
         names = {x.name for x in (mnt / "run").iterdir()}
         assert not any(n.endswith(".tmp") for n in names) and not names & lost, names
@@ -316,6 +317,7 @@ def test_a_refused_run_leaves_no_empty_run_folder(capsys, tmp_path, monkeypatch)
     """simulate --plant ros2 is refused after the output folder is chosen: neither the
     default runs/<time>-… folder nor an --out folder made for it stays behind, empty."""
     monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("RENDEZVOUS_RUNS")  # the default runs/ of the current folder
     code, _out, err = run(capsys, "simulate", "online", "--plant", "ros2", "--no-plots")
     assert code == 2, err
     assert (tmp_path / "runs").is_dir() and not any((tmp_path / "runs").iterdir())

@@ -83,7 +83,7 @@ def deployment():
 
 def test_the_compose_run_meets_and_equals_simulate_bit_for_bit(deployment):
     out = Path(deployment["out"])
-    assert deployment["met"] and out.is_relative_to(ROOT / "runs")
+    assert deployment["met"] and out.is_relative_to(os.environ["RENDEZVOUS_RUNS"])
     sim = simulate(load_scenario(path=ROOT / "deploy" / "scenario.toml"), "online",
                    variant="improved")  # fmt: skip
     got = np.load(out / "trajectory.npz")

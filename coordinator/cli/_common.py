@@ -105,6 +105,12 @@ def run_files() -> set[str]:
     return {*FILES.values(), *SWEEP.values(), GIF, COMPARISON}
 
 
+def runs_root() -> Path:
+    """Where a command without ``--out`` makes its run folder: ``runs/`` in the current
+    folder, or ``$RENDEZVOUS_RUNS`` (the test suite points it at its own temporary one)."""
+    return Path(os.environ.get("RENDEZVOUS_RUNS") or "runs")
+
+
 CREATED: list[Path] = []  # the output folders this command made (removed if left empty)
 
 
@@ -126,10 +132,11 @@ def output_dir(out, label: str, force: bool = False, fresh: bool = True) -> Path
     from common.io.output import new_run_dir
 
     if out is None:
+        root = runs_root()
         try:
-            made = new_run_dir(Path("runs"), label)
+            made = new_run_dir(root, label)
         except OSError as exc:
-            raise ConfigError(f"cannot create a run folder under runs/: {exc.strerror}") from None
+            raise ConfigError(f"cannot create a run folder under {root}/: {exc.strerror}") from None
         CREATED.append(made)
         return made
     if not str(out).strip():
