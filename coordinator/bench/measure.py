@@ -216,7 +216,8 @@ def _print_plants(out: dict) -> None:
         )
     print(
         "base xy: offline the base's distance to its planned goal, online the base–end-"
-        "effector distance (b = 5 mm by design); met: within 1 cm and 0.02 rad"
+        "effector distance (b = 5 mm by design); met: the run's one verdict — the base within "
+        "1 cm (beyond b) and 0.02 rad, the arm's z and φ within 1e-3"
     )
 
 
