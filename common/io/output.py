@@ -192,6 +192,40 @@ FILES = {
 """What :func:`write_run` writes: the summary's ``files`` key → the file's name."""
 
 
+def _write_files(p: dict, arrays, csv_bytes, summary, sc, plan_history, mcap, traj):
+    """Every file of the run folder but the summary, each whole or not at all: ``(files,
+    missing)`` — what was written, and ``(name, why)`` of what was not (a full disk: what
+    fits is still written)."""
+    files: dict = {}
+    missing: list = []
+
+    def attempt(key: str, write) -> None:
+        try:
+            write()
+            files[key] = str(p[key])
+        except OSError as exc:
+            missing.append((FILES[key], exc.strerror or str(exc)))
+
+    def whole(key: str, write) -> None:
+        attempt(key, lambda: atomic_write(p[key], write))
+
+    whole("trajectory_npz", lambda f: np.savez_compressed(f, **arrays))
+    whole("trajectory_csv", lambda f: f.write(csv_bytes))
+    if sc is not None:
+        saved = {"source": sc.source, "scenario": sc.to_dict()}
+        text = (json.dumps(saved, indent=1) + "\n").encode()
+        whole("scenario", lambda f: f.write(text))
+    if plan_history is not None:
+        h = {k: getattr(plan_history, k) for k in _HISTORY}
+        whole("plan_history", lambda f: np.savez_compressed(f, **h))
+    if summary.camera_frames:
+        frames = _frames_csv(summary.camera_frames)
+        whole("camera_frames", lambda f: f.write(frames))
+    if mcap and sc is not None:
+        attempt("run_mcap", lambda: _write_mcap(p["run_mcap"], traj, summary, sc))
+    return files, missing
+
+
 def write_run(
     out: Path, traj: Trajectory, summary: RunSummary, sc=None, plan_history=None, mcap=True
 ) -> dict:
@@ -226,47 +260,14 @@ def write_run(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise RendezvousError(f"cannot write run outputs to {out}: {exc.strerror}") from None
-    files: dict = {}
-    missing: list = []  # (file name, why): each file is written whole or not at all
-
-    def attempt(key: str, write) -> None:
-        try:
-            write()
-            files[key] = str(p[key])
-        except OSError as exc:  # a full disk: what fits is still written, the summary last
-            missing.append((FILES[key], exc.strerror or str(exc)))
-
-    attempt(
-        "trajectory_npz",
-        lambda: atomic_write(p["trajectory_npz"], lambda f: np.savez_compressed(f, **arrays)),
-    )
-    attempt(
-        "trajectory_csv", lambda: atomic_write(p["trajectory_csv"], lambda f: f.write(csv_bytes))
-    )
-    if sc is not None:
-        saved = {"source": sc.source, "scenario": sc.to_dict()}
-        text = (json.dumps(saved, indent=1) + "\n").encode()
-        attempt("scenario", lambda: atomic_write(p["scenario"], lambda f: f.write(text)))
-    if plan_history is not None:
-        h = {k: getattr(plan_history, k) for k in _HISTORY}
-        attempt(
-            "plan_history",
-            lambda: atomic_write(p["plan_history"], lambda f: np.savez_compressed(f, **h)),
-        )
-    if summary.camera_frames:
-        frames = _frames_csv(summary.camera_frames)
-        attempt(
-            "camera_frames", lambda: atomic_write(p["camera_frames"], lambda f: f.write(frames))
-        )
-    if mcap and sc is not None:
-        attempt("run_mcap", lambda: _write_mcap(p["run_mcap"], traj, summary, sc))
+    files, missing = _write_files(p, arrays, csv_bytes, summary, sc, plan_history, mcap, traj)
     if missing:
         summary.incomplete = {"not_written": [n for n, _ in missing], "reason": missing[0][1]}
     summary.files = {**files, "summary": str(p["summary"])}
     try:
         d = write_summary(out, summary)
     except RendezvousError:
-        _mark_incomplete(out, missing or [(FILES["summary"], "not written")])
+        _mark_incomplete(out)
         names = ", ".join(n for n, _ in missing) or "summary.json"
         why = missing[0][1] if missing else "the summary could not be written"
         raise RendezvousError(f"cannot write run outputs to {out}: {why} ({names} and "
@@ -282,7 +283,7 @@ def write_run(
 INCOMPLETE = "INCOMPLETE"  # an empty file: a run folder whose summary could not be written
 
 
-def _mark_incomplete(out: Path, missing: list) -> None:
+def _mark_incomplete(out: Path) -> None:
     """An empty marker (a full disk has room for a name, if not for bytes)."""
     with contextlib.suppress(OSError):
         (out / INCOMPLETE).touch()

@@ -21,6 +21,7 @@ __all__ = [
     "DecodeError",
     "EEState",
     "PhaseState",
+    "command_message",
     "decode",
     "encode",
     "now_ns",
@@ -227,3 +228,15 @@ def decode(payload: bytes, expected: type, nq: int | None = None):
             raise DecodeError(f"field {name!r} must be one of {allowed}, got {v!r}")
         fields[name] = v
     return expected(**fields)
+
+
+def command_message(role: str, seq: int, tick: int, cmd, mode: str, nq: int):
+    """The coordinator's command to ``role`` for ``tick``: the controller's ``cmd``, or
+    zero velocity (and phase 1) when it is None."""
+    if role == "arm":
+        qdot = tuple(cmd.qdot.tolist()) if cmd is not None else (0.0,) * nq
+        return ArmCommand("coordinator", seq, tick, now_ns(), qdot, mode)
+    v, w, steer = (cmd.v, cmd.w, cmd.steer) if cmd is not None else (0.0, 0.0, 0.0)
+    phase = int(cmd.phase) if cmd is not None else 1
+    return BaseCommand("coordinator", seq, tick, now_ns(), float(v), float(w), float(steer),
+                       mode, phase)  # fmt: skip

@@ -25,11 +25,10 @@ from common.core.errors import RendezvousError
 from common.core.keys import ROLES, Keys
 from common.core.stats import percentiles
 from common.net.messages import (
-    ArmCommand,
     ArmState,
-    BaseCommand,
     BaseState,
     DecodeError,
+    command_message,
     decode,
     encode,
     now_ns,
@@ -175,14 +174,7 @@ class Coordinator:
     # -------------------------------------------------------------- sending
     def _send(self, role: str, tick: int, cmd=None, mode: str = "run") -> None:
         self.seq += 1
-        if role == "arm":
-            qdot = tuple(cmd.qdot.tolist()) if cmd is not None else (0.0,) * self.nq
-            msg = ArmCommand("coordinator", self.seq, tick, now_ns(), qdot, mode)
-        else:
-            v, w, steer = (cmd.v, cmd.w, cmd.steer) if cmd is not None else (0.0, 0.0, 0.0)
-            phase = int(cmd.phase) if cmd is not None else 1
-            msg = BaseCommand("coordinator", self.seq, tick, now_ns(), float(v), float(w),
-                              float(steer), mode, phase)  # fmt: skip
+        msg = command_message(role, self.seq, tick, cmd, mode, self.nq)
         with self.cond:
             if mode in ("run", "tick") and self.o.clock == "sim":  # round trips: lockstep only
                 self.robots[role].sent_at[tick] = time.perf_counter()
@@ -229,11 +221,9 @@ class Coordinator:
             raise RunFailedError(
                 f"the {' and '.join(missing)} agent did not answer the session claim"
             )
-        with self.cond:
+        with self.cond:  # one that left between its answer and now is lost already
             self.claimed = True
-            gone = [n for n, r in self.robots.items() if not r.alive]
-            if gone and self.lost is None:  # left between its answer and now
-                self.lost = gone[0]
+            self.lost = self.lost or next((n for n, r in self.robots.items() if not r.alive), None)
 
     def _fail(self, rec: Recorder, message: str) -> dict:
         self.log(message)
