@@ -301,6 +301,42 @@ def bench_camera(frames: int = 60) -> dict:
     return out
 
 
+def bench_camera_wall() -> dict:
+    """One 30 s wall-clock camera run over agent processes (decentralized, improved; the
+    control threads at SCHED_FIFO where the OS allows): the ticks each agent missed or
+    dropped — the base renders and detects in its camera process, so it should lose no
+    more than the arm agent, which films nothing (the baseline, on the same machine at the
+    same time) — and whether they met. What a loaded machine changes is measured here,
+    not asserted in the tests."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    # SCHED_FIFO needs root (or CAP_SYS_NICE); elsewhere the agents say so and go on
+    realtime = ["--realtime"] if hasattr(os, "geteuid") and os.geteuid() == 0 else []
+    with tempfile.TemporaryDirectory(prefix="rendezvous-bench-camera-") as tmp:
+        argv = [sys.executable, "-m", "coordinator.cli", "run", "online", "--variant",
+                "improved", "--mode", "decentralized", "--sensing", "camera", "--clock", "wall",
+                *realtime, "--pair", f"benchcam{os.getpid()}", "--out", tmp, "--no-plots",
+                "--json"]  # fmt: skip
+        p = subprocess.run(argv, capture_output=True, text=True, timeout=900)
+    if p.returncode != 0 and not p.stdout.strip():
+        return {"error": (p.stderr.strip().splitlines() or ["no output"])[-1]}
+    s = json.loads(p.stdout)
+    agents = s["transport"]["agents"]
+    lost = {r: agents[r]["missed_deadlines"] + agents[r]["dropped_late_ticks"] for r in agents}
+    return {
+        "realtime": bool(realtime),
+        "ticks": s["steps"],
+        "lost_ticks": lost,
+        "base_over_arm": (lost["base"] + 1) / (lost["arm"] + 1),
+        "frames": s["network"]["camera"]["frames"],
+        "frames_dropped": s["network"]["camera"]["frames_dropped"],
+        "met": s["rendezvous"]["success"],
+    }
+
+
 def print_camera(out: dict) -> None:
     w, h = out["size"]
     print(
@@ -315,6 +351,16 @@ def print_camera(out: dict) -> None:
             f"{c['detected']}/{out['frames']} frames with the cube"
         )
     print(f"a 30 s camera run spends ≈ {out['camera_s_per_30s_run']:.0f} s on its frames")
+    w = out.get("wall")
+    if w is not None and "error" in w:
+        print(f"wall-clock camera run: failed ({w['error']})")
+    elif w is not None:
+        lost = w["lost_ticks"]
+        print(f"wall-clock camera run over agents ({w['ticks']} ticks"
+              f"{', SCHED_FIFO' if w['realtime'] else ''}): missed or dropped ticks — base "
+              f"{lost['base']}, arm {lost['arm']} (the baseline; (base+1)/(arm+1) = "
+              f"{w['base_over_arm']:.2f}); {w['frames']} frames, {w['frames_dropped']} dropped; "
+              f"{'met' if w['met'] else 'not met'}")  # fmt: skip
 
 
 def run_target(args) -> int:
@@ -323,6 +369,8 @@ def run_target(args) -> int:
 
     if args.target == "camera":
         out = bench_camera()
+        if args.wall:
+            out["wall"] = bench_camera_wall()
         print(json.dumps(out)) if args.json else print_camera(out)
         return 0
     if args.target == "sweep":

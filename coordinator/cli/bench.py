@@ -66,13 +66,20 @@ def register(sub) -> None:
         "run and the ratio.",
     )
     b.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
-    bsub.add_parser(
+    cam = bsub.add_parser(
         "camera",
         help="the cost of a camera frame: render, the camera's flaws, detect, pose",
         description="Render each of the base's cameras (sensing = camera) at 60 states of the "
         "thesis-online run and time, in the same run, the render (the baseline), the "
         "camera's flaws (distortion, blur, noise), the marker detection and the pose, per "
-        "camera, and what a 30 s camera run spends.",
+        "camera, and what a 30 s camera run spends. With --wall, also one 30 s wall-clock "
+        "camera run over agent processes: the ticks each agent missed or dropped, the arm "
+        "agent (which films nothing) as the baseline of the base's.",
+    )
+    cam.add_argument(
+        "--wall",
+        action="store_true",
+        help="also the wall-clock camera run over agents (30 s, --realtime where allowed)",
     )
     for b in bsub.choices.values():
         b.add_argument("--json", action="store_true", help="print one JSON object on stdout")
