@@ -25,7 +25,11 @@ def run(capsys, *argv):
 
 
 def one_line(err: str) -> bool:
-    return err.count("\n") == 1 and err.startswith("rendezvous: error:")
+    """One error line — after any progress lines ("rendezvous: writing … ...")."""
+    lines = [
+        ln for ln in err.splitlines() if not (ln.startswith("rendezvous: ") and ln.endswith(" ..."))
+    ]
+    return len(lines) == 1 and lines[0].startswith("rendezvous: error:") and err.endswith("\n")
 
 
 @pytest.fixture(scope="module")
