@@ -219,3 +219,32 @@ def test_the_compiled_drivers_let_through_what_the_reference_drivers_do(accel_ma
         np.testing.assert_array_equal(got, want)
         changed = [k for k in before if arm.counts.to_dict()[k] != before[k]]
         assert changed == [("ok", "clamped", "refused")[verdict]]
+
+
+def test_the_stale_cache_check_runs_before_any_kernel_and_keeps_a_fresh_cache(tmp_path):
+    """The sources' stamp is written before the first kernel compiles, whichever loads
+    first: the planner kernel compiled on a fresh installation is not wiped by the first
+    simulation load (it was, and every later process compiled it again, ≈ 10 s)."""
+    import shutil
+    from pathlib import Path
+
+    import common.compiled as compiled
+    from common.compiled import clear_stale_cache, fastplan
+
+    here = Path(compiled.__file__).parent
+    for f in compiled._SOURCES:
+        shutil.copy(here / f, tmp_path / f)
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+    (cache / "plan_kernels.plan_kernel-1.py311.nbi").write_bytes(b"old")
+    clear_stale_cache(tmp_path)  # no stamp: an old cache, cleared
+    assert not list(cache.glob("*.nbi")) and (cache / "kernels.sha256").exists()
+    (cache / "plan_kernels.plan_kernel-1.py311.nbi").write_bytes(b"fresh")  # compiled now
+    clear_stale_cache(tmp_path)  # the simulation's load after it: the stamp matches
+    assert (cache / "plan_kernels.plan_kernel-1.py311.nbi").read_bytes() == b"fresh"
+    (tmp_path / "step_kernels.py").write_text("# edited\n")
+    clear_stale_cache(tmp_path)  # a kernel source changed: every kernel's cache goes
+    assert not list(cache.glob("*.nbi"))
+    # the planner's load checks the stamp first too
+    src = Path(fastplan.__file__).read_text()
+    assert src.index("clear_stale_cache()") < src.index("if not _compiled_before():")

@@ -48,6 +48,9 @@ def _kernel_fn():
         import sys
         import time
 
+        from common.compiled import clear_stale_cache
+
+        clear_stale_cache()
         if not _compiled_before():
             print(
                 "rendezvous: compiling the planner kernel (numba), once per installation, "

@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from common.compiled import clear_stale_cache
+
 __all__ = [
     "LOAD_S",
     "OfflineKernel",
@@ -79,37 +81,9 @@ def _chain(arm) -> tuple:
     return placements, axes, ee, np.asarray(arm.idx, np.int64)
 
 
-_SOURCES = ("plan_kernels.py", "step_kernels.py", "sim_kernels.py")
-
-
 def _compiled_before() -> bool:
     cache = Path(__file__).parent / "__pycache__"
     return any(cache.glob("step_kernels.online_run-*.nbi"))
-
-
-def _clear_stale_cache() -> None:
-    """numba keys a kernel's cache by its own file only: a kernel calling one of another
-    module would keep running the old callee after an edit. The sources' hash, kept
-    beside the cache, clears every kernel's cache when any of them changed."""
-    import hashlib
-
-    here = Path(__file__).parent
-    digest = hashlib.sha256(b"".join((here / f).read_bytes() for f in _SOURCES)).hexdigest()
-    cache = here / "__pycache__"
-    stamp = cache / "kernels.sha256"
-    try:
-        if stamp.read_text() == digest:
-            return
-    except OSError:
-        pass
-    try:
-        for f in _SOURCES:
-            for old in cache.glob(f"{f[:-3]}.*.nb[ic]"):
-                old.unlink()
-        cache.mkdir(exist_ok=True)
-        stamp.write_text(digest)
-    except OSError:  # a read-only install: numba keeps its cache elsewhere
-        pass
 
 
 def load() -> float:
@@ -117,7 +91,7 @@ def load() -> float:
     global _RUN, LOAD_S
     if _RUN is not None:
         return 0.0
-    _clear_stale_cache()
+    clear_stale_cache()
     fresh = not _compiled_before()
     if fresh:
         print(
