@@ -169,25 +169,6 @@ def test_the_whole_run_is_the_loop_over_the_ticks_bit_for_bit(scheme, kw, extra)
     np.testing.assert_array_equal(whole.q, simulate(sc, scheme, **kw).trajectory.q)
 
 
-def test_an_edited_kernel_source_clears_every_kernel_cache(tmp_path, monkeypatch):
-    """numba keys a cache by the kernel's own file: a kernel calling another module's
-    would keep the old callee. The sources' hash clears them all."""
-    cache = tmp_path / "__pycache__"
-    cache.mkdir()
-    for f in fastsim._SOURCES:
-        (tmp_path / f).write_text("# v1\n")
-        (cache / f"{f[:-3]}.online_run-1.py311.nbi").write_text("index")
-    monkeypatch.setattr(fastsim, "__file__", str(tmp_path / "fastsim.py"))
-    fastsim._clear_stale_cache()  # no stamp yet: cleared, stamped
-    assert not list(cache.glob("*.nbi")) and (cache / "kernels.sha256").exists()
-    (cache / "step_kernels.online_run-1.py311.nbi").write_text("index")
-    fastsim._clear_stale_cache()  # unchanged sources: kept
-    assert list(cache.glob("*.nbi"))
-    (tmp_path / "plan_kernels.py").write_text("# v2\n")
-    fastsim._clear_stale_cache()  # a callee's source changed: cleared
-    assert not list(cache.glob("*.nbi"))
-
-
 @pytest.mark.parametrize("accel_max", [0.0, 1.5])
 def test_the_compiled_drivers_let_through_what_the_reference_drivers_do(accel_max):
     """The compiled drivers (every compiled run's) against ArmLimits.check and
@@ -243,7 +224,9 @@ def test_the_stale_cache_check_runs_before_any_kernel_and_keeps_a_fresh_cache(tm
     clear_stale_cache(tmp_path)  # the simulation's load after it: the stamp matches
     assert (cache / "plan_kernels.plan_kernel-1.py311.nbi").read_bytes() == b"fresh"
     (tmp_path / "step_kernels.py").write_text("# edited\n")
-    clear_stale_cache(tmp_path)  # a kernel source changed: every kernel's cache goes
+    clear_stale_cache(tmp_path)  # a callee's source changed: every kernel's cache goes
+    # (numba keys a cache by the kernel's own file: one calling another module's kernel
+    # would keep the old callee)
     assert not list(cache.glob("*.nbi"))
     # the planner's load checks the stamp first too
     src = Path(fastplan.__file__).read_text()
