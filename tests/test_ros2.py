@@ -27,7 +27,7 @@ rclpy = pytest.importorskip(
 )
 
 from common.config.scenario import load_scenario  # noqa: E402
-from tests.test_distributed import pids_with, wait_until  # noqa: E402
+from tests.test_distributed import StderrLines, pids_with, wait_until  # noqa: E402
 
 # one worker for these and the compose deployment: runs that keep real time, one at a time,
 # never beside the image build (whose I/O once held a robot's states back for 200 ms)
@@ -278,11 +278,11 @@ def test_a_robot_whose_state_stops_is_commanded_zero_and_the_run_fails_cleanly(t
     from std_msgs.msg import Float64MultiArray
 
     env = ros_env(domain)
-    # ticks of 100 ms and a bound of 2.5 of them (250 ms): above how long a loaded machine
+    # ticks of 100 ms and a bound of 5 of them (0.5 s): above how long a loaded machine
     # holds states back, and the agent's reaction is measured in ticks with room
     dt = ("--set", "sim.dt=0.1")
     robots = Robots(env, arm_args=dt, base_args=dt)
-    dt = (*dt, "--set", "ros2.stale_periods=2.5")
+    dt = (*dt, "--set", "ros2.stale_periods=5")
     watcher = Watcher(domain)
     watcher.listen("/forward_velocity_controller/commands", Float64MultiArray)
     run = subprocess.Popen(
@@ -290,15 +290,23 @@ def test_a_robot_whose_state_stops_is_commanded_zero_and_the_run_fails_cleanly(t
            "--no-plots", "--json", "--pair", f"stale{os.getpid()}", *dt),
         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
+    lines = StderrLines(run)  # read as it comes: a full pipe would hold the processes
     topic = "/forward_velocity_controller/commands"
     try:
         moving = wait_until(
-            lambda: any(np.any(np.asarray(msg.data) != 0) for _, msg in watcher.got(topic))
+            lambda: (
+                run.poll() is not None
+                or any(np.any(np.asarray(msg.data) != 0) for _, msg in watcher.got(topic))
+            ),
+            180,
         )
-        assert moving, "the arm was never commanded"
+        assert moving and run.poll() is None, f"the arm was never commanded: {lines.text()}"
         robots.procs["arm"].send_signal(signal.SIGSTOP)  # its joint states stop
         stopped_at = time.monotonic()
-        _, err = run.communicate(timeout=120)
+        run.stdout.read()
+        run.wait(timeout=120)
+        lines.thread.join(10)
+        err = lines.text()
     finally:
         if run.poll() is None:
             run.kill()
@@ -310,8 +318,9 @@ def test_a_robot_whose_state_stops_is_commanded_zero_and_the_run_fails_cleanly(t
     line = next(ln for ln in err.splitlines() if "zero velocity published" in ln)
     ticks = float(line.split(" ticks)")[0].rsplit("(", 1)[1])
     # never before the bound; how soon after it depends on the machine's load (a loaded
-    # machine wakes the guard late; measured quiet: 2.50–2.51), so only "within a second"
-    assert 2.5 <= ticks <= 10.0, line
+    # machine wakes the guard late; measured quiet with a bound of 2.5: 2.50–2.51), so
+    # only "within a second of it"
+    assert 5.0 <= ticks <= 15.0, line
     after = [np.asarray(msg.data) for at, msg in watcher.got(topic) if at > stopped_at]
     assert after and not np.any(after[-1]), "the last command after the stop was not zero"
     first_zero = next(i for i, d in enumerate(after) if not np.any(d))
