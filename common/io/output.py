@@ -438,13 +438,13 @@ def _arrays(p: Path, names: list[str]) -> dict:
         raise RendezvousError(f"{p}: not readable (permission denied)") from None
     except IsADirectoryError:
         raise RendezvousError(f"{p}: a folder, not a trajectory file") from None
-    except (zipfile.BadZipFile, EOFError, ValueError, OSError) as exc:
-        if isinstance(exc, ValueError):
-            why = "not numeric arrays"
-        elif isinstance(exc, OSError) and not isinstance(exc, EOFError) and exc.strerror:
+    except OSError as exc:
+        if exc.strerror:  # the system's own word: an I/O error, too many open files
             raise RendezvousError(f"{p}: cannot be read ({exc.strerror})") from None
-        else:
-            why = "cut short or not an .npz"
+        raise RendezvousError(f"{p}: damaged or not written by rendezvous (cut short or not "
+                              "an .npz)") from None  # fmt: skip
+    except (zipfile.BadZipFile, EOFError, ValueError) as exc:
+        why = "not numeric arrays" if isinstance(exc, ValueError) else "cut short or not an .npz"
         raise RendezvousError(f"{p}: damaged or not written by rendezvous ({why})") from None
     bad = [n for n, a in out.items() if a.dtype.kind not in "fiub"]
     if bad:

@@ -91,8 +91,7 @@ class _Robot:
         while not self._closing.is_set():
             with self.lock:
                 armed = self.driven_at is not None and not self.stale
-                since = max(self.heard_at, self.driven_at) if armed else 0.0
-                wait = since + self.stale_after - time.monotonic() if armed else self.dt
+                wait = self.stale_after - self._age() if armed else self.dt
             if wait > 0:  # woken early or late: the deadline is read again
                 self._closing.wait(wait)
                 continue

@@ -119,7 +119,7 @@ def _progress(done: int, total: int, t0: float, stream=None) -> None:
 
 
 class SweepInterrupted(Exception):  # noqa: N818 - a signal, not an error
-    """Ctrl-C (or SIGTERM) during a sweep: ``rows`` holds the runs that finished."""
+    """Ctrl-C during a sweep: ``rows`` holds the runs that finished."""
 
     def __init__(self, rows: list[dict], total: int):
         super().__init__(f"{len(rows)} of {total} runs finished")
@@ -145,7 +145,7 @@ def run_sweep(
     ``finished``: rows of an interrupted sweep, whose grid points are not run again.
 
     Raises:
-        SweepInterrupted: Ctrl-C or SIGTERM; it carries every finished row.
+        SweepInterrupted: Ctrl-C; it carries every finished row.
     """
     from coordinator.sweep.execute import run_jobs
 
