@@ -12,7 +12,7 @@ import stat
 import tempfile
 from pathlib import Path
 
-__all__ = ["refuse_shared_folder", "safe_write", "safe_write_path"]
+__all__ = ["refuse_shared_folder", "refuse_untrusted_file", "safe_write", "safe_write_path"]
 
 
 @contextlib.contextmanager
@@ -64,15 +64,56 @@ def safe_write_path(path: Path, produce, mode: int = 0o644) -> None:
             os.fsync(f.fileno())
 
 
+def _owner(st) -> str:
+    try:
+        import pwd
+
+        return f"{pwd.getpwuid(st.st_uid).pw_name} (uid {st.st_uid})"
+    except (KeyError, ImportError):
+        return f"uid {st.st_uid}"
+
+
+def _trusted(st) -> bool:
+    """Owned by the running user or by root (ssh's StrictModes)."""
+    return st.st_uid in (os.geteuid(), 0)
+
+
+def _refuse_ancestors(folder: Path, what: str) -> None:
+    """Every folder above ``folder`` (its real path) owned by the running user or root, and
+    none writable by group or others unless sticky: else another user could rename the
+    folder away and put theirs in its place."""
+    from common.core.errors import ConfigError
+
+    for up in Path(os.path.realpath(folder)).parents:
+        try:
+            st = os.stat(up)
+        except OSError:
+            continue
+        if not _trusted(st):
+            raise ConfigError(
+                f"{what} {folder}: the folder above it, {up}, belongs to {_owner(st)}, who could "
+                "replace it: keep the keys under folders owned by you or root"
+            )
+        if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH) and not st.st_mode & stat.S_ISVTX:
+            raise ConfigError(
+                f"{what} {folder}: the folder above it, {up}, is writable by other users "
+                f"without the sticky bit (mode {stat.S_IMODE(st.st_mode):o}): anyone could "
+                "replace the keys folder (move it, or chmod go-w / +t that folder)"
+            )
+
+
 def refuse_shared_folder(folder: Path, what: str) -> None:
-    """Refuse a folder that another user could write in (group- or world-writable,
-    without the sticky bit's protection) or that is a symbolic link.
+    """Refuse a folder that another user controls or could write in, as ssh's
+    StrictModes does: a symbolic link; owned by someone but the running user or root;
+    group- or world-writable; or below a folder owned by another user, or writable by
+    others without the sticky bit.
 
     Args:
-        folder: the folder; what: how the message names it.
+        folder: the folder (it may not exist yet: then its ancestors are checked);
+            what: how the message names it.
 
     Raises:
-        ConfigError: it is; the message says how to fix it.
+        ConfigError: it is; the message names the path and how to fix it.
     """
     from common.core.errors import ConfigError
 
@@ -80,11 +121,46 @@ def refuse_shared_folder(folder: Path, what: str) -> None:
     try:
         st = os.lstat(folder)
     except FileNotFoundError:
+        _refuse_ancestors(folder, what)
         return
     if stat.S_ISLNK(st.st_mode):
         raise ConfigError(f"{what} {folder} is a symbolic link: give the folder itself")
+    if not _trusted(st):
+        raise ConfigError(
+            f"{what} {folder} belongs to {_owner(st)}, not to you or root: they could "
+            "replace what is in it (use a folder of your own)"
+        )
     if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
         raise ConfigError(
             f"{what} {folder} is writable by other users (mode {stat.S_IMODE(st.st_mode):o}): "
             f"anyone could plant files in it (chmod go-w {folder})"
+        )
+    _refuse_ancestors(folder, what)
+
+
+def refuse_untrusted_file(path: Path, what: str, secret: bool = False) -> None:
+    """Refuse a file another user controls: a symbolic link, or owned by someone but the
+    running user or root; with ``secret`` also one that group or others may read.
+
+    Raises:
+        ConfigError: it is (one line naming the path); a missing file passes (the caller
+            says what is missing).
+    """
+    from common.core.errors import ConfigError
+
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return
+    if stat.S_ISLNK(st.st_mode):
+        raise ConfigError(f"{what}: {path} is a symbolic link: give the file itself")
+    if not _trusted(st):
+        raise ConfigError(
+            f"{what}: {path} belongs to {_owner(st)}, not to you or root: they could have "
+            "replaced it (make the material anew)"
+        )
+    if secret and st.st_mode & 0o077:
+        raise ConfigError(
+            f"{what}: {path} is readable by other users (mode {stat.S_IMODE(st.st_mode):o}): "
+            f"a secret must be yours alone (chmod 600 {path})"
         )

@@ -80,6 +80,10 @@ class _Authority:
         from cryptography import x509
         from cryptography.hazmat.primitives import serialization
 
+        from common.core.files import refuse_untrusted_file
+
+        refuse_untrusted_file(folder / "ca.pem", "the keys folder")
+        refuse_untrusted_file(folder / "ca.key", "the keys folder", secret=True)
         try:
             cert = x509.load_pem_x509_certificate((folder / "ca.pem").read_bytes())
             key = serialization.load_pem_private_key((folder / "ca.key").read_bytes(), None)
@@ -128,6 +132,20 @@ class _Authority:
         return cert.public_bytes(serialization.Encoding.PEM), pem_key
 
 
+def _pairs_in(folder: Path) -> list:
+    """The pairs a keys folder holds (sub-folders with a secret)."""
+    if not folder.is_dir():
+        return []
+    return sorted(d.name for d in folder.iterdir() if d.is_dir() and (d / "pair.key").is_file())
+
+
+def _identity(ca, folder: Path, name: str, cn: str, hosts) -> list:
+    cert, key = ca.issue(cn, hosts)
+    _write(folder / f"{name}.pem", cert, False)
+    _write(folder / f"{name}.key", key, True)
+    return [folder / f"{name}.pem", folder / f"{name}.key"]
+
+
 def make_keys(
     folder: Path,
     pairs,
@@ -137,25 +155,35 @@ def make_keys(
 ) -> list:
     """Create (or extend) a keys folder: the CA when missing, the router's and viewer's
     identities when missing, and every pair's identities and secret. A pair that has its
-    secret already is refused unless ``rotate`` (its processes would no longer trust each
-    other). Everything is checked before the first file is written. Returns the files
-    written."""
+    secret already is refused unless ``rotate``.
+
+    Rotation revokes: it makes a **new CA** and issues every identity of the folder anew
+    under it (the router, the viewer, every pair's three; the rotated pairs get a new
+    secret, the others keep theirs), so a certificate of before — a stolen ``arm.key`` —
+    no longer chains to ``ca.pem`` and a router or agent given the new ``ca.pem`` refuses
+    its connection. Everything is checked before the first file is written. Returns the
+    files written."""
     from common.security.auth import new_secret
 
     folder = Path(folder)
+    refuse_shared_folder(folder, "the keys folder")  # nobody else's (it may not exist yet)
     for pair in pairs:
         validate_pair(pair)
+        refuse_shared_folder(folder / pair, "the keys folder")
         if not rotate and (folder / pair / "pair.key").exists():
             raise ConfigError(
                 f"{folder / pair}: the pair exists already (its processes hold its keys); "
                 "--rotate replaces its identities and secret"
             )
     written = []
-    if (folder / "ca.pem").exists():
+    reissue = set(pairs)
+    if (folder / "ca.pem").exists() and not rotate:
         ca = _Authority.load(folder)
     else:
         from cryptography.hazmat.primitives import serialization
 
+        if rotate:  # a new CA and every identity under it: the old certificates are dead
+            reissue |= set(_pairs_in(folder))
         ca = _Authority.new()
         _write(folder / "ca.pem", ca.cert.public_bytes(serialization.Encoding.PEM), False)
         _write(
@@ -169,19 +197,14 @@ def make_keys(
         )
         written += [folder / "ca.pem", folder / "ca.key"]
     for who in ("router", "viewer") if viewer else ("router",):
-        if not (folder / f"{who}.pem").exists():
-            cert, key = ca.issue(who, hosts)
-            _write(folder / f"{who}.pem", cert, False)
-            _write(folder / f"{who}.key", key, True)
-            written += [folder / f"{who}.pem", folder / f"{who}.key"]
-    for pair in pairs:
+        if rotate or not (folder / f"{who}.pem").exists():
+            written += _identity(ca, folder, who, who, hosts)
+    for pair in sorted(reissue):
         for role in IDENTITIES:
-            cert, key = ca.issue(cert_name(role, pair), hosts)
-            _write(folder / pair / f"{role}.pem", cert, False)
-            _write(folder / pair / f"{role}.key", key, True)
-            written += [folder / pair / f"{role}.pem", folder / pair / f"{role}.key"]
-        _write(folder / pair / "pair.key", new_secret().hex().encode() + b"\n", True)
-        written.append(folder / pair / "pair.key")
+            written += _identity(ca, folder / pair, role, cert_name(role, pair), hosts)
+        if pair in pairs or not (folder / pair / "pair.key").exists():
+            _write(folder / pair / "pair.key", new_secret().hex().encode() + b"\n", True)
+            written.append(folder / pair / "pair.key")
     return written
 
 

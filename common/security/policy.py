@@ -24,6 +24,8 @@ __all__ = ["Security", "acl_config", "check_endpoints", "is_loopback"]
 
 
 SIGNING_ROLES = ("coordinator", "arm", "base")
+HUBS = ("router", *SIGNING_ROLES)
+"""Who may be the hub a process connects to (``--hub``)."""
 
 
 @dataclass(frozen=True)
@@ -40,6 +42,9 @@ class Security:
             ``"tls"``: whether the transport is TLS).
         unsigned: no secret on purpose — messages carry epoch and sequence number
             unsigned; loopback only.
+        hub: the identity whose certificate a TLS endpoint this process connects to must
+            present (:mod:`common.security.hub`): ``router``, or the pair's
+            ``coordinator``, ``arm`` or ``base`` where that process listens.
     """
 
     role: str
@@ -48,6 +53,7 @@ class Security:
     insecure: bool = False
     material: dict | None = None
     unsigned: bool = False
+    hub: str = "router"
 
     @property
     def tls(self) -> bool:
@@ -70,6 +76,10 @@ class Security:
     def check(self) -> Security:
         """Fail with one line when the keys folder lacks what this process needs, or a
         robot process would sign nothing without being told ``--unsigned``."""
+        if self.hub not in HUBS:
+            raise ConfigError(f"--hub must be one of {', '.join(HUBS)}; got {self.hub!r}")
+        if self.hub == self.role and self.role != "router":  # routers may peer
+            raise ConfigError(f"--hub {self.hub}: a process is not its own hub")
         if self.unsigned and (self.keys is not None or self.material is not None):
             raise ConfigError("--unsigned with --keys: the keys' secret would sign nothing")
         if self.keys is None and self.material is None:
@@ -82,7 +92,7 @@ class Security:
             return self
         if self.keys is None:
             return self
-        from common.core.files import refuse_shared_folder
+        from common.core.files import refuse_shared_folder, refuse_untrusted_file
 
         refuse_shared_folder(self.keys, "--keys")
         if self.role not in ("router", "viewer"):
@@ -96,6 +106,8 @@ class Security:
                 f"--keys {self.keys}: missing {missing[0]} (make the material with "
                 f"'rendezvous keys {self.keys} --pair {self.pair}')"
             )
+        for path in need:  # nobody else's, the secrets yours alone (ssh's StrictModes)
+            refuse_untrusted_file(path, "--keys", secret=path.suffix == ".key")
         return self
 
     def secret(self) -> bytes | None:

@@ -41,8 +41,10 @@ def register(sub) -> None:
     p.add_argument(
         "--rotate",
         action="store_true",
-        help="replace the identities and the secret of pairs that exist already (every "
-        "process of the pair then needs the new files); without it an existing pair is refused",
+        help="revoke and replace: a new CA, every identity of the folder issued anew under it "
+        "and a new secret for each --pair (the other pairs keep theirs); the old certificates "
+        "no longer connect once the router and the processes have the new files. Without it "
+        "an existing pair is refused",
     )
     p.set_defaults(func=run)
 
@@ -63,5 +65,10 @@ def run(args) -> int:
         raise ConfigError(f"cannot write {args.dir}: {exc.strerror}") from None
     for path in written:
         print(path)
+    if args.rotate:
+        print(
+            "a new CA: every certificate of before is revoked — give every process (the router "
+            "first) the new ca.pem and its new identity, and restart it"
+        )
     print(f"{len(written)} files in {args.dir}; give it to every process with --keys {args.dir}")
     return 0
