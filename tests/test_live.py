@@ -103,6 +103,8 @@ def test_view_joins_a_secured_pair_and_serves_what_it_hears(tmp_path, keys):
             str(keys),
             "--connect",
             f"tls/127.0.0.1:{hub}",
+            "--hub",
+            "coordinator",
             "--port",
             str(port),
             "--for",

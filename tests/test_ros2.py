@@ -419,7 +419,7 @@ def test_the_bridge_joins_a_secured_pair_read_only_and_publishes_its_run(tmp_pat
     env = ros_env(domain)
     bridge = subprocess.Popen(
         rv("ros2", "bridge", "--pair", "b1", "--keys", str(keys), "--connect",
-           f"tls/127.0.0.1:{hub}", "--namespace", "br", "--for", "120"),
+           f"tls/127.0.0.1:{hub}", "--hub", "coordinator", "--namespace", "br", "--for", "120"),
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     watcher = Watcher(domain)

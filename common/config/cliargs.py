@@ -78,6 +78,14 @@ def add_security_args(p: argparse.ArgumentParser, robot: bool = False) -> None:
         help="allow plain tcp beyond loopback (and no TLS even with --keys, whose secret "
         "still signs every message)",
     )
+    g.add_argument(
+        "--hub",
+        default="router",
+        choices=["router", "coordinator", "arm", "base"],
+        help="whose certificate the TLS endpoint of --connect must present: the router "
+        "(default), or the pair's coordinator or agent where that one listens; any other "
+        "identity of the CA is refused",
+    )
     if robot:
         g.add_argument(
             "--unsigned",
@@ -96,8 +104,8 @@ def security_from_args(args, role: str):
     material = None
     if getattr(args, "keys_stdin", False):
         material = _material_from_stdin(role)
-    return Security(role, args.pair, args.keys, args.insecure, material,
-                    getattr(args, "unsigned", False)).check()  # fmt: skip
+    unsigned, hub = getattr(args, "unsigned", False), getattr(args, "hub", "router")
+    return Security(role, args.pair, args.keys, args.insecure, material, unsigned, hub).check()
 
 
 def _material_from_stdin(role: str) -> dict:

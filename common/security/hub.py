@@ -1,9 +1,10 @@
 """Who the hub is: before a process connects to a TLS endpoint with a keys folder's
 identity, it makes a TLS handshake of its own with it (Python's ``ssl``, the keys' CA,
 its own certificate, as Zenoh will) and reads the name in the certificate the endpoint
-presents. Only the router, or an identity of this process's pair (its coordinator, or
-an agent that listens), may be the hub; any other certificate of the CA — the
-viewer's, another pair's — is refused with one line naming what it presented.
+presents. Only the identity configured as the hub (``--hub``: the router by default,
+or the pair's coordinator, or an agent, where that one listens) is accepted; any other
+certificate of the CA — the viewer's, another pair's, another member of the pair — is
+refused with one line naming what it presented.
 
 Zenoh then checks the chain (the CA) on its own connection; the name is checked here.
 The two are separate connections: an attacker holding a certificate of the CA who could
@@ -22,13 +23,14 @@ __all__ = ["check_hubs", "hub_name", "hub_names"]
 
 
 def hub_names(sec) -> set:
-    """The certificate names ``sec``'s process accepts as its hub."""
-    from common.security.pki import IDENTITIES, cert_name
+    """The certificate name ``sec``'s process accepts as its hub: the one identity
+    configured for that role (``--hub``: the router by default, or the pair's process
+    that listens) — never just any member of the pair."""
+    from common.security.pki import cert_name
 
-    if sec.role == "router":
+    if sec.role == "router" or sec.hub == "router":
         return {"router"}
-    mine = cert_name(sec.role, sec.pair)
-    return {"router"} | {cert_name(r, sec.pair) for r in IDENTITIES} - {mine}
+    return {cert_name(sec.hub, sec.pair)}
 
 
 def hub_name(endpoint: str, sec, timeout: float = 3.0) -> str:
@@ -85,8 +87,9 @@ def check_hubs(endpoints, sec) -> None:
             continue
         name = hub_name(ep, sec)
         if name not in allowed:
+            want = " or ".join(repr(n) for n in sorted(allowed))
             raise ConfigError(
-                f"the hub at {ep} presents the certificate of {name!r}, not the router's or "
-                f"one of pair {sec.pair!r}: refusing to connect (is someone else serving "
-                "that address?)"
+                f"the hub at {ep} presents the certificate of {name!r}, not {want} "
+                f"(--hub {sec.hub}): refusing to connect (is someone else serving that "
+                "address? where the hub is another process of the pair, say --hub ROLE)"
             )

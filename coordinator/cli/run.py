@@ -153,7 +153,7 @@ def run_options(args, progress=None, sc=None):
         from common.security.policy import Security  # the spawned default makes its own
 
         Security("coordinator", args.pair, args.keys, args.insecure,
-                 unsigned=args.unsigned).check()  # fmt: skip
+                 unsigned=args.unsigned, hub=args.hub).check()  # fmt: skip
     for name in ("wait", "tick_timeout", "watchdog", "retransmit"):
         if not getattr(args, name) > 0:
             raise ConfigError(f"--{name.replace('_', '-')} must be > 0")
@@ -162,6 +162,7 @@ def run_options(args, progress=None, sc=None):
         pair=args.pair,
         zenoh_config=args.zenoh_config,
         spawn=not args.no_spawn,
+        hub=args.hub,
         listen=args.listen,
         connect=args.connect,
         wait=args.wait,

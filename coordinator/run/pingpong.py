@@ -22,7 +22,7 @@ def _bus(endpoint: str, keys: Path | None, pair: str, listen: bool, role: str = 
     from common.security.policy import Security, acl_config
 
     role = "coordinator" if listen else role
-    sec = Security(role, pair, keys)
+    sec = Security(role, pair, keys, hub="router" if listen else "coordinator")
     acl = None
     if listen and keys is not None:  # the hub, as in a run: each robot its pings and pongs
         acl = acl_config([pair], "coordinator")
