@@ -173,4 +173,12 @@ ROS2: dict = {
         maximum=1000.0,
     ),
     "wait": F("float", 10.0, "seconds an agent waits for its robot's first state", **POS),
+    "allow_publishers": F(
+        "strs",
+        [],
+        "full node names (/ns/node) also allowed to publish on the command and state topics; "
+        "any other node there but the agent's own and the robot's (its state's publisher when "
+        "the first state came) stops the robots (by name, which a rogue could borrow: a "
+        "domain of its own is the real boundary, docs/ros2.md)",
+    ),
 }

@@ -1,9 +1,16 @@
 """One rclpy node in a context of its own, spun by a background thread: how the agents'
 ROS 2 plants, the simulated robots and the bridge each hold their node without touching
-the process's signal handlers (the agent's own SIGINT/SIGTERM handling stays in charge)."""
+the process's signal handlers (the agent's own SIGINT/SIGTERM handling stays in charge).
+
+Fast DDS's shared-memory transport leaves ``/dev/shm/fastdds_*`` segments behind when a
+process exits, readable by every user of the machine and holding the samples they carried
+(joint states, odometry, commands). The project's nodes speak UDP only
+(``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``, unless the environment says otherwise): nothing of
+theirs is left in ``/dev/shm``."""
 
 from __future__ import annotations
 
+import os
 import threading
 
 from common.core.errors import RendezvousError
@@ -29,6 +36,9 @@ class OwnNode:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
 
+        # no shared-memory segments (see the module's docstring); set before the first
+        # participant of the process exists, as Fast DDS reads it then
+        os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
         self.context = Context()
         try:  # rcl's own errors (a bad ROS_DOMAIN_ID, a bad name) in one line
             rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)

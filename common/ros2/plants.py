@@ -37,16 +37,22 @@ import numpy as np
 from common.core.errors import RendezvousError
 from common.ros2 import messages as m
 from common.ros2 import require_rclpy
+from common.ros2.intruders import PublisherWatch
 from common.ros2.node import OwnNode
 from common.ros2.settings import Ros2Settings
 
 __all__ = ["RobotStateError", "RosArm", "RosBase"]
 
 ZERO_ACK_S = 0.5  # s to wait at exit for the zero command's delivery (reliable QoS)
+WATCH_S = 0.1  # s between two looks at who else publishes on the plant's topics
 
 
 class RobotStateError(RendezvousError):
     """The robot's state did not come (at start) or stopped coming (stale)."""
+
+
+class IntruderError(RobotStateError):
+    """Another node of the ROS 2 domain publishes on the plant's command or state topic."""
 
 
 class _Robot:
@@ -63,6 +69,9 @@ class _Robot:
         self.heard_at = -np.inf  # monotonic time of the newest complete state
         self.driven_at: float | None = None  # monotonic time of the first command
         self.stale = False
+        self.halted = False  # another publisher found: every command is zero from then on
+        self.intrusion: str | None = None  # the line naming it (read() then raises)
+        self.watch: PublisherWatch | None = None
         self.counts = {"states": 0, "ignored_states": 0, "commands": 0, "stale_zeros": 0}
         self.node = OwnNode(f"rendezvous_{self.role}", settings.namespace)
         self._closing = threading.Event()
@@ -88,10 +97,15 @@ class _Robot:
     def _guard(self) -> None:
         """A thread of its own: the moment the newest state is ``stale_after`` old, zero
         velocity is published (whatever the agent's loop and the node's callbacks do)."""
+        next_look = time.monotonic()
         while not self._closing.is_set():
+            if time.monotonic() >= next_look:
+                self._look()
+                next_look = time.monotonic() + WATCH_S
             with self.lock:
                 armed = self.driven_at is not None and not self.stale
                 wait = self.stale_after - self._age() if armed else self.dt
+            wait = min(wait, next_look - time.monotonic())
             if wait > 0:  # woken early or late: the deadline is read again
                 self._closing.wait(wait)
                 continue
@@ -99,6 +113,29 @@ class _Robot:
                 age = self._age()
                 if not self.stale and age > self.stale_after:
                     self._zero_stale(age)
+
+    def _watch_start(self, command_topic: str) -> None:
+        """The command publisher is made: from now on only it may publish there."""
+        self.watch = PublisherWatch(self.node.node, command_topic, self._state_topic,
+                                    self.s.allow_publishers)  # fmt: skip
+
+    def _look(self) -> None:
+        """Another publisher on the command or state topic: zero at once, then the line
+        naming it (which may wait a moment for the graph to learn the node's name)."""
+        if self.watch is None or self.halted:
+            return
+        found = self.watch.intruder()
+        if found is None:
+            return
+        with self.lock:
+            self.halted = True
+            self._publish_zero()
+            self.counts["intruders"] = self.counts.get("intruders", 0) + 1
+        line = self.watch.line(self.role, found)  # the agent's ticks command zero meanwhile
+        with self.lock:
+            self.intrusion = line
+            self._publish_zero()
+        self.log(line)
 
     def _zero_stale(self, age: float) -> None:
         """The newest state is ``age`` old, past the bound (the caller holds the lock):
@@ -122,9 +159,15 @@ class _Robot:
         t_end = time.monotonic() + self.s.wait
         while time.monotonic() < t_end:
             with self.lock:
-                if self.heard_at > -np.inf:
-                    self._guard_thread.start()
-                    return
+                heard = self.heard_at > -np.inf
+            if heard:
+                if self.watch is not None:  # the state's publisher now is the robot
+                    line = self.watch.robot_found()
+                    if line is not None:
+                        self.close()
+                        raise IntruderError(line)
+                self._guard_thread.start()
+                return
             time.sleep(0.01)
         self.close(zero=False)
         raise RobotStateError(
@@ -134,6 +177,8 @@ class _Robot:
         )
 
     def _check_fresh(self) -> None:
+        if self.intrusion is not None:
+            raise IntruderError(self.intrusion)
         age = self._age()
         if not self.stale and age > self.stale_after:
             self._zero_stale(age)
@@ -201,6 +246,7 @@ class RosArm(_Robot):
         self.pub = node.create_publisher(
             Float64MultiArray, settings.arm_command, settings.command_qos
         )
+        self._watch_start(settings.arm_command)
         node.create_subscription(JointState, settings.joint_states, self._on_state,
                                  settings.state_qos)  # fmt: skip
 
@@ -238,8 +284,8 @@ class RosArm(_Robot):
         qdot = qdot if self.safety is None else self.safety.check(qdot)
         with self.lock:
             self._driving()
-            if self.stale:  # never move on a state that stopped coming
-                qdot = np.zeros(self.nq)
+            if self.stale or self.halted:  # never move on a state that stopped coming,
+                qdot = np.zeros(self.nq)  # nor beside another voice on the topics
             self.qdot = qdot
             self.pub.publish(m.float64_array(m.RCLPY, self._data(qdot)))
             self.counts["commands"] += 1
@@ -274,6 +320,7 @@ class RosBase(_Robot):
         node = self.node.node
         cls = m.RCLPY[m.twist_type(settings.twist_stamped)]
         self.pub = node.create_publisher(cls, settings.cmd_vel, settings.command_qos)
+        self._watch_start(settings.cmd_vel)
         node.create_subscription(Odometry, settings.odom, self._on_state, settings.state_qos)
 
     def _on_state(self, msg) -> None:
@@ -302,7 +349,7 @@ class RosBase(_Robot):
             v, w = self.safety.check(v, w, self.v, self.dt)
         with self.lock:
             self._driving()
-            if self.stale:
+            if self.stale or self.halted:
                 v = w = 0.0
             self.v, self.w, self.steer = v, w, float(steer)
             self.pub.publish(self._twist(v, w))

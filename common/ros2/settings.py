@@ -55,6 +55,7 @@ class Ros2Settings:
     depth: int
     stale_periods: float
     wait: float
+    allow_publishers: tuple = ()
 
     @classmethod
     def from_scenario(cls, sc, urdf_joints=None) -> Ros2Settings:
@@ -81,7 +82,10 @@ class Ros2Settings:
         topics = {k: resolve(r.namespace, getattr(r, k))
                   for k in ("arm_command", "joint_states", "cmd_vel", "odom")}  # fmt: skip
         data = r.to_dict()  # every key of [ros2] is a field
-        data.update(joints=joints, odom_origin=tuple(float(c) for c in r.odom_origin), **topics)
+        for name in r.allow_publishers:
+            check_name("ros2.allow_publishers", name)
+        data.update(joints=joints, odom_origin=tuple(float(c) for c in r.odom_origin),
+                    allow_publishers=tuple(r.allow_publishers), **topics)  # fmt: skip
         return cls(**data)
 
     def qos(self, reliability: str, latched: bool = False):
