@@ -45,6 +45,7 @@ from common.security.auth import SecureBus
 __all__ = ["Agent", "AgentOptions"]
 
 INBOX_SIZE = 4096  # commands waiting for the loop; beyond, newer ones are dropped
+FUTURE_S = 0.1  # wall clock: a command stamped further ahead than this is refused
 SAMPLES = 65536  # jitter samples kept (the newest)
 
 
@@ -65,6 +66,13 @@ class AgentOptions:
 
 
 STALLS = 20  # the stalls an agent's stats list, the first ones
+
+
+def _say(line: str) -> None:
+    """One line on stderr — a pipe to a coordinator that may be gone (SIGKILL): a line
+    that cannot be written is lost, the agent's shutdown goes on."""
+    with contextlib.suppress(OSError, ValueError):
+        print(line, file=sys.stderr, flush=True)
 
 
 @dataclass
@@ -121,7 +129,7 @@ class Agent:
         # the session claim: the epoch joined, its challenges, the sessions left
         self.gate = SessionGate(opts.pair, opts.role, opts.description)
         self.alive_epochs: set = set()  # coordinators whose liveliness token is up
-        self.log = log or (lambda msg: print(f"[{opts.role}] {msg}", file=sys.stderr, flush=True))
+        self.log = log or (lambda msg: _say(f"[{opts.role}] {msg}"))
         self._lock = threading.Lock()
         self._moving = False
         # the agent process (not an agent in a test's process): once told to stop it is
@@ -164,10 +172,30 @@ class Agent:
             with self._lock:
                 self.stats.reject(str(exc).split(":")[0][:60])
             return
+        if self.o.clock == "wall" and cmd.mode == "run":
+            why = self._stamp_refusal(cmd.stamp)
+            if why is not None:
+                with self._lock:
+                    self.stats.reject(why)
+                    first = self.stats.reject_reasons[why] == 1
+                if first:  # said once: the count follows in the stats
+                    self.log(f"refusing commands: {why} (is this host's clock off the "
+                             "coordinator's? chrony, NTP)")  # fmt: skip
+                return
         with self._lock:
             self.stats.received += 1
             self.gate.heard(self.bus.epoch)
         self._put(cmd)
+
+    def _stamp_refusal(self, stamp: int) -> str | None:
+        """Why a wall-clock command's stamp is not believable here: from the future, or
+        older than the watchdog (then this clock and the coordinator's disagree)."""
+        age = (now_ns() - stamp) * 1e-9
+        if age < -FUTURE_S:
+            return "stamp from the future"
+        if age > self.o.watchdog:
+            return "stamp older than the watchdog"
+        return None
 
     def _on_coordinator(self, key: str, alive: bool) -> None:
         epoch = Keys.epoch_of(key)
@@ -432,6 +460,6 @@ class Agent:
             if jitter > dt:  # this tick missed its deadline (counted once per tick)
                 with self._lock:
                     self.stats.missed_deadlines += 1
-            self._apply(self.policy.wall(batch, time.time(), k))
+            self._apply(self.policy.wall(batch, now_ns() * 1e-9, k))
             batch.clear()
             k = self._tick(k, jitter)

@@ -49,6 +49,7 @@ class RunOptions:
     describe: object = None  # role -> the run's description for the session claim
     verbose: bool = False  # say on stderr when the agents joined and the run starts
     realtime: bool = False  # wall clock: the control threads at SCHED_FIFO (common.core.realtime)
+    hub: str = "router"  # whose certificate the --connect endpoint presents (--hub)
 
 
 # ------------------------------------------------------------------ processes
@@ -84,6 +85,7 @@ def spawn_agent(role: str, opts: RunOptions, endpoint: str | None, base_model: s
         cmd += ["--zenoh-config", str(opts.zenoh_config)]
     elif endpoint is not None:
         cmd += ["--connect", endpoint]
+        cmd += ["--hub", "coordinator"]  # the coordinator's own endpoint: it is their hub
     if role == "base" and base_model:
         cmd += ["--base", base_model]
     cmd += list(opts.agent_args)
@@ -92,9 +94,11 @@ def spawn_agent(role: str, opts: RunOptions, endpoint: str | None, base_model: s
     proc = subprocess.Popen(
         cmd,
         stdin=subprocess.DEVNULL if opts.material is None else subprocess.PIPE,
+        stderr=subprocess.PIPE,
         preexec_fn=_die_with_parent if sys.platform == "linux" else None,
         env=env,
     )
+    proc.relay = _relay(proc, role)
     if opts.material is not None:
         import msgpack
 
@@ -104,6 +108,41 @@ def spawn_agent(role: str, opts: RunOptions, endpoint: str | None, base_model: s
         except OSError:  # it died at start: its exit code says why
             pass
     return proc
+
+
+class _Relay(threading.Thread):
+    """A spawned agent's stderr, passed on to the coordinator's line by line as it comes;
+    it keeps the agent's last ``error:`` line, which a run that lost the agent names."""
+
+    def __init__(self, stream):
+        super().__init__(name="agent-stderr", daemon=True)
+        self.stream, self.error = stream, ""
+
+    def run(self) -> None:
+        for raw in iter(self.stream.readline, b""):
+            line = raw.decode("utf-8", "replace")
+            if ": error: " in line:
+                self.error = line.split(": error: ", 1)[1].strip()
+            with contextlib.suppress(OSError, ValueError):
+                sys.stderr.write(line)
+                sys.stderr.flush()
+        self.stream.close()
+
+
+def _relay(proc, role: str) -> _Relay:
+    relay = _Relay(proc.stderr)
+    relay.start()
+    return relay
+
+
+def agent_error(procs: dict, role: str | None) -> str:
+    """The last error line agent ``role`` said before it exited (empty: none)."""
+    proc = procs.get(role)
+    relay = getattr(proc, "relay", None)
+    if relay is None:
+        return ""
+    relay.join(timeout=5.0)  # it exited: what it said is read to the end
+    return relay.error
 
 
 EXIT_GRACE = 15.0  # s a spawned agent has to exit after the shutdown, before SIGTERM
@@ -183,7 +222,7 @@ def _open_bus(st: Setup, opts: RunOptions, listen: list):
 
     material = opts.material["coordinator"] if opts.material is not None else None
     sec = Security("coordinator", opts.pair, opts.keys, opts.insecure, material,
-                   opts.unsigned).check()  # fmt: skip
+                   opts.unsigned, opts.hub).check()  # fmt: skip
     acl = acl_config([opts.pair], "coordinator") if sec.tls and listen else None
 
     def conf():
@@ -318,6 +357,10 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Setup, Trajectory, RunSummary]:
             coord.close()
         bus.close()
     T = rec.trajectory()
+    if failure is not None:
+        said = agent_error(procs, failure.get("agent"))
+        if said and said not in failure["reason"]:  # why it left, in its own words
+            failure = {**failure, "reason": f"{failure['reason']}: {said}", "agent_error": said}
     if rec.rows == 0:
         if failure and "signal" in failure:
             raise RunInterruptedError(failure["reason"], failure["signal"])
