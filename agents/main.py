@@ -4,6 +4,7 @@ robot's process."""
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from agents.runtime import Agent, AgentOptions
@@ -98,6 +99,15 @@ def agent_parser(role: str) -> argparse.ArgumentParser:
     )
     p.add_argument("--quiet", action="store_true", help="do not log the end-of-run line")
     p.add_argument(
+        "--clock-offset",
+        type=float,
+        default=0.0,
+        metavar="SECONDS",
+        help="fault injection: this agent's wall clock runs SECONDS ahead (negative: behind) "
+        "of the host's, to study a skewed host (a coordinator refuses beyond 0.1 s under the "
+        "wall clock)",
+    )
+    p.add_argument(
         "--exit-with-coordinator",
         action="store_true",
         help="exit when the coordinator's liveliness token disappears (default: hold zero "
@@ -136,6 +146,12 @@ def main(role: str, make_adapter, argv=None) -> int:
         if not args.watchdog > 0 or not args.retransmit > 0:
             raise ConfigError("--watchdog and --retransmit must be > 0")
         Keys(args.pair)
+        if not math.isfinite(args.clock_offset) or abs(args.clock_offset) > 86400:
+            raise ConfigError("--clock-offset must be a number of seconds within a day")
+        if args.clock_offset:
+            from common.net.messages import set_clock_offset
+
+            set_clock_offset(args.clock_offset)
         sec = security_from_args(args, role)
         if args.plant:
             args.overrides = [*args.overrides, f'sim.plant="{args.plant}"']

@@ -39,9 +39,18 @@ class DecodeError(ValueError):
     """A received payload is not a valid message of the expected type."""
 
 
+_OFFSET_NS = 0  # fault injection: this process's clock shifted (``--clock-offset``)
+
+
+def set_clock_offset(seconds: float) -> None:
+    """Shift this process's message clock by ``seconds`` (a skewed host, to study it)."""
+    global _OFFSET_NS
+    _OFFSET_NS = round(float(seconds) * 1e9)
+
+
 def now_ns() -> int:
     """Wall-clock timestamp (ns since the epoch) put in every message."""
-    return time.time_ns()
+    return time.time_ns() + _OFFSET_NS
 
 
 @dataclass(frozen=True)

@@ -10,12 +10,22 @@ recorded claim is worth nothing — its nonce was used, or never issued by this 
 An agent never rejoins a session it has left, and it counts a pair as held only while
 its coordinator's signed heartbeat is fresh: a liveliness token alone proves nothing.
 The agent's side is :class:`SessionGate`, pure logic the agent runs under its lock.
+
+The agent keeps no table of the challenges it issued (a table a flood could fill and
+evict the real coordinator's challenge from): a challenge is ``issued-at ‖ HMAC(the
+agent's boot key, epoch ‖ issued-at)`` — the agent recognises its own, for that epoch,
+within :data:`CHALLENGE_TTL`, and never one issued before it restarted. Each epoch is
+claimed at most once. A refused claim says why in a ``code`` — ``challenge`` (ask again),
+``held``, ``ended``, ``mismatch``, ``malformed`` — and :func:`claim` asks for a new
+challenge where the code says so instead of failing.
 """
 
 from __future__ import annotations
 
+import hashlib
 import hmac
 import secrets
+import struct
 import time
 from collections import OrderedDict
 
@@ -35,6 +45,7 @@ __all__ = [
     "describe",
     "first_difference",
     "join_reply",
+    "skew_refusal",
 ]
 
 CHALLENGE_TTL = 30.0
@@ -43,9 +54,11 @@ HELD_FOR = 3.0
 """Seconds without a signed word from the bound coordinator after which the pair is free
 (its heartbeat comes every :data:`HEARTBEAT` s)."""
 HEARTBEAT = 0.25
-NONCE_BYTES = 32
-_PENDING = 16  # challenges kept (the newest)
-_ENDED = 4096  # ended sessions remembered (the newest)
+NONCE_BYTES = 32  # 8 bytes of the issue time (µs), 24 of the tag
+_ENDED = 4096  # ended (or claimed) sessions remembered (the newest)
+_ISSUED = struct.Struct(">Q")
+CLOCK_OFFSET_MAX = 0.1
+"""Seconds an agent's wall clock may be off the coordinator's under the wall clock."""
 
 
 class PairClaimedError(ConfigError):
@@ -85,8 +98,8 @@ def first_difference(mine: dict, theirs: dict) -> str | None:
     return None
 
 
-def join_reply(ok: bool, reason: str = "") -> bytes:
-    return msgpack.packb({"ok": ok, "reason": reason}, use_bin_type=True)
+def join_reply(ok: bool, reason: str = "", code: str = "") -> bytes:
+    return msgpack.packb({"ok": ok, "reason": reason, "code": code}, use_bin_type=True)
 
 
 def challenge_request() -> bytes:
@@ -112,7 +125,8 @@ class SessionGate:
     def __init__(self, pair: str, role: str, description: dict, clock=time.monotonic):
         self.pair, self.role, self.description, self.clock = pair, role, description, clock
         self.bound: int | None = None
-        self.pending: OrderedDict = OrderedDict()  # epoch -> (nonce, issued at)
+        self._boot = secrets.token_bytes(32)  # the key of this process's challenges
+        self.claimed: OrderedDict = OrderedDict()  # epochs claimed (once each), newest last
         self.ended: OrderedDict = OrderedDict()  # epoch -> None
         self.last_heard = -float("inf")
         self.refused = 0
@@ -132,43 +146,61 @@ class SessionGate:
             if not isinstance(msg, dict):
                 raise ValueError
         except (ValueError, TypeError, msgpack.UnpackException):
-            return join_reply(False, "malformed claim"), None, ""
+            return join_reply(False, "malformed claim", "malformed"), None, ""
         if msg.get("challenge") is True:
             return self._challenge(epoch), None, ""
         run, nonce = msg.get("run"), msg.get("nonce")
         if not isinstance(run, dict) or not isinstance(nonce, bytes):
-            return join_reply(False, "malformed claim"), None, ""
+            return join_reply(False, "malformed claim", "malformed"), None, ""
         if self.bound == epoch:  # the same claim again (a lost reply): joined already
             return join_reply(True), None, ""
         refusal = self._refusal(epoch, nonce, alive)
         if refusal is not None:
             self.refused += 1
-            return join_reply(False, refusal), None, ""
+            return join_reply(False, *refusal), None, ""
         diff = first_difference(self.description, run)
         if diff is not None:
             why = f"the {self.role} agent runs another scenario: {diff}"
-            return join_reply(False, why), "mismatch", diff
+            return join_reply(False, why, "mismatch"), "mismatch", diff
         self.bound, self.last_heard = epoch, self.clock()
         return join_reply(True), "bound", ""
 
-    def _challenge(self, epoch: int) -> bytes:
-        nonce = secrets.token_bytes(NONCE_BYTES)
-        self.pending[epoch] = (nonce, self.clock())
-        self.pending.move_to_end(epoch)
-        while len(self.pending) > _PENDING:
-            self.pending.popitem(last=False)
-        return msgpack.packb({"ok": True, "nonce": nonce}, use_bin_type=True)
+    def _tag(self, epoch: int, issued: bytes) -> bytes:
+        m = hmac.new(self._boot, _ISSUED.pack(epoch & (2**64 - 1)) + issued, hashlib.sha256)
+        return m.digest()[: NONCE_BYTES - _ISSUED.size]
 
-    def _refusal(self, epoch: int, nonce: bytes, alive: set) -> str | None:
+    def _challenge(self, epoch: int) -> bytes:
+        """A challenge for ``epoch``: nothing is stored, so no flood of requests can push
+        out the real coordinator's."""
+        issued = _ISSUED.pack(int(self.clock() * 1e6) & (2**64 - 1))
+        nonce = issued + self._tag(epoch, issued)
+        from common.net.messages import now_ns
+
+        return msgpack.packb({"ok": True, "nonce": nonce, "now_ns": now_ns()}, use_bin_type=True)
+
+    def _refusal(self, epoch: int, nonce: bytes, alive: set) -> tuple[str, str] | None:
+        """``(reason, code)`` of a claim refused, or None."""
         if epoch in self.ended:
-            return f"session {epoch:016x} has ended: a new claim is a new session"
-        issued = self.pending.pop(epoch, None)
-        if issued is None or not hmac.compare_digest(issued[0], nonce):
-            return "not an answer to this agent's challenge (a replayed claim?)"
-        if self.clock() - issued[1] > CHALLENGE_TTL:
-            return "the challenge expired"
+            return f"session {epoch:016x} has ended: a new claim is a new session", "ended"
+        issued, tag = nonce[: _ISSUED.size], nonce[_ISSUED.size :]
+        if len(nonce) != NONCE_BYTES or not hmac.compare_digest(tag, self._tag(epoch, issued)):
+            return (
+                "the claim answers no challenge this agent issued for its epoch (one issued "
+                "before it restarted, or forged): ask for a new challenge",
+                "challenge",
+            )
+        if self.clock() - _ISSUED.unpack(issued)[0] * 1e-6 > CHALLENGE_TTL:
+            return "the challenge expired: ask for a new one", "challenge"
+        if epoch in self.claimed:  # every epoch claims once, with whatever challenge
+            return (
+                f"session {epoch:016x} was claimed already: a new claim is a new session",
+                "ended",
+            )
         if self.held(alive):
-            return f"pair {self.pair!r} is held by another coordinator"
+            return f"pair {self.pair!r} is held by another coordinator", "held"
+        self.claimed[epoch] = None
+        while len(self.claimed) > _ENDED:
+            self.claimed.popitem(last=False)
         return None
 
     def held(self, alive: set) -> bool:
@@ -204,7 +236,7 @@ def _answer(reply: bytes) -> dict | None:
         return None  # not an answer (an unsigned deployment's noise)
 
 
-def claim(bus, keys, roles, describe, deadline: float) -> list:
+def claim(bus, keys, roles, describe, deadline: float, clocks: dict | None = None) -> list:
     """The coordinator's half: claim every agent of ``roles`` for the bus's epoch, each
     with the answer to its challenge and the description of its run.
 
@@ -213,6 +245,9 @@ def claim(bus, keys, roles, describe, deadline: float) -> list:
         keys: the pair's :class:`~common.core.keys.Keys`.
         roles: the agents to claim; describe: ``describe(role) -> dict``.
         deadline: ``time.monotonic()`` after which the unanswered are given up.
+        clocks: filled with ``role -> (offset s, round trip s)``: how far the agent's
+            wall clock is ahead of this one, measured on the challenge's round trip
+            (the agent's time against the midpoint of the query).
 
     Returns:
         The roles that did not answer by the deadline (empty: all joined).
@@ -221,13 +256,20 @@ def claim(bus, keys, roles, describe, deadline: float) -> list:
         PairClaimedError: an agent is held by another live coordinator.
         ScenarioMismatchError: an agent runs another scenario (the key is named).
     """
+    from common.net.messages import now_ns
+
     joined: set = set()
     while True:
         for role in (r for r in roles if r not in joined):
             nonce = None
+            t0 = now_ns()
             for reply in bus.query(keys.join(role), challenge_request(), timeout=1.0):
-                got = (_answer(reply) or {}).get("nonce")
+                t1 = now_ns()
+                answer = _answer(reply) or {}
+                got, theirs = answer.get("nonce"), answer.get("now_ns")
                 nonce = got if isinstance(got, bytes) else nonce
+                if clocks is not None and isinstance(theirs, int):
+                    clocks[role] = ((theirs - (t0 + t1) / 2) * 1e-9, (t1 - t0) * 1e-9)
             if nonce is None:
                 continue
             for reply in bus.query(
@@ -236,12 +278,35 @@ def claim(bus, keys, roles, describe, deadline: float) -> list:
                 answer = _answer(reply)
                 if answer is None:
                     continue
+                code = answer.get("code") or ""
                 if answer.get("ok"):
                     joined.add(role)
-                elif "another coordinator" in str(answer.get("reason", "")):
+                elif code == "challenge":  # its challenge is gone (it restarted): again
+                    continue
+                elif code == "held" or "another coordinator" in str(answer.get("reason", "")):
                     raise PairClaimedError(answer["reason"])
                 else:
                     raise ScenarioMismatchError(str(answer.get("reason", "refused")))
         missing = [r for r in roles if r not in joined]
         if not missing or time.monotonic() >= deadline:
             return missing
+
+
+def skew_refusal(clocks: dict, clock: str) -> str | None:
+    """Why a run cannot go on with these clocks (``role -> (offset s, round trip s)``,
+    :func:`claim`'s), or None. Under the wall clock every command's stamp is judged by
+    the agent's clock: one ahead by more than :data:`CLOCK_OFFSET_MAX` (beyond what the
+    round trip leaves uncertain) takes them as old and never moves, one behind applies
+    them late. Under the sim clock stamps judge nothing (they are recorded)."""
+    if clock != "wall":
+        return None
+    for role, (offset, rtt) in sorted(clocks.items()):
+        if abs(offset) - rtt / 2 > CLOCK_OFFSET_MAX:
+            way = "ahead of" if offset > 0 else "behind"
+            return (
+                f"the {role}'s clock is {abs(offset):.3f} s {way} the coordinator's "
+                f"(measured at the claim, round trip {rtt * 1e3:.1f} ms; the bound is "
+                f"{CLOCK_OFFSET_MAX:g} s): under the wall clock its commands would be judged "
+                "by it — synchronise the clocks (chrony, NTP) or run --clock sim"
+            )
+    return None

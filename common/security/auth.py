@@ -20,6 +20,7 @@ import hmac
 import secrets
 import struct
 import threading
+from collections import OrderedDict
 
 __all__ = ["AuthError", "Envelope", "SecureBus", "new_epoch", "new_secret", "peek"]
 
@@ -29,6 +30,9 @@ _TAG = 32
 SECRET_BYTES = 32
 MAX_PAYLOAD = 1 << 20
 """The largest envelope a receiver looks at (bytes); a bigger one is refused unread."""
+EPOCHS_KEPT = 1024
+"""Epochs whose newest sequence number a key remembers (the newest epochs): a message of
+any of them replayed is refused, whatever came in between."""
 
 
 class AuthError(ValueError):
@@ -119,7 +123,7 @@ class SecureBus:
         self.epoch = epoch
         self._lock = threading.Lock()
         self._seq: dict = {}  # key -> last sequence number sent
-        self._seen: dict = {}  # key -> (epoch, last sequence number accepted)
+        self._seen: dict = {}  # key -> OrderedDict(epoch -> last seq accepted), newest last
         self.rejected: dict = {}
 
     @property
@@ -181,12 +185,18 @@ class SecureBus:
             if not any_epoch and epoch != self.epoch:
                 reason = None if quiet else "wrong epoch"
             else:
-                last = self._seen.get(key)
-                if last is not None and last[0] == epoch and seq <= last[1]:
+                seen = self._seen.get(key)
+                last = None if seen is None else seen.get(epoch)
+                if last is not None and seq <= last:
                     reason = "replayed"
                 else:
-                    if admit:
-                        self._seen[key] = (epoch, seq)
+                    if admit:  # remembered across epochs: another one's does not reset it
+                        if seen is None:
+                            seen = self._seen[key] = OrderedDict()
+                        seen[epoch] = seq
+                        seen.move_to_end(epoch)
+                        if len(seen) > EPOCHS_KEPT:
+                            seen.popitem(last=False)
                     return True
             if reason is not None:
                 self.rejected[reason] = self.rejected.get(reason, 0) + 1

@@ -24,16 +24,9 @@ from common.control.setup import Setup
 from common.core.errors import RendezvousError
 from common.core.keys import ROLES, Keys
 from common.core.stats import percentiles
-from common.net.messages import (
-    ArmState,
-    BaseState,
-    DecodeError,
-    command_message,
-    decode,
-    encode,
-    now_ns,
-)
-from common.net.session import HEARTBEAT, claim
+from common.net import messages as msgs
+from common.net.messages import ArmState, BaseState, DecodeError, decode, encode, now_ns
+from common.net.session import HEARTBEAT, claim, skew_refusal
 from common.sim.recorder import Recorder
 
 __all__ = ["Coordinator", "RunFailedError"]
@@ -93,6 +86,7 @@ class Coordinator:
         self.seq = 0
         self.running = False
         self.claimed = False  # both agents took this session: from then on, one gone is lost
+        self.clocks: dict = {}  # role -> (its clock's offset s, round trip s), at the claim
         self.nq = st.arm.nq
         bus.subscribe(self.keys.state("arm"), self._on_state("arm", ArmState))
         bus.subscribe(self.keys.state("base"), self._on_state("base", BaseState))
@@ -174,7 +168,7 @@ class Coordinator:
     # -------------------------------------------------------------- sending
     def _send(self, role: str, tick: int, cmd=None, mode: str = "run") -> None:
         self.seq += 1
-        msg = command_message(role, self.seq, tick, cmd, mode, self.nq)
+        msg = msgs.command_message(role, self.seq, tick, cmd, mode, self.nq)
         with self.cond:
             if mode in ("run", "tick") and self.o.clock == "sim":  # round trips: lockstep only
                 self.robots[role].sent_at[tick] = time.perf_counter()
@@ -216,11 +210,15 @@ class Coordinator:
     def _claim(self, deadline: float) -> None:
         """Claim both agents for this session (:func:`common.net.session.claim`); one
         that does not answer by ``deadline`` fails the run with one line."""
-        missing = claim(self.bus, self.keys, ROLES, self.o.describe, deadline)
+        missing = claim(self.bus, self.keys, ROLES, self.o.describe, deadline, self.clocks)
         if missing:
             raise RunFailedError(
                 f"the {' and '.join(missing)} agent did not answer the session claim"
             )
+        line = skew_refusal(self.clocks, self.o.clock)  # a wall-clock run, a clock far off
+        if line is not None:
+            self.stop_all("stop", list(ROLES))
+            raise RunFailedError(line)
         with self.cond:  # one that left between its answer and now is lost already
             self.claimed = True
             self.lost = self.lost or next((n for n, r in self.robots.items() if not r.alive), None)
@@ -491,6 +489,7 @@ class Coordinator:
                 n: percentiles(np.asarray(r.latency_ns) * 1e-9) for n, r in self.robots.items()
             }
             d["round_trip_s"] = {n: percentiles(r.rtt) for n, r in self.robots.items()}
+            d["clock_offset_s"] = {n: round(o, 6) for n, (o, _) in self.clocks.items()}
             if self.jitter:
                 d["tick_jitter_s"] = percentiles(np.abs(self.jitter), (50, 99))
                 d["missed_deadlines"] = self.missed
