@@ -44,6 +44,9 @@ def run(args) -> int:
     if not 0.0 <= args.at <= t_end:  # nan too
         raise ConfigError(f"--at {args.at:g}: the run lasts 0 to {t_end:g} s")
     can_serve(args.host, args.port)
+    from coordinator.views.gate import warn_if_exposed
+
+    warn_if_exposed(args.host, lambda line: print(f"rendezvous: {line}", file=sys.stderr))
 
     def ready(url: str) -> None:
         print(f"replay of {saved.label}: open {url}  (Ctrl-C stops)", flush=True)

@@ -63,6 +63,10 @@ def run(args) -> int:
     if not 0 <= args.port < 65536:
         raise ConfigError(f"--port {args.port}: not a TCP port")
 
+    from coordinator.views.gate import warn_if_exposed
+
+    warn_if_exposed(args.host, lambda line: print(f"rendezvous: {line}", file=sys.stderr))
+
     def sink(sc, arm):
         try:
             return LiveServer(sc, arm, args.port, args.host, name=f"rendezvous {args.pair}")

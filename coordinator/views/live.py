@@ -25,11 +25,20 @@ class LiveServer:
     def __init__(self, sc, arm, port: int = 8765, host: str = "127.0.0.1", name="rendezvous"):
         import foxglove
 
+        from coordinator.views.gate import OriginGate
+
         self.ctx = foxglove.Context()
-        try:
-            self.server = foxglove.start_server(name=name, host=host, port=port, context=self.ctx)
+        try:  # on loopback, behind the gate that decides who may watch
+            self.server = foxglove.start_server(name=name, host="127.0.0.1", port=0,
+                                                context=self.ctx)  # fmt: skip
         except RuntimeError as exc:  # foxglove-sdk: a port in use, an address not ours
             raise OSError(0, f"cannot serve Foxglove's WebSocket on {host}:{port}: {exc}") from None
+        try:
+            self.gate = OriginGate(host, port, self.server.port)
+        except OSError as exc:
+            self.server.stop()
+            raise OSError(0, f"cannot serve Foxglove's WebSocket on {host}:{port}: "
+                          f"{exc.strerror or exc}") from None  # fmt: skip
         self.host = host
         self.log = RunLog(self.ctx, arm, sc)
         self._static_at = self._paths_at = -1e9
@@ -44,11 +53,12 @@ class LiveServer:
 
     @property
     def port(self) -> int:
-        return self.server.port
+        return self.gate.port
 
     @property
     def url(self) -> str:
-        return f"ws://{self.host}:{self.port}"
+        """Where to connect, with the token that opens it from anywhere."""
+        return self.gate.url("ws")
 
     def publish(self, r: Row) -> None:
         """One row live, with the static scene and the paths now and then, and the
@@ -73,4 +83,5 @@ class LiveServer:
         self.publish(row(T, i))
 
     def close(self) -> None:
+        self.gate.close()
         self.server.stop()

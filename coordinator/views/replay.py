@@ -202,9 +202,14 @@ def serve(
     time ``at`` first; ``ready(url)`` is called once the page can be opened."""
     import viser
 
+    from common.net.transport import free_port
+    from coordinator.views.gate import OriginGate
+
     frames = ReplayFrames(saved)
+    gate = OriginGate(host, port, free_port())  # who may open the page (its own module)
     with contextlib.redirect_stdout(io.StringIO()):  # viser's banner: the caller says where
-        server = viser.ViserServer(host=host, port=port, verbose=False)
+        server = viser.ViserServer(host="127.0.0.1", port=gate.backend, verbose=False)
+    gate.backend = server.get_port()  # viser takes the next port where that one is taken
     server.scene.set_up_direction("+z")
     moving = _add_static(server, frames)
     handles = _add_geometry(server, frames)
@@ -247,7 +252,7 @@ def serve(
     slider.on_update(lambda _: show(frames.frame_at(slider.value)))
     show(frames.frame_at(at))
     if ready is not None:
-        ready(f"http://{host}:{server.get_port()}/")
+        ready(gate.url("http"))
     stop = stop or threading.Event()
     last = time.monotonic()
     try:
@@ -259,4 +264,5 @@ def serve(
                 slider.value = 0.0 if t > t_end else round(t, 6)
             last = now
     finally:
+        gate.close()
         server.stop()
