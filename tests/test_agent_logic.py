@@ -12,7 +12,15 @@ from agents.adapters import ArmAdapter, BaseAdapter
 from agents.policies import DirectPolicy
 from agents.runtime import Agent, AgentOptions
 from common.core.keys import Keys
-from common.net.messages import ArmCommand, ArmState, BaseCommand, BaseState, decode, encode
+from common.net.messages import (
+    ArmCommand,
+    ArmState,
+    BaseCommand,
+    BaseState,
+    decode,
+    encode,
+    now_ns,
+)
 from common.net.session import challenge_request, claim_request
 from common.net.transport import MemoryBus, MemoryNetwork
 from common.security.auth import Envelope, SecureBus, new_epoch, new_secret
@@ -200,7 +208,7 @@ def test_watchdog_zeroes_velocity_in_wall_clock():
     agent = Agent(BaseAdapter(base), bus, opts, lambda: DirectPolicy("base"))
     th = start(agent)
     assert probe.claim()["ok"]
-    probe.send(BaseCommand("c", 1, 0, 0, 1.0, 0.0, 0.0, "run"))
+    probe.send(BaseCommand("c", 1, 0, now_ns(), 1.0, 0.0, 0.0, "run"))  # stamped now
     time.sleep(0.05)
     assert base.v == 1.0
     time.sleep(0.3)  # no more commands: the watchdog trips

@@ -282,7 +282,9 @@ def test_a_restarted_coordinator_claims_the_agents_again(tmp_path, keys):
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     procs = []
     try:
-        procs = _agents(pair, ep, keys, "--clock", "wall", "--set", "sim.duration=3")
+        procs = _agents(
+            pair, ep, keys, "--hub", "coordinator", "--clock", "wall", "--set", "sim.duration=3"
+        )
         watch = [StderrLines(p) for p in procs]
         assert all(w.wait_for("moving") for w in watch), [w.text() for w in watch]
         first.kill()
@@ -311,9 +313,10 @@ def test_an_agent_with_another_scenario_fails_both_ends(tmp_path, keys):
     )  # fmt: skip
     procs = []
     try:  # the agents wait for the coordinator to listen
-        procs = [agent("arm", pair, "--keys", str(keys), "--connect", ep, "--scenario", "thesis-online",
-                       "--set", "sim.dt=0.02"),
-                 agent("base", pair, "--keys", str(keys), "--connect", ep, "--scenario", "thesis-online")]  # fmt: skip
+        procs = [agent("arm", pair, "--keys", str(keys), "--connect", ep, "--hub", "coordinator",
+                       "--scenario", "thesis-online", "--set", "sim.dt=0.02"),
+                 agent("base", pair, "--keys", str(keys), "--connect", ep, "--hub", "coordinator",
+                       "--scenario", "thesis-online")]  # fmt: skip
         _, err = coord.communicate(timeout=60)
         assert coord.returncode == 2 and err.count("\n") == 1, err
         assert "sim.dt = 0.01 at the coordinator, 0.02 at the agent" in err
@@ -486,7 +489,7 @@ def test_an_agent_never_rejoins_a_session_it_has_left():
     reply, what, _ = gate.answer(claim_request({"k": 1}, nonce), 7, set())
     assert what is None and "has ended" in msgpack.unpackb(reply)["reason"]
     reply, _, _ = gate.answer(claim_request({"k": 1}, nonce), 8, set())  # another epoch's nonce
-    assert "not an answer to this agent's challenge" in msgpack.unpackb(reply)["reason"]
+    assert msgpack.unpackb(reply)["code"] == "challenge"  # answers no challenge of epoch 8
 
 
 def test_a_liveliness_token_without_a_fresh_heartbeat_holds_no_pair():
@@ -642,7 +645,7 @@ def test_an_agent_that_listens_enforces_the_pairs_access_control(tmp_path, keys)
     ep = f"tls/127.0.0.1:{port}"
     same = ("--keys", str(keys), "--scenario", "thesis-online", "--set", "sim.duration=8")
     arm = agent("arm", pair, "--listen", ep, "--exit-with-coordinator", *same)
-    base = agent("base", pair, "--connect", ep, "--exit-with-coordinator", *same)
+    base = agent("base", pair, "--connect", ep, "--hub", "arm", "--exit-with-coordinator", *same)
     coord, rogue, stop = None, None, threading.Event()
     try:
         rogue = session_when_up(ep, keys, "viewer")
@@ -661,7 +664,8 @@ def test_an_agent_that_listens_enforces_the_pairs_access_control(tmp_path, keys)
         time.sleep(0.5)  # the rogue's puts are flowing before the session
         coord = subprocess.run(
             rv("run", "online", "--no-spawn", "--keys", str(keys), "--pair", pair, "--connect",
-               ep, "--out", str(tmp_path), "--no-plots", "--json", "--set", "sim.duration=8"),
+               ep, "--hub", "arm", "--out", str(tmp_path), "--no-plots", "--json", "--set",
+               "sim.duration=8"),
             capture_output=True, text=True, timeout=120,
         )  # fmt: skip
         stop.set()
@@ -721,8 +725,8 @@ def test_a_coordinator_that_takes_over_replans_from_where_the_robots_stand(tmp_p
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     procs = []
     try:
-        procs = [agent(r, pair, "--keys", str(keys), "--connect", ep, "--scenario",
-                       "thesis-offline", *same) for r in ("arm", "base")]  # fmt: skip
+        procs = [agent(r, pair, "--keys", str(keys), "--connect", ep, "--hub", "coordinator",
+                       "--scenario", "thesis-offline", *same) for r in ("arm", "base")]  # fmt: skip
         watch = [StderrLines(p) for p in procs]
         assert all(w.wait_for("moving") for w in watch), [w.text() for w in watch]
         time.sleep(0.5)  # a part of the run behind us
