@@ -3,6 +3,7 @@ identity configured — each tried as the attacker of docs/security.md's table d
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -502,3 +503,45 @@ def test_a_replay_served_beyond_loopback_warns_and_wants_the_token(tmp_path):
         server.terminate()
         _, err = server.communicate(timeout=30)
     assert "warning: serving on 0.0.0.0, beyond this machine" in err, err
+
+
+# ------------------------------------------------- 10: one identity cannot fill the router
+
+
+def test_a_viewer_certificate_cannot_fill_the_router(tmp_path):
+    """Attack 10: a viewer certificate opening session after session (before: 351 in
+    1.3 s, then no new session opened and both agents failed 'cannot open a zenoh
+    session'). The router's door lets one identity hold at most --sessions-per-identity
+    (here 4): the rest are closed, said once; the pair's identities still connect."""
+    keys = _keys(tmp_path / "k", "lab1")
+    ep = f"tls/127.0.0.1:{free_port()}"
+    router = subprocess.Popen(rv("router", "--keys", str(keys), "--listen", ep,
+                                 "--sessions-per-identity", "4"),
+                              stderr=subprocess.PIPE, text=True)  # fmt: skip
+    from tests.test_distributed import StderrLines
+
+    said = StderrLines(router)
+    flood, mine = [], []
+    try:
+        for _ in range(100):  # the router is up once a session opens
+            try:
+                flood.append(_client(ep, keys, keys, "viewer"))
+                break
+            except zenoh.ZError:
+                assert router.poll() is None, said.text()
+        while len(flood) < 12:
+            with contextlib.suppress(zenoh.ZError):  # one may meet the door closing it
+                flood.append(_client(ep, keys, keys, "viewer"))
+        assert said.wait_for("refusing sessions of 'viewer' beyond 4"), said.text()
+        connected = lambda: sum(bool(s.info.routers_zid()) for s in flood)  # noqa: E731
+        assert wait_until(lambda: connected() <= 4, 30), connected()
+        for name in ("arm", "base", "coordinator"):  # room kept for the pair
+            s = _client(ep, keys, keys / "lab1", name)
+            mine.append(s)
+            assert wait_until(lambda s=s: bool(s.info.routers_zid()), 30), name
+        assert said.text().count("refusing sessions of") == 1  # said once per identity
+    finally:
+        for s in flood + mine:
+            s.close()
+        router.terminate()
+        router.wait(timeout=30)

@@ -26,7 +26,9 @@ def register(sub) -> None:
         "router",
         help="run a Zenoh router (for deployments without zenohd)",
         description="Open a Zenoh session in router mode on --listen endpoints and route "
-        "until SIGINT/SIGTERM: agents and coordinators in client mode connect to it.",
+        "until SIGINT/SIGTERM: agents and coordinators in client mode connect to it. With "
+        "--keys one certificate holds at most --sessions-per-identity sessions (a viewer's "
+        "cannot fill the router; the pair's identities keep their room).",
     )
     add_zenoh_args(
         p,
@@ -34,6 +36,14 @@ def register(sub) -> None:
         connect_help="endpoint of another router (repeatable)",
     )
     add_security_args(p)
+    p.add_argument(
+        "--sessions-per-identity",
+        type=int,
+        default=16,
+        metavar="N",
+        help="with --keys: sessions one certificate may hold at once (default 16); one "
+        "beyond is closed, said once per identity",
+    )
     p.set_defaults(func=run_router)
 
 
@@ -75,10 +85,16 @@ def run_router(args) -> int:
     # holds its secret, or — a router given only its own identity — the --pair one
     pairs = (pairs_of(args.keys) or [args.pair]) if sec.tls else []
     acl = acl_config(pairs, "router") if sec.tls else None
+    if not 1 <= args.sessions_per_identity <= 1000:
+        raise ConfigError("--sessions-per-identity must be 1-1000")
     # its --connect peers are routers whose identities its access control already judges
     conf = zenoh_config(args.listen, args.connect, args.zenoh_config, "router", sec, acl,
                         probe=False)  # fmt: skip
     bus = ZenohBus(conf)
+    if sec.tls:  # one certificate holds at most so many sessions (common.security.door)
+        from common.security.door import SessionCap
+
+        SessionCap(args.sessions_per_identity, _say).watch(bus.session)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -90,3 +106,7 @@ def run_router(args) -> int:
     finally:
         bus.close()
     return 0
+
+
+def _say(line: str) -> None:
+    print(f"rendezvous router: {line}", file=sys.stderr, flush=True)
