@@ -78,6 +78,25 @@ def _trusted(st) -> bool:
     return st.st_uid in (os.geteuid(), 0)
 
 
+def _own(path: Path, named: str, kind: str):
+    """``os.lstat(path)`` (None: it does not exist) of a path that is no link and belongs
+    to the running user or root; else ConfigError, ``named`` first."""
+    from common.core.errors import ConfigError
+
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return None
+    if stat.S_ISLNK(st.st_mode):
+        raise ConfigError(f"{named} is a symbolic link: give the {kind} itself")
+    if not _trusted(st):
+        raise ConfigError(
+            f"{named} belongs to {_owner(st)}, not to you or root: they could replace it "
+            f"(use a {kind} of your own, or make the material anew)"
+        )
+    return st
+
+
 def _refuse_ancestors(folder: Path, what: str) -> None:
     """Every folder above ``folder`` (its real path) owned by the running user or root, and
     none writable by group or others unless sticky: else another user could rename the
@@ -118,18 +137,10 @@ def refuse_shared_folder(folder: Path, what: str) -> None:
     from common.core.errors import ConfigError
 
     folder = Path(folder)
-    try:
-        st = os.lstat(folder)
-    except FileNotFoundError:
+    st = _own(folder, f"{what} {folder}", "folder")
+    if st is None:
         _refuse_ancestors(folder, what)
         return
-    if stat.S_ISLNK(st.st_mode):
-        raise ConfigError(f"{what} {folder} is a symbolic link: give the folder itself")
-    if not _trusted(st):
-        raise ConfigError(
-            f"{what} {folder} belongs to {_owner(st)}, not to you or root: they could "
-            "replace what is in it (use a folder of your own)"
-        )
     if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
         raise ConfigError(
             f"{what} {folder} is writable by other users (mode {stat.S_IMODE(st.st_mode):o}): "
@@ -148,17 +159,9 @@ def refuse_untrusted_file(path: Path, what: str, secret: bool = False) -> None:
     """
     from common.core.errors import ConfigError
 
-    try:
-        st = os.lstat(path)
-    except FileNotFoundError:
+    st = _own(path, f"{what}: {path}", "file")
+    if st is None:
         return
-    if stat.S_ISLNK(st.st_mode):
-        raise ConfigError(f"{what}: {path} is a symbolic link: give the file itself")
-    if not _trusted(st):
-        raise ConfigError(
-            f"{what}: {path} belongs to {_owner(st)}, not to you or root: they could have "
-            "replaced it (make the material anew)"
-        )
     if secret and st.st_mode & 0o077:
         raise ConfigError(
             f"{what}: {path} is readable by other users (mode {stat.S_IMODE(st.st_mode):o}): "

@@ -20,7 +20,7 @@ from pathlib import Path
 from common.core.errors import ConfigError
 from common.security.pki import cert_name, read_secret
 
-__all__ = ["Security", "acl_config", "check_endpoints", "is_loopback"]
+__all__ = ["Security", "acl_config", "check_endpoints", "is_loopback", "is_loopback_host"]
 
 
 SIGNING_ROLES = ("coordinator", "arm", "base")
@@ -149,9 +149,15 @@ class Security:
 def is_loopback(endpoint: str) -> bool:
     """Whether a Zenoh endpoint (``proto/host:port``) stays on this machine."""
     try:
-        host = endpoint.split("/", 1)[1].rsplit(":", 1)[0].strip("[]")
+        host = endpoint.split("/", 1)[1].rsplit(":", 1)[0]
     except IndexError:
         return False
+    return is_loopback_host(host)
+
+
+def is_loopback_host(host: str) -> bool:
+    """Whether ``host`` (a name or an address, no port) stays on this machine."""
+    host = host.strip("[]").lower()
     if host == "localhost":
         return True
     try:

@@ -19,28 +19,18 @@ token opens it.
 from __future__ import annotations
 
 import contextlib
-import ipaddress
 import secrets
 import socket
 import threading
 from urllib.parse import parse_qs, urlsplit
 
-__all__ = ["FOXGLOVE_APP", "OriginGate", "is_loopback_host"]
+from common.security.policy import is_loopback_host
+
+__all__ = ["FOXGLOVE_APP", "OriginGate", "warn_if_exposed"]
 
 FOXGLOVE_APP = "https://app.foxglove.dev"
 HEAD_MAX = 16384  # bytes of a request head read before it is judged
 HEAD_TIMEOUT_S = 5.0
-
-
-def is_loopback_host(host: str) -> bool:
-    """Whether ``host`` (a name or an address, no port) stays on this machine."""
-    host = host.strip("[]").lower()
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
 
 
 def _split_host(value: str) -> str:
