@@ -39,13 +39,12 @@ from common.core.keys import Keys
 from common.core.stats import percentiles
 from common.core.watchdog import Watchdog
 from common.net.messages import DecodeError, decode, encode, now_ns
-from common.net.session import SessionGate
+from common.net.session import CLOCK_OFFSET_MAX, SessionGate
 from common.security.auth import SecureBus
 
 __all__ = ["Agent", "AgentOptions"]
 
 INBOX_SIZE = 4096  # commands waiting for the loop; beyond, newer ones are dropped
-FUTURE_S = 0.1  # wall clock: a command stamped further ahead than this is refused
 SAMPLES = 65536  # jitter samples kept (the newest)
 
 
@@ -191,7 +190,7 @@ class Agent:
         """Why a wall-clock command's stamp is not believable here: from the future, or
         older than the watchdog (then this clock and the coordinator's disagree)."""
         age = (now_ns() - stamp) * 1e-9
-        if age < -FUTURE_S:
+        if age < -CLOCK_OFFSET_MAX:  # the bound the claim holds the clocks to
             return "stamp from the future"
         if age > self.o.watchdog:
             return "stamp older than the watchdog"

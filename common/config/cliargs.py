@@ -64,6 +64,8 @@ def add_security_args(p: argparse.ArgumentParser, robot: bool = False) -> None:
     """``--keys`` and ``--insecure``; for a process that signs (``robot``: the
     coordinator and the agents) also ``--unsigned`` and, for the agents,
     ``--keys-stdin``."""
+    from common.security.policy import HUBS
+
     g = p.add_argument_group("security")
     g.add_argument(
         "--keys",
@@ -81,7 +83,7 @@ def add_security_args(p: argparse.ArgumentParser, robot: bool = False) -> None:
     g.add_argument(
         "--hub",
         default="router",
-        choices=["router", "coordinator", "arm", "base"],
+        choices=HUBS,
         help="whose certificate the TLS endpoint of --connect must present: the router "
         "(default), or the pair's coordinator or agent where that one listens; any other "
         "identity of the CA is refused",

@@ -32,6 +32,7 @@ from collections import OrderedDict
 import msgpack
 
 from common.core.errors import ConfigError
+from common.net.messages import now_ns
 
 __all__ = [
     "CHALLENGE_TTL",
@@ -112,6 +113,13 @@ def claim_request(run: dict, nonce: bytes) -> bytes:
     return msgpack.packb({"run": run, "nonce": bytes(nonce)}, use_bin_type=True)
 
 
+def _remember(epochs: OrderedDict, epoch: int) -> None:
+    """``epoch`` into a memory of the newest :data:`_ENDED` epochs."""
+    epochs[epoch] = None
+    while len(epochs) > _ENDED:
+        epochs.popitem(last=False)
+
+
 class SessionGate:
     """An agent's side of the claim: which session it is bound to, the challenges it
     issued, the sessions it has left, and when it last heard its coordinator.
@@ -174,8 +182,6 @@ class SessionGate:
         out the real coordinator's."""
         issued = _ISSUED.pack(int(self.clock() * 1e6) & (2**64 - 1))
         nonce = issued + self._tag(epoch, issued)
-        from common.net.messages import now_ns
-
         return msgpack.packb({"ok": True, "nonce": nonce, "now_ns": now_ns()}, use_bin_type=True)
 
     def _refusal(self, epoch: int, nonce: bytes, alive: set) -> tuple[str, str] | None:
@@ -198,9 +204,7 @@ class SessionGate:
             )
         if self.held(alive):
             return f"pair {self.pair!r} is held by another coordinator", "held"
-        self.claimed[epoch] = None
-        while len(self.claimed) > _ENDED:
-            self.claimed.popitem(last=False)
+        _remember(self.claimed, epoch)
         return None
 
     def held(self, alive: set) -> bool:
@@ -221,9 +225,7 @@ class SessionGate:
         epoch = self.bound if epoch is None else epoch
         if epoch is None:
             return
-        self.ended[epoch] = None
-        while len(self.ended) > _ENDED:
-            self.ended.popitem(last=False)
+        _remember(self.ended, epoch)
         if self.bound == epoch:
             self.bound = None
 
@@ -256,8 +258,6 @@ def claim(bus, keys, roles, describe, deadline: float, clocks: dict | None = Non
         PairClaimedError: an agent is held by another live coordinator.
         ScenarioMismatchError: an agent runs another scenario (the key is named).
     """
-    from common.net.messages import now_ns
-
     joined: set = set()
     while True:
         for role in (r for r in roles if r not in joined):

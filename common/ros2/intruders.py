@@ -40,12 +40,11 @@ class PublisherWatch:
     def __init__(self, node, command: str, state: str, allowed=()):
         self.node, self.command, self.state = node, command, state
         self.allowed = set(allowed)
-        self.own: set = set()
         self.robot: set | None = None  # None: not known yet (before the first state)
-        me = _full(node.get_name(), node.get_namespace())
+        self.me = _full(node.get_name(), node.get_namespace())
         # right after the publisher was made, only ours carries our name: a remote one is
         # not discovered within the instant (and one of the same name is an intruder)
-        mine = [gid for gid, name in self._publishers(command) if name == me]
+        mine = [gid for gid, name in self._publishers(command) if name == self.me]
         self.own = set(mine[:1])
         self.twin = len(mine) > 1
 
@@ -80,7 +79,7 @@ class PublisherWatch:
         """``(topic, endpoint gid, node name or "")`` of the first publisher that is
         neither the plant's own (command) nor the robot's (state), or None."""
         if self.twin:
-            return self.command, b"", _full(self.node.get_name(), self.node.get_namespace())
+            return self.command, b"", self.me
         for topic, ok in ((self.command, self.own), (self.state, self.robot)):
             if ok is None:
                 continue

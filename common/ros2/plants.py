@@ -134,7 +134,6 @@ class _Robot:
         line = self.watch.line(self.role, found)  # the agent's ticks command zero meanwhile
         with self.lock:
             self.intrusion = line
-            self._publish_zero()
         self.log(line)
 
     def _zero_stale(self, age: float) -> None:

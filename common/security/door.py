@@ -29,11 +29,11 @@ SESSIONS_PER_IDENTITY = 16
 
 def _address(locator: str) -> tuple[str, int] | None:
     """``(host, port)`` of a locator ``proto/host:port`` (None: not an address)."""
+    from common.security.policy import endpoint_address
+
     try:
-        addr = str(locator).split("/", 1)[1].split("?", 1)[0].split("#", 1)[0]
-        host, _, port = addr.rpartition(":")
-        return host.strip("[]"), int(port)
-    except (IndexError, ValueError):
+        return endpoint_address(locator)
+    except ValueError:
         return None
 
 

@@ -47,9 +47,9 @@ def hub_name(endpoint: str, sec, timeout: float = 3.0) -> str:
     Raises:
         TransportError: nothing answers there (yet), or the handshake fails.
     """
-    addr = endpoint.split("/", 1)[1].split("?", 1)[0].split("#", 1)[0]
-    host, _, port = addr.rpartition(":")
-    host = host.strip("[]")
+    from common.security.policy import endpoint_address
+
+    host, port = endpoint_address(endpoint)
     cert, key = sec.identity_files()
     ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
     ctx.check_hostname = False  # the name checked is the certificate's, below
@@ -57,7 +57,7 @@ def hub_name(endpoint: str, sec, timeout: float = 3.0) -> str:
     ctx.load_verify_locations(str(sec.keys / "ca.pem"))
     ctx.load_cert_chain(str(cert), str(key))
     try:
-        raw = socket.create_connection((host, int(port)), timeout=timeout)
+        raw = socket.create_connection((host, port), timeout=timeout)
         with raw, ctx.wrap_socket(raw, server_hostname=host) as tls:
             peer = tls.getpeercert()
     except (OSError, ssl.SSLError) as exc:

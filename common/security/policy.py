@@ -20,7 +20,14 @@ from pathlib import Path
 from common.core.errors import ConfigError
 from common.security.pki import cert_name, read_secret
 
-__all__ = ["Security", "acl_config", "check_endpoints", "is_loopback", "is_loopback_host"]
+__all__ = [
+    "Security",
+    "acl_config",
+    "check_endpoints",
+    "endpoint_address",
+    "is_loopback",
+    "is_loopback_host",
+]
 
 
 SIGNING_ROLES = ("coordinator", "arm", "base")
@@ -153,6 +160,21 @@ def is_loopback(endpoint: str) -> bool:
     except IndexError:
         return False
     return is_loopback_host(host)
+
+
+def endpoint_address(endpoint: str) -> tuple[str, int]:
+    """``(host, port)`` of ``PROTO/HOST:PORT`` (``[v6]`` unbracketed; metadata after ``?``
+    or ``#`` ignored).
+
+    Raises:
+        ValueError: no ``HOST:PORT`` there.
+    """
+    try:
+        addr = str(endpoint).split("/", 1)[1].split("?", 1)[0].split("#", 1)[0]
+    except IndexError:
+        raise ValueError(f"not an endpoint: {endpoint!r}") from None
+    host, _, port = addr.rpartition(":")
+    return host.strip("[]"), int(port)
 
 
 def is_loopback_host(host: str) -> bool:

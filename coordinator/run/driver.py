@@ -98,7 +98,7 @@ def spawn_agent(role: str, opts: RunOptions, endpoint: str | None, base_model: s
         preexec_fn=_die_with_parent if sys.platform == "linux" else None,
         env=env,
     )
-    proc.relay = _relay(proc, role)
+    proc.relay = _Relay(proc.stderr)
     if opts.material is not None:
         import msgpack
 
@@ -117,6 +117,7 @@ class _Relay(threading.Thread):
     def __init__(self, stream):
         super().__init__(name="agent-stderr", daemon=True)
         self.stream, self.error = stream, ""
+        self.start()
 
     def run(self) -> None:
         for raw in iter(self.stream.readline, b""):
@@ -127,12 +128,6 @@ class _Relay(threading.Thread):
                 sys.stderr.write(line)
                 sys.stderr.flush()
         self.stream.close()
-
-
-def _relay(proc, role: str) -> _Relay:
-    relay = _Relay(proc.stderr)
-    relay.start()
-    return relay
 
 
 def agent_error(procs: dict, role: str | None) -> str:

@@ -86,10 +86,6 @@ class OriginGate:
         self._closed = threading.Event()
         threading.Thread(target=self._accept, name="view-gate", daemon=True).start()
 
-    @property
-    def loopback(self) -> bool:
-        return is_loopback_host(self.host)
-
     def url(self, scheme: str, path: str = "/") -> str:
         """The URL to open, with the token (``scheme``: ``ws`` or ``http``)."""
         host = f"[{self.host}]" if ":" in self.host else self.host
