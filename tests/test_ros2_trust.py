@@ -157,6 +157,7 @@ def test_two_state_publishers_at_the_start_are_refused_unless_allowed(domain, mo
         base.close()
         base = _plant(domain, monkeypatch, overrides=['ros2.allow_publishers=["/a_fake"]'])
         assert wait_until(lambda: base.heard_at > -np.inf, 30)
+        assert wait_until(lambda: len(known()) == 2, 30), known()  # the new node's graph
         base.wait_first()  # the robot is the other one
         assert base.watch.robot and not base.halted
         base.close()

@@ -60,11 +60,12 @@ class PublisherWatch:
         robot. Returns the intruder's line where there are more than one (and
         ``allow_publishers`` does not name them)."""
         t_end = time.monotonic() + NAME_WAIT_S
-        pubs = self._publishers(self.state)
-        while len(pubs) > 1 and not all(n for _, n in pubs) and time.monotonic() < t_end:
-            time.sleep(0.02)  # the graph learns names after endpoints: judge by names
-            pubs = self._publishers(self.state)
-        pubs = [(g, n) for g, n in pubs if n not in self.allowed]
+        while True:  # the graph learns endpoints after data may come, names after them:
+            every = self._publishers(self.state)  # judge by names, the robot's among them
+            pubs = [(g, n) for g, n in every if n not in self.allowed]
+            if (pubs and all(n for _, n in every)) or time.monotonic() >= t_end:
+                break
+            time.sleep(0.02)
         if len(pubs) > 1:
             names = ", ".join(n or "a node not yet named" for _, n in pubs)
             return (
