@@ -538,7 +538,10 @@ def test_a_frozen_agent_stops_the_other_robot_under_the_wall_clock(tmp_path, fre
         # where: the freeze is the longest stall listed, a second or more into the run
         tick, ticks = max(base["stalls"], key=lambda st: st[1])
         assert ticks >= 0.5 * freeze_s / 0.01 and tick >= 100
-        step = np.hypot(*np.diff(T["base"][:, :2], axis=0).T)
+        # where a jump would come from: the rows of the freeze and of the resume (elsewhere a
+        # loaded coordinator may record several of the base's ticks in one row: 0.06 m once)
+        end = i + gap["ticks"] + 20
+        step = np.hypot(*np.diff(T["base"][i:end, :2], axis=0).T)
         assert step.max() < 0.03, step.max()  # a tick moves it ≤ 1 cm (before: 0.15-0.22 m)
     else:
         assert coord.returncode == 1 and "base agent disappeared" in s["failure"]["reason"]
