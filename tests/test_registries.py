@@ -185,7 +185,9 @@ def test_what_a_base_model_cannot_do_is_refused_by_its_table():
     with pytest.raises(ConfigError, match="online scheme drives a unicycle or diff-drive"):
         setup(load_scenario("thesis-online"), "online", base_model="car")
     sc = load_scenario("thesis-offline", overrides=['sim.plant="mujoco"'])
-    with pytest.raises(ConfigError, match="mujoco models a differential drive, not a car"):
+    with pytest.raises(
+        ConfigError, match=r"mujoco models a differential drive; base\.model = car is not one"
+    ):
         setup(sc, "offline", base_model="car")
     from common.compiled.fastsim import applies
 
@@ -242,7 +244,7 @@ def test_a_base_model_is_one_file_and_one_registration_also_from_outside(tmp_pat
     assert p.returncode == 2 and "arc-unicycle" in p.stderr
     p = _cli(env, "simulate", "offline", "--base", "arc-unicycle", "--plant", "mujoco",
              "--no-plots")  # fmt: skip
-    assert p.returncode == 2 and "not a arc-unicycle" in p.stderr
+    assert p.returncode == 2 and "base.model = arc-unicycle is not one" in p.stderr
 
 
 FAULT_PLUGIN = '''

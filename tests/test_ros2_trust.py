@@ -103,7 +103,7 @@ def test_a_rogue_publisher_on_the_bases_topics_stops_it_naming_the_node(domain, 
             base.read()
         base.command(0.3, 0.2)
         assert base.v == 0.0 and base.w == 0.0  # zero from then on
-        assert base.ros2_counts()["intruders"] == 1
+        assert base.counts["intruders"] == 1
     finally:
         base.close()
         if rogue is not None:

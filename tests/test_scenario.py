@@ -4,7 +4,8 @@ import math
 
 import pytest
 
-from common.config.scenario import SCHEMA, list_scenarios, load_scenario, parse_override
+from common.config.scenario import list_scenarios, load_scenario, parse_override
+from common.config.schema import SCHEMA
 from common.core.errors import ConfigError
 
 

@@ -17,5 +17,3 @@ from common.base import car, diff_drive, unicycle  # noqa: F401
 from common.base.model import TABLE, BaseController, BaseModel, base_model, names, register
 
 __all__ = ["TABLE", "BaseController", "BaseModel", "base_model", "names", "register"]
-
-TABLE.load_plugins()

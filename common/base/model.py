@@ -73,7 +73,10 @@ class BaseModel:
         if plant == "mujoco" and not self.physics:
             from common.core.errors import ConfigError
 
-            raise ConfigError(f"sim.plant = mujoco models a differential drive, not a {self.name}")
+            raise ConfigError(
+                f"sim.plant = mujoco models a differential drive; base.model = {self.name} "
+                "is not one"
+            )
 
     def offline_controller(self, sc, gains, goal) -> BaseController:
         """The offline scheme's controller of this model.

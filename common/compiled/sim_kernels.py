@@ -12,14 +12,14 @@ import numpy as np
 
 from common.compiled.plan_kernels import mu_grad, task_rows, toy_chain
 from common.compiled.step_kernels import (
-    _clip,
-    _kinematics,
-    _task_space,
-    _wrap,
+    clip_abs,
     full_qdot,
+    kinematics_tick,
     online_run,
     plants_tick,
     record_row,
+    task_space_tick,
+    wrap_angle,
 )
 
 _njit = numba.njit(cache=True, fastmath=False, nogil=True)
@@ -40,14 +40,14 @@ def offline_arm_tick(q, chain, law, zd, zdd, g, qa_f, p_f, bg):
     Returns ``(ok, q̇ (active joints), H)``."""
     idx = chain[3]
     n = idx.size
-    J, p, R, grad = _kinematics(q, chain)
+    J, p, R, grad = kinematics_tick(q, chain)
     ax, ay, az = R[0, 2], R[1, 2], R[2, 2]
     r = math.hypot(ax, ay)
     z, phi = p[2], math.atan2(r, -az)
     mu = mu_grad(J, grad)
     if law == 1:
         _, A1 = task_rows(J, ax, ay, r)
-        ok, qd = _task_space(J, A1, p, z, phi, p_f[0], p_f[1], zd, zdd, g)
+        ok, qd = task_space_tick(J, A1, p, z, phi, p_f[0], p_f[1], zd, zdd, g)
         return ok and mu >= 0.0, qd, mu
     n2 = 0.0
     for k in range(n):
@@ -71,16 +71,16 @@ def pose_regulation_tick(pose, goal, atan_prev, arrived, bg):
     x, y, th = pose[0], pose[1], pose[2]
     if not arrived and bg[4] > 0.0:
         near = math.hypot(x - goal[0], y - goal[1]) < bg[4]
-        arrived = near and abs(_wrap(th - goal[2])) < bg[5]
+        arrived = near and abs(wrap_angle(th - goal[2])) < bg[5]
     if arrived:
         return 0.0, 0.0, atan_prev, True
     ex, ey = x - goal[0], y - goal[1]
     rho = math.hypot(ex, ey)
-    a = atan_prev + _wrap(math.atan2(ey, ex) - atan_prev)
+    a = atan_prev + wrap_angle(math.atan2(ey, ex) - atan_prev)
     gm = a - th + math.pi
     delta = gm + th - goal[2]
     v = bg[0] * rho * math.cos(gm)
-    w = _clip(bg[1] * gm + bg[0] * _sincos_over(gm) * (gm + bg[2] * delta), bg[3])
+    w = clip_abs(bg[1] * gm + bg[0] * _sincos_over(gm) * (gm + bg[2] * delta), bg[3])
     return v, w, a, False
 
 

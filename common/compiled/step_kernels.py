@@ -61,7 +61,7 @@ _njit = numba.njit(cache=True, fastmath=False, nogil=True)
 
 
 @_njit
-def _wrap(a):
+def wrap_angle(a):
     """``common.arm.task.wrap_angle`` of a float: (−π, π]."""
     two_pi = 2.0 * math.pi
     w = np.fmod(a, two_pi)  # exact; then the nearest multiple, as math.remainder
@@ -73,7 +73,7 @@ def _wrap(a):
 
 
 @_njit
-def _clip(x, lim):
+def clip_abs(x, lim):
     return min(max(x, -lim), lim)
 
 
@@ -108,7 +108,7 @@ def _solve4(M, u):
 
 
 @_njit
-def _task_space(J, A1, p, z, phi, hold_x, hold_y, zd, zdd, g):
+def task_space_tick(J, A1, p, z, phi, hold_x, hold_y, zd, zdd, g):
     """Law 1 on ``[x, y, z, φ]`` towards the agreed point (the improved variant's
     phase 2); ``A1``: the φ row of ``J_zφ``."""
     n = J.shape[1]
@@ -161,7 +161,7 @@ def _online_base(x, y, th, ee, theta_d_prev, switched, improved, g):
     """:meth:`~common.control.controllers.OnlineController.base_step` without the switch test:
     ``ee = (px, py, θ, vx, vy, θ̇d, commanded)``; returns ``(v, ω, θd)``."""
     px, py, theta, vx, vy, theta_dot, commanded = ee
-    td = theta_d_prev + _wrap(theta - theta_d_prev)
+    td = theta_d_prev + wrap_angle(theta - theta_d_prev)
     if commanded:
         theta_d = td
     else:
@@ -175,10 +175,10 @@ def _online_base(x, y, th, ee, theta_d_prev, switched, improved, g):
         if not improved:
             v, w = 0.0, tdd + g[KTH] * (theta_d - th)
         elif commanded:
-            v, w = 0.0, tdd + g[KTH] * (_wrap(theta_d - th) - 0.0)
+            v, w = 0.0, tdd + g[KTH] * (wrap_angle(theta_d - th) - 0.0)
         else:
             v, w = 0.0, 0.0
-    return _clip(v, g[VMAX]), _clip(w, g[OMAX]), theta_d
+    return clip_abs(v, g[VMAX]), clip_abs(w, g[OMAX]), theta_d
 
 
 @_njit
@@ -202,7 +202,7 @@ OK, CLAMPED, REFUSED = 0, 1, 2
 
 
 @_njit
-def _kinematics(q, chain):
+def kinematics_tick(q, chain):
     """``(J, p, R, a buffer for H's gradient)`` at full ``q``."""
     placements, axes, ee, idx = chain
     n = idx.size
@@ -217,7 +217,7 @@ def _kinematics(q, chain):
 def arm_state(q, chain):
     """The recorder's row at full ``q``: ``(p (3), aₑ (3), φ, H)`` — H the manipulability,
     −1 where ``J Jᵀ`` is not positive."""
-    J, p, R, grad = _kinematics(q, chain)
+    J, p, R, grad = kinematics_tick(q, chain)
     ae = np.array((R[0, 2], R[1, 2], R[2, 2]))
     phi = math.atan2(math.hypot(ae[0], ae[1]), -ae[2])
     return p, ae, phi, mu_grad(J, grad)
@@ -229,14 +229,14 @@ def online_arm_tick(q, chain, zd, zdd, g, hold):
     (on, x, y)`` the agreed point once switched (improved variant). Returns ``(ok, q̇
     (active joints), H, px, py, θ, vx, vy, θ̇d, ‖q̇‖, r)``; ok False: singular (the task
     Jacobian, or ``J Jᵀ`` not positive) — the caller decides."""
-    J, p, R, grad = _kinematics(q, chain)
+    J, p, R, grad = kinematics_tick(q, chain)
     ax, ay, az = R[0, 2], R[1, 2], R[2, 2]
     r = math.hypot(ax, ay)
     z, phi = p[2], math.atan2(r, -az)
     A0, A1 = task_rows(J, ax, ay, r)
     H = mu_grad(J, grad)
     if hold[0] != 0.0:
-        ok, qd = _task_space(J, A1, p, z, phi, hold[1], hold[2], zd, zdd, g)
+        ok, qd = task_space_tick(J, A1, p, z, phi, hold[1], hold[2], zd, zdd, g)
     else:
         ok, qd = _redundancy(A0, A1, grad, z, phi, zd, zdd, g)
     ok = ok and H >= 0.0

@@ -19,11 +19,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from common.config.schema import INT_LIMIT, LIMIT, MAX_STEPS, SCHEMA, Field
+from common.config.schema import INT_LIMIT, LIMIT, MAX_STEPS, Field, schema
 from common.core.errors import ConfigError, clip
 
 __all__ = [
-    "SCHEMA",
     "Field",
     "Scenario",
     "list_scenarios",
@@ -309,24 +308,24 @@ def load_scenario(
     """
     if name is not None and path is not None:
         raise ConfigError("give either a scenario name or a config file, not both")
-    data = _defaults(SCHEMA)
+    data = _defaults(schema())
     source = "defaults"
     if name is not None:
         p = scenario_dir() / f"{name}.toml"
         if not p.is_file():
             raise ConfigError(f"unknown scenario {name!r} (shipped: {', '.join(list_scenarios())})")
-        _merge(data, _read_toml(p), SCHEMA, "")
+        _merge(data, _read_toml(p), schema(), "")
         source = name
     elif path is not None:
         p = Path(path)
-        _merge(data, _read_toml(p), SCHEMA, "")
+        _merge(data, _read_toml(p), schema(), "")
         source = str(p)
     for text in overrides:
         keys, value = parse_override(text)
         nested: dict = value
         for k in reversed(keys):
             nested = {k: nested}
-        _merge(data, nested, SCHEMA, "")
+        _merge(data, nested, schema(), "")
     _validate_cross(data)
     return Scenario(data, source)
 
@@ -345,8 +344,8 @@ def scenario_from_dict(data: dict, source: str) -> Scenario:
     """
     if not isinstance(data, dict):
         raise ConfigError("a saved scenario must be a table")
-    merged = _defaults(SCHEMA)
-    _merge(merged, data, SCHEMA, "")
+    merged = _defaults(schema())
+    _merge(merged, data, schema(), "")
     _validate_cross(merged)
     return Scenario(merged, source)
 

@@ -3,7 +3,9 @@
 
 from __future__ import annotations
 
+import copy
 import math
+from dataclasses import replace
 
 from common.base import names as base_models
 from common.config.fields import (
@@ -34,12 +36,55 @@ from common.core.registry import (
 from common.net.faults import fault_parameters
 from common.perception.sensing import names as sensing_modes
 
-__all__ = ["INT_LIMIT", "LIMIT", "MAX_STEPS", "SCHEMA", "SEED_LIMIT", "Field", "schema_keys"]
+__all__ = [
+    "INT_LIMIT",
+    "LIMIT",
+    "MAX_STEPS",
+    "SEED_LIMIT",
+    "Field",
+    "schema",
+    "schema_keys",
+]
 
 
 _FAULT_BOUNDS = {"seconds": NONNEG, "probability": PROB, "burst": {"minimum": 1.0}}
 
-SCHEMA: dict = {
+_BUILT: list = []
+
+
+def schema() -> dict:
+    """Every scenario key (``{section: {key: Field}}``), made the first time it is asked
+    for: the choices and sections of the behaviours come from their tables then (their
+    plug-ins included), not when this module is imported."""
+    if not _BUILT:
+        _BUILT.append(_build())
+    return _BUILT[0]
+
+
+def __getattr__(name: str):
+    if name == "SCHEMA":
+        return schema()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _build() -> dict:
+    """The schema: :data:`_KEYS` with the choices and keys the tables declare."""
+    keys = copy.deepcopy(_KEYS)
+    for (section, key), choices in (
+        (("arm_control", "law"), arm_law_names()),
+        (("base", "model"), base_models()),
+        (("network", "sensing"), sensing_modes()),
+    ):
+        keys[section][key] = replace(keys[section][key], choices=choices)
+    faults = {
+        name: F("float", default, doc, **_FAULT_BOUNDS[kind])
+        for name, default, doc, kind, _ in fault_parameters()
+    }
+    keys["faults"] = {**faults, **keys["faults"]}
+    return keys
+
+
+_KEYS: dict = {
     "name": F("str", "custom", "scenario name"),
     "description": F("str", "", "one line on what the scenario reproduces"),
     "arm": {
@@ -122,12 +167,19 @@ SCHEMA: dict = {
             "k_a_small_phi": F("float", 7.0, "k_a used when φd < small_phi", **POS),
             "small_phi": F("float", 0.1, "φd below which k_a_small_phi applies (rad)", **NONNEG),
             "settle_window": F(
-                "float", 0.05, "fraction of final iterations that must meet the tolerance", **POS
+                "float",
+                0.05,
+                "fraction of final iterations that must meet the tolerance",
+                **POS,
             ),
         },
         "global": {
             "starts": F(
-                "int", 16, "random starts besides the local result and q0", minimum=0, maximum=1000
+                "int",
+                16,
+                "random starts besides the local result and q0",
+                minimum=0,
+                maximum=1000,
             ),
             "seed": F("int", 0, "seed of the random starts", minimum=0, maximum=SEED_LIMIT),
             "joint_limits": F("bool", True, "search within the joint limits"),
@@ -149,7 +201,7 @@ SCHEMA: dict = {
             "str",
             "z-nullspace",
             "arm control law",
-            choices=arm_law_names(),
+            choices=(),  # the arm laws' table, when the schema is made
         ),
         "joint_limits": F(
             "str",
@@ -159,7 +211,10 @@ SCHEMA: dict = {
             choices=JOINT_LIMITS,
         ),
         "task_K": F(
-            "floats", [2.0, 2.0, 15.0, 2.0], "law 1 gains on [x, y, z, φ] errors (1/s)", length=4
+            "floats",
+            [2.0, 2.0, 15.0, 2.0],
+            "law 1 gains on [x, y, z, φ] errors (1/s)",
+            length=4,
         ),
         "task_damping": F("float", 5e-4, "law 1 damping k² of J1 (4.31)", **NONNEG),
         "k_z": F("float", 7.0, "law 2 gain on the z error (1/s)", **NONNEG),
@@ -169,7 +224,7 @@ SCHEMA: dict = {
         "K_q": F("float", 20.0, "law 4 joint tracking gain (1/s)", **NONNEG),
     },
     "base": {
-        "model": F("str", "unicycle", "vehicle model", choices=base_models()),
+        "model": F("str", "unicycle", "vehicle model", choices=()),  # the models' table
         "start": F(
             "floats",
             [2.3, -2.3, 0.6],
@@ -181,10 +236,18 @@ SCHEMA: dict = {
         # (1e-320 ran, wheel speeds overflowing), not a mobile robot
         "wheel_radius": F("float", 0.05, "diff-drive wheel radius (m)", minimum=0.005, maximum=2.0),
         "track": F(
-            "float", 0.3, "diff-drive distance between the wheels (m)", minimum=0.01, maximum=10.0
+            "float",
+            0.3,
+            "diff-drive distance between the wheels (m)",
+            minimum=0.01,
+            maximum=10.0,
         ),
         "wheelbase": F(
-            "float", 0.3, "car-like distance between the axles l (m)", minimum=0.01, maximum=10.0
+            "float",
+            0.3,
+            "car-like distance between the axles l (m)",
+            minimum=0.01,
+            maximum=10.0,
         ),
     },
     "base_control": {
@@ -277,7 +340,7 @@ SCHEMA: dict = {
             "decentralized online: how the base learns of the end effector — network (the "
             "arm's messages) or camera (its own cameras and the marker cube; nothing from "
             "the arm)",
-            choices=sensing_modes(),
+            choices=(),  # the sensing modes' table
         ),
         "mode": F(
             "str",
@@ -311,11 +374,7 @@ SCHEMA: dict = {
         ),
     },
     "faults": {
-        # every fault parameter as FaultSpec declares it (common.net.faults)
-        **{
-            name: F("float", default, doc, **_FAULT_BOUNDS[kind])
-            for name, default, doc, kind, _ in fault_parameters()
-        },
+        # every fault parameter as FaultSpec declares it (common.net.faults), first
         "links": F(
             "strs",
             [],
@@ -344,10 +403,10 @@ SCHEMA: dict = {
 }
 
 
-def schema_keys(schema: dict | None = None, prefix: str = ""):
-    """Every key of the schema (default :data:`SCHEMA`) as ``(dotted.key, Field)``, in
-    the schema's order."""
-    for key, spec in (SCHEMA if schema is None else schema).items():
+def schema_keys(section: dict | None = None, prefix: str = ""):
+    """Every key of the schema (default: all of :func:`schema`) as ``(dotted.key, Field)``,
+    in the schema's order."""
+    for key, spec in (schema() if section is None else section).items():
         if isinstance(spec, dict):
             yield from schema_keys(spec, f"{prefix}{key}.")
         else:

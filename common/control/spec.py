@@ -65,7 +65,9 @@ class RunSpec:
             raise ConfigError(f"planner must be one of {', '.join(PLANNERS)}; got {planner!r}")
         if scheme == "online" and not model.online:
             online = " or ".join(n for n, m in BASES.items() if m.online)
-            raise ConfigError(f"the online scheme drives a {online} base, not a {base_model}")
+            raise ConfigError(
+                f"the online scheme drives a {online} base; base.model = {base_model} is not one"
+            )
         model.check_plant(sc.sim.plant)
         if sc.sim.plant == "ros2" and sc.network.mode != "centralized":
             raise ConfigError(

@@ -1,12 +1,13 @@
-"""The names of every choice the project offers, in one place: the scenario schema, the
-command line, the agents' parsers and the math modules all take them from here (this
-module imports nothing, so a parser does not pay for the math).
+"""The names of every plain choice the project offers, and :class:`Table`, the behaviours
+of one kind by name (this module imports nothing, so a parser does not pay for the math).
 
 Choices that are behaviours — an arm law, a base model, a fault model, a sensing mode —
-are objects registered in a :class:`Table` of their kind instead, and every reader takes
-their names from it: ``common.control.laws``, ``common.base.kinds``,
-``common.net.fault_models`` and ``common.perception.sensing`` (their modules import no
-math at module level, so a parser that reads the names does not pay for it).
+are objects registered in a :class:`Table` of their kind, and every reader takes their
+names from it: ``common.control.laws.TABLE``, ``common.base.TABLE``,
+``common.net.faults.TABLE`` and ``common.perception.sensing.TABLE`` (their modules import
+no math at module level, so a parser that reads the names does not pay for it). A table
+loads what installed packages add to its entry-point group when it is first asked,
+never at import.
 """
 
 from __future__ import annotations
@@ -66,7 +67,16 @@ class Table:
 
     def __init__(self, kind: str, key: str, base: type, group: str | None = None):
         self.kind, self.key, self.base, self.group = kind, key, base, group
-        self.entries: dict = {}
+        self._entries: dict = {}
+        self._plugins_loaded = group is None
+
+    @property
+    def entries(self) -> dict:
+        """``{name: entry}``: the project's entries and, from the first time the table is
+        asked, what installed packages offer (:meth:`load_plugins`) — never at import."""
+        if not self._plugins_loaded:
+            self.load_plugins()
+        return self._entries
 
     def register(self, entry):
         """Add ``entry`` (an instance of ``base``, or a subclass: instantiated) under its
@@ -79,10 +89,10 @@ class Table:
         obj = entry() if isinstance(entry, type) else entry
         if not isinstance(obj, self.base) or not getattr(obj, "name", ""):
             raise TypeError(f"{entry!r} is not a {self.base.__name__} with a name")
-        old = self.entries.get(obj.name)
+        old = self._entries.get(obj.name)
         if old is not None and type(old) is not type(obj):
             raise ValueError(f"a {self.kind} named {obj.name!r} is registered already")
-        self.entries[obj.name] = obj
+        self._entries[obj.name] = obj
         return entry
 
     def names(self) -> tuple[str, ...]:
@@ -120,7 +130,9 @@ class Table:
     def load_plugins(self) -> None:
         """Register what installed packages offer in the entry-point group; one that fails
         to load is reported on stderr and left out (a third party's bug must not stop the
-        project's own entries)."""
+        project's own entries). The table calls it when it is first asked; calling it
+        again looks again (a package installed since)."""
+        self._plugins_loaded = True  # before loading: an entry's import may ask the table
         if self.group is None:
             return
         import sys

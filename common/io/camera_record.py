@@ -42,7 +42,7 @@ def log_shots(log, context, shots: list, sc, t0: float, parent: str) -> None:
     import pinocchio as pin
     from foxglove import channels as ch
 
-    from common.perception.camera import CAMERAS, _look, intrinsics
+    from common.perception.camera import CAMERAS, camera_rotation, intrinsics
     from common.perception.camera_model import CameraModel
 
     m, ctx = log.m, {"context": context}
@@ -50,7 +50,7 @@ def log_shots(log, context, shots: list, sc, t0: float, parent: str) -> None:
     dist = [float(v) for v in CameraModel(sc, K).distortion()]
     tfs = []
     for name, (pos, direction, _) in CAMERAS.items():
-        quat = pin.Quaternion(_look(direction) @ _OPTICAL)
+        quat = pin.Quaternion(camera_rotation(direction) @ _OPTICAL)
         quat.normalize()
         x, y, z, w = (float(v) for v in quat.coeffs())
         tfs.append(m.FrameTransform(

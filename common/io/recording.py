@@ -120,7 +120,7 @@ def robot_description(urdf_path: Path) -> tuple[str, list[tuple[str, str, str]]]
     return text, joints
 
 
-def _quat_xyzw(R: np.ndarray) -> tuple[float, float, float, float]:
+def quat_xyzw(R: np.ndarray) -> tuple[float, float, float, float]:
     """A rotation matrix's unit quaternion (x, y, z, w)."""
     import pinocchio as pin
 
@@ -180,19 +180,19 @@ class ArmFrames:
             rows = [self.transforms(q) for q in Q]
             return [
                 (a, b, np.array([r[k][2] for r in rows]).reshape(n, 3),
-                 np.array([_quat_xyzw(r[k][3]) for r in rows]).reshape(n, 4))
+                 np.array([quat_xyzw(r[k][3]) for r in rows]).reshape(n, 4))
                 for k, (a, b, _, _) in enumerate(self.transforms(self.arm.q0))
             ]  # fmt: skip
         pin.framesForwardKinematics(model, self.arm.data, self.arm.q0)
         M0 = self.arm.data.oMf[self.root_id]
         out = [(WORLD, ARM_ROOT, np.tile(M0.translation, (n, 1)),
-                np.tile(_quat_xyzw(M0.rotation), (n, 1)))]  # fmt: skip
+                np.tile(quat_xyzw(M0.rotation), (n, 1)))]  # fmt: skip
         for parent, child, pid, cid in self.edges:
             fp, fc = frames[pid], frames[cid]
             if fc.parentJoint == fp.parentJoint:  # a fixed joint: one constant transform
                 rel = fp.placement.actInv(fc.placement)
                 out.append((parent, child, np.tile(rel.translation, (n, 1)),
-                            np.tile(_quat_xyzw(rel.rotation), (n, 1))))  # fmt: skip
+                            np.tile(quat_xyzw(rel.rotation), (n, 1))))  # fmt: skip
                 continue
             j = fc.parentJoint
             A = fp.placement.actInv(model.jointPlacements[j])
@@ -202,8 +202,8 @@ class ArmFrames:
             half = Q[:, model.idx_qs[j]] / 2.0
             qr = np.zeros((n, 4))
             qr[:, :3], qr[:, 3] = axis * np.sin(half)[:, None], np.cos(half)
-            qa = np.tile(_quat_xyzw(A.rotation), (n, 1))
-            qb = np.tile(_quat_xyzw(B.rotation), (n, 1))
+            qa = np.tile(quat_xyzw(A.rotation), (n, 1))
+            qb = np.tile(quat_xyzw(B.rotation), (n, 1))
             quat = _quat_mul(_quat_mul(qa, qr), qb)
             # translation: A.t + A.R · R(axis, q) · B.t (Rodrigues for the rotation by q)
             bt = B.translation
@@ -291,7 +291,7 @@ class RunLog:
         m = self.m
         hx, hy, hz = self.chassis
         r = self.radius
-        wheel_rot = _quat_xyzw(np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], float))
+        wheel_rot = quat_xyzw(np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]], float))
         body = m.SceneEntity(
             timestamp=self._stamp(t),
             frame_id=BASE,
@@ -364,7 +364,7 @@ class RunLog:
         ns, stamp = _ns(t), self._stamp(t)
         q = np.asarray(r.q, float)
         if transforms is None:
-            transforms = [(a, b, p, _quat_xyzw(R)) for a, b, p, R in self.frames.transforms(q)]
+            transforms = [(a, b, p, quat_xyzw(R)) for a, b, p, R in self.frames.transforms(q)]
         tfs = [
             m.FrameTransform(
                 timestamp=stamp,

@@ -6,11 +6,9 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from common.core.errors import ConfigError, clip
-from common.net.faults import LINKS, FaultSpec, FaultyLink, fault_parameters, link_seed
+from common.net.faults import LINKS, FaultyLink, fault_parameters, fault_spec, link_seed
 
 __all__ = ["NetworkConfig", "make_link", "network_config"]
-
-_FIELDS = tuple(name for name, *_ in fault_parameters())  # declared once, in FaultSpec
 
 
 @dataclass(frozen=True)
@@ -55,7 +53,8 @@ def network_config(sc) -> NetworkConfig:
     """The network of a scenario: ``[network]`` and ``[faults]`` with per-link overrides
     ``LINK:key=value``."""
     f = sc.faults
-    base = FaultSpec(**{k: getattr(f, k) for k in _FIELDS})
+    keys = tuple(name for name, *_ in fault_parameters())  # declared once, in FaultSpec
+    base = fault_spec()(**{k: getattr(f, k) for k in keys})
     links = dict.fromkeys(LINKS, base)
     for item in f.links:
         shown = clip(repr(item))
@@ -68,9 +67,9 @@ def network_config(sc) -> NetworkConfig:
         if name not in LINKS:
             raise ConfigError(f"faults.links: unknown link {clip(repr(name))} in {shown} "
                               f"(links: {', '.join(LINKS)})")  # fmt: skip
-        if key not in _FIELDS:
+        if key not in keys:
             raise ConfigError(f"faults.links: unknown key {clip(repr(key))} in {shown} "
-                              f"(keys: {', '.join(_FIELDS)})")  # fmt: skip
+                              f"(keys: {', '.join(keys)})")  # fmt: skip
         try:
             x = float(value)
         except ValueError:

@@ -93,7 +93,7 @@ def _marker_png(face: int, pixels: int, quiet: int) -> str:
     return str(path)
 
 
-def _look(direction) -> np.ndarray:
+def camera_rotation(direction) -> np.ndarray:
     """A MuJoCo camera's rotation (it looks along its −z, y up) looking along
     ``direction`` with the world's z up."""
     f = np.asarray(direction, float) / np.linalg.norm(direction)
@@ -171,7 +171,7 @@ def add_to_scene(spec, sc, ee_body, base_body) -> None:
     )
     for name, (pos, direction, scale) in CAMERAS.items():
         c = base_body.add_camera(name=f"cam_{name}", pos=list(pos), fovy=cam.fovy * scale)
-        c.quat = quat_of(_look(direction)).tolist()
+        c.quat = quat_of(camera_rotation(direction)).tolist()
 
 
 def intrinsics(sc, name: str) -> np.ndarray:
@@ -239,7 +239,7 @@ class CameraRig:
         c, s = math.cos(th), math.sin(th)
         Rb = np.array(((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0)))
         pos, direction, _ = CAMERAS[name]
-        return Rb @ _look(direction), np.array((x, y, 0.0)) + Rb @ np.asarray(pos, float)
+        return Rb @ camera_rotation(direction), np.array((x, y, 0.0)) + Rb @ np.asarray(pos, float)
 
     def detect(self, image: np.ndarray, name: str, base_pose) -> Detection | None:
         """The end effector seen in ``image`` of camera ``name`` (None: no face found)."""

@@ -94,6 +94,3 @@ class CameraSensing(SensingMode):
         from common.perception.camera_view import CameraEEView
 
         return CameraEEView(sc, dt)  # no renderer here: the sensor lives elsewhere
-
-
-TABLE.load_plugins()

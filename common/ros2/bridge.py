@@ -46,10 +46,10 @@ def arm_transforms(T, frames: ArmFrames, ns: int, q, base, world: str, base_fram
     configuration ``q``; or ``arm``, this tick's (parent, child, xyz, quaternion) computed
     for a whole run by :meth:`~common.io.recording.ArmFrames.all_transforms`) and world →
     the base (planar pose ``base``), stamped ``ns``."""
-    from common.io.recording import _quat_xyzw
+    from common.io.recording import quat_xyzw
 
     if arm is None:
-        arm = [(a, b, xyz, _quat_xyzw(R)) for a, b, xyz, R in frames.transforms(q)]
+        arm = [(a, b, xyz, quat_xyzw(R)) for a, b, xyz, R in frames.transforms(q)]
     out = []
     for parent, child, xyz, xyzw in arm:
         parent = world if child == ARM_ROOT else parent

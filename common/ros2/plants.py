@@ -194,10 +194,6 @@ class _Robot:
     def advance(self, dt: float) -> None:
         """The robot moves by itself: nothing to integrate."""
 
-    def ros2_counts(self) -> dict:
-        with self.lock:
-            return dict(self.counts, stale=self.stale)
-
     def close(self, zero: bool = True) -> None:
         """Publish zero velocity and wait for its delivery, then leave ROS (idempotent)."""
         if self._closing.is_set():

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import base64
 import ipaddress
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -313,7 +312,3 @@ def acl_config(pairs, hub: str) -> dict:
         "subjects": subjects,
         "policies": policies,
     }
-
-
-def acl_json5(pairs, hub: str) -> str:
-    return json.dumps(acl_config(pairs, hub), indent=2)

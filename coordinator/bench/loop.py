@@ -146,7 +146,7 @@ def bench_run(wall_seconds: float = 3.0, wall_hz: float | None = None,
     }
 
 
-def _print_run(out: dict) -> None:
+def print_bench_run(out: dict) -> None:
     lk, w, a = out["lockstep"], out["wall"], out["auth"]
     print("three-process loop: coordinator + arm agent + base agent over Zenoh (loopback),")
     print("mutual TLS with access control, every message signed (the default spawned run)")

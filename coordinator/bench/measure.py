@@ -297,11 +297,11 @@ def run(args) -> int:
     elif args.target == "simulate":
         out, show = bench_simulate(args.repeat), _print_simulate
     elif args.target == "run":
-        from coordinator.bench.loop import _print_run, bench_run
+        from coordinator.bench.loop import bench_run, print_bench_run
 
         if not args.wall_seconds > 0:
             raise ConfigError("--wall-seconds must be > 0")
-        out, show = bench_run(args.wall_seconds, args.wall_hz, args.realtime), _print_run
+        out, show = bench_run(args.wall_seconds, args.wall_hz, args.realtime), print_bench_run
     else:
         raise ConfigError(f"unknown benchmark {args.target!r}")
     if args.json:

@@ -24,6 +24,4 @@ from common.control.laws.law import TABLE, ArmLaw, LawInput, arm_law, names, reg
 __all__ = ["TABLE", "ArmLaw", "LawInput", "arm_law", "load_plugins", "names", "register"]
 
 ENTRY_POINTS = TABLE.group
-load_plugins = TABLE.load_plugins
-
-load_plugins()
+load_plugins = TABLE.load_plugins  # the table calls it when first asked

@@ -25,7 +25,7 @@ from common.core.errors import ConfigError
 from common.core.stats import percentiles
 from common.net.faults.model import TABLE
 
-__all__ = ["LINKS", "FaultSpec", "FaultStats", "FaultyLink", "fault_parameters", "link_seed"]
+__all__ = ["LINKS", "FaultStats", "FaultyLink", "fault_parameters", "fault_spec", "link_seed"]
 
 LINKS = ("arm_state", "base_state", "arm_cmd", "base_cmd", "ee_state", "base_phase")
 """The streams faults can be put on: each robot's state to whoever consumes it, the
@@ -42,7 +42,7 @@ def fault_parameters() -> list:
         command-line flag ``(name, scale to the key's unit, help)`` or None.
     """
     return [(f.name, f.default, f.metadata["doc"], f.metadata["kind"], f.metadata["flag"])
-            for f in fields(FaultSpec)]  # fmt: skip
+            for f in fields(fault_spec())]  # fmt: skip
 
 
 def _check(self) -> None:
@@ -87,7 +87,25 @@ FAULT_SPEC_DOC = """Faults of one link: a field per parameter of every fault mod
 probabilities in [0, 1]; :func:`fault_parameters` lists them with their meaning), checked
 on construction (ConfigError). ``active``: some model acts on the link."""
 
-FaultSpec = _spec_class()
+_SPEC: list = []
+
+
+def fault_spec() -> type:
+    """The class of one link's faults, made the first time it is asked for.
+
+    Returns:
+        A frozen dataclass with a field per parameter of every fault model, installed ones
+        included (the table loads them then).
+    """
+    if not _SPEC:
+        _SPEC.append(_spec_class())
+    return _SPEC[0]
+
+
+def __getattr__(name: str):
+    if name == "FaultSpec":
+        return fault_spec()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def link_seed(seed: int, link: str, pair: str = "") -> int:

@@ -1,0 +1,147 @@
+"""The house's rules, read from the source (no import of the project is needed): the
+packages of ``common/`` stand in layers and import only downwards, no private name is
+imported across modules, and no module loads plug-ins when it is imported."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# common's packages, bottom first: each imports only packages before it (at module level
+# or inside a function alike). The math is below config; config (the schema, built from
+# the tables) is above the math; the assembly wing is the top.
+LAYERS = (
+    "core",
+    "security",
+    "net",
+    "arm",
+    "base",
+    "compiled",
+    "planning",
+    "control",
+    "sim",
+    "perception",
+    "io",
+    "ros2",
+    "config",
+    "assembly",
+)
+
+# Imports that still run back up: (importing module, imported package). The assembly
+# issue removes them one by one; the test fails when one is added and when one is gone
+# but still listed, so this list is always the truth.
+BACK_UP = {
+    ("common/arm/factory.py", "planning"),
+    ("common/control/spec.py", "perception"),
+    ("common/control/setup.py", "perception"),
+    ("common/control/setup.py", "config"),
+    ("common/perception/camera_view.py", "io"),
+    ("common/perception/camera_worker.py", "config"),
+    ("common/sim/scene.py", "perception"),
+    ("common/sim/simulate.py", "config"),
+    ("common/sim/simulate.py", "perception"),
+    ("common/sim/robots.py", "ros2"),
+    ("common/io/output.py", "config"),
+}
+# math modules that still read common.config (the assembly issue moves the reading out)
+READS_CONFIG = {"common/control/setup.py", "common/perception/camera_worker.py"}
+
+
+def _modules(*folders):
+    for folder in folders:
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            if "__pycache__" not in path.parts:
+                yield path
+
+
+def _imports(tree):
+    """``(module imported, names, line)`` of every absolute import, at any depth."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            yield node.module, [a.name for a in node.names], node.lineno
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                yield a.name, [], node.lineno
+
+
+def _package(path: Path) -> str | None:
+    parts = path.relative_to(ROOT / "common").parts
+    return parts[0] if len(parts) > 1 else None
+
+
+def test_common_packages_import_only_downwards():
+    up, unknown = set(), set()
+    for path in _modules("common"):
+        pkg = _package(path)
+        if pkg is None:
+            continue
+        if pkg not in LAYERS:
+            unknown.add(pkg)
+            continue
+        for module, _, _line in _imports(ast.parse(path.read_text())):
+            parts = module.split(".")
+            if parts[0] != "common" or len(parts) < 2 or parts[1] == pkg:
+                continue
+            if parts[1] not in LAYERS:
+                unknown.add(parts[1])
+            elif LAYERS.index(parts[1]) > LAYERS.index(pkg):
+                up.add((str(path.relative_to(ROOT)), parts[1]))
+    assert not unknown, f"packages without a layer: {sorted(unknown)} (add them to LAYERS)"
+    assert up - BACK_UP == set(), f"new imports running back up: {sorted(up - BACK_UP)}"
+    assert BACK_UP - up == set(), f"gone, still listed in BACK_UP: {sorted(BACK_UP - up)}"
+
+
+def test_math_packages_never_read_the_scenario_module():
+    """Only the assembly wing, the coordinator and the agents read common.config."""
+    math = {"arm", "base", "compiled", "control", "net", "perception", "planning"}
+    found = []
+    for path in _modules("common"):
+        if _package(path) in math:
+            for module, _, _line in _imports(ast.parse(path.read_text())):
+                if module.startswith("common.config"):
+                    found.append(str(path.relative_to(ROOT)))
+    assert set(found) == READS_CONFIG
+
+
+def test_no_private_name_is_imported_across_modules():
+    found = []
+    for path in _modules("common", "coordinator", "agents"):
+        for module, names, line in _imports(ast.parse(path.read_text())):
+            for n in names:
+                if n.startswith("_") and not n.startswith("__"):
+                    found.append(f"{path.relative_to(ROOT)}:{line} {module}.{n}")
+    assert found == []
+
+
+def test_no_module_loads_plugins_at_import():
+    found = []
+    for path in _modules("common", "coordinator", "agents"):
+        for node in ast.parse(path.read_text()).body:  # the module's own statements
+            call = node.value if isinstance(node, ast.Expr) else None
+            if isinstance(call, ast.Call):
+                f = call.func
+                name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", "")
+                if name == "load_plugins":
+                    found.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert found == []
+
+
+def test_tables_ask_for_entry_points_only_when_first_asked():
+    """Importing every table's package reads no entry point; the first question does."""
+    code = """
+import importlib.metadata as md
+asked = []
+real = md.entry_points
+md.entry_points = lambda **kw: asked.append(kw.get("group")) or real(**kw)
+import common.base, common.control.laws, common.net.faults, common.perception.sensing
+import common.config.schema
+assert asked == [], asked
+common.base.TABLE.names()
+assert asked == ["rendezvous.base_models"], asked
+"""
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
