@@ -18,21 +18,24 @@ from common.control import laws
 ARM_LAWS = laws.names()
 
 PLUGIN = '''
-"""A law of a third party: law 2 with half its null-space gain."""
+"""A law of a third party: law 2 with its own, slower null-space gain."""
 
 from common.control.laws import ArmLaw, LawInput
+from common.core.fields import F
 
 
 class SlowNullspace(ArmLaw):
     name = "z-nullspace-slow"
     order = 5
+    params = {
+        "k_z": F("float", 7.0, "gain on the z error (1/s)", minimum=0.0),
+        "k_q": F("float", 2.5, "null-space gain towards qf (1/s)", minimum=0.0, maximum=50.0),
+    }
 
     def qdot(self, x: LawInput):
-        from dataclasses import replace
-
         from common.control.arm_laws import law_z_nullspace
 
-        p = replace(x.gains, k_q=x.gains.k_q / 2)
+        p = x.params  # its own section: [arm_control.z-nullspace-slow]
         return law_z_nullspace(x.ts, x.qa, x.qa_f, x.zd, x.zdd, p.k_z, p.k_q), None
 '''
 
@@ -91,15 +94,21 @@ def test_a_law_is_one_file_and_one_registration_also_from_outside(tmp_path):
     a choice of the command line and the scenario, and runs."""
     env = _plugin(tmp_path, "slowlaw", PLUGIN, "rendezvous.arm_laws",
                   "z-nullspace-slow = slowlaw:SlowNullspace")  # fmt: skip
-    assert "z-nullspace-slow" in _cli(env, "scenarios", "--keys").stdout
+    keys = _cli(env, "scenarios", "--keys").stdout
+    assert "arm_control.z-nullspace-slow.k_q" in keys  # its own parameters are keys
     out = {}
-    for law in ("z-nullspace", "z-nullspace-slow"):
-        out[law] = _run_json(env, tmp_path, law, "simulate", "offline", "--arm-law", law)
-        assert out[law]["arm_law"] == law
-    a = np.load(tmp_path / "z-nullspace" / "trajectory.npz")["q"]
-    b = np.load(tmp_path / "z-nullspace-slow" / "trajectory.npz")["q"]
-    assert not np.array_equal(a, b)  # its own law ran, and it still meets
-    assert abs(out["z-nullspace-slow"]["arm"]["z_error"]) < 1e-3
+    for tag, law, extra in (("law2", "z-nullspace", []), ("slow", "z-nullspace-slow", []),
+                            ("slower", "z-nullspace-slow",
+                             ["--set", "arm_control.z-nullspace-slow.k_q=1.0"])):  # fmt: skip
+        out[tag] = _run_json(env, tmp_path, tag, "simulate", "offline", "--arm-law", law, *extra)
+        assert out[tag]["arm_law"] == law
+    q = {tag: np.load(tmp_path / tag / "trajectory.npz")["q"] for tag in out}
+    assert not np.array_equal(q["law2"], q["slow"])  # its own law ran, with its own gains
+    assert not np.array_equal(q["slow"], q["slower"])  # and its own key changes it
+    assert abs(out["slow"]["arm"]["z_error"]) < 1e-3  # and it still meets
+    p = _cli(env, "simulate", "offline", "--arm-law", "z-nullspace-slow", "--no-plots",
+             "--set", "arm_control.z-nullspace-slow.k_q=99")  # fmt: skip
+    assert p.returncode == 2 and "k_q: must be <= 50" in p.stderr  # its own bounds
     p = _cli(env, "simulate", "offline", "--arm-law", "no-such-law", "--no-plots")
     assert p.returncode == 2 and "z-nullspace-slow" in p.stderr  # named among the choices
 
@@ -111,14 +120,66 @@ def test_the_objectives_are_one_table_read_everywhere():
     from common.arm.objectives import OBJECTIVES
     from common.config.scenario import load_scenario
     from common.config.schema import SCHEMA
-    from common.core.registry import OBJECTIVE_KINDS
 
-    assert set(OBJECTIVE_KINDS) == set(OBJECTIVES)
-    assert SCHEMA["objective"]["kind"].choices == OBJECTIVE_KINDS
+    assert SCHEMA["objective"]["kind"].choices == OBJECTIVES.names()
     for kind, cls in OBJECTIVES.items():
         sc = load_scenario("thesis-offline", overrides=[f'objective.kind="{kind}"'])
         obj = objective_from_scenario(sc)
         assert type(obj) is cls and obj.name == kind
+        own = SCHEMA["objective"].get(kind, {})
+        assert set(own) == set(cls.params)  # its own section holds its own keys
+        for key, field in cls.params.items():
+            if field.kind == "float":  # each key reaches the objective it belongs to
+                sc = load_scenario("thesis-offline", overrides=[
+                    f'objective.kind="{kind}"', f"objective.{kind}.{key}=0.25"])  # fmt: skip
+                assert objective_from_scenario(sc).describe()[key] == 0.25
+
+
+OBJECTIVE_PLUGIN = '''
+"""An objective of a third party: manipulability, weighted."""
+
+from common.arm.objectives import Manipulability
+from common.core.fields import F
+
+
+class Weighted(Manipulability):
+    name = "weighted-manipulability"
+    order = 9
+    params = {"weight": F("float", 1.0, "the weight w of w·μ", minimum=0.0, maximum=100.0)}
+
+    def __init__(self, weight=1.0, **kw):
+        super().__init__(**kw)
+        self.weight = weight
+
+    def value(self, arm, ts):
+        return self.weight * super().value(arm, ts)
+
+    def exact(self, arm, ts):
+        mu, g = super().exact(arm, ts)
+        return self.weight * mu, self.weight * g
+
+    def describe(self):
+        return {**super().describe(), "weight": self.weight}
+'''
+
+
+def test_an_objective_with_its_own_parameters_is_one_file_from_outside(tmp_path):
+    """An objective in the entry-point group ``rendezvous.objectives``: a choice of
+    objective.kind with its own section, which the planner optimises."""
+    env = _plugin(tmp_path, "weighted", OBJECTIVE_PLUGIN, "rendezvous.objectives",
+                  "weighted-manipulability = weighted:Weighted")  # fmt: skip
+    assert "objective.weighted-manipulability.weight" in _cli(env, "scenarios", "--keys").stdout
+    h = {}
+    for w in (1.0, 3.0):
+        p = _cli(env, "plan", "--scenario", "thesis-offline", "--json", "--set",
+                 'objective.kind="weighted-manipulability"', "--set",
+                 f"objective.weighted-manipulability.weight={w}")  # fmt: skip
+        assert p.returncode == 0, p.stderr
+        out = json.loads(p.stdout)
+        assert out["objective"]["kind"] == "weighted-manipulability"
+        assert out["objective"]["weight"] == w
+        h[w] = out["H"]
+    assert h[3.0] > 2.5 * h[1.0] > 0  # its own parameter reached the planner
 
 
 def test_a_fault_parameter_is_declared_once():

@@ -33,8 +33,8 @@ def test_every_spec_key_holds_the_thesis_value():
         ("arm.mount", "thesis-incline"), ("task.z_f", 0.5), ("task.phi_d", pi / 4),
         ("base.start", [2.3, -2.3, 0.6]), ("sim.dt", 0.01), ("sim.duration", 18.0),
         ("planner.redundancy.k_H", 2.0), ("planner.lagrange.lambda0", [0.1, -0.1]),
-        ("arm_control.task_K", [2.0, 2.0, 15.0, 2.0]), ("arm_control.k_q", 5.0),
-        ("arm_control.K_q", 20.0), ("base_control.k", [0.8, 2.5, 3.0]),
+        ("arm_control.task-space.K", [2.0, 2.0, 15.0, 2.0]), ("arm_control.z-nullspace.k_q", 5.0),
+        ("arm_control.joint-tracking.K_q", 20.0), ("base_control.k", [0.8, 2.5, 3.0]),
         ("base_control.omega_max", 0.7), ("online.b", 0.005), ("online.k_y", 1.5),
     ):  # fmt: skip
         assert (
@@ -97,7 +97,7 @@ def test_config_file(tmp_path):
         (["=3"], "dotted.key=value"),
         (["task.z_f=[1"], "not a TOML value"),
         (["planner.global.joint_limits=1"], "true or false"),
-        (["objective.obstacles=[[1, 2]]"], "[x, y, z]"),
+        (["objective.obstacle-barrier.obstacles=[[1, 2]]"], "[x, y, z]"),
     ],
 )
 def test_invalid_input_is_one_clear_error(overrides, message):
@@ -121,3 +121,39 @@ def test_bad_files(tmp_path):
 def test_parse_override_splits_keys():
     assert parse_override("a.b.c = 1") == (["a", "b", "c"], 1)
     assert parse_override("arm.mount=flat") == (["arm", "mount"], "flat")
+
+
+def test_keys_moved_into_their_behaviours_section_still_read(tmp_path, capsys):
+    """A scenario file of before (law-labelled gains in [arm_control], one flat
+    [objective]) still runs: each old key lands in its behaviour's own section, with one
+    line on stderr per key; a saved run's scenario.json reads back silently."""
+    from common.config import scenario as scenario_module
+    from common.config.scenario import MOVED, scenario_from_dict
+
+    scenario_module._TOLD.clear()
+    old = tmp_path / "old.toml"
+    old.write_text(
+        "[arm_control]\nlaw = 'task-space'\ntask_K = [1.0, 1.0, 9.0, 1.0]\nk_q = 4.0\n"
+        "K_q = 12.0\n[objective]\nbarrier_k = 0.002\nobstacles = [[1.0, 0.0, 0.5]]\n"
+    )
+    sc = load_scenario(path=old, overrides=["arm_control.k_q=4.5"])
+    assert sc.get("arm_control.task-space.K") == [1.0, 1.0, 9.0, 1.0]
+    assert sc.get("arm_control.z-nullspace.k_q") == 4.5
+    assert sc.get("arm_control.joint-tracking.K_q") == 12.0
+    assert sc.get("objective.joint-limit-barrier.k") == sc.get("objective.obstacle-barrier.k")
+    assert sc.get("objective.obstacle-barrier.k") == 0.002
+    assert sc.get("objective.obstacle-barrier.obstacles") == [[1.0, 0.0, 0.5]]
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 5 and all("is deprecated: write" in line for line in err)  # once each
+    assert any("arm_control.k_q is deprecated: write arm_control.z-nullspace.k_q" in e
+               for e in err)  # fmt: skip
+    saved = {"arm_control": {"k_z": 6.0}, "objective": {"k_J": 0.01}}
+    again = scenario_from_dict(saved, "run")
+    assert again.get("arm_control.z-nullspace.k_z") == 6.0
+    assert again.get("objective.joint-limit-penalty.k_J") == 0.01
+    assert capsys.readouterr().err == ""
+    for new in MOVED.values():  # every new key is a key of the schema
+        for dotted in new:
+            sc.get(dotted)
+    with pytest.raises(ConfigError, match="k_q: must be >= 0"):
+        load_scenario(overrides=["arm_control.k_q=-1"])  # validated where it lands

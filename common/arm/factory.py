@@ -75,21 +75,21 @@ def joint_bounds(sc, arm: ArmModel) -> tuple | None:
     return (arm.lower_full, arm.upper_full) if sc.arm_control.joint_limits != "none" else None
 
 
-def objective_from_scenario(sc) -> Objective:
-    """The scenario's objective: its class from the table ``OBJECTIVES``, which reads its
-    own parameters from ``[objective]`` (``scenario_params``).
+def objective_from_scenario(sc, kind: str | None = None) -> Objective:
+    """The scenario's objective: its class from the table ``OBJECTIVES``, built from its
+    own section ``[objective.KIND]``.
 
     Args:
-        sc: the scenario.
+        sc: the scenario; kind: the objective (None: ``objective.kind``).
 
     Returns:
         The :class:`~common.arm.objectives.Objective` with its gradient mode.
     """
     o = sc.objective
-    if o.kind not in OBJECTIVES:
-        raise ConfigError(f"objective.kind must be one of {sorted(OBJECTIVES)}, got {o.kind!r}")
-    kw = OBJECTIVES[o.kind].scenario_params(o)
-    return make_objective(o.kind, gradient=o.gradient, fd_step=o.fd_step, **kw)
+    kind = kind or o.kind
+    cls = OBJECTIVES.get(kind)  # a ConfigError naming the choices when unknown
+    kw = dict(sc.params(OBJECTIVES.section_of(kind))) if cls.params else {}
+    return make_objective(kind, gradient=o.gradient, fd_step=o.fd_step, **kw)
 
 
 def _local(method: str, sc, arm, objective, stop: Termination, kernel=None) -> PlanResult:

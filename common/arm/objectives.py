@@ -20,6 +20,7 @@ Variants:
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 from scipy.linalg.lapack import dpotrf as _dpotrf
@@ -28,7 +29,8 @@ from scipy.linalg.lapack import dpotrs as _dpotrs
 from common.arm.model import ArmModel
 from common.arm.task import TaskState, task_state
 from common.core.errors import ConfigError
-from common.core.registry import GRADIENTS
+from common.core.fields import NONNEG, POS, F
+from common.core.registry import GRADIENTS, Table
 
 __all__ = [
     "OBJECTIVES",
@@ -155,12 +157,10 @@ class Objective:
     """
 
     name = "objective"
-
-    @staticmethod
-    def scenario_params(o) -> dict:
-        """This objective's own keyword arguments from the scenario's ``[objective]``
-        table ``o`` (none for the plain ones)."""
-        return {}
+    order = 100
+    # its own parameters, {key: Field}: the scenario's [objective.NAME], passed to the
+    # constructor by key (the table of objectives, OBJECTIVES)
+    params: ClassVar[dict] = {}
 
     def __init__(self, gradient: str = "exact", fd_step: float = 0.002):
         if gradient not in GRADIENTS:
@@ -193,7 +193,8 @@ class Objective:
             return self.exact(arm, ts)
         return self.finite_difference(arm, ts)
 
-    def params(self) -> dict:
+    def describe(self) -> dict:
+        """What this objective is, for a run's summary: kind, gradient, its parameters."""
         return {"kind": self.name, "gradient": self.gradient}
 
 
@@ -201,6 +202,7 @@ class Manipulability(Objective):
     """``μ(q)`` of the full geometric Jacobian (4.5)."""
 
     name = "manipulability"
+    order = 1
 
     def value(self, arm, ts):
         return manipulability(ts.J)
@@ -271,10 +273,11 @@ class JointLimitBarrier(_Penalized):
     """
 
     name = "joint-limit-barrier"
-
-    @staticmethod
-    def scenario_params(o) -> dict:
-        return {"k": o.barrier_k, "eps": o.barrier_eps}
+    order = 2
+    params: ClassVar[dict] = {
+        "k": F("float", 1e-3, "barrier gain k of b(s) = k/s (units of μ · rad)", **NONNEG),
+        "eps": F("float", 0.1, "range ε of the barrier: distance to a limit (rad)", **POS),
+    }
 
     def __init__(self, k: float = 1e-3, eps: float = 0.1, **kw):
         super().__init__(**kw)
@@ -288,8 +291,8 @@ class JointLimitBarrier(_Penalized):
         ds_dq = np.where(up <= lo, -1.0, 1.0)
         return float(b.sum()), db * ds_dq
 
-    def params(self):
-        return {**super().params(), "k": self.barrier.k, "eps": self.barrier.eps}
+    def describe(self):
+        return {**super().describe(), "k": self.barrier.k, "eps": self.barrier.eps}
 
 
 class JointLimitPenalty(_Penalized):
@@ -300,15 +303,17 @@ class JointLimitPenalty(_Penalized):
     """
 
     name = "joint-limit-penalty"
-
-    @staticmethod
-    def scenario_params(o) -> dict:
-        return {"k_J": o.k_J}
+    order = 3
+    params: ClassVar[dict] = {
+        "k_J": F(
+            "float", 1e-3, "weight of the joint-range penalty HJ (units of μ · rad)", **NONNEG
+        ),
+    }
 
     def __init__(self, k_J: float = 1e-3, **kw):
         super().__init__(**kw)
         if not k_J >= 0:
-            raise ConfigError(f"objective.k_J must be >= 0, got {k_J}")
+            raise ConfigError(f"objective.joint-limit-penalty.k_J must be >= 0, got {k_J}")
         self.k_J = float(k_J)
 
     def _penalty(self, arm, ts):
@@ -319,8 +324,8 @@ class JointLimitPenalty(_Penalized):
         dHJ = -rng * (arm.upper + arm.lower - 2.0 * qa) / f**2
         return self.k_J * float(HJ), self.k_J * dHJ
 
-    def params(self):
-        return {**super().params(), "k_J": self.k_J}
+    def describe(self):
+        return {**super().describe(), "k_J": self.k_J}
 
 
 class ObstacleBarrier(_Penalized):
@@ -333,10 +338,12 @@ class ObstacleBarrier(_Penalized):
     """
 
     name = "obstacle-barrier"
-
-    @staticmethod
-    def scenario_params(o) -> dict:
-        return {"obstacles": o.obstacles, "k": o.barrier_k, "eps": o.obstacle_eps}
+    order = 4
+    params: ClassVar[dict] = {
+        "obstacles": F("vec3s", [], "obstacle centres [[x, y, z], ...] (m, world)", maximum=1000.0),
+        "k": F("float", 1e-3, "barrier gain k of b(s) = k/s (units of μ · m)", **NONNEG),
+        "eps": F("float", 0.15, "range ε of the barrier: distance to an obstacle (m)", **POS),
+    }
 
     def __init__(self, obstacles=(), k: float = 1e-3, eps: float = 0.15, **kw):
         super().__init__(**kw)
@@ -361,9 +368,9 @@ class ObstacleBarrier(_Penalized):
         ddist = np.einsum("poc,pcn->pon", unit, jac)
         return float(b.sum()), np.einsum("po,pon->n", db, ddist)
 
-    def params(self):
+    def describe(self):
         return {
-            **super().params(),
+            **super().describe(),
             "obstacles": self.obstacles.tolist(),
             "k": self.barrier.k,
             "eps": self.barrier.eps,
@@ -374,6 +381,7 @@ class TaskManipulability(Objective):
     """``sqrt(det(J_zφ J_zφᵀ))``: manipulability of the task Jacobian (4.21)."""
 
     name = "task-manipulability"
+    order = 5
 
     def value(self, arm, ts):
         return manipulability(ts.J_zphi)
@@ -395,16 +403,14 @@ class TaskManipulability(Objective):
         return manipulability_gradient(ts.J_zphi, dJzphi)
 
 
-OBJECTIVES = {
-    cls.name: cls
-    for cls in (
-        Manipulability,
-        JointLimitBarrier,
-        JointLimitPenalty,
-        ObstacleBarrier,
-        TaskManipulability,
-    )
-}
+OBJECTIVES = Table("objective", "objective.kind", Objective, group="rendezvous.objectives",
+                   section="objective", classes=True)  # fmt: skip
+"""The objectives, by name: classes (:class:`~common.core.registry.Table`); one is
+built from its own parameters (:func:`make_objective`)."""
+for _cls in (Manipulability, JointLimitBarrier, JointLimitPenalty, ObstacleBarrier,
+             TaskManipulability):  # fmt: skip
+    OBJECTIVES.register(_cls)
+del _cls
 
 
 def make_objective(kind: str, gradient: str = "exact", fd_step: float = 0.002, **params):
@@ -419,6 +425,5 @@ def make_objective(kind: str, gradient: str = "exact", fd_step: float = 0.002, *
     Returns:
         The :class:`Objective`.
     """
-    if kind not in OBJECTIVES:
-        raise ConfigError(f"objective.kind must be one of {sorted(OBJECTIVES)}, got {kind!r}")
-    return OBJECTIVES[kind](gradient=gradient, fd_step=fd_step, **params)
+    cls = OBJECTIVES.get(kind)  # a ConfigError naming the choices when unknown
+    return cls(gradient=gradient, fd_step=fd_step, **params)

@@ -221,8 +221,9 @@ class OfflineKernel(StateKernel):
         super().__init__(ctl.arm)
         p = ctl.gains
         self.g = _pack(p, sc, ctl.dt, (0.0,) * 9, (0.0, p.omega_max))
-        self.bg = np.array((*p.k, p.omega_max, p.arrive_xy, p.arrive_heading, p.k_z, p.k_q),
-                           dtype=float)  # fmt: skip
+        law2 = p.laws["z-nullspace"]
+        self.bg = np.array((*p.k, p.omega_max, p.arrive_xy, p.arrive_heading, law2.k_z,
+                            law2.k_q), dtype=float)  # fmt: skip
         self.qa_f = np.asarray(ctl.qa_f, float)
         self.p_f = np.asarray(ctl.plan.p_f, float)
         self.arm_mode = ctl.law_obj.kernel_mode
@@ -287,7 +288,8 @@ def _offline_target(st) -> tuple:
     """``(qa_f, p_f, goal, [k1, k2, k3, ω max, arrive_xy, arrive_heading, k_z, k_q])``."""
     ctl = st.controller
     p = ctl.gains
-    base = (*p.k, p.omega_max, p.arrive_xy, p.arrive_heading, p.k_z, p.k_q)
+    law2 = p.laws["z-nullspace"]
+    base = (*p.k, p.omega_max, p.arrive_xy, p.arrive_heading, law2.k_z, law2.k_q)
     return (
         np.asarray(ctl.qa_f, float),
         np.asarray(ctl.plan.p_f, float),

@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import math
 import re
+import sys
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -21,6 +22,7 @@ from typing import Any
 
 from common.config.schema import INT_LIMIT, LIMIT, MAX_STEPS, Field, schema
 from common.core.errors import ConfigError, clip
+from common.core.fields import Params
 
 __all__ = [
     "Field",
@@ -154,11 +156,49 @@ RETIRED = {
 }
 
 
-def _merge(dst: dict, src: dict, schema: dict, prefix: str) -> None:
+# keys that moved into their behaviour's own section, and where they are now: an old
+# scenario file still runs, with one line on stderr per key (a saved run, silently)
+MOVED = {
+    "arm_control.task_K": ("arm_control.task-space.K",),
+    "arm_control.task_damping": ("arm_control.task-space.damping",),
+    "arm_control.k_z": ("arm_control.z-nullspace.k_z",),
+    "arm_control.k_q": ("arm_control.z-nullspace.k_q",),
+    "arm_control.K": ("arm_control.redundancy.K",),
+    "arm_control.k_H": ("arm_control.redundancy.k_H",),
+    "arm_control.K_q": ("arm_control.joint-tracking.K_q",),
+    "objective.barrier_k": ("objective.joint-limit-barrier.k", "objective.obstacle-barrier.k"),
+    "objective.barrier_eps": ("objective.joint-limit-barrier.eps",),
+    "objective.k_J": ("objective.joint-limit-penalty.k_J",),
+    "objective.obstacles": ("objective.obstacle-barrier.obstacles",),
+    "objective.obstacle_eps": ("objective.obstacle-barrier.eps",),
+}
+_TOLD: set = set()
+
+
+def _moved(where: str, value, dst_root: dict, notice: bool) -> None:
+    """Set the new keys of the moved key ``where`` (validated there), telling once."""
+    new = MOVED[where]
+    if notice and where not in _TOLD:
+        _TOLD.add(where)
+        print(f"rendezvous: {where} is deprecated: write {' and '.join(new)} "
+              "(the key moved into its behaviour's own section)", file=sys.stderr)  # fmt: skip
+    for dotted in new:
+        nested = value
+        for part in reversed(dotted.split(".")):
+            nested = {part: nested}
+        _merge(dst_root, nested, schema(), "", notice)
+
+
+def _merge(dst: dict, src: dict, schema: dict, prefix: str, notice: bool = True,
+           root: dict | None = None) -> None:  # fmt: skip
+    root = dst if root is None else root
     for key, value in src.items():
         where = f"{prefix}{key}"
         if where in RETIRED:
             raise ConfigError(f"{where} is no longer a key: use {RETIRED[where]}")
+        if where in MOVED:
+            _moved(where, value, root, notice)
+            continue
         if key not in schema:
             known = ", ".join(sorted(schema))
             raise ConfigError(f"unknown key {where!r} (known here: {known})")
@@ -166,7 +206,7 @@ def _merge(dst: dict, src: dict, schema: dict, prefix: str) -> None:
         if isinstance(spec, dict):
             if not isinstance(value, dict):
                 raise ConfigError(f"{where}: expected a table, got {value!r}")
-            _merge(dst[key], value, spec, where + ".")
+            _merge(dst[key], value, spec, where + ".", notice, root)
         else:
             dst[key] = _check(spec, value, where)
 
@@ -203,6 +243,10 @@ class Scenario(Section):
         for part in dotted.split("."):
             node = node[part]
         return node
+
+    def params(self, section: str) -> Params:
+        """The values of one behaviour's section (``arm_control.task-space``), read-only."""
+        return Params(self.get(section))
 
 
 def scenario_dir() -> Path:
@@ -345,7 +389,7 @@ def scenario_from_dict(data: dict, source: str) -> Scenario:
     if not isinstance(data, dict):
         raise ConfigError("a saved scenario must be a table")
     merged = _defaults(schema())
-    _merge(merged, data, schema(), "")
+    _merge(merged, data, schema(), "", notice=False)
     _validate_cross(merged)
     return Scenario(merged, source)
 

@@ -28,7 +28,6 @@ from common.core.registry import (
     KERNELS,
     LOCAL_PLANNERS,
     NETWORK_MODES,
-    OBJECTIVE_KINDS,
     PLANNERS,
     PLANTS,
     TERMINATIONS,
@@ -67,15 +66,39 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
+def _tables() -> tuple:
+    """The tables whose entries declare parameters of their own, each with the key that
+    chooses an entry (its section acts when it is chosen)."""
+    from common.arm.objectives import OBJECTIVES
+    from common.base import TABLE as BASES
+    from common.control.laws import TABLE as LAWS
+
+    return ((LAWS, "arm_control.law"), (OBJECTIVES, "objective.kind"), (BASES, "base.model"))
+
+
 def _build() -> dict:
     """The schema: :data:`_KEYS` with the choices and keys the tables declare."""
+    from common.arm.objectives import OBJECTIVES  # numpy and scipy: when first asked
+
     keys = copy.deepcopy(_KEYS)
     for (section, key), choices in (
         (("arm_control", "law"), arm_law_names()),
         (("base", "model"), base_models()),
         (("network", "sensing"), sensing_modes()),
+        (("objective", "kind"), OBJECTIVES.names()),
     ):
         keys[section][key] = replace(keys[section][key], choices=choices)
+    for table, chooser in _tables():
+        for dotted, params in table.sections().items():
+            name = dotted.rsplit(".", 1)[-1]
+            params = {k: replace(f, doc=f"{f.doc} [{chooser} = {name}]") for k, f in params.items()}
+            node = keys
+            *parents, last = dotted.split(".")
+            for part in parents:
+                node = node[part]
+            if last in node:
+                raise ValueError(f"the section {dotted} of a {table.kind} is a key already")
+            node[last] = params
     faults = {
         name: F("float", default, doc, **_FAULT_BOUNDS[kind])
         for name, default, doc, kind, _ in fault_parameters()
@@ -118,15 +141,10 @@ _KEYS: dict = {
             "str",
             "manipulability",
             "objective H to maximise",
-            choices=OBJECTIVE_KINDS,
+            choices=(),  # the objectives' table
         ),
         "gradient": F("str", "exact", "gradient of H", choices=GRADIENTS),
         "fd_step": F("float", 0.002, "finite-difference step (rad), thesis 0.002", **POS),
-        "barrier_k": F("float", 1e-3, "barrier gain k of b(s) = k/s", **NONNEG),
-        "barrier_eps": F("float", 0.1, "joint-limit barrier range ε (rad)", **POS),
-        "k_J": F("float", 1e-3, "weight of the joint-range penalty HJ", **NONNEG),
-        "obstacles": F("vec3s", [], "obstacle centres [[x, y, z], ...] (m, world)", maximum=1000.0),
-        "obstacle_eps": F("float", 0.15, "obstacle barrier range ε (m)", **POS),
     },
     "planner": {
         "method": F(
@@ -210,18 +228,6 @@ _KEYS: dict = {
             "(manipulability becomes the joint-limit barrier objective; the plant clamps too)",
             choices=JOINT_LIMITS,
         ),
-        "task_K": F(
-            "floats",
-            [2.0, 2.0, 15.0, 2.0],
-            "law 1 gains on [x, y, z, φ] errors (1/s)",
-            length=4,
-        ),
-        "task_damping": F("float", 5e-4, "law 1 damping k² of J1 (4.31)", **NONNEG),
-        "k_z": F("float", 7.0, "law 2 gain on the z error (1/s)", **NONNEG),
-        "k_q": F("float", 5.0, "law 2 null-space gain towards qf (1/s)", **NONNEG),
-        "K": F("floats", [2.0, 2.0], "law 3 gains on [z, φ] errors (1/s)", length=2),
-        "k_H": F("float", 2.0, "law 3 gain on the gradient of H", **NONNEG),
-        "K_q": F("float", 20.0, "law 4 joint tracking gain (1/s)", **NONNEG),
     },
     "base": {
         "model": F("str", "unicycle", "vehicle model", choices=()),  # the models' table

@@ -23,6 +23,7 @@ from common.arm.task import TaskTarget, task_state, wrap_angle
 from common.base import base_model
 from common.base.control import io_linearisation, rotate_in_place, unwrap_near
 from common.control.arm_laws import law_redundancy, law_task_space
+from common.control.laws import TABLE as LAWS
 from common.control.laws import LawInput, arm_law
 from common.core.errors import ConfigError
 from common.core.registry import VARIANTS
@@ -60,16 +61,12 @@ class Command:
 
 @dataclass(frozen=True)
 class OfflineGains:
-    """The offline laws' gains (``arm_control.*``, ``base_control.*``)."""
+    """The offline scheme's gains: φd, every arm law's own parameters (``laws``: name →
+    :class:`~common.core.fields.Params`, each from its ``[arm_control.NAME]``) and the
+    base's (``base_control.*``)."""
 
     phi_d: float
-    task_K: tuple
-    task_damping: float
-    k_z: float
-    k_q: float
-    K: tuple
-    k_H: float
-    K_q: float
+    laws: dict
     k: tuple  # unicycle pose regulation k1, k2, k3
     v_max: float
     omega_max: float
@@ -77,14 +74,21 @@ class OfflineGains:
     arrive_xy: float = 0.0  # 0: never stop at the goal (the thesis)
     arrive_heading: float = 0.005
 
+    @property
+    def task_K(self) -> tuple:
+        """The task-space law's gains: also the hold of every law (its ``K``)."""
+        return self.laws["task-space"].K
+
+    @property
+    def task_damping(self) -> float:
+        return self.laws["task-space"].damping
+
     @classmethod
     def from_scenario(cls, sc) -> OfflineGains:
-        ac, bc = sc.arm_control, sc.base_control
-        return cls(
-            sc.task.phi_d, tuple(ac.task_K), ac.task_damping, ac.k_z, ac.k_q, tuple(ac.K),
-            ac.k_H, ac.K_q, tuple(bc.k), bc.v_max, bc.omega_max, sc.base.wheelbase,
-            bc.arrive_xy, bc.arrive_heading,
-        )  # fmt: skip
+        bc = sc.base_control
+        laws = {n: sc.params(LAWS.section_of(n)) for n in LAWS.names()}
+        return cls(sc.task.phi_d, laws, tuple(bc.k), bc.v_max, bc.omega_max, sc.base.wheelbase,
+                   bc.arrive_xy, bc.arrive_heading)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -107,10 +111,10 @@ class OnlineGains:
 
     @classmethod
     def from_scenario(cls, sc) -> OnlineGains:
-        on, ac, bc = sc.online, sc.arm_control, sc.base_control
+        on, bc, hold = sc.online, sc.base_control, sc.params(LAWS.section_of("task-space"))
         return cls(
             sc.task.phi_d, (on.k_z, on.k_o), on.k_H, on.b, on.k_y, on.k_theta, on.r_min,
-            on.switch_qdot, on.switch_distance, tuple(ac.task_K), ac.task_damping,
+            on.switch_qdot, on.switch_distance, tuple(hold.K), hold.damping,
             bc.v_max, bc.omega_max,
         )  # fmt: skip
 
@@ -150,9 +154,9 @@ def plan_offline(
         dt = sc.sim.dt
         n_steps = round(sc.sim.duration / dt)
         zd, zdd = profile or approach_profile(sc, arm)
-        ac = sc.arm_control
+        law3 = sc.params(LAWS.section_of("redundancy"))  # laws 3 and 4 replay law 3's run
         params = RedundancyParams.from_scenario(sc).replace(
-            K=tuple(ac.K), k_H=ac.k_H, alpha=dt, steps=n_steps
+            K=tuple(law3.K), k_H=law3.k_H, alpha=dt, steps=n_steps
         )
         stop = Termination("fixed", max(sc.planner.tolerance, 1e-4))
         return plan_redundancy(
@@ -224,7 +228,7 @@ class OfflineController:
         if ts is None and law.needs_task_state:
             ts = task_state(arm, q)
         x = LawInput(i, q, q[arm.idx], ts, self.zd[i], self.zdd[i], self.gains, self.plan,
-                     self.qa_f, self.objective, arm)  # fmt: skip
+                     self.qa_f, self.objective, arm, self.gains.laws[self.law])  # fmt: skip
         qd, H = law.qdot(x)
         qdot = np.zeros_like(q)
         qdot[arm.idx] = qd

@@ -74,10 +74,7 @@ def _objective_for_limits(sc: Scenario, mode: str) -> Objective:
     if mode not in JOINT_LIMITS:
         raise ConfigError(f"arm_control.joint_limits must be one of {', '.join(JOINT_LIMITS)}")
     if mode == "barrier" and sc.objective.kind == "manipulability":
-        o = sc.objective
-        return JointLimitBarrier(
-            k=o.barrier_k, eps=o.barrier_eps, gradient=o.gradient, fd_step=o.fd_step
-        )
+        return objective_from_scenario(sc, JointLimitBarrier.name)  # with its own k, ε
     return objective_from_scenario(sc)
 
 

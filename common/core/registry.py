@@ -20,7 +20,6 @@ __all__ = [
     "KERNELS",
     "LOCAL_PLANNERS",
     "NETWORK_MODES",
-    "OBJECTIVE_KINDS",
     "PLANNERS",
     "PLANTS",
     "SCHEMES",
@@ -40,13 +39,6 @@ NETWORK_MODES = ("centralized", "decentralized")
 ESTIMATORS = ("none", "kf")
 CLOCKS = ("sim", "wall")
 PLANTS = ("kinematic", "mujoco", "ros2")
-OBJECTIVE_KINDS = (
-    "manipulability",
-    "joint-limit-barrier",
-    "joint-limit-penalty",
-    "obstacle-barrier",
-    "task-manipulability",
-)
 GRADIENTS = ("exact", "finite-difference")
 
 
@@ -55,20 +47,33 @@ class Table:
 
     An entry is an instance of ``base`` (a class given to :meth:`register` is
     instantiated); its class attributes ``name`` (the choice users type) and ``order``
-    (where it is listed, then by name) are read. Packages outside the project add
-    entries through the entry-point group ``group`` (:meth:`load_plugins`).
+    (where it is listed, then by name) are read, and ``params``: its own parameters,
+    ``{key: Field}`` (:class:`~common.core.fields.Field`), which the scenario holds in the
+    entry's section ``[SECTION.NAME]`` (the table's ``section``; an entry with a
+    ``section`` attribute of its own names its whole section). Packages outside the
+    project add entries through the entry-point group ``group`` (:meth:`load_plugins`);
+    ``lazy`` names the project's own entries that live above the table's package
+    (``{name: "module:attribute"}``), imported when the table is first asked, as a
+    plug-in's are.
 
     Args:
         kind: what an entry is, for messages ("arm law").
         key: the scenario key or option that chooses one, for messages.
         base: the class every entry is an instance of.
         group: the entry-point group of third-party entries, or None.
+        section: where the entries' parameters live in a scenario, or None.
+        lazy: the project's entries imported on first use.
+        classes: an entry is a subclass of ``base`` itself (kept, not instantiated: a
+            behaviour built from its parameters, such as an objective).
     """
 
-    def __init__(self, kind: str, key: str, base: type, group: str | None = None):
+    def __init__(self, kind: str, key: str, base: type, group: str | None = None,
+                 section: str | None = None, lazy: dict | None = None,
+                 classes: bool = False):  # fmt: skip
         self.kind, self.key, self.base, self.group = kind, key, base, group
+        self.section, self.lazy, self.classes = section, dict(lazy or {}), classes
         self._entries: dict = {}
-        self._plugins_loaded = group is None
+        self._plugins_loaded = group is None and not self.lazy
 
     @property
     def entries(self) -> dict:
@@ -78,6 +83,16 @@ class Table:
             self.load_plugins()
         return self._entries
 
+    def section_of(self, name: str) -> str:
+        """The scenario section that holds the parameters of the entry ``name``."""
+        own = getattr(self.get(name), "section", None)
+        return own or f"{self.section}.{name}"
+
+    def sections(self) -> dict:
+        """``{dotted section: {key: Field}}`` of every entry that has parameters."""
+        return {self.section_of(n): dict(e.params) for n, e in self.items()
+                if getattr(e, "params", None)}  # fmt: skip
+
     def register(self, entry):
         """Add ``entry`` (an instance of ``base``, or a subclass: instantiated) under its
         ``name``; returns what it was given, so it serves as a class decorator.
@@ -86,11 +101,18 @@ class Table:
             TypeError: not an instance or subclass of ``base`` with a name.
             ValueError: another class is registered under that name already.
         """
-        obj = entry() if isinstance(entry, type) else entry
-        if not isinstance(obj, self.base) or not getattr(obj, "name", ""):
-            raise TypeError(f"{entry!r} is not a {self.base.__name__} with a name")
+        if self.classes:
+            obj = entry
+            ok = isinstance(entry, type) and issubclass(entry, self.base)
+        else:
+            obj = entry() if isinstance(entry, type) else entry
+            ok = isinstance(obj, self.base)
+        if not ok or not getattr(obj, "name", ""):
+            what = "subclass" if self.classes else "instance"
+            raise TypeError(f"{entry!r} is not a {self.base.__name__} {what} with a name")
         old = self._entries.get(obj.name)
-        if old is not None and type(old) is not type(obj):
+        same = old is obj if self.classes else type(old) is type(obj)
+        if old is not None and not same:
             raise ValueError(f"a {self.kind} named {obj.name!r} is registered already")
         self._entries[obj.name] = obj
         return entry
@@ -115,6 +137,9 @@ class Table:
                 f"{self.key} must be one of {', '.join(self.names())}; got {name!r}"
             ) from None
 
+    def __getitem__(self, name: str):
+        return self.get(name)
+
     def items(self):
         return [(n, self.entries[n]) for n in self.names()]
 
@@ -133,9 +158,14 @@ class Table:
         project's own entries). The table calls it when it is first asked; calling it
         again looks again (a package installed since)."""
         self._plugins_loaded = True  # before loading: an entry's import may ask the table
+        import sys
+        from importlib import import_module
+
+        for ref in self.lazy.values():  # the project's own: an error here is a bug, raised
+            module, attr = ref.split(":")
+            self.register(getattr(import_module(module), attr))
         if self.group is None:
             return
-        import sys
         from importlib.metadata import entry_points
 
         for ep in entry_points(group=self.group):

@@ -308,7 +308,7 @@ def summarize(st: Setup, T: Trajectory, elapsed: float) -> RunSummary:
         variant=st.variant if st.online else None,
         arm_law=st.arm_law if not st.online else "redundancy",
         joint_limits=st.limits_mode,
-        objective=st.objective.params(),
+        objective=st.objective.describe(),
         base_model=st.base_model,
         scenario=sc.source,
         t_final=float(T.t[-1]),

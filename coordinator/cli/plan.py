@@ -72,7 +72,7 @@ def run(args) -> int:
         raise
     out = res.to_dict()
     out["scenario"] = sc.source
-    out["objective"] = objective.params()
+    out["objective"] = objective.describe()
     out["active_joints"] = list(arm.active_joints)
     if args.json:
         print(json.dumps(out))

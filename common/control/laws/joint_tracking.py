@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 from common.control.laws.law import ArmLaw, LawInput, register
+from common.core.fields import NONNEG, F
 
 
 @register
@@ -11,9 +14,10 @@ class JointTracking(ArmLaw):
     order = 4
     replays_plan = True
     needs_task_state = False
+    params: ClassVar[dict] = {"K_q": F("float", 20.0, "joint tracking gain (1/s)", **NONNEG)}
 
     def qdot(self, x: LawInput):
         from common.control.arm_laws import law_joint_tracking
 
         h, idx = x.plan.history, x.arm.idx
-        return law_joint_tracking(x.qa, h.q[x.i, idx], h.qdot[x.i, idx], x.gains.K_q), None
+        return law_joint_tracking(x.qa, h.q[x.i, idx], h.qdot[x.i, idx], x.params.K_q), None

@@ -25,6 +25,8 @@ class LawInput:
         qa_f: the planned final configuration of the active joints (rad).
         objective: the objective H (:class:`~common.arm.objectives.Objective`).
         arm: the arm (:class:`~common.arm.model.ArmModel`).
+        params: the law's own parameters (:class:`~common.core.fields.Params` of its
+            ``params``, from its section ``[arm_control.NAME]``).
     """
 
     i: int
@@ -38,6 +40,7 @@ class LawInput:
     qa_f: Any
     objective: Any
     arm: Any
+    params: Any = None
 
 
 class ArmLaw:
@@ -51,6 +54,8 @@ class ArmLaw:
         needs_task_state: the law reads the task state (z, φ and their Jacobians).
         kernel_mode: the compiled kernel's number of this law, or None where the kernel
             does not run it (the numpy path then runs it).
+        params: its own parameters, ``{key: Field}``: the scenario's
+            ``[arm_control.NAME]`` (and ``--set arm_control.NAME.KEY=…``).
     """
 
     name: ClassVar[str] = ""
@@ -58,13 +63,14 @@ class ArmLaw:
     replays_plan: ClassVar[bool] = False
     needs_task_state: ClassVar[bool] = True
     kernel_mode: ClassVar[int | None] = None
+    params: ClassVar[dict] = {}
 
     def qdot(self, x: LawInput):
         """``(q̇ of the active joints (rad/s), H or None)``."""
         raise NotImplementedError
 
 
-TABLE = Table("arm law", "arm law", ArmLaw, group="rendezvous.arm_laws")
+TABLE = Table("arm law", "arm law", ArmLaw, group="rendezvous.arm_laws", section="arm_control")
 """The arm laws, by name (:class:`~common.core.registry.Table`)."""
 
 register = TABLE.register
