@@ -11,7 +11,8 @@ from agents.runtime import Agent, AgentOptions
 from common.base import names as base_models
 from common.control.laws import names as arm_law_names
 from common.core.keys import Keys
-from common.core.registry import CLOCKS, PLANNERS, PLANTS, SCHEMES, VARIANTS
+from common.core.registry import CLOCKS, PLANTS, SCHEMES, VARIANTS
+from common.planning.methods import names as planners
 
 __all__ = ["agent_parser", "main"]
 
@@ -90,7 +91,7 @@ def agent_parser(role: str) -> argparse.ArgumentParser:
     g.add_argument("--scheme", choices=SCHEMES, default="online", help="default online")
     g.add_argument("--variant", choices=VARIANTS, default="thesis", help="online variant")
     g.add_argument("--arm-law", choices=arm_law_names(), help="offline arm law")
-    g.add_argument("--planner", choices=PLANNERS, help="offline planner")
+    g.add_argument("--planner", choices=planners(), help="offline planner")
     p.add_argument(
         "--connect-timeout",
         type=float,

@@ -412,3 +412,48 @@ def test_a_sensing_mode_is_one_file_and_one_registration_also_from_outside(tmp_p
     assert dist["rendezvous"]["success"]
     p = _cli(env, "simulate", "offline", "--sensing", "mocap", "--no-plots")
     assert p.returncode == 2 and "decentralized online" in p.stderr
+
+
+PLANNER_PLUGIN = '''
+"""A planner of a third party: the null-space iteration with fewer, longer steps."""
+
+from common.core.fields import F
+from common.planning.methods import Planner
+
+
+class Coarse(Planner):
+    name = "coarse"
+    order = 9
+    params = {
+        "steps": F("int", 600, "iterations", minimum=1, maximum=100000),
+        "alpha": F("float", 0.03, "step (s)", minimum=0.0, exclusive_minimum=True),
+    }
+
+    def plan(self, job, own):
+        from common.planning.plan import RedundancyParams
+        from common.planning.planners import plan_redundancy
+
+        p = RedundancyParams(**job.params["redundancy"]).replace(
+            steps=own.steps, alpha=own.alpha, kernel="numpy")
+        return plan_redundancy(job.arm, job.objective, job.target, p, job.stop)
+'''
+
+
+def test_a_planner_with_its_own_parameters_is_one_file_from_outside(tmp_path):
+    """A planner in the entry-point group ``rendezvous.planners``: a choice of --method,
+    --planner and planner.method, with its own section, and it plans."""
+    env = _plugin(tmp_path, "coarse", PLANNER_PLUGIN, "rendezvous.planners",
+                  "coarse = coarse:Coarse")  # fmt: skip
+    assert "planner.coarse.steps" in _cli(env, "scenarios", "--keys").stdout
+    runs = {}
+    for steps in (600, 900):
+        p = _cli(env, "plan", "--scenario", "thesis-offline", "--method", "coarse", "--json",
+                 "--set", f"planner.coarse.steps={steps}")  # fmt: skip
+        assert p.returncode == 0, p.stderr
+        runs[steps] = json.loads(p.stdout)
+        assert runs[steps]["iterations"] == steps and runs[steps]["converged"]
+    assert abs(runs[900]["z_error"]) < 1e-5
+    out = _run_json(env, tmp_path, "coarse", "simulate", "offline", "--planner", "coarse")
+    assert out["plan"]["iterations"] == 600 and abs(out["arm"]["z_error"]) < 1e-3
+    p = _cli(env, "plan", "--method", "nope")
+    assert p.returncode == 2 and "coarse" in p.stderr

@@ -8,14 +8,10 @@ from common.arm.model import ArmModel, Mount
 from common.arm.objectives import OBJECTIVES, Objective, make_objective
 from common.arm.task import TaskTarget
 from common.core.errors import ConfigError, ModelError
-from common.planning.plan import (
-    GlobalParams,
-    LagrangeParams,
-    PlanResult,
-    RedundancyParams,
-    Termination,
-)
-from common.planning.planners import plan_global, plan_lagrange, plan_redundancy
+from common.core.fields import Params
+from common.planning.methods import TABLE as PLANNERS
+from common.planning.methods import PlanJob
+from common.planning.plan import PlanResult, Termination
 
 __all__ = ["arm_from_scenario", "mount_of", "objective_from_scenario", "plan_from_scenario"]
 
@@ -92,18 +88,6 @@ def objective_from_scenario(sc, kind: str | None = None) -> Objective:
     return make_objective(kind, gradient=o.gradient, fd_step=o.fd_step, **kw)
 
 
-def _local(method: str, sc, arm, objective, stop: Termination, kernel=None) -> PlanResult:
-    target = TaskTarget.from_scenario(sc)
-    if method == "redundancy":
-        params = RedundancyParams.from_scenario(sc)
-        if kernel is not None:
-            params = params.replace(kernel=kernel)
-        return plan_redundancy(arm, objective, target, params, stop)
-    if method == "lagrange":
-        return plan_lagrange(arm, objective, target, LagrangeParams.from_scenario(sc), stop)
-    raise ConfigError(f"unknown local planner {method!r}")
-
-
 def plan_from_scenario(
     sc,
     arm: ArmModel | None = None,
@@ -113,12 +97,13 @@ def plan_from_scenario(
     progress=None,
     kernel: str | None = None,
 ) -> PlanResult:
-    """Run the scenario's meeting-point planner.
+    """Run the scenario's meeting-point planner (an entry of the planners' table, with
+    its own section ``[planner.NAME]``).
 
     Args:
         sc: the scenario.
         arm, objective: made from the scenario when None.
-        method: ``redundancy``, ``lagrange`` or ``global`` (None: ``planner.method``).
+        method: a planner's name (None: ``planner.method``).
         termination: ``fixed`` or ``adaptive`` (None: ``planner.termination``).
         progress: ``progress(done, total)``, called as the global planner's starts end.
         kernel: ``auto``, ``numpy`` or ``compiled`` for the redundancy planner.
@@ -129,15 +114,8 @@ def plan_from_scenario(
     """
     arm = arm if arm is not None else arm_from_scenario(sc)
     objective = objective if objective is not None else objective_from_scenario(sc)
-    method = method or sc.planner.method
-    stop = Termination.from_scenario(sc, termination)
-    if method in ("redundancy", "lagrange"):
-        return _local(method, sc, arm, objective, stop, kernel)
-    if method == "global":
-        g = GlobalParams.from_scenario(sc)
-        local = _local(g.local, sc, arm, objective, stop)
-        target = TaskTarget.from_scenario(sc)
-        return plan_global(
-            arm, objective, target, g, sc.planner.tolerance, local=local, progress=progress
-        )
-    raise ConfigError(f"unknown planner {method!r} (redundancy, lagrange, global)")
+    chosen = PLANNERS.get(method or sc.planner.method)  # a ConfigError naming the choices
+    own = {n: sc.params(PLANNERS.section_of(n)) for n, p in PLANNERS.items() if p.params}
+    job = PlanJob(arm, objective, TaskTarget.from_scenario(sc),
+                  Termination.from_scenario(sc, termination), own, progress, kernel)  # fmt: skip
+    return chosen.plan(job, own.get(chosen.name, Params()))

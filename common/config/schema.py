@@ -25,10 +25,7 @@ from common.core.registry import (
     ESTIMATORS,
     GRADIENTS,
     JOINT_LIMITS,
-    KERNELS,
-    LOCAL_PLANNERS,
     NETWORK_MODES,
-    PLANNERS,
     PLANTS,
     TERMINATIONS,
 )
@@ -72,13 +69,20 @@ def _tables() -> tuple:
     from common.arm.objectives import OBJECTIVES
     from common.base import TABLE as BASES
     from common.control.laws import TABLE as LAWS
+    from common.planning.methods import TABLE as PLANNERS
 
-    return ((LAWS, "arm_control.law"), (OBJECTIVES, "objective.kind"), (BASES, "base.model"))
+    return (
+        (LAWS, "arm_control.law"),
+        (OBJECTIVES, "objective.kind"),
+        (PLANNERS, "planner.method"),
+        (BASES, "base.model"),
+    )
 
 
 def _build() -> dict:
     """The schema: :data:`_KEYS` with the choices and keys the tables declare."""
     from common.arm.objectives import OBJECTIVES  # numpy and scipy: when first asked
+    from common.planning.methods import TABLE as PLANNERS
 
     keys = copy.deepcopy(_KEYS)
     for (section, key), choices in (
@@ -86,6 +90,7 @@ def _build() -> dict:
         (("base", "model"), base_models()),
         (("network", "sensing"), sensing_modes()),
         (("objective", "kind"), OBJECTIVES.names()),
+        (("planner", "method"), PLANNERS.names()),
     ):
         keys[section][key] = replace(keys[section][key], choices=choices)
     for table, chooser in _tables():
@@ -151,7 +156,7 @@ _KEYS: dict = {
             "str",
             "redundancy",
             "meeting-point planner",
-            choices=PLANNERS,
+            choices=(),  # the planners' table
         ),
         "termination": F("str", "fixed", "fixed step count or adaptive", choices=TERMINATIONS),
         "tolerance": F("float", 1e-6, "constraint error counted as met (m, rad)", **POS),
@@ -159,56 +164,6 @@ _KEYS: dict = {
             "float", 1e-4, "adaptive: stop when the projected gradient is below", **POS
         ),
         "max_steps": F("int", 20000, "adaptive: iteration cap", minimum=1),
-        "redundancy": {
-            "K": F("floats", [2.0, 2.0], "gains on the z and φ errors (1/s)", length=2),
-            "k_H": F("float", 2.0, "gain on the gradient of H", **NONNEG),
-            "alpha": F("float", 0.01, "step α (s), thesis α = dt", **POS, maximum=1.0),
-            "steps": F("int", 1800, "fixed: number of iterations (thesis 1800)", minimum=1),
-            "dls_threshold": F(
-                "float", 1e-3, "smallest singular value of J_zφ below which DLS damps", **NONNEG
-            ),
-            "dls_damping": F("float", 1e-2, "maximum DLS damping k (4.26)", **NONNEG),
-            "kernel": F(
-                "str",
-                "auto",
-                "auto: the compiled kernel where it applies (manipulability, exact gradient, "
-                "serial revolute chain), else numpy; numpy: always the numpy path",
-                choices=KERNELS,
-            ),
-        },
-        "lagrange": {
-            "alpha": F("float", 0.03, "step α", **POS, maximum=1.0),
-            "iterations": F("int", 3000, "fixed: number of iterations (thesis 3000)", minimum=1),
-            "lambda0": F("floats", [0.1, -0.1], "initial multipliers", length=2),
-            "k_z": F("float", 1.0, "weight of the height constraint", **POS),
-            "k_a": F("float", 1.0, "weight of the angle constraint", **POS),
-            "k_a_small_phi": F("float", 7.0, "k_a used when φd < small_phi", **POS),
-            "small_phi": F("float", 0.1, "φd below which k_a_small_phi applies (rad)", **NONNEG),
-            "settle_window": F(
-                "float",
-                0.05,
-                "fraction of final iterations that must meet the tolerance",
-                **POS,
-            ),
-        },
-        "global": {
-            "starts": F(
-                "int",
-                16,
-                "random starts besides the local result and q0",
-                minimum=0,
-                maximum=1000,
-            ),
-            "seed": F("int", 0, "seed of the random starts", minimum=0, maximum=SEED_LIMIT),
-            "joint_limits": F("bool", True, "search within the joint limits"),
-            "max_iterations": F("int", 200, "SLSQP iterations per start", minimum=1),
-            "local": F(
-                "str",
-                "redundancy",
-                "local planner compared against",
-                choices=LOCAL_PLANNERS,
-            ),
-        },
     },
     "approach": {
         "lift": F("float", 0.1, "height above max(z_in, z_f) of the approach arc (m)", **NONNEG),

@@ -28,6 +28,7 @@ from common.control.laws import LawInput, arm_law
 from common.core.errors import ConfigError
 from common.core.registry import VARIANTS
 from common.planning.approach import ApproachProfile
+from common.planning.methods import TABLE as PLANNERS
 from common.planning.plan import PlanResult, RedundancyParams, Termination
 from common.planning.planners import plan_redundancy
 
@@ -155,7 +156,8 @@ def plan_offline(
         n_steps = round(sc.sim.duration / dt)
         zd, zdd = profile or approach_profile(sc, arm)
         law3 = sc.params(LAWS.section_of("redundancy"))  # laws 3 and 4 replay law 3's run
-        params = RedundancyParams.from_scenario(sc).replace(
+        own = sc.params(PLANNERS.section_of("redundancy"))
+        params = RedundancyParams(**own).replace(
             K=tuple(law3.K), k_H=law3.k_H, alpha=dt, steps=n_steps
         )
         stop = Termination("fixed", max(sc.planner.tolerance, 1e-4))

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from common.core.errors import ConfigError
-from common.core.registry import PLANNERS, SCHEMES, VARIANTS
+from common.core.registry import SCHEMES, VARIANTS
 
 __all__ = ["RunSpec"]
 
@@ -60,9 +60,10 @@ class RunSpec:
             raise ConfigError(
                 f"online variant must be one of {', '.join(VARIANTS)}; got {variant!r}"
             )
+        from common.planning.methods import TABLE as PLANNERS
+
         planner = planner or sc.planner.method
-        if planner not in PLANNERS:
-            raise ConfigError(f"planner must be one of {', '.join(PLANNERS)}; got {planner!r}")
+        PLANNERS.get(planner)  # a ConfigError naming the choices when unknown
         if scheme == "online" and not model.online:
             online = " or ".join(n for n, m in BASES.items() if m.online)
             raise ConfigError(

@@ -18,9 +18,7 @@ __all__ = [
     "GRADIENTS",
     "JOINT_LIMITS",
     "KERNELS",
-    "LOCAL_PLANNERS",
     "NETWORK_MODES",
-    "PLANNERS",
     "PLANTS",
     "SCHEMES",
     "TERMINATIONS",
@@ -29,8 +27,6 @@ __all__ = [
 ]
 
 SCHEMES = ("offline", "online")
-PLANNERS = ("redundancy", "lagrange", "global")
-LOCAL_PLANNERS = ("redundancy", "lagrange")
 TERMINATIONS = ("fixed", "adaptive")
 KERNELS = ("auto", "numpy", "compiled")
 VARIANTS = ("thesis", "improved")

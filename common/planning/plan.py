@@ -4,7 +4,7 @@ built once from the scenario, the termination rule, and one result type.
 - :class:`Termination` — ``fixed`` (the thesis's step count) or ``adaptive`` (stop at
   tolerance, capped by ``max_steps``);
 - :class:`RedundancyParams`, :class:`LagrangeParams`, :class:`GlobalParams` — the gains
-  of each planner (``planner.*``);
+  of each planner, built from its own section (:mod:`common.planning.methods`);
 - :class:`PlanResult` with its :class:`PlanHistory`, built by :meth:`PlanResult.at`.
 """
 
@@ -90,11 +90,6 @@ class RedundancyParams:
                 f"planner kernel must be auto, numpy or compiled; got {self.kernel!r}"
             )
 
-    @classmethod
-    def from_scenario(cls, sc) -> RedundancyParams:
-        r = sc.planner.redundancy
-        return cls(tuple(r.K), r.k_H, r.alpha, r.steps, r.dls_threshold, r.dls_damping, r.kernel)
-
     def replace(self, **changes) -> RedundancyParams:
         return replace(self, **changes)
 
@@ -116,14 +111,6 @@ class LagrangeParams:
         if len(self.lambda0) != 2:
             raise ConfigError("planner.lagrange.lambda0 needs 2 values")
 
-    @classmethod
-    def from_scenario(cls, sc) -> LagrangeParams:
-        g = sc.planner.lagrange
-        return cls(
-            g.alpha, g.iterations, tuple(g.lambda0), g.k_z, g.k_a, g.k_a_small_phi,
-            g.small_phi, g.settle_window,
-        )  # fmt: skip
-
 
 @dataclass(frozen=True)
 class GlobalParams:
@@ -138,11 +125,6 @@ class GlobalParams:
     def __post_init__(self):
         if self.starts < 0:
             raise ConfigError("planner.global.starts must be >= 0")
-
-    @classmethod
-    def from_scenario(cls, sc) -> GlobalParams:
-        g = sc.planner["global"]
-        return cls(g.starts, g.seed, g.joint_limits, g.max_iterations, g.local)
 
 
 @dataclass

@@ -19,13 +19,13 @@ from common.core.errors import ConfigError, RendezvousError, clip
 from common.core.registry import (
     ESTIMATORS,
     NETWORK_MODES,
-    PLANNERS,
     PLANTS,
     SCHEMES,
     VARIANTS,
 )
 from common.net.faults import fault_parameters
 from common.perception.sensing import names as sensing_modes
+from common.planning.methods import names as planners
 from coordinator.cli.report import fmt_vec, ms, print_table
 
 __all__ = [
@@ -238,7 +238,7 @@ def add_simulate_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--planner",
-        choices=PLANNERS,
+        choices=planners(),
         help="offline planner for laws task-space and z-nullspace (default: planner.method)",
     )
     p.add_argument(

@@ -6,7 +6,8 @@ import json
 import sys
 
 from common.config.cliargs import add_scenario_args, scenario_from_args
-from common.core.registry import PLANNERS, TERMINATIONS
+from common.core.registry import TERMINATIONS
+from common.planning.methods import names as planners
 from coordinator.cli._common import PlanFailedError, fmt_vec, print_table
 
 __all__ = ["register"]
@@ -24,7 +25,7 @@ def register(sub) -> None:
     add_scenario_args(p, "thesis-offline")
     p.add_argument(
         "--method",
-        choices=PLANNERS,
+        choices=planners(),
         help="redundancy: null-space iteration (4.24); lagrange: multipliers (4.11); "
         "global: multi-start SLSQP on the constraint set (default: the scenario's "
         "planner.method)",
