@@ -16,7 +16,7 @@ def make_adapter(sc, args) -> ArmAdapter:
     at ``arm.q0``; clamps to the URDF limits when ``arm_control.joint_limits`` is not
     ``none`` (as the simulation does); its driver enforces the ``[safety]`` limits
     whatever it is told."""
-    from common.arm.factory import arm_from_scenario, joint_bounds
+    from common.assembly.factory import arm_from_scenario, joint_bounds
 
     arm = arm_from_scenario(sc)
     return ArmAdapter(make_arm_plant(sc, arm, joint_bounds(sc, arm)))

@@ -11,8 +11,9 @@ from agents.runtime import Agent, AgentOptions
 from common.base import names as base_models
 from common.control.laws import names as arm_law_names
 from common.core.keys import Keys
-from common.core.registry import CLOCKS, PLANTS, SCHEMES, VARIANTS
+from common.core.registry import CLOCKS, SCHEMES, VARIANTS
 from common.planning.methods import names as planners
+from common.sim.plants import names as plants
 
 __all__ = ["agent_parser", "main"]
 
@@ -74,7 +75,7 @@ def agent_parser(role: str) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--plant",
-        choices=PLANTS,
+        choices=plants(),
         help="the robot: kinematic or mujoco (simulated by this process) or ros2 (a ROS 2 "
         "robot over its topics, the scenario's [ros2]; needs the ros2 extra) (sim.plant)",
     )
@@ -119,7 +120,7 @@ def agent_parser(role: str) -> argparse.ArgumentParser:
 
 def _description(role: str, sc, args) -> dict:
     """What this agent's run is, for the session handshake."""
-    from common.net.netconfig import network_config
+    from common.assembly.network import network_config
     from common.net.session import describe
 
     run = {}
@@ -219,7 +220,7 @@ def make_policy(role: str, sc, args, bus, adapter):
     loop), the command through its faulted link (centralized), or its own half of the
     scheme (decentralized)."""
     from agents.policies import DirectPolicy, InboxPolicy
-    from common.net.netconfig import network_config
+    from common.assembly.network import network_config
 
     cfg = network_config(sc)
     if cfg.plain:
@@ -227,7 +228,7 @@ def make_policy(role: str, sc, args, bus, adapter):
     if cfg.central:
         return InboxPolicy(role, cfg)
     from agents.local import ArmLocalPolicy, BaseLocalPolicy
-    from common.control.setup import setup
+    from common.assembly.setup import setup
 
     base = getattr(args, "base", None)
     st = setup(sc, args.scheme, args.arm_law, base, args.planner, args.variant)

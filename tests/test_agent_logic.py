@@ -239,8 +239,8 @@ def test_under_the_wall_clock_states_piling_up_before_the_first_tick_keep_the_ne
     first tick: the bounded store drops the oldest, so the newest always counts and the
     robot is not taken for silent (a base building its cameras for 6 s had the arm's
     states refused after 0.64 s, and the run failed at tick 0)."""
+    from common.assembly.setup import setup
     from common.config.scenario import load_scenario
-    from common.control.setup import setup
     from coordinator.run.central import Coordinator as Central
     from coordinator.run.driver import RunOptions
 

@@ -28,19 +28,19 @@ START = "base.start=[2.6, 1.2, 3.0]"  # a start from which the cube is in view a
 
 @pytest.fixture(scope="module")
 def rig():
-    from common.perception.camera import CameraRig
+    from common.assembly.run import simulate
+    from common.perception.camera import CameraRig, add_to_scene
     from common.sim.scene import Scene
-    from common.sim.simulate import simulate
 
     sc = load_scenario("thesis-online")
     traj = simulate(sc, "online", variant="improved").trajectory
-    scene = Scene(sc, cameras=True)
+    scene = Scene(sc, cameras=add_to_scene)
     return scene, CameraRig(scene, sc), traj
 
 
 def _truth(rig, q):
-    from common.arm.factory import arm_from_scenario
     from common.arm.task import task_state
+    from common.assembly.factory import arm_from_scenario
 
     ts = task_state(arm_from_scenario(load_scenario("thesis-online")), q)
     return ts.p, ts.ae
@@ -94,7 +94,7 @@ def test_a_camera_facing_away_sees_nothing(rig):
 
 @pytest.fixture(scope="module")
 def camera_run():
-    from common.sim.simulate import simulate
+    from common.assembly.run import simulate
 
     sc = load_scenario("thesis-online", overrides=[*CAMERA, START])
     return simulate(sc, "online", variant="improved")
@@ -120,7 +120,7 @@ def test_camera_sensing_is_for_the_decentralized_online_scheme(capsys):
 
 
 def test_the_camera_run_writes_its_frames_and_figure(camera_run, tmp_path):
-    from common.io.output import load_run
+    from common.assembly.saved import load_run
     from coordinator.cli._common import write_outputs
 
     sc = load_scenario("thesis-online", overrides=[*CAMERA, START])
@@ -138,8 +138,8 @@ def test_the_replay_draws_the_cameras_and_their_fix_beside_the_truth(camera_run,
     it (the camera's pose from the base's pose and the mount, OpenCV's convention), and
     the view's fix of the end effector shown for 0.3 s after its frame beside the cube
     (the truth) — near, within millimetres of it."""
-    from common.io.output import load_run
-    from common.perception.camera import CameraRig
+    from common.assembly.saved import load_run
+    from common.perception.camera import CameraRig, add_to_scene
     from common.sim.scene import Scene
     from coordinator.cli._common import write_outputs
     from coordinator.views.replay import FIX_HOLD, ReplayFrames
@@ -149,7 +149,7 @@ def test_the_replay_draws_the_cameras_and_their_fix_beside_the_truth(camera_run,
     saved = load_run(tmp_path)
     frames = ReplayFrames(saved)
     assert set(frames.cameras) == {"front", "up"}
-    rig, T = CameraRig(Scene(sc, cameras=True), sc), saved.trajectory
+    rig, T = CameraRig(Scene(sc, cameras=add_to_scene), sc), saved.trajectory
     k = len(frames.rows) // 2
     for c, name in enumerate(frames.cameras):
         R, p = rig.camera_pose(name, T.base[frames.rows[k]])
@@ -218,7 +218,7 @@ def _assert_camera_channels(path, sc):
 def test_over_agent_processes_the_base_agent_sees_as_in_one_process(tmp_path):
     """The camera lives in the base agent (rendering where the arm agent says its joints
     are); in lockstep the run equals the in-process one."""
-    from common.sim.simulate import simulate
+    from common.assembly.run import simulate
 
     short = [*CAMERA, START, "sim.duration=4"]
     argv = [
@@ -391,7 +391,7 @@ def test_from_the_thesis_start_the_search_finds_the_cube_early_and_they_meet(pla
     (face where the arm stands, scan about it, close in) has the first fix by 8 s (round
     1's rotation in place: 19.5 s), and the robots meet — on the physics plant too,
     where the late switch of round 1 left the turn unfinished at 30 s."""
-    from common.sim.simulate import simulate
+    from common.assembly.run import simulate
 
     extra = [f'sim.plant="{plant}"']
     s = simulate(load_scenario("thesis-online", overrides=[*CAMERA, *extra]), "online",

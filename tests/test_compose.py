@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from common.assembly.run import simulate
 from common.config.scenario import load_scenario
-from common.sim.simulate import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = ROOT / "build" / "compose" / "keys"

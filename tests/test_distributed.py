@@ -17,12 +17,12 @@ import msgpack
 import numpy as np
 import pytest
 
+from common.assembly.run import simulate
 from common.config.scenario import load_scenario
 from common.core.keys import Keys
 from common.net.messages import ArmCommand, ArmState, BaseCommand, BaseState, encode
 from common.net.transport import ZenohBus, free_port, open_with_retry, zenoh_config
 from common.security.auth import Envelope
-from common.sim.simulate import simulate
 
 pytestmark = pytest.mark.timeout(120)
 PY = sys.executable

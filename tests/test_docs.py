@@ -33,14 +33,18 @@ def test_the_readme_is_a_front_page_and_every_link_resolves():
 
 
 API = (
-    "common.arm.factory",
+    "common.assembly.factory",
     "common.arm.objectives",
     "common.arm.task",
     "common.base.control",
     "common.base.kinematics",
     "common.config.scenario",
     "common.control.arm_laws",
-    "common.control.setup",
+    "common.assembly.setup",
+    "common.assembly.run",
+    "common.assembly.network",
+    "common.planning.methods",
+    "common.control.estimators",
     "common.io.output",
     "common.net.faults.link",
     "common.planning.plan",

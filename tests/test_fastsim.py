@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from common.assembly.run import simulate
+from common.assembly.setup import setup
 from common.compiled import fastsim
 from common.config.scenario import load_scenario
-from common.control.setup import setup
-from common.sim.simulate import simulate
 
 pytest.importorskip("numba", reason="the compiled kernel needs numba")
 

@@ -8,9 +8,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from common.assembly.run import simulate
 from common.config.scenario import load_scenario
 from common.io.output import conditions
-from common.sim.simulate import simulate
 from coordinator.figures.scene_images import floor_size, meeting_of
 
 
@@ -66,7 +66,7 @@ def test_base_errors_puts_the_switch_in_its_legend_and_draws_the_heading_continu
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from common.arm.factory import arm_from_scenario
+    from common.assembly.factory import arm_from_scenario
     from coordinator.figures.plots import _base_errors, _Run
 
     sc, r = online

@@ -25,30 +25,18 @@ LAYERS = (
     "control",
     "sim",
     "perception",
+    "config",
     "io",
     "ros2",
-    "config",
     "assembly",
 )
 
 # Imports that still run back up: (importing module, imported package). The assembly
 # issue removes them one by one; the test fails when one is added and when one is gone
 # but still listed, so this list is always the truth.
-BACK_UP = {
-    ("common/arm/factory.py", "planning"),
-    ("common/control/spec.py", "perception"),
-    ("common/control/setup.py", "perception"),
-    ("common/control/setup.py", "config"),
-    ("common/perception/camera_view.py", "io"),
-    ("common/perception/camera_worker.py", "config"),
-    ("common/sim/scene.py", "perception"),
-    ("common/sim/simulate.py", "config"),
-    ("common/sim/simulate.py", "perception"),
-    ("common/sim/robots.py", "ros2"),
-    ("common/io/output.py", "config"),
-}
+BACK_UP: set = set()
 # math modules that still read common.config (the assembly issue moves the reading out)
-READS_CONFIG = {"common/control/setup.py", "common/perception/camera_worker.py"}
+READS_CONFIG: set = set()
 
 
 def _modules(*folders):

@@ -184,7 +184,7 @@ class _Live:
 
 
 def test_the_viewer_only_subscribes_and_drops_forged_or_replayed_states():
-    from common.arm.factory import arm_from_scenario, objective_from_scenario
+    from common.assembly.factory import arm_from_scenario, objective_from_scenario
     from common.config.scenario import load_scenario
     from common.net.messages import ArmState, BaseState, encode
     from common.security.auth import Envelope

@@ -6,12 +6,12 @@ import re
 import numpy as np
 import pytest
 
+from common.assembly.network import network_config
+from common.assembly.run import simulate
 from common.config.scenario import load_scenario
 from common.control.policies import CommandInbox
 from common.core.errors import ConfigError
 from common.net.faults import FaultSpec, FaultyLink
-from common.net.netconfig import network_config
-from common.sim.simulate import simulate
 from coordinator.cli import main
 
 FAULTY = ["faults.delay=0.2", "faults.drop=0.3"]

@@ -13,11 +13,11 @@ import pytest
 
 pytest.importorskip("mujoco", reason="mujoco simulates the physics plant")
 
-from common.arm.factory import arm_from_scenario
+from common.assembly.factory import arm_from_scenario
+from common.assembly.run import simulate
 from common.base.kinematics import unicycle_step
 from common.config.scenario import load_scenario
 from common.sim.physics import MujocoArm, MujocoBase
-from common.sim.simulate import simulate
 
 ONLINE = load_scenario("thesis-online", overrides=['sim.plant="mujoco"'])
 
@@ -41,7 +41,7 @@ def test_the_wheels_roll_as_the_unicycle_at_low_speed(v, w):
 
 
 def test_the_velocity_servos_follow_the_command_within_the_torque_limits():
-    arm = MujocoArm(ONLINE)
+    arm = MujocoArm(ONLINE, arm_from_scenario(ONLINE))
     q0 = arm.read()
     qdot = np.zeros(7)
     qdot[[1, 2, 3, 5]] = (0.1, -0.1, 0.2, 0.1)
@@ -55,7 +55,8 @@ def test_the_velocity_servos_follow_the_command_within_the_torque_limits():
 
 
 def test_the_kinematics_of_the_physics_arm_are_the_urdfs():
-    arm, model = MujocoArm(ONLINE), arm_from_scenario(ONLINE)
+    model = arm_from_scenario(ONLINE)
+    arm = MujocoArm(ONLINE, model)
     np.testing.assert_allclose(arm.read(), model.q0, atol=1e-12)
 
 

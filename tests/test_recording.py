@@ -153,7 +153,7 @@ def test_the_scene_shows_the_base_and_the_meeting_point(offline_run):
 
 
 def test_a_saved_run_reads_back_and_replots(offline_run, tmp_path, capsys):
-    from common.io.output import load_run
+    from common.assembly.saved import load_run
     from common.sim.summary import RunSummary
 
     saved = load_run(offline_run)
@@ -174,7 +174,7 @@ def test_a_saved_run_reads_back_and_replots(offline_run, tmp_path, capsys):
 
 
 def test_compare_overlays_runs_with_a_legend(offline_run, faulted_run, tmp_path, capsys):
-    from common.io.output import load_run
+    from common.assembly.saved import load_run
 
     assert main(["compare", str(offline_run), str(faulted_run), "--out", str(tmp_path)]) == 0
     assert (tmp_path / "compare.png").stat().st_size > 20_000
@@ -194,7 +194,7 @@ def test_a_folder_that_is_not_a_run_is_one_line(tmp_path, capsys):
 
 
 def test_a_sweep_records_each_run_on_request(tmp_path, capsys):
-    from common.io.output import load_run
+    from common.assembly.saved import load_run
 
     argv = ["sweep", "--schemes", "online", "--modes", "decentralized", "--delays-ms", "0,100",
             "--drops", "0", "--estimators", "none", "--seeds", "0", "--record", "--no-plots",
@@ -221,7 +221,7 @@ def test_the_whole_runs_transforms_at_once_equal_pinocchio_row_by_row():
     per-row forward kinematics, on random configurations and on the thesis's mount."""
     import pinocchio as pin
 
-    from common.arm.factory import arm_from_scenario
+    from common.assembly.factory import arm_from_scenario
     from common.config.scenario import load_scenario
     from common.io.recording import ArmFrames
 

@@ -116,8 +116,8 @@ def test_a_law_is_one_file_and_one_registration_also_from_outside(tmp_path):
 def test_the_objectives_are_one_table_read_everywhere():
     """The objective kinds the schema offers are the table's; each reads its own
     parameters from the scenario."""
-    from common.arm.factory import objective_from_scenario
     from common.arm.objectives import OBJECTIVES
+    from common.assembly.factory import objective_from_scenario
     from common.config.scenario import load_scenario
     from common.config.schema import SCHEMA
 
@@ -187,10 +187,10 @@ def test_a_fault_parameter_is_declared_once():
     per-link override accepts, and — where a field declares one — a command-line flag."""
     from dataclasses import fields
 
+    from common.assembly.network import network_config
     from common.config.scenario import load_scenario
     from common.config.schema import SCHEMA
     from common.net.faults import FaultSpec
-    from common.net.netconfig import network_config
     from coordinator.cli import build_parser
 
     names = [f.name for f in fields(FaultSpec)]
@@ -239,15 +239,16 @@ def test_the_base_models_are_one_table_read_everywhere():
 
 def test_what_a_base_model_cannot_do_is_refused_by_its_table():
     """The online scheme, the physics plant and the compiled path ask the model."""
+    from common.assembly.setup import setup
     from common.config.scenario import load_scenario
-    from common.control.setup import setup
     from common.core.errors import ConfigError
 
     with pytest.raises(ConfigError, match="online scheme drives a unicycle or diff-drive"):
         setup(load_scenario("thesis-online"), "online", base_model="car")
     sc = load_scenario("thesis-offline", overrides=['sim.plant="mujoco"'])
     with pytest.raises(
-        ConfigError, match=r"mujoco models a differential drive; base\.model = car is not one"
+        ConfigError,
+        match=r"mujoco models a unicycle or diff-drive base; base\.model = car is not one",
     ):
         setup(sc, "offline", base_model="car")
     from common.compiled.fastsim import applies
@@ -457,3 +458,166 @@ def test_a_planner_with_its_own_parameters_is_one_file_from_outside(tmp_path):
     assert out["plan"]["iterations"] == 600 and abs(out["arm"]["z_error"]) < 1e-3
     p = _cli(env, "plan", "--method", "nope")
     assert p.returncode == 2 and "coarse" in p.stderr
+
+
+PLANT_PLUGIN = '''
+"""A plant of a third party: the kinematic robots behind actuators that act late."""
+
+from collections import deque
+
+import numpy as np
+
+from common.core.fields import F
+from common.sim.plants import TABLE, Plant
+
+
+class _LateArm:
+    def __init__(self, inner, lag):
+        self.inner, self.nq = inner, inner.nq
+        self.queue = deque([np.zeros(inner.nq)] * lag)
+
+    @property
+    def qdot(self):
+        return self.inner.qdot
+
+    def command(self, qdot):
+        self.queue.append(np.array(qdot, dtype=float))
+        self.inner.command(self.queue.popleft())
+
+    def advance(self, dt):
+        self.inner.advance(dt)
+
+    def read(self):
+        return self.inner.read()
+
+
+class _LateBase:
+    def __init__(self, inner, lag):
+        self.inner = inner
+        self.queue = deque([(0.0, 0.0, 0.0)] * lag)
+
+    v = property(lambda self: self.inner.v)
+    w = property(lambda self: self.inner.w)
+    steer = property(lambda self: self.inner.steer)
+
+    def command(self, v, w, steer=0.0):
+        self.queue.append((v, w, steer))
+        self.inner.command(*self.queue.popleft())
+
+    def advance(self, dt):
+        self.inner.advance(dt)
+
+    def read(self):
+        return self.inner.read()
+
+
+class Delayed(Plant):
+    name = "delayed"
+    order = 9
+    params = {"lag": F("int", 3, "ticks between a command and its action", minimum=0,
+                       maximum=100)}
+
+    def arm(self, sc, arm, limits, safety):
+        inner = TABLE.get("kinematic").arm(sc, arm, limits, safety)
+        return _LateArm(inner, sc.get("sim.delayed.lag"))
+
+    def base(self, sc, model, safety):
+        inner = TABLE.get("kinematic").base(sc, model, safety)
+        return _LateBase(inner, sc.get("sim.delayed.lag"))
+'''
+
+
+def test_a_plant_with_its_own_parameters_is_one_file_from_outside(tmp_path):
+    """A plant in the entry-point group ``rendezvous.plants``: a choice of sim.plant and
+    of the agents' --plant with its own section; it runs in one process and as agents
+    over Zenoh, and the two trajectories are the same bit for bit."""
+    env = _plugin(tmp_path, "lateplant", PLANT_PLUGIN, "rendezvous.plants",
+                  "delayed = lateplant:Delayed")  # fmt: skip
+    assert "sim.delayed.lag" in _cli(env, "scenarios", "--keys").stdout
+    late = ["--set", 'sim.plant="delayed"', "--set", "sim.delayed.lag=5"]
+    base = _run_json(env, tmp_path, "kinematic", "simulate", "online", "--variant", "improved")
+    one = _run_json(env, tmp_path, "one", "simulate", "online", "--variant", "improved", *late)
+    p = _cli(env, "run", "online", "--variant", "improved", *late, "--pair",
+             f"late{os.getpid()}", "--out", str(tmp_path / "agents"), "--no-plots", "--json")  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    q = {
+        tag: np.load(tmp_path / tag / "trajectory.npz")["q"]
+        for tag in ("kinematic", "one", "agents")
+    }
+    assert not np.array_equal(q["kinematic"], q["one"])  # its actuators acted late
+    np.testing.assert_array_equal(q["one"], q["agents"])  # the same in both drivers
+    assert one["rendezvous"]["success"] and base["rendezvous"]["success"]
+
+
+ESTIMATOR_PLUGIN = '''
+"""An estimator of a third party: the newest message, extrapolated along the rate of
+the last two (for a bounded horizon)."""
+
+import numpy as np
+
+from common.control.estimators import Estimator
+from common.core.fields import F
+
+
+class _Extrapolate:
+    def __init__(self, horizon):
+        self.horizon, self.last, self.prev, self.used, self.ignored = horizon, None, None, 0, 0
+
+    def control(self, t, u):
+        pass
+
+    def update(self, z, t):
+        if self.last is not None and t <= self.last[0]:
+            self.ignored += 1
+            return False
+        self.prev, self.last, self.used = self.last, (t, np.asarray(z, float)), self.used + 1
+        return True
+
+    def estimate(self, now):
+        if self.last is None:
+            return None
+        t1, z1 = self.last
+        if self.prev is None or t1 <= self.prev[0]:
+            return z1
+        t0, z0 = self.prev
+        return z1 + (z1 - z0) / (t1 - t0) * min(now - t1, self.horizon)
+
+    def stats(self):
+        return {"used": self.used, "ignored": self.ignored}
+
+
+class Extrapolating(Estimator):
+    name = "extrapolate"
+    order = 9
+    params = {"horizon": F("float", 0.2, "extrapolate at most this far (s)", minimum=0.0)}
+
+    def arm(self, own, nq, dt, compiled=False):
+        return _Extrapolate(own.horizon)
+
+    def base(self, own, dt, compiled=False):
+        return _Extrapolate(own.horizon)
+
+    def end_effector(self, own, dt):
+        return _Extrapolate(own.horizon)
+'''
+
+
+def test_an_estimator_with_its_own_parameters_is_one_file_from_outside(tmp_path):
+    """An estimator in the entry-point group ``rendezvous.estimators``: a choice of
+    network.estimator and --estimator with its own section, which the central unit
+    runs — in one process and over agents alike."""
+    env = _plugin(tmp_path, "extrap", ESTIMATOR_PLUGIN, "rendezvous.estimators",
+                  "extrapolate = extrap:Extrapolating")  # fmt: skip
+    assert "network.extrapolate.horizon" in _cli(env, "scenarios", "--keys").stdout
+    faulted = ["--variant", "improved", "--delay-ms", "100"]
+    hold = _run_json(env, tmp_path, "hold", "simulate", "online", *faulted)
+    ext = ["--estimator", "extrapolate", "--set", "network.extrapolate.horizon=0.1"]
+    one = _run_json(env, tmp_path, "one", "simulate", "online", *faulted, *ext)
+    assert one["network"]["estimator"] == "extrapolate"
+    p = _cli(env, "run", "online", *faulted, *ext, "--pair", f"ext{os.getpid()}", "--out",
+             str(tmp_path / "agents"), "--no-plots", "--json")  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    q = {t: np.load(tmp_path / t / "trajectory.npz")["q"] for t in ("hold", "one", "agents")}
+    assert not np.array_equal(q["hold"], q["one"])  # its estimates drove the run
+    np.testing.assert_array_equal(q["one"], q["agents"])  # the same in both drivers
+    assert "success" in hold["rendezvous"] and "success" in one["rendezvous"]

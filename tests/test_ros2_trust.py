@@ -65,7 +65,7 @@ def _plant(domain, monkeypatch, role="base", overrides=()):
     sc = load_scenario("thesis-online", overrides=list(overrides))
     if role == "base":
         return RosBase(Ros2Settings.from_scenario(sc), 0.01, None)
-    from common.arm.factory import arm_from_scenario
+    from common.assembly.factory import arm_from_scenario
 
     arm = arm_from_scenario(sc)
     return RosArm(Ros2Settings.from_scenario(sc, arm.joint_names), 0.01, None)

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.arm.factory import arm_from_scenario
+from common.assembly.factory import arm_from_scenario
 from common.config.scenario import load_scenario
 from common.sim.scene import Scene, gl_available
 
@@ -50,7 +50,7 @@ def test_the_base_stands_where_its_pose_says():
 def test_the_snapshots_show_both_robots(tmp_path):
     from PIL import Image
 
-    from common.sim.simulate import simulate
+    from common.assembly.run import simulate
     from coordinator.figures.scene_images import write_scene_images
 
     sc = load_scenario("thesis-online")

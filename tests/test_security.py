@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 import zenoh
 
+from common.assembly.run import simulate
 from common.config.scenario import load_scenario
 from common.core.keys import Keys
 from common.net.messages import ArmCommand, ArmState, BaseCommand, encode
 from common.net.transport import free_port
-from common.sim.simulate import simulate
 from tests.test_distributed import (
     StderrLines,
     assert_same_trajectory,

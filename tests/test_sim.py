@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from common.assembly.run import simulate
 from common.config.scenario import load_scenario
-from common.sim.simulate import simulate
 from coordinator.cli import main
 
 
@@ -176,7 +176,7 @@ NEAR_LIMITS = "arm.q0=[0, 2.0, 0.7, -2.0, 0, 2.0, 1.0]"
 def test_joint_limit_handling_keeps_joints_within_limits(mode):
     """From a start near the limits the thesis law drives joints 2.1 rad past them;
     clamp and barrier keep every joint within its limits and still meet."""
-    from common.arm.factory import arm_from_scenario
+    from common.assembly.factory import arm_from_scenario
 
     none = load_scenario("thesis-online", overrides=[NEAR_LIMITS])
     arm = arm_from_scenario(none)
@@ -196,7 +196,7 @@ def test_joint_limit_handling_keeps_joints_within_limits(mode):
 
 def test_barrier_keeps_a_margin_where_the_task_allows():
     ov = ["arm.q0=[0, -2.0, 0.7, -2.05, 0, -2.0, 1.0]"]
-    from common.arm.factory import arm_from_scenario
+    from common.assembly.factory import arm_from_scenario
 
     res = {}
     for mode in ("clamp", "barrier"):
@@ -211,16 +211,16 @@ def test_the_trajectory_records_what_the_drivers_applied_beside_the_command():
     """With the arm's limit at a quarter of what the thesis's law commands, the command
     goes beyond it and the driver clamps: ``qdot`` is what the controller said,
     ``qdot_applied`` what the joints got (within the limit); unclamped they agree."""
+    from common.assembly.run import simulate
     from common.config.scenario import load_scenario
     from common.sim.plant import ArmLimits
-    from common.sim.simulate import simulate
 
     free = simulate(load_scenario("thesis-online"), "online").trajectory
     np.testing.assert_array_equal(free.qdot_applied[:-1], free.qdot[:-1])
     np.testing.assert_array_equal(free.v_applied[:-1], free.v[:-1])
     sc = load_scenario("thesis-online", overrides=["safety.qdot_scale=0.25"])
     T = simulate(sc, "online").trajectory
-    from common.arm.factory import arm_from_scenario
+    from common.assembly.factory import arm_from_scenario
 
     limit = ArmLimits.from_scenario(sc, arm_from_scenario(sc)).qdot_max
     assert np.any(np.abs(T.qdot) > limit * 1.01)  # commanded beyond the limit
@@ -228,7 +228,8 @@ def test_the_trajectory_records_what_the_drivers_applied_beside_the_command():
 
 
 def test_a_run_folder_written_before_the_applied_velocities_still_loads(tmp_path):
-    from common.io.output import load_run, write_run
+    from common.assembly.saved import load_run
+    from common.io.output import write_run
 
     sc = load_scenario("thesis-online", overrides=["sim.duration=1"])
     r = simulate(sc, "online")

@@ -452,7 +452,7 @@ def test_a_live_view_refuses_foreign_web_pages():
     ``Origin: http://evil.example`` and streamed the robots' states. Now a web page of
     another origin, or a name rebound to 127.0.0.1, gets 403; Foxglove's app, the desktop
     app (no Origin) and the URL's token pass."""
-    from common.arm.factory import arm_from_scenario
+    from common.assembly.factory import arm_from_scenario
     from common.config.scenario import load_scenario
     from coordinator.views.live import LiveServer
 

@@ -24,6 +24,7 @@ __all__ = [
     "Kinematics",
     "Mount",
     "default_urdf_path",
+    "mount_of",
 ]
 
 DEFAULT_EE_FRAME = "iiwa_link_ee_kuka"
@@ -248,3 +249,19 @@ class ArmModel:
         dw = np.where(k_le_i, ang, 0.0)
         dJ = np.concatenate([dv, dw], axis=2)  # (k, i, 6)
         return np.ascontiguousarray(dJ.transpose(0, 2, 1))
+
+
+def mount_of(value) -> Mount:
+    """The arm's mount of a scenario's ``arm.mount``.
+
+    Args:
+        value: ``"thesis-incline"``, ``"flat"`` or ``{"rpy": [rad × 3], "xyz": [m × 3]}``.
+
+    Returns:
+        The :class:`~common.arm.model.Mount` (the base frame in the world).
+    """
+    if value == "thesis-incline":
+        return Mount.thesis_incline()
+    if value == "flat":
+        return Mount.flat()
+    return Mount.from_rpy_xyz(value["rpy"], value["xyz"])

@@ -64,20 +64,6 @@ class BaseModel:
         """
         raise NotImplementedError
 
-    def check_plant(self, plant: str) -> None:
-        """Refuse a plant (``sim.plant``) that does not model this base.
-
-        Raises:
-            ConfigError: ``mujoco`` for a model without ``physics``.
-        """
-        if plant == "mujoco" and not self.physics:
-            from common.core.errors import ConfigError
-
-            raise ConfigError(
-                f"sim.plant = mujoco models a differential drive; base.model = {self.name} "
-                "is not one"
-            )
-
     def offline_controller(self, sc, gains, goal) -> BaseController:
         """The offline scheme's controller of this model.
 

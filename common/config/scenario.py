@@ -171,6 +171,9 @@ MOVED = {
     "objective.k_J": ("objective.joint-limit-penalty.k_J",),
     "objective.obstacles": ("objective.obstacle-barrier.obstacles",),
     "objective.obstacle_eps": ("objective.obstacle-barrier.eps",),
+    "network.kf_q_arm": ("network.kf.q_arm",),
+    "network.kf_q_base": ("network.kf.q_base",),
+    "network.kf_q_ee": ("network.kf.q_ee",),
 }
 _TOLD: set = set()
 
@@ -218,6 +221,8 @@ class Section:
         self._data = data
 
     def __getattr__(self, name):
+        if name.startswith("_"):  # not a key (and _data before it is set: unpickling)
+            raise AttributeError(name)
         try:
             v = self._data[name]
         except KeyError:

@@ -19,14 +19,11 @@ from common.config.fields import (
     F,
     Field,
 )
-from common.config.sections import CAMERA, ROS2
 from common.control.laws import names as arm_law_names
 from common.core.registry import (
-    ESTIMATORS,
     GRADIENTS,
     JOINT_LIMITS,
     NETWORK_MODES,
-    PLANTS,
     TERMINATIONS,
 )
 from common.net.faults import fault_parameters
@@ -68,13 +65,19 @@ def _tables() -> tuple:
     chooses an entry (its section acts when it is chosen)."""
     from common.arm.objectives import OBJECTIVES
     from common.base import TABLE as BASES
+    from common.control.estimators import TABLE as ESTIMATORS
     from common.control.laws import TABLE as LAWS
+    from common.perception.sensing import TABLE as SENSING
     from common.planning.methods import TABLE as PLANNERS
+    from common.sim.plants import TABLE as PLANTS
 
     return (
         (LAWS, "arm_control.law"),
         (OBJECTIVES, "objective.kind"),
         (PLANNERS, "planner.method"),
+        (ESTIMATORS, "network.estimator"),
+        (SENSING, "network.sensing"),
+        (PLANTS, "sim.plant"),
         (BASES, "base.model"),
     )
 
@@ -82,7 +85,9 @@ def _tables() -> tuple:
 def _build() -> dict:
     """The schema: :data:`_KEYS` with the choices and keys the tables declare."""
     from common.arm.objectives import OBJECTIVES  # numpy and scipy: when first asked
+    from common.control.estimators import TABLE as ESTIMATORS
     from common.planning.methods import TABLE as PLANNERS
+    from common.sim.plants import TABLE as PLANTS
 
     keys = copy.deepcopy(_KEYS)
     for (section, key), choices in (
@@ -91,6 +96,8 @@ def _build() -> dict:
         (("network", "sensing"), sensing_modes()),
         (("objective", "kind"), OBJECTIVES.names()),
         (("planner", "method"), PLANNERS.names()),
+        (("network", "estimator"), ESTIMATORS.names()),
+        (("sim", "plant"), PLANTS.names()),
     ):
         keys[section][key] = replace(keys[section][key], choices=choices)
     for table, chooser in _tables():
@@ -290,10 +297,9 @@ _KEYS: dict = {
             "the robots' plants: kinematic (the thesis's integration), mujoco (physics: "
             "masses, velocity servos within torque limits, wheels on a floor) or ros2 (ROS 2 "
             "robots the agents drive over their topics, [ros2]; 'rendezvous run', wall clock)",
-            choices=PLANTS,
+            choices=(),  # the plants' table
         ),
     },
-    "camera": CAMERA,
     "network": {
         "sensing": F(
             "str",
@@ -315,7 +321,7 @@ _KEYS: dict = {
             "none",
             "what a receiver does with delayed states: none (hold the last "
             "message) or kf (Kalman prediction to now)",
-            choices=ESTIMATORS,
+            choices=(),  # the estimators' table
         ),
         "seed": F("int", 0, "seed of every link's fault stream", minimum=0, maximum=SEED_LIMIT),
         "watchdog": F(
@@ -328,11 +334,6 @@ _KEYS: dict = {
         "query_retry": F(
             "float", 0.5, "decentralized offline: re-ask for the meeting point after (s)", **POS
         ),
-        "kf_q_arm": F("float", 1e-6, "KF process noise of the arm's joints per step (rad²)", **POS),
-        "kf_q_base": F("float", 1e-6, "EKF process noise of the base pose per step", **POS),
-        "kf_q_ee": F(
-            "float", 1e-2, "KF acceleration noise of the end-effector state per step", **POS
-        ),
     },
     "faults": {
         # every fault parameter as FaultSpec declares it (common.net.faults), first
@@ -343,7 +344,6 @@ _KEYS: dict = {
             "base_cmd, ee_state, base_phase)",
         ),
     },
-    "ros2": ROS2,
     "success": {
         "arm_tolerance": F("float", 1e-3, "arm z and φ errors allowed (m, rad)", **POS),
         "meet_xy": F(

@@ -16,10 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from common.arm.factory import plan_from_scenario
 from common.arm.model import ArmModel
 from common.arm.objectives import Objective
-from common.arm.task import TaskTarget, task_state, wrap_angle
+from common.arm.task import task_state, wrap_angle
 from common.base import base_model
 from common.base.control import io_linearisation, rotate_in_place, unwrap_near
 from common.control.arm_laws import law_redundancy, law_task_space
@@ -28,9 +27,7 @@ from common.control.laws import LawInput, arm_law
 from common.core.errors import ConfigError
 from common.core.registry import VARIANTS
 from common.planning.approach import ApproachProfile
-from common.planning.methods import TABLE as PLANNERS
-from common.planning.plan import PlanResult, RedundancyParams, Termination
-from common.planning.planners import plan_redundancy
+from common.planning.plan import PlanResult
 
 __all__ = [
     "Command",
@@ -39,7 +36,6 @@ __all__ = [
     "OfflineGains",
     "OnlineController",
     "OnlineGains",
-    "plan_offline",
 ]
 
 
@@ -133,38 +129,6 @@ def approach_profile(sc, arm: ArmModel):
     return ApproachProfile.make(z_in, sc.task.z_f, ap.lift, ap.T).sample(
         round(sc.sim.duration / dt), dt
     )
-
-
-def plan_offline(
-    sc, arm: ArmModel, objective: Objective, law: str, planner: str, profile=None
-) -> PlanResult:
-    """The offline scheme's plan for arm law ``law``.
-
-    Laws that replay the planner (3 and 4) get the redundancy planner run in time with
-    zd(t) and α = dt; the others the plan of ``planner``.
-
-    Args:
-        sc: the scenario; arm: the arm; objective: the objective H.
-        law: the arm law's name; planner: the meeting-point planner's name.
-        profile: ``(zd, żd)`` from :func:`approach_profile`, when the caller has it.
-
-    Returns:
-        The :class:`~common.planning.plan.PlanResult` (``q_f``, ``p_f``, ``base_goal``).
-    """
-    if arm_law(law).replays_plan:
-        dt = sc.sim.dt
-        n_steps = round(sc.sim.duration / dt)
-        zd, zdd = profile or approach_profile(sc, arm)
-        law3 = sc.params(LAWS.section_of("redundancy"))  # laws 3 and 4 replay law 3's run
-        own = sc.params(PLANNERS.section_of("redundancy"))
-        params = RedundancyParams(**own).replace(
-            K=tuple(law3.K), k_H=law3.k_H, alpha=dt, steps=n_steps
-        )
-        stop = Termination("fixed", max(sc.planner.tolerance, 1e-4))
-        return plan_redundancy(
-            arm, objective, TaskTarget.from_scenario(sc), params, stop, z_reference=(zd, zdd)
-        )
-    return plan_from_scenario(sc, arm, objective, planner)
 
 
 class OfflineController:

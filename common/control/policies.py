@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.control.controllers import Command, EndEffectorInfo, OfflineController, OnlineController
-from common.control.estimation import ConstantVelocityKF, HoldLast, IntegratorKF, UnicycleEKF
+from common.control.estimators import estimator
 from common.core.watchdog import Watchdog
 from common.net.faults import FaultyLink
 from common.net.netconfig import NetworkConfig, make_link
@@ -114,7 +114,7 @@ class EndEffectorView:
     defined) of the newest message delivered."""
 
     def __init__(self, cfg: NetworkConfig, dt: float):
-        est = ConstantVelocityKF(dt, cfg.kf_q_ee) if cfg.estimator == "kf" else HoldLast(dt)
+        est = estimator(cfg.estimator).end_effector(cfg.estimator_params, dt)
         self.view = StateView(make_link(cfg, "ee_state"), est)
         self.latest = None
 
@@ -147,16 +147,16 @@ class CentralUnit:
 
     def __init__(self, ctl, cfg: NetworkConfig, nq: int):
         dt = ctl.dt
-        kf = cfg.estimator == "kf"
+        est, own = estimator(cfg.estimator), cfg.estimator_params
         self.ctl = ctl
         fast = getattr(ctl, "kernel", None) is not None  # the compiled ticks: predictions too
         self.arm = StateView(
             make_link(cfg, "arm_state"),
-            IntegratorKF(nq, dt, cfg.kf_q_arm, compiled=fast) if kf else HoldLast(dt),
+            est.arm(own, nq, dt, compiled=fast),
         )
         self.base = StateView(
             make_link(cfg, "base_state"),
-            UnicycleEKF(dt, cfg.kf_q_base, compiled=fast) if kf else HoldLast(dt),
+            est.base(own, dt, compiled=fast),
         )
         self.zero_q = np.zeros(nq)
         self.blind = 0

@@ -14,12 +14,10 @@ from __future__ import annotations
 
 __all__ = [
     "CLOCKS",
-    "ESTIMATORS",
     "GRADIENTS",
     "JOINT_LIMITS",
     "KERNELS",
     "NETWORK_MODES",
-    "PLANTS",
     "SCHEMES",
     "TERMINATIONS",
     "VARIANTS",
@@ -32,9 +30,7 @@ KERNELS = ("auto", "numpy", "compiled")
 VARIANTS = ("thesis", "improved")
 JOINT_LIMITS = ("none", "clamp", "barrier")
 NETWORK_MODES = ("centralized", "decentralized")
-ESTIMATORS = ("none", "kf")
 CLOCKS = ("sim", "wall")
-PLANTS = ("kinematic", "mujoco", "ros2")
 GRADIENTS = ("exact", "finite-difference")
 
 

@@ -10,25 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["log_shots", "shot"]
+__all__ = ["log_shots"]
 
 _OPTICAL = np.diag((1.0, -1.0, -1.0))  # MuJoCo's camera frame (y up, looking along −z) → OpenCV's
-JPEG_QUALITY = 80
-
-
-def shot(t: float, name: str, image: np.ndarray, found) -> dict:
-    """One recorded frame: the JPEG of ``image`` (RGB) and the markers ``found``
-    (``(corners, ids)`` of :meth:`~common.perception.camera.CameraRig.find`)."""
-    import cv2
-
-    ok, jpeg = cv2.imencode(".jpg", image[..., ::-1], (cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY))
-    corners, ids = found
-    markers = []
-    if ids is not None:
-        for c, i in zip(corners, np.asarray(ids).ravel(), strict=True):
-            markers.append((int(i), np.asarray(c, float).reshape(4, 2).tolist()))
-    return {"t": float(t), "camera": name, "jpeg": jpeg.tobytes() if ok else b"",
-            "markers": markers}  # fmt: skip
 
 
 def _ns(t: float) -> int:

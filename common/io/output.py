@@ -23,7 +23,7 @@ from common.core.files import safe_write, safe_write_path
 from common.sim.recorder import Trajectory
 from common.sim.summary import RunSummary
 
-__all__ = ["SavedRun", "conditions", "load_run", "new_run_dir", "write_run", "write_summary"]
+__all__ = ["SavedRun", "conditions", "new_run_dir", "read_run", "write_run", "write_summary"]
 
 
 def new_run_dir(root: Path, label: str) -> Path:
@@ -159,14 +159,13 @@ def _native_stderr_gathered():
             sys.stderr.write(line)
 
 
-def _write_mcap(path: Path, traj: Trajectory, summary: RunSummary, sc) -> None:
-    from common.arm.factory import arm_from_scenario
+def _write_mcap(path: Path, traj: Trajectory, summary: RunSummary, sc, arm) -> None:
     from common.io.recording import write_mcap
 
     def produce(tmp: Path) -> None:
         with _native_stderr_gathered() as seen:
             try:
-                write_mcap(tmp, traj, summary, sc, arm_from_scenario(sc))
+                write_mcap(tmp, traj, summary, sc, arm)
                 failed = None
             except RuntimeError as exc:  # foxglove-sdk reports I/O errors as RuntimeError
                 failed = str(exc)
@@ -192,7 +191,7 @@ FILES = {
 """What :func:`write_run` writes: the summary's ``files`` key → the file's name."""
 
 
-def _write_files(p: dict, arrays, csv_bytes, summary, sc, plan_history, mcap, traj):
+def _write_files(p: dict, arrays, csv_bytes, summary, sc, plan_history, mcap, traj, arm):
     """Every file of the run folder but the summary, each whole or not at all: ``(files,
     missing)`` — what was written, and ``(name, why)`` of what was not (a full disk: what
     fits is still written)."""
@@ -221,14 +220,13 @@ def _write_files(p: dict, arrays, csv_bytes, summary, sc, plan_history, mcap, tr
     if summary.camera_frames:
         frames = _frames_csv(summary.camera_frames)
         whole("camera_frames", lambda f: f.write(frames))
-    if mcap and sc is not None:
-        attempt("run_mcap", lambda: _write_mcap(p["run_mcap"], traj, summary, sc))
+    if mcap and sc is not None and arm is not None:
+        attempt("run_mcap", lambda: _write_mcap(p["run_mcap"], traj, summary, sc, arm))
     return files, missing
 
 
-def write_run(
-    out: Path, traj: Trajectory, summary: RunSummary, sc=None, plan_history=None, mcap=True
-) -> dict:
+def write_run(out: Path, traj: Trajectory, summary: RunSummary, sc=None, plan_history=None,
+              mcap=True, arm=None) -> dict:  # fmt: skip
     """Write a run's folder, each file whole or not at all, the summary last.
 
     Args:
@@ -238,7 +236,8 @@ def write_run(
             ``camera_frames.csv``).
         sc: the scenario as run (``scenario.json``, and the ``run.mcap``), or None.
         plan_history: the planner's history (``plan_history.npz``, offline), or None.
-        mcap: write ``run.mcap`` (with ``sc``).
+        mcap: write ``run.mcap`` (with ``sc`` and ``arm``).
+        arm: the run's :class:`~common.arm.model.ArmModel` (the arm ``run.mcap`` draws).
 
     Returns:
         The summary as written, with its ``files``.
@@ -260,7 +259,8 @@ def write_run(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise RendezvousError(f"cannot write run outputs to {out}: {exc.strerror}") from None
-    files, missing = _write_files(p, arrays, csv_bytes, summary, sc, plan_history, mcap, traj)
+    files, missing = _write_files(p, arrays, csv_bytes, summary, sc, plan_history, mcap, traj,
+                                  arm)  # fmt: skip
     if missing:
         summary.incomplete = {"not_written": [n for n, _ in missing], "reason": missing[0][1]}
     summary.files = {**files, "summary": str(p["summary"])}
@@ -317,7 +317,9 @@ class SavedRun:
     path: Path
     trajectory: Trajectory
     summary: RunSummary
-    scenario: object  # common.config.scenario.Scenario
+    # the scenario as run: a Scenario (common.assembly.saved.load_run), or the saved table
+    # {"source": ..., "scenario": {...}} as read_run finds it
+    scenario: object
     plan_history: object | None  # common.planning.plan.PlanHistory
 
     @property
@@ -361,19 +363,20 @@ def conditions(summary: RunSummary, sc=None) -> str:
     return ", ".join(what)
 
 
-def load_run(path: Path) -> SavedRun:
-    """Read back a run folder written by ``simulate``, ``run`` or ``demo``.
+def read_run(path: Path) -> SavedRun:
+    """Read back a run folder written by ``simulate``, ``run`` or ``demo``, its scenario
+    as the saved table (:func:`common.assembly.saved.load_run` validates it).
 
     Args:
         path: the folder.
 
     Returns:
-        The :class:`SavedRun`: trajectory, summary, scenario and plan history.
+        The :class:`SavedRun`: trajectory, summary, the saved scenario table
+        (``{"source", "scenario"}``) and plan history.
 
     Raises:
         RendezvousError: a missing or unreadable file, named.
     """
-    from common.config.scenario import scenario_from_dict
     from common.planning.plan import PlanHistory
 
     path = Path(path)
@@ -391,8 +394,9 @@ def load_run(path: Path) -> SavedRun:
     try:
         traj = _trajectory(need(FILES["trajectory_npz"]))
         summary = RunSummary.from_dict(json.loads(need(FILES["summary"]).read_text()))
-        saved = json.loads(need(FILES["scenario"]).read_text())
-        sc = scenario_from_dict(saved["scenario"], saved["source"])
+        sc = json.loads(need(FILES["scenario"]).read_text())
+        if not isinstance(sc, dict) or not {"source", "scenario"} <= set(sc):
+            raise ValueError(f"{FILES['scenario']} holds no saved scenario")
         if (path / "camera_frames.csv").is_file():
             summary.camera_frames = _read_frames(path / "camera_frames.csv")
         history = None

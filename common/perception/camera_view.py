@@ -45,7 +45,7 @@ class CameraEEView:
         self.r_min, self.switch_qdot = sc.online.r_min, sc.online.switch_qdot
         self.switch_speed, self.predict_for = cam.switch_speed, cam.predict_for
         self.search_rate, self.latency, self.r0 = cam.search_rate, cam.latency, cam.kf_r
-        from common.arm.factory import mount_of
+        from common.arm.model import mount_of
 
         self.search_mode, self.sweep = cam.search, cam.search_sweep
         self.standoff, self.search_speed = cam.search_standoff, cam.search_speed
@@ -55,7 +55,7 @@ class CameraEEView:
         self.gate_floor = np.diag((fp * fp, fp * fp, fh * fh))
         self.frame = 1.0 / cam.fps
         self.near, self.far_var = cam.near, cam.face_size**2
-        self.kf = constant_velocity_filter(dt, sc.network.kf_q_ee, dim_z=3)
+        self.kf = constant_velocity_filter(dt, sc.get("network.kf.q_ee"), dim_z=3)
         self.t_post: float | None = None
         self.pending: list = []  # (t_capture, z, r, range)
         # the wall clock's camera fixes are offered from another thread (camera_worker):
@@ -198,7 +198,7 @@ class CameraSensor:
     ground truth is kept beside every frame."""
 
     def __init__(self, sc, dt: float):
-        from common.perception.camera import CAMERAS, CameraRig
+        from common.perception.camera import CAMERAS, CameraRig, add_to_scene
         from common.sim.scene import Scene, gl_available
 
         ok, why = gl_available()
@@ -206,7 +206,7 @@ class CameraSensor:
             from common.core.errors import RendezvousError
 
             raise RendezvousError(f"camera sensing needs offscreen OpenGL: {why}")
-        self.scene = Scene(sc, cameras=True)
+        self.scene = Scene(sc, cameras=add_to_scene)
         self.rig = CameraRig(self.scene, sc)
         self.names = list(CAMERAS)
         self.period = max(1, round(1.0 / (sc.camera.fps * dt)))
@@ -234,8 +234,6 @@ class CameraSensor:
         det = self.rig.pose(found, name, pose)
         self.cost_s += time.perf_counter() - t0
         if self.record_every and (tick // self.period) % self.record_every == 0:
-            from common.io.camera_record import shot
-
             self.shots.append(shot(t, name, image, found))
         rng = float(np.linalg.norm(np.asarray(truth_p) - self.rig.camera_pose(name, pose)[1]))
         if det is None:
@@ -276,3 +274,21 @@ class CameraSensor:
             "frame_cost_ms": 1e3 * self.cost_s / n if n else None,
             **view.counts,
         }
+
+
+JPEG_QUALITY = 80  # the frames kept for run.mcap
+
+
+def shot(t: float, name: str, image: np.ndarray, found) -> dict:
+    """One recorded frame: the JPEG of ``image`` (RGB) and the markers ``found``
+    (``(corners, ids)`` of :meth:`~common.perception.camera.CameraRig.find`)."""
+    import cv2
+
+    ok, jpeg = cv2.imencode(".jpg", image[..., ::-1], (cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY))
+    corners, ids = found
+    markers = []
+    if ids is not None:
+        for c, i in zip(corners, np.asarray(ids).ravel(), strict=True):
+            markers.append((int(i), np.asarray(c, float).reshape(4, 2).tolist()))
+    return {"t": float(t), "camera": name, "jpeg": jpeg.tobytes() if ok else b"",
+            "markers": markers}  # fmt: skip

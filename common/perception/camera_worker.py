@@ -46,7 +46,7 @@ class _Offers:
         return getattr(self._view, name)
 
 
-def _serve(conn, data: dict, source: str, sensing: str, dt: float, n_ticks: int) -> None:
+def _serve(conn, sc, sensing: str, dt: float, n_ticks: int) -> None:
     """The worker process: build the sensor, say which ticks are due, then render and
     detect each frame asked for until told to stop (or the agent is gone)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the agent decides when this ends
@@ -54,10 +54,8 @@ def _serve(conn, data: dict, source: str, sensing: str, dt: float, n_ticks: int)
 
     normal_priority()
     try:
-        from common.config.scenario import scenario_from_dict
         from common.perception.sensing import sensing_mode
 
-        sc = scenario_from_dict(data, source)
         built = sensing_mode(sensing).base_sensor(sc, dt)
         if built is None:
             raise RendezvousError(f"sensing mode {sensing!r} builds no sensor for the base")
@@ -118,7 +116,7 @@ class CameraWorker:
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(
             target=_serve,
-            args=(child, sc.to_dict(), sc.source, sensing, dt, n_ticks),
+            args=(child, sc, sensing, dt, n_ticks),  # the scenario as validated, pickled
             name="rendezvous-camera",
             daemon=True,
         )

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import ClassVar
 
+from common.core.fields import NONNEG, POS, F
 from common.core.registry import Table
 
 __all__ = ["TABLE", "SensingMode", "names", "register", "sensing_mode"]
@@ -28,6 +29,8 @@ class SensingMode:
             (its joints, for a simulator to render what the base films: never the
             controller's input).
         scene_cameras: the MuJoCo scene carries the marker cube and the base's cameras.
+        params: its own parameters, ``{key: Field}``; ``section`` where they live (None:
+            ``[network.NAME]``).
     """
 
     name: ClassVar[str] = ""
@@ -35,6 +38,8 @@ class SensingMode:
     decentralized_online_only: ClassVar[bool] = False
     arm_stream: ClassVar[str] = "ee_state"
     scene_cameras: ClassVar[bool] = False
+    params: ClassVar[dict] = {}
+    section: ClassVar[str | None] = None
 
     def adjust_gains(self, sc, gains):
         """The online gains under this mode (unchanged by default)."""
@@ -52,12 +57,117 @@ class SensingMode:
         return None if built is None else built[1]
 
 
-TABLE = Table("sensing mode", "network.sensing", SensingMode, group="rendezvous.sensing_modes")
+TABLE = Table("sensing mode", "network.sensing", SensingMode, group="rendezvous.sensing_modes",
+              section="network")  # fmt: skip
 """The sensing modes, by name (:class:`~common.core.registry.Table`)."""
 
 register = TABLE.register
 names = TABLE.names
 sensing_mode = TABLE.get
+
+
+# the [camera] section: the camera sensing mode's own parameters
+CAMERA: dict = {
+    "width": F("int", 640, "image width (px)", minimum=16, maximum=4096),
+    "height": F("int", 480, "image height (px)", minimum=16, maximum=4096),
+    "fovy": F("float", 70.0, "vertical field of view (degrees)", **POS, maximum=179.0),
+    "fps": F("float", 30.0, "frames per second of each camera", **POS, maximum=1000.0),
+    "record_fps": F(
+        "float",
+        5.0,
+        "camera frames kept in run.mcap per second, the cameras together (JPEG, with the "
+        "calibration and the markers found); 0: none",
+        **NONNEG,
+        maximum=1000.0,
+    ),
+    "ideal": F(
+        "bool",
+        False,
+        "true: the rendered pinhole image as it is; false: a real camera's flaws "
+        "(distortion, motion blur, noise: common.perception.camera_model)",
+    ),
+    "noise": F("float", 2.0, "pixel read noise, σ in grey levels of 255", **NONNEG, maximum=255.0),
+    "distortion": F(
+        "floats",
+        [-0.1, 0.02, 5e-4, -5e-4, 0.0],
+        "lens distortion [k1, k2, p1, p2, k3] (OpenCV's radial–tangential model); the "
+        "detector undistorts with these (its calibration)",
+        maximum=10.0,
+    ),
+    "exposure": F(
+        "float",
+        0.008,
+        "exposure time (s): motion blur from the camera's turn",
+        **NONNEG,
+        maximum=1.0,
+    ),
+    "latency": F("float", 0.05, "capture to estimate: render, detect, hand over (s)", **NONNEG),
+    "marker_size": F("float", 0.12, "side of each ArUco marker's black square (m)", **POS),
+    "face_size": F("float", 0.14, "side of the marker cube's faces (m)", **POS),
+    "switch_speed": F(
+        "float",
+        0.003,
+        "phase switch when the seen end effector's estimated speed is below (m/s)",
+        **POS,
+    ),
+    "switch_distance": F(
+        "float",
+        0.003,
+        "and the tracked point within this of the seen "
+        "end effector (m; online.switch_distance with the network)",
+        **POS,
+    ),
+    "predict_for": F("float", 1.0, "marker lost: predict for this long, then hold (s)", **NONNEG),
+    "search": F(
+        "str",
+        "mount",
+        "never seen yet: mount (face where the arm is bolted down — the base knows it, as it "
+        "knows the floor — scanning ±search_sweep about it while closing to "
+        "search_standoff) or rotate (round 1's: rotate in place at search_rate)",
+        choices=("mount", "rotate"),
+    ),
+    "search_rate": F(
+        "float", 0.4, "the search's turn rate (rad/s; rotate: in place at it)", **NONNEG
+    ),
+    "search_sweep": F(
+        "float", 0.35, "mount search: the scan's half-width about the mount (rad)", **NONNEG
+    ),
+    "search_standoff": F(
+        "float", 1.6, "mount search: close to this distance from the mount (m)", **POS
+    ),
+    "search_speed": F("float", 0.15, "mount search: at most this fast (m/s)", **NONNEG),
+    "kf_r": F("float", 1e-6, "measurement variance of a near camera fix (m², rad²)", **POS),
+    "gate": F(
+        "float",
+        16.27,
+        "outlier gate: a fix whose squared Mahalanobis distance to the prediction is above "
+        "this is rejected (16.27: χ² with 3 degrees of freedom, p = 0.999; 0: no gate)",
+        **NONNEG,
+    ),
+    "gate_floor": F(
+        "floats",
+        [0.02, 0.1],
+        "the gate's floor under the prediction's spread, [m, rad]: what the constant-"
+        "velocity model misses of an accelerating end effector between frames (an IPPE "
+        "flip, ≈ 0.8 rad, stays far outside)",
+        maximum=10.0,
+    ),
+    "gate_reinit": F(
+        "int",
+        5,
+        "this many fixes rejected in a row re-initialise the filter on the newest (the "
+        "gate cannot lock onto a wrong track)",
+        minimum=1,
+        maximum=1000,
+    ),
+    "near": F(
+        "float",
+        1.2,
+        "fixes from within this range give the end effector's pose; "
+        "from farther only its position, from the faces' centres (m)",
+        **POS,
+    ),
+}
 
 
 @register
@@ -78,6 +188,8 @@ class CameraSensing(SensingMode):
     decentralized_online_only = True
     arm_stream = "arm_world"
     scene_cameras = True
+    params: ClassVar[dict] = CAMERA
+    section = "camera"
 
     def adjust_gains(self, sc, gains):
         from dataclasses import replace

@@ -74,7 +74,11 @@ planner = TABLE.get
 
 
 def local_names() -> tuple[str, ...]:
-    """The planners that refine one start (the choices of ``planner.global.local``)."""
+    """The planners that refine one start.
+
+    Returns:
+        Their names: the choices of ``planner.global.local``.
+    """
     return tuple(n for n, p in TABLE.items() if p.local)
 
 

@@ -80,11 +80,12 @@ def ros2_topics(sc) -> dict:
     }
 
 
-def export_rosbag2(run_dir: Path, out: Path, start_ns: int = 0, progress=None) -> dict:
-    """Write run folder ``run_dir`` as rosbag2 folder ``out``.
+def export_rosbag2(saved, arm, out: Path, start_ns: int = 0, progress=None) -> dict:
+    """Write a run read back from its folder as rosbag2 folder ``out``.
 
     Args:
-        run_dir: a folder written by ``simulate``, ``run`` or ``demo``.
+        saved: the run (:func:`common.assembly.saved.load_run`).
+        arm: its arm (:class:`~common.arm.model.ArmModel`).
         out: the rosbag2 folder to create (must not exist).
         start_ns: the stamp of the run's ``t = 0`` (ns since the epoch).
         progress: ``progress(done, total)`` now and then.
@@ -98,19 +99,15 @@ def export_rosbag2(run_dir: Path, out: Path, start_ns: int = 0, progress=None) -
     require_rosbags()
     from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 
-    from common.arm.factory import arm_from_scenario
-    from common.io.output import load_run
     from common.io.recording import ArmFrames
     from common.ros2.settings import Ros2Settings
 
-    saved = load_run(Path(run_dir))
     out = Path(out)
     if out.exists():
         raise RendezvousError(f"{out} exists: the rosbag2 folder is made new (remove it first)")
     if not out.parent.is_dir():
         raise RendezvousError(f"{out.parent}: no such folder")
     T, sc = saved.trajectory, saved.scenario
-    arm = arm_from_scenario(sc)
     frames = ArmFrames(arm)
     s = Ros2Settings.from_scenario(sc)
     types = m.rosbags_types()

@@ -33,10 +33,13 @@ __all__ = ["SimulatedRobot"]
 
 class SimulatedRobot:
     """One simulated ROS 2 robot (``role``: arm or base) of scenario ``sc`` (its
-    ``sim.plant``: kinematic or mujoco) under ``namespace`` (None: ``ros2.namespace``)."""
+    ``sim.plant``: kinematic or mujoco) under ``namespace`` (None: ``ros2.namespace``);
+    the arm is the run's ``arm`` (an :class:`~common.arm.model.ArmModel`) clamped to
+    ``limits`` (full-configuration bounds, or None)."""
 
     def __init__(self, role: str, sc, namespace: str | None = None,
-                 command_timeout: float = 0.5, log=None):  # fmt: skip
+                 command_timeout: float = 0.5, log=None, arm=None,
+                 limits=None):  # fmt: skip
         from common.sim.robots import make_arm_plant, make_base_plant
 
         self.role, self.dt = role, float(sc.sim.dt)
@@ -47,11 +50,10 @@ class SimulatedRobot:
                        "late_ticks": 0, "late_max_s": 0.0}  # fmt: skip
         self.last_cmd_at = -math.inf
         if role == "arm":
-            from common.arm.factory import arm_from_scenario, joint_bounds
-
-            arm = arm_from_scenario(sc)
+            if arm is None:
+                raise TypeError("the simulated ROS 2 arm needs the run's arm model")
             self.s = Ros2Settings.from_scenario(sc, arm.joint_names)
-            self.plant = make_arm_plant(sc, arm, joint_bounds(sc, arm))
+            self.plant = make_arm_plant(sc, arm, limits)
             position = self.s.arm_command_mode == "position"
             self.cmd = None if position else np.zeros(self.plant.nq)  # position: no target yet
         else:

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from common.core.errors import ConfigError
+from common.core.fields import POS, RELIABILITY, F
 
 __all__ = ["Ros2Settings", "check_name", "resolve"]
 
@@ -109,3 +110,79 @@ class Ros2Settings:
     @property
     def state_qos(self):
         return self.qos(self.state_reliability)
+
+
+# the [ros2] section: the ROS 2 plant's own parameters
+ROS2: dict = {
+    # sim.plant = ros2: the agents drive ROS 2 robots (common.ros2); topic names
+    # without a leading '/' resolve in the namespace
+    "namespace": F("str", "", "namespace of the agents' ROS 2 nodes (empty: the root)"),
+    "joints": F(
+        "strs",
+        [],
+        "the arm's joint names as the robot reports them, one per URDF joint in the "
+        "URDF's order (empty: the URDF's names); commands hold one velocity per entry",
+    ),
+    "arm_command": F(
+        "str",
+        "forward_velocity_controller/commands",
+        "the arm's joint velocity commands (std_msgs/msg/Float64MultiArray; ros2_control's "
+        "JointGroupVelocityController)",
+    ),
+    "arm_command_mode": F(
+        "str",
+        "velocity",
+        "what the arm's commands hold: velocity (a JointGroupVelocityController) or "
+        "position (a JointGroupPositionController, e.g. lbr_fri_ros2_stack's "
+        "forward_position_controller: the agent integrates its velocity from the measured "
+        "start, within the URDF's joint limits)",
+        choices=("velocity", "position"),
+    ),
+    "joint_states": F("str", "joint_states", "the arm's state (sensor_msgs/msg/JointState)"),
+    "cmd_vel": F("str", "cmd_vel", "the base's velocity commands (geometry_msgs Twist)"),
+    "twist_stamped": F(
+        "bool",
+        False,
+        "publish geometry_msgs/msg/TwistStamped on cmd_vel (Jazzy's diff_drive_controller) "
+        "instead of Twist",
+    ),
+    "odom": F("str", "odom", "the base's state (nav_msgs/msg/Odometry)"),
+    "odom_origin": F(
+        "floats",
+        [0.0, 0.0, 0.0],
+        "the odometry frame's pose [x, y, θ] in the world of the arm's mount (m, m, rad): "
+        "a diff_drive_controller's odometry starts at zero where the base was switched on",
+        length=3,
+    ),
+    "world_frame": F("str", "world", "the frame of the arm's mount and of the odometry"),
+    "odom_frame": F("str", "odom", "frame_id of the base's odometry and commands"),
+    "base_frame": F("str", "base_link", "child_frame_id of the base's odometry"),
+    "command_reliability": F(
+        "str", "reliable", "QoS reliability of the commands", choices=RELIABILITY
+    ),
+    "state_reliability": F(
+        "str",
+        "reliable",
+        "QoS reliability the states are read with (best_effort also hears a sensor-data publisher)",
+        choices=RELIABILITY,
+    ),
+    "depth": F("int", 10, "QoS history depth of every topic", minimum=1, maximum=1000),
+    "stale_periods": F(
+        "float",
+        10.0,
+        "the robot's state is stale when none came for this many ticks (sim.dt) while the "
+        "agent drives it: zero velocity, and the agent stops (10 ticks of 10 ms: above what a "
+        "busy 2-core host holds a process back, below diff_drive_controller's 0.5 s)",
+        minimum=1.0,
+        maximum=1000.0,
+    ),
+    "wait": F("float", 10.0, "seconds an agent waits for its robot's first state", **POS),
+    "allow_publishers": F(
+        "strs",
+        [],
+        "full node names (/ns/node) also allowed to publish on the command and state topics; "
+        "any other node there but the agent's own and the robot's (its state's publisher when "
+        "the first state came) stops the robots (by name, which a rogue could borrow: a "
+        "domain of its own is the real boundary, docs/ros2.md)",
+    ),
+}

@@ -50,10 +50,10 @@ def _velocity_servo(spec, joint: str, kv: float, limit: float) -> None:
 class MujocoArm:
     """The arm's physics plant (``ArmPlant``)."""
 
-    def __init__(self, sc, safety: ArmLimits | None = None):
+    def __init__(self, sc, arm, safety: ArmLimits | None = None):
         import mujoco
 
-        from common.arm.factory import arm_from_scenario, mount_of
+        from common.arm.model import mount_of
         from common.sim.mjmath import quat_of
         from common.sim.scene import arm_spec
 
@@ -63,7 +63,7 @@ class MujocoArm:
         mount = mount_of(sc.get("arm.mount"))
         frame = spec.worldbody.add_frame(pos=mount.translation, quat=quat_of(mount.rotation))
         frame.attach_body(arm_spec(sc).worldbody.first_body(), "arm/", "")
-        chain = arm_from_scenario(sc).model  # joint names and torque limits, from the URDF
+        chain = arm.model  # joint names and torque limits, from the URDF
         names = [f"arm/{chain.names[j]}" for j in range(1, chain.njoints)]
         for body in spec.bodies:
             body.gravcomp = 1.0

@@ -10,7 +10,7 @@ import numpy as np
 from common.arm.task import task_state
 from common.base.kinematics import diff_drive_wheels
 from common.control.controllers import Command
-from common.control.setup import Setup
+from common.control.run import Setup
 
 __all__ = ["Recorder", "Trajectory"]
 

@@ -127,12 +127,13 @@ def _car(spec, radius: float, track: float, wheelbase: float):
     return body
 
 
-def build(sc, cameras: bool = False, floor: float = 6.0, body: str = "diff-drive"):
+def build(sc, cameras=None, floor: float = 6.0, body: str = "diff-drive"):
     """The whole scene of a scenario as an MjSpec: floor (``floor`` m either side of the
     origin), light, the arm on its mount, the base (``body``: a base model's,
-    ``diff-drive`` or ``car``), and a meeting-point marker; with ``cameras`` the marker
-    cube on the end effector and the base's cameras (:mod:`common.perception.camera`)."""
-    from common.arm.factory import mount_of
+    ``diff-drive`` or ``car``), and a meeting-point marker; ``cameras``:
+    ``cameras(spec, sc, ee_body, base_body)`` adds the marker cube on the end effector and
+    the base's cameras (:func:`common.perception.camera.add_to_scene`), or None."""
+    from common.arm.model import mount_of
 
     mj = _mujoco()
     spec = mj.MjSpec()
@@ -151,10 +152,8 @@ def build(sc, cameras: bool = False, floor: float = 6.0, body: str = "diff-drive
         base = _car(spec, sc.base.wheel_radius, sc.base.track, sc.base.wheelbase)
     else:
         base = add_diff_drive(spec, sc.base.wheel_radius, sc.base.track)
-    if cameras:
-        from common.perception.camera import add_to_scene
-
-        add_to_scene(spec, sc, spec.body(f"arm/{sc.arm.ee_frame}"), base)
+    if cameras is not None:
+        cameras(spec, sc, spec.body(f"arm/{sc.arm.ee_frame}"), base)
     spec.worldbody.add_site(name="meeting_point", type=mj.mjtGeom.mjGEOM_CYLINDER,
                             size=[0.06, 0.002, 0], pos=[0, 0, 0.002],
                             rgba=[0.85, 0.1, 0.1, 0.8])  # fmt: skip
@@ -190,13 +189,13 @@ def gl_available() -> tuple[bool, str]:
 class Scene:
     """Both robots of a scenario in one MuJoCo model, placed by :meth:`set_state`."""
 
-    def __init__(self, sc, cameras: bool = False, floor: float = 6.0, body: str = "diff-drive"):
+    def __init__(self, sc, cameras=None, floor: float = 6.0, body: str = "diff-drive"):
         mj = _mujoco()
         self.mj = mj
         self.model = build(sc, cameras, floor, body).compile()
         self.data = mj.MjData(self.model)
         m = self.model
-        self.arm_qpos = np.array([m.joint(f"arm/{n}").qposadr[0] for n in _arm_joints(sc)])
+        self.arm_qpos = np.array([m.joint(j).qposadr[0] for j in _arm_joints(m)])
         self.base_qpos = m.joint("base_free").qposadr[0]
         self.ee = m.body(f"arm/{sc.arm.ee_frame}").id
         self.marker = m.site("meeting_point").id
@@ -219,8 +218,8 @@ class Scene:
         return self.data.xpos[self.ee].copy(), self.data.xmat[self.ee].reshape(3, 3).copy()
 
 
-def _arm_joints(sc) -> list[str]:
-    """The URDF's movable joints in chain order (the Pinocchio configuration order)."""
-    from common.arm.factory import arm_from_scenario
-
-    return arm_from_scenario(sc).joint_names
+def _arm_joints(m) -> list[str]:
+    """The arm's joints of the compiled model ``m`` in the URDF's chain order (MuJoCo keeps
+    the URDF's movable joints, depth first: Pinocchio's configuration order)."""
+    names = [m.joint(j).name for j in range(m.njnt)]
+    return [n for n in names if n.startswith("arm/")]

@@ -13,19 +13,18 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from common.config.scenario import Scenario
 from common.control.controllers import Command
 from common.control.policies import ArmHalf, BaseHalf, CentralUnit, CommandInbox, Stamped
-from common.control.setup import RunSpec, Setup, setup
+from common.control.run import Setup
 from common.net.netconfig import make_link
-from common.perception.sensing import sensing_mode
 from common.planning.plan import PlanResult
 from common.sim.plant import ArmPlant, BasePlant, SimulatedArm
+from common.sim.plants import plant
 from common.sim.recorder import Recorder, Trajectory
 from common.sim.robots import make_arm_plant, make_base_plant, measured
 from common.sim.summary import RunSummary, physics_report, summarize
 
-__all__ = ["SimResult", "simulate", "simulate_setup"]
+__all__ = ["SimResult", "simulate_setup"]
 
 
 @dataclass
@@ -34,39 +33,14 @@ class SimResult:
     trajectory: Trajectory
     summary: RunSummary
     plan: PlanResult | None = None
-
-
-def simulate(
-    sc: Scenario,
-    spec: RunSpec | str,
-    arm_law: str | None = None,
-    base_model: str | None = None,
-    planner: str | None = None,
-    variant: str = "thesis",
-) -> SimResult:
-    """Run a whole scenario in one process and return its trajectory and summary.
-
-    Args:
-        sc: the scenario.
-        spec: what the run is (:class:`~common.control.spec.RunSpec`), or a scheme's name
-            with the options of :meth:`RunSpec.of` (the arm law, base model, planner and
-            online variant; None: the scenario's).
-
-    Returns:
-        The :class:`SimResult`: trajectory, summary and set-up.
-
-    Raises:
-        ConfigError: a choice that is unknown or does not apply to the scheme.
-    """
-    t0 = time.perf_counter()
-    return simulate_setup(setup(sc, spec, arm_law, base_model, planner, variant), t0)
+    arm: object = None  # the run's ArmModel (what run.mcap draws the arm with)
 
 
 def simulate_setup(st: Setup, t0: float | None = None, progress=None) -> SimResult:
     """Run a set-up scheme in one process.
 
     Args:
-        st: the run (:func:`~common.control.setup.setup`).
+        st: the run (:func:`~common.assembly.setup.setup`).
         t0: when the run's wall time started (``time.perf_counter()``; None: now).
         progress: ``progress(done, total)``, called every 100 ticks.
 
@@ -74,12 +48,13 @@ def simulate_setup(st: Setup, t0: float | None = None, progress=None) -> SimResu
         The :class:`SimResult`: trajectory, summary and set-up.
     """
     t0 = time.perf_counter() if t0 is None else t0
-    if st.sc.sim.plant == "ros2":
+    if not plant(st.sc.sim.plant).in_process:
         from common.core.errors import ConfigError
 
+        name = st.sc.sim.plant
         raise ConfigError(
-            "sim.plant = ros2: ROS 2 robots move in real time by themselves; drive them "
-            "with 'rendezvous run --plant ros2' (agents, wall clock), not in one process"
+            f"sim.plant = {name}: these robots move in real time by themselves; drive them "
+            f"with 'rendezvous run --plant {name}' (agents, wall clock), not in one process"
         )
     cfg = st.network
     arm = make_arm_plant(st.sc, st.arm, st.limits)
@@ -101,7 +76,7 @@ def simulate_setup(st: Setup, t0: float | None = None, progress=None) -> SimResu
         summary.camera_frames = frames
         summary.metrics.stalled = extra.get("watchdog_trips", 0) > 0
     summary.physics = physics_report(measured(arm), measured(base))
-    return SimResult(st.scheme, T, summary, st.plan)
+    return SimResult(st.scheme, T, summary, st.plan, st.arm)
 
 
 def _advance(st: Setup, arm: ArmPlant, base: BasePlant, cmd: Command, rec: Recorder, i: int):
@@ -171,7 +146,7 @@ def _decentralized(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> 
     ctl, plan = st.controller, st.plan
     arm_half = ArmHalf(ctl, st.network)
     # a sensing base sees the arm (it hears nothing of it)
-    camera, view = sensing_mode(st.spec.sensing).base_sensor(st.sc, ctl.dt) or (None, None)
+    camera, view = st.sensing.base_sensor(st.sc, ctl.dt) or (None, None)
     base_half = BaseHalf(ctl, st.network, ask=lambda: plan.base_goal, camera_view=view)
     to_arm: list = []  # what the base told the arm last tick
     for i, t, q, pose, ts in _ticks(st, rec, arm, base):

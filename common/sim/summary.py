@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from common.arm.task import wrap_angle
-from common.control.setup import Setup
+from common.control.run import Setup
 from common.sim.recorder import Trajectory
 
 __all__ = ["ArmResult", "BaseResult", "Metrics", "RendezvousResult", "RunSummary", "summarize"]

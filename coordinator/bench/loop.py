@@ -74,9 +74,9 @@ def bench_run(wall_seconds: float = 3.0, wall_hz: float | None = None,
     scenario, the in-process simulation's rate as the baseline, and a short wall-clock
     run at ``wall_hz`` (default 1/dt) for tick jitter, ``realtime`` as ``run
     --realtime``."""
+    from common.assembly.run import simulate
+    from common.assembly.setup import setup
     from common.config.scenario import load_scenario
-    from common.control.setup import setup
-    from common.sim.simulate import simulate
     from coordinator.run.driver import RunOptions, run_distributed
 
     sc = load_scenario("thesis-online")

@@ -16,8 +16,8 @@ def bench_plan(sc, repeat: int = 5) -> dict:
     """Time the scenario's redundancy planning: the thesis's forward differences (the
     baseline), the exact gradient on the numpy path, and the exact gradient in the
     compiled kernel, best of ``repeat`` each, in this process."""
-    from common.arm.factory import arm_from_scenario, plan_from_scenario
     from common.arm.objectives import make_objective
+    from common.assembly.factory import arm_from_scenario, plan_from_scenario
 
     arm = arm_from_scenario(sc)
     o = sc.objective
@@ -81,9 +81,9 @@ def _row(scheme: str, res, wall_s: float, fk: float) -> dict:
 def _compiled_rows(out: dict, fk: float, repeat: int) -> float:
     """The compiled kernel's rows of ``bench simulate``, each with the numpy path's time
     in the same process; returns the kernel's one-time load."""
+    from common.assembly.run import simulate
     from common.compiled import fastsim
     from common.config.scenario import load_scenario
-    from common.sim.simulate import simulate
 
     load_s = fastsim.load()  # the one-time load (or compile), reported apart
     compiled_runs = {}
@@ -109,10 +109,10 @@ def bench_simulate(repeat: int = 3) -> dict:
     """Wall time of the thesis's offline (18 s) and online (30 s) simulations."""
     import timeit
 
-    from common.arm.factory import arm_from_scenario
     from common.arm.task import task_state
+    from common.assembly.factory import arm_from_scenario
+    from common.assembly.run import simulate
     from common.config.scenario import load_scenario
-    from common.sim.simulate import simulate
 
     arm = arm_from_scenario(load_scenario("thesis-offline"))
     n = 2000
@@ -165,8 +165,8 @@ def bench_plants() -> dict:
     """The thesis's schemes on the kinematic plant (the baseline) and on the MuJoCo
     physics plant, side by side: final errors, rendezvous, time to rendezvous, peak
     torques against the iiwa's limits, wheel slip, and the wall time."""
+    from common.assembly.run import simulate
     from common.config.scenario import load_scenario
-    from common.sim.simulate import simulate
 
     rows = []
     for label, scheme, kw in PLANT_RUNS:

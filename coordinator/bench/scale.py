@@ -257,14 +257,16 @@ def bench_camera(frames: int = 60) -> dict:
     """The cost of one camera frame, per camera, over ``frames`` frames of the
     thesis-online run, from one run: the render (the baseline), the camera's flaws, the
     marker detection and the pose."""
+    from common.assembly.run import simulate
     from common.config.scenario import load_scenario
     from common.perception.camera import CAMERAS, CameraRig
     from common.sim.scene import Scene
-    from common.sim.simulate import simulate
 
     sc = load_scenario("thesis-online")
     T = simulate(sc, "online", variant="improved").trajectory
-    scene = Scene(sc, cameras=True)
+    from common.perception.camera import add_to_scene
+
+    scene = Scene(sc, cameras=add_to_scene)
     rig = CameraRig(scene, sc)
     ticks = np.linspace(600, len(T) - 1, frames).round().astype(int)
     out = {

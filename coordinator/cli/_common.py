@@ -14,18 +14,18 @@ from pathlib import Path
 
 from common.base import names as base_models
 from common.config.cliargs import add_scenario_args, scenario_from_args
+from common.control.estimators import names as estimators
 from common.control.laws import names as arm_law_names
 from common.core.errors import ConfigError, RendezvousError, clip
 from common.core.registry import (
-    ESTIMATORS,
     NETWORK_MODES,
-    PLANTS,
     SCHEMES,
     VARIANTS,
 )
 from common.net.faults import fault_parameters
 from common.perception.sensing import names as sensing_modes
 from common.planning.methods import names as planners
+from common.sim.plants import names as plants
 from coordinator.cli.report import fmt_vec, ms, print_table
 
 __all__ = [
@@ -203,7 +203,7 @@ def write_outputs(out: Path, sc, res, plots: bool, mcap: bool = True) -> dict:
 
     history = res.plan.history if res.plan is not None else None
     # what the run measured first: a figure that fails cannot lose it
-    d = write_run(out, res.trajectory, res.summary, sc, history, mcap=mcap)
+    d = write_run(out, res.trajectory, res.summary, sc, history, mcap=mcap, arm=res.arm)
     if not plots:
         return d
     from coordinator.figures.plots import figures_of_run
@@ -250,7 +250,7 @@ def add_simulate_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--plant",
-        choices=PLANTS,
+        choices=plants(),
         help="kinematic: the thesis's integration (default); mujoco: physics — masses, velocity "
         "servos within the iiwa's torque limits, wheels on a floor; ros2: the agents drive ROS 2 "
         "robots over their topics ('run' only, wall clock; the scenario's [ros2]) (sim.plant)",
@@ -273,7 +273,7 @@ def _add_network_args(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--estimator",
-        choices=ESTIMATORS,
+        choices=estimators(),
         help="none: hold the last message; kf: Kalman prediction to now (network.estimator)",
     )
     g.add_argument(

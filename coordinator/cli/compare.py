@@ -22,8 +22,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from common.assembly.saved import load_run
     from common.core.errors import ConfigError
-    from common.io.output import load_run
     from coordinator.cli._common import output_dir, print_table
     from coordinator.figures.compare import compare_figure
 

@@ -44,9 +44,10 @@ def register(sub) -> None:
 
 
 def _one(label: str, scenario: str, scheme: str, kw: dict, in_process: bool):
+    from common.assembly.run import simulate
+    from common.assembly.setup import setup
     from common.config.scenario import load_scenario
-    from common.control.setup import setup
-    from common.sim.simulate import SimResult, simulate
+    from common.sim.simulate import SimResult
     from coordinator.run.driver import RunOptions, run_distributed
 
     sc = load_scenario(scenario)
@@ -57,7 +58,7 @@ def _one(label: str, scenario: str, scheme: str, kw: dict, in_process: bool):
     T, summary = run_distributed(st, opts)
     if summary.failure is not None:
         raise PlanFailedError(f"demo run {label} failed: {summary.failure['reason']}")
-    return sc, SimResult(scheme, T, summary, st.plan)
+    return sc, SimResult(scheme, T, summary, st.plan, st.arm)
 
 
 def run(args) -> int:

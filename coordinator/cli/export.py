@@ -50,7 +50,14 @@ def run(args) -> int:
     if not (math.isfinite(args.start_time) and 0 <= args.start_time < 2**31):
         raise ConfigError("--start-time must be seconds since the epoch, within 2038")
     progress = Progress("exporting", quiet=args.json)
-    info = export_rosbag2(args.run_dir, args.rosbag2, round(args.start_time * 1e9), progress)
+    from common.assembly.factory import arm_from_scenario
+    from common.assembly.saved import load_run
+    from common.ros2 import require_rosbags
+
+    require_rosbags()  # what to install, before the run is read
+    saved = load_run(args.run_dir)
+    info = export_rosbag2(saved, arm_from_scenario(saved.scenario), args.rosbag2,
+                          round(args.start_time * 1e9), progress)  # fmt: skip
     progress.close()
     if args.json:
         print(json.dumps(info))

@@ -54,7 +54,11 @@ def _progress(label: str):
 
 
 def run(args) -> int:
-    from common.arm.factory import arm_from_scenario, objective_from_scenario, plan_from_scenario
+    from common.assembly.factory import (
+        arm_from_scenario,
+        objective_from_scenario,
+        plan_from_scenario,
+    )
     from common.core.errors import InfeasibleError
 
     sc = scenario_from_args(args)

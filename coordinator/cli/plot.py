@@ -22,7 +22,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from common.io.output import load_run
+    from common.assembly.saved import load_run
     from coordinator.cli._common import output_dir
     from coordinator.figures.plots import figures_of_run
 

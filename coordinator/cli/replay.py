@@ -33,8 +33,8 @@ def register(sub) -> None:
 def run(args) -> int:
     import sys
 
+    from common.assembly.saved import load_run
     from common.core.errors import ConfigError
-    from common.io.output import load_run
     from coordinator.views.replay import serve
 
     if not 0 < args.port < 65536:

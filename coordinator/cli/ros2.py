@@ -96,7 +96,14 @@ def run_robot(args) -> int:
     require_rclpy()
     args.overrides = [*args.overrides, f'sim.plant="{args.plant}"']
     sc = scenario_from_args(args)
-    robot = SimulatedRobot(args.role, sc, args.namespace, args.command_timeout)
+    arm = limits = None
+    if args.role == "arm":
+        from common.assembly.factory import arm_from_scenario, joint_bounds
+
+        arm = arm_from_scenario(sc)
+        limits = joint_bounds(sc, arm)
+    robot = SimulatedRobot(args.role, sc, args.namespace, args.command_timeout, arm=arm,
+                           limits=limits)  # fmt: skip
     stop = threading.Event()
 
     def handler(signum, frame):

@@ -180,7 +180,7 @@ def run_options(args, progress=None, sc=None):
 
 
 def run(args) -> int:
-    from common.control.setup import setup
+    from common.assembly.setup import setup
     from common.sim.simulate import SimResult
     from coordinator.run.driver import RunInterruptedError, run_session
 
@@ -190,10 +190,9 @@ def run(args) -> int:
     if args.live is not None and not 0 <= args.live < 65536:
         raise ConfigError(f"--live {args.live}: not a TCP port")
     st = setup(sc, args.scheme, args.arm_law, args.base, args.planner, args.variant)
-    if sc.sim.plant == "ros2":  # a bad [ros2] in one line here, not from both agents
-        from common.ros2.settings import Ros2Settings
+    from common.sim.plants import plant
 
-        Ros2Settings.from_scenario(sc, st.arm.joint_names)
+    plant(sc.sim.plant).check(sc, st.arm)  # a bad [ros2] in one line here, not from both agents
     out = output_dir(args.out, f"run-{args.scheme}", args.force)
     sinks = [s for s in (_live(args, sc, st), _ros2(args, sc, st)) if s is not None]
     if sinks:
@@ -207,7 +206,7 @@ def run(args) -> int:
         for sink in sinks:
             sink.close()
     progress.close()
-    written = write_outputs(out, st.sc, SimResult(args.scheme, T, summary, st.plan),
+    written = write_outputs(out, st.sc, SimResult(args.scheme, T, summary, st.plan, st.arm),
                             not args.no_plots)  # fmt: skip
     if args.json:
         print(json.dumps(written))

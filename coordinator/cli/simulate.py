@@ -36,7 +36,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from common.control.setup import setup
+    from common.assembly.setup import setup
     from common.sim.simulate import simulate_setup
 
     sc = scenario_of(args)

@@ -10,8 +10,9 @@ import time
 from dataclasses import replace
 
 from common.config.cliargs import add_set_arg
+from common.control.estimators import names as estimators
 from common.core.errors import ConfigError, clip
-from common.core.registry import ESTIMATORS, NETWORK_MODES, SCHEMES, VARIANTS
+from common.core.registry import NETWORK_MODES, SCHEMES, VARIANTS
 from coordinator.cli._common import add_out_args, output_dir
 
 __all__ = ["register"]
@@ -156,7 +157,7 @@ def run(args) -> int:
         modes=_words(args.modes, "modes", NETWORK_MODES),
         delays_ms=_floats(args.delays_ms, "delays-ms"),
         drops=_floats(args.drops, "drops"),
-        estimators=_words(args.estimators, "estimators", ESTIMATORS),
+        estimators=_words(args.estimators, "estimators", estimators()),
         seeds=tuple(int(x) for x in _floats(args.seeds, "seeds")),
         jitter_ms=args.jitter_ms,
         burst=args.burst,

@@ -91,7 +91,7 @@ def watch_pair(args, make_sink, started) -> int:
         make_sink: ``make_sink(sc, arm)`` → the sink (``publish``, ``new_session``, ``close``).
         started: ``started(sink, check)`` → the line said once it is up.
     """
-    from common.arm.factory import arm_from_scenario, objective_from_scenario
+    from common.assembly.factory import arm_from_scenario, objective_from_scenario
     from common.config.cliargs import scenario_from_args, security_from_args
     from common.core.errors import ConfigError, RendezvousError
     from common.net.transport import ZenohBus, open_with_retry, zenoh_config

@@ -74,7 +74,7 @@ class _Run(NamedTuple):
 def figures_of_run(out: Path, sc, traj, summary, plan_history=None) -> list[str]:
     """Every figure of one run — the plots and the scene's images — from what a run
     folder holds (the scenario, the trajectory, the summary, the planner's history)."""
-    from common.arm.factory import arm_from_scenario
+    from common.assembly.factory import arm_from_scenario
     from coordinator.figures.scene_images import write_scene_images
 
     goal = np.asarray(summary.base.goal) if summary.base.goal is not None else None

@@ -141,7 +141,10 @@ def write_scene_images(out: Path, sc, traj, summary, cancel=None) -> list[str]:
     seeing = sensing_mode(sc.network.sensing).scene_cameras  # the cube and the cameras too
     model = BASES.entries.get(summary.base_model)  # a third party's, if installed still
     body = model.body if model is not None else "diff-drive"
-    scene = Scene(sc, cameras=seeing, floor=floor_size(traj), body=body)
+    from common.perception.camera import add_to_scene
+
+    cams = add_to_scene if seeing else None
+    scene = Scene(sc, cameras=cams, floor=floor_size(traj), body=body)
     mj, cam, meeting = scene.mj, _camera(scene.mj, traj), meeting_of(summary, traj)
     rig = _rig(scene, sc) if seeing else None
     files = []

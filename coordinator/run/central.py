@@ -20,7 +20,7 @@ import numpy as np
 
 from common.control.controllers import Command, OnlineController
 from common.control.policies import CentralUnit
-from common.control.setup import Setup
+from common.control.run import Setup
 from common.core.errors import RendezvousError
 from common.core.keys import ROLES, Keys
 from common.core.stats import percentiles

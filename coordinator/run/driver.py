@@ -15,7 +15,7 @@ import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from common.control.setup import Setup
+from common.control.run import Setup
 from common.core.keys import ROLES
 from common.sim.recorder import Recorder, Trajectory
 from common.sim.summary import RunSummary, physics_report, summarize
@@ -441,8 +441,8 @@ def _take_over(st: Setup, coord: Coordinator, rec: Recorder, opts: RunOptions):
     # beyond what a plant's start can differ by (a physics base settling on the floor)
     if np.allclose(q, st.arm.q0, atol=1e-3) and np.allclose(pose, sc.base.start, atol=1e-3):
         return st, rec
+    from common.assembly.setup import setup
     from common.config.scenario import scenario_from_dict
-    from common.control.setup import setup
 
     data = sc.to_dict()
     data["arm"]["q0"] = [float(x) for x in q]

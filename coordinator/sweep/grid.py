@@ -1,7 +1,7 @@
 """``rendezvous sweep``: a grid of networked runs (scheme × mode × delay × drop ×
 estimator × seed) on both cores, with a table (CSV, JSON, Markdown) and heatmaps.
 
-Each run is the in-process networked simulation (:func:`common.sim.simulate.simulate` with the
+Each run is the in-process networked simulation (:func:`common.assembly.run.simulate` with the
 run's faults), which the distributed agents reproduce exactly for the same seeds; the
 fault-free run of each (scheme, mode, estimator) is the baseline of its time to
 rendezvous.
@@ -51,8 +51,8 @@ class SweepGrid:
 
 def run_one(args) -> dict:
     job, grid = args
+    from common.assembly.run import simulate
     from common.config.scenario import load_scenario
-    from common.sim.simulate import simulate
 
     ov = [
         "sim.compiled=true",  # the compiled arm tick: statistics, not bit-for-bit replays
@@ -75,7 +75,8 @@ def run_one(args) -> dict:
         from common.io.output import write_run
 
         d = Path(grid.record) / run_name(job)
-        write_run(d, r.trajectory, s, sc, r.plan.history if r.plan is not None else None)
+        write_run(d, r.trajectory, s, sc, r.plan.history if r.plan is not None else None,
+                  arm=r.arm)  # fmt: skip
         extra["run_dir"] = str(d)
     return {
         **job,

@@ -1,35 +1,30 @@
-"""Build the math objects a scenario describes: the arm, the objective, a plan."""
+"""Build the math objects a scenario describes: the arm (once per run), the objective, a
+plan — each behaviour from its own section of the scenario."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from common.arm.model import ArmModel, Mount
+from common.arm.model import ArmModel, mount_of
 from common.arm.objectives import OBJECTIVES, Objective, make_objective
 from common.arm.task import TaskTarget
+from common.control.controllers import approach_profile
+from common.control.laws import TABLE as LAWS
+from common.control.laws import arm_law
 from common.core.errors import ConfigError, ModelError
 from common.core.fields import Params
 from common.planning.methods import TABLE as PLANNERS
 from common.planning.methods import PlanJob
-from common.planning.plan import PlanResult, Termination
+from common.planning.plan import PlanResult, RedundancyParams, Termination
+from common.planning.planners import plan_redundancy
 
-__all__ = ["arm_from_scenario", "mount_of", "objective_from_scenario", "plan_from_scenario"]
-
-
-def mount_of(value) -> Mount:
-    """The arm's mount of a scenario's ``arm.mount``.
-
-    Args:
-        value: ``"thesis-incline"``, ``"flat"`` or ``{"rpy": [rad × 3], "xyz": [m × 3]}``.
-
-    Returns:
-        The :class:`~common.arm.model.Mount` (the base frame in the world).
-    """
-    if value == "thesis-incline":
-        return Mount.thesis_incline()
-    if value == "flat":
-        return Mount.flat()
-    return Mount.from_rpy_xyz(value["rpy"], value["xyz"])
+__all__ = [
+    "arm_from_scenario",
+    "joint_bounds",
+    "objective_from_scenario",
+    "plan_from_scenario",
+    "plan_offline",
+]
 
 
 def arm_from_scenario(sc, base_dir: Path | None = None) -> ArmModel:
@@ -65,9 +60,16 @@ def arm_from_scenario(sc, base_dir: Path | None = None) -> ArmModel:
 
 
 def joint_bounds(sc, arm: ArmModel) -> tuple | None:
-    """The full-configuration bounds ``(lower, upper)`` an arm plant clamps to
-    (``arm_control.joint_limits`` other than ``none``: clamp, or barrier, which a null-space
-    objective cannot make hold on its own), else None."""
+    """The bounds an arm plant clamps to.
+
+    Args:
+        sc: the scenario (``arm_control.joint_limits``); arm: its arm.
+
+    Returns:
+        The full-configuration bounds ``(lower, upper)`` (rad) when
+        ``arm_control.joint_limits`` is clamp, or barrier (which a null-space objective
+        cannot make hold on its own); None for ``none``.
+    """
     return (arm.lower_full, arm.upper_full) if sc.arm_control.joint_limits != "none" else None
 
 
@@ -119,3 +121,35 @@ def plan_from_scenario(
     job = PlanJob(arm, objective, TaskTarget.from_scenario(sc),
                   Termination.from_scenario(sc, termination), own, progress, kernel)  # fmt: skip
     return chosen.plan(job, own.get(chosen.name, Params()))
+
+
+def plan_offline(
+    sc, arm: ArmModel, objective: Objective, law: str, planner: str, profile=None
+) -> PlanResult:
+    """The offline scheme's plan for arm law ``law``.
+
+    Laws that replay the planner (3 and 4) get the redundancy planner run in time with
+    zd(t) and α = dt; the others the plan of ``planner``.
+
+    Args:
+        sc: the scenario; arm: the arm; objective: the objective H.
+        law: the arm law's name; planner: the meeting-point planner's name.
+        profile: ``(zd, żd)`` from :func:`approach_profile`, when the caller has it.
+
+    Returns:
+        The :class:`~common.planning.plan.PlanResult` (``q_f``, ``p_f``, ``base_goal``).
+    """
+    if arm_law(law).replays_plan:
+        dt = sc.sim.dt
+        n_steps = round(sc.sim.duration / dt)
+        zd, zdd = profile or approach_profile(sc, arm)
+        law3 = sc.params(LAWS.section_of("redundancy"))  # laws 3 and 4 replay law 3's run
+        own = sc.params(PLANNERS.section_of("redundancy"))
+        params = RedundancyParams(**own).replace(
+            K=tuple(law3.K), k_H=law3.k_H, alpha=dt, steps=n_steps
+        )
+        stop = Termination("fixed", max(sc.planner.tolerance, 1e-4))
+        return plan_redundancy(
+            arm, objective, TaskTarget.from_scenario(sc), params, stop, z_reference=(zd, zdd)
+        )
+    return plan_from_scenario(sc, arm, objective, planner)

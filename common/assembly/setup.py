@@ -1,71 +1,26 @@
-"""Everything a run of a scenario needs, validated and built once, the same way in one
-process (:func:`common.sim.simulate.simulate`), in the coordinator and in each agent."""
+"""Everything a run of a scenario needs, validated and built once — the same way in one
+process (:func:`common.assembly.run.simulate`), in the coordinator and in each agent —
+and handed down as one :class:`~common.control.run.Setup`."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-from common.arm.factory import arm_from_scenario, joint_bounds, objective_from_scenario
-from common.arm.model import ArmModel
 from common.arm.objectives import JointLimitBarrier, Objective
-from common.config.scenario import Scenario
-from common.control.controllers import (
-    OfflineController,
-    OnlineController,
-    approach_profile,
+from common.assembly.factory import (
+    arm_from_scenario,
+    joint_bounds,
+    objective_from_scenario,
     plan_offline,
 )
-from common.control.spec import RunSpec
+from common.assembly.network import network_config
+from common.assembly.spec import RunSpec
+from common.config.scenario import Scenario
+from common.control.controllers import OfflineController, OnlineController, approach_profile
+from common.control.run import Setup
 from common.core.errors import ConfigError
 from common.core.registry import JOINT_LIMITS
-from common.net.netconfig import NetworkConfig, network_config
 from common.perception.sensing import sensing_mode
-from common.planning.plan import PlanResult
 
 __all__ = ["RunSpec", "Setup", "setup"]
-
-
-@dataclass
-class Setup:
-    """A validated run: the scenario, what the run is (:class:`RunSpec`), the arm,
-    objective and controller, the arm plant's joint limits and the network."""
-
-    sc: Scenario
-    spec: RunSpec
-    arm: ArmModel
-    objective: Objective
-    controller: OfflineController | OnlineController
-    limits_mode: str
-    limits: tuple | None  # (lower, upper) full-configuration bounds for the arm plant
-    network: NetworkConfig
-
-    @property
-    def plan(self) -> PlanResult | None:
-        return self.controller.plan if isinstance(self.controller, OfflineController) else None
-
-    @property
-    def online(self) -> bool:
-        return self.spec.online
-
-    @property
-    def scheme(self) -> str:
-        return self.spec.scheme
-
-    @property
-    def arm_law(self) -> str:
-        return self.spec.arm_law
-
-    @property
-    def base_model(self) -> str:
-        return self.spec.base_model
-
-    @property
-    def variant(self) -> str:
-        return self.spec.variant
-
-    @property
-    def planner(self) -> str:
-        return self.spec.planner
 
 
 def _objective_for_limits(sc: Scenario, mode: str) -> Objective:
@@ -114,4 +69,5 @@ def setup(
     else:
         ctl = OnlineController(sc, arm, objective, spec.variant)
         ctl.gains = sensing_mode(spec.sensing).adjust_gains(sc, ctl.gains)
-    return Setup(sc, spec, arm, objective, ctl, limits_mode, limits, network_config(sc))
+    return Setup(sc, spec, arm, objective, ctl, limits_mode, limits, network_config(sc),
+                 sensing_mode(spec.sensing))  # fmt: skip

@@ -69,12 +69,15 @@ class RunSpec:
             raise ConfigError(
                 f"the online scheme drives a {online} base; base.model = {base_model} is not one"
             )
-        model.check_plant(sc.sim.plant)
-        if sc.sim.plant == "ros2" and sc.network.mode != "centralized":
+        from common.sim.plants import plant as plant_named
+
+        plant = plant_named(sc.sim.plant)
+        plant.check_base(model)
+        if not plant.decentralized and sc.network.mode != "centralized":
             raise ConfigError(
-                "sim.plant = ros2 runs the centralized schemes (network.mode = centralized): "
-                "a decentralized robot would plan from the scenario's start, not from where "
-                "its ROS 2 robot stands"
+                f"sim.plant = {plant.name} runs the centralized schemes (network.mode = "
+                "centralized): a decentralized robot would plan from the scenario's start, "
+                "not from where its robot stands"
             )
         from common.perception.sensing import sensing_mode
 
