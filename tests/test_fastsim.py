@@ -63,7 +63,7 @@ def test_the_compiled_run_equals_the_numpy_path(variant, extra, envelope):
 
 @pytest.mark.parametrize("law", ["z-nullspace", "task-space"])
 @pytest.mark.parametrize(
-    "extra", [[], ['base.model="diff-drive"'], ["base_control.arrive_xy=0.002"]]
+    "extra", [[], ['base.model="diff-drive"'], ["base_control.unicycle.arrive_xy=0.002"]]
 )
 def test_the_compiled_offline_run_equals_the_numpy_path(law, extra):
     runs = [
@@ -151,7 +151,7 @@ def _plain_run(sc, scheme, tick_by_tick: bool, **kw):
         ("online", {"variant": "thesis"}, []),
         ("online", {"variant": "improved"}, ['arm_control.joint_limits="clamp"']),
         ("online", {"variant": "improved"}, ['base.model="diff-drive"', "safety.accel_max=0.5"]),
-        ("offline", {"arm_law": "z-nullspace"}, ["base_control.arrive_xy=0.002"]),
+        ("offline", {"arm_law": "z-nullspace"}, ["base_control.unicycle.arrive_xy=0.002"]),
         ("offline", {"arm_law": "task-space"}, ['base.model="diff-drive"']),
     ],
 )

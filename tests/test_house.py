@@ -31,13 +31,6 @@ LAYERS = (
     "assembly",
 )
 
-# Imports that still run back up: (importing module, imported package). The assembly
-# issue removes them one by one; the test fails when one is added and when one is gone
-# but still listed, so this list is always the truth.
-BACK_UP: set = set()
-# math modules that still read common.config (the assembly issue moves the reading out)
-READS_CONFIG: set = set()
-
 
 def _modules(*folders):
     for folder in folders:
@@ -79,20 +72,19 @@ def test_common_packages_import_only_downwards():
             elif LAYERS.index(parts[1]) > LAYERS.index(pkg):
                 up.add((str(path.relative_to(ROOT)), parts[1]))
     assert not unknown, f"packages without a layer: {sorted(unknown)} (add them to LAYERS)"
-    assert up - BACK_UP == set(), f"new imports running back up: {sorted(up - BACK_UP)}"
-    assert BACK_UP - up == set(), f"gone, still listed in BACK_UP: {sorted(BACK_UP - up)}"
+    assert sorted(up) == [], "imports that run back up"
 
 
-def test_math_packages_never_read_the_scenario_module():
-    """Only the assembly wing, the coordinator and the agents read common.config."""
-    math = {"arm", "base", "compiled", "control", "net", "perception", "planning"}
+def test_only_the_assembly_wing_reads_the_scenario_module():
+    """Of common, only the assembly wing (and config itself) imports common.config; the
+    coordinator and the agents may."""
     found = []
     for path in _modules("common"):
-        if _package(path) in math:
-            for module, _, _line in _imports(ast.parse(path.read_text())):
+        if _package(path) not in ("assembly", "config"):
+            for module, _, line in _imports(ast.parse(path.read_text())):
                 if module.startswith("common.config"):
-                    found.append(str(path.relative_to(ROOT)))
-    assert set(found) == READS_CONFIG
+                    found.append(f"{path.relative_to(ROOT)}:{line}")
+    assert found == []
 
 
 def test_no_private_name_is_imported_across_modules():

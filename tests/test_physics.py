@@ -102,7 +102,7 @@ def test_laws_3_and_4_meet_on_physics_with_the_offered_fixes():
     closest = int(np.argmin(d))
     assert d[closest] < 1e-3 and d[closest:].max() > 2e-3
     fixed = load_scenario("thesis-offline", overrides=[
-        'sim.plant="mujoco"', "base_control.arrive_xy=0.002", 'arm_control.joint_limits="barrier"',
+        'sim.plant="mujoco"', "base_control.unicycle.arrive_xy=0.002", 'arm_control.joint_limits="barrier"',
     ])  # fmt: skip
     s = simulate(fixed, "offline", arm_law="redundancy").summary
     assert s.metrics.met and abs(s.arm.z_error) < 1e-4 and abs(s.arm.phi_error) < 1e-4

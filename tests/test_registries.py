@@ -265,23 +265,25 @@ thesis's midpoint rule."""
 import math
 
 from common.base import BaseModel
-from common.base.unicycle import PoseRegulator
+from common.base.unicycle import PoseRegulator, Unicycle
 
 
 class ArcUnicycle(BaseModel):
     name = "arc-unicycle"
     order = 10
     online = True
+    params = Unicycle.params  # driven by the unicycle's pose regulation, with its gains
+    section = "base_control.unicycle"
 
-    def step(self, sc, pose, v, w, steer, dt):
+    def step(self, pose, v, w, steer, dt):
         x, y, th = pose
         if abs(w) < 1e-9:
             return x + v * math.cos(th) * dt, y + v * math.sin(th) * dt, th
         return (x + v / w * (math.sin(th + w * dt) - math.sin(th)),
                 y - v / w * (math.cos(th + w * dt) - math.cos(th)), th + w * dt)
 
-    def offline_controller(self, sc, gains, goal):
-        return PoseRegulator(gains, goal)
+    def offline_controller(self, own, gains, goal):
+        return PoseRegulator(own, gains, goal)
 '''
 
 

@@ -34,7 +34,7 @@ def test_every_spec_key_holds_the_thesis_value():
         ("base.start", [2.3, -2.3, 0.6]), ("sim.dt", 0.01), ("sim.duration", 18.0),
         ("planner.redundancy.k_H", 2.0), ("planner.lagrange.lambda0", [0.1, -0.1]),
         ("arm_control.task-space.K", [2.0, 2.0, 15.0, 2.0]), ("arm_control.z-nullspace.k_q", 5.0),
-        ("arm_control.joint-tracking.K_q", 20.0), ("base_control.k", [0.8, 2.5, 3.0]),
+        ("arm_control.joint-tracking.K_q", 20.0), ("base_control.unicycle.k", [0.8, 2.5, 3.0]),
         ("base_control.omega_max", 0.7), ("online.b", 0.005), ("online.k_y", 1.5),
     ):  # fmt: skip
         assert (
@@ -135,6 +135,7 @@ def test_keys_moved_into_their_behaviours_section_still_read(tmp_path, capsys):
     old.write_text(
         "[arm_control]\nlaw = 'task-space'\ntask_K = [1.0, 1.0, 9.0, 1.0]\nk_q = 4.0\n"
         "K_q = 12.0\n[objective]\nbarrier_k = 0.002\nobstacles = [[1.0, 0.0, 0.5]]\n"
+        "[base_control]\ncar_k = [3.0, 2.0, 1.0]\n[network]\nkf_q_ee = 0.5\n"
     )
     sc = load_scenario(path=old, overrides=["arm_control.k_q=4.5"])
     assert sc.get("arm_control.task-space.K") == [1.0, 1.0, 9.0, 1.0]
@@ -143,8 +144,10 @@ def test_keys_moved_into_their_behaviours_section_still_read(tmp_path, capsys):
     assert sc.get("objective.joint-limit-barrier.k") == sc.get("objective.obstacle-barrier.k")
     assert sc.get("objective.obstacle-barrier.k") == 0.002
     assert sc.get("objective.obstacle-barrier.obstacles") == [[1.0, 0.0, 0.5]]
+    assert sc.get("base_control.car.k") == [3.0, 2.0, 1.0]
+    assert sc.get("network.kf.q_ee") == 0.5
     err = capsys.readouterr().err.splitlines()
-    assert len(err) == 5 and all("is deprecated: write" in line for line in err)  # once each
+    assert len(err) == 7 and all("is deprecated: write" in line for line in err)  # once each
     assert any("arm_control.k_q is deprecated: write arm_control.z-nullspace.k_q" in e
                for e in err)  # fmt: skip
     saved = {"arm_control": {"k_z": 6.0}, "objective": {"k_J": 0.01}}

@@ -6,9 +6,11 @@ law is a unicycle's."""
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 from common.base.kinematics import unicycle_step
 from common.base.model import BaseModel, register
+from common.core.fields import NONNEG, POS, F
 
 __all__ = ["Car", "CarController"]
 
@@ -18,16 +20,15 @@ class CarController:
     goal (restarted when the goal changes), its speed within ``base_control.v_max``.
 
     Args:
-        sc: the scenario (``base_control.car_*``, ``base.wheelbase``).
+        own: the car's own parameters (``[base_control.car]``).
         gains: the offline gains (``v_max``, ``wheelbase``).
         goal: the goal pose ``(x m, y m, θ rad)``.
     """
 
-    def __init__(self, sc, gains, goal):
-        bc = sc.base_control
+    def __init__(self, own, gains, goal):
         self.gains = gains
-        self._args = (bc.car_speed, bc.car_k, bc.car_eps, sc.base.wheelbase,
-                      bc.car_steer_max, bc.car_redecide)  # fmt: skip
+        self._args = (own.speed, own.k, own.eps, gains.wheelbase, own.steer_max,
+                      own.redecide)  # fmt: skip
         self.set_goal(goal)
 
     def set_goal(self, goal) -> None:
@@ -50,10 +51,22 @@ class Car(BaseModel):
     name = "car"
     order = 3
     body = "car"
+    params: ClassVar[dict] = {
+        "speed": F("float", 0.5, "phase 1 speed |V1| (m/s)", **POS),
+        "k": F("floats", [4.0, 3.0, 1.0], "gains k1, k2, k3 (4.42–4.43)", length=3),
+        "eps": F("floats", [0.003, 0.005], "phase switch ε1 (m), ε2 (rad)", length=2),
+        "steer_max": F("float", 0.7, "steering limit |ψ| (rad)", **POS),
+        "redecide": F(
+            "float",
+            0.0,
+            "re-decide the driving direction after this distance (m); 0: never",
+            **NONNEG,
+        ),
+    }
 
-    def step(self, sc, pose, v, w, steer, dt):
+    def step(self, pose, v, w, steer, dt):
         # ω as the driver applied it: u1 tan ψ / l, or less where [safety] limited it
         return unicycle_step(pose, v, w, dt)
 
-    def offline_controller(self, sc, gains, goal):
-        return CarController(sc, gains, goal)
+    def offline_controller(self, own, gains, goal):
+        return CarController(own, gains, goal)

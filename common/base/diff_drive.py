@@ -14,3 +14,4 @@ __all__ = ["DiffDrive"]
 class DiffDrive(Unicycle):
     name = "diff-drive"
     order = 2
+    section = "base_control.unicycle"  # driven by the unicycle's pose regulation, its gains

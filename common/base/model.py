@@ -39,6 +39,9 @@ class BaseModel:
             kinematics are the unicycle's and its controller the pose regulation (4.39).
         physics: the MuJoCo plant (``sim.plant = "mujoco"``) models it.
         body: the scene's body for it: ``diff-drive`` or ``car``.
+        params: its own parameters, ``{key: Field}`` — its offline controller's gains:
+            the scenario's ``[base_control.NAME]`` (``section``: another model's section
+            it shares, or None).
     """
 
     name: ClassVar[str] = ""
@@ -47,12 +50,13 @@ class BaseModel:
     compiled: ClassVar[bool] = False
     physics: ClassVar[bool] = False
     body: ClassVar[str] = "diff-drive"
+    params: ClassVar[dict] = {}
+    section: ClassVar[str | None] = None
 
-    def step(self, sc, pose, v: float, w: float, steer: float, dt: float):
+    def step(self, pose, v: float, w: float, steer: float, dt: float):
         """The plant's kinematics over ``dt`` s under the applied command.
 
         Args:
-            sc: the scenario (its ``base`` geometry).
             pose: ``(x m, y m, θ rad)``.
             v: the applied linear speed (m/s).
             w: the applied angular speed (rad/s), after the driver's limits.
@@ -64,18 +68,20 @@ class BaseModel:
         """
         raise NotImplementedError
 
-    def offline_controller(self, sc, gains, goal) -> BaseController:
+    def offline_controller(self, own, gains, goal) -> BaseController:
         """The offline scheme's controller of this model.
 
         Args:
-            sc: the scenario (``base_control.*``, ``base.*``).
-            gains: the offline gains (:class:`~common.control.controllers.OfflineGains`).
+            own: its own parameters (:class:`~common.core.fields.Params` of ``params``).
+            gains: the offline gains (:class:`~common.control.controllers.OfflineGains`:
+                the speed limits, the base's geometry).
             goal: the goal pose ``(x m, y m, θ rad)``.
         """
         raise NotImplementedError
 
 
-TABLE = Table("base model", "base model", BaseModel, group="rendezvous.base_models")
+TABLE = Table("base model", "base model", BaseModel, group="rendezvous.base_models",
+              section="base_control")  # fmt: skip
 """The base models, by name (:class:`~common.core.registry.Table`)."""
 
 register = TABLE.register

@@ -221,9 +221,7 @@ class OfflineKernel(StateKernel):
         super().__init__(ctl.arm)
         p = ctl.gains
         self.g = _pack(p, sc, ctl.dt, (0.0,) * 9, (0.0, p.omega_max))
-        law2 = p.laws["z-nullspace"]
-        self.bg = np.array((*p.k, p.omega_max, p.arrive_xy, p.arrive_heading, law2.k_z,
-                            law2.k_q), dtype=float)  # fmt: skip
+        self.bg = _regulation(p)
         self.qa_f = np.asarray(ctl.qa_f, float)
         self.p_f = np.asarray(ctl.plan.p_f, float)
         self.arm_mode = ctl.law_obj.kernel_mode
@@ -287,15 +285,22 @@ def plant_ticks():
 def _offline_target(st) -> tuple:
     """``(qa_f, p_f, goal, [k1, k2, k3, ω max, arrive_xy, arrive_heading, k_z, k_q])``."""
     ctl = st.controller
-    p = ctl.gains
-    law2 = p.laws["z-nullspace"]
-    base = (*p.k, p.omega_max, p.arrive_xy, p.arrive_heading, law2.k_z, law2.k_q)
     return (
         np.asarray(ctl.qa_f, float),
         np.asarray(ctl.plan.p_f, float),
         np.asarray(ctl.goal, float),
-        np.array(base, dtype=float),
+        _regulation(ctl.gains),
     )
+
+
+def _regulation(p) -> np.ndarray:
+    """``[k1, k2, k3, ω max, arrive_xy, arrive_heading, k_z, k_q]``: the unicycle's pose
+    regulation (its own section; zeros for a model the kernel's base tick does not drive)
+    and law 2's gains."""
+    law2, b = p.laws["z-nullspace"], p.base
+    k = b.get("k", (0.0, 0.0, 0.0))
+    base = (*k, p.omega_max, b.get("arrive_xy", 0.0), b.get("arrive_heading", 0.0))
+    return np.array((*base, law2.k_z, law2.k_q), dtype=float)
 
 
 def _drivers(arm_limits, base_limits) -> tuple:

@@ -174,6 +174,14 @@ MOVED = {
     "network.kf_q_arm": ("network.kf.q_arm",),
     "network.kf_q_base": ("network.kf.q_base",),
     "network.kf_q_ee": ("network.kf.q_ee",),
+    "base_control.k": ("base_control.unicycle.k",),
+    "base_control.arrive_xy": ("base_control.unicycle.arrive_xy",),
+    "base_control.arrive_heading": ("base_control.unicycle.arrive_heading",),
+    "base_control.car_speed": ("base_control.car.speed",),
+    "base_control.car_k": ("base_control.car.k",),
+    "base_control.car_eps": ("base_control.car.eps",),
+    "base_control.car_steer_max": ("base_control.car.steer_max",),
+    "base_control.car_redecide": ("base_control.car.redecide",),
 }
 _TOLD: set = set()
 

@@ -102,8 +102,10 @@ def _build() -> dict:
         keys[section][key] = replace(keys[section][key], choices=choices)
     for table, chooser in _tables():
         for dotted, params in table.sections().items():
-            name = dotted.rsplit(".", 1)[-1]
-            params = {k: replace(f, doc=f"{f.doc} [{chooser} = {name}]") for k, f in params.items()}
+            users = " | ".join(n for n, e in table.items() if table.section_of(n) == dotted)
+            params = {
+                k: replace(f, doc=f"{f.doc} [{chooser} = {users}]") for k, f in params.items()
+            }
             node = keys
             *parents, last = dotted.split(".")
             for part in parents:
@@ -219,30 +221,8 @@ _KEYS: dict = {
         ),
     },
     "base_control": {
-        "k": F("floats", [0.8, 2.5, 3.0], "unicycle pose regulation gains k1, k2, k3", length=3),
         "v_max": F("float", 1.0, "linear speed limit (m/s)", **POS),
         "omega_max": F("float", 0.7, "angular speed limit (rad/s)", **POS),
-        "car_speed": F("float", 0.5, "car-like phase 1 speed |V1| (m/s)", **POS),
-        "car_k": F("floats", [4.0, 3.0, 1.0], "car-like gains k1, k2, k3 (4.42–4.43)", length=3),
-        "car_eps": F("floats", [0.003, 0.005], "car-like phase switch ε1 (m), ε2 (rad)", length=2),
-        "car_steer_max": F("float", 0.7, "car-like steering limit |ψ| (rad)", **POS),
-        "car_redecide": F(
-            "float",
-            0.0,
-            "re-decide the driving direction after this distance (m); 0: never",
-            **NONNEG,
-        ),
-        "arrive_xy": F(
-            "float",
-            0.0,
-            "offline unicycle: stop (latched) once within this distance of the goal and "
-            "arrive_heading of its heading (m); 0: never, as the thesis — on a physical "
-            "base the polar law's angles flip at the goal and it spins away",
-            **NONNEG,
-        ),
-        "arrive_heading": F(
-            "float", 0.005, "offline unicycle: the heading band of arrive_xy (rad)", **POS
-        ),
     },
     "safety": {
         "qdot_scale": F(

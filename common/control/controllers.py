@@ -12,19 +12,21 @@ as the central unit does.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from common.arm.model import ArmModel
 from common.arm.objectives import Objective
 from common.arm.task import task_state, wrap_angle
+from common.base import TABLE as BASES
 from common.base import base_model
 from common.base.control import io_linearisation, rotate_in_place, unwrap_near
 from common.control.arm_laws import law_redundancy, law_task_space
 from common.control.laws import TABLE as LAWS
 from common.control.laws import LawInput, arm_law
 from common.core.errors import ConfigError
+from common.core.fields import Params
 from common.core.registry import VARIANTS
 from common.planning.approach import ApproachProfile
 from common.planning.plan import PlanResult
@@ -64,12 +66,10 @@ class OfflineGains:
 
     phi_d: float
     laws: dict
-    k: tuple  # unicycle pose regulation k1, k2, k3
     v_max: float
     omega_max: float
     wheelbase: float
-    arrive_xy: float = 0.0  # 0: never stop at the goal (the thesis)
-    arrive_heading: float = 0.005
+    base: Params = field(default_factory=Params)  # the model's own, [base_control.MODEL]
 
     @property
     def task_K(self) -> tuple:
@@ -81,11 +81,12 @@ class OfflineGains:
         return self.laws["task-space"].damping
 
     @classmethod
-    def from_scenario(cls, sc) -> OfflineGains:
+    def from_scenario(cls, sc, base: str | None = None) -> OfflineGains:
         bc = sc.base_control
         laws = {n: sc.params(LAWS.section_of(n)) for n in LAWS.names()}
-        return cls(sc.task.phi_d, laws, tuple(bc.k), bc.v_max, bc.omega_max, sc.base.wheelbase,
-                   bc.arrive_xy, bc.arrive_heading)  # fmt: skip
+        model = BASES.get(base or sc.base.model)
+        own = sc.params(BASES.section_of(model.name)) if model.params else Params()
+        return cls(sc.task.phi_d, laws, bc.v_max, bc.omega_max, sc.base.wheelbase, own)
 
 
 @dataclass(frozen=True)
@@ -165,10 +166,10 @@ class OfflineController:
         self.zd, self.zdd = profile or approach_profile(sc, arm)
         self.plan: PlanResult = plan
         self.qa_f = self.plan.q_f[arm.idx]
-        self.gains = OfflineGains.from_scenario(sc)
+        self.gains = OfflineGains.from_scenario(sc, base)
         self.base_model = base
         self.goal = np.asarray(self.plan.base_goal, dtype=float)
-        self.base_ctl = base_model(base).offline_controller(sc, self.gains, self.goal)
+        self.base_ctl = base_model(base).offline_controller(self.gains.base, self.gains, self.goal)
         # the compiled ticks (sim.compiled, laws 1 and 2): common.compiled.fastsim.OfflineKernel
         self.kernel = None
         if sc.sim.compiled and self.law_obj.kernel_mode is not None:

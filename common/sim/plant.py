@@ -184,17 +184,17 @@ class SimulatedBase:
         safety: the driver's limits, or None.
         dt: the tick (s), for the acceleration limit.
         model: the base model's name (:mod:`common.base`).
-        sc: the scenario, for a model's geometry.
+        ticks: the compiled driver and kinematics (``plant_ticks``), or None.
     """
 
     def __init__(self, start, safety: BaseLimits | None = None, dt: float = 0.01,
-                 model: str = "unicycle", sc=None, ticks=None):  # fmt: skip
+                 model: str = "unicycle", ticks=None):  # fmt: skip
         from common.base import base_model
 
         self.pose = tuple(float(x) for x in start)
         self.v = self.w = self.steer = 0.0
         self.safety, self.dt = safety, dt
-        self.model, self.sc = base_model(model), sc
+        self.model = base_model(model)
         # the compiled driver and unicycle (a model with the unicycle's kinematics only)
         self.ticks = ticks if safety is not None and self.model.compiled else None
         if self.ticks is not None:
@@ -214,7 +214,7 @@ class SimulatedBase:
         if self.ticks is not None:
             self.pose = self.ticks[3](*self.pose, self.v, self.w, dt)
             return
-        self.pose = self.model.step(self.sc, self.pose, self.v, self.w, self.steer, dt)
+        self.pose = self.model.step(self.pose, self.v, self.w, self.steer, dt)
 
     def read(self) -> tuple[float, float, float]:
         return self.pose

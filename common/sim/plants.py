@@ -121,7 +121,7 @@ class Kinematic(Plant):
     def base(self, sc, model, safety):
         from common.sim.plant import SimulatedBase
 
-        return SimulatedBase(sc.base.start, safety, sc.sim.dt, model, sc, compiled_ticks(sc))
+        return SimulatedBase(sc.base.start, safety, sc.sim.dt, model, compiled_ticks(sc))
 
 
 @register
