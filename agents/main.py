@@ -130,7 +130,7 @@ def _description(role: str, sc, args) -> dict:
         run.update(scheme=args.scheme, variant=args.variant,
                    arm_law=args.arm_law or sc.arm_control.law,
                    planner=args.planner or sc.planner.method)  # fmt: skip
-    return describe(sc, args.clock, **run)
+    return describe(sc.to_dict(), args.clock, **run)
 
 
 def main(role: str, make_adapter, argv=None) -> int:

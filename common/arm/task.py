@@ -121,10 +121,6 @@ class TaskTarget:
     z_f: float
     phi_d: float
 
-    @classmethod
-    def from_scenario(cls, sc) -> TaskTarget:
-        return cls(sc.task.z_f, sc.task.phi_d)
-
     def errors(self, ts: TaskState, z_ref: float | None = None) -> tuple[float, float]:
         """``(z_ref − z, φd − φ)`` with ``z_ref = z_f`` unless given."""
         return (self.z_f if z_ref is None else z_ref) - ts.z, self.phi_d - ts.phi

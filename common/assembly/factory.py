@@ -7,23 +7,31 @@ from pathlib import Path
 
 from common.arm.model import ArmModel, mount_of
 from common.arm.objectives import OBJECTIVES, Objective, make_objective
-from common.arm.task import TaskTarget
-from common.control.controllers import approach_profile
+from common.arm.task import TaskTarget, task_state
+from common.base import TABLE as BASES
+from common.control.controllers import OfflineGains, OnlineGains, Timing
 from common.control.laws import TABLE as LAWS
 from common.control.laws import arm_law
 from common.core.errors import ConfigError, ModelError
 from common.core.fields import Params
+from common.planning.approach import ApproachProfile
 from common.planning.methods import TABLE as PLANNERS
 from common.planning.methods import PlanJob
 from common.planning.plan import PlanResult, RedundancyParams, Termination
 from common.planning.planners import plan_redundancy
 
 __all__ = [
+    "approach_profile",
     "arm_from_scenario",
     "joint_bounds",
     "objective_from_scenario",
+    "offline_gains",
+    "online_gains",
     "plan_from_scenario",
     "plan_offline",
+    "stop_rule",
+    "task_target",
+    "timing",
 ]
 
 
@@ -118,8 +126,8 @@ def plan_from_scenario(
     objective = objective if objective is not None else objective_from_scenario(sc)
     chosen = PLANNERS.get(method or sc.planner.method)  # a ConfigError naming the choices
     own = {n: sc.params(PLANNERS.section_of(n)) for n, p in PLANNERS.items() if p.params}
-    job = PlanJob(arm, objective, TaskTarget.from_scenario(sc),
-                  Termination.from_scenario(sc, termination), own, progress, kernel)  # fmt: skip
+    job = PlanJob(arm, objective, task_target(sc),
+                  stop_rule(sc, termination), own, progress, kernel)  # fmt: skip
     return chosen.plan(job, own.get(chosen.name, Params()))
 
 
@@ -142,14 +150,104 @@ def plan_offline(
     if arm_law(law).replays_plan:
         dt = sc.sim.dt
         n_steps = round(sc.sim.duration / dt)
-        zd, zdd = profile or approach_profile(sc, arm)
+        zd, zdd = profile if profile is not None else approach_profile(sc, arm)
         law3 = sc.params(LAWS.section_of("redundancy"))  # laws 3 and 4 replay law 3's run
         own = sc.params(PLANNERS.section_of("redundancy"))
         params = RedundancyParams(**own).replace(
             K=tuple(law3.K), k_H=law3.k_H, alpha=dt, steps=n_steps
         )
         stop = Termination("fixed", max(sc.planner.tolerance, 1e-4))
-        return plan_redundancy(
-            arm, objective, TaskTarget.from_scenario(sc), params, stop, z_reference=(zd, zdd)
-        )
+        return plan_redundancy(arm, objective, task_target(sc), params, stop, z_reference=(zd, zdd))
     return plan_from_scenario(sc, arm, objective, planner)
+
+
+def timing(sc) -> Timing:
+    """The run's ticks.
+
+    Args:
+        sc: the scenario (``sim.dt``, ``sim.duration``, ``sim.compiled``).
+
+    Returns:
+        The :class:`~common.control.controllers.Timing`.
+    """
+    dt = sc.sim.dt
+    return Timing(dt, round(sc.sim.duration / dt), bool(sc.sim.compiled))
+
+
+def approach_profile(sc, arm: ArmModel):
+    """The approach profile of the scenario's run, sampled at every tick.
+
+    Args:
+        sc: the scenario (``[approach]``, ``task.z_f``, ``sim.*``); arm: its arm.
+
+    Returns:
+        ``(zd, żd)``: arrays of ``round(sim.duration / sim.dt) + 1`` heights (m) and
+        rates (m/s), from the arm's start height to ``task.z_f``.
+    """
+    dt = sc.sim.dt
+    z_in = task_state(arm, arm.q0).z
+    ap = sc.approach
+    return ApproachProfile.make(z_in, sc.task.z_f, ap.lift, ap.T).sample(
+        round(sc.sim.duration / dt), dt
+    )
+
+
+def offline_gains(sc, base: str | None = None) -> OfflineGains:
+    """The offline scheme's gains.
+
+    Args:
+        sc: the scenario; base: the base model (None: ``base.model``).
+
+    Returns:
+        The :class:`~common.control.controllers.OfflineGains`: every arm law's own
+        section, the base model's own, the speed limits, the drivers' ``[safety]``.
+    """
+    bc = sc.base_control
+    laws = {n: sc.params(LAWS.section_of(n)) for n in LAWS.names()}
+    model = BASES.get(base or sc.base.model)
+    own = sc.params(BASES.section_of(model.name)) if model.params else Params()
+    return OfflineGains(sc.task.phi_d, sc.task.z_f, laws, bc.v_max, bc.omega_max,
+                        sc.base.wheelbase, sc.params("safety"), own)  # fmt: skip
+
+
+def online_gains(sc) -> OnlineGains:
+    """The online scheme's gains.
+
+    Args:
+        sc: the scenario (``online.*``, the task-space law's hold, ``base_control``).
+
+    Returns:
+        The :class:`~common.control.controllers.OnlineGains`.
+    """
+    on, bc, hold = sc.online, sc.base_control, sc.params(LAWS.section_of("task-space"))
+    return OnlineGains(
+        sc.task.phi_d, (on.k_z, on.k_o), on.k_H, on.b, on.k_y, on.k_theta, on.r_min,
+        on.switch_qdot, on.switch_distance, tuple(hold.K), hold.damping,
+        bc.v_max, bc.omega_max, sc.task.z_f, sc.params("safety"),
+    )  # fmt: skip
+
+
+def task_target(sc) -> TaskTarget:
+    """The meeting configuration's task of a scenario.
+
+    Args:
+        sc: the scenario (``task.z_f``, ``task.phi_d``).
+
+    Returns:
+        The :class:`~common.arm.task.TaskTarget`.
+    """
+    return TaskTarget(sc.task.z_f, sc.task.phi_d)
+
+
+def stop_rule(sc, kind: str | None = None) -> Termination:
+    """When a local planner stops.
+
+    Args:
+        sc: the scenario (``[planner]``'s shared keys); kind: ``fixed`` or ``adaptive``
+            (None: ``planner.termination``).
+
+    Returns:
+        The :class:`~common.planning.plan.Termination`.
+    """
+    p = sc.planner
+    return Termination(kind or p.termination, p.tolerance, p.gradient_tolerance, p.max_steps)

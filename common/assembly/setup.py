@@ -6,15 +6,19 @@ from __future__ import annotations
 
 from common.arm.objectives import JointLimitBarrier, Objective
 from common.assembly.factory import (
+    approach_profile,
     arm_from_scenario,
     joint_bounds,
     objective_from_scenario,
+    offline_gains,
+    online_gains,
     plan_offline,
+    timing,
 )
 from common.assembly.network import network_config
 from common.assembly.spec import RunSpec
 from common.config.scenario import Scenario
-from common.control.controllers import OfflineController, OnlineController, approach_profile
+from common.control.controllers import OfflineController, OnlineController
 from common.control.run import Setup
 from common.core.errors import ConfigError
 from common.core.registry import JOINT_LIMITS
@@ -62,12 +66,14 @@ def setup(
     limits_mode = sc.arm_control.joint_limits
     objective = _objective_for_limits(sc, limits_mode)
     limits = joint_bounds(sc, arm)
+    profile = approach_profile(sc, arm)  # once, for the plan and the controller
+    ticks = timing(sc)
     if spec.scheme == "offline":
-        profile = approach_profile(sc, arm)  # once, for the plan and the controller
         plan = plan_offline(sc, arm, objective, spec.arm_law, spec.planner, profile)
-        ctl = OfflineController(sc, arm, objective, spec.arm_law, plan, spec.base_model, profile)
+        ctl = OfflineController(arm, objective, spec.arm_law, plan, spec.base_model, profile,
+                                offline_gains(sc, spec.base_model), ticks)  # fmt: skip
     else:
-        ctl = OnlineController(sc, arm, objective, spec.variant)
+        ctl = OnlineController(arm, objective, spec.variant, profile, online_gains(sc), ticks)
         ctl.gains = sensing_mode(spec.sensing).adjust_gains(sc, ctl.gains)
     return Setup(sc, spec, arm, objective, ctl, limits_mode, limits, network_config(sc),
-                 sensing_mode(spec.sensing))  # fmt: skip
+                 sensing_mode(spec.sensing), (sc.base.wheel_radius, sc.base.track))  # fmt: skip

@@ -42,15 +42,14 @@ LOAD_S = 0.0
 
 def applies(st) -> str | None:
     """None when the compiled whole run takes this set-up, else why not."""
-    sc = st.sc
-    if not sc.sim.compiled:
+    if not st.controller.timing.compiled:
         return "sim.compiled is false"
     if not st.online and st.controller.law_obj.kernel_mode is None:
         return f"offline arm law {st.arm_law} (the kernel runs laws 1 and 2)"
     if not st.network.plain:
         return "a network in the loop: the ticks run one by one"
-    if sc.sim.plant != "kinematic":
-        return "the physics plant runs the numpy path"
+    if st.spec.plant != "kinematic":
+        return f"the {st.spec.plant} plant runs the numpy path"
     from common.base import base_model
 
     if not base_model(st.base_model).compiled:
@@ -117,11 +116,11 @@ def load() -> float:
     return LOAD_S
 
 
-def _pack(p, sc, dt: float, law: tuple, limits: tuple) -> np.ndarray:
+def _pack(p, dt: float, law: tuple, limits: tuple) -> np.ndarray:
     """The packed gains of the kernels (the index names of common.compiled.sim_kernels):
     φd, the scheme's law, the task-space hold, the controller's limits, dt, z_f, and the
-    drivers' ``[safety]``."""
-    s = sc.safety
+    drivers' ``[safety]`` (``p.safety``)."""
+    s = p.safety
     packed = (
         p.phi_d,
         *law,
@@ -129,7 +128,7 @@ def _pack(p, sc, dt: float, law: tuple, limits: tuple) -> np.ndarray:
         p.task_damping,
         *limits,
         dt,
-        sc.task.z_f,
+        p.z_f,
         s.refuse_factor,
         s.v_max,
         s.omega_max,
@@ -139,19 +138,19 @@ def _pack(p, sc, dt: float, law: tuple, limits: tuple) -> np.ndarray:
     return np.array(packed, dtype=float)
 
 
-def online_gains(p, sc, dt: float) -> np.ndarray:
+def online_gains(p, dt: float) -> np.ndarray:
     """The packed gains of the online kernels from
     :class:`~common.control.controllers.OnlineGains`."""
     law = (p.K[0], p.K[1], p.k_H, p.b, p.k_y, p.k_theta, p.r_min, p.switch_qdot, p.switch_distance)
-    return _pack(p, sc, dt, law, (p.v_max, p.omega_max))
+    return _pack(p, dt, law, (p.v_max, p.omega_max))
 
 
 def _gains(st) -> np.ndarray:
     ctl = st.controller
     if st.online:
-        return online_gains(ctl.gains, st.sc, ctl.dt)
+        return online_gains(ctl.gains, ctl.dt)
     # the offline laws read φd, the task-space gains and ω's limit here
-    return _pack(ctl.gains, st.sc, ctl.dt, (0.0,) * 9, (0.0, ctl.gains.omega_max))
+    return _pack(ctl.gains, ctl.dt, (0.0,) * 9, (0.0, ctl.gains.omega_max))
 
 
 class StateKernel:
@@ -165,9 +164,9 @@ class StateKernel:
         self._state = _RUN["steps"].arm_state
 
     @classmethod
-    def maybe(cls, sc, arm, objective):
-        """The row when ``sim.compiled`` is true and the arm and objective take it."""
-        if not sc.sim.compiled or _arm_declines(arm, objective, exact=False) is not None:
+    def maybe(cls, compiled: bool, arm, objective):
+        """The row when ``compiled`` (``sim.compiled``) and the arm and objective take it."""
+        if not compiled or _arm_declines(arm, objective, exact=False) is not None:
             return None
         return cls(arm)
 
@@ -180,18 +179,19 @@ class OnlineKernel(StateKernel):
     """The online scheme's compiled ticks for one set-up
     (:mod:`common.compiled.step_kernels`), as the controller and the recorder call them."""
 
-    def __init__(self, sc, arm, gains, dt: float):
+    def __init__(self, arm, gains, dt: float):
         super().__init__(arm)
-        self.g = online_gains(gains, sc, dt)
+        self.g = online_gains(gains, dt)
         self._arm, self._base = _RUN["steps"].online_arm_tick, _RUN["steps"].online_base_tick
         self._free = np.zeros(3)
 
     @classmethod
-    def maybe(cls, sc, arm, objective, gains, dt: float):
-        """The ticks when ``sim.compiled`` is true and they apply, else None."""
-        if not sc.sim.compiled or _arm_declines(arm, objective, exact=True) is not None:
+    def maybe(cls, arm, objective, gains, dt: float):
+        """The ticks where they apply (the controller asks when ``sim.compiled``), else
+        None."""
+        if _arm_declines(arm, objective, exact=True) is not None:
             return None
-        return cls(sc, arm, gains, dt)
+        return cls(arm, gains, dt)
 
     def arm(self, q, zd: float, zdd: float, hold_xy=None) -> tuple:
         """:func:`~common.compiled.step_kernels.online_arm_tick`: ``(ok, q̇ active, H, px,
@@ -215,12 +215,12 @@ class OfflineKernel(StateKernel):
     regulation), as :class:`~common.control.controllers.OfflineController` and the
     recorder call them; ``arm_mode`` / ``base`` None where the numpy path runs."""
 
-    def __init__(self, sc, ctl):
+    def __init__(self, ctl):
         from common.base.unicycle import PoseRegulator
 
         super().__init__(ctl.arm)
         p = ctl.gains
-        self.g = _pack(p, sc, ctl.dt, (0.0,) * 9, (0.0, p.omega_max))
+        self.g = _pack(p, ctl.dt, (0.0,) * 9, (0.0, p.omega_max))
         self.bg = _regulation(p)
         self.qa_f = np.asarray(ctl.qa_f, float)
         self.p_f = np.asarray(ctl.plan.p_f, float)
@@ -229,13 +229,14 @@ class OfflineKernel(StateKernel):
         self.base = self._pose if type(ctl.base_ctl) is PoseRegulator else None
 
     @classmethod
-    def maybe(cls, sc, ctl):
-        """The ticks when ``sim.compiled`` is true and the arm's law has them, else None."""
-        if not sc.sim.compiled or ctl.law_obj.kernel_mode is None:
+    def maybe(cls, ctl):
+        """The ticks of controller ``ctl`` when its timing says compiled and its arm law
+        has them, else None."""
+        if not ctl.timing.compiled or ctl.law_obj.kernel_mode is None:
             return None
         if _arm_declines(ctl.arm, ctl.objective, exact=False) is not None:
             return None
-        return cls(sc, ctl)
+        return cls(ctl)
 
     def arm(self, q, zd: float, zdd: float) -> tuple:
         """``(ok, q̇ active, H)``; ``ok`` False leaves the tick to the numpy path."""
@@ -361,7 +362,7 @@ def _finish(st, rec, phase, plants, verdicts) -> None:
     T, n = rec.T, st.controller.n_steps
     T.phase[:] = phase
     T.steer[:] = 0.0
-    radius, track = st.sc.base.wheel_radius, st.sc.base.track
+    radius, track = st.wheels
     T.wheels[:n, 0] = (T.v[:n] + 0.5 * T.omega[:n] * track) / radius
     T.wheels[:n, 1] = (T.v[:n] - 0.5 * T.omega[:n] * track) / radius
     arm, base = plants

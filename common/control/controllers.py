@@ -19,16 +19,13 @@ import numpy as np
 from common.arm.model import ArmModel
 from common.arm.objectives import Objective
 from common.arm.task import task_state, wrap_angle
-from common.base import TABLE as BASES
 from common.base import base_model
 from common.base.control import io_linearisation, rotate_in_place, unwrap_near
 from common.control.arm_laws import law_redundancy, law_task_space
-from common.control.laws import TABLE as LAWS
 from common.control.laws import LawInput, arm_law
 from common.core.errors import ConfigError
 from common.core.fields import Params
 from common.core.registry import VARIANTS
-from common.planning.approach import ApproachProfile
 from common.planning.plan import PlanResult
 
 __all__ = [
@@ -38,6 +35,7 @@ __all__ = [
     "OfflineGains",
     "OnlineController",
     "OnlineGains",
+    "Timing",
 ]
 
 
@@ -65,10 +63,12 @@ class OfflineGains:
     base's (``base_control.*``)."""
 
     phi_d: float
+    z_f: float
     laws: dict
     v_max: float
     omega_max: float
     wheelbase: float
+    safety: Params  # the drivers' [safety] limits, which the compiled ticks fold in
     base: Params = field(default_factory=Params)  # the model's own, [base_control.MODEL]
 
     @property
@@ -79,14 +79,6 @@ class OfflineGains:
     @property
     def task_damping(self) -> float:
         return self.laws["task-space"].damping
-
-    @classmethod
-    def from_scenario(cls, sc, base: str | None = None) -> OfflineGains:
-        bc = sc.base_control
-        laws = {n: sc.params(LAWS.section_of(n)) for n in LAWS.names()}
-        model = BASES.get(base or sc.base.model)
-        own = sc.params(BASES.section_of(model.name)) if model.params else Params()
-        return cls(sc.task.phi_d, laws, bc.v_max, bc.omega_max, sc.base.wheelbase, own)
 
 
 @dataclass(frozen=True)
@@ -106,30 +98,18 @@ class OnlineGains:
     task_damping: float
     v_max: float
     omega_max: float
-
-    @classmethod
-    def from_scenario(cls, sc) -> OnlineGains:
-        on, bc, hold = sc.online, sc.base_control, sc.params(LAWS.section_of("task-space"))
-        return cls(
-            sc.task.phi_d, (on.k_z, on.k_o), on.k_H, on.b, on.k_y, on.k_theta, on.r_min,
-            on.switch_qdot, on.switch_distance, tuple(hold.K), hold.damping,
-            bc.v_max, bc.omega_max,
-        )  # fmt: skip
+    z_f: float
+    safety: Params  # the drivers' [safety] limits, which the compiled ticks fold in
 
 
-def approach_profile(sc, arm: ArmModel):
-    """The approach profile of the scenario's run, sampled at every tick.
+@dataclass(frozen=True)
+class Timing:
+    """A run's ticks: the step ``dt`` (s), how many (``n_steps``), and whether the
+    compiled ticks run where they apply (``sim.compiled``)."""
 
-    Returns:
-        ``(zd, żd)``: arrays of ``round(sim.duration / sim.dt) + 1`` heights (m) and
-        rates (m/s), from the arm's start height to ``task.z_f``.
-    """
-    dt = sc.sim.dt
-    z_in = task_state(arm, arm.q0).z
-    ap = sc.approach
-    return ApproachProfile.make(z_in, sc.task.z_f, ap.lift, ap.T).sample(
-        round(sc.sim.duration / dt), dt
-    )
+    dt: float
+    n_steps: int
+    compiled: bool = True
 
 
 class OfflineController:
@@ -142,40 +122,38 @@ class OfflineController:
     t_switch = None  # the offline scheme has no phase switch
 
     def __init__(
-        self, sc, arm: ArmModel, objective: Objective, law: str, plan: PlanResult,
-        base: str, profile=None,
+        self, arm: ArmModel, objective: Objective, law: str, plan: PlanResult, base: str,
+        profile, gains: OfflineGains, timing: Timing,
     ):  # fmt: skip
         """Args:
-            sc: the scenario.
             arm: the arm model.
             objective: the objective H the laws optimise.
             law: the arm law's name (:mod:`common.control.laws`).
             plan: the meeting point and, for laws that replay it, the run to follow
                 (:func:`plan_offline` makes it); the controller does not plan.
             base: the base model's name (:mod:`common.base`).
-            profile: the approach profile ``(zd, żd)`` per tick (m, m/s) when the caller
-                has it already (:func:`approach_profile`).
+            profile: the approach profile ``(zd, żd)`` per tick (m, m/s).
+            gains: the offline gains; timing: the run's ticks.
 
         Raises:
             ConfigError: an unknown law or base model (the message names the choices).
         """
         self.law_obj = arm_law(law)
         self.arm, self.objective, self.law = arm, objective, law
-        self.dt = sc.sim.dt
-        self.n_steps = round(sc.sim.duration / self.dt)
-        self.zd, self.zdd = profile or approach_profile(sc, arm)
+        self.timing, self.dt, self.n_steps = timing, timing.dt, timing.n_steps
+        self.zd, self.zdd = profile
         self.plan: PlanResult = plan
         self.qa_f = self.plan.q_f[arm.idx]
-        self.gains = OfflineGains.from_scenario(sc, base)
+        self.gains = gains
         self.base_model = base
         self.goal = np.asarray(self.plan.base_goal, dtype=float)
         self.base_ctl = base_model(base).offline_controller(self.gains.base, self.gains, self.goal)
         # the compiled ticks (sim.compiled, laws 1 and 2): common.compiled.fastsim.OfflineKernel
         self.kernel = None
-        if sc.sim.compiled and self.law_obj.kernel_mode is not None:
+        if timing.compiled and self.law_obj.kernel_mode is not None:
             from common.compiled.fastsim import OfflineKernel
 
-            self.kernel = OfflineKernel.maybe(sc, self)
+            self.kernel = OfflineKernel.maybe(self)
 
     def set_goal(self, goal) -> None:
         """The base's goal pose ``(x m, y m, θ rad)`` (from the plan, or from the
@@ -256,27 +234,27 @@ class OnlineController:
     :class:`EndEffectorInfo`); :meth:`step` runs both as the central unit does.
     """
 
-    def __init__(self, sc, arm: ArmModel, objective: Objective, variant: str):
+    def __init__(self, arm: ArmModel, objective: Objective, variant: str, profile,
+                 gains: OnlineGains, timing: Timing):  # fmt: skip
         if variant not in VARIANTS:
             raise ConfigError(
                 f"online variant must be one of {', '.join(VARIANTS)}; got {variant!r}"
             )
         self.arm, self.objective, self.variant = arm, objective, variant
         self.improved = variant == "improved"
-        self.dt = sc.sim.dt
-        self.n_steps = round(sc.sim.duration / self.dt)
-        self.zd, self.zdd = approach_profile(sc, arm)
+        self.timing, self.dt, self.n_steps = timing, timing.dt, timing.n_steps
+        self.zd, self.zdd = profile
         self.theta_d_prev = 0.0
         self.switched = False
         self.t_switch: float | None = None
         self.hold_xy: np.ndarray | None = None
-        self.gains = OnlineGains.from_scenario(sc)
+        self.gains = gains
         # the compiled ticks (sim.compiled, the default): common.compiled.fastsim.OnlineKernel
         self.kernel = None
-        if sc.sim.compiled:
+        if timing.compiled:
             from common.compiled.fastsim import OnlineKernel
 
-            self.kernel = OnlineKernel.maybe(sc, arm, objective, self.gains, self.dt)
+            self.kernel = OnlineKernel.maybe(arm, objective, gains, self.dt)
 
     def arm_step(self, i: int, q: np.ndarray, ts, hold_xy=None):
         """The arm's law at tick ``i`` (``ts``: the task state at ``q``, or None to compute

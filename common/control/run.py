@@ -29,6 +29,7 @@ class Setup:
     limits: tuple | None  # (lower, upper) full-configuration bounds for the arm plant
     network: NetworkConfig
     sensing: Any = None  # the sensing mode (common.perception.sensing's entry)
+    wheels: tuple = (0.05, 0.3)  # the differential drive's (wheel radius, track) (m)
 
     @property
     def plan(self) -> PlanResult | None:

@@ -80,11 +80,11 @@ def _flatten(d: dict, prefix: str = "") -> dict:
     return out
 
 
-def describe(sc, clock: str, **run) -> dict:
-    """Everything that shapes the run, flat: every scenario key (but its name and
-    description), the clock, and ``run`` (base model, and in the decentralized mode
-    the scheme, variant, law and planner the robot runs)."""
-    d = {k: v for k, v in _flatten(sc.to_dict()).items() if k not in ("name", "description")}
+def describe(scenario: dict, clock: str, **run) -> dict:
+    """Everything that shapes the run, flat: every key of the scenario's table (but its
+    name and description), the clock, and ``run`` (base model, and in the decentralized
+    mode the scheme, variant, law and planner the robot runs)."""
+    d = {k: v for k, v in _flatten(scenario).items() if k not in ("name", "description")}
     d["run.clock"] = clock
     d.update({f"run.{k}": v for k, v in run.items() if v is not None})
     return d

@@ -49,11 +49,6 @@ class Termination:
         if self.kind not in TERMINATIONS:
             raise ConfigError(f"termination must be one of {TERMINATIONS}, got {self.kind!r}")
 
-    @classmethod
-    def from_scenario(cls, sc, kind: str | None = None) -> Termination:
-        p = sc.planner
-        return cls(kind or p.termination, p.tolerance, p.gradient_tolerance, p.max_steps)
-
     @property
     def adaptive(self) -> bool:
         return self.kind == "adaptive"

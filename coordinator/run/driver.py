@@ -186,7 +186,7 @@ def _describe(st: Setup, opts: RunOptions):
 
     def of(role: str) -> dict:
         extra = {"base_model": st.base_model} if role == "base" else {}
-        return describe(st.sc, opts.clock, **run, **extra)
+        return describe(st.sc.to_dict(), opts.clock, **run, **extra)
 
     return of
 

@@ -49,7 +49,7 @@ class PairViewer:
         self.lock = threading.Lock()
         from common.compiled.fastsim import StateKernel
 
-        self.kernel = StateKernel.maybe(sc, arm, objective)
+        self.kernel = StateKernel.maybe(sc.sim.compiled, arm, objective)
         self.pending: dict = {"arm": {}, "base": {}}
         self.epoch = None
         self.heard = self.published = 0
