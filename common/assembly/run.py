@@ -13,27 +13,20 @@ from common.sim.simulate import SimResult, simulate_setup
 __all__ = ["SimResult", "simulate"]
 
 
-def simulate(
-    sc: Scenario,
-    spec: RunSpec | str,
-    arm_law: str | None = None,
-    base_model: str | None = None,
-    planner: str | None = None,
-    variant: str = "thesis",
-) -> SimResult:
+def simulate(sc: Scenario, spec: RunSpec | str, **choices) -> SimResult:
     """Run a whole scenario in one process and return its trajectory and summary.
 
     Args:
         sc: the scenario.
         spec: what the run is (:class:`~common.assembly.spec.RunSpec`), or a scheme's name
-            with the options of :meth:`RunSpec.of` (the arm law, base model, planner and
-            online variant; None: the scenario's).
+            with the choices of :func:`~common.assembly.setup.setup` as keywords
+            (``arm_law``, ``base_model``, ``planner``, ``variant``; None: the scenario's).
 
     Returns:
-        The :class:`SimResult`: trajectory, summary and set-up.
+        The :class:`~common.sim.simulate.SimResult`: trajectory, summary and set-up.
 
     Raises:
         ConfigError: a choice that is unknown or does not apply to the scheme.
     """
     t0 = time.perf_counter()
-    return simulate_setup(setup(sc, spec, arm_law, base_model, planner, variant), t0)
+    return simulate_setup(setup(sc, spec, **choices), t0)

@@ -4,11 +4,13 @@
 from __future__ import annotations
 
 import copy
+import functools
 import math
 from dataclasses import replace
 
 from common.base import names as base_models
-from common.config.fields import (
+from common.control.laws import names as arm_law_names
+from common.core.fields import (
     INT_LIMIT,
     LIMIT,
     MAX_STEPS,
@@ -19,7 +21,6 @@ from common.config.fields import (
     F,
     Field,
 )
-from common.control.laws import names as arm_law_names
 from common.core.registry import (
     GRADIENTS,
     JOINT_LIMITS,
@@ -42,16 +43,13 @@ __all__ = [
 
 _FAULT_BOUNDS = {"seconds": NONNEG, "probability": PROB, "burst": {"minimum": 1.0}}
 
-_BUILT: list = []
 
-
+@functools.cache
 def schema() -> dict:
     """Every scenario key (``{section: {key: Field}}``), made the first time it is asked
     for: the choices and sections of the behaviours come from their tables then (their
     plug-ins included), not when this module is imported."""
-    if not _BUILT:
-        _BUILT.append(_build())
-    return _BUILT[0]
+    return _build()
 
 
 def __getattr__(name: str):

@@ -13,6 +13,7 @@ is never faulted.
 
 from __future__ import annotations
 
+import functools
 import heapq
 import itertools
 import math
@@ -87,9 +88,8 @@ FAULT_SPEC_DOC = """Faults of one link: a field per parameter of every fault mod
 probabilities in [0, 1]; :func:`fault_parameters` lists them with their meaning), checked
 on construction (ConfigError). ``active``: some model acts on the link."""
 
-_SPEC: list = []
 
-
+@functools.cache
 def fault_spec() -> type:
     """The class of one link's faults, made the first time it is asked for.
 
@@ -97,9 +97,7 @@ def fault_spec() -> type:
         A frozen dataclass with a field per parameter of every fault model, installed ones
         included (the table loads them then).
     """
-    if not _SPEC:
-        _SPEC.append(_spec_class())
-    return _SPEC[0]
+    return _spec_class()
 
 
 def __getattr__(name: str):
