@@ -179,16 +179,16 @@ class BaseLocalPolicy(_LocalPolicy):
                  realtime: bool = False):  # fmt: skip
         mode = sensing_mode(st.spec.sensing)  # its sensors live here, in the base agent
         self.worker = None
-        view = mode.base_view(st.sc, st.controller.dt) if clock == "wall" else None
+        view = mode.base_view(st.camera, st.controller.dt) if clock == "wall" else None
         if view is not None:  # real time: the frames in a process of their own
             from common.perception.camera_worker import CameraWorker
 
             ctl = st.controller
-            self.worker = CameraWorker(st.sc, mode.name, ctl.dt, ctl.n_steps, view,
+            self.worker = CameraWorker(st.camera, mode.name, ctl.dt, ctl.n_steps, view,
                                        realtime=realtime)  # fmt: skip
             self.camera, self.view = self.worker, view
         else:
-            self.camera, self.view = mode.base_sensor(st.sc, st.controller.dt) or (None, None)
+            self.camera, self.view = mode.base_sensor(st.camera, st.controller.dt) or (None, None)
         self.arm = st.arm
         self.arm_q = None  # wall clock: (tick, q) of the newest arm state heard
         self.last_look = -1  # wall clock: the last tick whose frames were considered

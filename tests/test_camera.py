@@ -20,6 +20,7 @@ pytest.importorskip("cv2", reason="the detector needs opencv-python-headless")
 if not gl_available()[0]:
     pytest.skip(f"no offscreen OpenGL: {gl_available()[1]}", allow_module_level=True)
 
+from common.assembly.factory import camera_setup
 from common.config.scenario import load_scenario
 
 CAMERA = ['network.mode="decentralized"', 'network.sensing="camera"']
@@ -29,13 +30,13 @@ START = "base.start=[2.6, 1.2, 3.0]"  # a start from which the cube is in view a
 @pytest.fixture(scope="module")
 def rig():
     from common.assembly.run import simulate
-    from common.perception.camera import CameraRig, add_to_scene
+    from common.perception.camera import CameraRig, camera_bodies
     from common.sim.scene import Scene
 
     sc = load_scenario("thesis-online")
     traj = simulate(sc, "online", variant="improved").trajectory
-    scene = Scene(sc, cameras=add_to_scene)
-    return scene, CameraRig(scene, sc), traj
+    scene = Scene(sc, cameras=camera_bodies(sc.camera))
+    return scene, CameraRig(scene, sc.camera, sc.network.seed), traj
 
 
 def _truth(rig, q):
@@ -139,7 +140,7 @@ def test_the_replay_draws_the_cameras_and_their_fix_beside_the_truth(camera_run,
     the view's fix of the end effector shown for 0.3 s after its frame beside the cube
     (the truth) — near, within millimetres of it."""
     from common.assembly.saved import load_run
-    from common.perception.camera import CameraRig, add_to_scene
+    from common.perception.camera import CameraRig, camera_bodies
     from common.sim.scene import Scene
     from coordinator.cli._common import write_outputs
     from coordinator.views.replay import FIX_HOLD, ReplayFrames
@@ -149,7 +150,8 @@ def test_the_replay_draws_the_cameras_and_their_fix_beside_the_truth(camera_run,
     saved = load_run(tmp_path)
     frames = ReplayFrames(saved)
     assert set(frames.cameras) == {"front", "up"}
-    rig, T = CameraRig(Scene(sc, cameras=add_to_scene), sc), saved.trajectory
+    rig = CameraRig(Scene(sc, cameras=camera_bodies(sc.camera)), sc.camera, sc.network.seed)
+    T = saved.trajectory
     k = len(frames.rows) // 2
     for c, name in enumerate(frames.cameras):
         R, p = rig.camera_pose(name, T.base[frames.rows[k]])
@@ -204,7 +206,7 @@ def _assert_camera_channels(path, sc):
     assert frame.shape == (sc.camera.height, sc.camera.width, 3)
     assert up.format == "jpeg" and up.frame_id == "cam_up"
     cal = got["/camera/up/calibration"][-1]
-    np.testing.assert_allclose(np.reshape(cal.K, (3, 3)), intrinsics(sc, "up"))
+    np.testing.assert_allclose(np.reshape(cal.K, (3, 3)), intrinsics(sc.camera, "up"))
     assert cal.distortion_model == "plumb_bob" and list(cal.D) == list(sc.camera.distortion)
     notes = got["/camera/up/annotations"]
     assert len(notes) == len(got["/camera/up/image"])
@@ -267,8 +269,9 @@ def _camera_worker(sc):
     from common.perception.camera_view import CameraEEView
     from common.perception.camera_worker import CameraWorker
 
-    view = CameraEEView(sc, sc.sim.dt)
-    return CameraWorker(sc, "camera", sc.sim.dt, 3000, view), view
+    setup = camera_setup(sc)
+    view = CameraEEView(setup, sc.sim.dt)
+    return CameraWorker(setup, "camera", sc.sim.dt, 3000, view), view
 
 
 def _settled(worker, timeout=120.0):
@@ -295,8 +298,8 @@ def test_the_camera_worker_sees_what_the_tick_sees_and_keeps_only_the_newest_fra
         p, a = _truth(rig, q)
         worker.submit(tick, 29.97, q, pose, p, a)
         _settled(worker)
-        ref_view = CameraEEView(sc, sc.sim.dt)
-        ref = CameraSensor(sc, sc.sim.dt)
+        ref_view = CameraEEView(camera_setup(sc), sc.sim.dt)
+        ref = CameraSensor(camera_setup(sc), sc.sim.dt)
         ref.capture(tick, 29.97, q, pose, p, a, ref_view)
         assert worker.frames == ref.frames and worker.frames[0][2]  # the cube seen
         assert len(view.pending) == len(ref_view.pending) == 1
@@ -413,15 +416,20 @@ def test_the_camera_model_is_seeded_and_ideal_is_the_render_itself(rig):
     scene.set_state(traj.q[2999], traj.base[2999])
     img = cam_rig.render("up")
     sc = load_scenario("thesis-online")
-    real = CameraModel(sc, cam_rig.K)
+    real = CameraModel(sc.camera, cam_rig.K, sc.network.seed)
     a, b = real.apply(img, "up", 7, 0.07, 0.0), real.apply(img, "up", 7, 0.07, 0.0)
     assert np.array_equal(a, b) and not np.array_equal(a, real.apply(img, "up", 8, 0.08, 0.0))
-    noise = (a.astype(int) - CameraModel(sc, cam_rig.K).apply(img, "up", 7, 0.07, 0.0)).std()
+    noise = (
+        a.astype(int)
+        - CameraModel(sc.camera, cam_rig.K, sc.network.seed).apply(img, "up", 7, 0.07, 0.0)
+    ).std()
     assert noise == 0.0  # a second model with the same seed: the same frame
-    ideal = CameraModel(load_scenario("thesis-online", overrides=["camera.ideal=true"]), cam_rig.K)
+    ideal = CameraModel(
+        load_scenario("thesis-online", overrides=["camera.ideal=true"]).camera, cam_rig.K
+    )
     assert ideal.apply(img, "up", 7, 0.07, 0.0) is img and not np.any(ideal.distortion())
     # 0.5 rad/s of yaw over the 8 ms exposure: f · ω · T px
-    turning = CameraModel(sc, cam_rig.K)
+    turning = CameraModel(sc.camera, cam_rig.K, sc.network.seed)
     turning.blur_px("front", 0.0, 0.0)
     f = cam_rig.K["front"][0, 0]
     assert turning.blur_px("front", 0.06, 0.03) == pytest.approx(f * 0.5 * 0.008)

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from common.assembly.factory import camera_setup
 from common.config.scenario import load_scenario
 from common.perception.camera import Detection
 from common.perception.camera_view import CameraEEView
@@ -17,7 +18,7 @@ CAMERA = ['network.mode="decentralized"', 'network.sensing="camera"']
 
 def _view(*extra):
     sc = load_scenario("thesis-online", overrides=[*CAMERA, *extra])
-    return CameraEEView(sc, sc.sim.dt), sc
+    return CameraEEView(camera_setup(sc), sc.sim.dt), sc
 
 
 def _fix(p, heading, tilt=math.pi / 4):
@@ -98,4 +99,4 @@ def test_a_camera_worker_that_cannot_start_says_why_in_one_line():
 
     view, sc = _view()
     with pytest.raises(RendezvousError, match=r"cameras could not start: .*no-such-mode"):
-        CameraWorker(sc, "no-such-mode", sc.sim.dt, 100, view)
+        CameraWorker(camera_setup(sc), "no-such-mode", sc.sim.dt, 100, view)

@@ -125,3 +125,23 @@ assert asked == ["rendezvous.base_models"], asked
 """
     p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
+
+
+def test_the_math_packages_take_no_scenario():
+    """No function of the math packages has a scenario parameter (``sc``) or reads one:
+    they are handed typed objects (parameters, gains, timing, the arm) by the assembly."""
+    math = ("arm", "base", "compiled", "control", "net", "perception", "planning")
+    found = []
+    for pkg in math:
+        for path in _modules(f"common/{pkg}"):
+            tree = ast.parse(path.read_text())
+            # a record's field that carries the scenario on to the drivers is not a reading
+            fields = {id(n.target) for n in ast.walk(tree) if isinstance(n, ast.AnnAssign)}
+            for node in ast.walk(tree):
+                if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                    args = node.args.posonlyargs + node.args.args + node.args.kwonlyargs
+                    if any(a.arg == "sc" for a in args):
+                        found.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name}")
+                elif isinstance(node, ast.Name) and node.id == "sc" and id(node) not in fields:
+                    found.append(f"{path.relative_to(ROOT)}:{node.lineno} sc")
+    assert found == []

@@ -368,9 +368,9 @@ from common.perception.sensing import SensingMode
 
 
 class Mocap:
-    def __init__(self, sc, dt):
-        self.period = max(1, round(1.0 / (sc.camera.fps * dt)))
-        self.rng = np.random.default_rng(sc.network.seed)
+    def __init__(self, setup, dt):
+        self.period = max(1, round(1.0 / (setup.cam.fps * dt)))
+        self.rng = np.random.default_rng(setup.seed)
         self.frames = []
 
     def due(self, tick):
@@ -391,10 +391,10 @@ class MocapSensing(SensingMode):
     decentralized_online_only = True
     arm_stream = "arm_world"
 
-    def base_sensor(self, sc, dt):
+    def base_sensor(self, setup, dt):
         from common.perception.camera_view import CameraEEView
 
-        return Mocap(sc, dt), CameraEEView(sc, dt)
+        return Mocap(setup, dt), CameraEEView(setup, dt)
 '''
 
 

@@ -160,3 +160,20 @@ def test_keys_moved_into_their_behaviours_section_still_read(tmp_path, capsys):
             sc.get(dotted)
     with pytest.raises(ConfigError, match="k_q: must be >= 0"):
         load_scenario(overrides=["arm_control.k_q=-1"])  # validated where it lands
+
+
+def test_a_scenario_and_a_behaviours_parameters_pickle():
+    """A camera worker's process is handed the run's camera set-up: the scenario and
+    its Params cross a pickle whole."""
+    import pickle
+
+    from common.core.fields import Params
+
+    sc = load_scenario("thesis-online", overrides=["camera.fps=20"])
+    again = pickle.loads(pickle.dumps(sc))
+    assert again.to_dict() == sc.to_dict() and again.source == sc.source
+    p = sc.params("camera")
+    q = pickle.loads(pickle.dumps(p))
+    assert q == p and q.fps == 20.0 and isinstance(q, Params)
+    with pytest.raises(AttributeError):
+        q.fps = 1.0  # read-only after a pickle too

@@ -14,6 +14,7 @@ from common.control.laws import TABLE as LAWS
 from common.control.laws import arm_law
 from common.core.errors import ConfigError, ModelError
 from common.core.fields import Params
+from common.perception.camera_view import CameraSetup
 from common.planning.approach import ApproachProfile
 from common.planning.methods import TABLE as PLANNERS
 from common.planning.methods import PlanJob
@@ -23,6 +24,7 @@ from common.planning.planners import plan_redundancy
 __all__ = [
     "approach_profile",
     "arm_from_scenario",
+    "camera_setup",
     "joint_bounds",
     "objective_from_scenario",
     "offline_gains",
@@ -251,3 +253,26 @@ def stop_rule(sc, kind: str | None = None) -> Termination:
     """
     p = sc.planner
     return Termination(kind or p.termination, p.tolerance, p.gradient_tolerance, p.max_steps)
+
+
+def camera_setup(sc) -> CameraSetup:
+    """What the base's cameras and their view need of a scenario.
+
+    Args:
+        sc: the scenario (``[camera]``, ``network.seed``, the mount, ``network.kf.q_ee``,
+            ``online.switch_qdot``, ``online.r_min``).
+
+    Returns:
+        The :class:`~common.perception.camera_view.CameraSetup` (the MuJoCo scene with
+        the cameras is made when its ``scene()`` is called, in the process that renders).
+    """
+    from functools import partial
+
+    from common.perception.camera import camera_bodies
+    from common.sim.scene import Scene
+
+    cam = sc.params("camera")
+    mount = mount_of(sc.get("arm.mount")).translation[:2]
+    return CameraSetup(cam, int(sc.network.seed), (float(mount[0]), float(mount[1])),
+                       sc.get("network.kf.q_ee"), sc.online.switch_qdot, sc.online.r_min,
+                       partial(Scene, sc, cameras=camera_bodies(cam)))  # fmt: skip

@@ -8,6 +8,7 @@ from common.arm.objectives import JointLimitBarrier, Objective
 from common.assembly.factory import (
     approach_profile,
     arm_from_scenario,
+    camera_setup,
     joint_bounds,
     objective_from_scenario,
     offline_gains,
@@ -74,6 +75,7 @@ def setup(
                                 offline_gains(sc, spec.base_model), ticks)  # fmt: skip
     else:
         ctl = OnlineController(arm, objective, spec.variant, profile, online_gains(sc), ticks)
-        ctl.gains = sensing_mode(spec.sensing).adjust_gains(sc, ctl.gains)
+        ctl.gains = sensing_mode(spec.sensing).adjust_gains(camera_setup(sc), ctl.gains)
     return Setup(sc, spec, arm, objective, ctl, limits_mode, limits, network_config(sc),
-                 sensing_mode(spec.sensing), (sc.base.wheel_radius, sc.base.track))  # fmt: skip
+                 sensing_mode(spec.sensing), (sc.base.wheel_radius, sc.base.track),
+                 camera_setup(sc))  # fmt: skip

@@ -30,6 +30,7 @@ class Setup:
     network: NetworkConfig
     sensing: Any = None  # the sensing mode (common.perception.sensing's entry)
     wheels: tuple = (0.05, 0.3)  # the differential drive's (wheel radius, track) (m)
+    camera: Any = None  # the camera set-up (common.perception.camera_view.CameraSetup)
 
     @property
     def plan(self) -> PlanResult | None:

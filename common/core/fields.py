@@ -59,10 +59,15 @@ class Params(Mapping):
         )
 
     def __getattr__(self, name):
+        if name.startswith("_"):  # not a parameter (and _values before it is set)
+            raise AttributeError(name)
         try:
             return self._values[name]
         except KeyError:
             raise AttributeError(name) from None
+
+    def __reduce__(self):  # pickled as its values (a camera worker's process gets one)
+        return (Params, (self._values,))
 
     def __setattr__(self, name, value):
         raise AttributeError("a behaviour's parameters are read-only")

@@ -30,8 +30,8 @@ def log_shots(log, context, shots: list, sc, t0: float, parent: str) -> None:
     from common.perception.camera_model import CameraModel
 
     m, ctx = log.m, {"context": context}
-    K = {n: intrinsics(sc, n) for n in CAMERAS}
-    dist = [float(v) for v in CameraModel(sc, K).distortion()]
+    K = {n: intrinsics(sc.camera, n) for n in CAMERAS}
+    dist = [float(v) for v in CameraModel(sc.camera, K, sc.network.seed).distortion()]
     tfs = []
     for name, (pos, direction, _) in CAMERAS.items():
         quat = pin.Quaternion(camera_rotation(direction) @ _OPTICAL)

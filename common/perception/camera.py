@@ -68,17 +68,31 @@ def _frame(normal, x_axis) -> np.ndarray:
     return np.column_stack((x, np.cross(z, x), z))
 
 
-def cube_center(sc) -> np.ndarray:
-    """The cube's centre in the end-effector frame: just beyond the flange, on aₑ."""
-    return np.array((0.0, 0.0, 0.5 * sc.camera.face_size + 0.01))
+def cube_center(cam) -> np.ndarray:
+    """The cube's centre in the end-effector frame: just beyond the flange, on aₑ
+    (``cam``: the ``[camera]`` parameters)."""
+    return np.array((0.0, 0.0, 0.5 * cam.face_size + 0.01))
 
 
-def face_pose(sc, face: int) -> tuple[np.ndarray, np.ndarray]:
+def face_pose(cam, face: int) -> tuple[np.ndarray, np.ndarray]:
     """``(R, p)`` of a face (its marker frame: x right, y up, z out of the face) in the
     end-effector frame."""
     normal, x_axis = FACES[face]
     R = _frame(normal, x_axis)
-    return R, cube_center(sc) + 0.5 * sc.camera.face_size * np.asarray(normal, float)
+    return R, cube_center(cam) + 0.5 * cam.face_size * np.asarray(normal, float)
+
+
+@functools.cache
+def _texture_dir() -> Path:
+    """This process's own folder for the markers' textures (0700, removed at exit): a
+    file of the shared temporary folder could be half-written by another process — the
+    camera worker, a parallel run — or planted by another user."""
+    import atexit
+    import shutil
+
+    d = Path(tempfile.mkdtemp(prefix="rendezvous-aruco-"))
+    atexit.register(shutil.rmtree, d, True)
+    return d
 
 
 @functools.cache
@@ -88,8 +102,11 @@ def _marker_png(face: int, pixels: int, quiet: int) -> str:
     d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, DICTIONARY))
     img = cv2.aruco.generateImageMarker(d, face, pixels)
     img = cv2.copyMakeBorder(img, quiet, quiet, quiet, quiet, cv2.BORDER_CONSTANT, value=255)
-    path = Path(tempfile.gettempdir()) / f"rendezvous-aruco-{face}-{pixels}-{quiet}.png"
-    cv2.imwrite(str(path), np.dstack([img] * 3))
+    path = _texture_dir() / f"aruco-{face}-{pixels}-{quiet}.png"
+    if not cv2.imwrite(str(path), np.dstack([img] * 3)):
+        from common.core.errors import RendezvousError
+
+        raise RendezvousError(f"the marker texture {path} could not be written")
     return str(path)
 
 
@@ -103,12 +120,18 @@ def camera_rotation(direction) -> np.ndarray:
     return np.column_stack((x, y, -f))
 
 
-def add_to_scene(spec, sc, ee_body, base_body) -> None:
+def camera_bodies(cam):
+    """What a scene calls to add the marker cube and the cameras
+    (``cameras(spec, ee_body, base_body)``, :class:`~common.sim.scene.Scene`) with the
+    ``[camera]`` parameters ``cam``."""
+    return functools.partial(add_to_scene, cam=cam)
+
+
+def add_to_scene(spec, ee_body, base_body, cam) -> None:
     """The marker cube on ``ee_body`` and the cameras (and the front camera's mast) on
-    ``base_body`` of a MuJoCo spec."""
+    ``base_body`` of a MuJoCo spec (``cam``: the ``[camera]`` parameters)."""
     import mujoco
 
-    cam = sc.camera
     h, s = 0.5 * cam.face_size, cam.marker_size
     pixels = 240
     quiet = round(pixels * (cam.face_size / s - 1.0) / 2.0)
@@ -122,7 +145,7 @@ def add_to_scene(spec, sc, ee_body, base_body) -> None:
         name="marker_cube",
         type=mujoco.mjtGeom.mjGEOM_BOX,
         size=[h * 0.999] * 3,
-        pos=cube_center(sc),
+        pos=cube_center(cam),
         rgba=[0.96, 0.96, 0.96, 1],
         contype=0,
         conaffinity=0,
@@ -136,7 +159,7 @@ def add_to_scene(spec, sc, ee_body, base_body) -> None:
         )
         mat = spec.add_material(name=f"aruco_{face}")
         mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = tex.name
-        R, p = face_pose(sc, face)
+        R, p = face_pose(cam, face)
         ee_body.add_geom(
             name=f"marker_{face}",
             type=mujoco.mjtGeom.mjGEOM_MESH,
@@ -174,9 +197,9 @@ def add_to_scene(spec, sc, ee_body, base_body) -> None:
         c.quat = quat_of(camera_rotation(direction)).tolist()
 
 
-def intrinsics(sc, name: str) -> np.ndarray:
-    """Camera ``name``'s 3 × 3 intrinsic matrix (OpenCV convention)."""
-    cam = sc.camera
+def intrinsics(cam, name: str) -> np.ndarray:
+    """Camera ``name``'s 3 × 3 intrinsic matrix (OpenCV convention; ``cam``: the
+    ``[camera]`` parameters)."""
     f = 0.5 * cam.height / math.tan(math.radians(cam.fovy * CAMERAS[name][2]) / 2.0)
     return np.array(((f, 0.0, cam.width / 2.0), (0.0, f, cam.height / 2.0), (0.0, 0.0, 1.0)))
 
@@ -199,15 +222,14 @@ class CameraRig:
     """Renders the base's cameras in a :class:`~common.sim.scene.Scene` built with the
     cameras, and finds the end effector in the images."""
 
-    def __init__(self, scene, sc):
+    def __init__(self, scene, cam, seed: int = 0):
         cv2 = _cv2()
-        self.scene, self.sc, self.mj = scene, sc, scene.mj
-        cam = sc.camera
+        self.scene, self.cam, self.mj = scene, cam, scene.mj
         self.renderer = scene.mj.Renderer(scene.model, cam.height, cam.width)
-        self.K = {n: intrinsics(sc, n) for n in CAMERAS}
+        self.K = {n: intrinsics(cam, n) for n in CAMERAS}
         from common.perception.camera_model import CameraModel
 
-        self.model = CameraModel(sc, self.K)  # a real camera's flaws (camera.ideal: none)
+        self.model = CameraModel(cam, self.K, seed)  # a real camera's flaws (camera.ideal: none)
         self.dist = self.model.distortion()  # the calibration the detector is given
         d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, DICTIONARY))
         params = cv2.aruco.DetectorParameters()
@@ -215,7 +237,7 @@ class CameraRig:
         self.detector = cv2.aruco.ArucoDetector(d, params)
         s = cam.marker_size / 2.0
         self.obj = np.array(((-s, s, 0.0), (s, s, 0.0), (s, -s, 0.0), (-s, -s, 0.0)))
-        self.faces = {f: face_pose(sc, f) for f in FACES}
+        self.faces = {f: face_pose(cam, f) for f in FACES}
         self.cams = {n: scene.model.camera(f"cam_{n}").id for n in CAMERAS}
 
     def render(self, name: str) -> np.ndarray:

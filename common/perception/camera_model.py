@@ -31,17 +31,17 @@ class CameraModel:
     """The flaws of one scenario's cameras (None-free: ``ideal`` makes every step a no-op).
 
     Args:
-        sc: the scenario (``[camera]``, ``network.seed``).
+        cam: the ``[camera]`` parameters.
         intrinsics: camera name → 3 × 3 K.
+        seed: the seed of the sensor noise's stream (``network.seed``).
     """
 
-    def __init__(self, sc, intrinsics: dict):
-        cam = sc.camera
+    def __init__(self, cam, intrinsics: dict, seed: int = 0):
         self.ideal = bool(cam.ideal)
         self.noise = 0.0 if self.ideal else float(cam.noise)
         self.exposure = 0.0 if self.ideal else float(cam.exposure)
         self.dist = np.zeros(5) if self.ideal else np.asarray(cam.distortion, float)
-        self.seed = int(sc.network.seed)
+        self.seed = int(seed)
         self.K = intrinsics
         self.size = (int(cam.width), int(cam.height))
         self._maps: dict = {}

@@ -27,35 +27,58 @@ from __future__ import annotations
 import math
 import threading
 import time
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from common.control.controllers import EndEffectorInfo
 
-__all__ = ["CameraEEView", "CameraSensor"]
+__all__ = ["CameraEEView", "CameraSensor", "CameraSetup", "shot"]
+
+
+@dataclass(frozen=True)
+class CameraSetup:
+    """What the base's cameras and their view need, typed (the assembly makes it of a
+    scenario: :func:`common.assembly.factory.camera_setup`).
+
+    Attributes:
+        cam: the ``[camera]`` parameters (:class:`~common.core.fields.Params`).
+        seed: the seed of the sensor noise's stream (``network.seed``).
+        mount_xy: where the arm is bolted down on the floor (m).
+        q_ee: the view filter's acceleration noise per step (``network.kf.q_ee``).
+        switch_qdot, r_min: the online scheme's phase switch and θd's range (rad/s, m).
+        scene: ``scene()`` → the MuJoCo scene of both robots with the cameras.
+    """
+
+    cam: Any
+    seed: int
+    mount_xy: tuple
+    q_ee: float
+    switch_qdot: float
+    r_min: float
+    scene: Any
 
 
 class CameraEEView:
     """The base's estimate of the end effector from camera fixes."""
 
-    def __init__(self, sc, dt: float):
+    def __init__(self, setup: CameraSetup, dt: float):
         from common.control.estimation import constant_velocity_filter
 
-        cam, self.dt = sc.camera, dt
-        self.r_min, self.switch_qdot = sc.online.r_min, sc.online.switch_qdot
+        cam, self.dt = setup.cam, dt
+        self.r_min, self.switch_qdot = setup.r_min, setup.switch_qdot
         self.switch_speed, self.predict_for = cam.switch_speed, cam.predict_for
         self.search_rate, self.latency, self.r0 = cam.search_rate, cam.latency, cam.kf_r
-        from common.arm.model import mount_of
-
         self.search_mode, self.sweep = cam.search, cam.search_sweep
         self.standoff, self.search_speed = cam.search_standoff, cam.search_speed
-        self.mount_xy = mount_of(sc.arm.mount).translation[:2].astype(float)
+        self.mount_xy = np.asarray(setup.mount_xy, float)
         self.gate, self.gate_reinit, self.rejected_in_a_row = cam.gate, cam.gate_reinit, 0
         fp, fh = (float(v) for v in cam.gate_floor)
         self.gate_floor = np.diag((fp * fp, fp * fp, fh * fh))
         self.frame = 1.0 / cam.fps
         self.near, self.far_var = cam.near, cam.face_size**2
-        self.kf = constant_velocity_filter(dt, sc.get("network.kf.q_ee"), dim_z=3)
+        self.kf = constant_velocity_filter(dt, setup.q_ee, dim_z=3)
         self.t_post: float | None = None
         self.pending: list = []  # (t_capture, z, r, range)
         # the wall clock's camera fixes are offered from another thread (camera_worker):
@@ -197,26 +220,26 @@ class CameraSensor:
     marker cube; what it sees, measured from the base's odometry, goes to the view. The
     ground truth is kept beside every frame."""
 
-    def __init__(self, sc, dt: float):
-        from common.perception.camera import CAMERAS, CameraRig, add_to_scene
-        from common.sim.scene import Scene, gl_available
+    def __init__(self, setup: CameraSetup, dt: float):
+        from common.perception.camera import CAMERAS, CameraRig
+        from common.sim.scene import gl_available
 
         ok, why = gl_available()
         if not ok:
             from common.core.errors import RendezvousError
 
             raise RendezvousError(f"camera sensing needs offscreen OpenGL: {why}")
-        self.scene = Scene(sc, cameras=add_to_scene)
-        self.rig = CameraRig(self.scene, sc)
+        self.scene = setup.scene()
+        self.rig = CameraRig(self.scene, setup.cam, setup.seed)
         self.names = list(CAMERAS)
-        self.period = max(1, round(1.0 / (sc.camera.fps * dt)))
+        self.period = max(1, round(1.0 / (setup.cam.fps * dt)))
         # (t, camera, detected, faces, error of the position used, axis error (near), range,
         # the position used [x, y, z] or None)
         self.frames: list = []
         self.cost_s = 0.0
         # the frames kept for run.mcap (common.io.camera_record): every record_every-th
         frame_hz = 1.0 / (self.period * dt)
-        rec = sc.camera.record_fps
+        rec = setup.cam.record_fps
         self.record_every = max(1, round(frame_hz / rec)) if rec > 0 else 0
         self.shots: list = []
 

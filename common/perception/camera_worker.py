@@ -46,7 +46,7 @@ class _Offers:
         return getattr(self._view, name)
 
 
-def _serve(conn, sc, sensing: str, dt: float, n_ticks: int) -> None:
+def _serve(conn, setup, sensing: str, dt: float, n_ticks: int) -> None:
     """The worker process: build the sensor, say which ticks are due, then render and
     detect each frame asked for until told to stop (or the agent is gone)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the agent decides when this ends
@@ -56,7 +56,7 @@ def _serve(conn, sc, sensing: str, dt: float, n_ticks: int) -> None:
     try:
         from common.perception.sensing import sensing_mode
 
-        built = sensing_mode(sensing).base_sensor(sc, dt)
+        built = sensing_mode(sensing).base_sensor(setup, dt)
         if built is None:
             raise RendezvousError(f"sensing mode {sensing!r} builds no sensor for the base")
         sensor, view = built
@@ -91,16 +91,17 @@ class CameraWorker:
     its own, with the view it feeds here.
 
     Args:
-        sc: the scenario; ``sensing``: the mode's name; ``dt``: the tick (s);
+        setup: the camera set-up (:class:`~common.perception.camera_view.CameraSetup`);
+            ``sensing``: the mode's name; ``dt``: the tick (s);
         n_ticks: the run's ticks (which of them are due is asked once).
         view: the view the fixes go to (in this process).
         startup: how long the sensor's set-up may take (s) before it is an error.
         realtime: the agent's control thread is real-time (``--realtime``).
     """
 
-    def __init__(self, sc, sensing: str, dt: float, n_ticks: int, view, startup: float = 120.0,
+    def __init__(self, setup, sensing: str, dt: float, n_ticks: int, view, startup: float = 120.0,
                  realtime: bool = False):  # fmt: skip
-        self.view, self.latency = view, float(sc.camera.latency)
+        self.view, self.latency = view, float(setup.cam.latency)
         self.realtime = realtime
         self.frames: list = []  # as the sensor recorded them, mirrored here
         self.shots: list = []
@@ -116,7 +117,7 @@ class CameraWorker:
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(
             target=_serve,
-            args=(child, sc, sensing, dt, n_ticks),  # the scenario as validated, pickled
+            args=(child, setup, sensing, dt, n_ticks),  # the camera set-up, pickled
             name="rendezvous-camera",
             daemon=True,
         )

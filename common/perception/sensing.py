@@ -41,19 +41,23 @@ class SensingMode:
     params: ClassVar[dict] = {}
     section: ClassVar[str | None] = None
 
-    def adjust_gains(self, sc, gains):
+    # each hook takes the run's camera set-up, ``setup``
+    # (:class:`~common.perception.camera_view.CameraSetup`: the [camera] parameters, the
+    # seed, the mount, the view's filter, the scene), and the tick ``dt`` (s)
+
+    def adjust_gains(self, setup, gains):
         """The online gains under this mode (unchanged by default)."""
         return gains
 
-    def base_sensor(self, sc, dt: float):
+    def base_sensor(self, setup, dt: float):
         """``(sensor, view)`` the base senses with, or None (it hears the arm)."""
         return None
 
-    def base_view(self, sc, dt: float):
+    def base_view(self, setup, dt: float):
         """The view alone, or None (the wall clock's agent runs the sensor in a process
         of its own, :mod:`common.perception.camera_worker`); by default the one
         :meth:`base_sensor` builds."""
-        built = self.base_sensor(sc, dt)
+        built = self.base_sensor(setup, dt)
         return None if built is None else built[1]
 
 
@@ -191,18 +195,18 @@ class CameraSensing(SensingMode):
     params: ClassVar[dict] = CAMERA
     section = "camera"
 
-    def adjust_gains(self, sc, gains):
+    def adjust_gains(self, setup, gains):
         from dataclasses import replace
 
         # the switch's distance test on what is seen
-        return replace(gains, switch_distance=sc.camera.switch_distance)
+        return replace(gains, switch_distance=setup.cam.switch_distance)
 
-    def base_sensor(self, sc, dt: float):
+    def base_sensor(self, setup, dt: float):
         from common.perception.camera_view import CameraEEView, CameraSensor
 
-        return CameraSensor(sc, dt), CameraEEView(sc, dt)
+        return CameraSensor(setup, dt), CameraEEView(setup, dt)
 
-    def base_view(self, sc, dt: float):
+    def base_view(self, setup, dt: float):
         from common.perception.camera_view import CameraEEView
 
-        return CameraEEView(sc, dt)  # no renderer here: the sensor lives elsewhere
+        return CameraEEView(setup, dt)  # no renderer here: the sensor lives elsewhere

@@ -131,8 +131,8 @@ def build(sc, cameras=None, floor: float = 6.0, body: str = "diff-drive"):
     """The whole scene of a scenario as an MjSpec: floor (``floor`` m either side of the
     origin), light, the arm on its mount, the base (``body``: a base model's,
     ``diff-drive`` or ``car``), and a meeting-point marker; ``cameras``:
-    ``cameras(spec, sc, ee_body, base_body)`` adds the marker cube on the end effector and
-    the base's cameras (:func:`common.perception.camera.add_to_scene`), or None."""
+    ``cameras(spec, ee_body, base_body)`` adds the marker cube on the end effector and
+    the base's cameras (:func:`common.perception.camera.camera_bodies`), or None."""
     from common.arm.model import mount_of
 
     mj = _mujoco()
@@ -153,7 +153,7 @@ def build(sc, cameras=None, floor: float = 6.0, body: str = "diff-drive"):
     else:
         base = add_diff_drive(spec, sc.base.wheel_radius, sc.base.track)
     if cameras is not None:
-        cameras(spec, sc, spec.body(f"arm/{sc.arm.ee_frame}"), base)
+        cameras(spec, spec.body(f"arm/{sc.arm.ee_frame}"), base)
     spec.worldbody.add_site(name="meeting_point", type=mj.mjtGeom.mjGEOM_CYLINDER,
                             size=[0.06, 0.002, 0], pos=[0, 0, 0.002],
                             rgba=[0.85, 0.1, 0.1, 0.8])  # fmt: skip

@@ -146,7 +146,7 @@ def _decentralized(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> 
     ctl, plan = st.controller, st.plan
     arm_half = ArmHalf(ctl, st.network)
     # a sensing base sees the arm (it hears nothing of it)
-    camera, view = st.sensing.base_sensor(st.sc, ctl.dt) or (None, None)
+    camera, view = st.sensing.base_sensor(st.camera, ctl.dt) or (None, None)
     base_half = BaseHalf(ctl, st.network, ask=lambda: plan.base_goal, camera_view=view)
     to_arm: list = []  # what the base told the arm last tick
     for i, t, q, pose, ts in _ticks(st, rec, arm, base):

@@ -264,10 +264,10 @@ def bench_camera(frames: int = 60) -> dict:
 
     sc = load_scenario("thesis-online")
     T = simulate(sc, "online", variant="improved").trajectory
-    from common.perception.camera import add_to_scene
+    from common.perception.camera import camera_bodies
 
-    scene = Scene(sc, cameras=add_to_scene)
-    rig = CameraRig(scene, sc)
+    scene = Scene(sc, cameras=camera_bodies(sc.camera))
+    rig = CameraRig(scene, sc.camera, sc.network.seed)
     ticks = np.linspace(600, len(T) - 1, frames).round().astype(int)
     out = {
         "benchmark": "camera",

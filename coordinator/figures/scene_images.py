@@ -91,7 +91,7 @@ def _rig(scene, sc):
     """The base's cameras, rendering small for the animation's inset."""
     from common.perception.camera import CameraRig
 
-    return CameraRig(scene, sc)
+    return CameraRig(scene, sc.camera, sc.network.seed)
 
 
 def _camera_view(rig, traj, i: int):
@@ -141,9 +141,9 @@ def write_scene_images(out: Path, sc, traj, summary, cancel=None) -> list[str]:
     seeing = sensing_mode(sc.network.sensing).scene_cameras  # the cube and the cameras too
     model = BASES.entries.get(summary.base_model)  # a third party's, if installed still
     body = model.body if model is not None else "diff-drive"
-    from common.perception.camera import add_to_scene
+    from common.perception.camera import camera_bodies
 
-    cams = add_to_scene if seeing else None
+    cams = camera_bodies(sc.camera) if seeing else None
     scene = Scene(sc, cameras=cams, floor=floor_size(traj), body=body)
     mj, cam, meeting = scene.mj, _camera(scene.mj, traj), meeting_of(summary, traj)
     rig = _rig(scene, sc) if seeing else None

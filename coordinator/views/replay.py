@@ -34,10 +34,10 @@ class ReplayFrames:
         T = saved.trajectory
         sc = saved.scenario
         # the cube, the mast where the base senses with cameras
-        from common.perception.camera import add_to_scene
+        from common.perception.camera import camera_bodies
 
         seeing = sensing_mode(sc.network.sensing).scene_cameras
-        self.scene = Scene(sc, cameras=add_to_scene if seeing else None)
+        self.scene = Scene(sc, cameras=camera_bodies(sc.camera) if seeing else None)
         mj, model = self.scene.mj, self.scene.model
         dt = float(T.t[1] - T.t[0]) if len(T) > 1 else 1.0
         step = max(1, round(1.0 / (FPS * dt)))
