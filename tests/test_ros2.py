@@ -546,11 +546,45 @@ def test_the_rosbag2_folder_holds_the_run_tick_by_tick(exported):
         assert abs(math.remainder(math.atan2(B[1, 0], B[0, 0]) - th, math.tau)) < 1e-9
 
 
+def _joint_state_padding(raw: bytes) -> tuple[set, int]:
+    """The positions of a JointState's CDR (XCDR1, after its 4-byte encapsulation) that are
+    alignment padding, found by walking its fields — ``(padding, end of the message)``."""
+    pos, pad = 4, set()
+
+    def align(n: int) -> None:
+        nonlocal pos
+        while (pos - 4) % n:
+            pad.add(pos)
+            pos += 1
+
+    def u32() -> int:
+        nonlocal pos
+        align(4)
+        pos += 4
+        return int.from_bytes(raw[pos - 4 : pos], "little")
+
+    def string() -> None:
+        nonlocal pos
+        n = u32()  # its length counts the NUL
+        pos += n
+
+    u32(), u32()  # the stamp: sec, nanosec
+    string()  # frame_id
+    for _ in range(u32()):
+        string()  # the joints' names
+    for _ in range(3):  # position, velocity, effort: float64 sequences
+        n = u32()
+        if n:
+            align(8)
+            pos += 8 * n
+    return pad, pos
+
+
 def test_the_bag_speaks_rclpy_cdr_and_type_hashes(exported):
-    """The bytes rclpy writes of the same JointState equal the bag's; the positions it
-    leaves uninitialized (CDR alignment padding, Fast CDR's tail) are found by serializing
-    under two malloc fill patterns, and are zero in the bag. The metadata's type hashes are
-    the ones rclpy's publishers announce."""
+    """The bytes rclpy writes of the same JointState equal the bag's wherever the CDR has
+    a field; the alignment padding (found by walking the fields, whatever rclpy leaves in
+    its own) is zero in the bag, and Fast CDR's tail is under 8 bytes. The metadata's type
+    hashes are the ones rclpy's publishers announce."""
     import yaml
 
     _, bag, _ = exported
@@ -566,18 +600,15 @@ def test_the_bag_speaks_rclpy_cdr_and_type_hashes(exported):
         "msg = m.joint_state(m.RCLPY, v['ns'], v['names'], v['q'], v['qdot'])\n"
         "print(serialize_message(msg).hex())\n"
     )
-    outs = []
-    for fill in ("85", "170"):  # 0x55, 0xAA: uninitialized bytes differ between the two
-        p = subprocess.run([PY, "-c", script, json.dumps(values)], capture_output=True, text=True,
-                           env={**os.environ, "MALLOC_PERTURB_": fill}, timeout=60)  # fmt: skip
-        assert p.returncode == 0, p.stderr
-        outs.append(bytes.fromhex(p.stdout.strip()))
-    a, b = outs
-    assert len(a) == len(b) and len(raw) <= len(a) < len(raw) + 8
-    written = [i for i in range(len(a)) if a[i] == b[i]]
-    assert all(i < len(raw) for i in written), "rclpy wrote bytes beyond the bag's message"
-    assert all(a[i] == raw[i] for i in written), "a byte rclpy writes differs from the bag's"
-    assert all(raw[i] == 0 for i in range(len(raw)) if i not in set(written))  # padding
+    p = subprocess.run([PY, "-c", script, json.dumps(values)], capture_output=True, text=True,
+                       timeout=60)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    a = bytes.fromhex(p.stdout.strip())
+    pad, end = _joint_state_padding(bytes(raw))
+    assert end == len(raw) and len(raw) <= len(a) < len(raw) + 8
+    differ = [(i, a[i], raw[i]) for i in range(len(raw)) if i not in pad and a[i] != raw[i]]
+    assert differ == [], "(position, rclpy's byte, the bag's) where a field differs"
+    assert all(raw[i] == 0 for i in pad)  # the bag's padding is zero
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
 
