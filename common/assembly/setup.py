@@ -69,13 +69,13 @@ def setup(
     limits = joint_bounds(sc, arm)
     profile = approach_profile(sc, arm)  # once, for the plan and the controller
     ticks = timing(sc)
+    sensing, cameras = sensing_mode(spec.sensing), camera_setup(sc)
     if spec.scheme == "offline":
         plan = plan_offline(sc, arm, objective, spec.arm_law, spec.planner, profile)
         ctl = OfflineController(arm, objective, spec.arm_law, plan, spec.base_model, profile,
                                 offline_gains(sc, spec.base_model), ticks)  # fmt: skip
     else:
         ctl = OnlineController(arm, objective, spec.variant, profile, online_gains(sc), ticks)
-        ctl.gains = sensing_mode(spec.sensing).adjust_gains(camera_setup(sc), ctl.gains)
+        ctl.gains = sensing.adjust_gains(cameras, ctl.gains)
     return Setup(sc, spec, arm, objective, ctl, limits_mode, limits, network_config(sc),
-                 sensing_mode(spec.sensing), (sc.base.wheel_radius, sc.base.track),
-                 camera_setup(sc))  # fmt: skip
+                 sensing, (sc.base.wheel_radius, sc.base.track), cameras)  # fmt: skip
