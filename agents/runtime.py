@@ -45,6 +45,7 @@ from common.security.auth import SecureBus
 __all__ = ["Agent", "AgentOptions"]
 
 INBOX_SIZE = 4096  # commands waiting for the loop; beyond, newer ones are dropped
+SIGNAL_POLL_S = 0.2  # how often a blocked main thread looks for a signal delivered elsewhere
 SAMPLES = 65536  # jitter samples kept (the newest)
 
 
@@ -306,6 +307,7 @@ class Agent:
         """Run sessions until a shutdown command, a signal, a refused scenario, or the
         coordinator leaving (with ``exit_with_coordinator``); returns the exit code."""
         session = self._lockstep if self.o.clock == "sim" else self._wall
+        self.log(f"ready: zero velocity until a coordinator claims pair {self.o.pair}")
         try:
             while not self.stop_event.is_set():
                 if self._wait_claim():
@@ -331,7 +333,10 @@ class Agent:
         """Hold zero velocity until a coordinator claims the agent (True) or it stops."""
         self.a.zero()
         while not self.stop_event.is_set():
-            item = self.inbox.get()
+            try:  # a signal that lands on one of zenoh's threads wakes no blocked get
+                item = self.inbox.get(timeout=SIGNAL_POLL_S)
+            except queue.Empty:
+                continue
             if item is None:
                 return False
             if isinstance(item, tuple) and item[0] == "bind":

@@ -20,7 +20,7 @@ from common.core.keys import Keys
 from common.net.messages import ArmCommand, ArmState
 from common.net.transport import free_port
 from common.security.policy import Security
-from tests.test_distributed import agent, rv, wait_until
+from tests.test_distributed import StderrLines, agent, rv, wait_until
 
 K = Keys("t")
 
@@ -156,6 +156,19 @@ def _client(ep, keys, cert_dir, name):
     return zenoh.open(c)
 
 
+def _stop_router(router, said) -> None:
+    """SIGTERM ``router`` and wait for it; one that does not stop fails with what it said
+    (its threads' stacks, dumped by its own shutdown guard)."""
+    router.terminate()
+    try:
+        router.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        router.kill()
+        router.wait(timeout=30)
+        pytest.fail(f"the router did not stop on SIGTERM: {said.text()[-4000:]}")
+    said.thread.join(timeout=5)
+
+
 def test_rotation_revokes_the_old_identities(tmp_path):
     """Attack 3: after ``keys --rotate`` the arm certificate of before (a stolen
     ``arm.key``) no longer connects to the router given the rotated folder; the new one
@@ -177,6 +190,7 @@ def test_rotation_revokes_the_old_identities(tmp_path):
     ep = f"tls/127.0.0.1:{free_port()}"
     router = subprocess.Popen(rv("router", "--keys", str(keys), "--listen", ep),
                               stderr=subprocess.PIPE, text=True)  # fmt: skip
+    said = StderrLines(router)  # read as it comes: a full pipe would block the router
     try:
         new = None
         for _ in range(100):  # the router is up once the new identity opens a session
@@ -184,7 +198,7 @@ def test_rotation_revokes_the_old_identities(tmp_path):
                 new = _client(ep, keys, keys / "lab1", "arm")
                 break
             except zenoh.ZError:
-                assert router.poll() is None, router.stderr.read()
+                assert router.poll() is None, said.text()
         assert new is not None, "the rotated identity connects"
         new.close()
         for cert_dir in (old,):
@@ -193,8 +207,7 @@ def test_rotation_revokes_the_old_identities(tmp_path):
         lab2 = _client(ep, keys, keys / "lab2", "base")  # the other pair: issued anew
         lab2.close()
     finally:
-        router.terminate()
-        router.wait(timeout=30)
+        _stop_router(router, said)
 
 
 # -------------------------------------------------------------- 9: the hub's one identity
@@ -518,8 +531,6 @@ def test_a_viewer_certificate_cannot_fill_the_router(tmp_path):
     router = subprocess.Popen(rv("router", "--keys", str(keys), "--listen", ep,
                                  "--sessions-per-identity", "4"),
                               stderr=subprocess.PIPE, text=True)  # fmt: skip
-    from tests.test_distributed import StderrLines
-
     said = StderrLines(router)
     flood, mine = [], []
     try:
@@ -543,5 +554,52 @@ def test_a_viewer_certificate_cannot_fill_the_router(tmp_path):
     finally:
         for s in flood + mine:
             s.close()
-        router.terminate()
+        _stop_router(router, said)
+
+
+# --------------------------------------------- a signal that lands on one of zenoh's threads
+def _signal_another_thread(pid: int) -> None:
+    """SIGTERM one thread of ``pid`` other than its main one (``tgkill``, x86-64)."""
+    import ctypes
+
+    tids = [int(t) for t in os.listdir(f"/proc/{pid}/task") if int(t) != pid]
+    assert tids, "zenoh runs threads of its own"
+    libc = ctypes.CDLL(None, use_errno=True)
+    assert libc.syscall(234, pid, tids[-1], 15) == 0, ctypes.get_errno()
+
+
+def test_the_router_stops_on_a_signal_to_any_of_its_threads(tmp_path):
+    """A process-wide SIGTERM is delivered to any thread that does not block it, at times
+    one of zenoh's: the router's main thread must still wake and stop (a wait without a
+    timeout never woke: a CI run's router outlived its test by 30 s)."""
+    keys = _keys(tmp_path / "k", "lab1")
+    ep = f"tls/127.0.0.1:{free_port()}"
+    router = subprocess.Popen(rv("router", "--keys", str(keys), "--listen", ep),
+                              stderr=subprocess.PIPE, text=True)  # fmt: skip
+    said = StderrLines(router)
+    try:
+        assert said.wait_for("rendezvous router listening"), said.text()
+        _signal_another_thread(router.pid)
         router.wait(timeout=30)
+        assert router.returncode == 0, said.text()
+    finally:
+        if router.poll() is None:
+            router.kill()
+            router.wait()
+
+
+def test_an_unclaimed_agent_stops_on_a_signal_to_any_of_its_threads():
+    """The same for an agent waiting for a coordinator's claim (its inbox was read
+    without a timeout)."""
+    port = free_port()
+    p = agent("arm", "sig1", "--listen", f"tcp/127.0.0.1:{port}", "--scenario", "thesis-online")
+    said = StderrLines(p)
+    try:
+        assert said.wait_for("until a coordinator claims pair sig1"), said.text()
+        _signal_another_thread(p.pid)
+        p.wait(timeout=30)
+        assert "signal SIGTERM" in said.text(), said.text()
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()

@@ -71,7 +71,11 @@ def pairs_of(keys) -> list[str]:
     return pairs
 
 
+ROUTER_CLOSE_S = 10.0  # the longest a router's shutdown may take
+
+
 def run_router(args) -> int:
+    import faulthandler
     import signal
     import threading
 
@@ -102,9 +106,16 @@ def run_router(args) -> int:
     print(f"rendezvous router listening on {', '.join(args.listen)} ({guard})", file=sys.stderr,
           flush=True)  # fmt: skip
     try:
-        stop.wait()
+        # a signal may land on one of zenoh's threads, which does not wake a main thread
+        # blocked for ever on the event: it looks again every moment
+        while not stop.wait(0.2):
+            pass
     finally:
+        # a close that hangs (a link mid-handshake under load) must not keep the router
+        # alive: after ROUTER_CLOSE_S every thread's stack goes to stderr and it exits
+        faulthandler.dump_traceback_later(ROUTER_CLOSE_S, exit=True)
         bus.close()
+        faulthandler.cancel_dump_traceback_later()
     return 0
 
 
