@@ -64,33 +64,40 @@ class ArmAdapter:
 
 
 class BaseAdapter:
-    """Messages of the base: BaseCommand in, BaseState out."""
+    """Messages of the base: BaseCommand in, BaseState out, each carrying the command in
+    the base model's own components (``u``).
+
+    Args:
+        plant: the base's plant.
+        model: its :class:`~common.base.model.BaseModel`.
+    """
 
     role = "base"
     command_type = BaseCommand
-    nq = None
 
-    def __init__(self, plant: BasePlant):
-        self.plant = plant
-        self.v = self.w = self.steer = 0.0
+    def __init__(self, plant: BasePlant, model):
+        self.plant, self.model = plant, model
+        self.nq = len(model.command)  # the components a command must have
+        self.u = model.zero()
         self.phase = 1
 
     def set(self, values) -> None:
-        """Apply ``(v, ω, steer)`` and, where the coordinator said it, its phase (reported
-        back in the base's state, for those who watch)."""
-        v, w, steer = (float(x) for x in values[:3])
-        if len(values) > 3:
-            self.phase = int(values[3])
-        self.plant.command(v, w, steer)
-        self.v, self.w, self.steer = self.plant.v, self.plant.w, self.plant.steer
+        """Apply ``u`` (the first ``len(model.command)`` values) and, where the
+        coordinator said it (one value more), its phase (reported back in the base's
+        state, for those who watch)."""
+        u = tuple(float(x) for x in values[: self.nq])
+        if len(values) > self.nq:
+            self.phase = int(values[self.nq])
+        self.plant.command(u)
+        self.u = self.plant.u
 
     def zero(self) -> None:
-        self.v = self.w = self.steer = 0.0
-        self.plant.command(0.0, 0.0, 0.0)
+        self.u = self.model.zero()
+        self.plant.command(self.u)
 
     def state(self, seq: int, tick: int) -> BaseState:
         pose = tuple(self.plant.read())
-        return BaseState("base", seq, tick, now_ns(), pose, self.v, self.w, self.steer, self.phase)
+        return BaseState("base", seq, tick, now_ns(), pose, self.u, self.phase)
 
     def safety(self) -> dict:
         return _safety(self.plant)

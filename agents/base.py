@@ -15,7 +15,10 @@ def make_adapter(sc, args) -> BaseAdapter:
     """The vehicle of the scenario (``sim.plant``: kinematic or its MuJoCo physics),
     starting at ``base.start``; its driver enforces the ``[safety]`` limits whatever it
     is told."""
-    return BaseAdapter(make_base_plant(sc, getattr(args, "base", None)))
+    from common.base import base_model
+
+    name = getattr(args, "base", None) or sc.base.model
+    return BaseAdapter(make_base_plant(sc, name), base_model(name))
 
 
 def main(argv=None) -> int:

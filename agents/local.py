@@ -250,7 +250,7 @@ class BaseLocalPolicy(_LocalPolicy):
                                              m.qdot_norm, bool(m.commanded))), t)
             for m, t in heard
         ]  # fmt: skip
-        (v, w, steer, phase), hold = self.half.step(k, now, pose, ees)
+        (u, phase), hold = self.half.step(k, now, pose, ees)
         if self.pub is not None:
             self.seq += 1
             msg = PhaseState(
@@ -260,7 +260,7 @@ class BaseLocalPolicy(_LocalPolicy):
             self.pub(encode(msg))
         if self.half.online or self.half.goal_known:
             self.adapter.phase = phase
-        return (v, w, steer)
+        return u
 
     def shot_page(self, start: int, budget: int = SHOT_PAGE) -> dict:
         """The recorded frames (``camera.record_fps``) from index ``start`` on, as many as

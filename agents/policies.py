@@ -22,10 +22,11 @@ __all__ = ["DirectPolicy", "InboxPolicy", "payload"]
 
 
 def payload(role: str, cmd):
-    """What a command asks to apply: the arm's q̇; the base's ``(v, ω, steer, phase)``."""
+    """What a command asks to apply: the arm's q̇; the base's ``(*u, phase)`` (``u``: its
+    model's own components)."""
     if role == "arm":
         return np.array(cmd.qdot)
-    return (cmd.v, cmd.w, cmd.steer, cmd.phase)
+    return (*cmd.u, cmd.phase)
 
 
 class DirectPolicy:

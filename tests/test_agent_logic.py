@@ -205,19 +205,19 @@ def test_watchdog_zeroes_velocity_in_wall_clock():
     base = SimulatedBase((0.0, 0.0, 0.0))
     opts = AgentOptions("base", "t", "wall", dt=0.01, watchdog=0.1)
     bus = SecureBus(MemoryBus(net), SECRET)
-    agent = Agent(BaseAdapter(base), bus, opts, lambda: DirectPolicy("base"))
+    agent = Agent(BaseAdapter(base, base.model), bus, opts, lambda: DirectPolicy("base"))
     th = start(agent)
     assert probe.claim()["ok"]
-    probe.send(BaseCommand("c", 1, 0, now_ns(), 1.0, 0.0, 0.0, "run"))  # stamped now
+    probe.send(BaseCommand("c", 1, 0, now_ns(), (1.0, 0.0), "run"))  # stamped now
     time.sleep(0.05)
-    assert base.v == 1.0
+    assert base.u[0] == 1.0
     time.sleep(0.3)  # no more commands: the watchdog trips
     x_after_trip = base.pose[0]
-    assert base.v == 0.0 and agent.stats.watchdog_trips == 1
+    assert base.u[0] == 0.0 and agent.stats.watchdog_trips == 1
     time.sleep(0.1)
     assert base.pose[0] == x_after_trip  # the robot no longer moves
     assert 0.04 < x_after_trip < 0.2
-    probe.send(BaseCommand("c", 2, 0, 0, 0.0, 0.0, 0.0, "shutdown"))
+    probe.send(BaseCommand("c", 2, 0, 0, (0.0, 0.0), "shutdown"))
     th.join(timeout=3)
     assert not th.is_alive()
 

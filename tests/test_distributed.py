@@ -11,6 +11,7 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import fields
 from pathlib import Path
 
 import msgpack
@@ -23,6 +24,7 @@ from common.core.keys import Keys
 from common.net.messages import ArmCommand, ArmState, BaseCommand, BaseState, encode
 from common.net.transport import ZenohBus, free_port, open_with_retry, zenoh_config
 from common.security.auth import Envelope
+from common.sim.recorder import Trajectory
 
 pytestmark = pytest.mark.timeout(120)
 PY = sys.executable
@@ -142,18 +144,18 @@ def _garbage(keys: Keys) -> list[tuple[str, bytes]]:
         b"\xff\xfe garbage",
         msgpack.packb([1, 2, 3]),
         msgpack.packb({"schema": 99, "type": "arm_cmd"}),
-        msgpack.packb({"schema": 1, "type": "arm_cmd", "sender": "x", "seq": 1, "tick": 0, "stamp": 0, "qdot": nan7, "mode": "run"}),
-        msgpack.packb({"schema": 1, "type": "base_cmd", "sender": "x", "seq": 1, "tick": 0, "stamp": 0, "v": 1e400, "w": 0, "steer": 0, "mode": "run"}),
-        msgpack.packb({"schema": 1, "type": "arm_state", "sender": "x", "seq": 1, "tick": 0, "stamp": 0, "q": [0.0] * 3, "qdot": [0.0] * 3}),
-        msgpack.packb({"schema": 1, "type": "base_cmd", "sender": "x", "seq": 1, "tick": 0, "stamp": 0, "v": 1, "w": 0, "steer": 0, "mode": "dance"}),
+        msgpack.packb({"schema": 2, "type": "arm_cmd", "sender": "x", "seq": 1, "tick": 0, "stamp": 0, "qdot": nan7, "mode": "run"}),
+        msgpack.packb({"schema": 2, "type": "base_cmd", "sender": "x", "seq": 1, "tick": 0, "stamp": 0, "u": [1e400, 0], "mode": "run"}),
+        msgpack.packb({"schema": 2, "type": "arm_state", "sender": "x", "seq": 1, "tick": 0, "stamp": 0, "q": [0.0] * 3, "qdot": [0.0] * 3}),
+        msgpack.packb({"schema": 2, "type": "base_cmd", "sender": "x", "seq": 1, "tick": 0, "stamp": 0, "u": [1, 0], "mode": "dance"}),
         b"\x00" * 20000,
     ]  # fmt: skip
     # well-formed messages for ticks that never come: counted, never acted on
     far = 10**9
     bad.append(encode(ArmCommand("intruder", 1, far, 0, (5.0,) * 7, "run")))
-    bad.append(encode(BaseCommand("intruder", 1, far, 0, 5.0, 5.0, 0.0, "run")))
+    bad.append(encode(BaseCommand("intruder", 1, far, 0, (5.0, 5.0), "run")))
     bad.append(encode(ArmState("intruder", 1, far, 0, (0.0,) * 7, (0.0,) * 7)))
-    bad.append(encode(BaseState("intruder", 1, far, 0, (9.0, 9.0, 9.0), 0.0, 0.0)))
+    bad.append(encode(BaseState("intruder", 1, far, 0, (9.0, 9.0, 9.0), (0.0, 0.0))))
     out = []
     for key in (keys.state("arm"), keys.state("base"), keys.command("arm"), keys.command("base"),
                 keys.stats("arm"), keys.meeting_point):  # fmt: skip
@@ -320,7 +322,8 @@ def test_no_orphans_when_the_coordinator_is_interrupted_or_killed(tmp_path, how)
             assert s["failure"]["reason"] == f"interrupted by {how.name}"
             assert s["rendezvous"]["success"] is False and s["steps"] > 10
             T = np.load(tmp_path / "trajectory.npz")
-            assert len(T.files) == 17 and T["q"].shape[0] == s["steps"] + 1
+            assert T.files == [f.name for f in fields(Trajectory)]  # every array written
+            assert T["q"].shape[0] == s["steps"] + 1
     finally:
         for pid in pids_with(f"--pair {pair}"):
             os.kill(pid, signal.SIGKILL)

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from common.base.kinematics import unicycle_step
+from common.base.kinematics import planar_step, unicycle_step
 from common.compiled import fastplan
 from common.control.estimation import ConstantVelocityKF, HoldLast, IntegratorKF, UnicycleEKF
 
@@ -52,6 +52,41 @@ def test_unicycle_ekf_predicts_through_delay(delay, drop):
     assert pos_kf.max() < 1e-6  # the commands are known: the prediction is exact
     assert pos_hold.mean() > 0.5 * 0.6 * delay  # holding lags by about v·delay
     assert np.abs(kf[:, 2]).max() < 1e-6
+
+
+def omni_truth(n=1500):
+    """An omnidirectional base's pose under a body twist that moves it sideways."""
+    t = np.arange(n) * DT
+    u = np.c_[0.2 * np.cos(0.5 * t), 0.5 + 0.2 * np.sin(0.9 * t), 0.4 * np.cos(0.3 * t)]
+    x = [np.array([1.0, 0.5, -0.4])]
+    for k in range(n - 1):
+        x.append(np.array(planar_step(x[-1], *u[k], DT)))
+    return np.array(x), u
+
+
+@pytest.mark.parametrize(("delay", "drop"), [(0.2, 0.0), (0.1, 0.4)])
+def test_the_ekf_of_a_base_that_moves_sideways_predicts_through_delay(delay, drop):
+    """With ``lateral`` the filter's model is the body twist ``(vx, vy, ω)``: exact
+    through the delay, where the unicycle's model (the lateral speed dropped) lags."""
+    x, u = omni_truth()
+    d = round(delay / DT)
+    kf = _run(UnicycleEKF(DT, lateral=True), x, u, d, drop)
+    blind = _run(UnicycleEKF(DT), x, u[:, [0, 2]], d, drop)  # what it would know of a unicycle
+    assert np.hypot(kf[:, 0], kf[:, 1]).max() < 1e-6 and np.abs(kf[:, 2]).max() < 1e-6
+    assert np.hypot(blind[:, 0], blind[:, 1]).mean() > 0.3 * 0.5 * delay
+
+
+@given(x=st.floats(-5, 5), y=st.floats(-5, 5), th=st.floats(-4, 4),
+       vx=st.floats(-1, 1), w=st.floats(-1, 1))  # fmt: skip
+def test_the_planar_step_without_a_lateral_speed_is_the_unicycle_step(x, y, th, vx, w):
+    """``planar_step`` with ``vy = 0`` is the thesis's midpoint rule to the last bit but
+    the sign of a zero; with ``vx = ω = 0`` it moves straight across the heading."""
+    a, b = planar_step((x, y, th), vx, 0.0, w, DT), unicycle_step((x, y, th), vx, w, DT)
+    assert all(p == q for p, q in zip(a, b, strict=True)), (a, b)
+    x1, y1, th1 = planar_step((x, y, th), 0.0, 0.5, 0.0, DT)
+    assert th1 == th
+    assert math.isclose(-(x1 - x) * math.sin(th) + (y1 - y) * math.cos(th), 0.5 * DT,
+                        rel_tol=1e-9, abs_tol=1e-15)  # fmt: skip
 
 
 def test_integrator_kf_predicts_joints():

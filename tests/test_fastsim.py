@@ -36,7 +36,7 @@ def envelope():
     start[1] += 1e-15
     moved = _run([f"base.start=[{start[0]!r}, {start[1]!r}, {start[2]!r}]"], "improved", False)
     return {k: _diff(ref.trajectory, moved.trajectory, k)
-            for k in ("base", "v", "omega", "wheels", "v_applied", "omega_applied")}  # fmt: skip
+            for k in ("base", "v", "omega", "u", "wheels", "v_applied", "omega_applied")}  # fmt: skip
 
 
 @pytest.mark.parametrize("variant", ["thesis", "improved"])
@@ -47,9 +47,9 @@ def test_the_compiled_run_equals_the_numpy_path(variant, extra, envelope):
     fast, ref = _run(extra, variant, True), _run(extra, variant, False)
     for key in ARM:  # the arm: rounding only
         assert _diff(fast.trajectory, ref.trajectory, key).max() <= 1e-12, key
-    for key in ("t", "phase", "steer"):
+    for key in ("t", "phase"):
         np.testing.assert_array_equal(getattr(fast.trajectory, key), getattr(ref.trajectory, key))
-    for key in ("base", "v", "omega", "wheels", "v_applied", "omega_applied"):
+    for key in ("base", "v", "omega", "u", "wheels", "v_applied", "omega_applied"):
         d = _diff(fast.trajectory, ref.trajectory, key)
         # no more than what the reference does with a 1e-15 m change of its start
         assert np.all(d <= 10 * envelope[key] + 1e-12), (key, float(d.max()))

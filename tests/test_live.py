@@ -202,7 +202,7 @@ def test_the_viewer_only_subscribes_and_drops_forged_or_replayed_states():
     good, forged = Envelope(secret), Envelope(b"x" * 32)
     a_key, b_key = "rendezvous/v2/arm/state", "rendezvous/v2/base/state"
     arm_msg = encode(ArmState("arm", 1, 5, 0, tuple(sc.arm.q0), (0.0,) * 7))
-    base_msg = encode(BaseState("base", 1, 5, 0, (1.0, 2.0, 0.5)))
+    base_msg = encode(BaseState("base", 1, 5, 0, (1.0, 2.0, 0.5), (0.0, 0.0)))
     bus.subs[a_key](a_key, forged.seal(a_key, 7, 1, arm_msg))
     bus.subs[b_key](b_key, good.seal(b_key, 7, 1, base_msg))
     assert live.rows == []  # the forged arm state was dropped

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from common.core.errors import ConfigError
 from common.core.keys import Keys, validate_pair
 from common.net.messages import (
+    MAX_COMMAND,
     ArmCommand,
     ArmState,
     BaseCommand,
@@ -34,10 +35,26 @@ def test_arm_state_round_trip_is_exact(q, seq, tick):
     assert decode(encode(m), ArmState, nq=7) == m
 
 
-@given(v=finite, w=finite, steer=finite, mode=st.sampled_from(["run", "stop", "shutdown"]))
-def test_base_command_round_trip_is_exact(v, w, steer, mode):
-    m = BaseCommand("coordinator", 1, 2, now_ns(), v, w, steer, mode)
+@given(
+    u=st.lists(finite, min_size=1, max_size=6), mode=st.sampled_from(["run", "stop", "shutdown"])
+)
+def test_base_command_round_trip_is_exact(u, mode):
+    """A base's command in its model's own components (1 to 6 of them) comes back
+    bit for bit, with or without the expected count."""
+    m = BaseCommand("coordinator", 1, 2, now_ns(), tuple(u), mode)
     assert decode(encode(m), BaseCommand) == m
+    assert decode(encode(m), BaseCommand, nq=len(u)) == m
+
+
+def test_a_base_command_of_another_model_or_too_long_is_refused():
+    """The receiver knows its model's command: two components where three are expected
+    is refused, and so are none, or more than MAX_COMMAND, whatever the model."""
+    two = encode(BaseCommand("c", 1, 2, 0, (0.1, 0.2), "run"))
+    with pytest.raises(DecodeError, match="'u' must be a list of 3"):
+        decode(two, BaseCommand, nq=3)
+    for u in ((), (0.0,) * (MAX_COMMAND + 1)):
+        with pytest.raises(DecodeError, match="'u'"):
+            decode(encode(BaseCommand("c", 1, 2, 0, u, "run")), BaseCommand)
 
 
 @given(st.binary(max_size=300))
@@ -73,9 +90,7 @@ anything = st.recursive(
                 "q",
                 "qdot",
                 "pose",
-                "v",
-                "w",
-                "steer",
+                "u",
                 "mode",
                 "x",
             ]
@@ -97,7 +112,7 @@ def _valid_arm_cmd():
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        ({"schema": 2}, "schema version"),
+        ({"schema": 1}, "schema version"),  # the fixed (v, ω, steer) of before
         ({"type": "base_cmd"}, "type"),
         ({"qdot": [0.0] * 6}, "list of 7"),
         ({"qdot": [math.nan] + [0.0] * 6}, "finite"),

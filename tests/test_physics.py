@@ -26,11 +26,11 @@ ONLINE = load_scenario("thesis-online", overrides=['sim.plant="mujoco"'])
 def test_the_wheels_roll_as_the_unicycle_at_low_speed(v, w):
     base = MujocoBase(ONLINE)
     for _ in range(100):  # 1 s to reach the commanded wheel speeds
-        base.command(v, w)
+        base.command((v, w))
         base.advance(0.01)
     pose = start = base.read()
     for _ in range(200):
-        base.command(v, w)
+        base.command((v, w))
         base.advance(0.01)
         pose = unicycle_step(pose, v, w, 0.01)
     got = base.read()

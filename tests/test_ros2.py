@@ -349,13 +349,13 @@ def test_the_stale_guard_counts_from_the_first_command_not_from_the_start(domain
         t0 = time.monotonic()
         wait_until(lambda: time.monotonic() - t0 > 3 * base.stale_after)  # an idle start-up
         assert base.read() == (0.0, 0.0, 0.0) and not base.stale  # not driven: not stale
-        base.command(0.1, 0.0)  # driven from now on, on a state that no longer comes
+        base.command((0.1, 0.0))  # driven from now on, on a state that no longer comes
         assert wait_until(lambda: base.stale, 30)
         assert base.counts["zeroed_after_s"] >= base.stale_after
         with pytest.raises(RobotStateError, match=r"base's state on /odom is stale: none for"):
             base.read()
-        base.command(0.1, 0.0)
-        assert base.v == 0.0  # every command after is zero
+        base.command((0.1, 0.0))
+        assert base.u == (0.0, 0.0)  # every command after is zero
     finally:
         base.close()
 

@@ -93,7 +93,7 @@ def test_a_rogue_publisher_on_the_bases_topics_stops_it_naming_the_node(domain, 
     try:
         base._on_state(Odometry())  # the robot's first state (no publisher of its own here)
         base.wait_first()
-        base.command(0.1, 0.0)
+        base.command((0.1, 0.0))
         assert base.read() == (0.0, 0.0, 0.0) and not base.halted
         msg = _twist(1.0) if topic == "/cmd_vel" else Odometry()
         rogue = Rogue(domain, "rogue_node", topic, msg)
@@ -101,8 +101,8 @@ def test_a_rogue_publisher_on_the_bases_topics_stops_it_naming_the_node(domain, 
         with pytest.raises(IntruderError, match=rf"another ROS 2 node, /rogue_node, publishes on "
                            rf"{topic}"):  # fmt: skip
             base.read()
-        base.command(0.3, 0.2)
-        assert base.v == 0.0 and base.w == 0.0  # zero from then on
+        base.command((0.3, 0.2))
+        assert base.u == (0.0, 0.0)  # zero from then on
         assert base.counts["intruders"] == 1
     finally:
         base.close()

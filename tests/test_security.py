@@ -141,7 +141,7 @@ def test_a_client_without_certificate_or_with_the_wrong_role_moves_nothing(
                     s.put(k.command("arm"), evil)
                     s.put(
                         k.command("base"),
-                        encode(BaseCommand("c", 2**62 - 1, 0, 0, 1e6, 1e6, 0.0, "shutdown")),
+                        encode(BaseCommand("c", 2**62 - 1, 0, 0, (1e6, 1e6), "shutdown")),
                     )
                     s.put(k.state("arm"), state)
                     s.put(

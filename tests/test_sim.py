@@ -241,3 +241,18 @@ def test_a_run_folder_written_before_the_applied_velocities_still_loads(tmp_path
     np.testing.assert_array_equal(saved.trajectory.q, r.trajectory.q)
     assert not saved.trajectory.qdot_applied.any()
     assert saved.trajectory.qdot_applied.shape == r.trajectory.qdot.shape
+
+
+def test_a_drivers_refusal_stops_every_component_of_the_models_command():
+    """The driver's limits on a model's own command (``BaseModel.limit``): the car's
+    ``(v, ω, ψ)`` is clamped on v and ω with its steering kept, and refused whole — the
+    steering zeroed too — beyond ``refuse_factor``."""
+    from common.base import base_model
+    from common.sim.plant import BaseLimits
+
+    car, lim = base_model("car"), BaseLimits(1.0, 0.7, 0.0, 3.0)
+    assert car.limit((1.5, 0.2, 0.4), car.zero(), lim, 0.01) == (1.0, 0.2, 0.4)
+    assert car.limit((5.0, 0.2, 0.4), car.zero(), lim, 0.01) == (0.0, 0.0, 0.0)
+    assert (lim.counts.clamped, lim.counts.refused) == (1, 1)
+    uni = base_model("unicycle")
+    assert uni.limit((0.5, 0.1), uni.zero(), lim, 0.01) == (0.5, 0.1) and lim.counts.ok == 1

@@ -36,11 +36,11 @@ class CarController:
 
         self.parking = CarParking(goal, *self._args)
 
-    def step(self, pose, dt: float) -> tuple[float, float, int, float]:
+    def step(self, pose, dt: float) -> tuple[tuple[float, float, float], int]:
         p = self.gains
         u1, psi = self.parking.step(pose, dt)
         u1 = min(max(u1, -p.v_max), p.v_max)
-        return u1, u1 * math.tan(psi) / p.wheelbase, self.parking.phase, psi
+        return (u1, u1 * math.tan(psi) / p.wheelbase, psi), self.parking.phase
 
 
 @register
@@ -50,6 +50,8 @@ class Car(BaseModel):
 
     name = "car"
     order = 3
+    command: ClassVar[tuple] = ("v", "w", "steer")
+    units: ClassVar[tuple] = ("m/s", "rad/s", "rad")
     body = "car"
     params: ClassVar[dict] = {
         "speed": F("float", 0.5, "phase 1 speed |V1| (m/s)", **POS),
@@ -64,9 +66,14 @@ class Car(BaseModel):
         ),
     }
 
-    def step(self, pose, v, w, steer, dt):
+    def from_twist(self, vx, vy, wz):
+        # a Twist carries no steering angle: a car's driver (an Ackermann controller)
+        # derives it from (v, ω) and its own wheelbase
+        return (vx, wz, 0.0)
+
+    def step(self, pose, u, dt):
         # ω as the driver applied it: u1 tan ψ / l, or less where [safety] limited it
-        return unicycle_step(pose, v, w, dt)
+        return unicycle_step(pose, u[0], u[1], dt)
 
     def offline_controller(self, own, gains, goal):
         return CarController(own, gains, goal)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["car_step", "diff_drive_wheels", "unicycle_from_wheels", "unicycle_step"]
+__all__ = ["car_step", "diff_drive_wheels", "planar_step", "unicycle_from_wheels", "unicycle_step"]
 
 
 def unicycle_step(pose, v: float, w: float, dt: float) -> tuple[float, float, float]:
@@ -21,6 +21,25 @@ def unicycle_step(pose, v: float, w: float, dt: float) -> tuple[float, float, fl
     x, y, th = pose
     h = th + 0.5 * w * dt
     return x + v * math.cos(h) * dt, y + v * math.sin(h) * dt, th + w * dt
+
+
+def planar_step(pose, vx: float, vy: float, w: float, dt: float) -> tuple[float, float, float]:
+    """One step of a base that moves along and across its heading (an omnidirectional
+    base's body twist): the unicycle's midpoint heading rule with a lateral speed,
+    ``x += (vx cos h − vy sin h) dt``, ``y += (vx sin h + vy cos h) dt``, ``θ += ω dt``,
+    ``h = θ + ω dt/2``.
+
+    Args:
+        pose: ``(x m, y m, θ rad)``; vx, vy: the body frame's forward and lateral
+            speeds (m/s); w: rad/s; dt: s.
+
+    Returns:
+        The next pose.
+    """
+    x, y, th = pose
+    h = th + 0.5 * w * dt
+    c, s = math.cos(h), math.sin(h)
+    return x + (vx * c - vy * s) * dt, y + (vx * s + vy * c) * dt, th + w * dt
 
 
 def diff_drive_wheels(v: float, w: float, radius: float, track: float) -> tuple[float, float]:

@@ -14,7 +14,10 @@ from typing import ClassVar, Protocol
 
 from common.core.registry import Table
 
-__all__ = ["TABLE", "BaseController", "BaseModel", "base_model", "names", "register"]
+__all__ = ["REFUSED", "TABLE", "BaseController", "BaseModel", "base_model", "names", "register"]
+
+REFUSED = 2
+"""A driver's verdict on a command it refused whole (0 applied as it came, 1 clamped)."""
 
 
 class BaseController(Protocol):
@@ -23,8 +26,9 @@ class BaseController(Protocol):
     def set_goal(self, goal) -> None:
         """The goal pose ``(x m, y m, θ rad)`` (from the plan or the meeting-point query)."""
 
-    def step(self, pose, dt: float) -> tuple[float, float, int, float]:
-        """``(v m/s, ω rad/s, phase, steering ψ rad)`` at ``pose`` for a tick of ``dt`` s."""
+    def step(self, pose, dt: float) -> tuple[tuple, int]:
+        """``(u, phase)`` at ``pose`` for a tick of ``dt`` s: the model's own command
+        (:attr:`BaseModel.command`) and the controller's phase."""
 
 
 class BaseModel:
@@ -33,11 +37,19 @@ class BaseModel:
     Class attributes:
         name: the choice (``base.model``, ``--base``).
         order: where it is listed among the choices.
+        command: the names of its command's components, in order — its own type, carried
+            as they are by the messages, the plants, the recorder (``u``) and run.mcap:
+            ``("v", "w")`` for a unicycle, ``("vx", "vy", "w")`` for an omnidirectional
+            base.
+        units: the units of ``command``'s components.
+        lateral: it moves sideways (its :meth:`twist` has a ``vy``): the estimators
+            predict it under ``(vx, vy, ω)``, not a unicycle's ``(v, ω)``.
         online: the online scheme can drive it (its base law is the input-output
             linearisation of a unicycle's ``(v, ω)``, 5.4-5.8).
         compiled: the compiled kernel (:mod:`common.compiled.fastsim`) runs it — its
             kinematics are the unicycle's and its controller the pose regulation (4.39).
-        physics: the MuJoCo plant (``sim.plant = "mujoco"``) models it.
+        physics: the MuJoCo plant (``sim.plant = "mujoco"``, a differential drive driven
+            through ``(v, ω)``) models it; that plant refuses the others in one line.
         body: the scene's body for it: ``diff-drive`` or ``car``.
         params: its own parameters, ``{key: Field}`` — its offline controller's gains:
             the scenario's ``[base_control.NAME]`` (``section``: another model's section
@@ -46,6 +58,9 @@ class BaseModel:
 
     name: ClassVar[str] = ""
     order: ClassVar[int] = 100
+    command: ClassVar[tuple[str, ...]] = ("v", "w")
+    units: ClassVar[tuple[str, ...]] = ("m/s", "rad/s")
+    lateral: ClassVar[bool] = False
     online: ClassVar[bool] = False
     compiled: ClassVar[bool] = False
     physics: ClassVar[bool] = False
@@ -53,14 +68,43 @@ class BaseModel:
     params: ClassVar[dict] = {}
     section: ClassVar[str | None] = None
 
-    def step(self, pose, v: float, w: float, steer: float, dt: float):
+    def zero(self) -> tuple:
+        """The command that stops it."""
+        return (0.0,) * len(self.command)
+
+    def twist(self, u) -> tuple[float, float, float]:
+        """The body twist ``(vx m/s, vy m/s, ωz rad/s)`` the command ``u`` asks for, in
+        the base's own frame (a ROS 2 ``Twist``'s ``linear.x``, ``linear.y``,
+        ``angular.z``). The default reads ``u = (v, ω, …)``."""
+        return (u[0], 0.0, u[1])
+
+    def from_twist(self, vx: float, vy: float, wz: float) -> tuple:
+        """The command that realises a body twist (what a ROS 2 base hears on its
+        ``cmd_vel``), the components it cannot carry dropped. The default: ``(v, ω)``."""
+        return (vx, wz)
+
+    def limit(self, u, prev, limits, dt: float) -> tuple:
+        """The command as the base's driver applies it.
+
+        Args:
+            u: the command asked (the model's own components).
+            prev: the command applied the tick before.
+            limits: the driver's :class:`~common.sim.plant.BaseLimits`.
+            dt: the tick (s), for the acceleration limit.
+
+        Returns:
+            ``u`` within the limits (the default: ``|v| ≤ v_max``, ``|ω| ≤ omega_max``
+            on ``u = (v, ω, …)``, the other components as they came), zero when refused.
+        """
+        v, w, verdict = limits.judge(u[0], u[1], prev[0], dt)
+        return self.zero() if verdict == REFUSED else (v, w, *u[2:])
+
+    def step(self, pose, u, dt: float):
         """The plant's kinematics over ``dt`` s under the applied command.
 
         Args:
             pose: ``(x m, y m, θ rad)``.
-            v: the applied linear speed (m/s).
-            w: the applied angular speed (rad/s), after the driver's limits.
-            steer: the applied steering angle (rad; 0 for a model without one).
+            u: the applied command (the model's own components, after the driver).
             dt: the step (s).
 
         Returns:

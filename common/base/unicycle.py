@@ -44,13 +44,13 @@ class PoseRegulator:
         near = math.hypot(pose[0] - g[0], pose[1] - g[1]) < p.arrive_xy
         return near and abs(self._wrap(pose[2] - g[2])) < p.arrive_heading
 
-    def step(self, pose, dt: float) -> tuple[float, float, int, float]:
+    def step(self, pose, dt: float) -> tuple[tuple[float, float], int]:
         p, w_max = self.own, self.gains.omega_max
         if self.arrived or (p.arrive_xy > 0.0 and self._at_goal(pose)):
             self.arrived = True
-            return 0.0, 0.0, 1, 0.0
+            return (0.0, 0.0), 1
         v, w, self.atan_prev = self._law(pose, self.goal, p.k, self.atan_prev)
-        return v, min(max(w, -w_max), w_max), 1, 0.0
+        return (v, min(max(w, -w_max), w_max)), 1
 
 
 @register
@@ -76,8 +76,8 @@ class Unicycle(BaseModel):
         "arrive_heading": F("float", 0.005, "the heading band of arrive_xy (rad)", **POS),
     }
 
-    def step(self, pose, v, w, steer, dt):
-        return unicycle_step(pose, v, w, dt)
+    def step(self, pose, u, dt):
+        return unicycle_step(pose, u[0], u[1], dt)
 
     def offline_controller(self, own, gains, goal):
         return PoseRegulator(own, gains, goal)

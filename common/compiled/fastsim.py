@@ -221,12 +221,13 @@ class OfflineKernel(StateKernel):
         super().__init__(ctl.arm)
         p = ctl.gains
         self.g = _pack(p, ctl.dt, (0.0,) * 9, (0.0, p.omega_max))
-        self.bg = _regulation(p)
+        regulated = type(ctl.base_ctl) is PoseRegulator
+        self.bg = _regulation(p, regulated)
         self.qa_f = np.asarray(ctl.qa_f, float)
         self.p_f = np.asarray(ctl.plan.p_f, float)
         self.arm_mode = ctl.law_obj.kernel_mode
         self._arm, self._base = _RUN["offline_ticks"]
-        self.base = self._pose if type(ctl.base_ctl) is PoseRegulator else None
+        self.base = self._pose if regulated else None
 
     @classmethod
     def maybe(cls, ctl):
@@ -294,13 +295,16 @@ def _offline_target(st) -> tuple:
     )
 
 
-def _regulation(p) -> np.ndarray:
+def _regulation(p, regulated: bool = True) -> np.ndarray:
     """``[k1, k2, k3, ω max, arrive_xy, arrive_heading, k_z, k_q]``: the unicycle's pose
-    regulation (its own section; zeros for a model the kernel's base tick does not drive)
-    and law 2's gains."""
+    regulation (its own section; zeros for a model the kernel's base tick does not drive:
+    ``regulated`` False, or parameters of another shape) and law 2's gains."""
     law2, b = p.laws["z-nullspace"], p.base
-    k = b.get("k", (0.0, 0.0, 0.0))
-    base = (*k, p.omega_max, b.get("arrive_xy", 0.0), b.get("arrive_heading", 0.0))
+    k = b.get("k", (0.0, 0.0, 0.0)) if regulated else (0.0, 0.0, 0.0)
+    if not isinstance(k, tuple | list) or len(k) != 3:
+        k = (0.0, 0.0, 0.0)
+    own = (b.get("arrive_xy", 0.0), b.get("arrive_heading", 0.0)) if regulated else (0.0, 0.0)
+    base = (*k, p.omega_max, *own)
     return np.array((*base, law2.k_z, law2.k_q), dtype=float)
 
 
@@ -356,12 +360,12 @@ def run(st, rec, arm, base) -> bool:
 
 
 def _finish(st, rec, phase, plants, verdicts) -> None:
-    """What the kernel leaves to numpy: the phase, steering and wheel speeds (the
+    """What the kernel leaves to numpy: the phase, the commands and wheel speeds (the
     recorder's arithmetic), the drivers' verdicts, the plants' end state, the row count,
     the progress."""
     T, n = rec.T, st.controller.n_steps
     T.phase[:] = phase
-    T.steer[:] = 0.0
+    T.u[:, 0], T.u[:, 1] = T.v, T.omega  # a compiled model's command is (v, ω)
     radius, track = st.wheels
     T.wheels[:n, 0] = (T.v[:n] + 0.5 * T.omega[:n] * track) / radius
     T.wheels[:n, 1] = (T.v[:n] - 0.5 * T.omega[:n] * track) / radius
@@ -373,7 +377,7 @@ def _finish(st, rec, phase, plants, verdicts) -> None:
         counts.refused += int(refused)
     arm.q, arm.qdot = T.q[n].copy(), T.qdot_applied[n - 1].copy()
     base.pose = tuple(float(x) for x in T.base[n])
-    base.v, base.w = float(T.v_applied[n - 1]), float(T.omega_applied[n - 1])
+    base.u = (float(T.v_applied[n - 1]), float(T.omega_applied[n - 1]))
     rec.rows = n + 1
     if rec.progress is not None:
         rec.progress(n, n)

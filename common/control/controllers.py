@@ -46,13 +46,13 @@ def _clip(x: float, lim: float) -> float:
 @dataclass
 class Command:
     """Both robots' commands for one tick: the arm's full joint velocity, the base's
-    ``(v, ω)`` (for the car also its steering angle), and the scheme's phase."""
+    command ``u`` in its model's own components (:attr:`~common.base.model.BaseModel.
+    command`: ``(v, ω)`` for a unicycle, ``(v, ω, ψ)`` for the car), and the scheme's
+    phase."""
 
     qdot: np.ndarray
-    v: float
-    w: float
+    u: tuple
     phase: int = 1
-    steer: float = 0.0
     H: float | None = None  # the objective at the commanded q, when the law computed it
 
 
@@ -179,20 +179,19 @@ class OfflineController:
         qdot[arm.idx] = qd
         return qdot, H
 
-    def base_step(self, pose) -> tuple[float, float, int, float]:
+    def base_step(self, pose) -> tuple[tuple, int]:
         """The base model's controller (:meth:`~common.base.model.BaseModel.offline_controller`):
-        ``(v m/s, ω rad/s, phase, steering rad)``."""
+        ``(u, phase)``, ``u`` in the model's own components."""
         if self.kernel is not None and self.kernel.base is not None:
-            v, w = self.kernel.base(self.base_ctl, pose)
-            return v, w, 1, 0.0
+            return self.kernel.base(self.base_ctl, pose), 1
         return self.base_ctl.step(pose, self.dt)
 
     def step(self, i: int, q: np.ndarray, pose, ts=None) -> Command:
         """Both commands at tick ``i`` from the arm's ``q`` and the base's pose
         (``ts``: the task state at ``q`` when the caller has it already)."""
         qdot, H = self.arm_step(i, q, ts)
-        v, w, phase, steer = self.base_step(pose)
-        return Command(qdot, v, w, phase, steer, H)
+        u, phase = self.base_step(pose)
+        return Command(qdot, u, phase, H)
 
 
 @dataclass
@@ -336,4 +335,4 @@ class OnlineController:
         compiled ticks need none)."""
         qdot, H, ee = self.arm_step(i, q, ts, self.hold_xy if self.switched else None)
         v, w, phase = self.base_step(i, pose, ee)
-        return Command(qdot, v, w, phase, H=H)
+        return Command(qdot, (v, w), phase, H=H)

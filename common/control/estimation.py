@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from common.arm.task import wrap_angle
-from common.base.kinematics import unicycle_step
+from common.base.kinematics import planar_step, unicycle_step
 from common.core.errors import ConfigError
 
 __all__ = [
@@ -236,41 +236,48 @@ class IntegratorKF(_Kalman):
 
 
 class UnicycleEKF(_Kalman):
-    """Base pose ``[x, y, θ]`` under commanded ``(v, ω)``, midpoint discretisation.
+    """Base pose ``[x, y, θ]`` under commanded ``(v, ω)``, midpoint discretisation; with
+    ``lateral``, under a body twist ``(vx, vy, ω)`` (an omnidirectional base,
+    :func:`~common.base.kinematics.planar_step`).
 
     Args:
         dt: the step (s).
         q_var: process noise per step (m² and rad²).
         r_var: measurement noise (m² and rad²).
+        compiled: predict with the compiled kernel (``(v, ω)`` only).
+        lateral: the controls are ``(vx, vy, ω)``.
     """
 
     def __init__(self, dt: float, q_var: float = 1e-6, r_var: float = 1e-10,
-                 compiled: bool = False):  # fmt: skip
+                 compiled: bool = False, lateral: bool = False):  # fmt: skip
         super().__init__(dt)
-        self.predict = _compiled("predict_unicycle") if compiled else None
+        self.lateral = lateral
+        self.predict = _compiled("predict_unicycle") if compiled and not lateral else None
         from filterpy.kalman import ExtendedKalmanFilter
 
-        ekf = ExtendedKalmanFilter(dim_x=3, dim_z=3, dim_u=2)
+        ekf = ExtendedKalmanFilter(dim_x=3, dim_z=3, dim_u=3 if lateral else 2)
         ekf.Q = q_var * np.eye(3)
         ekf.R = r_var * np.eye(3)
         ekf.P = 1e3 * np.eye(3)
         self.kf = ekf
-        self.controls = _Controls(2)
+        self.controls = _Controls(3 if lateral else 2)
 
     def _predict_to(self, x, P, t0, t1):
         dt = self.dt
         for k in range(self._steps(t0, t1)):
-            v, w = self.controls.at(t0 + k * dt)
-            h = x[2] + 0.5 * w * dt
-            F = np.array(
-                [
-                    [1.0, 0.0, -v * math.sin(h) * dt],
-                    [0.0, 1.0, v * math.cos(h) * dt],
-                    [0.0, 0.0, 1.0],
-                ]
-            )
+            u = self.controls.at(t0 + k * dt)
+            if self.lateral:
+                vx, vy, w = u
+                h = x[2] + 0.5 * w * dt
+                dx = -(vx * math.sin(h) + vy * math.cos(h)) * dt  # ∂x'/∂θ
+                dy = (vx * math.cos(h) - vy * math.sin(h)) * dt  # ∂y'/∂θ
+            else:
+                v, w = u
+                h = x[2] + 0.5 * w * dt
+                dx, dy = -v * math.sin(h) * dt, v * math.cos(h) * dt
+            F = np.array([[1.0, 0.0, dx], [0.0, 1.0, dy], [0.0, 0.0, 1.0]])
             P = F @ P @ F.T + self.kf.Q
-            x = self._step(x, (v, w))
+            x = self._step(x, u)
         return x, P
 
     @staticmethod
@@ -286,6 +293,8 @@ class UnicycleEKF(_Kalman):
         ekf.update(z, HJacobian=lambda x: np.eye(3), Hx=lambda x: x, residual=self._residual)
 
     def _step(self, x, u):
+        if self.lateral:
+            return np.array(planar_step(x, *u, self.dt))
         v, w = u
         return np.array(unicycle_step(x, v, w, self.dt))
 

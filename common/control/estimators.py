@@ -41,8 +41,10 @@ class Estimator:
         """The filter of the arm's ``nq`` joint positions under commanded velocities."""
         raise NotImplementedError
 
-    def base(self, own: Params, dt: float, compiled: bool = False):
-        """The filter of the base's pose ``[x, y, θ]`` under commanded ``(v, ω)``."""
+    def base(self, own: Params, dt: float, compiled: bool = False, lateral: bool = False):
+        """The filter of the base's pose ``[x, y, θ]`` under commanded ``(v, ω)`` — with
+        ``lateral`` (a base that moves sideways, asked only for one) under its body
+        twist ``(vx, vy, ω)``."""
         raise NotImplementedError
 
     def end_effector(self, own: Params, dt: float):
@@ -72,7 +74,7 @@ class HoldLastMessage(Estimator):
 
         return HoldLast(dt)
 
-    def base(self, own, dt, compiled=False):
+    def base(self, own, dt, compiled=False, lateral=False):
         return self.arm(own, 3, dt)
 
     def end_effector(self, own, dt):
@@ -97,10 +99,10 @@ class Kalman(Estimator):
 
         return IntegratorKF(nq, dt, own.q_arm, compiled=compiled)
 
-    def base(self, own, dt, compiled=False):
+    def base(self, own, dt, compiled=False, lateral=False):
         from common.control.estimation import UnicycleEKF
 
-        return UnicycleEKF(dt, own.q_base, compiled=compiled)
+        return UnicycleEKF(dt, own.q_base, compiled=compiled, lateral=lateral)
 
     def end_effector(self, own, dt):
         from common.control.estimation import ConstantVelocityKF

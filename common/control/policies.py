@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from common.base import base_model
 from common.control.controllers import Command, EndEffectorInfo, OfflineController, OnlineController
 from common.control.estimators import estimator
 from common.core.watchdog import Watchdog
@@ -145,10 +146,15 @@ class CentralUnit:
     """The centralized coordinator over a faulted network: it hears both robots through
     their state views and commands both from what they estimate now."""
 
-    def __init__(self, ctl, cfg: NetworkConfig, nq: int):
+    def __init__(self, ctl, cfg: NetworkConfig, nq: int, model=None):
+        """``model``: the base model (:class:`~common.base.model.BaseModel`; the
+        unicycle when None), whose body twist the base's filter predicts with."""
         dt = ctl.dt
         est, own = estimator(cfg.estimator), cfg.estimator_params
         self.ctl = ctl
+        self.model = model if model is not None else base_model("unicycle")
+        # a model that moves sideways: its filter predicts with (vx, vy, ω), not (v, ω)
+        lateral = {"lateral": True} if self.model.lateral else {}
         fast = getattr(ctl, "kernel", None) is not None  # the compiled ticks: predictions too
         self.arm = StateView(
             make_link(cfg, "arm_state"),
@@ -156,7 +162,7 @@ class CentralUnit:
         )
         self.base = StateView(
             make_link(cfg, "base_state"),
-            est.base(own, dt, compiled=fast),
+            est.base(own, dt, compiled=fast, **lateral),
         )
         self.zero_q = np.zeros(nq)
         self.blind = 0
@@ -173,9 +179,13 @@ class CentralUnit:
         pose_est = self.base.estimate(t)
         blind = q_est is None or pose_est is None
         self.blind += blind
-        cmd = Command(self.zero_q, 0.0, 0.0) if blind else self.ctl.step(i, q_est, tuple(pose_est))
+        if blind:
+            cmd = Command(self.zero_q, self.model.zero())
+        else:
+            cmd = self.ctl.step(i, q_est, tuple(pose_est))
         self.arm.control(t, cmd.qdot)
-        self.base.control(t, (cmd.v, cmd.w))
+        vx, vy, w = self.model.twist(cmd.u)
+        self.base.control(t, (vx, vy, w) if self.model.lateral else (vx, w))
         return cmd
 
     def stats(self) -> dict:
@@ -227,25 +237,27 @@ class BaseHalf:
             self.req_link, self.rep_link = make_link(cfg, "base_phase"), make_link(cfg, "ee_state")
             self.goal = None
             self.goal_known = False
+            self.zero_u = base_model(ctl.base_model).zero()
             self.next_query = 0.0
             self.queries = 0
 
     def step(self, k: int, now: float, pose, heard: list):
-        """``((v, ω, steer, phase), hold or None)`` at tick ``k``; online, ``hold`` is
-        what the base tells the arm (the agreed point once switched)."""
+        """``((u, phase), hold or None)`` at tick ``k`` (``u``: the command in the base
+        model's own components); online, ``hold`` is what the base tells the arm (the
+        agreed point once switched)."""
         if self.online and self.camera_view is not None:  # what the cameras saw, nothing heard
             ee, _ = self.camera_view.estimate(now)
             if ee is None:  # never seen yet: search (camera.search)
                 (v, w), phase = self.camera_view.search(now, pose), 1
             else:
                 v, w, phase = self.ctl.base_step(k, pose, ee)
-            return (v, w, 0.0, phase), (self.ctl.hold_xy if self.ctl.switched else None)
+            return ((v, w), phase), (self.ctl.hold_xy if self.ctl.switched else None)
         if self.online:
             for m, t_sent in heard:
                 self.ee_view.offer(m, t_sent)
             ee = self.ee_view.estimate(now)
             v, w, phase = (0.0, 0.0, 1) if ee is None else self.ctl.base_step(k, pose, ee)
-            return (v, w, 0.0, phase), (self.ctl.hold_xy if self.ctl.switched else None)
+            return ((v, w), phase), (self.ctl.hold_xy if self.ctl.switched else None)
         for _ in self.req_link.ready(now):  # a request reached the arm: its answer
             answer = self.ask()
             if answer is not None:
@@ -260,6 +272,5 @@ class BaseHalf:
             self.ctl.set_goal(self.goal)
             self.goal_known = True
         if not self.goal_known:
-            return (0.0, 0.0, 0.0, 1), None
-        v, w, phase, steer = self.ctl.base_step(pose)
-        return (v, w, steer, phase), None
+            return (self.zero_u, 1), None
+        return self.ctl.base_step(pose), None

@@ -53,6 +53,13 @@ class Setup:
         return self.spec.base_model
 
     @property
+    def base(self):
+        """The base model (:class:`~common.base.model.BaseModel`) of ``base_model``."""
+        from common.base import base_model
+
+        return base_model(self.spec.base_model)
+
+    @property
     def variant(self) -> str:
         return self.spec.variant
 

@@ -420,8 +420,13 @@ def _trajectory(p: Path) -> Trajectory:
         have = set()  # _arrays says what is wrong with it
     names = [f.name for f in fields(Trajectory)]
     old = [n for n in Trajectory.OPTIONAL if n not in have]
-    arrays = _arrays(p, [n for n in names if n not in old])
+    legacy = ["steer"] if "u" in old and "steer" in have else []  # the fixed (v, ω, ψ) of then
+    arrays = _arrays(p, [n for n in names if n not in old] + legacy)
     for n in old:
+        if n == "u":
+            cols = [arrays["v"], arrays["omega"], *(arrays.pop(k) for k in legacy)]
+            arrays[n] = np.column_stack(cols)
+            continue
         like = arrays["qdot"] if n == "qdot_applied" else arrays["v"]
         arrays[n] = np.zeros_like(like)
     return Trajectory(**arrays)

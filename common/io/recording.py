@@ -15,7 +15,8 @@ topic                        schema              what
 ``/arm/command``             JSON                q̇ (every joint; frozen ones 0) and H
 ``/arm/task_error``          JSON                z and φ errors
 ``/base/pose``               PoseInFrame         the base's pose in the world
-``/base/command``            JSON                v, ω, steering, wheel speeds
+``/base/command``            JSON                the body twist (v, vy, ω), the model's own
+                                                 command by name, wheel speeds
 ``/phase``                   JSON                the scheme's phase and the switch
 ``/scene``                   SceneUpdate         base body, meeting point, paths
 ``/network``                 JSON                per link counts of a faulted run (at the end)
@@ -60,8 +61,9 @@ class Row(NamedTuple):
     H: float
     base: np.ndarray
     v: float
+    vy: float
     omega: float
-    steer: float
+    u: np.ndarray
     wheels: np.ndarray
     z_error: float
     phi_error: float
@@ -90,7 +92,14 @@ SCHEMAS = {  # topic: (schema name, JSON schema)
     "/base/command": (
         "rendezvous.BaseCommand",
         _json_schema(
-            {"v": _NUM, "omega": _NUM, "steer": _NUM, "wheel_left": _NUM, "wheel_right": _NUM}
+            {
+                "v": _NUM,
+                "vy": _NUM,
+                "omega": _NUM,
+                "command": {"type": "object"},  # the model's own components, by name
+                "wheel_left": _NUM,
+                "wheel_right": _NUM,
+            }
         ),
     ),
     "/phase": (
@@ -239,7 +248,9 @@ class RunLog:
     server's); :meth:`static` once, :meth:`tick` per recorded row, :meth:`network` at
     the end."""
 
-    def __init__(self, context, arm, sc):
+    def __init__(self, context, arm, sc, model: str | None = None):
+        """``model``: the base model's name (None: the scenario's ``base.model``), whose
+        command's components ``/base/command`` names."""
         import foxglove
         from foxglove import channels as ch
         from foxglove import messages
@@ -267,6 +278,9 @@ class RunLog:
             for topic, (name, schema) in SCHEMAS.items()
         }
         self.radius, self.track = float(sc.base.wheel_radius), float(sc.base.track)
+        from common.base import base_model
+
+        self.command_names = base_model(model or sc.base.model).command
 
     # ----------------------------------------------------------------- helpers
     def _stamp(self, t: float):
@@ -416,8 +430,9 @@ class RunLog:
         J["/base/command"].log(
             {
                 "v": float(r.v),
+                "vy": float(r.vy),
                 "omega": float(r.omega),
-                "steer": float(r.steer),
+                "command": dict(zip(self.command_names, map(float, r.u), strict=False)),
                 "wheel_left": float(r.wheels[0]),
                 "wheel_right": float(r.wheels[1]),
             },
@@ -455,7 +470,7 @@ def write_mcap(path: Path, traj, summary, sc, arm) -> None:
     ctx = foxglove.Context()
     writer = foxglove.open_mcap(path, allow_overwrite=True, context=ctx)
     try:
-        log = RunLog(ctx, arm, sc)
+        log = RunLog(ctx, arm, sc, summary.base_model)
         t0, t_end = float(traj.t[0]), float(traj.t[-1])
         log.static(t0)
         meet = meeting_point(summary, traj)

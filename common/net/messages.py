@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import msgpack
 
 __all__ = [
+    "MAX_COMMAND",
     "MODES",
     "SCHEMA_VERSION",
     "ArmCommand",
@@ -27,7 +28,8 @@ __all__ = [
     "now_ns",
 ]
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: a base's command and state carry its model's own components (u)
+MAX_COMMAND = 6  # components of a base's command at most (a planar twist and more)
 MAX_PAYLOAD = 4096  # bytes; the largest valid message is a few hundred
 MODES = ("run", "tick", "stop", "shutdown")
 """Command modes: ``run`` apply this velocity; ``tick`` (decentralized lockstep) advance
@@ -71,9 +73,7 @@ class ArmState(_Header):
 @dataclass(frozen=True)
 class BaseState(_Header):
     pose: tuple = ()  # x, y, θ
-    v: float = 0.0  # the velocities applied during the last tick
-    w: float = 0.0
-    steer: float = 0.0
+    u: tuple = ()  # the command applied during the last tick, its model's own components
     phase: int = 1  # the base controller's phase during the last tick (decentralized)
     TYPE = "base_state"
 
@@ -113,9 +113,7 @@ class ArmCommand(_Header):
 
 @dataclass(frozen=True)
 class BaseCommand(_Header):
-    v: float = 0.0
-    w: float = 0.0
-    steer: float = 0.0
+    u: tuple = ()  # the base model's own components (common.base.model.BaseModel.command)
     mode: str = "run"
     phase: int = 1  # the scheme's phase the command belongs to (the base reports it back)
     TYPE = "base_cmd"
@@ -136,11 +134,9 @@ class _Spec:
 
 _SPECS = {
     "arm_state": _Spec(vectors={"q": None, "qdot": None}),
-    "base_state": _Spec(vectors={"pose": 3}, scalars=("v", "w", "steer"), flags={"phase": (1, 2)}),
+    "base_state": _Spec(vectors={"pose": 3, "u": None}, flags={"phase": (1, 2)}),
     "arm_cmd": _Spec(vectors={"qdot": None}, strings={"mode": MODES}),
-    "base_cmd": _Spec(
-        scalars=("v", "w", "steer"), strings={"mode": MODES}, flags={"phase": (1, 2)}
-    ),
+    "base_cmd": _Spec(vectors={"u": None}, strings={"mode": MODES}, flags={"phase": (1, 2)}),
     "ee_state": _Spec(
         scalars=("px", "py", "theta", "vx", "vy", "theta_dot", "qdot_norm"),
         flags={"commanded": (0, 1)},
@@ -174,7 +170,9 @@ def _float(d, k):
 def decode(payload: bytes, expected: type, nq: int | None = None):
     """Decode and validate ``payload`` as a message of class ``expected``.
 
-    ``nq``: the number of joints arm vectors must have. Raises :class:`DecodeError`.
+    ``nq``: the number of joints arm vectors must have, or the number of components of a
+    base's command ``u`` (its model's :attr:`~common.base.model.BaseModel.command`; None:
+    1 to :data:`MAX_COMMAND`). Raises :class:`DecodeError`.
     """
     if not isinstance(payload, bytes | bytearray | memoryview) or len(payload) > MAX_PAYLOAD:
         raise DecodeError(f"payload must be at most {MAX_PAYLOAD} bytes")
@@ -216,8 +214,11 @@ def decode(payload: bytes, expected: type, nq: int | None = None):
     for name, length in spec.vectors.items():
         v = d.get(name)
         want = length if length is not None else nq
-        if not isinstance(v, list) or (want is not None and len(v) != want) or len(v) > 64:
-            raise DecodeError(f"field {name!r} must be a list of {want} numbers")
+        most = MAX_COMMAND if name == "u" else 64
+        if not isinstance(v, list) or (want is not None and len(v) != want) or len(v) > most:
+            raise DecodeError(f"field {name!r} must be a list of {want or f'≤ {most}'} numbers")
+        if not v and name == "u":
+            raise DecodeError("field 'u' must hold at least one number")
         out = []
         for x in v:
             if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
@@ -245,7 +246,6 @@ def command_message(role: str, seq: int, tick: int, cmd, mode: str, nq: int):
     if role == "arm":
         qdot = tuple(cmd.qdot.tolist()) if cmd is not None else (0.0,) * nq
         return ArmCommand("coordinator", seq, tick, now_ns(), qdot, mode)
-    v, w, steer = (cmd.v, cmd.w, cmd.steer) if cmd is not None else (0.0, 0.0, 0.0)
+    u = tuple(float(x) for x in cmd.u) if cmd is not None else (0.0,) * nq
     phase = int(cmd.phase) if cmd is not None else 1
-    return BaseCommand("coordinator", seq, tick, now_ns(), float(v), float(w), float(steer),
-                       mode, phase)  # fmt: skip
+    return BaseCommand("coordinator", seq, tick, now_ns(), u, mode, phase)

@@ -156,6 +156,7 @@ def _tick(write, types, frames, s, T, i: int, ns: int, arm_tf) -> None:
     tf = arm_transforms(types, frames, ns, q, T.base[i], s.world_frame, s.base_frame, arm_tf)
     write("tf", ns, m.tf_message(types, tf))
     write("odom", ns, m.odometry(types, ns, s.world_frame, s.base_frame, T.base[i],
-                                 float(T.v_applied[i]), float(T.omega_applied[i])))  # fmt: skip
+                                 float(T.v_applied[i]), float(T.omega_applied[i]),
+                                 float(T.vy_applied[i])))  # fmt: skip
     write("arm_command", ns, m.float64_array(types, T.qdot[i]))
-    write("cmd_vel", ns, m.twist(types, float(T.v[i]), float(T.omega[i])))
+    write("cmd_vel", ns, m.twist(types, float(T.v[i]), float(T.omega[i]), float(T.vy[i])))

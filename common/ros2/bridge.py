@@ -113,9 +113,10 @@ class Ros2Bridge:
         q, qdot = np.asarray(r.q, float), np.asarray(r.qdot, float)
         p = self.pub
         p["joint_states"].publish(m.joint_state(T, ns, self.names, q, qdot))
-        p["odom"].publish(m.odometry(T, ns, self.world, self.base_frame, r.base, r.v, r.omega))
+        p["odom"].publish(m.odometry(T, ns, self.world, self.base_frame, r.base, r.v, r.omega,
+                                     r.vy))  # fmt: skip
         p["arm_cmd"].publish(m.float64_array(T, qdot))
-        p["cmd_vel"].publish(m.twist(T, r.v, r.omega))
+        p["cmd_vel"].publish(m.twist(T, r.v, r.omega, r.vy))
         if self.has_tf:
             tf = arm_transforms(T, self.frames, ns, q, r.base, self.world, self.base_frame)
             p["tf"].publish(m.tf_message(T, tf))

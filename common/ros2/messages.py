@@ -5,7 +5,8 @@ arguments give the same message and the same CDR bytes.
 
 Conventions: a stamp is integer nanoseconds; the base's pose ``(x, y, θ)`` is planar
 (z = 0, a yaw quaternion); its twist is in its own frame (``linear.x = v``,
-``angular.z = ω``), as ``diff_drive_controller`` publishes and reads them.
+``angular.z = ω``, and ``linear.y`` for a base that moves sideways), as
+``diff_drive_controller`` and a mecanum drive's controller publish and read them.
 """
 
 from __future__ import annotations
@@ -107,7 +108,8 @@ def joint_state(T: Types, ns: int, names, q, qdot):
     )
 
 
-def odometry(T: Types, ns: int, frame: str, child: str, pose, v: float, w: float):
+def odometry(T: Types, ns: int, frame: str, child: str, pose, v: float, w: float,
+             vy: float = 0.0):  # fmt: skip
     """``nav_msgs/msg/Odometry`` of a planar pose ``(x, y, θ)`` in ``frame`` and the
     twist ``(v, ω)`` in ``child`` (covariances zero: not estimated)."""
     x, y, theta = (float(c) for c in pose)
@@ -122,7 +124,7 @@ def odometry(T: Types, ns: int, frame: str, child: str, pose, v: float, w: float
             pose=pose_msg, covariance=T.vec(np.zeros(36))
         ),
         twist=T["geometry_msgs/msg/TwistWithCovariance"](
-            twist=twist(T, v, w), covariance=T.vec(np.zeros(36))
+            twist=twist(T, v, w, vy), covariance=T.vec(np.zeros(36))
         ),
     )
 
@@ -132,16 +134,19 @@ def twist_type(stamped: bool) -> str:
     return "geometry_msgs/msg/TwistStamped" if stamped else "geometry_msgs/msg/Twist"
 
 
-def twist(T: Types, v: float, w: float):
-    """``geometry_msgs/msg/Twist``: ``linear.x = v`` (m/s), ``angular.z = ω`` (rad/s)."""
+def twist(T: Types, v: float, w: float, vy: float = 0.0):
+    """``geometry_msgs/msg/Twist``: ``linear.x = v`` (m/s), ``linear.y = vy`` (m/s, an
+    omnidirectional base's sideways speed), ``angular.z = ω`` (rad/s)."""
     return T["geometry_msgs/msg/Twist"](
-        linear=_vector3(T, v, 0.0, 0.0), angular=_vector3(T, 0.0, 0.0, w)
+        linear=_vector3(T, v, vy, 0.0), angular=_vector3(T, 0.0, 0.0, w)
     )
 
 
-def twist_stamped(T: Types, ns: int, frame: str, v: float, w: float):
+def twist_stamped(T: Types, ns: int, frame: str, v: float, w: float, vy: float = 0.0):
     """``geometry_msgs/msg/TwistStamped`` of :func:`twist`."""
-    return T["geometry_msgs/msg/TwistStamped"](header=_header(T, ns, frame), twist=twist(T, v, w))
+    return T["geometry_msgs/msg/TwistStamped"](
+        header=_header(T, ns, frame), twist=twist(T, v, w, vy)
+    )
 
 
 def float64_array(T: Types, data):

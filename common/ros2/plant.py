@@ -44,6 +44,7 @@ class Ros2Plant(Plant):
         return ros_arm(sc, arm, safety)
 
     def base(self, sc, model, safety):
+        from common.base import base_model
         from common.ros2.plants import ros_base
 
-        return ros_base(sc, safety)
+        return ros_base(sc, safety, base_model(model))  # its Twist: the model's body twist

@@ -292,23 +292,29 @@ class RosArm(_Robot):
 
 
 class RosBase(_Robot):
-    """The base of a ROS 2 robot, driven through ``(v, ω)``.
+    """The base of a ROS 2 robot, driven through its ``cmd_vel`` Twist: the body twist of
+    the model's command (``linear.x``, ``linear.y``, ``angular.z``).
 
     Args:
         settings: ``[ros2]`` (:class:`~common.ros2.settings.Ros2Settings`).
         dt: the tick (s), for the staleness and the acceleration limit.
         safety: the driver's limits (:class:`~common.sim.plant.BaseLimits`).
         log: where the plant says what happened (one line each).
+        model: the base model (:class:`~common.base.model.BaseModel`; the unicycle when
+            None).
     """
 
     role = "base"
     _state_type = "nav_msgs/msg/Odometry"
 
-    def __init__(self, settings: Ros2Settings, dt: float, safety, log=None):
+    def __init__(self, settings: Ros2Settings, dt: float, safety, log=None, model=None):
         from nav_msgs.msg import Odometry
 
+        from common.base import base_model
+
         self.safety = safety
-        self.v = self.w = self.steer = 0.0
+        self.model = model if model is not None else base_model("unicycle")
+        self.u = self.model.zero()
         self.pose = (np.nan, np.nan, np.nan)
         self._state_topic = settings.odom
         super().__init__(settings, dt, log)
@@ -329,25 +335,26 @@ class RosBase(_Robot):
             self.pose = (x, y, theta)
             self._heard()
 
-    def _twist(self, v: float, w: float):
+    def _twist(self, u):
+        v, vy, w = self.model.twist(u)
         if self.s.twist_stamped:
             ns = time.time_ns()
-            return m.twist_stamped(m.RCLPY, ns, self.s.base_frame, v, w)
-        return m.twist(m.RCLPY, v, w)
+            return m.twist_stamped(m.RCLPY, ns, self.s.base_frame, v, w, vy)
+        return m.twist(m.RCLPY, v, w, vy)
 
     def _publish_zero(self) -> None:
-        self.pub.publish(self._twist(0.0, 0.0))
+        self.pub.publish(self._twist(self.model.zero()))
 
-    def command(self, v: float, w: float, steer: float = 0.0) -> None:
-        v, w = float(v), float(w)
+    def command(self, u) -> None:
+        u = tuple(float(x) for x in u)
         if self.safety is not None:
-            v, w = self.safety.check(v, w, self.v, self.dt)
+            u = self.model.limit(u, self.u, self.safety, self.dt)
         with self.lock:
             self._driving()
             if self.stale or self.halted:
-                v = w = 0.0
-            self.v, self.w, self.steer = v, w, float(steer)
-            self.pub.publish(self._twist(v, w))
+                u = self.model.zero()
+            self.u = u
+            self.pub.publish(self._twist(u))
             self.counts["commands"] += 1
 
     def read(self) -> tuple[float, float, float]:
@@ -377,7 +384,7 @@ def ros_arm(sc, arm, safety) -> RosArm:
     return plant
 
 
-def ros_base(sc, safety) -> RosBase:
+def ros_base(sc, safety, model=None) -> RosBase:
     """The scenario's base as a ROS 2 robot (``[ros2]``), once its first odometry came.
 
     Raises:
@@ -385,6 +392,6 @@ def ros_base(sc, safety) -> RosBase:
         RobotStateError: no odometry within ``ros2.wait``.
     """
     require_rclpy()
-    plant = RosBase(Ros2Settings.from_scenario(sc), sc.sim.dt, safety, _log("base"))
+    plant = RosBase(Ros2Settings.from_scenario(sc), sc.sim.dt, safety, _log("base"), model)
     plant.wait_first()
     return plant

@@ -57,9 +57,12 @@ class SimulatedRobot:
             position = self.s.arm_command_mode == "position"
             self.cmd = None if position else np.zeros(self.plant.nq)  # position: no target yet
         else:
+            from common.base import base_model
+
             self.s = Ros2Settings.from_scenario(sc)
+            self.model = base_model(sc.base.model)
             self.plant = make_base_plant(sc)
-            self.cmd = (0.0, 0.0)
+            self.cmd = (0.0, 0.0, 0.0)  # the body twist heard: vx, vy, ω
         ns = self.s.namespace if namespace is None else namespace
         self.own = OwnNode(f"rendezvous_{role}_robot", ns, spin=False)
         node = self.own.node
@@ -93,12 +96,12 @@ class SimulatedRobot:
 
     def _on_base(self, msg) -> None:
         tw = msg.twist if hasattr(msg, "header") else msg
-        v, w = float(tw.linear.x), float(tw.angular.z)
+        twist = (float(tw.linear.x), float(tw.linear.y), float(tw.angular.z))
         with self.lock:
-            if not (math.isfinite(v) and math.isfinite(w)):
+            if not all(map(math.isfinite, twist)):
                 self.counts["dropped"] += 1
                 return
-            self.cmd, self.last_cmd_at = (v, w), time.monotonic()
+            self.cmd, self.last_cmd_at = twist, time.monotonic()
             self.counts["commands"] += 1
 
     def _apply(self, now: float) -> None:
@@ -115,8 +118,9 @@ class SimulatedRobot:
         elif self.role == "arm":
             self.plant.command(cmd if fresh else np.zeros(self.plant.nq))
         else:
-            v, w = cmd if fresh else (0.0, 0.0)
-            self.plant.command(v, w, 0.0)
+            # the twist as the model's command (what it cannot carry dropped: a
+            # differential drive has no linear.y)
+            self.plant.command(self.model.from_twist(*cmd) if fresh else self.model.zero())
 
     def _publish(self) -> None:
         ns = time.time_ns()
@@ -124,8 +128,8 @@ class SimulatedRobot:
             msg = m.joint_state(m.RCLPY, ns, self.s.joints, self.plant.read(), self.plant.qdot)
         else:
             pose = m.relative(self.s.odom_origin, self.plant.read())  # odometry's own frame
-            msg = m.odometry(m.RCLPY, ns, self.s.odom_frame, self.s.base_frame, pose,
-                             self.plant.v, self.plant.w)  # fmt: skip
+            v, vy, w = self.model.twist(self.plant.u)
+            msg = m.odometry(m.RCLPY, ns, self.s.odom_frame, self.s.base_frame, pose, v, w, vy)
         self.pub.publish(msg)
         self.counts["states"] += 1
 

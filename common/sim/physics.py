@@ -133,16 +133,18 @@ class MujocoBase:
         for _ in range(200):  # settle onto the floor
             mujoco.mj_step(self.model, self.data)
         self.theta = th
-        self.v = self.w = self.steer = 0.0
+        self.u = (0.0, 0.0)
         self.safety, self.dt = safety, dt
         self.slip_peak = 0.0
         self.torque_peak = 0.0
 
-    def command(self, v: float, w: float, steer: float = 0.0) -> None:
-        v, w = float(v), float(w)
+    def command(self, u) -> None:
+        """Drive the wheels for ``u = (v, ω, …)`` (a model the plant carries: a
+        unicycle's command, or the car's with its ω; the plant refuses the others)."""
+        v, w = float(u[0]), float(u[1])
         if self.safety is not None:
-            v, w = self.safety.check(v, w, self.v, self.dt)
-        self.v, self.w, self.steer = v, w, float(steer)
+            v, w = self.safety.check(v, w, self.u[0], self.dt)
+        self.u = (v, w, *(float(x) for x in u[2:]))
         wr, wl = diff_drive_wheels(v, w, self.radius, self.track)
         self.data.ctrl[0], self.data.ctrl[1] = wl, wr  # actuators: left, right
 

@@ -96,10 +96,16 @@ class BaseLimits:
         return cls(s.v_max, s.omega_max, s.accel_max, s.refuse_factor)
 
     def check(self, v: float, w: float, v_prev: float, dt: float) -> tuple[float, float]:
+        """``(v, ω)`` as the driver applies them (:meth:`judge` without the verdict)."""
+        return self.judge(v, w, v_prev, dt)[:2]
+
+    def judge(self, v: float, w: float, v_prev: float, dt: float) -> tuple[float, float, int]:
+        """``(v, ω, verdict)`` as the driver applies them — 0 as they came, 1 clamped,
+        2 refused (zero) — and the verdict counted."""
         ratio = max(abs(v) / self.v_max, abs(w) / self.omega_max)
         if not (math.isfinite(v) and math.isfinite(w)) or ratio > self.refuse_factor:
             self.counts.refused += 1
-            return 0.0, 0.0
+            return 0.0, 0.0, 2
         clamped = ratio > 1.0
         v = min(max(v, -self.v_max), self.v_max)
         w = min(max(w, -self.omega_max), self.omega_max)
@@ -110,7 +116,7 @@ class BaseLimits:
             self.counts.clamped += 1
         else:
             self.counts.ok += 1
-        return v, w
+        return v, w, int(clamped)
 
 
 class ArmPlant(Protocol):
@@ -122,7 +128,9 @@ class ArmPlant(Protocol):
 
 
 class BasePlant(Protocol):
-    def command(self, v: float, w: float, steer: float = 0.0) -> None: ...
+    u: tuple  # the command applied (the base model's own components)
+
+    def command(self, u) -> None: ...
     def advance(self, dt: float) -> None: ...
     def read(self) -> tuple[float, float, float]: ...
 
@@ -177,7 +185,8 @@ class SimulatedArm:
 
 class SimulatedBase:
     """The base model's kinematics (:meth:`~common.base.model.BaseModel.step`) under the
-    commands its driver applies within its ``[safety]`` limits.
+    commands its driver applies within its ``[safety]`` limits
+    (:meth:`~common.base.model.BaseModel.limit`).
 
     Args:
         start: the start pose ``(x m, y m, θ rad)``.
@@ -192,29 +201,30 @@ class SimulatedBase:
         from common.base import base_model
 
         self.pose = tuple(float(x) for x in start)
-        self.v = self.w = self.steer = 0.0
         self.safety, self.dt = safety, dt
         self.model = base_model(model)
+        self.u = self.model.zero()
         # the compiled driver and unicycle (a model with the unicycle's kinematics only)
         self.ticks = ticks if safety is not None and self.model.compiled else None
         if self.ticks is not None:
             s = safety
             self._limits = np.array((s.v_max, s.omega_max, s.accel_max, s.refuse_factor))
 
-    def command(self, v: float, w: float, steer: float = 0.0) -> None:
-        v, w = float(v), float(w)
-        if self.ticks is not None:
-            v, w, verdict = self.ticks[2](v, w, self.v, self._limits, self.dt)
+    def command(self, u) -> None:
+        u = tuple(float(x) for x in u)
+        if self.ticks is not None:  # a compiled model's command is (v, ω)
+            v, w, verdict = self.ticks[2](u[0], u[1], self.u[0], self._limits, self.dt)
             self.safety.counts.count(verdict)
+            u = (v, w)
         elif self.safety is not None:
-            v, w = self.safety.check(v, w, self.v, self.dt)
-        self.v, self.w, self.steer = v, w, float(steer)
+            u = self.model.limit(u, self.u, self.safety, self.dt)
+        self.u = u
 
     def advance(self, dt: float) -> None:
         if self.ticks is not None:
-            self.pose = self.ticks[3](*self.pose, self.v, self.w, dt)
+            self.pose = self.ticks[3](*self.pose, self.u[0], self.u[1], dt)
             return
-        self.pose = self.model.step(self.pose, self.v, self.w, self.steer, dt)
+        self.pose = self.model.step(self.pose, self.u, dt)
 
     def read(self) -> tuple[float, float, float]:
         return self.pose

@@ -50,7 +50,8 @@ class Plant:
             takes = [n for n, m in _bases() if self.supports(m)]
             raise ConfigError(
                 f"sim.plant = {self.name} models a {' or '.join(takes)} base; base.model = "
-                f"{model.name} is not one"
+                f"{model.name} is not one (its command ({', '.join(model.command)}) is not "
+                "one this plant carries)"
             )
 
     def check_clock(self, clock: str | None) -> str:

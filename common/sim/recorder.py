@@ -18,11 +18,14 @@ __all__ = ["Recorder", "Trajectory"]
 @dataclass
 class Trajectory:
     """Every tick of a run: time, the arm's q, q̇, end-effector position and approach
-    axis, H, the base pose, v, ω, wheel speeds, steering, the z and φ errors, the
-    scheme's phase, and what each robot's driver applied of the command (``qdot_applied``,
-    ``v_applied``, ``omega_applied``: within its ``[safety]`` limits, zero when it was
-    refused, and — over a network — what the robot says it applied) (``trajectory.npz``
-    holds these arrays under these names)."""
+    axis, H, the base pose, its commanded body twist (``v`` forward, ``vy`` lateral, ``ω``),
+    wheel speeds, its command in its model's own components (``u``: one column per
+    :attr:`~common.base.model.BaseModel.command` name — ``(v, ω)`` for a unicycle,
+    ``(v, ω, ψ)`` for the car), the z and φ errors, the scheme's phase, and what each
+    robot's driver applied of the command (``qdot_applied``, ``v_applied``,
+    ``vy_applied``, ``omega_applied``: within its ``[safety]`` limits, zero when it was
+    refused, and — over a network — what the robot says it applied)
+    (``trajectory.npz`` holds these arrays under these names)."""
 
     t: np.ndarray
     q: np.ndarray
@@ -32,21 +35,26 @@ class Trajectory:
     H: np.ndarray
     base: np.ndarray
     v: np.ndarray
+    vy: np.ndarray
     omega: np.ndarray
     wheels: np.ndarray
-    steer: np.ndarray
+    u: np.ndarray
     z_error: np.ndarray
     phi_error: np.ndarray
     phase: np.ndarray
     qdot_applied: np.ndarray
     v_applied: np.ndarray
+    vy_applied: np.ndarray
     omega_applied: np.ndarray
 
-    OPTIONAL = ("qdot_applied", "v_applied", "omega_applied")
-    """Arrays a run folder written before they existed lacks (read back as zeros)."""
+    OPTIONAL = ("vy", "u", "qdot_applied", "v_applied", "vy_applied", "omega_applied")
+    """Arrays a run folder written before they existed lacks (read back as zeros; ``u``
+    as the fixed ``(v, ω, steer)`` of then)."""
 
     @classmethod
-    def empty(cls, n: int, nq: int, dt: float) -> Trajectory:
+    def empty(cls, n: int, nq: int, dt: float, nu: int = 2) -> Trajectory:
+        """Room for ``n`` ticks (``n + 1`` rows) of an arm of ``nq`` joints and a base
+        whose command has ``nu`` components."""
         return cls(
             t=np.arange(n + 1) * dt,
             q=np.empty((n + 1, nq)),
@@ -56,14 +64,16 @@ class Trajectory:
             H=np.empty(n + 1),
             base=np.empty((n + 1, 3)),
             v=np.zeros(n + 1),
+            vy=np.zeros(n + 1),
             omega=np.zeros(n + 1),
             wheels=np.zeros((n + 1, 2)),
-            steer=np.zeros(n + 1),
+            u=np.zeros((n + 1, nu)),
             z_error=np.empty(n + 1),
             phi_error=np.empty(n + 1),
             phase=np.ones(n + 1, dtype=int),
             qdot_applied=np.zeros((n + 1, nq)),
             v_applied=np.zeros(n + 1),
+            vy_applied=np.zeros(n + 1),
             omega_applied=np.zeros(n + 1),
         )
 
@@ -101,8 +111,11 @@ class Recorder:
         is complete (state and command: when the state of tick i + 1 is recorded, and
         for the last row with its state)."""
         self.st, self.progress, self.listener = st, progress, listener
+        from common.base import base_model
+
         self.n = st.controller.n_steps
-        self.T = Trajectory.empty(self.n, st.arm.nq, st.controller.dt)
+        self.model = base_model(st.base_model)
+        self.T = Trajectory.empty(self.n, st.arm.nq, st.controller.dt, len(self.model.command))
         self.z_f, self.phi_d = st.sc.task.z_f, st.sc.task.phi_d
         self.radius, self.track = st.sc.base.wheel_radius, st.sc.base.track
         self.rows = 0
@@ -146,14 +159,17 @@ class Recorder:
             T.H[i] = cmd.H
         else:  # H at the true q (a command over a network carries none)
             T.H[i] = self._H if self.kernel is not None else st.objective.value(st.arm, ts)
-        T.qdot[i], T.v[i], T.omega[i], T.phase[i] = cmd.qdot, cmd.v, cmd.w, cmd.phase
-        T.steer[i] = cmd.steer
-        T.wheels[i] = diff_drive_wheels(cmd.v, cmd.w, self.radius, self.track)
+        v, vy, w = self.model.twist(cmd.u)
+        T.qdot[i], T.v[i], T.vy[i], T.omega[i], T.phase[i] = cmd.qdot, v, vy, w, cmd.phase
+        T.u[i] = cmd.u
+        T.wheels[i] = diff_drive_wheels(v, w, self.radius, self.track)
 
-    def applied(self, i: int, qdot, v: float, w: float) -> None:
-        """Record what the drivers applied of tick ``i``'s commands."""
+    def applied(self, i: int, qdot, u) -> None:
+        """Record what the drivers applied of tick ``i``'s commands (the arm's q̇, the
+        base's command ``u``)."""
         T = self.T
-        T.qdot_applied[i], T.v_applied[i], T.omega_applied[i] = qdot, v, w
+        T.qdot_applied[i] = qdot
+        T.v_applied[i], T.vy_applied[i], T.omega_applied[i] = self.model.twist(u)
 
     def trajectory(self) -> Trajectory:
         """The rows recorded so far (all of them after a complete run)."""

@@ -81,8 +81,8 @@ def simulate_setup(st: Setup, t0: float | None = None, progress=None) -> SimResu
 
 def _advance(st: Setup, arm: ArmPlant, base: BasePlant, cmd: Command, rec: Recorder, i: int):
     arm.command(cmd.qdot)
-    base.command(cmd.v, cmd.w)
-    rec.applied(i, arm.qdot, base.v, base.w)  # what the drivers let through
+    base.command(cmd.u)
+    rec.applied(i, arm.qdot, base.u)  # what the drivers let through
     arm.advance(st.controller.dt)
     base.advance(st.controller.dt)
 
@@ -116,7 +116,7 @@ def _centralized(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> di
     """The loop closes through the network: stale states in, late or lost commands out;
     the trajectory records the true states and the velocities really applied."""
     cfg = st.network
-    central = CentralUnit(st.controller, cfg, st.arm.nq)
+    central = CentralUnit(st.controller, cfg, st.arm.nq, st.base)
     arm_in = CommandInbox(make_link(cfg, "arm_cmd"), cfg.watchdog)
     base_in = CommandInbox(make_link(cfg, "base_cmd"), cfg.watchdog)
     for i, t, q, pose, ts in _ticks(st, rec, arm, base):
@@ -126,11 +126,10 @@ def _centralized(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> di
         cmd = central.step(i, t)
         # the commands travel to the agents, which apply the newest fresh one
         arm_in.offer(Stamped(i, cmd.qdot), t)
-        base_in.offer(Stamped(i, (cmd.v, cmd.w, cmd.steer)), t)
+        base_in.offer(Stamped(i, cmd.u), t)
         a, b = arm_in.current(t), base_in.current(t)
         qdot = a.data if a is not None else central.zero_q
-        v, w, steer = b.data if b is not None else (0.0, 0.0, 0.0)
-        applied = Command(qdot, v, w, cmd.phase, steer, None)
+        applied = Command(qdot, b.data if b is not None else rec.model.zero(), cmd.phase)
         rec.command(i, applied, ts)
         _advance(st, arm, base, applied, rec, i)
     return {
@@ -154,9 +153,9 @@ def _decentralized(st: Setup, rec: Recorder, arm: ArmPlant, base: BasePlant) -> 
         to_base = [] if info is None or camera else [(Stamped(i, info), t)]
         if camera is not None and camera.due(i):
             camera.capture(i, t, q, pose, ts.p, ts.ae, view)
-        (v, w, steer, phase), hold = base_half.step(i, t, pose, to_base)
+        (u, phase), hold = base_half.step(i, t, pose, to_base)
         to_arm = [(Stamped(i, hold), t)]
-        cmd = Command(qdot, v, w, phase, steer, None)
+        cmd = Command(qdot, u, phase)
         rec.command(i, cmd, ts)
         _advance(st, arm, base, cmd, rec, i)
     if camera is not None:

@@ -227,7 +227,7 @@ def rendezvous_metrics(st: Setup, T: Trajectory) -> Metrics:
             "from": float(t[near[0]]) if near.size else None,
         },
         control_effort={
-            "base": float(np.sum(T.v**2 + T.omega**2) * dt),
+            "base": float(np.sum(T.v**2 + T.vy**2 + T.omega**2) * dt),
             "arm": float(np.sum(T.qdot**2) * dt),
         },
         oscillated=entries >= 3,

@@ -12,7 +12,8 @@ def register(sub) -> None:
         "compare",
         help="overlay the signals of several saved runs",
         description="Overlay the same signals of several run folders — |z error|, |φ error|, "
-        "H, the base's distance to its target, v and ω — on one figure, compare.png, with a "
+        "H, the base's distance to its target, v (and vy dotted, for a base that moves "
+        "sideways) and ω — on one figure, compare.png, with a "
         "legend naming each run (its folder, scheme and variant or law, and the network mode; "
         "'faulted' where messages were dropped). Prints a table of their final errors.",
     )

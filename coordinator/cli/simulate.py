@@ -25,8 +25,9 @@ def register(sub) -> None:
         help="run the offline or online scheme in one process (the baseline)",
         description="Deterministic fixed-step simulation of a whole scenario in one process "
         "(dt = sim.dt, simulated time). Writes trajectory.npz, trajectory.csv (every step: t, "
-        "q, q̇, p_e, a_e, H, base pose, v, ω, wheel speeds, errors, phase, and what the drivers "
-        "applied: qdot_applied, v_applied, omega_applied), scenario.json (the "
+        "q, q̇, p_e, a_e, H, base pose, its twist v, vy, ω, wheel speeds, its command u in its "
+        "model's own components, errors, phase, and what the drivers applied: qdot_applied, "
+        "v_applied, vy_applied, omega_applied), scenario.json (the "
         "scenario as run), plan_history.npz (offline), run.mcap (for Foxglove), "
         "camera_frames.csv (--sensing camera), the figures and summary.json into --out "
         "('rendezvous plot', 'compare' and 'replay' read such a folder back).",

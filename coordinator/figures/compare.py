@@ -40,6 +40,7 @@ def compare_figure(runs: list, out: Path) -> Path:
     plt = pyplot()
     fig, axs = plt.subplots(3, 2, figsize=(11, 8.5), sharex=True)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    sideways = False
     for k, run in enumerate(runs):
         c = colors[k % len(colors)]
         ts = run.summary.rendezvous.t_switch
@@ -53,8 +54,12 @@ def compare_figure(runs: list, out: Path) -> Path:
             )
             if ts is not None:
                 ax.axvline(ts, color=c, ls="--", lw=0.9)
+        vy = getattr(run.trajectory, "vy", None)
+        if vy is not None and np.any(vy):  # a base that moves sideways: its vy dotted
+            axs.flat[4].plot(run.trajectory.t, vy, color=c, lw=1.2, ls=":")
+            sideways = True
     for ax, (name, _, log) in zip(axs.flat, _SIGNALS, strict=True):
-        ax.set_ylabel(name)
+        ax.set_ylabel(name + ("; vy dotted" if ax is axs.flat[4] and sideways else ""))
         ax.grid(True, alpha=0.4)
         if log:
             ax.set_yscale("log")

@@ -70,7 +70,7 @@ class Coordinator:
         # faulted links and estimators; decentralized: the robots run their own halves
         self.plain, self.central = cfg.plain, cfg.central
         self.unit = None if cfg.plain or not cfg.central else CentralUnit(
-            st.controller, cfg, st.arm.nq
+            st.controller, cfg, st.arm.nq, st.base
         )  # fmt: skip
         self.robots = {r: _Robot(bus.publisher(self.keys.command(r), "command")) for r in ROLES}
         self.lost: str | None = None
@@ -88,6 +88,7 @@ class Coordinator:
         self.claimed = False  # both agents took this session: from then on, one gone is lost
         self.clocks: dict = {}  # role -> (its clock's offset s, round trip s), at the claim
         self.nq = st.arm.nq
+        self.nu = len(st.base.command)  # the components of the base's command
         bus.subscribe(self.keys.state("arm"), self._on_state("arm", ArmState))
         bus.subscribe(self.keys.state("base"), self._on_state("base", BaseState))
         bus.watch(self.keys.alive_any, self._on_alive)
@@ -121,7 +122,7 @@ class Coordinator:
         def cb(key, payload):
             t_recv = now_ns()
             try:
-                msg = decode(payload, cls, nq=self.nq if role == "arm" else None)
+                msg = decode(payload, cls, nq=self.nq if role == "arm" else self.nu)
             except DecodeError as exc:
                 with self.cond:
                     self.counts["rejected"] += 1
@@ -168,7 +169,8 @@ class Coordinator:
     # -------------------------------------------------------------- sending
     def _send(self, role: str, tick: int, cmd=None, mode: str = "run") -> None:
         self.seq += 1
-        msg = msgs.command_message(role, self.seq, tick, cmd, mode, self.nq)
+        msg = msgs.command_message(role, self.seq, tick, cmd, mode,
+                                   self.nq if role == "arm" else self.nu)  # fmt: skip
         with self.cond:
             if mode in ("run", "tick") and self.o.clock == "sim":  # round trips: lockstep only
                 self.robots[role].sent_at[tick] = time.perf_counter()
@@ -270,11 +272,9 @@ class Coordinator:
             q = np.array(a.q)
             if prev is not None:  # the tick whose commands these states say were applied
                 j, ts_j, phase_j = prev
-                rec.applied(j, np.array(a.qdot), b.v, b.w)
+                rec.applied(j, np.array(a.qdot), b.u)
                 if not self.plain:  # faulted or decentralized: record what really ran
-                    applied = Command(
-                        np.array(a.qdot), b.v, b.w, phase_j if self.central else b.phase, b.steer
-                    )
+                    applied = Command(np.array(a.qdot), b.u, phase_j if self.central else b.phase)
                     rec.command(j, applied, ts_j)
             ts = rec.state(i, q, b.pose)
             if i == n:
@@ -364,7 +364,7 @@ class Coordinator:
         """Run set-up ``st`` instead (a take-over re-planned from where the robots are)."""
         self.st = st
         if self.unit is not None:
-            self.unit = CentralUnit(st.controller, st.network, st.arm.nq)
+            self.unit = CentralUnit(st.controller, st.network, st.arm.nq, st.base)
 
     def _wait_first_states(self, rec: Recorder) -> dict | None:
         if self.start_states() is not None:
@@ -426,7 +426,7 @@ class Coordinator:
 
             self.log(f"realtime: {make_realtime()}")
         t0 = time.monotonic()
-        zero = Command(np.zeros(self.nq), 0.0, 0.0)
+        zero = Command(np.zeros(self.nq), self.st.base.zero())
         for i in range(n + 1):
             self.tick = i
             self._tick_wall(i, t0)
@@ -445,11 +445,11 @@ class Coordinator:
             q = np.array(a.q)
             ts = rec.state(i, q, b.pose)
             if i > 0:  # what the robots say they apply now: the last tick's commands
-                rec.applied(i - 1, np.array(a.qdot), b.v, b.w)
+                rec.applied(i - 1, np.array(a.qdot), b.u)
             if i == n:
                 break
             if not self.central:  # decentralized: record what the robots do, keep ticking
-                rec.command(i, Command(np.array(a.qdot), b.v, b.w, b.phase, b.steer), ts)
+                rec.command(i, Command(np.array(a.qdot), b.u, b.phase), ts)
                 self._send("arm", i, None, "tick")
                 self._send("base", i, None, "tick")
                 continue

@@ -4,8 +4,9 @@ a run started anywhere on the network — served live over Foxglove's WebSocket 
 publisher, no token, no queryable on the robots' keys (and the hub's access control
 lets the ``viewer`` identity do nothing else).
 
-A row is published once both robots' states of the same tick are heard. Each state
-carries the velocities its robot applied during the last tick, so the commands shown
+A row is published once both robots' states of the same tick are heard (the base's
+command in the components of the scenario's ``base.model``). Each state carries the
+velocities its robot applied during the last tick, so the commands shown
 are the applied ones (and the base's, the phase its last command belonged to: the switch
 shows one tick after the coordinator's record of it); the task errors are to the final
 targets (``z_f``, ``φ_d``) — the coordinator's profile ``z_d(t)`` is not on the network.
@@ -46,6 +47,9 @@ class PairViewer:
         self.secure = SecureBus(bus, secret, verify=secret is not None)
         self.dt = float(sc.sim.dt)
         self.z_f, self.phi_d = float(sc.task.z_f), float(sc.task.phi_d)
+        from common.base import base_model
+
+        self.base = base_model(sc.base.model)  # whose command the base's states carry
         self.lock = threading.Lock()
         from common.compiled.fastsim import StateKernel
 
@@ -65,7 +69,7 @@ class PairViewer:
         return {**self.secure.rejected, **self.malformed}
 
     def _on(self, role: str, cls):
-        nq = self.arm.nq if role == "arm" else None
+        nq = self.arm.nq if role == "arm" else len(self.base.command)
 
         def callback(key: str, payload: bytes) -> None:
             with self.lock:
@@ -112,7 +116,7 @@ class PairViewer:
             ts = task_state(self.arm, q)
             p_e, a_e, phi, z = ts.p, ts.ae, ts.phi, ts.z
             H = self.objective.value(self.arm, ts)
-        v, w = float(b.v), float(b.w)
+        v, vy, w = (float(x) for x in self.base.twist(b.u))
         wheels = diff_drive_wheels(v, w, self.sc.base.wheel_radius, self.sc.base.track)
         r = Row(
             t=a.tick * self.dt,
@@ -123,8 +127,9 @@ class PairViewer:
             H=float(H),
             base=np.array(b.pose, float),
             v=v,
+            vy=vy,
             omega=w,
-            steer=float(b.steer),
+            u=np.array(b.u, float),
             wheels=np.asarray(wheels, float),
             z_error=self.z_f - z,
             phi_error=self.phi_d - phi,
