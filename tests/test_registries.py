@@ -9,6 +9,7 @@ import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -275,8 +276,8 @@ class ArcUnicycle(BaseModel):
     params = Unicycle.params  # driven by the unicycle's pose regulation, with its gains
     section = "base_control.unicycle"
 
-    def step(self, pose, v, w, steer, dt):
-        x, y, th = pose
+    def step(self, pose, u, dt):
+        (v, w), (x, y, th) = u, pose
         if abs(w) < 1e-9:
             return x + v * math.cos(th) * dt, y + v * math.sin(th) * dt, th
         return (x + v / w * (math.sin(th + w * dt) - math.sin(th)),
@@ -496,15 +497,13 @@ class _LateArm:
 class _LateBase:
     def __init__(self, inner, lag):
         self.inner = inner
-        self.queue = deque([(0.0, 0.0, 0.0)] * lag)
+        self.queue = deque([inner.u] * lag)
 
-    v = property(lambda self: self.inner.v)
-    w = property(lambda self: self.inner.w)
-    steer = property(lambda self: self.inner.steer)
+    u = property(lambda self: self.inner.u)
 
-    def command(self, v, w, steer=0.0):
-        self.queue.append((v, w, steer))
-        self.inner.command(*self.queue.popleft())
+    def command(self, u):
+        self.queue.append(tuple(u))
+        self.inner.command(self.queue.popleft())
 
     def advance(self, dt):
         self.inner.advance(dt)
@@ -596,7 +595,7 @@ class Extrapolating(Estimator):
     def arm(self, own, nq, dt, compiled=False):
         return _Extrapolate(own.horizon)
 
-    def base(self, own, dt, compiled=False):
+    def base(self, own, dt, compiled=False, lateral=False):
         return _Extrapolate(own.horizon)
 
     def end_effector(self, own, dt):
@@ -623,3 +622,96 @@ def test_an_estimator_with_its_own_parameters_is_one_file_from_outside(tmp_path)
     assert not np.array_equal(q["hold"], q["one"])  # its estimates drove the run
     np.testing.assert_array_equal(q["one"], q["agents"])  # the same in both drivers
     assert "success" in hold["rendezvous"] and "success" in one["rendezvous"]
+
+
+# ---------------------------------------------- a base whose command is its own type
+OMNI = (Path(__file__).parent / "plugins" / "omnibase.py").read_text()
+
+OMNI_ROS2 = """
+import json, sys, threading, time
+
+import rclpy
+from geometry_msgs.msg import Twist
+
+from common.base import base_model
+from common.config.scenario import load_scenario
+from common.ros2.plants import ros_base
+from common.ros2.robots import SimulatedRobot
+
+sc = load_scenario("thesis-offline", overrides=['base.model="omni"', 'sim.plant="ros2"'])
+robot = SimulatedRobot("base", load_scenario("thesis-offline", overrides=['base.model="omni"']))
+stop = threading.Event()
+threading.Thread(target=robot.run, args=(stop,), daemon=True).start()
+plant = ros_base(sc, None, base_model("omni"))  # waits for the robot's first odometry
+rclpy.init(args=[])
+node = rclpy.create_node("omni_listener")
+heard = []
+node.create_subscription(Twist, "/cmd_vel",
+                         lambda m: heard.append((m.linear.x, m.linear.y, m.angular.z)), 10)
+start = plant.read()
+t0 = time.monotonic()
+while time.monotonic() - t0 < 1.0 or not heard:
+    plant.command((0.0, 0.2, 0.0))  # sideways only
+    rclpy.spin_once(node, timeout_sec=0.01)
+end, u = plant.read(), plant.u
+plant.command((0.0, 0.0, 0.0))
+stop.set()
+print(json.dumps({"start": start, "end": end, "heard": heard[-1], "u": u}))
+plant.close()
+"""
+
+
+def test_a_base_with_its_own_command_type_is_one_file_from_outside(tmp_path):
+    """An omnidirectional base (``(vx, vy, ω)``) from an entry point: its own parameters
+    are keys; it meets in one process, its trajectory's ``u`` holds its three components
+    and it moved sideways; over agent processes the trajectory is the same bit for bit,
+    and so with the Kalman filter (predicting sideways motion) over a faulted network;
+    a plant that cannot carry its command refuses it in one line, and the online scheme
+    (a unicycle's law) does too."""
+    env = _plugin(tmp_path, "omnibase", OMNI, "rendezvous.base_models", "omni = omnibase:Omni")
+    keys = _cli(env, "scenarios", "--keys").stdout
+    assert "base_control.omni.k_theta" in keys and "omni" in keys
+    one = _run_json(env, tmp_path, "one", "simulate", "offline", "--base", "omni")
+    assert one["base_model"] == "omni" and one["rendezvous"]["success"], one["rendezvous"]
+    T = np.load(tmp_path / "one" / "trajectory.npz")
+    assert T["u"].shape == (len(T["t"]), 3)
+    np.testing.assert_array_equal(T["vy"], T["u"][:, 1])  # its twist is its command
+    assert np.abs(T["vy"]).max() > 0.5  # it drove sideways, at up to v_max
+    header = (tmp_path / "one" / "trajectory.csv").read_text().split("\n", 1)[0].split(",")
+    assert {"u_0", "u_1", "u_2", "vy", "vy_applied"} <= set(header)
+    _run_json(env, tmp_path, "agents", "run", "offline", "--base", "omni")
+    D = np.load(tmp_path / "agents" / "trajectory.npz")
+    for name in T.files:
+        np.testing.assert_array_equal(T[name], D[name], err_msg=name)
+    faulted = ("offline", "--base", "omni", "--mode", "centralized", "--estimator", "kf",
+               "--delay-ms", "100", "--drop", "0.2")  # fmt: skip
+    kf = _run_json(env, tmp_path, "kf", "simulate", *faulted)
+    assert kf["rendezvous"]["success"], kf["rendezvous"]
+    _run_json(env, tmp_path, "kf-agents", "run", *faulted)
+    a, b = (np.load(tmp_path / d / "trajectory.npz") for d in ("kf", "kf-agents"))
+    for name in a.files:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    p = _cli(env, "simulate", "offline", "--base", "omni", "--plant", "mujoco", "--no-plots")
+    assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
+    assert "base.model = omni is not one (its command (vx, vy, w)" in p.stderr
+    p = _cli(env, "simulate", "online", "--base", "omni", "--no-plots")
+    assert p.returncode == 2 and "base.model = omni is not one" in p.stderr
+
+
+def test_an_omnidirectional_base_publishes_and_drives_a_full_twist_on_ros2(tmp_path):
+    """On the ROS 2 plant the omni's command is a whole Twist: a plain node hears
+    ``linear.y``, and the simulated ROS 2 robot of the same model moves sideways on it
+    (0.2 m/s across its heading, from when the first Twist reached it)."""
+    pytest.importorskip("rclpy", reason="the ROS 2 wheels (the ros2 extra) are not installed")
+    env = _plugin(tmp_path, "omnibase", OMNI, "rendezvous.base_models", "omni = omnibase:Omni")
+    domain = 1 + (os.getpid() + 57) % 100
+    env = {**env, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    p = subprocess.run([sys.executable, "-c", OMNI_ROS2], capture_output=True, text=True,
+                       timeout=120, env=env)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    r = json.loads(p.stdout.strip().splitlines()[-1])
+    assert r["heard"] == [0.0, 0.2, 0.0] and r["u"] == [0.0, 0.2, 0.0]
+    (x0, y0, th), (x1, y1, th1) = r["start"], r["end"]
+    across = -(x1 - x0) * np.sin(th) + (y1 - y0) * np.cos(th)  # along the base's own y
+    ahead = (x1 - x0) * np.cos(th) + (y1 - y0) * np.sin(th)
+    assert across > 0.05 and abs(ahead) < 1e-9 and th1 == th, r  # sideways, and only
