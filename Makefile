@@ -22,7 +22,10 @@ BIN := $(VENV)/bin
 LOCK := requirements.lock
 PIP_VERSION := 26.3.1
 # the suite's workers: every core (pytest-xdist); PYTEST_WORKERS=0 runs it in one process
-PYTEST_WORKERS ?= auto
+# one worker more than the cores: a third of the suite waits on real time (ROS 2 robots,
+# wall-clock runs, compose), which leaves a core idle with one worker per core (measured on
+# 2 cores: 13:06 with 2 workers, 11:16 with 3)
+PYTEST_WORKERS ?= $(shell echo $$(( $$(nproc) + 1 )))
 
 # the golden tests' second pass: numpy's newest SIMD kernels switched off and OpenBLAS held to
 # an older core, as on a CPU without them (tests/data/golden/README.md)
@@ -38,9 +41,14 @@ $(BIN)/activate:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q pip==$(PIP_VERSION)
 
+# uv (its locked, hashed wheel, installed by pip) installs the lock in seconds where pip takes
+# two minutes; pip remains the fallback where uv cannot (the same hashes either way)
 $(VENV)/.installed: pyproject.toml $(LOCK) | $(BIN)/activate
-	@echo "make: installing the locked dependencies into $(VENV) (once; about 2 minutes) ..."
-	$(BIN)/python -m pip install -q --require-hashes -r $(LOCK)
+	@echo "make: installing the locked dependencies into $(VENV) (once) ..."
+	awk '/^uv==/{p=1} p{print} p && !/\\$$/{exit}' $(LOCK) > $(VENV)/uv-requirement.txt
+	$(BIN)/python -m pip install -q --require-hashes -r $(VENV)/uv-requirement.txt
+	$(BIN)/uv pip install -q --require-hashes -r $(LOCK) --python $(BIN)/python \
+		|| $(BIN)/python -m pip install -q --require-hashes -r $(LOCK)
 	$(BIN)/python -m pip install -q --no-deps -e .
 	touch $@
 

@@ -93,6 +93,7 @@ def test_a_camera_facing_away_sees_nothing(rig):
     assert cams.detect(cams.frame("front", 0, 0.0, float(pose[2])), "front", pose) is None
 
 
+# the tests of one run share one worker (xdist_group), or each worker would simulate it
 @pytest.fixture(scope="module")
 def camera_run():
     from common.assembly.run import simulate
@@ -101,6 +102,7 @@ def camera_run():
     return simulate(sc, "online", variant="improved")
 
 
+@pytest.mark.xdist_group("camera_run")  # one worker computes the run once
 def test_the_base_meets_from_the_camera_alone(camera_run):
     """Nothing from the arm over the network: within 1 cm and 0.02 rad (the goal)."""
     s = camera_run.summary
@@ -120,6 +122,7 @@ def test_camera_sensing_is_for_the_decentralized_online_scheme(capsys):
     assert "decentralized" in capsys.readouterr().err
 
 
+@pytest.mark.xdist_group("camera_run")  # one worker computes the run once
 def test_the_camera_run_writes_its_frames_and_figure(camera_run, tmp_path):
     from common.assembly.saved import load_run
     from coordinator.cli._common import write_outputs
@@ -134,6 +137,7 @@ def test_the_camera_run_writes_its_frames_and_figure(camera_run, tmp_path):
     _assert_camera_channels(tmp_path / "run.mcap", sc)
 
 
+@pytest.mark.xdist_group("camera_run")  # one worker computes the run once
 def test_the_replay_draws_the_cameras_and_their_fix_beside_the_truth(camera_run, tmp_path):
     """``rendezvous replay`` of a camera run: each camera's frustum where the base carries
     it (the camera's pose from the base's pose and the mount, OpenCV's convention), and
