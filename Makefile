@@ -22,10 +22,9 @@ BIN := $(VENV)/bin
 LOCK := requirements.lock
 PIP_VERSION := 26.3.1
 # the suite's workers: every core (pytest-xdist); PYTEST_WORKERS=0 runs it in one process
-# one worker more than the cores: a third of the suite waits on real time (ROS 2 robots,
-# wall-clock runs, compose), which leaves a core idle with one worker per core (measured on
-# 2 cores: 13:06 with 2 workers, 11:16 with 3)
-PYTEST_WORKERS ?= $(shell echo $$(( $$(nproc) + 1 )))
+# one worker per core: a third worker overlapped the suite's real-time waits in a warm tree
+# (13:06 → 11:16) but cost more than it gave on a fresh clone (14:06 → 16:04, 2 cores)
+PYTEST_WORKERS ?= auto
 
 # the golden tests' second pass: numpy's newest SIMD kernels switched off and OpenBLAS held to
 # an older core, as on a CPU without them (tests/data/golden/README.md)
