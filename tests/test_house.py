@@ -16,6 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # the tables) is above the math; the assembly wing is the top.
 LAYERS = (
     "core",
+    "world",
     "security",
     "net",
     "arm",

@@ -119,6 +119,10 @@ def _check(field: Field, value, where: str):
                 raise ConfigError(f"{where}: each entry must be [x, y, z], got {v!r}")
             out.append([_to_float(c, where, top) for c in v])
         return out
+    if k == "obstacles":
+        from common.world.obstacles import parse_obstacles
+
+        return parse_obstacles(value, where)
     if k == "mount":
         if isinstance(value, str):
             if value not in ("thesis-incline", "flat"):

@@ -122,6 +122,13 @@ def _build() -> dict:
 _KEYS: dict = {
     "name": F("str", "custom", "scenario name"),
     "description": F("str", "", "one line on what the scenario reproduces"),
+    "obstacles": F(
+        "obstacles",
+        [],
+        "[[obstacles]] on the floor: name, shape = box | cylinder, pose = [x m, y m, yaw rad], "
+        "size = box [sx, sy, sz] / cylinder [radius, height] (m), z = its bottom (m); the "
+        "summary's clearance judges every run against them",
+    ),
     "arm": {
         "urdf": F("str", "", "URDF file of the arm; empty: the packaged iiwa 14"),
         "ee_frame": F("str", "iiwa_link_ee_kuka", "end-effector frame name in the URDF"),
@@ -337,6 +344,13 @@ _KEYS: dict = {
             0.02,
             "the verdict 'met' (and the time to rendezvous): heading error (rad)",
             **POS,
+        ),
+        "clearance": F(
+            "float",
+            0.0,
+            "the verdict 'met': the smallest distance the robots keep to every obstacle "
+            "throughout (m); 0: they must not touch one",
+            **NONNEG,
         ),
     },
 }

@@ -13,7 +13,8 @@ __all__ = ["INT_LIMIT", "LIMIT", "MAX_STEPS", "NONNEG", "POS", "PROB", "RELIABIL
 
 @dataclass(frozen=True)
 class Field:
-    """One scenario key: ``kind`` is float, int, bool, str, floats, ints, vec3s or mount."""
+    """One scenario key: ``kind`` is float, int, bool, str, floats, ints, vec3s, mount or
+    obstacles (a list of tables, :mod:`common.world.obstacles`)."""
 
     kind: str
     default: Any

@@ -81,6 +81,9 @@ def _json_schema(props: dict) -> dict:
 
 _NUM = {"type": "number"}
 _VEC = {"type": "array", "items": _NUM}
+# the body twist, the wheels, and the model's own command by name (BaseModel.command)
+_BASE_COMMAND = dict.fromkeys(("v", "vy", "omega", "wheel_left", "wheel_right"), _NUM)
+_BASE_COMMAND["command"] = {"type": "object"}
 SCHEMAS = {  # topic: (schema name, JSON schema)
     "/robot_description": ("std_msgs/String", _json_schema({"data": {"type": "string"}})),
     "/arm/end_effector": (
@@ -89,19 +92,7 @@ SCHEMAS = {  # topic: (schema name, JSON schema)
     ),
     "/arm/command": ("rendezvous.ArmCommand", _json_schema({"qdot": _VEC, "H": _NUM})),
     "/arm/task_error": ("rendezvous.TaskError", _json_schema({"z": _NUM, "phi": _NUM})),
-    "/base/command": (
-        "rendezvous.BaseCommand",
-        _json_schema(
-            {
-                "v": _NUM,
-                "vy": _NUM,
-                "omega": _NUM,
-                "command": {"type": "object"},  # the model's own components, by name
-                "wheel_left": _NUM,
-                "wheel_right": _NUM,
-            }
-        ),
-    ),
+    "/base/command": ("rendezvous.BaseCommand", _json_schema(_BASE_COMMAND)),
     "/phase": (
         "rendezvous.Phase",
         _json_schema({"phase": {"type": "integer"}, "switched": {"type": "boolean"}}),

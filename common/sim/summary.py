@@ -12,6 +12,7 @@ import numpy as np
 
 from common.arm.task import wrap_angle
 from common.control.run import Setup
+from common.sim.judge import judge_clearance
 from common.sim.recorder import Trajectory
 
 __all__ = ["ArmResult", "BaseResult", "Metrics", "RendezvousResult", "RunSummary", "summarize"]
@@ -102,6 +103,7 @@ class RunSummary:
     plots: list | None = None
     files: dict | None = field(default=None)
     incomplete: dict | None = None  # files a full disk kept from the run folder, and why
+    clearance: dict | None = None  # with obstacles: each one's closest approach (common.sim.judge)
     # the camera's frames (sensing = camera), written beside the summary, not in it
     camera_frames: list | None = field(default=None, repr=False)
     # the camera frames kept for run.mcap (common.io.camera_record.shot), in process only
@@ -126,7 +128,7 @@ class RunSummary:
             rendezvous=RendezvousResult(**d["rendezvous"]),
             metrics=Metrics(**metrics) if metrics is not None else None,
             **{k: d.get(k) for k in ("plan", "distributed", "transport", "network", "physics",
-                                     "failure", "plots", "files", "incomplete")},
+                                     "failure", "plots", "files", "incomplete", "clearance")},
         )  # fmt: skip
 
     def to_dict(self) -> dict:
@@ -147,8 +149,8 @@ class RunSummary:
         }
         if self.metrics is not None:
             d["metrics"] = self.metrics.to_dict()
-        for key in ("plan", "distributed", "transport", "network", "physics", "failure", "plots",
-                    "files", "incomplete"):  # fmt: skip
+        for key in ("clearance", "plan", "distributed", "transport", "network", "physics",
+                    "failure", "plots", "files", "incomplete"):  # fmt: skip
             value = getattr(self, key)
             if value is not None:
                 d[key] = value
@@ -295,7 +297,8 @@ def summarize(st: Setup, T: Trajectory, elapsed: float) -> RunSummary:
     heading_error = float(wrap_angle(heading_target - pose[2]))
     plan = st.plan
     base = BaseResult(list(pose))
-    why_not = _success(st, T)
+    clearance, touched = judge_clearance(st, T)
+    why_not = _success(st, T) + touched
     if plan is not None:
         g = plan.base_goal
         base.goal = g.tolist()
@@ -303,7 +306,7 @@ def summarize(st: Setup, T: Trajectory, elapsed: float) -> RunSummary:
             "xy": float(math.hypot(pose[0] - g[0], pose[1] - g[1])),
             "heading": float(wrap_angle(pose[2] - g[2])),
         }
-    return RunSummary(
+    summary = RunSummary(
         scheme=st.scheme,
         variant=st.variant if st.online else None,
         arm_law=st.arm_law if not st.online else "redundancy",
@@ -337,4 +340,8 @@ def summarize(st: Setup, T: Trajectory, elapsed: float) -> RunSummary:
             if plan is not None
             else None
         ),
+        clearance=clearance,
     )
+    if touched and summary.metrics is not None:  # one verdict: not met where it touched
+        summary.metrics.met = False
+    return summary

@@ -68,6 +68,9 @@ def run(args) -> int:
     if s.base.goal_error is not None:
         ge = s.base.goal_error
         rows.append(("base to goal", f"{ge['xy'] * 1e3:.2f} mm, {ge['heading']:.2e} rad"))
+    for name, c in (s.clearance or {}).items():  # each obstacle's closest approach
+        rows.append((f"clearance {name}", f"base {c['base_m'] * 1e3:.0f} mm at {c['base_t']:.2f} "
+                     f"s, arm {c['arm_m'] * 1e3:.0f} mm at {c['arm_t']:.2f} s"))  # fmt: skip
     rows += [
         ("wall time", f"{time.perf_counter() - t0:.1f} s (the run {s.elapsed_s:.2f} s, its "
                       f"outputs {t_written:.1f} s)"),

@@ -297,6 +297,7 @@ def _top_view(plt, save, r: _Run) -> None:
         )
     if goal is not None:
         ax.plot(goal[0], goal[1], "r*", ms=12, label="planned meeting point")
+    _obstacles(ax, r)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -306,6 +307,28 @@ def _top_view(plt, save, r: _Run) -> None:
     if goal is None:
         _meeting(zoom, r)
     save(fig, "top_view.png")
+
+
+def _obstacles(ax, r: _Run) -> None:
+    """The scenario's obstacles as their footprints, each named with its clearance."""
+    from matplotlib.patches import Circle, Rectangle
+    from matplotlib.transforms import Affine2D
+
+    tables = r.sc.get("obstacles") if r.sc is not None else None
+    for k, ob in enumerate(tables or ()):
+        (x, y, yaw), size = ob["pose"], ob["size"]
+        label = "obstacle" if k == 0 else None
+        if ob["shape"] == "box":
+            turn = Affine2D().rotate_around(x, y, yaw) + ax.transData
+            patch = Rectangle((x - size[0] / 2, y - size[1] / 2), size[0], size[1], label=label,
+                              transform=turn)  # fmt: skip
+        else:
+            patch = Circle((x, y), size[0], label=label)
+        patch.set(facecolor="0.6", edgecolor="0.2", alpha=0.6, hatch="//")
+        ax.add_patch(patch)
+        c = (r.summary.clearance or {}).get(ob["name"])
+        text = ob["name"] if c is None else f"{ob['name']}\nbase {c['base_m'] * 1e3:.0f} mm"
+        ax.annotate(text, (x, y), ha="center", va="center", fontsize=7)
 
 
 def _meeting(inset, r: _Run) -> None:

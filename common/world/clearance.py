@@ -1,0 +1,94 @@
+"""The clearance between the robots and the obstacles, measured with coal (the collision
+library Pinocchio ships): signed distances — negative when they overlap — between each
+obstacle and the base's chassis (a box at the base's pose) and the arm's links
+(capsules about the segments between its joint origins and the end effector).
+
+The arm's capsules approximate its links (the packaged URDF has no collision geometry);
+``ARM_RADIUS`` is the iiwa 14's link radius.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+__all__ = ["ARM_RADIUS", "Clearance"]
+
+ARM_RADIUS = 0.07  # m: the iiwa 14's links as capsules of this radius
+
+
+def _transform(coal, R, p):
+    return coal.Transform3s(np.asarray(R, float), np.asarray(p, float))
+
+
+def _rz(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array(((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0)))
+
+
+def _along_z(d: np.ndarray) -> np.ndarray:
+    """A rotation taking the z axis onto the unit vector ``d``."""
+    z = np.array((0.0, 0.0, 1.0))
+    v, c = np.cross(z, d), float(np.dot(z, d))
+    if np.linalg.norm(v) < 1e-12:
+        return np.eye(3) if c > 0 else np.diag((1.0, -1.0, -1.0))
+    K = np.array(((0, -v[2], v[1]), (v[2], 0, -v[0]), (-v[1], v[0], 0)))
+    return np.eye(3) + K + K @ K / (1.0 + c)
+
+
+class Clearance:
+    """Signed distances to ``obstacles`` (:class:`~common.world.obstacles.Obstacle`).
+
+    Args:
+        obstacles: the scenario's obstacles.
+        chassis: the base chassis's half sizes ``(hx, hy, hz)`` (m).
+        chassis_at: its centre in the base's frame ``(x, y, z)`` (m).
+        arm_radius: the arm's capsules' radius (m).
+    """
+
+    def __init__(self, obstacles, chassis, chassis_at, arm_radius: float = ARM_RADIUS):
+        import coal
+
+        self.coal, self.obstacles = coal, tuple(obstacles)
+        self.radius = float(arm_radius)
+        self.chassis = coal.Box(*(2.0 * float(h) for h in chassis))
+        self.chassis_at = np.asarray(chassis_at, float)
+        self.shapes = []
+        for ob in self.obstacles:
+            if ob.shape == "box":
+                shape = coal.Box(*ob.size)
+            else:
+                shape = coal.Cylinder(ob.size[0], ob.size[1])  # its axis along z
+            self.shapes.append((shape, _transform(coal, _rz(ob.pose[2]), ob.center)))
+
+    def _distance(self, shape, T, k: int) -> float:
+        c = self.coal
+        res = c.DistanceResult()
+        c.distance(shape, T, self.shapes[k][0], self.shapes[k][1], c.DistanceRequest(), res)
+        return float(res.min_distance)
+
+    def base(self, pose) -> np.ndarray:
+        """The chassis's signed distance to each obstacle at ``pose = (x, y, θ)`` (m)."""
+        x, y, th = (float(v) for v in pose)
+        R = _rz(th)
+        T = _transform(self.coal, R, np.array((x, y, 0.0)) + R @ self.chassis_at)
+        return np.array([self._distance(self.chassis, T, k) for k in range(len(self.shapes))])
+
+    def arm(self, points) -> np.ndarray:
+        """The arm's smallest signed distance to each obstacle (m): capsules of
+        ``arm_radius`` about the segments between consecutive ``points`` (its joint
+        origins and its end effector, in the world)."""
+        pts = np.asarray(points, float)
+        out = np.full(len(self.shapes), np.inf)
+        for a, b in itertools.pairwise(pts):
+            d = b - a
+            length = float(np.linalg.norm(d))
+            if length < 1e-9:
+                continue  # two origins at one point (the iiwa's co-located joints)
+            cap = self.coal.Capsule(self.radius, length)  # along z, centred
+            T = _transform(self.coal, _along_z(d / length), 0.5 * (a + b))
+            for k in range(len(self.shapes)):
+                out[k] = min(out[k], self._distance(cap, T, k))
+        return out

@@ -1,0 +1,128 @@
+"""Obstacles of a scenario ([[obstacles]]) and the clearance every run is judged by."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from common.config.scenario import load_scenario
+from common.core.errors import ConfigError
+from common.world.clearance import Clearance
+from common.world.obstacles import obstacles_from, parse_obstacles
+
+CHASSIS, AT = (0.25, 0.18, 0.06), (-0.08, 0.0, 0.13)
+
+
+def _set(value: str) -> list[str]:
+    return [f"obstacles={value}"]
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ('{name="a"}', "expected a list of tables"),
+        ('[{shape="cone", pose=[0, 0, 0], size=[1, 1]}]', "obstacles[0].shape: must be one of box"),
+        ('[{shape="box", pose=[0, 0, 0], size=[1, 1]}]', "obstacles[0].size: expected 3 numbers"),
+        ('[{shape="box", pose=[0, 0, 0], size=[1, 0, 1]}]', r"obstacles\[0\].size\[1\]: must be > 0"),
+        ('[{shape="cylinder", pose=[0, 0], size=[1, 1]}]', "obstacles[0].pose: expected 3 numbers"),
+        ('[{shape="box", size=[1, 1, 1]}]', "obstacles[0]: pose is missing"),
+        ('[{shape="box", pose=[0, 0, 0], size=[1, 1, 1], colour="red"}]', "unknown key 'colour'"),
+        ('[{shape="box", pose=[0, 0, 1e9], size=[1, 1, 1]}]', "must be within"),
+        ('[{name="a", shape="box", pose=[0, 0, 0], size=[1, 1, 1]}, '
+         '{name="a", shape="cylinder", pose=[1, 1, 0], size=[1, 1]}]', "names another obstacle"),
+    ],
+)  # fmt: skip
+def test_a_bad_obstacle_is_one_line_naming_it(value, message):
+    with pytest.raises(
+        ConfigError, match=message.replace("[", r"\[") if "\\" not in message else message
+    ):
+        load_scenario("thesis-offline", overrides=_set(value))
+
+
+def test_an_obstacle_table_is_read_with_its_defaults():
+    sc = load_scenario(
+        "thesis-offline", overrides=_set('[{shape="cylinder", pose=[1, 2, 0], size=[0.2, 1]}]')
+    )
+    assert sc.obstacles == [{"name": "obstacle0", "shape": "cylinder", "pose": [1.0, 2.0, 0.0],
+                             "size": [0.2, 1.0], "z": 0.0}]  # fmt: skip
+    assert load_scenario("thesis-offline").obstacles == []
+
+
+def test_the_clearance_is_the_signed_distance_of_the_shapes():
+    """Against the geometry by hand: the chassis (half sizes 0.25, 0.18, its centre 8 cm
+    behind the axle) and a capsule arm, to a box, a box turned 90°, a cylinder and a box
+    raised off the floor; negative where they overlap."""
+    obs = obstacles_from(parse_obstacles([
+        {"name": "box", "shape": "box", "pose": [2.0, 0.0, 0.0], "size": [1.0, 1.0, 1.0]},
+        {"name": "turned", "shape": "box", "pose": [0.0, -3.0, math.pi / 2], "size": [2.0, 0.4, 1.0]},
+        {"name": "drum", "shape": "cylinder", "pose": [-3.0, 0.0, 0.0], "size": [0.5, 1.0]},
+        {"name": "high", "shape": "box", "pose": [0.0, 3.0, 0.0], "size": [1.0, 1.0, 0.2], "z": 2.0},
+    ]))  # fmt: skip
+    c = Clearance(obs, CHASSIS, AT)
+    d = c.base((0.0, 0.0, 0.0))
+    # box: its face at x = 1.5, the chassis's front at 0.17; turned: its y extent ±1.0 about -3
+    # (2 m long along its own x, now along y) -> face at -2.0, the chassis's side at -0.18;
+    # drum: at x = -2.5, the chassis's back at -0.33; high: above it (0.19 up to 2.0) and aside
+    np.testing.assert_allclose(d[:3], [1.33, 1.82, 2.17], atol=1e-6)
+    assert d[3] == pytest.approx(math.hypot(3.0 - 0.5 - 0.18, 2.0 - 0.19), abs=1e-6)
+    arm = c.arm([[0.0, 0.0, 0.2], [0.0, 0.0, 0.9], [0.0, 0.0, 0.9], [0.5, 0.0, 0.9]])
+    np.testing.assert_allclose(arm[0], 1.5 - 0.5 - 0.07, atol=1e-6)  # the last segment's tip
+    # inside the box: negative, the shortest way out (down, 0.07–0.19 m above the floor)
+    assert c.base((2.0, 0.0, 0.0))[0] == pytest.approx(-0.19, abs=1e-6)
+    # turned about: its front (0.17 ahead of the axle) now faces the drum
+    assert c.base((0.0, 0.0, math.pi))[2] == pytest.approx(3.0 - 0.5 - 0.17, abs=1e-6)
+
+
+def _rv(*argv):
+    p = subprocess.run([sys.executable, "-m", "coordinator.cli", *argv], capture_output=True,
+                       text=True, timeout=300)  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout)
+
+
+def test_a_run_through_an_obstacle_is_not_met_and_says_where(tmp_path):
+    """The shipped shelf-in-the-way scenario: the base (which does not plan around
+    obstacles yet) runs into the shelf on its way; the run ends at the goal but is not met,
+    one phrase naming the shelf, the robot and when; the bin it passes is reported with
+    its clearance. Over agent processes the same trajectory and the same verdict."""
+    one = _rv("simulate", "offline", "--scenario", "shelf-in-the-way", "--no-plots", "--json",
+              "--out", str(tmp_path / "one"))  # fmt: skip
+    r, c = one["rendezvous"], one["clearance"]
+    assert r["xy_distance"] < 0.01 and not r["success"] and not one["metrics"]["met"]
+    assert (
+        len(r["why_not"]) == 1 and "the base ran into obstacle 'shelf' at t = " in r["why_not"][0]
+    )
+    assert c["shelf"]["base_m"] < 0.0 and 2.0 < c["shelf"]["base_t"] < 3.0
+    assert c["bin"]["base_m"] > 0.5 and c["bin"]["arm_m"] > 0.5 and c["shelf"]["arm_m"] > 0.5
+    dist = _rv("run", "offline", "--scenario", "shelf-in-the-way", "--no-plots", "--json",
+               "--out", str(tmp_path / "dist"))  # fmt: skip
+    assert dist["clearance"] == c and dist["rendezvous"]["why_not"] == r["why_not"]
+    a, b = (np.load(tmp_path / d / "trajectory.npz") for d in ("one", "dist"))
+    for name in a.files:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+def test_an_obstacle_out_of_the_way_changes_nothing_but_the_report():
+    """A far obstacle: the trajectory is the one without it, bit for bit, and met; a
+    margin larger than its clearance (success.clearance) makes the same run not met."""
+    from common.assembly.run import simulate
+
+    far = _set('[{name="crate", shape="box", pose=[4.0, 3.0, 0.0], size=[0.5, 0.5, 0.5]}]')
+    free, judged = (simulate(load_scenario("thesis-offline", overrides=o), "offline")
+                    for o in ([], far))  # fmt: skip
+    for name, arr in free.trajectory.to_dict().items():
+        np.testing.assert_array_equal(arr, getattr(judged.trajectory, name), err_msg=name)
+    assert free.summary.clearance is None and "clearance" not in free.summary.to_dict()
+    s = judged.summary
+    assert s.rendezvous.success and s.clearance["crate"]["base_m"] > 2.0
+    margin = s.clearance["crate"]["base_m"] + 0.1
+    strict = simulate(load_scenario("thesis-offline", overrides=[*far, f"success.clearance={margin}"]),
+                      "offline").summary  # fmt: skip
+    assert not strict.rendezvous.success and not strict.metrics.met
+    assert "the base came within" in strict.rendezvous.why_not[0]
+    assert "of obstacle 'crate'" in strict.rendezvous.why_not[0]
