@@ -126,3 +126,18 @@ def test_an_obstacle_out_of_the_way_changes_nothing_but_the_report():
     assert not strict.rendezvous.success and not strict.metrics.met
     assert "the base came within" in strict.rendezvous.why_not[0]
     assert "of obstacle 'crate'" in strict.rendezvous.why_not[0]
+
+
+def test_on_the_physics_plant_the_shelf_stops_the_base_and_the_contacts_are_counted():
+    """MuJoCo has the obstacles as geoms: the base that drives into the shelf is held
+    there (it never reaches its goal), the physics report counts the steps it touched the
+    shelf (none for the bin), and the verdict names the shelf."""
+    from common.assembly.run import simulate
+
+    sc = load_scenario("shelf-in-the-way", overrides=['sim.plant="mujoco"'])
+    s = simulate(sc, "offline").summary
+    steps = s.physics["base_obstacle_contact_steps"]
+    assert steps["shelf"] > 0 and steps["bin"] == 0
+    assert not s.rendezvous.success and s.base.goal_error["xy"] > 0.5
+    assert any("obstacle 'shelf'" in w for w in s.rendezvous.why_not)
+    assert abs(s.clearance["shelf"]["base_m"]) < 0.05  # at the shelf, not through it

@@ -1,5 +1,5 @@
 """A run judged against the scenario's obstacles (``[[obstacles]]``): the closest approach
-of the base's chassis and of the arm's links to each obstacle over every recorded tick
+of the base's body and of the arm's links to each obstacle over every recorded tick
 (:class:`~common.world.clearance.Clearance`), and whether a robot came closer than
 ``success.clearance`` — a run that touched an obstacle is not met, whatever its end.
 
@@ -32,14 +32,14 @@ def judge_clearance(st: Setup, T: Trajectory) -> tuple[dict | None, list[str]]:
     tables = st.sc.get("obstacles")
     if not tables:
         return None, []
-    from common.sim.scene import CHASSIS
+    from common.sim.scene import diff_drive_footprint
     from common.world.clearance import Clearance
     from common.world.obstacles import obstacles_from
 
     obstacles = obstacles_from(tables)
-    radius = float(st.sc.base.wheel_radius)
-    # the chassis as the scene places it: behind the axle, above the wheels' centres
-    c = Clearance(obstacles, CHASSIS, (-0.08, 0.0, radius + 0.02 + CHASSIS[2]))
+    # the body as the scene builds it: chassis, nose and wheels, from the floor up
+    half, at = diff_drive_footprint(float(st.sc.base.wheel_radius), float(st.sc.base.track))
+    c = Clearance(obstacles, half, at)
     base = np.array([c.base(p) for p in T.base])
     arm = np.array(
         [c.arm(np.vstack((st.arm.joint_points(q)[0], p))) for q, p in zip(T.q, T.p_e, strict=True)]

@@ -111,13 +111,14 @@ class MujocoBase:
     def __init__(self, sc, safety: BaseLimits | None = None, dt: float = 0.01):
         import mujoco
 
-        from common.sim.scene import add_diff_drive, add_floor_and_light
+        from common.sim.scene import add_diff_drive, add_floor_and_light, add_obstacles
 
         self.mj = mujoco
         spec = mujoco.MjSpec()
         _options(spec)
         add_floor_and_light(spec)
         add_diff_drive(spec, sc.base.wheel_radius, sc.base.track)
+        add_obstacles(spec, sc.get("obstacles"))
         for side in ("left", "right"):
             _velocity_servo(spec, f"wheel_{side}", WHEEL_KV, WHEEL_TORQUE)
         self.model = spec.compile()
@@ -137,6 +138,12 @@ class MujocoBase:
         self.safety, self.dt = safety, dt
         self.slip_peak = 0.0
         self.torque_peak = 0.0
+        # the obstacles' geoms, and in how many physics steps the base touched each
+        m = self.model
+        names = [m.geom(g).name for g in range(m.ngeom)]
+        self.obstacle_geoms = {g: n.split("/", 1)[1] for g, n in enumerate(names)
+                               if n.startswith("obstacle/")}  # fmt: skip
+        self.contacts = dict.fromkeys(self.obstacle_geoms.values(), 0)
 
     def command(self, u) -> None:
         """Drive the wheels for ``u = (v, ω, …)`` (a model the plant carries: a
@@ -152,6 +159,8 @@ class MujocoBase:
         for _ in range(max(1, round(dt / TIMESTEP))):
             self.mj.mj_step(self.model, self.data)
             self.torque_peak = max(self.torque_peak, float(np.abs(self.data.actuator_force).max()))
+            if self.obstacle_geoms:
+                self._count_contacts()
         # slip: the wheels' rolling speed against the chassis's forward speed
         th = self.read()[2]
         qv, f = self.data.qvel, self.free_dof
@@ -159,9 +168,23 @@ class MujocoBase:
         rolling = self.radius * (qv[self.wheel_dofs[0]] + qv[self.wheel_dofs[1]]) / 2
         self.slip_peak = max(self.slip_peak, abs(rolling - fwd))
 
+    def _count_contacts(self) -> None:
+        """One more step for each obstacle the base touches now (the floor is not one)."""
+        d, touching = self.data, set()
+        for c in d.contact[: d.ncon]:
+            for g in (int(c.geom1), int(c.geom2)):
+                if g in self.obstacle_geoms:
+                    touching.add(self.obstacle_geoms[g])
+        for name in touching:
+            self.contacts[name] += 1
+
     def physics(self) -> dict:
-        """What the wheels measured: peak actuator torque and slip."""
-        return {"torque_peak": self.torque_peak, "slip_peak": self.slip_peak}
+        """What the wheels measured: peak actuator torque and slip; with obstacles, the
+        physics steps in which the base touched each."""
+        out = {"torque_peak": self.torque_peak, "slip_peak": self.slip_peak}
+        if self.obstacle_geoms:
+            out["obstacle_contact_steps"] = dict(self.contacts)
+        return out
 
     def read(self) -> tuple[float, float, float]:
         q = self.data.qpos[self.free : self.free + 7]

@@ -104,6 +104,17 @@ def add_diff_drive(spec, radius: float, track: float):
     return body
 
 
+def diff_drive_footprint(radius: float, track: float) -> tuple[tuple, tuple]:
+    """The box that holds the differential drive's body — chassis, nose, wheels, from the
+    floor up — as ``(half sizes, centre in the base's frame)`` (m): what the clearance to
+    obstacles is measured from (:mod:`common.sim.judge`)."""
+    hx, hy, hz = CHASSIS
+    back, front = -0.08 - hx, (hx - 0.06) + 0.04  # the chassis's back, the nose's tip
+    side = max(hy, track / 2 + WHEEL_WIDTH / 2)
+    top = radius + 0.02 + 2 * hz + 0.02  # the nose's top
+    return ((front - back) / 2, side, top / 2), ((front + back) / 2, 0.0, top / 2)
+
+
 def _car(spec, radius: float, track: float, wheelbase: float):
     """The car-like base as it is seen (no physics plant drives it): its origin the rear
     axle's midpoint on the ground (the model's point), a body over both axles, four
@@ -125,6 +136,23 @@ def _car(spec, radius: float, track: float, wheelbase: float):
                           mass=WHEEL_MASS, rgba=[0.1, 0.1, 0.1, 1], contype=0,
                           conaffinity=0)  # fmt: skip
     return body
+
+
+def add_obstacles(spec, tables) -> None:
+    """The scenario's obstacles (``[[obstacles]]``, :mod:`common.world.obstacles`) as static
+    geoms of the world, named ``obstacle/NAME``: they collide with the robots' bodies."""
+    from common.world.obstacles import obstacles_from
+
+    mj = _mujoco()
+    for ob in obstacles_from(tables or ()):
+        yaw = ob.pose[2]
+        quat = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+        if ob.shape == "box":
+            kind, size = mj.mjtGeom.mjGEOM_BOX, [s / 2 for s in ob.size]
+        else:
+            kind, size = mj.mjtGeom.mjGEOM_CYLINDER, [ob.size[0], ob.size[1] / 2, 0.0]
+        spec.worldbody.add_geom(name=f"obstacle/{ob.name}", type=kind, size=size, pos=ob.center,
+                                quat=quat, rgba=[0.6, 0.6, 0.6, 1])  # fmt: skip
 
 
 def build(sc, cameras=None, floor: float = 6.0, body: str = "diff-drive"):
@@ -154,6 +182,7 @@ def build(sc, cameras=None, floor: float = 6.0, body: str = "diff-drive"):
         base = add_diff_drive(spec, sc.base.wheel_radius, sc.base.track)
     if cameras is not None:
         cameras(spec, spec.body(f"arm/{sc.arm.ee_frame}"), base)
+    add_obstacles(spec, sc.get("obstacles"))
     spec.worldbody.add_site(name="meeting_point", type=mj.mjtGeom.mjGEOM_CYLINDER,
                             size=[0.06, 0.002, 0], pos=[0, 0, 0.002],
                             rgba=[0.85, 0.1, 0.1, 0.8])  # fmt: skip

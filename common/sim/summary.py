@@ -170,6 +170,8 @@ def physics_report(arm: dict, base: dict) -> dict | None:
     if base:
         report["wheel_torque_peak"] = base["torque_peak"]
         report["wheel_slip_peak"] = base["slip_peak"]
+        if "obstacle_contact_steps" in base:  # the contacts MuJoCo saw, by obstacle
+            report["base_obstacle_contact_steps"] = base["obstacle_contact_steps"]
     return report or None
 
 
