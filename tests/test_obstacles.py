@@ -141,3 +141,28 @@ def test_on_the_physics_plant_the_shelf_stops_the_base_and_the_contacts_are_coun
     assert not s.rendezvous.success and s.base.goal_error["xy"] > 0.5
     assert any("obstacle 'shelf'" in w for w in s.rendezvous.why_not)
     assert abs(s.clearance["shelf"]["base_m"]) < 0.05  # at the shelf, not through it
+
+
+@pytest.mark.parametrize(
+    ("obstacle", "robot"),
+    [
+        ('{name="table", shape="box", pose=[0.85, 0.29, 0.0], size=[0.6, 0.6, 0.4]}', "base"),
+        # raised where the end effector hands over, clear of the base below it
+        ('{name="lamp", shape="cylinder", pose=[0.85, 0.29, 0.0], size=[0.05, 0.1], z=0.45}',
+         "arm"),
+    ],
+)  # fmt: skip
+def test_an_obstacle_on_the_meeting_point_is_refused_in_one_line(tmp_path, obstacle, robot):
+    """The planned handover puts the base's body (a table on the meeting point) or the
+    arm's posture (something hanging where it hands over) into an obstacle: plan and
+    simulate end in one line naming it, exit 1, and nothing is written."""
+    out = tmp_path / "run"
+    for argv in (["plan"], ["simulate", "offline", "--no-plots", "--out", str(out)]):
+        p = subprocess.run([sys.executable, "-m", "coordinator.cli", *argv, "--set",
+                            f"obstacles=[{obstacle}]"], capture_output=True, text=True,
+                           timeout=300)  # fmt: skip
+        assert p.returncode == 1, p.stderr
+        assert p.stderr.count("\n") == 1, p.stderr
+        assert f"puts the {robot} into obstacle" in p.stderr
+        assert "no collision-free handover there" in p.stderr
+    assert not out.exists()

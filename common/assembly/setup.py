@@ -16,6 +16,7 @@ from common.assembly.factory import (
     plan_offline,
     timing,
 )
+from common.assembly.feasibility import check_handover_clear
 from common.assembly.network import network_config
 from common.assembly.spec import RunSpec
 from common.config.scenario import Scenario
@@ -72,6 +73,7 @@ def setup(
     sensing, cameras = sensing_mode(spec.sensing), camera_setup(sc)
     if spec.scheme == "offline":
         plan = plan_offline(sc, arm, objective, spec.arm_law, spec.planner, profile)
+        check_handover_clear(sc, arm, plan)  # into an obstacle: one line, before any output
         ctl = OfflineController(arm, objective, spec.arm_law, plan, spec.base_model, profile,
                                 offline_gains(sc, spec.base_model), ticks)  # fmt: skip
     else:

@@ -59,6 +59,7 @@ def run(args) -> int:
         objective_from_scenario,
         plan_from_scenario,
     )
+    from common.assembly.feasibility import check_handover_clear
     from common.core.errors import InfeasibleError
 
     sc = scenario_from_args(args)
@@ -71,6 +72,8 @@ def run(args) -> int:
         res = plan_from_scenario(
             sc, arm, objective, method, termination, progress=_progress("global search")
         )
+        if res.converged:
+            check_handover_clear(sc, arm, res)
     except InfeasibleError as exc:
         if args.json:
             print(json.dumps({"method": method, "converged": False, "error": str(exc)}))

@@ -1,0 +1,52 @@
+"""Whether a planned handover is collision-free: the base's body at the meeting pose and
+the arm's posture ``q_f`` against the scenario's obstacles (``[[obstacles]]``), with the
+margin ``success.clearance``. A handover into an obstacle is refused before the run
+starts, in one line (:class:`~common.core.errors.InfeasibleError`, exit 1), nothing
+written: the planners do not yet search around obstacles.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from common.core.errors import InfeasibleError
+
+__all__ = ["check_handover_clear"]
+
+
+def check_handover_clear(sc, arm, plan) -> None:
+    """Refuse a plan whose handover collides.
+
+    Args:
+        sc: the scenario (its ``obstacles``, ``base`` geometry, ``success.clearance``).
+        arm: the run's :class:`~common.arm.model.ArmModel`.
+        plan: the :class:`~common.planning.plan.PlanResult` (``q_f``, ``p_f``,
+            ``base_goal``).
+
+    Raises:
+        InfeasibleError: the base's body or the arm at the meeting point comes closer to
+            an obstacle than ``success.clearance``; the message names the robot, the
+            obstacle, the point and the clearance.
+    """
+    tables = sc.get("obstacles")
+    if not tables:
+        return
+    from common.sim.scene import diff_drive_footprint
+    from common.world.clearance import Clearance
+    from common.world.obstacles import obstacles_from
+
+    obstacles = obstacles_from(tables)
+    half, at = diff_drive_footprint(float(sc.base.wheel_radius), float(sc.base.track))
+    c = Clearance(obstacles, half, at)
+    goal = np.asarray(plan.base_goal, float)
+    posture = np.vstack((arm.joint_points(np.asarray(plan.q_f, float))[0], plan.p_f))
+    margin = float(sc.success.clearance)
+    for robot, dist in (("base", c.base(goal)), ("arm", c.arm(posture))):
+        for ob, d in zip(obstacles, dist, strict=True):
+            if d < margin:
+                where = "into" if d < 0.0 else f"within {d * 1e3:.0f} mm of"
+                raise InfeasibleError(
+                    f"the planned meeting point ({goal[0]:.2f}, {goal[1]:.2f}) puts the {robot} "
+                    f"{where} obstacle {ob.name!r} (clearance {d * 1e3:.0f} mm, "
+                    f"success.clearance {margin * 1e3:.0f} mm): no collision-free handover there"
+                )
