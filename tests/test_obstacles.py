@@ -99,6 +99,13 @@ def test_a_run_through_an_obstacle_is_not_met_and_says_where(tmp_path):
     )
     assert c["shelf"]["base_m"] < 0.0 and 2.0 < c["shelf"]["base_t"] < 3.0
     assert c["bin"]["base_m"] > 0.5 and c["bin"]["arm_m"] > 0.5 and c["shelf"]["arm_m"] > 0.5
+    from tests.test_recording import _read
+
+    _, _, msgs, _, _ = _read(tmp_path / "one" / "run.mcap")  # the obstacles in its /scene
+    shown = {e.id: e for _, m in msgs["/scene"] for e in m.entities}
+    shelf, bin_ = shown["obstacle/shelf"], shown["obstacle/bin"]
+    assert shelf.frame_id == "world" and shelf.cubes[0].size.z == 1.2
+    assert bin_.cylinders[0].size.x == 0.5 and bin_.cylinders[0].pose.position.z == 0.3
     dist = _rv("run", "offline", "--scenario", "shelf-in-the-way", "--no-plots", "--json",
                "--out", str(tmp_path / "dist"))  # fmt: skip
     assert dist["clearance"] == c and dist["rendezvous"]["why_not"] == r["why_not"]

@@ -290,7 +290,8 @@ class RunLog:
 
     # ------------------------------------------------------------------ static
     def static(self, t: float = 0.0) -> None:
-        """The robot description and the base's body (an entity locked to its frame)."""
+        """The robot description, the base's body (an entity locked to its frame) and
+        the scenario's obstacles."""
         ns = _ns(t)
         self.json["/robot_description"].log({"data": self.frames.urdf}, log_time=ns)
         m = self.m
@@ -320,7 +321,10 @@ class RunLog:
                 for side in (1, -1)
             ],
         )
-        self.scene.log(m.SceneUpdate(entities=[body]), log_time=ns)
+        from common.io.obstacle_entities import obstacle_entities
+
+        obstacles = obstacle_entities(m, self.sc.get("obstacles"), self._stamp(t))
+        self.scene.log(m.SceneUpdate(entities=[body, *obstacles]), log_time=ns)
 
     def paths(self, t: float, p_e: np.ndarray, base: np.ndarray, meeting=None) -> None:
         """The end effector's and the base's paths so far (thinned to ≤ 600 points)
