@@ -31,15 +31,11 @@ def check_handover_clear(sc, arm, plan) -> None:
     tables = sc.get("obstacles")
     if not tables:
         return
-    from common.sim.scene import diff_drive_footprint
-    from common.world.clearance import Clearance
-    from common.world.obstacles import obstacles_from
+    from common.sim.judge import arm_posture, clearance_of
 
-    obstacles = obstacles_from(tables)
-    half, at = diff_drive_footprint(float(sc.base.wheel_radius), float(sc.base.track))
-    c = Clearance(obstacles, half, at)
+    obstacles, c = clearance_of(sc)
     goal = np.asarray(plan.base_goal, float)
-    posture = np.vstack((arm.joint_points(np.asarray(plan.q_f, float))[0], plan.p_f))
+    posture = arm_posture(arm, plan.q_f, plan.p_f)
     margin = float(sc.success.clearance)
     for robot, dist in (("base", c.base(goal)), ("arm", c.arm(posture))):
         for ob, d in zip(obstacles, dist, strict=True):

@@ -13,7 +13,25 @@ import numpy as np
 from common.control.run import Setup
 from common.sim.recorder import Trajectory
 
-__all__ = ["judge_clearance"]
+__all__ = ["arm_posture", "clearance_of", "judge_clearance"]
+
+
+def clearance_of(sc):
+    """``(obstacles, Clearance)`` of scenario ``sc``'s obstacles, the base's body the box
+    the scene builds it in (chassis, nose and wheels, from the floor up)."""
+    from common.sim.scene import diff_drive_footprint
+    from common.world.clearance import Clearance
+    from common.world.obstacles import obstacles_from
+
+    obstacles = obstacles_from(sc.get("obstacles"))
+    half, at = diff_drive_footprint(float(sc.base.wheel_radius), float(sc.base.track))
+    return obstacles, Clearance(obstacles, half, at)
+
+
+def arm_posture(arm, q, p_e) -> np.ndarray:
+    """The points the arm's capsules join at ``q``: its joint origins, then the end
+    effector ``p_e`` (world, m)."""
+    return np.vstack((arm.joint_points(np.asarray(q, float))[0], p_e))
 
 
 def judge_clearance(st: Setup, T: Trajectory) -> tuple[dict | None, list[str]]:
@@ -32,18 +50,9 @@ def judge_clearance(st: Setup, T: Trajectory) -> tuple[dict | None, list[str]]:
     tables = st.sc.get("obstacles")
     if not tables:
         return None, []
-    from common.sim.scene import diff_drive_footprint
-    from common.world.clearance import Clearance
-    from common.world.obstacles import obstacles_from
-
-    obstacles = obstacles_from(tables)
-    # the body as the scene builds it: chassis, nose and wheels, from the floor up
-    half, at = diff_drive_footprint(float(st.sc.base.wheel_radius), float(st.sc.base.track))
-    c = Clearance(obstacles, half, at)
+    obstacles, c = clearance_of(st.sc)
     base = np.array([c.base(p) for p in T.base])
-    arm = np.array(
-        [c.arm(np.vstack((st.arm.joint_points(q)[0], p))) for q, p in zip(T.q, T.p_e, strict=True)]
-    )
+    arm = np.array([c.arm(arm_posture(st.arm, q, p)) for q, p in zip(T.q, T.p_e, strict=True)])
     margin = float(st.sc.success.clearance)
     report, why = {}, []
     for k, ob in enumerate(obstacles):
