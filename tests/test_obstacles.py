@@ -86,12 +86,13 @@ def _rv(*argv):
 
 
 def test_a_run_through_an_obstacle_is_not_met_and_says_where(tmp_path):
-    """The shipped shelf-in-the-way scenario: the base (which does not plan around
-    obstacles yet) runs into the shelf on its way; the run ends at the goal but is not met,
+    """The shipped shelf-in-the-way scenario with its route switched off (route.plan =
+    false): the base runs its law into the shelf; the run ends at the goal but is not met,
     one phrase naming the shelf, the robot and when; the bin it passes is reported with
     its clearance. Over agent processes the same trajectory and the same verdict."""
-    one = _rv("simulate", "offline", "--scenario", "shelf-in-the-way", "--no-plots", "--json",
-              "--out", str(tmp_path / "one"))  # fmt: skip
+    blind = ("--scenario", "shelf-in-the-way", "--set", "route.plan=false", "--no-plots",
+             "--json")  # fmt: skip
+    one = _rv("simulate", "offline", *blind, "--out", str(tmp_path / "one"))
     r, c = one["rendezvous"], one["clearance"]
     assert r["xy_distance"] < 0.01 and not r["success"] and not one["metrics"]["met"]
     assert (
@@ -106,8 +107,7 @@ def test_a_run_through_an_obstacle_is_not_met_and_says_where(tmp_path):
     shelf, bin_ = shown["obstacle/shelf"], shown["obstacle/bin"]
     assert shelf.frame_id == "world" and shelf.cubes[0].size.z == 1.2
     assert bin_.cylinders[0].size.x == 0.5 and bin_.cylinders[0].pose.position.z == 0.3
-    dist = _rv("run", "offline", "--scenario", "shelf-in-the-way", "--no-plots", "--json",
-               "--out", str(tmp_path / "dist"))  # fmt: skip
+    dist = _rv("run", "offline", *blind, "--out", str(tmp_path / "dist"))
     assert dist["clearance"] == c and dist["rendezvous"]["why_not"] == r["why_not"]
     a, b = (np.load(tmp_path / d / "trajectory.npz") for d in ("one", "dist"))
     for name in a.files:
@@ -116,7 +116,8 @@ def test_a_run_through_an_obstacle_is_not_met_and_says_where(tmp_path):
 
 def test_an_obstacle_out_of_the_way_changes_nothing_but_the_report():
     """A far obstacle: the trajectory is the one without it, bit for bit, and met; a
-    margin larger than its clearance (success.clearance) makes the same run not met."""
+    margin larger than its clearance (success.clearance) makes the base plan a route that
+    keeps it (met), and without the route (route.plan = false) the same run not met."""
     from common.assembly.run import simulate
 
     far = _set('[{name="crate", shape="box", pose=[4.0, 3.0, 0.0], size=[0.5, 0.5, 0.5]}]')
@@ -128,7 +129,11 @@ def test_an_obstacle_out_of_the_way_changes_nothing_but_the_report():
     s = judged.summary
     assert s.rendezvous.success and s.clearance["crate"]["base_m"] > 2.0
     margin = s.clearance["crate"]["base_m"] + 0.1
-    strict = simulate(load_scenario("thesis-offline", overrides=[*far, f"success.clearance={margin}"]),
+    strict = [*far, f"success.clearance={margin}"]
+    routed = simulate(load_scenario("thesis-offline", overrides=strict), "offline").summary
+    assert routed.rendezvous.success and routed.route is not None
+    assert routed.clearance["crate"]["base_m"] >= margin
+    strict = simulate(load_scenario("thesis-offline", overrides=[*strict, "route.plan=false"]),
                       "offline").summary  # fmt: skip
     assert not strict.rendezvous.success and not strict.metrics.met
     assert "the base came within" in strict.rendezvous.why_not[0]
@@ -136,12 +141,12 @@ def test_an_obstacle_out_of_the_way_changes_nothing_but_the_report():
 
 
 def test_on_the_physics_plant_the_shelf_stops_the_base_and_the_contacts_are_counted():
-    """MuJoCo has the obstacles as geoms: the base that drives into the shelf is held
-    there (it never reaches its goal), the physics report counts the steps it touched the
-    shelf (none for the bin), and the verdict names the shelf."""
+    """MuJoCo has the obstacles as geoms: the base that drives into the shelf (its route
+    switched off) is held there (it never reaches its goal), the physics report counts the
+    steps it touched the shelf (none for the bin), and the verdict names the shelf."""
     from common.assembly.run import simulate
 
-    sc = load_scenario("shelf-in-the-way", overrides=['sim.plant="mujoco"'])
+    sc = load_scenario("shelf-in-the-way", overrides=['sim.plant="mujoco"', "route.plan=false"])
     s = simulate(sc, "offline").summary
     steps = s.physics["base_obstacle_contact_steps"]
     assert steps["shelf"] > 0 and steps["bin"] == 0

@@ -18,6 +18,7 @@ from common.assembly.factory import (
 )
 from common.assembly.feasibility import check_handover_clear
 from common.assembly.network import network_config
+from common.assembly.routing import route_follower
 from common.assembly.spec import RunSpec
 from common.config.scenario import Scenario
 from common.control.controllers import OfflineController, OnlineController
@@ -74,8 +75,10 @@ def setup(
     if spec.scheme == "offline":
         plan = plan_offline(sc, arm, objective, spec.arm_law, spec.planner, profile)
         check_handover_clear(sc, arm, plan)  # into an obstacle: one line, before any output
+        gains = offline_gains(sc, spec.base_model)
+        route = route_follower(sc, spec.base_model, gains, plan.base_goal, ticks)
         ctl = OfflineController(arm, objective, spec.arm_law, plan, spec.base_model, profile,
-                                offline_gains(sc, spec.base_model), ticks)  # fmt: skip
+                                gains, ticks, base_ctl=route)  # fmt: skip
     else:
         ctl = OnlineController(arm, objective, spec.variant, profile, online_gains(sc), ticks)
         ctl.gains = sensing.adjust_gains(cameras, ctl.gains)

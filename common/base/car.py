@@ -53,6 +53,8 @@ class Car(BaseModel):
     command: ClassVar[tuple] = ("v", "w", "steer")
     units: ClassVar[tuple] = ("m/s", "rad/s", "rad")
     body = "car"
+    routes = True
+    reverses = True  # Reeds–Shepp curves: it parks forwards and backwards
     params: ClassVar[dict] = {
         "speed": F("float", 0.5, "phase 1 speed |V1| (m/s)", **POS),
         "k": F("floats", [4.0, 3.0, 1.0], "gains k1, k2, k3 (4.42–4.43)", length=3),
@@ -70,6 +72,17 @@ class Car(BaseModel):
         # a Twist carries no steering angle: a car's driver (an Ackermann controller)
         # derives it from (v, ω) and its own wheelbase
         return (vx, wz, 0.0)
+
+    def turning_radius(self, own, gains, route):
+        return gains.wheelbase / math.tan(own.steer_max)
+
+    def follow(self, v, kappa, own, gains, turn=None):
+        if turn is not None:  # a car cannot turn in place: it stops
+            return self.zero()
+        wheelbase = gains.wheelbase
+        psi = min(max(math.atan(wheelbase * kappa), -own.steer_max), own.steer_max)
+        v = min(max(v, -gains.v_max), gains.v_max)
+        return (v, v * math.tan(psi) / wheelbase, psi)
 
     def step(self, pose, u, dt):
         # ω as the driver applied it: u1 tan ψ / l, or less where [safety] limited it

@@ -10,6 +10,7 @@ plants, the compiled path and the figures all read :data:`TABLE`.
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar, Protocol
 
 from common.core.registry import Table
@@ -51,6 +52,9 @@ class BaseModel:
         physics: the MuJoCo plant (``sim.plant = "mujoco"``, a differential drive driven
             through ``(v, ω)``) models it; that plant refuses the others in one line.
         body: the scene's body for it: ``diff-drive`` or ``car``.
+        routes: it can follow a route around obstacles (:mod:`common.planning.route`,
+            through :meth:`follow`); a model that cannot drives its law through them.
+        reverses: its route may drive backwards (Reeds–Shepp curves; else Dubins).
         params: its own parameters, ``{key: Field}`` — its offline controller's gains:
             the scenario's ``[base_control.NAME]`` (``section``: another model's section
             it shares, or None).
@@ -65,6 +69,8 @@ class BaseModel:
     compiled: ClassVar[bool] = False
     physics: ClassVar[bool] = False
     body: ClassVar[str] = "diff-drive"
+    routes: ClassVar[bool] = False
+    reverses: ClassVar[bool] = False
     params: ClassVar[dict] = {}
     section: ClassVar[str | None] = None
 
@@ -98,6 +104,24 @@ class BaseModel:
         """
         v, w, verdict = limits.judge(u[0], u[1], prev[0], dt)
         return self.zero() if verdict == REFUSED else (v, w, *u[2:])
+
+    def turning_radius(self, own, gains, route) -> float:
+        """The smallest turning circle of its route (m): ``route.turning_radius`` (the
+        scenario's ``[route]``) unless the model has one of its own."""
+        return float(route.turning_radius)
+
+    def follow(self, v: float, kappa: float, own, gains, turn: float | None = None) -> tuple:
+        """The command that drives along a path: speed ``v`` (m/s) on a curve of
+        curvature ``kappa`` (1/m), slowed where the curve asks more than ``omega_max``;
+        with ``turn`` (rad), a turn in place towards a heading that far round instead.
+        The default is a unicycle's ``(v, ω)``."""
+        w_max = gains.omega_max
+        if turn is not None:
+            return (0.0, min(max(2.0 * turn, -w_max), w_max))
+        w = v * kappa
+        if abs(w) > w_max:
+            v, w = v * w_max / abs(w), math.copysign(w_max, w)
+        return (v, w)
 
     def step(self, pose, u, dt: float):
         """The plant's kinematics over ``dt`` s under the applied command.

@@ -63,6 +63,7 @@ class Unicycle(BaseModel):
     online = True
     compiled = True
     physics = True  # the physics plant is a differential drive, driven through (v, ω)
+    routes = True  # Dubins curves, followed forwards (it turns in place where it must)
     params: ClassVar[dict] = {
         "k": F("floats", [0.8, 2.5, 3.0], "pose regulation gains k1, k2, k3 (4.39)", length=3),
         "arrive_xy": F(

@@ -85,6 +85,7 @@ def _build() -> dict:
     from common.arm.objectives import OBJECTIVES  # numpy and scipy: when first asked
     from common.control.estimators import TABLE as ESTIMATORS
     from common.planning.methods import TABLE as PLANNERS
+    from common.planning.route import ROUTE_PARAMS
     from common.sim.plants import TABLE as PLANTS
 
     keys = copy.deepcopy(_KEYS)
@@ -116,6 +117,7 @@ def _build() -> dict:
         for name, default, doc, kind, _ in fault_parameters()
     }
     keys["faults"] = {**faults, **keys["faults"]}
+    keys["route"] = dict(ROUTE_PARAMS)
     return keys
 
 

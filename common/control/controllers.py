@@ -123,7 +123,7 @@ class OfflineController:
 
     def __init__(
         self, arm: ArmModel, objective: Objective, law: str, plan: PlanResult, base: str,
-        profile, gains: OfflineGains, timing: Timing,
+        profile, gains: OfflineGains, timing: Timing, base_ctl=None,
     ):  # fmt: skip
         """Args:
             arm: the arm model.
@@ -134,6 +134,8 @@ class OfflineController:
             base: the base model's name (:mod:`common.base`).
             profile: the approach profile ``(zd, żd)`` per tick (m, m/s).
             gains: the offline gains; timing: the run's ticks.
+            base_ctl: the base's controller when not the model's own law (a route
+                around obstacles: :class:`~common.planning.route.RouteFollower`).
 
         Raises:
             ConfigError: an unknown law or base model (the message names the choices).
@@ -147,7 +149,10 @@ class OfflineController:
         self.gains = gains
         self.base_model = base
         self.goal = np.asarray(self.plan.base_goal, dtype=float)
-        self.base_ctl = base_model(base).offline_controller(self.gains.base, self.gains, self.goal)
+        self.base_ctl = base_ctl or base_model(base).offline_controller(
+            self.gains.base, self.gains, self.goal
+        )
+        self.route = getattr(base_ctl, "route", None)  # the planned path, if it follows one
         # the compiled ticks (sim.compiled, laws 1 and 2): common.compiled.fastsim.OfflineKernel
         self.kernel = None
         if timing.compiled and self.law_obj.kernel_mode is not None:

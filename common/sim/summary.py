@@ -12,6 +12,7 @@ import numpy as np
 
 from common.arm.task import wrap_angle
 from common.control.run import Setup
+from common.planning.route import route_report
 from common.sim.judge import judge_clearance
 from common.sim.recorder import Trajectory
 
@@ -104,6 +105,7 @@ class RunSummary:
     files: dict | None = field(default=None)
     incomplete: dict | None = None  # files a full disk kept from the run folder, and why
     clearance: dict | None = None  # with obstacles: each one's closest approach (common.sim.judge)
+    route: dict | None = None  # the base's planned path around obstacles (common.assembly.routing)
     # the camera's frames (sensing = camera), written beside the summary, not in it
     camera_frames: list | None = field(default=None, repr=False)
     # the camera frames kept for run.mcap (common.io.camera_record.shot), in process only
@@ -128,7 +130,8 @@ class RunSummary:
             rendezvous=RendezvousResult(**d["rendezvous"]),
             metrics=Metrics(**metrics) if metrics is not None else None,
             **{k: d.get(k) for k in ("plan", "distributed", "transport", "network", "physics",
-                                     "failure", "plots", "files", "incomplete", "clearance")},
+                                     "failure", "plots", "files", "incomplete", "clearance",
+                                     "route")},
         )  # fmt: skip
 
     def to_dict(self) -> dict:
@@ -149,7 +152,7 @@ class RunSummary:
         }
         if self.metrics is not None:
             d["metrics"] = self.metrics.to_dict()
-        for key in ("clearance", "plan", "distributed", "transport", "network", "physics",
+        for key in ("clearance", "route", "plan", "distributed", "transport", "network", "physics",
                     "failure", "plots", "files", "incomplete"):  # fmt: skip
             value = getattr(self, key)
             if value is not None:
@@ -343,6 +346,7 @@ def summarize(st: Setup, T: Trajectory, elapsed: float) -> RunSummary:
             else None
         ),
         clearance=clearance,
+        route=route_report(st.controller),
     )
     if touched and summary.metrics is not None:  # one verdict: not met where it touched
         summary.metrics.met = False

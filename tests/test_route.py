@@ -1,0 +1,216 @@
+"""The base's route around obstacles (common.planning.route): planned with OMPL for the
+base's own kinematics, followed by pure pursuit, handed over to the thesis's law where that
+law's motion is clear — judged by the clearance the run kept, on both plants and over
+agents."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from common.config.scenario import load_scenario
+
+pytest.importorskip("ompl", reason="the routes are planned with OMPL (the ompl wheels)")
+
+
+class _Run:
+    """A run in this process with its set-up (``setup.controller``: the route)."""
+
+    def __init__(self, name, *overrides, scheme="offline"):
+        from common.assembly.setup import setup
+        from common.sim.simulate import simulate_setup
+
+        self.setup = setup(load_scenario(name, overrides=list(overrides)), scheme)
+        res = simulate_setup(self.setup)
+        self.summary, self.trajectory = res.summary, res.trajectory
+
+
+_simulate = _Run
+
+
+def _clear_of_all(summary, margin: float) -> None:
+    for name, c in summary.clearance.items():
+        assert c["base_m"] >= margin and c["arm_m"] >= margin, (name, c)
+
+
+def test_the_shelf_is_driven_round_and_the_run_is_met():
+    """shelf-in-the-way: the thesis's law alone runs into the shelf; with the route the
+    base keeps clear of it and of the bin throughout, meets, and hands over to the thesis's
+    law (the end of its path is the law's, not the route's). Every sample of the planned
+    path keeps route.margin, measured again here with coal."""
+    res = _simulate("shelf-in-the-way")
+    s = res.summary
+    assert s.rendezvous.success and s.metrics.met, s.rendezvous.why_not
+    _clear_of_all(s, 0.0)
+    assert s.route["space"] == "dubins" and 3.0 < s.route["length_m"] < 6.0
+    blind = _simulate("shelf-in-the-way", "route.plan=false").summary
+    assert blind.clearance["shelf"]["base_m"] < 0.0  # without it: through the shelf
+    from common.sim.judge import clearance_of
+
+    _, c = clearance_of(load_scenario("shelf-in-the-way"))
+    route = res.setup.controller.route
+    assert min(float(min(c.base(p))) for p in route.poses) >= 0.1 - 1e-9
+    follower = res.setup.controller.base_ctl
+    assert follower.t_handover is not None and 0.0 < follower.t_handover < 12.0
+    # after the hand-over the base drives the thesis's law: its command is the law's
+    assert type(follower.inner).__name__ == "PoseRegulator"
+
+
+@pytest.mark.parametrize(
+    ("base", "extra"),
+    [("unicycle", ()), ("diff-drive", ()), ("car", ("sim.duration=40",))],
+)
+def test_every_base_goes_through_the_doorway(base, extra):
+    """The doorway scenario (a wall across the room, a 0.9 m doorway): the unicycle and the
+    differential drive (Dubins curves) and the car (Reeds–Shepp, its own turning circle)
+    reach the meeting point through the doorway without touching either wall."""
+    s = _simulate("doorway", f'base.model="{base}"', *extra).summary
+    assert s.rendezvous.success, s.rendezvous.why_not
+    _clear_of_all(s, 0.05)
+    assert s.route["space"] == ("reeds-shepp" if base == "car" else "dubins")
+    path = np.asarray(s.route["path"])
+    crossing = path[np.argmin(np.abs(path[:, 1] + 1.0))]  # where it crosses the wall's line
+    assert 1.3 < crossing[0] < 2.2
+
+
+def test_on_the_physics_plant_the_doorway_is_passed_without_a_contact():
+    """MuJoCo, the walls as geoms: the base follows the route through the doorway, meets,
+    and MuJoCo saw no contact between the base and either wall."""
+    s = _simulate("doorway", 'sim.plant="mujoco"').summary
+    assert s.rendezvous.success, s.rendezvous.why_not
+    assert s.physics["base_obstacle_contact_steps"] == {"wall-left": 0, "wall-right": 0}
+    _clear_of_all(s, 0.05)
+
+
+def test_under_faults_and_decentralized_the_route_stays_clear():
+    """200 ms delay and 30 % loss on every link, the decentralized scheme (the base runs
+    its own half: it plans the same route itself): met and collision-free."""
+    s = _simulate("doorway", 'network.mode="decentralized"', "faults.delay=0.2",
+                  "faults.drop=0.3").summary  # fmt: skip
+    assert s.rendezvous.success, s.rendezvous.why_not
+    _clear_of_all(s, 0.05)
+
+
+def test_a_route_is_the_same_in_every_process_and_search():
+    """OMPL's random numbers are seeded before every search: two plans in one process
+    (with another search between them), and the route a fresh process plans, are the same
+    path bit for bit; another seed finds a path of its own that is clear as well."""
+    first = _simulate("doorway").setup.controller.route
+    _simulate("shelf-in-the-way")
+    again = _simulate("doorway").setup.controller.route
+    np.testing.assert_array_equal(first.poses, again.poses)
+    code = ("import json; from common.assembly.setup import setup; "
+            "from common.config.scenario import load_scenario; "
+            "r = setup(load_scenario('doorway'), 'offline').controller.route; "
+            "print(json.dumps(r.poses.tolist()))")  # fmt: skip
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    np.testing.assert_array_equal(np.array(json.loads(p.stdout)), first.poses)
+    other = _simulate("doorway", "route.seed=7")
+    assert other.summary.rendezvous.success
+
+
+def test_over_agents_the_route_gives_the_same_trajectory_bit_for_bit(tmp_path):
+    """rendezvous run (the coordinator closes the loop over Zenoh, the agents are the
+    plants) equals rendezvous simulate on the shelf scenario with its route: every array."""
+    outs = {}
+    for cmd in ("simulate", "run"):
+        out = tmp_path / cmd
+        p = subprocess.run([sys.executable, "-m", "coordinator.cli", cmd, "offline",
+                            "--scenario", "shelf-in-the-way", "--no-plots", "--json", "--out",
+                            str(out)], capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert p.returncode == 0, p.stderr
+        outs[cmd] = json.loads(p.stdout)
+    assert outs["run"]["route"] == outs["simulate"]["route"]
+    assert outs["run"]["clearance"] == outs["simulate"]["clearance"]
+    a, b = (np.load(tmp_path / d / "trajectory.npz") for d in ("simulate", "run"))
+    for name in a.files:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+
+
+def _door(tmp_path, width: float):
+    """The doorway scenario with a doorway ``width`` wide (m), as a file."""
+    from common.config.scenario import scenario_dir
+
+    text = (scenario_dir() / "doorway.toml").read_text()
+    right_start = 1.3 + width
+    text = text.replace("pose = [3.1, -1.0, 0.0]", f"pose = [{(right_start + 4.0) / 2}, -1.0, 0.0]")
+    text = text.replace("size = [1.8, 0.1, 1.0]", f"size = [{4.0 - right_start}, 0.1, 1.0]")
+    path = tmp_path / f"door-{width}.toml"
+    path.write_text(text)
+    return path
+
+
+def test_a_doorway_narrower_than_the_base_is_one_line_and_nothing_written(tmp_path):
+    """A 0.3 m doorway (the base is 0.36 m wide): no route exists; plan-and-run ends in
+    one line naming the route, the walls and the margin, exit 1, no run folder."""
+    out = tmp_path / "run"
+    p = subprocess.run([sys.executable, "-m", "coordinator.cli", "simulate", "offline",
+                        "--config", str(_door(tmp_path, 0.3)), "--set", "route.time_limit=2",
+                        "--no-plots", "--out", str(out)], capture_output=True, text=True,
+                       timeout=300)  # fmt: skip
+    assert p.returncode == 1, p.stderr
+    assert p.stderr.count("\n") == 1, p.stderr
+    assert "no collision-free route for the base" in p.stderr
+    assert "'wall-left', 'wall-right'" in p.stderr and "keeping 100 mm" in p.stderr
+    assert not out.exists()
+
+
+def test_a_start_inside_an_obstacle_is_refused_naming_it():
+    from common.core.errors import InfeasibleError
+
+    block = 'obstacles=[{name="crate", shape="box", pose=[2.3, -2.3, 0.0], size=[0.8, 0.8, 0.5]}]'
+    with pytest.raises(InfeasibleError, match=r"its start \(2.30, -2.30\) is -\d+ mm from"):
+        _simulate("thesis-offline", block)
+
+
+def test_the_rollout_judges_the_predicted_motion():
+    """rollout: a controller that drives straight at 1 m/s along x from x = 0 for 2 s,
+    a wall at x = 1.5: not clear, stopped at the first pose within the margin; a wall at
+    x = 3: clear, its closest approach the distance left."""
+    from common.base import base_model
+    from common.planning.route import rollout
+
+    class Straight:
+        def step(self, pose, dt):
+            return (1.0, 0.0), 1
+
+    uni = base_model("unicycle")
+
+    def run(wall):
+        return rollout(uni, Straight(), (0.0, 0.0, 0.0), lambda u, prev, dt: u, 0.01, 200,
+                       lambda p: wall - p[0], 0.1)  # fmt: skip
+
+    ok, closest, where = run(1.5)
+    assert not ok and where is not None and math.isclose(where[0], 1.4, abs_tol=0.011)
+    ok, closest, where = run(3.0)
+    assert ok and where is None and math.isclose(closest, 1.0, abs_tol=1e-9)
+
+
+def test_a_reeds_shepp_path_knows_where_it_reverses():
+    """_directions: +1 into a sample reached along its heading, −1 against it."""
+    from common.planning.route import _directions
+
+    poses = np.array([[0.0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0.1, 0, 0], [0.0, 0, 0]])
+    assert _directions(poses).tolist() == [1.0, 1.0, 1.0, -1.0, -1.0]
+
+
+def test_the_car_follows_a_curve_within_its_steering():
+    """Car.follow: the steering angle realises the curvature (ψ = atan(l κ)) up to its
+    limit, ω = v tan ψ / l; the unicycle slows where the curve asks more than ω_max."""
+    from common.base import base_model
+    from common.core.fields import Params
+
+    gains = Params({"wheelbase": 0.3, "v_max": 1.0, "omega_max": 0.7})
+    car = base_model("car")
+    v, w, psi = car.follow(0.5, 1.0, Params({"steer_max": 0.7}), gains)
+    assert math.isclose(psi, math.atan(0.3)) and math.isclose(w, 0.5 * 1.0)
+    v, w, psi = car.follow(-0.5, 100.0, Params({"steer_max": 0.7}), gains)
+    assert psi == 0.7 and math.isclose(w, -0.5 * math.tan(0.7) / 0.3)
+    v, w = base_model("unicycle").follow(0.5, 2.0, Params(), gains)
+    assert math.isclose(w, 0.7) and math.isclose(v, 0.35)
