@@ -219,6 +219,12 @@ class ArmModel:
             jac[j - 1] = Jj[:3, self.idx]
         return pts, jac
 
+    def joint_origins(self, q) -> np.ndarray:
+        """World positions of every joint origin (nq × 3): :meth:`joint_points` without
+        the Jacobians."""
+        pin.forwardKinematics(self.model, self.data, q)
+        return np.array([self.data.oMi[j].translation for j in range(1, self.model.njoints)])
+
     def all_joint_frames(self, q) -> list[np.ndarray]:
         """4×4 world transforms of the mount and of every joint, then the end effector
         (for drawing)."""

@@ -354,6 +354,28 @@ _KEYS: dict = {
             "throughout (m); 0: they must not touch one",
             **NONNEG,
         ),
+        "limits": F(
+            "bool",
+            True,
+            "the verdict 'met': every active joint within the URDF's position range and "
+            "velocity limit (as the driver applied it) and within qddot_max throughout; the "
+            "summary's limits reports the fractions either way (the thesis's scenarios: "
+            "false — its laws leave the URDF's limits)",
+        ),
+        "robots": F(
+            "bool",
+            True,
+            "the verdict 'met': the arm's links never overlap the base's body (the summary's "
+            "robots reports their closest approach either way; the thesis's scenarios: "
+            "false — its kinematic runs did not judge it)",
+        ),
+        "qddot_max": F(
+            "float",
+            0.0,
+            "the joints' acceleration limit of the verdict (rad/s²); 0: the peak is reported, "
+            "not judged (the packaged URDF gives none)",
+            **NONNEG,
+        ),
     },
 }
 

@@ -13,7 +13,7 @@ import numpy as np
 from common.arm.task import wrap_angle
 from common.control.run import Setup
 from common.planning.route import route_report
-from common.sim.judge import judge_clearance
+from common.sim.judge import judge_clearance, judge_limits, judge_robots
 from common.sim.recorder import Trajectory
 
 __all__ = ["ArmResult", "BaseResult", "Metrics", "RendezvousResult", "RunSummary", "summarize"]
@@ -106,6 +106,8 @@ class RunSummary:
     incomplete: dict | None = None  # files a full disk kept from the run folder, and why
     clearance: dict | None = None  # with obstacles: each one's closest approach (common.sim.judge)
     route: dict | None = None  # the base's planned path around obstacles (common.assembly.routing)
+    limits: dict | None = None  # the joints' largest fractions of their limits (common.sim.judge)
+    robots: dict | None = None  # how close the arm came to the base's body (common.sim.judge)
     # the camera's frames (sensing = camera), written beside the summary, not in it
     camera_frames: list | None = field(default=None, repr=False)
     # the camera frames kept for run.mcap (common.io.camera_record.shot), in process only
@@ -131,7 +133,7 @@ class RunSummary:
             metrics=Metrics(**metrics) if metrics is not None else None,
             **{k: d.get(k) for k in ("plan", "distributed", "transport", "network", "physics",
                                      "failure", "plots", "files", "incomplete", "clearance",
-                                     "route")},
+                                     "route", "limits", "robots")},
         )  # fmt: skip
 
     def to_dict(self) -> dict:
@@ -152,8 +154,9 @@ class RunSummary:
         }
         if self.metrics is not None:
             d["metrics"] = self.metrics.to_dict()
-        for key in ("clearance", "route", "plan", "distributed", "transport", "network", "physics",
-                    "failure", "plots", "files", "incomplete"):  # fmt: skip
+        for key in ("limits", "robots", "clearance", "route", "plan", "distributed",
+                    "transport", "network", "physics", "failure", "plots", "files",
+                    "incomplete"):  # fmt: skip
             value = getattr(self, key)
             if value is not None:
                 d[key] = value
@@ -303,6 +306,9 @@ def summarize(st: Setup, T: Trajectory, elapsed: float) -> RunSummary:
     plan = st.plan
     base = BaseResult(list(pose))
     clearance, touched = judge_clearance(st, T)
+    limits, exceeded = judge_limits(st, T) if len(T) > 1 else (None, [])
+    robots, collided = judge_robots(st, T)
+    touched += exceeded + collided
     why_not = _success(st, T) + touched
     if plan is not None:
         g = plan.base_goal
@@ -347,6 +353,8 @@ def summarize(st: Setup, T: Trajectory, elapsed: float) -> RunSummary:
         ),
         clearance=clearance,
         route=route_report(st.controller),
+        limits=limits,
+        robots=robots,
     )
     if touched and summary.metrics is not None:  # one verdict: not met where it touched
         summary.metrics.met = False

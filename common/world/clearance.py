@@ -55,6 +55,8 @@ class Clearance:
         self.radius = float(arm_radius)
         self.chassis = coal.Box(*(2.0 * float(h) for h in chassis))
         self.chassis_at = np.asarray(chassis_at, float)
+        self.chassis_half = np.asarray(chassis, float)
+        self._capsules: dict = {}  # the arm's capsule of each length, made once
         self.shapes = []
         for ob in self.obstacles:
             if ob.shape == "box":
@@ -71,24 +73,47 @@ class Clearance:
 
     def base(self, pose) -> np.ndarray:
         """The chassis's signed distance to each obstacle at ``pose = (x, y, θ)`` (m)."""
-        x, y, th = (float(v) for v in pose)
-        R = _rz(th)
-        T = _transform(self.coal, R, np.array((x, y, 0.0)) + R @ self.chassis_at)
+        T = self.chassis_at_pose(pose)
         return np.array([self._distance(self.chassis, T, k) for k in range(len(self.shapes))])
 
-    def arm(self, points) -> np.ndarray:
-        """The arm's smallest signed distance to each obstacle (m): capsules of
-        ``arm_radius`` about the segments between consecutive ``points`` (its joint
-        origins and its end effector, in the world)."""
+    def capsules(self, points):
+        """The arm's capsules ``(shape, transform)`` about the segments between
+        consecutive ``points`` (its joint origins and end effector, world)."""
         pts = np.asarray(points, float)
-        out = np.full(len(self.shapes), np.inf)
         for a, b in itertools.pairwise(pts):
             d = b - a
             length = float(np.linalg.norm(d))
             if length < 1e-9:
                 continue  # two origins at one point (the iiwa's co-located joints)
-            cap = self.coal.Capsule(self.radius, length)  # along z, centred
-            T = _transform(self.coal, _along_z(d / length), 0.5 * (a + b))
+            key = round(length, 9)  # a link's length, the same at every posture
+            cap = self._capsules.get(key)
+            if cap is None:
+                cap = self._capsules[key] = self.coal.Capsule(self.radius, length)
+            yield cap, _transform(self.coal, _along_z(d / length), 0.5 * (a + b))
+
+    def chassis_at_pose(self, pose):
+        """The chassis box's transform at the base's ``pose = (x, y, θ)``."""
+        x, y, th = (float(v) for v in pose)
+        R = _rz(th)
+        return _transform(self.coal, R, np.array((x, y, 0.0)) + R @ self.chassis_at)
+
+    def robots(self, pose, points) -> float:
+        """The signed distance between the base's chassis at ``pose`` and the arm's
+        capsules about ``points`` (m)."""
+        c, T = self.coal, self.chassis_at_pose(pose)
+        best = math.inf
+        for cap, Tc in self.capsules(points):
+            res = c.DistanceResult()
+            c.distance(self.chassis, T, cap, Tc, c.DistanceRequest(), res)
+            best = min(best, float(res.min_distance))
+        return best
+
+    def arm(self, points) -> np.ndarray:
+        """The arm's smallest signed distance to each obstacle (m): capsules of
+        ``arm_radius`` about the segments between consecutive ``points`` (its joint
+        origins and its end effector, in the world)."""
+        out = np.full(len(self.shapes), np.inf)
+        for cap, T in self.capsules(points):
             for k in range(len(self.shapes)):
                 out[k] = min(out[k], self._distance(cap, T, k))
         return out

@@ -71,6 +71,15 @@ def run(args) -> int:
     for name, c in (s.clearance or {}).items():  # each obstacle's closest approach
         rows.append((f"clearance {name}", f"base {c['base_m'] * 1e3:.0f} mm at {c['base_t']:.2f} "
                      f"s, arm {c['arm_m'] * 1e3:.0f} mm at {c['arm_t']:.2f} s"))  # fmt: skip
+    if s.route is not None:
+        rows.append(
+            ("route", f"{s.route['space']}, {s.route['length_m']:.2f} m around the obstacles")
+        )
+    if s.limits is not None:  # the joints' largest fractions of the URDF's limits
+        pos, vel = s.limits["position"], s.limits["velocity"]
+        rows.append(("joint limits", f"position {pos['fraction']:.2f} (joint {pos['joint']}), "
+                     f"velocity {vel['fraction']:.2f} (joint {vel['joint']} at {vel['t']:.2f} s), "
+                     f"q̈ peak {s.limits['qddot_peak']:.0f} rad/s²"))  # fmt: skip
     rows += [
         ("wall time", f"{time.perf_counter() - t0:.1f} s (the run {s.elapsed_s:.2f} s, its "
                       f"outputs {t_written:.1f} s)"),
