@@ -82,5 +82,10 @@ def setup(
     else:
         ctl = OnlineController(arm, objective, spec.variant, profile, online_gains(sc), ticks)
         ctl.gains = sensing.adjust_gains(cameras, ctl.gains)
+    if limits_mode == "qp":  # every q̇ of the law through the velocity QP
+        from common.control.qp import VelocityQP
+        from common.sim.judge import clearance_of
+
+        ctl.shield = VelocityQP(arm, ticks.dt, sc.params("arm_control.qp"), clearance_of(sc)[1])
     return Setup(sc, spec, arm, objective, ctl, limits_mode, limits, network_config(sc),
                  sensing, (sc.base.wheel_radius, sc.base.track), cameras)  # fmt: skip

@@ -84,6 +84,7 @@ def _build() -> dict:
     """The schema: :data:`_KEYS` with the choices and keys the tables declare."""
     from common.arm.objectives import OBJECTIVES  # numpy and scipy: when first asked
     from common.control.estimators import TABLE as ESTIMATORS
+    from common.control.qp import QP_PARAMS
     from common.planning.methods import TABLE as PLANNERS
     from common.planning.route import ROUTE_PARAMS
     from common.sim.plants import TABLE as PLANTS
@@ -118,6 +119,7 @@ def _build() -> dict:
     }
     keys["faults"] = {**faults, **keys["faults"]}
     keys["route"] = dict(ROUTE_PARAMS)
+    keys["arm_control"]["qp"] = dict(QP_PARAMS)
     return keys
 
 
@@ -195,8 +197,11 @@ _KEYS: dict = {
         "joint_limits": F(
             "str",
             "none",
-            "joint-limit handling: none (the thesis), clamp in the plant, or barrier "
-            "(manipulability becomes the joint-limit barrier objective; the plant clamps too)",
+            "joint-limit handling: none (the thesis), clamp in the plant, barrier "
+            "(manipulability becomes the joint-limit barrier objective; the plant clamps too), "
+            "or qp (every q̇ of the law through a velocity QP: position, velocity and "
+            "acceleration limits, dampers on the links' distances to obstacles — "
+            "[arm_control.qp]; the plant clamps too)",
             choices=JOINT_LIMITS,
         ),
     },

@@ -166,8 +166,17 @@ class OfflineController:
         self.goal = np.asarray(goal, dtype=float)
         self.base_ctl.set_goal(self.goal)
 
+    shield = None  # joint_limits = qp: the VelocityQP every q̇ of the law passes through
+
     def arm_step(self, i: int, q: np.ndarray, ts=None):
-        """The arm's law at tick ``i``: ``(full q̇, H or None)``."""
+        """The arm's law at tick ``i``: ``(full q̇, H or None)`` — through the QP of
+        ``joint_limits = qp`` when there is one (:mod:`common.control.qp`)."""
+        qdot, H = self._arm_law(i, q, ts)
+        if self.shield is not None:
+            qdot = self.shield(q, qdot)
+        return qdot, H
+
+    def _arm_law(self, i: int, q: np.ndarray, ts=None):
         arm, law = self.arm, self.law_obj
         if self.kernel is not None:
             ok, qd, H = self.kernel.arm(q, self.zd[i], self.zdd[i])
@@ -260,10 +269,23 @@ class OnlineController:
 
             self.kernel = OnlineKernel.maybe(arm, objective, gains, self.dt)
 
+    shield = None  # joint_limits = qp: the VelocityQP every q̇ of the law passes through
+
     def arm_step(self, i: int, q: np.ndarray, ts, hold_xy=None):
         """The arm's law at tick ``i`` (``ts``: the task state at ``q``, or None to compute
         it where needed); ``hold_xy``: the agreed meeting point once the base switched
-        (improved variant). Returns ``(full q̇, H or None, info)``."""
+        (improved variant). Returns ``(full q̇, H or None, info)`` — through the QP of
+        ``joint_limits = qp`` when there is one, the base told the end effector's velocity
+        under it."""
+        qdot, H, info = self._arm_law(i, q, ts, hold_xy)
+        if self.shield is not None:
+            qdot = self.shield(q, qdot)
+            vx, vy, _ = self.shield.ee_velocity.tolist()
+            info = EndEffectorInfo(info.px, info.py, info.theta, vx, vy, info.theta_dot,
+                                   float(np.linalg.norm(qdot)), info.commanded)  # fmt: skip
+        return qdot, H, info
+
+    def _arm_law(self, i: int, q: np.ndarray, ts, hold_xy=None):
         p = self.gains
         H = None
         if self.kernel is not None:

@@ -4,6 +4,7 @@ same process (never as timed assertions in tests)."""
 from __future__ import annotations
 
 import json
+import math
 import time
 
 from common.core.errors import ConfigError
@@ -277,6 +278,46 @@ def _print_plan(out: dict, source: str, repeat: int) -> None:
     )
 
 
+QP_CASES = (
+    ("law 2 alone (baseline)", []),
+    ("law 2 + QP, limits", ['arm_control.joint_limits="qp"']),
+    ("law 2 + QP, limits + lamp", ['arm_control.joint_limits="qp"', 'obstacles=[{name="lamp", '
+                                   'shape="cylinder", pose=[0.72, 0.42, 0.0], size=[0.05, 0.4], '
+                                   "z=0.75}]"]),
+)  # fmt: skip
+
+
+def bench_qp(repeat: int) -> dict:
+    """The cost of an arm tick through the velocity QP (joint_limits = qp): the thesis
+    offline law's tick alone (the baseline, its compiled kernel), with the QP, and with the
+    QP's dampers on a lamp — each over the 1800 postures of the thesis run, best of
+    ``repeat``."""
+    from common.assembly.run import simulate
+    from common.assembly.setup import setup
+    from common.config.scenario import load_scenario
+
+    qs = simulate(load_scenario("thesis-offline"), "offline").trajectory.q[:-1]
+    rows = []
+    for label, overrides in QP_CASES:
+        best = math.inf
+        for _ in range(repeat):
+            ctl = setup(load_scenario("thesis-offline", overrides=overrides), "offline").controller
+            t0 = time.perf_counter()
+            for i, q in enumerate(qs):
+                ctl.arm_step(i, q)
+            best = min(best, time.perf_counter() - t0)
+        rows.append({"case": label, "us_per_tick": best / len(qs) * 1e6})
+    for r in rows:
+        r["ratio"] = r["us_per_tick"] / rows[0]["us_per_tick"]
+    return {"benchmark": "qp", "baseline": rows[0]["case"], "ticks": len(qs), "rows": rows}
+
+
+def _print_qp(out: dict) -> None:
+    print(f"arm ticks over the thesis-offline run ({out['ticks']} postures), best of the repeats")
+    for r in out["rows"]:
+        print(f"{r['case']:<28} {r['us_per_tick']:>9.1f} µs/tick {r['ratio']:>7.1f}x")
+
+
 def run(args) -> int:
     import functools
 
@@ -294,6 +335,8 @@ def run(args) -> int:
         show = functools.partial(_print_plan, source=sc.source, repeat=args.repeat)
     elif args.target == "plants":
         out, show = bench_plants(), _print_plants
+    elif args.target == "qp":
+        out, show = bench_qp(args.repeat), _print_qp
     elif args.target == "simulate":
         out, show = bench_simulate(args.repeat), _print_simulate
     elif args.target == "run":

@@ -35,6 +35,7 @@ def register(sub) -> None:
     )
     b.add_argument("--repeat", type=int, default=3, help="runs of each scenario (default 3)")
     _add_run(bsub)
+    _add_qp(bsub)
     bsub.add_parser(
         "plants",
         help="the thesis's schemes on the kinematic and the MuJoCo physics plant, side by side",
@@ -117,3 +118,15 @@ def _add_run(bsub) -> None:
         action="store_true",
         help="the wall-clock run as 'run --realtime' (SCHED_FIFO control threads)",
     )
+
+
+def _add_qp(bsub) -> None:
+    b = bsub.add_parser(
+        "qp",
+        help="the cost of an arm tick through the velocity QP (joint_limits = qp)",
+        description="Time the thesis-offline arm law's tick alone (the baseline: its compiled "
+        "kernel), the same tick through the velocity QP of joint_limits = qp, and through the "
+        "QP with its dampers on an obstacle (a lamp in the arm's swing), over the 1800 "
+        "postures of the thesis run, best of --repeat; print µs per tick and the ratios.",
+    )
+    b.add_argument("--repeat", type=int, default=3, help="passes of each case (default 3)")
