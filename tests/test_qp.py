@@ -119,5 +119,5 @@ def test_bench_qp_reports_each_case_against_the_law_alone():
                         "--json"], capture_output=True, text=True, timeout=300)  # fmt: skip
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)
-    assert [r["case"] for r in out["rows"]][0] == out["baseline"] and len(out["rows"]) == 3
+    assert out["rows"][0]["case"] == out["baseline"] and len(out["rows"]) == 3
     assert out["rows"][0]["ratio"] == 1.0 and all(r["us_per_tick"] > 0 for r in out["rows"])

@@ -21,11 +21,11 @@ pytest.importorskip("ompl", reason="the routes are planned with OMPL (the ompl w
 class _Run:
     """A run in this process with its set-up (``setup.controller``: the route)."""
 
-    def __init__(self, name, *overrides, scheme="offline"):
+    def __init__(self, name, *overrides, scheme="offline", variant="thesis"):
         from common.assembly.setup import setup
         from common.sim.simulate import simulate_setup
 
-        self.setup = setup(load_scenario(name, overrides=list(overrides)), scheme)
+        self.setup = setup(load_scenario(name, overrides=list(overrides)), scheme, variant=variant)
         res = simulate_setup(self.setup)
         self.summary, self.trajectory = res.summary, res.trajectory
 
@@ -214,3 +214,45 @@ def test_the_car_follows_a_curve_within_its_steering():
     assert psi == 0.7 and math.isclose(w, -0.5 * math.tan(0.7) / 0.3)
     v, w = base_model("unicycle").follow(0.5, 2.0, Params(), gains)
     assert math.isclose(w, 0.7) and math.isclose(v, 0.35)
+
+
+ONLINE_SHELF = 'obstacles=[{name="shelf", shape="box", pose=[1.3, 0.2, 0.3], size=[0.3, 1.0, 1.0]}]'
+
+
+@pytest.mark.parametrize("plant", ["kinematic", "mujoco"])
+def test_online_the_base_tracks_round_a_shelf_and_meets(plant):
+    """The online scheme (improved) with a shelf between the base's start and the arm: its
+    thesis tracking drives into the shelf; with routes (planned to the end effector's
+    projection, re-planned as it moves) it keeps clear, meets, and on MuJoCo touches
+    nothing."""
+    blind = _simulate("thesis-online", ONLINE_SHELF, "route.plan=false", scheme="online",
+                      variant="improved").summary  # fmt: skip
+    assert blind.clearance["shelf"]["base_m"] < 0.0
+    s = _simulate("thesis-online", ONLINE_SHELF, f'sim.plant="{plant}"', scheme="online",
+                  variant="improved").summary  # fmt: skip
+    assert s.rendezvous.success, s.rendezvous.why_not
+    _clear_of_all(s, 0.05)
+    assert s.route["plans"] >= 2  # re-planned as the end effector moved
+    if plant == "mujoco":
+        assert s.physics["base_obstacle_contact_steps"] == {"shelf": 0}
+
+
+def test_online_routes_over_agents_equal_simulate_and_hold_under_faults(tmp_path):
+    """run online over agent processes with the shelf: every array equal to simulate's; the
+    decentralized scheme under 200 ms delay and 30 % loss still meets, clear of it."""
+    outs = {}
+    for cmd in ("simulate", "run"):
+        p = subprocess.run([sys.executable, "-m", "coordinator.cli", cmd, "online", "--variant",
+                            "improved", "--set", ONLINE_SHELF, "--no-plots", "--json", "--out",
+                            str(tmp_path / cmd)], capture_output=True, text=True,
+                           timeout=300)  # fmt: skip
+        assert p.returncode == 0, p.stderr
+        outs[cmd] = json.loads(p.stdout)
+    a, b = (np.load(tmp_path / d / "trajectory.npz") for d in ("simulate", "run"))
+    for name in a.files:
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    s = _simulate("thesis-online", ONLINE_SHELF, 'network.mode="decentralized"',
+                  "faults.delay=0.2", "faults.drop=0.3", scheme="online",
+                  variant="improved").summary  # fmt: skip
+    assert s.rendezvous.success, s.rendezvous.why_not
+    _clear_of_all(s, 0.05)

@@ -8,7 +8,7 @@ from __future__ import annotations
 from common.base import base_model
 from common.planning.route import RouteFollower, RoutePlanner, rollout
 
-__all__ = ["route_follower"]
+__all__ = ["online_router", "route_follower"]
 
 
 def route_follower(sc, model_name: str, gains, goal, ticks) -> RouteFollower | None:
@@ -56,3 +56,26 @@ def route_follower(sc, model_name: str, gains, goal, ticks) -> RouteFollower | N
                            list(params.bounds), obstacles, params)  # fmt: skip
     route = planner.plan(start, tuple(float(g) for g in goal))
     return RouteFollower(model, own, gains, route, planner, check, params)
+
+
+def online_router(sc, ticks):
+    """The online scheme's :class:`~common.planning.route.OnlineRoute` (its base a
+    unicycle, its law the input-output linearisation), or None without obstacles or
+    with ``route.plan`` false."""
+    if not sc.get("obstacles") or not sc.route.plan:
+        return None
+    from common.planning.route import OnlineRoute
+    from common.sim.judge import clearance_of
+
+    model = base_model(sc.base.model)
+    obstacles, c = clearance_of(sc)
+    params = sc.params("route")
+
+    def clear(pose) -> float:
+        return float(min(c.base(pose)))
+
+    margin = float(sc.success.clearance) + float(params.margin)
+    planner = RoutePlanner(model, float(params.turning_radius), clear, margin,
+                           list(params.bounds), obstacles, params)  # fmt: skip
+    keep = float(sc.success.clearance) + 0.5 * float(params.margin)
+    return OnlineRoute(planner, clear, keep, params, ticks.dt)

@@ -18,7 +18,7 @@ from common.assembly.factory import (
 )
 from common.assembly.feasibility import check_handover_clear
 from common.assembly.network import network_config
-from common.assembly.routing import route_follower
+from common.assembly.routing import online_router, route_follower
 from common.assembly.spec import RunSpec
 from common.config.scenario import Scenario
 from common.control.controllers import OfflineController, OnlineController
@@ -81,6 +81,7 @@ def setup(
                                 gains, ticks, base_ctl=route)  # fmt: skip
     else:
         ctl = OnlineController(arm, objective, spec.variant, profile, online_gains(sc), ticks)
+        ctl.router = online_router(sc, ticks)  # with obstacles: routes around them
         ctl.gains = sensing.adjust_gains(cameras, ctl.gains)
     if limits_mode == "qp":  # every q̇ of the law through the velocity QP
         from common.control.qp import VelocityQP

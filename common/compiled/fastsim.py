@@ -50,7 +50,10 @@ def applies(st) -> str | None:
         return "a network in the loop: the ticks run one by one"
     if st.spec.plant != "kinematic":
         return f"the {st.spec.plant} plant runs the numpy path"
-    if getattr(st.controller, "route", None) is not None:
+    if (
+        getattr(st.controller, "route", None) is not None
+        or getattr(st.controller, "router", None) is not None
+    ):
         return "a route around obstacles: the base's ticks run one by one"
     from common.base import base_model
 

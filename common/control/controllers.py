@@ -270,6 +270,7 @@ class OnlineController:
             self.kernel = OnlineKernel.maybe(arm, objective, gains, self.dt)
 
     shield = None  # joint_limits = qp: the VelocityQP every q̇ of the law passes through
+    router = None  # with obstacles: the OnlineRoute the base's law tracks around them
 
     def arm_step(self, i: int, q: np.ndarray, ts, hold_xy=None):
         """The arm's law at tick ``i`` (``ts``: the task state at ``q``, or None to compute
@@ -324,7 +325,12 @@ class OnlineController:
     def base_step(self, i: int, pose, ee: EndEffectorInfo) -> tuple[float, float, int]:
         """The base's controller from what it knows of the end effector: ``(v, ω, phase)``."""
         p = self.gains
-        if self.kernel is not None:
+        yd, yd_dot = (ee.px, ee.py), (ee.vx, ee.vy)
+        if self.router is not None and not self.switched:
+            around = self.router.target(pose, yd)  # a point on a route around obstacles
+            if around is not None:
+                yd, yd_dot = around
+        if self.kernel is not None and self.router is None:
             v, w, self.theta_d_prev, switched = self.kernel.base(
                 pose, ee, self.theta_d_prev, self.switched, self.improved
             )
@@ -338,7 +344,7 @@ class OnlineController:
         else:  # thesis: tdang = 0 makes θd = 0; improved: keep the last, leave it free
             theta_d = self.theta_d_prev if self.improved else 0.0
         self.theta_d_prev = theta_d
-        v, w = io_linearisation(pose, (ee.px, ee.py), (ee.vx, ee.vy), p.b, p.k_y)
+        v, w = io_linearisation(pose, yd, yd_dot, p.b, p.k_y)
         th = pose[2]
         dist = math.hypot(
             ee.px - pose[0] - p.b * math.cos(th), ee.py - pose[1] - p.b * math.sin(th)

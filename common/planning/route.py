@@ -26,7 +26,15 @@ from common.arm.task import wrap_angle
 from common.core.errors import InfeasibleError
 from common.core.fields import NONNEG, POS, SEED_LIMIT, F
 
-__all__ = ["ROUTE_PARAMS", "Route", "RouteFollower", "RoutePlanner", "rollout", "route_report"]
+__all__ = [
+    "ROUTE_PARAMS",
+    "OnlineRoute",
+    "Route",
+    "RouteFollower",
+    "RoutePlanner",
+    "rollout",
+    "route_report",
+]
 
 ROUTE_PARAMS = {
     "plan": F(
@@ -57,6 +65,19 @@ ROUTE_PARAMS = {
         1.5,
         "within this path length of the meeting pose (m), hand over to the base's own law "
         "as soon as its predicted motion from there is collision-free",
+        **POS,
+    ),
+    "replan_every": F(
+        "float",
+        1.0,
+        "online: re-plan the route at most this often (s of the run's clock)",
+        **POS,
+    ),
+    "replan_distance": F(
+        "float",
+        0.1,
+        "online: re-plan when the end effector's projection has moved this far from the "
+        "route's end (m)",
         **POS,
     ),
     "check_every": F(
@@ -365,12 +386,92 @@ def route_report(controller) -> dict | None:
     """The summary's ``route``: the planned path (every ~10 cm, mm), its length and curve
     family, or None when the base follows none."""
     route = getattr(controller, "route", None)
+    router = getattr(controller, "router", None)
+    if route is None and router is not None:
+        route = router.first  # online: the first route it planned (None: it needed none)
     if route is None:
         return None
     step = max(1, round(0.1 / _SPACING))
     pts = [*route.poses[::step, :2].tolist(), route.poses[-1, :2].tolist()]
-    return {
+    out = {
         "space": route.space,
         "length_m": round(route.length, 4),
         "path": [[round(x, 3), round(y, 3)] for x, y in pts],
     }
+    if router is not None:
+        out["plans"] = router.plans  # online: the first of these routes is the path above
+    return out
+
+
+class OnlineRoute:
+    """The online scheme's base around obstacles: the meeting point is not known in
+    advance, the base tracks the end effector's floor projection (5.4–5.8). Where the
+    straight way to it is blocked (the base's body swept along the segment comes within
+    the margin), a route is planned to it and the base's law tracks a point running along
+    the route instead (``route.speed``, ``route.lookahead`` ahead) — re-planned from where
+    the base stands when the end effector has moved ``route.replan_distance`` from the
+    route's end, at most every ``route.replan_every`` s of the run's clock (the same ticks
+    in every process: deterministic) — until the straight way is clear within
+    ``route.handover`` of the route's end; then the thesis's tracking again.
+
+    Args:
+        planner: the :class:`RoutePlanner`; clear: ``clear(pose) -> m``.
+        keep: the clearance the straight way must keep (m).
+        params: the scenario's ``[route]``; dt: the tick (s).
+    """
+
+    def __init__(self, planner: RoutePlanner, clear, keep: float, params, dt: float):
+        self.planner, self.clear, self.keep = planner, clear, float(keep)
+        self.params, self.dt = params, float(dt)
+        self.route: Route | None = None
+        self.t, self._next_plan, self._next_check = 0.0, 0.0, 0.0
+        self.plans = 0  # how many routes it planned
+        self.first: Route | None = None  # the first route, for the summary and the figures
+
+    def _straight_clear(self, pose, xy) -> bool:
+        dx, dy = xy[0] - pose[0], xy[1] - pose[1]
+        n = max(1, math.ceil(math.hypot(dx, dy) / 0.05))
+        th = math.atan2(dy, dx)
+        return all(self.clear((pose[0] + k / n * dx, pose[1] + k / n * dy, th)) >= self.keep
+                   for k in range(n + 1))  # fmt: skip
+
+    def _plan(self, pose, xy) -> None:
+        th = math.atan2(xy[1] - pose[1], xy[0] - pose[0])
+        self.route = self.planner.plan(tuple(pose), (float(xy[0]), float(xy[1]), th))
+        self.first = self.first or self.route
+        self.plans += 1
+        self._next_plan = self.t + float(self.params.replan_every)
+        self._i = 0
+
+    def target(self, pose, xy):
+        """``(yd, ẏd)`` for the base's law this tick — a point on the route — or None to
+        track the end effector's projection ``xy`` as the thesis does."""
+        p, t = self.params, self.t
+        self.t += self.dt
+        if t >= self._next_check - 1e-12:
+            self._next_check = t + float(p.check_every)
+            if self.route is None:
+                if not self._straight_clear(pose, xy) and t >= self._next_plan - 1e-12:
+                    self._plan(pose, xy)
+            else:
+                end = self.route.poses[-1]
+                moved = math.hypot(xy[0] - end[0], xy[1] - end[1])
+                if self.route.remaining(self._i) <= p.handover and self._straight_clear(pose, xy):
+                    self.route = None  # the straight way is clear: the thesis's tracking
+                elif moved > p.replan_distance and t >= self._next_plan - 1e-12:
+                    self._plan(pose, xy)
+        if self.route is None:
+            return None
+        return self._carrot(pose)
+
+    def _carrot(self, pose):
+        P, arc = self.route.poses, self.route._arc
+        window = slice(self._i, min(len(P), self._i + 50))
+        d = np.hypot(P[window, 0] - pose[0], P[window, 1] - pose[1])
+        self._i += int(np.argmin(d))
+        j = min(int(np.searchsorted(arc, arc[self._i] + float(self.params.lookahead))), len(P) - 1)
+        if j >= len(P) - 1:
+            return (float(P[-1, 0]), float(P[-1, 1])), (0.0, 0.0)
+        speed = float(self.params.speed)
+        th = float(P[j, 2])
+        return (float(P[j, 0]), float(P[j, 1])), (speed * math.cos(th), speed * math.sin(th))

@@ -290,7 +290,9 @@ def _top_view(plt, save, r: _Run) -> None:
     if route is not None:  # the path planned around the obstacles, below what it drove
         P = np.asarray(route["path"])
         ax.plot(P[:, 0], P[:, 1], color="tab:purple", lw=2.5, ls="--", alpha=0.7,
-                label=f"planned route ({route['space']}, {route['length_m']:.2f} m)")  # fmt: skip
+                label=(f"planned route ({route['space']}, {route['length_m']:.2f} m)"
+                       if "plans" not in route else f"first of {route['plans']} routes "
+                       f"planned ({route['space']}, {route['length_m']:.2f} m)"))  # fmt: skip
     ax.plot(base[:, 0], base[:, 1], color="tab:blue", lw=1.5, label="base path")
     ax.plot(pe[:, 0], pe[:, 1], color="tab:orange", lw=1.5, label="end-effector path (xy)")
     _vehicle(ax, base[0], "tab:blue", "vehicle at start")
