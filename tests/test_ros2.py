@@ -647,3 +647,33 @@ def test_export_refuses_what_it_cannot_do_in_one_line(exported, tmp_path):
                        capture_output=True, text=True, timeout=60)  # fmt: skip
     assert p.returncode == 1 and "no trajectory.npz" in p.stderr and "Traceback" not in p.stderr
     assert not (tmp_path / "b").exists() and not list(tmp_path.glob(".b.*"))
+
+
+def test_the_bridge_draws_the_obstacles_for_rviz2_and_foxglove(domain, monkeypatch):
+    """A run's bridge with obstacles: /NS/obstacles, latched, a MarkerArray of one cube or
+    cylinder per obstacle in the world frame — its centre, yaw and full sizes those of the
+    scenario — heard by a plain rclpy node that subscribed after it was published."""
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from common.arm.model import ArmModel
+    from common.ros2.bridge import Ros2Bridge
+    from common.ros2.settings import Ros2Settings
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    sc = load_scenario("shelf-in-the-way")
+    bridge = Ros2Bridge(sc, ArmModel(), "ob")
+    watcher = Watcher(domain)
+    try:
+        watcher.listen(
+            "/ob/obstacles", MarkerArray, Ros2Settings.from_scenario(sc).qos("reliable", True)
+        )
+        assert wait_until(lambda: watcher.got("/ob/obstacles"), 30)
+        shelf, bin_ = watcher.got("/ob/obstacles")[0][1].markers
+    finally:
+        watcher.close()
+        bridge.close()
+    assert shelf.type == Marker.CUBE and shelf.text == "shelf" and shelf.header.frame_id == "world"
+    assert (shelf.pose.position.x, shelf.pose.position.y, shelf.pose.position.z) == (2.2, 0.0, 0.6)
+    assert math.isclose(2 * math.atan2(shelf.pose.orientation.z, shelf.pose.orientation.w), 0.5)
+    assert (shelf.scale.x, shelf.scale.y, shelf.scale.z) == (0.3, 0.8, 1.2)
+    assert bin_.type == Marker.CYLINDER and (bin_.scale.x, bin_.scale.z) == (0.5, 0.6)

@@ -256,3 +256,25 @@ def test_online_routes_over_agents_equal_simulate_and_hold_under_faults(tmp_path
                   variant="improved").summary  # fmt: skip
     assert s.rendezvous.success, s.rendezvous.why_not
     _clear_of_all(s, 0.05)
+
+
+def test_the_browser_replay_has_the_obstacles_and_the_route(tmp_path):
+    """rendezvous replay of the shelf run: the scene it serves holds both obstacles as
+    geometry (a box and a cylinder, the scene's geoms) and the planned route as a line on
+    the floor, every point of it the summary's."""
+    from common.assembly.saved import load_run
+    from coordinator.cli import main
+    from coordinator.views.replay import ReplayFrames
+
+    out = tmp_path / "run"
+    assert main(["simulate", "offline", "--scenario", "shelf-in-the-way", "--no-plots", "--out",
+                 str(out)]) == 0  # fmt: skip
+    saved = load_run(out)
+    frames = ReplayFrames(saved)
+    kinds = [kind for _, kind, _, _ in frames.geoms]
+    model = frames.scene.model
+    names = [model.geom(g).name for g, *_ in frames.geoms]
+    assert "obstacle/shelf" in names and "obstacle/bin" in names
+    assert kinds[names.index("obstacle/shelf")] == "box"
+    assert kinds[names.index("obstacle/bin")] == "cylinder"
+    np.testing.assert_array_equal(frames.route[:, :2], np.asarray(saved.summary.route["path"]))

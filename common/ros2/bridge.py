@@ -14,6 +14,9 @@ topic                            type                                 what
 ``/NS/cmd_vel``                  geometry_msgs/msg/Twist              (v, ω) commanded
 ``/NS/meeting_point``            geometry_msgs/msg/PointStamped       at the switch (latched)
 ``/NS/meeting_point_marker``     visualization_msgs/msg/Marker        a sphere there (latched)
+``/NS/obstacles``                visualization_msgs/msg/MarkerArray   the scenario's obstacles:
+                                                                      a cube or cylinder each,
+                                                                      world frame (latched)
 ``/tf``                          tf2_msgs/msg/TFMessage               world → arm_mount → every
                                                                       link; world → base_link
 ================================ ==================================== ==========================
@@ -100,8 +103,39 @@ class Ros2Bridge:
         self.has_tf = "tf" in self.pub
         description = node.create_publisher(String, "robot_description", latched)
         description.publish(m.string(m.RCLPY, self.frames.urdf))
+        self._obstacles(node, sc, latched)
         self.published = 0
         self.new_session()
+
+    def _obstacles(self, node, sc, latched) -> None:
+        """The scenario's obstacles, once, latched: what rviz2 and Foxglove draw beside the
+        robots (the same boxes and cylinders as the MuJoCo scene and run.mcap's /scene)."""
+        from visualization_msgs.msg import Marker, MarkerArray
+
+        from common.world.obstacles import obstacles_from
+
+        obstacles = obstacles_from(sc.get("obstacles"))
+        if not obstacles:
+            return
+        stamp = m.point_stamped(m.RCLPY, time.time_ns(), self.world, (0.0, 0.0, 0.0)).header
+        out = MarkerArray()
+        for k, ob in enumerate(obstacles):
+            box = ob.shape == "box"
+            mk = Marker(ns="obstacles", id=k, action=Marker.ADD,
+                        type=Marker.CUBE if box else Marker.CYLINDER)  # fmt: skip
+            mk.header = stamp
+            mk.text = ob.name
+            x, y, z = ob.center
+            mk.pose.position.x, mk.pose.position.y, mk.pose.position.z = x, y, z
+            mk.pose.orientation.z = float(np.sin(0.5 * ob.pose[2]))
+            mk.pose.orientation.w = float(np.cos(0.5 * ob.pose[2]))
+            sx, sy, sz = ob.size if box else (2 * ob.size[0], 2 * ob.size[0], ob.size[1])
+            mk.scale.x, mk.scale.y, mk.scale.z = float(sx), float(sy), float(sz)
+            mk.color.r = mk.color.g = mk.color.b = 0.6
+            mk.color.a = 0.8
+            out.markers.append(mk)
+        self.pub["obstacles"] = node.create_publisher(MarkerArray, "obstacles", latched)
+        self.pub["obstacles"].publish(out)
 
     def new_session(self) -> None:
         """A new run: its meeting point is published again at its switch."""

@@ -74,6 +74,11 @@ class ReplayFrames:
                 self._camera_poses(k, cam_ids)
         self.ee_path = T.p_e
         self.base_path = np.c_[T.base[:, :2], np.full(len(T), 0.004)]
+        route = saved.summary.route  # the path planned around obstacles, if there was one
+        self.route = None
+        if route is not None:
+            P = np.asarray(route["path"], float)
+            self.route = np.c_[P, np.full(len(P), 0.006)]
         self.fix = _fixes(saved.summary.camera_frames, self.t)
 
     def _cameras(self, sc, n: int) -> list:
@@ -155,8 +160,8 @@ def _add_geometry(server, frames: ReplayFrames) -> list:
 
 
 def _add_static(server, frames: ReplayFrames) -> list:
-    """The floor, the paths, the meeting point; and the cameras' frustums and the fix
-    marker, which move (returned: their handles)."""
+    """The floor, the paths (and the route planned around obstacles), the meeting point;
+    and the cameras' frustums and the fix marker, which move (returned: their handles)."""
     scn, handles = server.scene, []
     scn.add_grid(
         "/floor",
@@ -172,6 +177,10 @@ def _add_static(server, frames: ReplayFrames) -> list:
     scn.add_line_segments(
         "/paths/base", _segments(frames.base_path), (38, 89, 191), thickness=0.006
     )
+    if frames.route is not None:  # dashed in the figures; a purple line on the floor here
+        scn.add_line_segments(
+            "/paths/route", _segments(frames.route), (150, 90, 200), thickness=0.004
+        )
     for c, (name, (fov, aspect)) in enumerate(frames.cameras.items()):
         handles.append(scn.add_camera_frustum(
             f"/cameras/{name}", fov=fov, aspect=aspect, scale=0.15, color=(40, 160, 60),
