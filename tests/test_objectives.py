@@ -156,9 +156,9 @@ def test_bad_objective_parameters(kind, kwargs):
 
 
 def test_barrier_is_finite_and_c1_past_its_floor():
-    from common.arm.objectives import _Barrier
+    from common.arm.objectives import Barrier
 
-    b = _Barrier(k=1e-3, eps=0.1, floor=0.1)
+    b = Barrier(k=1e-3, eps=0.1, floor=0.1)
     s0 = 0.01
     v_lo, d_lo = b(np.array([s0 - 1e-9]))
     v_hi, d_hi = b(np.array([s0 + 1e-9]))

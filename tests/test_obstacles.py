@@ -129,7 +129,7 @@ def test_an_obstacle_out_of_the_way_changes_nothing_but_the_report():
     s = judged.summary
     assert s.rendezvous.success and s.clearance["crate"]["base_m"] > 2.0
     margin = s.clearance["crate"]["base_m"] + 0.1
-    strict = [*far, f"success.clearance={margin}"]
+    strict = [*far, f"success.clearance={margin}", "sim.duration=25"]  # the way round: longer
     routed = simulate(load_scenario("thesis-offline", overrides=strict), "offline").summary
     assert routed.rendezvous.success and routed.route is not None
     assert routed.clearance["crate"]["base_m"] >= margin
@@ -178,3 +178,26 @@ def test_an_obstacle_on_the_meeting_point_is_refused_in_one_line(tmp_path, obsta
         assert f"puts the {robot} into obstacle" in p.stderr
         assert "no collision-free handover there" in p.stderr
     assert not out.exists()
+
+
+def test_the_clearance_objective_plans_a_handover_clear_of_a_crate(tmp_path):
+    """A crate beside the thesis's meeting point: the manipulability optimum puts the base
+    into it (refused in one line); objective.kind = clearance-barrier finds another point —
+    its base body and the arm at q_f clear of the crate (measured again with coal), H
+    little below the thesis optimum's — and the run meets there, the arm never in the base."""
+    from common.assembly.run import simulate
+    from common.core.errors import InfeasibleError
+    from common.sim.judge import arm_posture, clearance_of
+
+    crate = _set('[{name="crate", shape="box", pose=[1.25, 0.1, 0.0], size=[0.3, 0.3, 0.4]}]')
+    with pytest.raises(InfeasibleError, match="puts the base into obstacle 'crate'"):
+        simulate(load_scenario("thesis-offline", overrides=crate), "offline")
+    sc = load_scenario("thesis-offline", overrides=[*crate, 'objective.kind="clearance-barrier"',
+                                                     "success.robots=true"])  # fmt: skip
+    res = simulate(sc, "offline")
+    s, plan = res.summary, res.plan
+    assert s.rendezvous.success, s.rendezvous.why_not
+    _, c = clearance_of(sc)
+    assert c.base(plan.base_goal)[0] > 0.05
+    assert c.arm(arm_posture(res.arm, plan.q_f, plan.p_f))[0] > 0.05
+    assert 0.45 < plan.H < 0.484184 and s.robots["min_m"] > 0.0

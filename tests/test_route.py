@@ -56,7 +56,7 @@ def test_the_shelf_is_driven_round_and_the_run_is_met():
     route = res.setup.controller.route
     assert min(float(min(c.base(p))) for p in route.poses) >= 0.1 - 1e-9
     follower = res.setup.controller.base_ctl
-    assert follower.t_handover is not None and 0.0 < follower.t_handover < 12.0
+    assert follower.t_handover is not None and 0.0 < follower.t_handover < 18.0
     # after the hand-over the base drives the thesis's law: its command is the law's
     assert type(follower.inner).__name__ == "PoseRegulator"
 
@@ -186,10 +186,12 @@ def test_the_rollout_judges_the_predicted_motion():
         return rollout(uni, Straight(), (0.0, 0.0, 0.0), lambda u, prev, dt: u, 0.01, 200,
                        lambda p: wall - p[0], 0.1)  # fmt: skip
 
-    ok, closest, where = run(1.5)
+    ok, closest, where, end = run(1.5)
     assert not ok and where is not None and math.isclose(where[0], 1.4, abs_tol=0.011)
-    ok, closest, where = run(3.0)
+    assert end == where
+    ok, closest, where, end = run(3.0)
     assert ok and where is None and math.isclose(closest, 1.0, abs_tol=1e-9)
+    assert math.isclose(end[0], 2.0, abs_tol=1e-9)
 
 
 def test_a_reeds_shepp_path_knows_where_it_reverses():

@@ -34,11 +34,13 @@ from common.core.registry import GRADIENTS, Table
 
 __all__ = [
     "OBJECTIVES",
+    "Barrier",
     "JointLimitBarrier",
     "JointLimitPenalty",
     "Manipulability",
     "Objective",
     "ObstacleBarrier",
+    "Penalized",
     "TaskManipulability",
     "make_objective",
     "manipulability",
@@ -216,7 +218,7 @@ class Manipulability(Objective):
         return manipulability_gradient(J, arm.jacobian_derivative(J))
 
 
-class _Barrier:
+class Barrier:
     """``b(s) = k/s`` for ``s < ε``, else 0 (4.6), and its derivative.
 
     ``k/s`` is infinite at ``s = 0`` and meaningless beyond (a joint past its limit, or
@@ -248,7 +250,7 @@ class _Barrier:
         return val, der
 
 
-class _Penalized(Manipulability):
+class Penalized(Manipulability):
     """``μ − P(q)``: manipulability less a penalty; subclasses give ``_penalty(arm, ts)``
     → ``(P, ∂P/∂q_active)``."""
 
@@ -264,7 +266,7 @@ class _Penalized(Manipulability):
         return mu - P, g - dP
 
 
-class JointLimitBarrier(_Penalized):
+class JointLimitBarrier(Penalized):
     """``μ − Σ b(min(qM − q, q − qm))`` (4.6).
 
     Args:
@@ -281,7 +283,7 @@ class JointLimitBarrier(_Penalized):
 
     def __init__(self, k: float = 1e-3, eps: float = 0.1, **kw):
         super().__init__(**kw)
-        self.barrier = _Barrier(k, eps)
+        self.barrier = Barrier(k, eps)
 
     def _penalty(self, arm, ts):
         qa = ts.q[arm.idx]
@@ -295,7 +297,7 @@ class JointLimitBarrier(_Penalized):
         return {**super().describe(), "k": self.barrier.k, "eps": self.barrier.eps}
 
 
-class JointLimitPenalty(_Penalized):
+class JointLimitPenalty(Penalized):
     """``μ − kJ · HJ``, ``HJ = Σ (qM − qm) / ((qM − q)(q − qm))``.
 
     Args:
@@ -328,7 +330,7 @@ class JointLimitPenalty(_Penalized):
         return {**super().describe(), "k_J": self.k_J}
 
 
-class ObstacleBarrier(_Penalized):
+class ObstacleBarrier(Penalized):
     """``μ − Σ_i Σ_j b(‖o_j − p_i(q)‖)`` over joint origins and the end effector.
 
     Args:
@@ -348,7 +350,7 @@ class ObstacleBarrier(_Penalized):
     def __init__(self, obstacles=(), k: float = 1e-3, eps: float = 0.15, **kw):
         super().__init__(**kw)
         self.obstacles = np.asarray(obstacles, float).reshape(-1, 3)
-        self.barrier = _Barrier(k, eps)
+        self.barrier = Barrier(k, eps)
 
     def _points(self, arm, ts):
         pts, jac = arm.joint_points(ts.q)
@@ -403,8 +405,9 @@ class TaskManipulability(Objective):
         return manipulability_gradient(ts.J_zphi, dJzphi)
 
 
+_LAZY = {"clearance-barrier": "common.arm.clearance_objective:ClearanceBarrier"}  # it needs coal
 OBJECTIVES = Table("objective", "objective.kind", Objective, group="rendezvous.objectives",
-                   section="objective", classes=True)  # fmt: skip
+                   section="objective", classes=True, lazy=_LAZY)  # fmt: skip
 """The objectives, by name: classes (:class:`~common.core.registry.Table`); one is
 built from its own parameters (:func:`make_objective`)."""
 for _cls in (Manipulability, JointLimitBarrier, JointLimitPenalty, ObstacleBarrier,

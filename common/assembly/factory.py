@@ -97,6 +97,10 @@ def objective_from_scenario(sc, kind: str | None = None) -> Objective:
     kind = kind or o.kind
     cls = OBJECTIVES.get(kind)  # a ConfigError naming the choices when unknown
     kw = dict(sc.params(OBJECTIVES.section_of(kind))) if cls.params else {}
+    if getattr(cls, "world", False):  # it measures the handover against the obstacles
+        from common.sim.judge import clearance_of
+
+        kw["clearance"] = clearance_of(sc)[1]
     return make_objective(kind, gradient=o.gradient, fd_step=o.fd_step, **kw)
 
 

@@ -5,18 +5,45 @@ that drives it and hands over to the law."""
 
 from __future__ import annotations
 
+import math
+
+from common.arm.task import wrap_angle
 from common.base import base_model
 from common.planning.route import RouteFollower, RoutePlanner, rollout
 
 __all__ = ["online_router", "route_follower"]
 
 
-def route_follower(sc, model_name: str, gains, goal, ticks) -> RouteFollower | None:
+def _clear(sc, arm):
+    """``(obstacles, clear)``: ``clear(pose)`` the base's body's smallest clearance to any
+    obstacle and to the arm's pedestal (its links up to the first active joint's origin,
+    which never move; ``success.clearance`` is asked of obstacles, not of the other robot,
+    and the margins of the path and of the hand-over are half a ``route.margin`` smaller
+    for it)."""
+    import numpy as np
+
+    from common.sim.judge import clearance_of
+
+    obstacles, c = clearance_of(sc)
+    mount = arm.all_joint_frames(arm.q0)[0][:3, 3]
+    pedestal = np.vstack((mount, arm.joint_origins(arm.q0)[: int(arm.idx[0]) + 1]))
+
+    # asked of obstacles; the pedestal keeps route.margin / 2 in a path (the online meeting
+    # point is near the arm) and is not touched in the law's predicted motion
+    own = float(sc.success.clearance) + 0.5 * float(sc.route.margin)
+
+    def clear(pose) -> float:
+        return min(float(min(c.base(pose))), c.robots(pose, pedestal) + own)
+
+    return obstacles, clear
+
+
+def route_follower(sc, arm, model_name: str, gains, goal, ticks) -> RouteFollower | None:
     """The offline base controller that follows a route, or None where none is needed.
 
     Args:
         sc: the scenario (``obstacles``, ``[route]``, ``success.clearance``, ``[safety]``,
-            ``base.start``).
+            ``base.start``); arm: its arm (its pedestal is in the way too).
         model_name: the base model; gains: the offline gains (its own in ``gains.base``).
         goal: the meeting pose ``(x, y, θ)``; ticks: the run's
             :class:`~common.control.controllers.Timing`.
@@ -29,27 +56,32 @@ def route_follower(sc, model_name: str, gains, goal, ticks) -> RouteFollower | N
     model = base_model(model_name)
     if not model.routes:
         return None  # it drives its law through them; the run is judged
-    from common.sim.judge import clearance_of
     from common.sim.plant import BaseLimits
 
-    obstacles, c = clearance_of(sc)
+    obstacles, clear = _clear(sc, arm)
     params, own = sc.params("route"), gains.base
     limits = BaseLimits.from_scenario(sc)
-
-    def clear(pose) -> float:
-        return float(min(c.base(pose)))
 
     def limit(u, prev, dt):
         return model.limit(u, prev, limits, dt)
 
     keep = float(sc.success.clearance) + 0.5 * float(params.margin)
 
-    def check(controller, pose) -> bool:
-        return rollout(model, controller, pose, limit, ticks.dt, ticks.n_steps, clear, keep,
-                       goal)[0]  # fmt: skip
+    ok = sc.success
+
+    def check(controller, pose, t: float = 0.0) -> bool:
+        """The law's motion from ``pose`` at ``t``: clear of every obstacle, and at its goal
+        (``success.meet_xy``, ``meet_heading``) by the run's end."""
+        steps = ticks.n_steps - round(t / ticks.dt)
+        clear_all, _, _, end = rollout(model, controller, pose, limit, ticks.dt, steps, clear,
+                                       keep, goal)  # fmt: skip
+        arrives = (math.hypot(end[0] - goal[0], end[1] - goal[1]) <= ok.meet_xy
+                   and abs(wrap_angle(end[2] - goal[2])) <= ok.meet_heading)  # fmt: skip
+        return clear_all and arrives
 
     start = tuple(float(v) for v in sc.base.start)
-    if check(model.offline_controller(own, gains, goal), start):
+    if rollout(model, model.offline_controller(own, gains, goal), start, limit, ticks.dt,
+               ticks.n_steps, clear, keep, goal)[0]:  # fmt: skip
         return None  # its own law keeps clear: no route, the run as without obstacles
     planner = RoutePlanner(model, model.turning_radius(own, gains, params), clear,
                            float(sc.success.clearance) + float(params.margin),
@@ -58,21 +90,17 @@ def route_follower(sc, model_name: str, gains, goal, ticks) -> RouteFollower | N
     return RouteFollower(model, own, gains, route, planner, check, params)
 
 
-def online_router(sc, ticks):
+def online_router(sc, arm, ticks):
     """The online scheme's :class:`~common.planning.route.OnlineRoute` (its base a
     unicycle, its law the input-output linearisation), or None without obstacles or
     with ``route.plan`` false."""
     if not sc.get("obstacles") or not sc.route.plan:
         return None
     from common.planning.route import OnlineRoute
-    from common.sim.judge import clearance_of
 
     model = base_model(sc.base.model)
-    obstacles, c = clearance_of(sc)
+    obstacles, clear = _clear(sc, arm)
     params = sc.params("route")
-
-    def clear(pose) -> float:
-        return float(min(c.base(pose)))
 
     margin = float(sc.success.clearance) + float(params.margin)
     planner = RoutePlanner(model, float(params.turning_radius), clear, margin,

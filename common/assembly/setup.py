@@ -76,12 +76,12 @@ def setup(
         plan = plan_offline(sc, arm, objective, spec.arm_law, spec.planner, profile)
         check_handover_clear(sc, arm, plan)  # into an obstacle: one line, before any output
         gains = offline_gains(sc, spec.base_model)
-        route = route_follower(sc, spec.base_model, gains, plan.base_goal, ticks)
+        route = route_follower(sc, arm, spec.base_model, gains, plan.base_goal, ticks)
         ctl = OfflineController(arm, objective, spec.arm_law, plan, spec.base_model, profile,
                                 gains, ticks, base_ctl=route)  # fmt: skip
     else:
         ctl = OnlineController(arm, objective, spec.variant, profile, online_gains(sc), ticks)
-        ctl.router = online_router(sc, ticks)  # with obstacles: routes around them
+        ctl.router = online_router(sc, arm, ticks)  # with obstacles: routes around them
         ctl.gains = sensing.adjust_gains(cameras, ctl.gains)
     if limits_mode == "qp":  # every q̇ of the law through the velocity QP
         from common.control.qp import VelocityQP

@@ -128,14 +128,15 @@ def rollout(model, controller, pose, limit, dt: float, steps: int, clear, margin
             it (there is nothing left to hit), or None.
 
     Returns:
-        ``(ok, closest m, where)``: ``ok`` when the motion keeps ``margin`` throughout;
-        ``where`` the first pose that does not (or None).
+        ``(ok, closest m, where, end)``: ``ok`` when the motion keeps ``margin``
+        throughout; ``where`` the first pose that does not (or None); ``end`` where the
+        prediction stopped.
     """
     pose, prev = tuple(float(v) for v in pose), model.zero()
     closest = clear(pose)
     for _ in range(steps):
         if closest < margin:
-            return False, closest, pose
+            return False, closest, pose, pose
         u, _ = controller.step(pose, dt)
         prev = limit(u, prev, dt)
         nxt = model.step(pose, prev, dt)
@@ -144,7 +145,7 @@ def rollout(model, controller, pose, limit, dt: float, steps: int, clear, margin
         closest = min(closest, clear(pose))
         if moved < 1e-7 * dt or (goal is not None and _at(pose, goal)):
             break  # at rest, or arrived
-    return closest >= margin, closest, None if closest >= margin else pose
+    return closest >= margin, closest, None if closest >= margin else pose, pose
 
 
 def _at(pose, goal) -> bool:
@@ -301,13 +302,17 @@ class RouteFollower:
     """The offline base controller with a route: pure pursuit along the planned path, then
     the model's own law (:meth:`~common.base.model.BaseModel.offline_controller`, the
     thesis's) from where its predicted motion is collision-free — tried every
-    ``route.check_every`` s within ``route.handover`` m of the goal, and at the path's end.
+    ``route.check_every`` s within ``route.handover`` m of the goal. A base that reaches
+    the path's end without handing over stays on it: it drives onto the goal and turns in
+    place onto its heading (the polar law is singular at the goal: handed over there it
+    spins instead).
 
     Args:
         model, own, gains: the base model, its own parameters and the offline gains.
         route: the :class:`Route`; planner: the :class:`RoutePlanner` (a new goal: a new
             route from where the base stands).
-        check: ``check(controller, pose) -> ok``, the hand-over's rollout.
+        check: ``check(controller, pose, t) -> ok``, the hand-over's rollout from ``pose``
+            at the run's time ``t`` (clear, and at the goal by the run's end).
         params: the scenario's ``[route]``.
     """
 
@@ -344,7 +349,7 @@ class RouteFollower:
             self._next_check = self.t + float(self.params.check_every)
             at_end = self.i >= len(self.route.poses) - 1
             near = self.route.remaining(self.i) <= float(self.params.handover)
-            if at_end or (near and self.check(self._fresh(), pose)):
+            if near and not at_end and self.check(self._fresh(), pose, self.t):
                 self.inner, self.t_handover = self._fresh(), self.t
         self.t += dt
         if self.inner is not None:
@@ -370,16 +375,29 @@ class RouteFollower:
         dist = math.hypot(lx, ly)
         to_end = float(self._arc[end] - self._arc[self.i]) + dist
         speed = min(float(self.params.speed), 1.0 * to_end + 0.05)
-        if end == len(P) - 1 and dist < 1e-3:
-            # the path's end: turn onto its heading where it stands
-            return self.model.follow(0.0, 0.0, self.own, self.gains,
-                                     turn=wrap_angle(P[-1, 2] - pose[2]))  # fmt: skip
+        if end == len(P) - 1 and target == end and not self.model.reverses:
+            return self._arrive(pose, P[-1], speed)
         kappa = 2.0 * ly / (dist * dist) if dist > 1e-9 else 0.0
         if lx * direction < 0.0 and not self.model.reverses:
             # the point is behind a base that drives forwards: turn towards it first
             return self.model.follow(0.0, 0.0, self.own, self.gains,
                                      turn=math.atan2(ly, lx))  # fmt: skip
         return self.model.follow(direction * speed, kappa, self.own, self.gains)
+
+    def _arrive(self, pose, goal, speed):
+        """The path's last stretch, for a base that turns in place: onto the goal's point
+        (facing it, then along), and once within 1 mm (latched) onto its heading."""
+        dx, dy = goal[0] - pose[0], goal[1] - pose[1]
+        dist = math.hypot(dx, dy)
+        self._parked = getattr(self, "_parked", False) or dist < 1e-3
+        if self._parked:
+            return self.model.follow(0.0, 0.0, self.own, self.gains,
+                                     turn=wrap_angle(goal[2] - pose[2]))  # fmt: skip
+        err = wrap_angle(math.atan2(dy, dx) - pose[2])
+        if abs(err) > 0.3:
+            return self.model.follow(0.0, 0.0, self.own, self.gains, turn=err)
+        v = min(speed, dist)
+        return self.model.follow(v, 2.0 * math.sin(err) / max(dist, 1e-9), self.own, self.gains)
 
 
 def route_report(controller) -> dict | None:

@@ -29,13 +29,15 @@ def _rz(yaw: float) -> np.ndarray:
 
 
 def _along_z(d: np.ndarray) -> np.ndarray:
-    """A rotation taking the z axis onto the unit vector ``d``."""
-    z = np.array((0.0, 0.0, 1.0))
-    v, c = np.cross(z, d), float(np.dot(z, d))
-    if np.linalg.norm(v) < 1e-12:
-        return np.eye(3) if c > 0 else np.diag((1.0, -1.0, -1.0))
-    K = np.array(((0, -v[2], v[1]), (v[2], 0, -v[0]), (-v[1], v[0], 0)))
-    return np.eye(3) + K + K @ K / (1.0 + c)
+    """A rotation taking the z axis onto the unit vector ``d``: Rodrigues' about
+    ``z × d = (−d_y, d_x, 0)``, written out (this runs for every link at every sample)."""
+    x, y, z = float(d[0]), float(d[1]), float(d[2])
+    if x * x + y * y < 1e-24:
+        return np.eye(3) if z > 0 else np.diag((1.0, -1.0, -1.0))
+    f = 1.0 / (1.0 + z)
+    return np.array(((1.0 - f * x * x, -f * x * y, x),
+                     (-f * x * y, 1.0 - f * y * y, y),
+                     (-x, -y, 1.0 - f * (x * x + y * y))))  # fmt: skip
 
 
 class Clearance:

@@ -1,0 +1,75 @@
+"""The objective that keeps the handover off the floor's obstacles (thesis 7.2): the
+planner maximises manipulability less a barrier on the clearance the meeting pose would
+leave — the base's body at the end effector's floor projection (heading its approach
+axis, the offline goal pose) and the arm's links at ``q`` — to every ``[[obstacles]]``,
+measured with coal (:class:`~common.world.clearance.Clearance`). Where the thesis's
+optimum puts a robot into an obstacle (refused in one line), this objective's lies clear
+of it: ``objective.kind = "clearance-barrier"``.
+
+Its gradient is manipulability's exact one where no clearance is within the barrier's
+range, else forward differences (coal's distances are not differentiable where the
+closest features change); the compiled planner kernel does not take it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+
+from common.arm.objectives import Barrier, Manipulability, Penalized
+from common.core.fields import NONNEG, POS, F
+
+__all__ = ["ClearanceBarrier"]
+
+
+class ClearanceBarrier(Penalized):
+    """``μ − Σ_o b(c_base,o(q)) − Σ_o b(c_arm,o(q)) − b(c_arm,base(q))``, ``b(s) = k/s``
+    below ``ε`` (4.6's
+    barrier on a clearance in metres, continued along its tangent below ε/10 — inside an
+    obstacle — so a step that lands there is pushed out, not lost).
+
+    Args:
+        k: the barrier's gain (units of μ · m); eps: the clearance below which it acts (m).
+        clearance: the scenario's :class:`~common.world.clearance.Clearance` (the factory
+            passes it: ``world``).
+    """
+
+    name = "clearance-barrier"
+    order = 5
+    world = True  # built with the scenario's obstacles and the base's body
+    params: ClassVar[dict] = {
+        "k": F("float", 1e-3, "barrier gain k of b(s) = k/s (units of μ · m)", **NONNEG),
+        "eps": F("float", 0.25, "range ε of the barrier: a robot's clearance (m)", **POS),
+    }
+
+    def __init__(self, k: float = 1e-3, eps: float = 0.25, clearance=None, **kw):
+        super().__init__(**kw)
+        self.barrier = Barrier(k, eps)
+        self.clearance = clearance if clearance is not None and clearance.shapes else None
+
+    def clearances(self, arm, ts) -> np.ndarray:
+        """The base's and the arm's clearance to each obstacle at the handover ``ts``, and
+        the arm's to the base's body (the base must not stand in the arm's pedestal)."""
+        c = self.clearance
+        goal = (float(ts.p[0]), float(ts.p[1]), math.atan2(ts.ae[1], ts.ae[0]))
+        points = np.vstack((arm.joint_origins(ts.q), ts.p))
+        return np.concatenate((c.base(goal), c.arm(points), [c.robots(goal, points)]))
+
+    def _penalty(self, arm, ts):
+        if self.clearance is None:
+            return 0.0, np.zeros(arm.n)
+        b, _ = self.barrier(self.clearances(arm, ts))
+        return float(b.sum()), None
+
+    def exact(self, arm, ts):
+        """Manipulability's exact gradient where every clearance is beyond the barrier's
+        range by more than a difference step can move a link (2 cm: no term acts within
+        the step), else forward differences of the whole."""
+        if self.clearance is None or self.clearances(arm, ts).min() >= self.barrier.eps + 0.02:
+            return Manipulability.exact(self, arm, ts)
+        return self.finite_difference(arm, ts)
+
+    def describe(self):
+        return {**super().describe(), "k": self.barrier.k, "eps": self.barrier.eps}
