@@ -280,3 +280,21 @@ def test_the_browser_replay_has_the_obstacles_and_the_route(tmp_path):
     assert kinds[names.index("obstacle/shelf")] == "box"
     assert kinds[names.index("obstacle/bin")] == "cylinder"
     np.testing.assert_array_equal(frames.route[:, :2], np.asarray(saved.summary.route["path"]))
+
+
+def test_a_new_meeting_point_replans_the_route_from_where_the_base_stands():
+    """set_goal with another meeting pose (the decentralized base's answer, a takeover's
+    re-plan): the next tick plans a route from the base's pose to it; the same goal plans
+    nothing."""
+    from common.assembly.setup import setup
+
+    follower = setup(load_scenario("shelf-in-the-way"), "offline").controller.base_ctl
+    first = follower.route
+    follower.set_goal(first.goal)
+    follower.step((2.3, -2.3, 0.6), 0.01)
+    assert follower.route is first
+    follower.set_goal((0.9, 0.5, -0.5))
+    follower.step((2.0, -1.5, 1.0), 0.01)
+    assert follower.route is not first
+    np.testing.assert_allclose(follower.route.poses[0], (2.0, -1.5, 1.0), atol=1e-9)
+    np.testing.assert_allclose(follower.route.poses[-1], (0.9, 0.5, -0.5), atol=1e-9)

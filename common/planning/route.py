@@ -327,6 +327,8 @@ class RouteFollower:
 
     def _use(self, route: Route) -> None:
         self.route, self.goal, self.i = route, route.goal, 0
+        self._replan = False  # a new goal came: plan from where it stands next tick
+        self._parked = False  # on the path's end, within 1 mm of the goal's point
         self._arc = route._arc
         cusps = np.flatnonzero(np.diff(route.direction) != 0.0).tolist()
         self._ends = [*cusps, len(route.poses) - 1]
@@ -334,7 +336,7 @@ class RouteFollower:
     def set_goal(self, goal) -> None:
         goal = tuple(float(g) for g in goal)
         if max(abs(a - b) for a, b in zip(goal, self.goal, strict=True)) > 1e-12:
-            self.goal, self._replan = goal, True  # planned from where it stands next tick
+            self.goal, self._replan = goal, True
         if self.inner is not None:
             self.inner.set_goal(goal)
 
@@ -342,8 +344,7 @@ class RouteFollower:
         return self.model.offline_controller(self.own, self.gains, self.goal)
 
     def step(self, pose, dt: float):
-        if getattr(self, "_replan", False) and self.inner is None:
-            self._replan = False
+        if self._replan and self.inner is None:
             self._use(self.planner.plan(tuple(pose), self.goal))
         if self.inner is None and self.t >= self._next_check - 1e-12:
             self._next_check = self.t + float(self.params.check_every)
@@ -389,7 +390,7 @@ class RouteFollower:
         (facing it, then along), and once within 1 mm (latched) onto its heading."""
         dx, dy = goal[0] - pose[0], goal[1] - pose[1]
         dist = math.hypot(dx, dy)
-        self._parked = getattr(self, "_parked", False) or dist < 1e-3
+        self._parked = self._parked or dist < 1e-3
         if self._parked:
             return self.model.follow(0.0, 0.0, self.own, self.gains,
                                      turn=wrap_angle(goal[2] - pose[2]))  # fmt: skip
