@@ -201,3 +201,50 @@ def test_the_clearance_objective_plans_a_handover_clear_of_a_crate(tmp_path):
     assert c.base(plan.base_goal)[0] > 0.05
     assert c.arm(arm_posture(res.arm, plan.q_f, plan.p_f))[0] > 0.05
     assert 0.45 < plan.H < 0.484184 and s.robots["min_m"] > 0.0
+
+
+def test_the_heading_window_holds_the_base_s_final_heading():
+    """task.heading_window = [-0.5, 0]: the planner's optimum (heading -0.870 rad) moves into
+    the window at a lower H, and the run ends there, met, the base heading within it."""
+    from common.assembly.run import simulate
+
+    res = simulate(load_scenario("thesis-offline", overrides=["task.heading_window=[-0.5, 0.0]"]),
+                   "offline")  # fmt: skip
+    s = res.summary
+    assert -0.5 <= res.plan.base_goal[2] <= 0.0 and res.plan.H < 0.484184
+    assert s.rendezvous.success, s.rendezvous.why_not
+    assert -0.5 - 0.02 <= s.base.pose_final[2] <= 0.02
+    assert s.objective["heading_window"] == [-0.5, 0.0]
+
+
+def test_the_heading_window_barrier_has_the_gradient_of_its_value():
+    """HeadingWindow.evaluate's gradient (exact, through ∂θ/∂q) against central differences
+    of its value, near an edge of the window where the barrier acts."""
+    from common.arm.clearance_objective import HeadingWindow
+    from common.arm.objectives import Manipulability
+    from common.arm.task import task_state
+    from common.assembly.factory import arm_from_scenario
+
+    arm = arm_from_scenario(load_scenario("thesis-offline"))
+    q = arm.q0.copy()
+    th = task_state(arm, q).theta
+    obj = HeadingWindow(Manipulability(), (th - 0.05, th + 1.0), k=1e-2, eps=0.2)
+    _, g = obj.evaluate(arm, task_state(arm, q))
+    h = 1e-6
+    for k, j in enumerate(arm.idx):
+        up, dn = q.copy(), q.copy()
+        up[j] += h
+        dn[j] -= h
+        fd = (obj.value(arm, task_state(arm, up)) - obj.value(arm, task_state(arm, dn))) / (2 * h)
+        assert abs(g[k] - fd) < 1e-6 * max(1.0, abs(fd)), (k, g[k], fd)
+
+
+def test_an_unreachable_heading_window_is_one_line_naming_it(tmp_path):
+    out = tmp_path / "run"
+    for argv in (["plan"], ["simulate", "offline", "--no-plots", "--out", str(out)]):
+        p = subprocess.run([sys.executable, "-m", "coordinator.cli", *argv, "--set",
+                            "task.heading_window=[1.5, 1.55]"], capture_output=True, text=True,
+                           timeout=300)  # fmt: skip
+        assert p.returncode == 1, p.stderr
+        assert p.stderr.count("\n") == 1 and "task.heading_window [1.5" in p.stderr, p.stderr
+    assert not out.exists()

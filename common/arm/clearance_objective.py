@@ -18,10 +18,11 @@ from typing import ClassVar
 
 import numpy as np
 
-from common.arm.objectives import Barrier, Manipulability, Penalized
+from common.arm.objectives import Barrier, Manipulability, Objective, Penalized
+from common.arm.task import wrap_angle
 from common.core.fields import NONNEG, POS, F
 
-__all__ = ["ClearanceBarrier"]
+__all__ = ["ClearanceBarrier", "HeadingWindow"]
 
 
 class ClearanceBarrier(Penalized):
@@ -73,3 +74,39 @@ class ClearanceBarrier(Penalized):
 
     def describe(self):
         return {**super().describe(), "k": self.barrier.k, "eps": self.barrier.eps}
+
+
+class HeadingWindow(Objective):
+    """Any objective less a barrier on the meeting pose's heading ``θ = atan2(aey, aex)``
+    (the base's final heading, 7.2's "stricter constraints on the robots' final
+    orientation"): ``H − b(θ − θ_min) − b(θ_max − θ)`` with its exact gradient
+    (``∂θ/∂q`` of 4.29) — ``task.heading_window``.
+
+    Args:
+        inner: the objective it restricts; window: ``(θ_min, θ_max)`` (rad);
+        k, eps: the barrier's gain and range (rad).
+    """
+
+    def __init__(self, inner: Objective, window, k: float = 1e-3, eps: float = 0.2):
+        super().__init__(gradient=inner.gradient, fd_step=inner.fd_step)
+        self.inner, self.name = inner, inner.name
+        lo, hi = (float(w) for w in window)
+        self.centre, self.half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        self.window = (lo, hi)
+        self.barrier = Barrier(k, eps)
+
+    def _penalty(self, ts) -> tuple[float, np.ndarray]:
+        d = wrap_angle(ts.theta - self.centre)
+        b, db = self.barrier(np.array((d + self.half, self.half - d)))
+        return float(b.sum()), (db[0] - db[1]) * ts.Jtheta
+
+    def value(self, arm, ts):
+        return self.inner.value(arm, ts) - self._penalty(ts)[0]
+
+    def evaluate(self, arm, ts):
+        H, g = self.inner.evaluate(arm, ts)
+        P, dP = self._penalty(ts)
+        return H - P, g - dP
+
+    def describe(self):
+        return {**self.inner.describe(), "heading_window": list(self.window)}

@@ -101,7 +101,13 @@ def objective_from_scenario(sc, kind: str | None = None) -> Objective:
         from common.sim.judge import clearance_of
 
         kw["clearance"] = clearance_of(sc)[1]
-    return make_objective(kind, gradient=o.gradient, fd_step=o.fd_step, **kw)
+    objective = make_objective(kind, gradient=o.gradient, fd_step=o.fd_step, **kw)
+    window = sc.task.heading_window
+    if window:  # the meeting pose's heading held in a window (7.2)
+        from common.arm.clearance_objective import HeadingWindow
+
+        objective = HeadingWindow(objective, window, sc.task.heading_k, sc.task.heading_eps)
+    return objective
 
 
 def plan_from_scenario(

@@ -11,7 +11,7 @@ import numpy as np
 
 from common.core.errors import InfeasibleError
 
-__all__ = ["check_handover_clear"]
+__all__ = ["check_handover_clear", "check_heading_window"]
 
 
 def check_handover_clear(sc, arm, plan) -> None:
@@ -46,3 +46,27 @@ def check_handover_clear(sc, arm, plan) -> None:
                     f"{where} obstacle {ob.name!r} (clearance {d * 1e3:.0f} mm, "
                     f"success.clearance {margin * 1e3:.0f} mm): no collision-free handover there"
                 )
+
+
+def check_heading_window(sc, plan) -> None:
+    """Refuse a plan whose meeting pose's heading lies outside ``task.heading_window``.
+
+    Raises:
+        InfeasibleError: one line naming the heading and the window.
+    """
+    window = sc.task.heading_window
+    if not window:
+        return
+    import math
+
+    from common.arm.task import wrap_angle
+
+    lo, hi = (float(w) for w in window)
+    th = float(plan.base_goal[2])
+    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    if abs(wrap_angle(th - centre)) > half + 1e-9:
+        raise InfeasibleError(
+            f"the planned meeting pose's heading {th:.3f} rad ({math.degrees(th):.1f}°) is "
+            f"outside task.heading_window [{lo:.3f}, {hi:.3f}] rad: no handover with the base "
+            "heading so within the arm's reach at task.z_f and task.phi_d"
+        )

@@ -158,6 +158,19 @@ _KEYS: dict = {
             "angle of the approach axis from straight down (rad)",
             maximum=10.0,
         ),
+        "heading_window": F(
+            "floats",
+            [],
+            "the meeting pose's heading allowed, [θ_min, θ_max] (rad, the approach axis's "
+            "azimuth: the base's final heading); empty: free. The objective gets a barrier "
+            "on it (heading_k, heading_eps); a plan outside it is refused in one line",
+        ),
+        "heading_k": F(
+            "float", 1e-3, "barrier gain k of the heading window (units of μ · rad)", **NONNEG
+        ),
+        "heading_eps": F(
+            "float", 0.2, "the heading window's barrier acts this close to an edge (rad)", **POS
+        ),
     },
     "objective": {
         "kind": F(

@@ -59,7 +59,7 @@ def run(args) -> int:
         objective_from_scenario,
         plan_from_scenario,
     )
-    from common.assembly.feasibility import check_handover_clear
+    from common.assembly.feasibility import check_handover_clear, check_heading_window
     from common.core.errors import InfeasibleError
 
     sc = scenario_from_args(args)
@@ -74,6 +74,7 @@ def run(args) -> int:
         )
         if res.converged:
             check_handover_clear(sc, arm, res)
+            check_heading_window(sc, res)
     except InfeasibleError as exc:
         if args.json:
             print(json.dumps({"method": method, "converged": False, "error": str(exc)}))
@@ -93,6 +94,11 @@ def run(args) -> int:
                 "; the Lagrange iteration is only locally convergent "
                 "(try --termination adaptive or the redundancy planner)"
             )
+        if sc.task.heading_window:
+            lo, hi = sc.task.heading_window
+            hint += (f"; the meeting pose's heading held in task.heading_window [{lo:g}, "
+                     f"{hi:g}] rad ended at {res.base_goal[2]:.3f} rad: a window the arm may "
+                     "not reach")  # fmt: skip
         raise PlanFailedError(
             f"plan did not converge ({res.reason}): |z error| = {abs(res.z_error):.3e} m, "
             f"|φ error| = {abs(res.phi_error):.3e} rad after {res.iterations} iterations; "
