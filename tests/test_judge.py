@@ -110,3 +110,19 @@ def test_the_cheap_bound_never_exceeds_the_distance(x, y, th, pts):
     lb = _lower_bounds(c, np.array([[x, y, th]]), P[None])[0]
     d = c.robots((x, y, th), P)
     assert lb <= d + 1e-9 if d >= 0.0 else lb < 0.0
+
+
+def test_a_link_pointing_straight_down_has_its_rotation():
+    """_along_z for every direction, straight down and within 1e-11 of it included (the
+    written-out Rodrigues' divides by 1 + d_z: a vertical link once raised ZeroDivisionError)."""
+    from common.world.clearance import _along_z
+
+    rng = np.random.default_rng(3)
+    dirs = [(0.0, -7.2e-12, -1.0), (0.0, 0.0, -1.0), (0.0, 0.0, 1.0), (1e-13, 0.0, 1.0)]
+    dirs += [tuple(v) for v in rng.normal(size=(500, 3))]
+    for d in dirs:
+        d = np.asarray(d) / np.linalg.norm(d)
+        R = _along_z(d)
+        np.testing.assert_allclose(R @ (0.0, 0.0, 1.0), d, atol=1e-12)
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+        assert math.isclose(np.linalg.det(R), 1.0, abs_tol=1e-12)

@@ -40,9 +40,9 @@ def _clear_of_all(summary, margin: float) -> None:
 
 def test_the_shelf_is_driven_round_and_the_run_is_met():
     """shelf-in-the-way: the thesis's law alone runs into the shelf; with the route the
-    base keeps clear of it and of the bin throughout, meets, and hands over to the thesis's
-    law (the end of its path is the law's, not the route's). Every sample of the planned
-    path keeps route.margin, measured again here with coal."""
+    base keeps clear of it and of the bin throughout and meets — handing over to the
+    thesis's law only where that law's predicted motion is clear and settles by the run's
+    end. Every sample of the planned path keeps route.margin, measured again with coal."""
     res = _simulate("shelf-in-the-way")
     s = res.summary
     assert s.rendezvous.success and s.metrics.met, s.rendezvous.why_not
@@ -55,9 +55,15 @@ def test_the_shelf_is_driven_round_and_the_run_is_met():
     _, c = clearance_of(load_scenario("shelf-in-the-way"))
     route = res.setup.controller.route
     assert min(float(min(c.base(p))) for p in route.poses) >= 0.1 - 1e-9
+    # over the scenario's 25 s the thesis's law, predicted from any pose near the goal, does
+    # not settle on the goal's heading: the base stays on the route and parks on its end
     follower = res.setup.controller.base_ctl
-    assert follower.t_handover is not None and 0.0 < follower.t_handover < 18.0
-    # after the hand-over the base drives the thesis's law: its command is the law's
+    assert follower.t_handover is None and follower._parked
+    # over the thesis's 18 s it does from 13.7 s on: handed over, the law drives the rest
+    short = _simulate("shelf-in-the-way", "sim.duration=18")
+    follower = short.setup.controller.base_ctl
+    assert short.summary.rendezvous.success, short.summary.rendezvous.why_not
+    assert follower.t_handover is not None and 13.0 < follower.t_handover < 14.5
     assert type(follower.inner).__name__ == "PoseRegulator"
 
 

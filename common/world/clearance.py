@@ -30,10 +30,12 @@ def _rz(yaw: float) -> np.ndarray:
 
 def _along_z(d: np.ndarray) -> np.ndarray:
     """A rotation taking the z axis onto the unit vector ``d``: Rodrigues' about
-    ``z × d = (−d_y, d_x, 0)``, written out (this runs for every link at every sample)."""
+    ``z × d = (−d_y, d_x, 0)``, written out (this runs for every link at every sample).
+    For ``d`` below the horizon it is the rotation onto ``−d`` composed with a half turn
+    about x (Rodrigues' divides by ``1 + d_z``, which vanishes pointing straight down)."""
     x, y, z = float(d[0]), float(d[1]), float(d[2])
-    if x * x + y * y < 1e-24:
-        return np.eye(3) if z > 0 else np.diag((1.0, -1.0, -1.0))
+    if z < 0.0:
+        return _along_z(-np.asarray(d, float)) @ np.diag((1.0, -1.0, -1.0))
     f = 1.0 / (1.0 + z)
     return np.array(((1.0 - f * x * x, -f * x * y, x),
                      (-f * x * y, 1.0 - f * y * y, y),
