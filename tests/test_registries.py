@@ -638,7 +638,10 @@ from common.config.scenario import load_scenario
 from common.ros2.plants import ros_base
 from common.ros2.robots import SimulatedRobot
 
-sc = load_scenario("thesis-offline", overrides=['base.model="omni"', 'sim.plant="ros2"'])
+# the twist is what this proves; the stale guard (10 ticks) has tests of its own and a busy
+# CI host once held the simulated robot's odometry back 112 ms
+sc = load_scenario("thesis-offline", overrides=['base.model="omni"', 'sim.plant="ros2"',
+                                                 "ros2.stale_periods=100"])
 robot = SimulatedRobot("base", load_scenario("thesis-offline", overrides=['base.model="omni"']))
 stop = threading.Event()
 threading.Thread(target=robot.run, args=(stop,), daemon=True).start()

@@ -412,6 +412,12 @@ def scenario_from_dict(data: dict, source: str) -> Scenario:
 
 
 def _validate_cross(data: dict) -> None:
+    window = data["task"]["heading_window"]
+    if window and (len(window) != 2 or not window[0] < window[1]):
+        raise ConfigError(
+            f"task.heading_window: expected [] or [θ_min, θ_max] with θ_min < θ_max (rad); "
+            f"got {list(window)}"
+        )
     sim = data["sim"]
     steps = sim["duration"] / sim["dt"]
     if steps > MAX_STEPS:
