@@ -30,12 +30,25 @@ def _clear(sc, arm):
 
     # asked of obstacles; the pedestal keeps route.margin / 2 in a path (the online meeting
     # point is near the arm) and is not touched in the law's predicted motion
-    own = float(sc.success.clearance) + 0.5 * float(sc.route.margin)
+    own = _margins(sc)[1]
 
     def clear(pose) -> float:
         return min(float(min(c.base(pose))), c.robots(pose, pedestal) + own)
 
     return obstacles, clear
+
+
+def _margins(sc) -> tuple[float, float]:
+    """``(path, keep)``: the clearance a planned path keeps (``success.clearance +
+    route.margin``) and the one a law's predicted motion or a straight way must keep
+    (``success.clearance + route.margin / 2``)."""
+    base, margin = float(sc.success.clearance), float(sc.route.margin)
+    return base + margin, base + 0.5 * margin
+
+
+def _planner(sc, model, radius: float, clear, obstacles) -> RoutePlanner:
+    return RoutePlanner(model, radius, clear, _margins(sc)[0], list(sc.route.bounds), obstacles,
+                        sc.params("route"))  # fmt: skip
 
 
 def route_follower(sc, arm, model_name: str, gains, goal, ticks) -> RouteFollower | None:
@@ -65,9 +78,7 @@ def route_follower(sc, arm, model_name: str, gains, goal, ticks) -> RouteFollowe
     def limit(u, prev, dt):
         return model.limit(u, prev, limits, dt)
 
-    keep = float(sc.success.clearance) + 0.5 * float(params.margin)
-
-    ok = sc.success
+    keep, ok = _margins(sc)[1], sc.success
 
     def check(controller, pose, t: float = 0.0) -> bool:
         """The law's motion from ``pose`` at ``t``: clear of every obstacle, and at its goal
@@ -83,9 +94,7 @@ def route_follower(sc, arm, model_name: str, gains, goal, ticks) -> RouteFollowe
     if rollout(model, model.offline_controller(own, gains, goal), start, limit, ticks.dt,
                ticks.n_steps, clear, keep, goal)[0]:  # fmt: skip
         return None  # its own law keeps clear: no route, the run as without obstacles
-    planner = RoutePlanner(model, model.turning_radius(own, gains, params), clear,
-                           float(sc.success.clearance) + float(params.margin),
-                           list(params.bounds), obstacles, params)  # fmt: skip
+    planner = _planner(sc, model, model.turning_radius(own, gains, params), clear, obstacles)
     route = planner.plan(start, tuple(float(g) for g in goal))
     return RouteFollower(model, own, gains, route, planner, check, params)
 
@@ -101,9 +110,5 @@ def online_router(sc, arm, ticks):
     model = base_model(sc.base.model)
     obstacles, clear = _clear(sc, arm)
     params = sc.params("route")
-
-    margin = float(sc.success.clearance) + float(params.margin)
-    planner = RoutePlanner(model, float(params.turning_radius), clear, margin,
-                           list(params.bounds), obstacles, params)  # fmt: skip
-    keep = float(sc.success.clearance) + 0.5 * float(params.margin)
-    return OnlineRoute(planner, clear, keep, params, ticks.dt)
+    planner = _planner(sc, model, float(params.turning_radius), clear, obstacles)
+    return OnlineRoute(planner, clear, _margins(sc)[1], params, ticks.dt)

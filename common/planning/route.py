@@ -16,6 +16,7 @@ every process that plans it (the coordinator, each agent, ``simulate``).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -170,10 +171,11 @@ class Route:
 
     def remaining(self, i: int) -> float:
         """The path length from sample ``i`` to its end (m)."""
-        return float(self._arc[-1] - self._arc[i])
+        return float(self.arc[-1] - self.arc[i])
 
-    @property
-    def _arc(self) -> np.ndarray:
+    @functools.cached_property
+    def arc(self) -> np.ndarray:
+        """The path length from the start to each sample (m), made once."""
         d = np.hypot(*np.diff(self.poses[:, :2], axis=0).T)
         return np.concatenate(([0.0], np.cumsum(d)))
 
@@ -329,7 +331,6 @@ class RouteFollower:
         self.route, self.goal, self.i = route, route.goal, 0
         self._replan = False  # a new goal came: plan from where it stands next tick
         self._parked = False  # on the path's end, within 1 mm of the goal's point
-        self._arc = route._arc
         cusps = np.flatnonzero(np.diff(route.direction) != 0.0).tolist()
         self._ends = [*cusps, len(route.poses) - 1]
 
@@ -367,14 +368,16 @@ class RouteFollower:
         if self.i >= end and end < len(P) - 1 and float(np.min(d)) < 0.03:
             self.i = end + 1  # a cusp reached: the next stretch, the other way
             end = next(e for e in self._ends if e >= self.i)
-        target = np.searchsorted(self._arc, self._arc[self.i] + float(self.params.lookahead))
+        target = np.searchsorted(
+            self.route.arc, self.route.arc[self.i] + float(self.params.lookahead)
+        )
         target = min(int(target), end)
         direction = float(self.route.direction[min(self.i + 1, end)])
         dx, dy = P[target, 0] - pose[0], P[target, 1] - pose[1]
         c, s = math.cos(pose[2]), math.sin(pose[2])
         lx, ly = c * dx + s * dy, -s * dx + c * dy
         dist = math.hypot(lx, ly)
-        to_end = float(self._arc[end] - self._arc[self.i]) + dist
+        to_end = float(self.route.arc[end] - self.route.arc[self.i]) + dist
         speed = min(float(self.params.speed), 1.0 * to_end + 0.05)
         if end == len(P) - 1 and target == end and not self.model.reverses:
             return self._arrive(pose, P[-1], speed)
@@ -484,7 +487,7 @@ class OnlineRoute:
         return self._carrot(pose)
 
     def _carrot(self, pose):
-        P, arc = self.route.poses, self.route._arc
+        P, arc = self.route.poses, self.route.arc
         window = slice(self._i, min(len(P), self._i + 50))
         d = np.hypot(P[window, 0] - pose[0], P[window, 1] - pose[1])
         self._i += int(np.argmin(d))
