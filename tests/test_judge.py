@@ -67,22 +67,23 @@ def test_the_thesis_run_leaves_the_urdf_limits_and_is_not_met_when_held_to_them(
 
 
 def test_the_base_that_drives_into_the_arm_is_reported_and_judged():
-    """Law 4 with the differential drive: the base passes through the arm's pedestal at
-    5.15 s (the thesis's kinematic run does not see it). The summary's robots reports the
-    overlap; with success.robots the run is not met, naming when; every sample's distance
-    checked by coal at that tick agrees."""
+    """Law 4 with the differential drive: the base drives through the arm's pedestal (its
+    URDF's link 0) at 6.30 s, 170 mm deep (the thesis's kinematic run does not see it). The
+    summary's robots reports the overlap; with success.robots the run is not met, naming
+    when; every tick's distance checked by coal agrees."""
     st, res = _run("thesis-offline", 'arm_control.law="joint-tracking"', 'base.model="diff-drive"',
                    "success.robots=true")  # fmt: skip
     s = res.summary
-    assert -0.07 < s.robots["min_m"] < -0.05 and math.isclose(s.robots["t"], 5.15)
-    assert "the arm ran into the base at t = 5.15 s (60 mm deep)" in s.rendezvous.why_not
-    from common.sim.judge import arm_posture, clearance_of
+    assert -0.18 < s.robots["min_m"] < -0.16 and math.isclose(s.robots["t"], 6.3)
+    assert "the arm ran into the base at t = 6.30 s (170 mm deep)" in s.rendezvous.why_not
+    from common.sim.judge import clearance_of
 
-    _, c = clearance_of(st.sc)
+    _, c = clearance_of(st.sc, st.arm)
     T = res.trajectory
-    every = [c.robots(T.base[i], arm_posture(st.arm, T.q[i], T.p_e[i])) for i in range(len(T))]
+    every = [c.robots(T.base[i], T.q[i]) for i in range(len(T))]
     assert math.isclose(min(every), s.robots["min_m"])
     assert every[round(s.robots["t"] / 0.01)] == s.robots["min_m"]
+    assert s.robots["self_m"] > 0.0  # the arm clear of itself all along
 
 
 def test_the_online_meeting_keeps_the_arm_above_the_base():
@@ -91,38 +92,112 @@ def test_the_online_meeting_keeps_the_arm_above_the_base():
     assert 0.05 < r["min_m"] < 0.5 and res.summary.rendezvous.success
 
 
-@settings(max_examples=60, deadline=None)
-@given(
-    x=st_.floats(-1.0, 1.0), y=st_.floats(-1.0, 1.0), th=st_.floats(-math.pi, math.pi),
-    pts=st_.lists(st_.tuples(st_.floats(-1, 1), st_.floats(-1, 1), st_.floats(0, 1.2)),
-                  min_size=2, max_size=6),
-)  # fmt: skip
-def test_the_cheap_bound_never_exceeds_the_distance(x, y, th, pts):
-    """_lower_bounds ≤ coal's chassis–capsule distance where they do not overlap, and < 0
-    where they do, for any pose and any posture: the samples it skips could not have been
-    closer."""
-    from common.sim.judge import _lower_bounds, clearance_of
+def _arm_and_clearance():
+    from common.assembly.factory import arm_from_scenario
+    from common.sim.judge import clearance_of
 
-    _, c = clearance_of(load_scenario("thesis-offline"))
-    P = np.array(pts, float)
-    if np.min(np.linalg.norm(np.diff(P, axis=0), axis=1)) < 1e-6:
-        return
-    lb = _lower_bounds(c, np.array([[x, y, th]]), P[None])[0]
-    d = c.robots((x, y, th), P)
+    sc = load_scenario("thesis-offline")
+    arm = arm_from_scenario(sc)
+    return arm, clearance_of(sc, arm)[1]
+
+
+_ARM, _C = None, None
+
+
+def _shared():
+    global _ARM, _C
+    if _ARM is None:
+        _ARM, _C = _arm_and_clearance()
+    return _ARM, _C
+
+
+_ANGLES = st_.lists(st_.floats(-2.0, 2.0), min_size=4, max_size=4)
+
+
+@settings(max_examples=60, deadline=None)
+@given(x=st_.floats(-1.0, 1.0), y=st_.floats(-1.0, 1.0), th=st_.floats(-math.pi, math.pi),
+       qa=_ANGLES)  # fmt: skip
+def test_the_cheap_bound_never_exceeds_the_distance(x, y, th, qa):
+    """_lower_bounds ≤ coal's chassis–arm distance where they do not overlap, and < 0 where
+    they do, for any pose and any posture (the URDF's collision objects' bounding spheres):
+    the samples it skips could not have been closer."""
+    from common.sim.judge import _lower_bounds
+
+    arm, c = _shared()
+    q = arm.full(np.array(qa))
+    lb = _lower_bounds(c, np.array([[x, y, th]]), c.geometry.centres(q)[None])[0]
+    d = c.robots((x, y, th), q)
     assert lb <= d + 1e-9 if d >= 0.0 else lb < 0.0
 
 
-def test_a_link_pointing_straight_down_has_its_rotation():
-    """_along_z for every direction, straight down and within 1e-11 of it included (the
-    written-out Rodrigues' divides by 1 + d_z: a vertical link once raised ZeroDivisionError)."""
-    from common.world.clearance import _along_z
+@settings(max_examples=60, deadline=None)
+@given(qa=_ANGLES)
+def test_the_self_bound_never_exceeds_the_arm_s_own_clearance(qa):
+    """_self_bounds ≤ the smallest distance between the arm's non-adjacent links (coal on
+    each pair of the URDF's collision objects), for any posture."""
+    from common.sim.judge import _self_bounds
 
-    rng = np.random.default_rng(3)
-    dirs = [(0.0, -7.2e-12, -1.0), (0.0, 0.0, -1.0), (0.0, 0.0, 1.0), (1e-13, 0.0, 1.0)]
-    dirs += [tuple(v) for v in rng.normal(size=(500, 3))]
-    for d in dirs:
-        d = np.asarray(d) / np.linalg.norm(d)
-        R = _along_z(d)
-        np.testing.assert_allclose(R @ (0.0, 0.0, 1.0), d, atol=1e-12)
-        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
-        assert math.isclose(np.linalg.det(R), 1.0, abs_tol=1e-12)
+    arm, c = _shared()
+    q = arm.full(np.array(qa))
+    own, links = c.geometry.self_clearance(q)
+    assert _self_bounds(c.geometry, c.geometry.centres(q)[None])[0] <= own + 1e-9
+    assert len(links) == 2
+
+
+def test_the_arm_s_geometry_is_the_urdf_s_capsules():
+    """The packaged URDF's collision objects, read by Pinocchio: a cylinder and a sphere per
+    link, the flange's sphere at the end effector, placed where the kinematics puts the joint
+    origins (any posture, the inclined mount); the pedestal the links before joint 2; no
+    pair of adjacent links, nor links 5 and 7 (the wrist) among the self pairs."""
+    arm, c = _shared()
+    g = c.geometry
+    q = arm.full(np.array([0.4, -0.7, 1.1, 0.3]))
+    centres = g.centres(q)
+    spheres = [k for k, s in enumerate(g.shapes) if type(s).__name__ == "Sphere"]
+    pts = np.vstack((arm.joint_origins(q), arm.position(q)))
+    np.testing.assert_allclose(centres[spheres[1:]], pts, atol=1e-12)
+    assert list(g.joints[g.pedestal]) == [0, 0, 1, 1]
+    assert all(abs(int(g.joints[a]) - int(g.joints[b])) >= 3 for a, b in g.pairs)
+    assert not any({int(g.joints[a]), int(g.joints[b])} == {5, 7} for a, b in g.pairs)
+
+
+def test_a_folded_arm_runs_into_itself_and_the_verdict_says_which_links():
+    """The arm folded down onto its pedestal (joint 2 at -2, joint 4 at +2 rad) overlaps it;
+    a trajectory made by hand that moves through that posture at t = 0.6 s and back is
+    reported (self_m, self_t, the two objects) and, with success.robots, not met, naming
+    them (sampled every 5th tick, exact around the closest sample)."""
+    from common.sim.judge import judge_robots
+
+    arm, c = _shared()
+    folded = arm.full(np.array([-2.0, 0.0, 2.0, -0.9]))
+    assert c.geometry.self_clearance(arm.full(np.zeros(4)))[0] > 0.1
+    own, links = c.geometry.self_clearance(folded)
+    assert own < -0.05 and links == ("iiwa_link_0", "iiwa_link_7")
+    st, res = _run("thesis-offline", "sim.duration=1.0", "sim.dt=0.1", "success.robots=true")
+    T = res.trajectory
+    s = np.clip(1.0 - np.abs(np.arange(len(T)) - 6) / 6.0, 0.0, 1.0)[:, None]
+    T.q[:] = (1.0 - s) * arm.q0 + s * folded
+    report, why = judge_robots(st, T, every=5)
+    assert report["self_m"] == own and math.isclose(report["self_t"], 0.6)
+    assert report["self_links"] == ["iiwa_link_0", "iiwa_link_7"]
+    assert any("the arm ran into itself (iiwa_link_0 and iiwa_link_7) at t = 0.60 s" in w
+               for w in why), why  # fmt: skip
+
+
+def test_an_arm_without_collision_geometry_is_not_judged_and_obstacles_refuse_it(arm6):
+    """A URDF without <collision> (tests/data/arm6.urdf): the clearances that need the arm's
+    geometry are refused in one line naming the file; the run's robots report is null (not
+    judged) rather than a failure."""
+    import pytest
+
+    from common.core.errors import ModelError
+    from common.sim.judge import judge_robots
+    from common.world.arm_geometry import ArmGeometry
+
+    with pytest.raises(ModelError, match=r"arm6.urdf has no <collision> geometry"):
+        ArmGeometry(arm6)
+    st, res = _run("thesis-offline", "sim.duration=0.2", "success.robots=true")
+    st.arm = arm6
+    T = res.trajectory
+    T.q = np.tile(arm6.q0, (len(T), 1))
+    assert judge_robots(st, T) == (None, [])

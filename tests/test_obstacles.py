@@ -10,6 +10,7 @@ import sys
 import numpy as np
 import pytest
 
+from common.arm.model import ArmModel
 from common.config.scenario import load_scenario
 from common.core.errors import ConfigError
 from common.world.clearance import Clearance
@@ -70,8 +71,18 @@ def test_the_clearance_is_the_signed_distance_of_the_shapes():
     # drum: at x = -2.5, the chassis's back at -0.33; high: above it (0.19 up to 2.0) and aside
     np.testing.assert_allclose(d[:3], [1.33, 1.82, 2.17], atol=1e-6)
     assert d[3] == pytest.approx(math.hypot(3.0 - 0.5 - 0.18, 2.0 - 0.19), abs=1e-6)
-    arm = c.arm([[0.0, 0.0, 0.2], [0.0, 0.0, 0.9], [0.0, 0.0, 0.9], [0.5, 0.0, 0.9]])
-    np.testing.assert_allclose(arm[0], 1.5 - 0.5 - 0.07, atol=1e-6)  # the last segment's tip
+    # the arm (flat mount at the origin) stretched out along +x: joint 2 at +90° lays the
+    # links from joint 2's origin (0.36 m up) towards the box's face at x = 1.5; its flange
+    # sphere (7 cm) at the tip, 0.946 m out: 1.5 - 0.946 - 0.07 to the box
+    arm = ArmModel(active_joints=(2,))
+    c.attach(arm)
+    q = np.zeros(7)
+    q[1] = math.pi / 2
+    tip = arm.position(q)
+    np.testing.assert_allclose(tip, [0.946, 0.0, 0.36], atol=1e-9)
+    assert c.arm(q)[0] == pytest.approx(1.5 - 0.946 - 0.07, abs=1e-6)
+    # the chassis (its top 0.19 m up) under the links (their underside 0.36 - 0.07 m up)
+    assert c.robots((0.6, 0.0, 0.0), q) == pytest.approx(0.36 - 0.07 - 0.19, abs=1e-6)
     # inside the box: negative, the shortest way out (down, 0.07–0.19 m above the floor)
     assert c.base((2.0, 0.0, 0.0))[0] == pytest.approx(-0.19, abs=1e-6)
     # turned about: its front (0.17 ahead of the axle) now faces the drum
@@ -187,7 +198,7 @@ def test_the_clearance_objective_plans_a_handover_clear_of_a_crate(tmp_path):
     little below the thesis optimum's — and the run meets there, the arm never in the base."""
     from common.assembly.run import simulate
     from common.core.errors import InfeasibleError
-    from common.sim.judge import arm_posture, clearance_of
+    from common.sim.judge import clearance_of
 
     crate = _set('[{name="crate", shape="box", pose=[1.25, 0.1, 0.0], size=[0.3, 0.3, 0.4]}]')
     with pytest.raises(InfeasibleError, match="puts the base into obstacle 'crate'"):
@@ -197,9 +208,9 @@ def test_the_clearance_objective_plans_a_handover_clear_of_a_crate(tmp_path):
     res = simulate(sc, "offline")
     s, plan = res.summary, res.plan
     assert s.rendezvous.success, s.rendezvous.why_not
-    _, c = clearance_of(sc)
+    _, c = clearance_of(sc, res.arm)
     assert c.base(plan.base_goal)[0] > 0.05
-    assert c.arm(arm_posture(res.arm, plan.q_f, plan.p_f))[0] > 0.05
+    assert c.arm(plan.q_f)[0] > 0.05
     assert 0.45 < plan.H < 0.484184 and s.robots["min_m"] > 0.0
 
 

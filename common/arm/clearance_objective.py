@@ -53,10 +53,9 @@ class ClearanceBarrier(Penalized):
     def clearances(self, arm, ts) -> np.ndarray:
         """The base's and the arm's clearance to each obstacle at the handover ``ts``, and
         the arm's to the base's body (the base must not stand in the arm's pedestal)."""
-        c = self.clearance
+        c = self.clearance.attach(arm)
         goal = (float(ts.p[0]), float(ts.p[1]), math.atan2(ts.ae[1], ts.ae[0]))
-        points = np.vstack((arm.joint_origins(ts.q), ts.p))
-        return np.concatenate((c.base(goal), c.arm(points), [c.robots(goal, points)]))
+        return np.concatenate((c.base(goal), c.arm(ts.q), [c.robots(goal, ts.q)]))
 
     def _penalty(self, arm, ts):
         if self.clearance is None:

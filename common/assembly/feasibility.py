@@ -31,13 +31,12 @@ def check_handover_clear(sc, arm, plan) -> None:
     tables = sc.get("obstacles")
     if not tables:
         return
-    from common.sim.judge import arm_posture, clearance_of
+    from common.sim.judge import clearance_of
 
-    obstacles, c = clearance_of(sc)
+    obstacles, c = clearance_of(sc, arm)
     goal = np.asarray(plan.base_goal, float)
-    posture = arm_posture(arm, plan.q_f, plan.p_f)
     margin = float(sc.success.clearance)
-    for robot, dist in (("base", c.base(goal)), ("arm", c.arm(posture))):
+    for robot, dist in (("base", c.base(goal)), ("arm", c.arm(plan.q_f))):
         for ob, d in zip(obstacles, dist, strict=True):
             if d < margin:
                 where = "into" if d < 0.0 else f"within {d * 1e3:.0f} mm of"

@@ -16,24 +16,20 @@ __all__ = ["online_router", "route_follower"]
 
 def _clear(sc, arm):
     """``(obstacles, clear)``: ``clear(pose)`` the base's body's smallest clearance to any
-    obstacle and to the arm's pedestal (its links up to the first active joint's origin,
-    which never move; ``success.clearance`` is asked of obstacles, not of the other robot,
-    and the margins of the path and of the hand-over are half a ``route.margin`` smaller
-    for it)."""
-    import numpy as np
-
+    obstacle and to the arm's pedestal (its URDF's collision objects before the first
+    active joint, which never move; ``success.clearance`` is asked of obstacles, not of
+    the other robot, and the margins of the path and of the hand-over are half a
+    ``route.margin`` smaller for it)."""
     from common.sim.judge import clearance_of
 
-    obstacles, c = clearance_of(sc)
-    mount = arm.all_joint_frames(arm.q0)[0][:3, 3]
-    pedestal = np.vstack((mount, arm.joint_origins(arm.q0)[: int(arm.idx[0]) + 1]))
+    obstacles, c = clearance_of(sc, arm)
 
     # asked of obstacles; the pedestal keeps route.margin / 2 in a path (the online meeting
     # point is near the arm) and is not touched in the law's predicted motion
     own = _margins(sc)[1]
 
     def clear(pose) -> float:
-        return min(float(min(c.base(pose))), c.robots(pose, pedestal) + own)
+        return min(float(min(c.base(pose))), c.pedestal(pose) + own)
 
     return obstacles, clear
 

@@ -88,6 +88,7 @@ def setup(
         from common.control.qp import VelocityQP
         from common.sim.judge import clearance_of
 
-        ctl.shield = VelocityQP(arm, ticks.dt, sc.params("arm_control.qp"), clearance_of(sc)[1])
+        qp = sc.params("arm_control.qp")
+        ctl.shield = VelocityQP(arm, ticks.dt, qp, clearance_of(sc, arm)[1])
     return Setup(sc, spec, arm, objective, ctl, limits_mode, limits, network_config(sc),
                  sensing, (sc.base.wheel_radius, sc.base.track), cameras)  # fmt: skip

@@ -383,8 +383,9 @@ _KEYS: dict = {
         "robots": F(
             "bool",
             True,
-            "the verdict 'met': the arm's links never overlap the base's body (the summary's "
-            "robots reports their closest approach either way; the thesis's scenarios: "
+            "the verdict 'met': the arm's links never overlap the base's body nor each other "
+            "(the URDF's collision geometry; the summary's robots reports the closest "
+            "approaches either way; the thesis's scenarios: "
             "false — its kinematic runs did not judge it)",
         ),
         "qddot_max": F(

@@ -110,29 +110,24 @@ class VelocityQP:
         """``(rows, bounds)``: ``rows @ q̇ ≤ bounds`` for every link–obstacle pair within
         the influence distance."""
         c, p = self.clearance, self.p
-        pts, jac = self.arm.joint_points(q)
-        kin = self.arm.kinematics(q)
-        pts = np.vstack((pts, kin.p))
-        jac = np.concatenate((jac, kin.J[None, :3]), axis=0)
-        coal, rows, bounds = c.coal, [], []
-        req = coal.DistanceRequest()
-        for i in range(len(pts) - 1):
-            a, b = pts[i], pts[i + 1]
-            cap = next(iter(c.capsules((a, b))), None)
-            if cap is None:
-                continue
-            for k in range(len(c.shapes)):
-                res = coal.DistanceResult()
-                coal.distance(cap[0], cap[1], c.shapes[k][0], c.shapes[k][1], req, res)
-                d = float(res.min_distance)
+        g, arm = c.geometry, self.arm
+        Ts = g.place(q)  # (forward kinematics on arm.data: the joints' placements below)
+        pin, idx = g.pin, arm.idx
+        pin.computeJointJacobians(arm.model, arm.data, q)
+        rows, bounds = [], []
+        for k in g.moving:
+            j = int(g.joints[k])
+            for shape, To in c.shapes:
+                res = c.coal.DistanceResult()
+                d = g.distance(k, Ts[k], shape, To, res)
                 if d >= p.influence:
                     continue
-                w = np.asarray(res.getNearestPoint1(), float)
-                seg = b - a
-                s = float(np.clip(np.dot(w - a, seg) / np.dot(seg, seg), 0.0, 1.0))
-                J = (1.0 - s) * jac[i] + s * jac[i + 1]  # a point of the link between them
+                w = np.asarray(res.getNearestPoint1(), float)  # the link's nearest point
+                Jj = pin.getJointJacobian(arm.model, arm.data, j, pin.LOCAL_WORLD_ALIGNED)
+                r = w - arm.data.oMi[j].translation
+                Jw = Jj[:3, idx] - np.cross(r, Jj[3:, idx].T).T  # v(w) = v_j + ω × r
                 n = np.asarray(res.normal, float)  # from the link towards the obstacle
-                rows.append(n @ J)
+                rows.append(n @ Jw)
                 bounds.append(p.damper * (d - p.safety) / (p.influence - p.safety))
         return np.array(rows).reshape(-1, self.arm.n), np.array(bounds)
 

@@ -13,25 +13,20 @@ import numpy as np
 from common.control.run import Setup
 from common.sim.recorder import Trajectory
 
-__all__ = ["arm_posture", "clearance_of", "judge_clearance", "judge_limits", "judge_robots"]
+__all__ = ["clearance_of", "judge_clearance", "judge_limits", "judge_robots"]
 
 
-def clearance_of(sc):
+def clearance_of(sc, arm=None):
     """``(obstacles, Clearance)`` of scenario ``sc``'s obstacles, the base's body the box
-    the scene builds it in (chassis, nose and wheels, from the floor up)."""
+    the scene builds it in (chassis, nose and wheels, from the floor up), the arm's the
+    collision geometry of ``arm``'s URDF (None: the base's distances only)."""
     from common.sim.scene import diff_drive_footprint
     from common.world.clearance import Clearance
     from common.world.obstacles import obstacles_from
 
     obstacles = obstacles_from(sc.get("obstacles"))
     half, at = diff_drive_footprint(float(sc.base.wheel_radius), float(sc.base.track))
-    return obstacles, Clearance(obstacles, half, at)
-
-
-def arm_posture(arm, q, p_e) -> np.ndarray:
-    """The points the arm's capsules join at ``q``: its joint origins, then the end
-    effector ``p_e`` (world, m)."""
-    return np.vstack((arm.joint_origins(np.asarray(q, float)), p_e))
+    return obstacles, Clearance(obstacles, half, at, arm)
 
 
 def judge_clearance(st: Setup, T: Trajectory) -> tuple[dict | None, list[str]]:
@@ -50,9 +45,9 @@ def judge_clearance(st: Setup, T: Trajectory) -> tuple[dict | None, list[str]]:
     tables = st.sc.get("obstacles")
     if not tables:
         return None, []
-    obstacles, c = clearance_of(st.sc)
+    obstacles, c = clearance_of(st.sc, st.arm)
     base = np.array([c.base(p) for p in T.base])
-    arm = np.array([c.arm(arm_posture(st.arm, q, p)) for q, p in zip(T.q, T.p_e, strict=True)])
+    arm = np.array([c.arm(q) for q in T.q])
     margin = float(st.sc.success.clearance)
     report, why = {}, []
     for k, ob in enumerate(obstacles):
@@ -114,63 +109,87 @@ def judge_limits(st: Setup, T: Trajectory) -> tuple[dict, list[str]]:
     return report, why
 
 
-def _lower_bounds(c, poses: np.ndarray, postures: np.ndarray, h: float = 0.05) -> np.ndarray:
-    """Lower bounds of the chassis–arm distance at each sample (numpy, no coal): points
-    every ≤ ``h`` along the arm's segments against the chassis box (the exact distance of
-    a point to a box), less half the spacing and the capsules' radius. Where the distance
-    is ≥ 0 the bound is below it; where the two overlap the bound is negative (an
-    overlap's depth it does not bound).
+def _lower_bounds(c, poses: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """Lower bounds of the chassis–arm distance at each sample (numpy, no coal): the
+    distance of each collision object's bounding sphere to the chassis box. Where the
+    distance is ≥ 0 the bound is below it; where the two overlap the bound is negative
+    (an overlap's depth it does not bound).
 
     Args:
         c: the :class:`~common.world.clearance.Clearance`; poses: the base's poses (n × 3);
-        postures: the arm's points (n × m × 3); h: the spacing (m).
+        centres: the arm's objects' placements at each sample (n × k × 3).
     """
-    a, b = postures[:, :-1], postures[:, 1:]
-    k = max(1, int(np.ceil(np.linalg.norm(b - a, axis=2).max() / h)))
-    s = (np.arange(k + 1) / k)[None, None, :, None]
-    pts = (a[:, :, None] + s * (b - a)[:, :, None]).reshape(len(poses), -1, 3)
     cs, sn = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
-    dx, dy = pts[..., 0] - poses[:, 0:1], pts[..., 1] - poses[:, 1:2]
-    local = np.stack((cs * dx + sn * dy, -sn * dx + cs * dy, pts[..., 2]), axis=-1) - c.chassis_at
-    out = np.maximum(np.abs(local) - c.chassis_half, 0.0)
-    spacing = float(np.linalg.norm(b - a, axis=2).max()) / k
-    return np.linalg.norm(out, axis=-1).min(axis=1) - 0.5 * spacing - c.radius
+    dx, dy = centres[..., 0] - poses[:, 0:1], centres[..., 1] - poses[:, 1:2]
+    local = np.stack((cs * dx + sn * dy, -sn * dx + cs * dy, centres[..., 2]), axis=-1)
+    out = np.maximum(np.abs(local - c.chassis_at) - c.chassis_half, 0.0)
+    return (np.linalg.norm(out, axis=-1) - c.geometry.bound).min(axis=1)
 
 
-def judge_robots(st: Setup, T: Trajectory, every: int = 5) -> tuple[dict | None, list[str]]:
-    """How close the arm's links came to the base's body over the run (coal: the chassis
-    box against the arm's capsules), sampled every ``every`` ticks — coal only where a
-    cheap lower bound could beat the closest found — and exact around the closest sample;
-    overlapping is not met when ``success.robots`` holds.
+def _self_bounds(g, centres: np.ndarray) -> np.ndarray:
+    """Lower bounds of the arm's own clearance at each sample: each pair's bounding
+    spheres' distance (n)."""
+    a, b = np.array(g.pairs).T
+    gap = np.linalg.norm(centres[:, a] - centres[:, b], axis=-1) - g.bound[a] - g.bound[b]
+    return gap.min(axis=1)
 
-    Returns:
-        ``(report, why_not)``: ``{"min_m", "t"}`` (None for an empty trajectory).
-    """
-    if len(T) < 1:
-        return None, []
-    _, c = clearance_of(st.sc)
 
-    def posture(i: int):
-        return arm_posture(st.arm, T.q[i], T.p_e[i])
-
-    ticks = np.arange(0, len(T), every)
-    lower = _lower_bounds(c, np.asarray(T.base)[ticks], np.array([posture(i) for i in ticks]))
+def _closest(lower: np.ndarray, ticks: np.ndarray, state: np.ndarray, exact, n: int, every: int):
+    """The smallest of ``exact(i)`` over ticks ``0 … n−1``: exact at the sampled ``ticks``
+    in the order of their lower bounds until no bound can beat the closest found (robots
+    at rest share the sample before's), then at every tick around it. ``(best, tick)``."""
     best, k, last = np.inf, 0, None
-    state = np.hstack((np.asarray(T.q)[ticks], np.asarray(T.base)[ticks]))
     for j in np.argsort(lower, kind="stable"):
         if lower[j] >= max(best, 0.0):
             break  # no later sample can come closer (an overlap has a negative bound)
         if last is not None and np.abs(state[j] - state[last]).max() < 1e-6:
             continue  # the robots at rest: the distance of the sample before (to < 1 µm)
         last = j
-        d = c.robots(T.base[ticks[j]], posture(ticks[j]))
+        d = exact(int(ticks[j]))
         if d < best:
             best, k = d, int(ticks[j])
-    for i in range(max(0, k - every + 1), min(len(T), k + every)):
-        d = c.robots(T.base[i], posture(i))
+    for i in range(max(0, k - every + 1), min(n, k + every)):
+        d = exact(i)
         if d < best:
             best, k = d, i
+    return best, k
+
+
+def judge_robots(st: Setup, T: Trajectory, every: int = 5) -> tuple[dict | None, list[str]]:
+    """How close the arm came to the base's body and to itself over the run (coal: the
+    chassis box and the arm's links, the URDF's collision geometry), sampled every
+    ``every`` ticks — coal only where a cheap lower bound could beat the closest found —
+    and exact around the closest sample; overlapping is not met when ``success.robots``
+    holds.
+
+    Returns:
+        ``(report, why_not)``: ``{"min_m", "t", "self_m", "self_t", "self_links"}`` (None
+        for an empty trajectory or an arm whose URDF has no collision geometry).
+    """
+    from common.world.arm_geometry import NoCollisionGeometryError
+
+    if len(T) < 1:
+        return None, []
+    try:
+        _, c = clearance_of(st.sc, st.arm)
+    except NoCollisionGeometryError:
+        return None, []  # a URDF without collision geometry: not judged (robots null)
+    g = c.geometry
+    ticks = np.arange(0, len(T), every)
+    q, base = np.asarray(T.q), np.asarray(T.base)
+    centres = np.array([g.centres(q[i]) for i in ticks])
+    state = np.hstack((q[ticks], base[ticks]))
+    best, k = _closest(_lower_bounds(c, base[ticks], centres), ticks, state,
+                       lambda i: c.robots(base[i], q[i]), len(T), every)  # fmt: skip
+    own, s = _closest(_self_bounds(g, centres), ticks, q[ticks],
+                      lambda i: g.self_clearance(q[i])[0], len(T), every)  # fmt: skip
+    links = g.self_clearance(q[s])[1]
     why = []
     if best < 0.0 and st.sc.success.robots:
         why.append(f"the arm ran into the base at t = {T.t[k]:.2f} s ({-best * 1e3:.0f} mm deep)")
-    return {"min_m": float(best), "t": float(T.t[k])}, why
+    if own < 0.0 and st.sc.success.robots:
+        why.append(f"the arm ran into itself ({links[0]} and {links[1]}) at t = {T.t[s]:.2f} s "
+                   f"({-own * 1e3:.0f} mm deep)")  # fmt: skip
+    report = {"min_m": float(best), "t": float(T.t[k]), "self_m": float(own),
+              "self_t": float(T.t[s]), "self_links": list(links) if links else []}  # fmt: skip
+    return report, why

@@ -42,9 +42,11 @@ def _urdf_path(sc) -> Path:
 
 def arm_spec(sc):
     """The arm's MjSpec from the scenario's URDF, told to keep its visual geometry and
-    every fixed link (the end-effector frame among them)."""
+    every fixed link (the end-effector frame among them). Its ``<collision>`` elements are
+    left out: the physics plant's arm is its visuals (the capsules Pinocchio reads for the
+    clearances would double every link)."""
     mj = _mujoco()
-    text = _urdf_path(sc).read_text()
+    text = re.sub(r"<collision\b.*?</collision>\s*", "", _urdf_path(sc).read_text(), flags=re.S)
     compiler = '<mujoco><compiler discardvisual="false" fusestatic="false"/></mujoco>'
     text, n = re.subn(r"(<robot\b[^>]*>)", r"\1" + compiler, text, count=1)
     if n != 1:

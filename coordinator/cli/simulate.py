@@ -80,6 +80,12 @@ def run(args) -> int:
         rows.append(("joint limits", f"position {pos['fraction']:.2f} (joint {pos['joint']}), "
                      f"velocity {vel['fraction']:.2f} (joint {vel['joint']} at {vel['t']:.2f} s), "
                      f"q̈ peak {s.limits['qddot_peak']:.0f} rad/s²"))  # fmt: skip
+    if s.robots is not None:  # how close the arm came to the base's body and to itself
+        r = s.robots
+        rows.append(("arm to base", f"{r['min_m'] * 1e3:.0f} mm at {r['t']:.2f} s"))
+        if r.get("self_links"):
+            rows.append(("arm to itself", f"{r['self_m'] * 1e3:.0f} mm at {r['self_t']:.2f} s "
+                         f"({' and '.join(r['self_links'])})"))  # fmt: skip
     rows += [
         ("wall time", f"{time.perf_counter() - t0:.1f} s (the run {s.elapsed_s:.2f} s, its "
                       f"outputs {t_written:.1f} s)"),

@@ -6,7 +6,12 @@
      Drake's iiwa14 model (RobotLocomotion/drake, manipulation/models/iiwa_description,
      whose link frames are these; its comments list KUKA's CAD masses, which it raises
      somewhat: 3.95, 3.18, 2.74, 1.69, 1.8, 0.31 kg for links 2-7). Visuals are plain
-     primitives. -->
+     primitives. The collision geometry is each link a capsule of radius 0.07 m about the
+     segment between its joint origin and the next (the end effector after link 7): URDF
+     has no capsule, so each is written as its exact union, a cylinder and a sphere at each
+     end (the next link's sphere closes this one's). Pinocchio reads it (common.world:
+     the distances to obstacles, between the robots and between the arm's own links);
+     the MuJoCo plant leaves it out (its arm is the visuals, as before). -->
 <robot name="iiwa14">
   <material name="orange"><color rgba="1.0 0.42 0.04 1.0"/></material>
   <material name="grey"><color rgba="0.4 0.4 0.4 1.0"/></material>
@@ -31,6 +36,13 @@
       <geometry><sphere radius="0.07"/></geometry>
       <material name="grey"/>
     </visual>
+    <collision name="iiwa_link_0_segment">
+      <origin xyz="0 0 0.07875" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.1575"/></geometry>
+    </collision>
+    <collision name="iiwa_link_0_joint">
+      <geometry><sphere radius="0.07"/></geometry>
+    </collision>
   </link>
   <joint name="iiwa_joint_1" type="revolute">
     <parent link="iiwa_link_0"/>
@@ -54,6 +66,13 @@
       <geometry><sphere radius="0.07"/></geometry>
       <material name="grey"/>
     </visual>
+    <collision name="iiwa_link_1_segment">
+      <origin xyz="0 0 0.10125" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.2025"/></geometry>
+    </collision>
+    <collision name="iiwa_link_1_joint">
+      <geometry><sphere radius="0.07"/></geometry>
+    </collision>
   </link>
   <joint name="iiwa_joint_2" type="revolute">
     <parent link="iiwa_link_1"/>
@@ -77,6 +96,13 @@
       <geometry><sphere radius="0.07"/></geometry>
       <material name="grey"/>
     </visual>
+    <collision name="iiwa_link_2_segment">
+      <origin xyz="0 0.10225 0" rpy="-1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.2045"/></geometry>
+    </collision>
+    <collision name="iiwa_link_2_joint">
+      <geometry><sphere radius="0.07"/></geometry>
+    </collision>
   </link>
   <joint name="iiwa_joint_3" type="revolute">
     <parent link="iiwa_link_2"/>
@@ -100,6 +126,13 @@
       <geometry><sphere radius="0.07"/></geometry>
       <material name="grey"/>
     </visual>
+    <collision name="iiwa_link_3_segment">
+      <origin xyz="0 0 0.10775" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.2155"/></geometry>
+    </collision>
+    <collision name="iiwa_link_3_joint">
+      <geometry><sphere radius="0.07"/></geometry>
+    </collision>
   </link>
   <joint name="iiwa_joint_4" type="revolute">
     <parent link="iiwa_link_3"/>
@@ -123,6 +156,13 @@
       <geometry><sphere radius="0.07"/></geometry>
       <material name="grey"/>
     </visual>
+    <collision name="iiwa_link_4_segment">
+      <origin xyz="0 0.09225 0" rpy="-1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.1845"/></geometry>
+    </collision>
+    <collision name="iiwa_link_4_joint">
+      <geometry><sphere radius="0.07"/></geometry>
+    </collision>
   </link>
   <joint name="iiwa_joint_5" type="revolute">
     <parent link="iiwa_link_4"/>
@@ -146,6 +186,13 @@
       <geometry><sphere radius="0.07"/></geometry>
       <material name="grey"/>
     </visual>
+    <collision name="iiwa_link_5_segment">
+      <origin xyz="0 0 0.10775" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.2155"/></geometry>
+    </collision>
+    <collision name="iiwa_link_5_joint">
+      <geometry><sphere radius="0.07"/></geometry>
+    </collision>
   </link>
   <joint name="iiwa_joint_6" type="revolute">
     <parent link="iiwa_link_5"/>
@@ -169,6 +216,13 @@
       <geometry><sphere radius="0.07"/></geometry>
       <material name="grey"/>
     </visual>
+    <collision name="iiwa_link_6_segment">
+      <origin xyz="0 0.0405 0" rpy="-1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.081"/></geometry>
+    </collision>
+    <collision name="iiwa_link_6_joint">
+      <geometry><sphere radius="0.07"/></geometry>
+    </collision>
   </link>
   <joint name="iiwa_joint_7" type="revolute">
     <parent link="iiwa_link_6"/>
@@ -192,6 +246,17 @@
       <geometry><sphere radius="0.07"/></geometry>
       <material name="grey"/>
     </visual>
+    <collision name="iiwa_link_7_segment">
+      <origin xyz="0 0 0.0225" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.045"/></geometry>
+    </collision>
+    <collision name="iiwa_link_7_joint">
+      <geometry><sphere radius="0.07"/></geometry>
+    </collision>
+    <collision name="iiwa_link_7_flange">
+      <origin xyz="0 0 0.045" rpy="0 0 0"/>
+      <geometry><sphere radius="0.07"/></geometry>
+    </collision>
   </link>
   <joint name="iiwa_joint_ee" type="fixed">
     <parent link="iiwa_link_7"/>

@@ -1,0 +1,109 @@
+"""The arm's collision geometry, read from its URDF by Pinocchio (``pin.buildGeomFromUrdf``,
+``<collision>`` elements) and placed at a posture with ``pin.updateGeometryPlacements``;
+the shapes are coal's, so a distance to an obstacle or to the base's body is one
+``coal.distance`` per pair.
+
+The packaged iiwa 14's collision geometry is each link a capsule of 7 cm about the segment
+between its joint origin and the next, written as a cylinder and spheres (URDF has no
+capsule). A user's URDF brings its own; one without any ``<collision>`` is refused.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from common.core.errors import ModelError
+
+__all__ = ["ArmGeometry", "NoCollisionGeometryError"]
+
+
+class NoCollisionGeometryError(ModelError):
+    """The arm's URDF has no ``<collision>`` element."""
+
+
+class ArmGeometry:
+    """The collision objects of ``arm`` (:class:`~common.arm.model.ArmModel`, mount applied).
+
+    Attributes:
+        shapes: each object's coal shape.
+        joints: each object's parent joint (0: the world, 1…nq: the URDF's joints).
+        moving: the objects a joint moves (attached at or after the first active joint).
+        pedestal: the others (the mount and the frozen joints before the first active one).
+        pairs: the pairs whose distance is the arm's own clearance: links three joints
+            apart or more, apart with the arm stretched out (q = 0), not both on the
+            pedestal. Adjacent links share an end; links two apart turn about the one joint
+            between them, whose limits keep the real arm's apart but not the fatter
+            capsules (the iiwa's wrist, links 5 and 7 across its 81 mm link 6) — the pairs
+            a MoveIt SRDF disables as "adjacent" and "default".
+        bound: each object's bounding-sphere radius about its placement (m).
+    """
+
+    def __init__(self, arm):
+        import coal
+        import pinocchio as pin
+
+        self.pin, self.coal, self.arm = pin, coal, arm
+        try:
+            g = pin.buildGeomFromUrdf(arm.model, str(arm.urdf_path), pin.COLLISION)
+        except Exception as exc:  # pinocchio raises plain ValueError/RuntimeError
+            where = arm.urdf_path
+            raise ModelError(f"cannot read the collision geometry of {where}: {exc}") from exc
+        if g.ngeoms == 0:
+            raise NoCollisionGeometryError(
+                f"{arm.urdf_path.name} has no <collision> geometry: the clearances to obstacles "
+                "and between the robots need it"
+            )
+        self.model, self.data = g, g.createData()
+        # each object's link (the frame it hangs from: the URDF's link name)
+        self.links = [arm.model.frames[o.parentFrame].name for o in g.geometryObjects]
+        self.shapes = [o.geometry for o in g.geometryObjects]
+        self.joints = np.array([o.parentJoint for o in g.geometryObjects], int)
+        first = int(arm.idx[0]) + 1  # the first active joint (1-based: pinocchio's index)
+        self.moving = [k for k, j in enumerate(self.joints) if j >= first]
+        self.pedestal = [k for k, j in enumerate(self.joints) if j < first]
+        for s in self.shapes:
+            s.computeLocalAABB()
+        self.bound = np.array([float(s.aabb_radius) for s in self.shapes])
+        stretched = self.place(np.zeros(arm.nq))
+        self.pairs = [
+            (a, b)
+            for a, b in itertools.combinations(range(g.ngeoms), 2)
+            if abs(int(self.joints[a]) - int(self.joints[b])) >= 3
+            and (a in self.moving or b in self.moving)
+            and self.distance(a, stretched[a], self.shapes[b], stretched[b]) > 0.0
+        ]
+
+    def place(self, q) -> list:
+        """Every object's world transform (coal ``Transform3s``) at full ``q``."""
+        self.pin.updateGeometryPlacements(
+            self.arm.model, self.arm.data, self.model, self.data, np.asarray(q, float)
+        )
+        T = self.coal.Transform3s
+        return [T(M.rotation, M.translation) for M in self.data.oMg]
+
+    def centres(self, q) -> np.ndarray:
+        """Every object's placement (the centre of its bounding sphere) at ``q`` (k × 3)."""
+        self.pin.updateGeometryPlacements(
+            self.arm.model, self.arm.data, self.model, self.data, np.asarray(q, float)
+        )
+        return np.array([M.translation for M in self.data.oMg])
+
+    def distance(self, k: int, T, shape, Ts, result=None) -> float:
+        """The signed distance of object ``k`` at ``T`` to ``shape`` at ``Ts`` (m)."""
+        c = self.coal
+        res = c.DistanceResult() if result is None else result
+        c.distance(self.shapes[k], T, shape, Ts, c.DistanceRequest(), res)
+        return float(res.min_distance)
+
+    def self_clearance(self, q) -> tuple[float, tuple[str, str] | None]:
+        """The arm's smallest distance between its own links at ``q`` (m, negative: they
+        overlap) and the two links' names (``inf``, None without a pair)."""
+        Ts = self.place(q)
+        best, which = np.inf, None
+        for a, b in self.pairs:
+            d = self.distance(a, Ts[a], self.shapes[b], Ts[b])
+            if d < best:
+                best, which = d, (self.links[a], self.links[b])
+        return best, which
