@@ -16,6 +16,7 @@ from common.control.controllers import EndEffectorInfo
 from common.control.policies import ArmHalf, BaseHalf, Stamped
 from common.net.messages import ArmState, DecodeError, EEState, PhaseState, decode, encode, now_ns
 from common.perception.sensing import sensing_mode
+from common.planning.route import route_report
 
 __all__ = ["ArmLocalPolicy", "BaseLocalPolicy"]
 
@@ -189,7 +190,9 @@ class BaseLocalPolicy(_LocalPolicy):
             self.camera, self.view = self.worker, view
         else:
             self.camera, self.view = mode.base_sensor(st.camera, st.controller.dt) or (None, None)
-        self.arm = st.arm
+        if clock == "wall" and getattr(st.controller, "router", None) is not None:
+            st.controller.router.in_background()  # a tick must not wait for a route's search
+        self.arm, self.controller = st.arm, st.controller
         self.arm_q = None  # wall clock: (tick, q) of the newest arm state heard
         self.last_look = -1  # wall clock: the last tick whose frames were considered
         half = BaseHalf(st.controller, st.network, ask=self._ask, camera_view=self.view)
@@ -281,6 +284,9 @@ class BaseLocalPolicy(_LocalPolicy):
             self.worker.close()
 
     def stats(self) -> dict:
+        return {**self._stats(), "route": route_report(self.controller)}  # (None: no route)
+
+    def _stats(self) -> dict:
         if self.camera is not None:  # its report and frames, as the in-process run gives them
             return {"camera": self.camera.report(self.view), "camera_frames": self.camera.frames,
                     "missing_peer_ticks": self.missing}  # fmt: skip

@@ -259,3 +259,25 @@ def test_an_unreachable_heading_window_is_one_line_naming_it(tmp_path):
         assert p.returncode == 1, p.stderr
         assert p.stderr.count("\n") == 1 and "task.heading_window [1.5" in p.stderr, p.stderr
     assert not out.exists()
+
+
+def test_the_table_at_the_handover_moves_the_meeting_point_clear_of_it(tmp_path):
+    """The shipped table-at-handover scenario: with the thesis's objective its optimum puts
+    the base into the table (refused in one line, nothing written); with the scenario's
+    clearance-barrier the meeting point moves clear of it, the base routes round, and the
+    run meets, every robot clear of the table and of each other."""
+    from common.assembly.run import simulate
+    from common.core.errors import InfeasibleError
+
+    with pytest.raises(InfeasibleError, match="puts the base into obstacle 'table'"):
+        simulate(load_scenario("table-at-handover",
+                               overrides=['objective.kind="manipulability"']), "offline")  # fmt: skip
+    res = simulate(load_scenario("table-at-handover"), "offline")
+    s = res.summary
+    assert s.rendezvous.success, s.rendezvous.why_not
+    assert (
+        s.route is not None
+        and min(s.clearance["table"]["base_m"], s.clearance["table"]["arm_m"]) > 0.1
+    )
+    assert s.robots["min_m"] > 0.0 and s.robots["self_m"] > 0.0
+    assert 0.35 < res.plan.H < 0.484184

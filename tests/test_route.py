@@ -246,19 +246,23 @@ def test_online_the_base_tracks_round_a_shelf_and_meets(plant):
 
 
 def test_online_routes_over_agents_equal_simulate_and_hold_under_faults(tmp_path):
-    """run online over agent processes with the shelf: every array equal to simulate's; the
-    decentralized scheme under 200 ms delay and 30 % loss still meets, clear of it."""
-    outs = {}
-    for cmd in ("simulate", "run"):
-        p = subprocess.run([sys.executable, "-m", "coordinator.cli", cmd, "online", "--variant",
-                            "improved", "--set", ONLINE_SHELF, "--no-plots", "--json", "--out",
-                            str(tmp_path / cmd)], capture_output=True, text=True,
-                           timeout=300)  # fmt: skip
-        assert p.returncode == 0, p.stderr
-        outs[cmd] = json.loads(p.stdout)
-    a, b = (np.load(tmp_path / d / "trajectory.npz") for d in ("simulate", "run"))
-    for name in a.files:
-        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    """run online over agent processes with the shelf, central and decentralized (the base
+    agent plans the routes itself): every array equal to simulate's, the summary's route
+    (the base agent's, decentralized) too; the decentralized scheme under 200 ms delay and
+    30 % loss still meets, clear of it."""
+    for mode in ("centralized", "decentralized"):
+        outs = {}
+        for cmd in ("simulate", "run"):
+            p = subprocess.run([sys.executable, "-m", "coordinator.cli", cmd, "online", "--variant",
+                                "improved", "--mode", mode, "--set", ONLINE_SHELF, "--no-plots",
+                                "--json", "--out", str(tmp_path / mode / cmd)], capture_output=True,
+                               text=True, timeout=300)  # fmt: skip
+            assert p.returncode == 0, p.stderr
+            outs[cmd] = json.loads(p.stdout)
+        a, b = (np.load(tmp_path / mode / d / "trajectory.npz") for d in ("simulate", "run"))
+        for name in a.files:
+            np.testing.assert_array_equal(a[name], b[name], err_msg=f"{mode}: {name}")
+        assert outs["run"]["route"] == outs["simulate"]["route"] and outs["run"]["route"]["plans"]
     s = _simulate("thesis-online", ONLINE_SHELF, 'network.mode="decentralized"',
                   "faults.delay=0.2", "faults.drop=0.3", scheme="online",
                   variant="improved").summary  # fmt: skip
@@ -304,3 +308,40 @@ def test_a_new_meeting_point_replans_the_route_from_where_the_base_stands():
     assert follower.route is not first
     np.testing.assert_allclose(follower.route.poses[0], (2.0, -1.5, 1.0), atol=1e-9)
     np.testing.assert_allclose(follower.route.poses[-1], (0.9, 0.5, -0.5), atol=1e-9)
+
+
+def test_under_a_wall_clock_the_online_route_is_searched_off_the_control_thread():
+    """in_background (a wall-clock run): the tick that asks for a route returns at once —
+    the base holds its tracked point (zero velocity) while the worker searches — and the
+    route it then takes up is the one a tick's own search finds (same seed, counted rounds),
+    bit for bit. Waits for the condition, never for a time."""
+    import threading
+
+    from common.assembly.setup import setup
+
+    sc = load_scenario("thesis-online", overrides=[ONLINE_SHELF])
+    inline = setup(sc, "online", variant="improved").controller.router
+    worker = setup(sc, "online", variant="improved").controller.router.in_background()
+    pose, xy = tuple(sc.base.start), (0.5, 0.6)
+    assert inline.target(pose, xy) is not None and inline.plans == 1
+    ticks = 0
+    searched = []
+    real = worker.planner.plan
+
+    def plan(*a):  # the search, recorded with the thread it ran on
+        searched.append(threading.current_thread().name)
+        return real(*a)
+
+    worker.planner.plan = plan
+    held = worker.target(pose, xy)
+    b = float(sc.online.b)
+    th = pose[2]
+    np.testing.assert_allclose(held[0], (pose[0] + b * np.cos(th), pose[1] + b * np.sin(th)))
+    assert held[1] == (0.0, 0.0) and worker.plans == 0
+    while worker.plans == 0:  # the route arrives on some later tick
+        worker._pending.result(timeout=60)
+        worker.target(pose, xy)
+        ticks += 1
+    assert searched and searched[0].startswith("route") and ticks >= 1
+    np.testing.assert_array_equal(worker.route.poses, inline.route.poses)
+    worker.close()

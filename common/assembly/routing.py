@@ -27,6 +27,8 @@ def _clear(sc, arm):
     # asked of obstacles; the pedestal keeps route.margin / 2 in a path (the online meeting
     # point is near the arm) and is not touched in the law's predicted motion
     own = _margins(sc)[1]
+    c.pedestal(sc.base.start)  # its placements made here: a search on a worker thread
+    # (a wall-clock run's) then never moves the arm model's data under the control thread
 
     def clear(pose) -> float:
         return min(float(min(c.base(pose))), c.pedestal(pose) + own)
@@ -101,10 +103,19 @@ def online_router(sc, arm, ticks):
     with ``route.plan`` false."""
     if not sc.get("obstacles") or not sc.route.plan:
         return None
-    from common.planning.route import OnlineRoute
+    from common.assembly.factory import online_gains
+    from common.base.control import io_linearisation
+    from common.planning.online_route import OnlineRoute
 
     model = base_model(sc.base.model)
     obstacles, clear = _clear(sc, arm)
     params = sc.params("route")
+    g = online_gains(sc)
     planner = _planner(sc, model, float(params.turning_radius), clear, obstacles)
-    return OnlineRoute(planner, clear, _margins(sc)[1], params, ticks.dt)
+
+    def law(pose, xy):  # the thesis's tracking towards a still point, within its limits
+        v, w = io_linearisation(pose, xy, (0.0, 0.0), g.b, g.k_y)
+        return min(max(v, -g.v_max), g.v_max), min(max(w, -g.omega_max), g.omega_max)
+
+    return OnlineRoute(planner, clear, _margins(sc)[1], params, ticks.dt, g.b, law,
+                       float(g.omega_max))  # fmt: skip

@@ -29,7 +29,6 @@ from common.core.fields import NONNEG, POS, SEED_LIMIT, F
 
 __all__ = [
     "ROUTE_PARAMS",
-    "OnlineRoute",
     "Route",
     "RouteFollower",
     "RoutePlanner",
@@ -79,6 +78,21 @@ ROUTE_PARAMS = {
         0.1,
         "online: re-plan when the end effector's projection has moved this far from the "
         "route's end (m)",
+        **POS,
+    ),
+    "online_rounds": F(
+        "int",
+        3,
+        "online: a re-plan gives up after this many rounds of route.iterations (the base "
+        "keeps what it follows; a count, so every process gives up on the same tick)",
+        minimum=1,
+        maximum=10**4,
+    ),
+    "horizon": F(
+        "float",
+        3.0,
+        "online: how far ahead (s) the base's law towards the end effector's projection is "
+        "predicted to decide whether its way is clear",
         **POS,
     ),
     "check_every": F(
@@ -218,24 +232,27 @@ class RoutePlanner:
                 f"route's margin {self.margin * 1e3:.0f} mm (success.clearance + route.margin)"
             )
 
-    def _search(self, setup, ob) -> None:
+    def _search(self, setup, ob, rounds: int = 0) -> None:
         """BIT* (shortest paths, asymptotically optimal) in rounds of ``route.iterations``
         iterations until a round ends with a path: a count, not a clock, decides what
-        it finds (the same on a busy machine); ``route.time_limit`` only gives up."""
-        count, rounds = [0], int(self.params.iterations)
+        it finds (the same on a busy machine); ``route.time_limit`` only gives up, and
+        so does a count of ``rounds`` (0: none) — deterministically."""
+        count, every = [0], int(self.params.iterations)
 
         def done() -> bool:
             count[0] += 1
-            return count[0] % rounds == 0
+            return count[0] % every == 0
 
-        t0 = time.process_time()
+        t0, n = time.process_time(), 0
         while time.process_time() - t0 < float(self.params.time_limit):
             setup.solve(ob.PlannerTerminationCondition(done))
-            if setup.haveExactSolutionPath():
+            n += 1
+            if setup.haveExactSolutionPath() or (rounds and n >= rounds):
                 return
 
-    def plan(self, start, goal) -> Route:
-        """The route from pose ``start`` to pose ``goal``.
+    def plan(self, start, goal, rounds: int = 0) -> Route:
+        """The route from pose ``start`` to pose ``goal``, searched for at most ``rounds``
+        rounds (0: until ``route.time_limit``).
 
         Raises:
             InfeasibleError: an end within the margin of an obstacle, or no path found
@@ -275,15 +292,16 @@ class RoutePlanner:
         setup.setStartAndGoalStates(ends[0], ends[1])
         setup.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
         setup.setPlanner(og.BITstar(si))
-        self._search(setup, ob)
+        self._search(setup, ob, rounds)
         if not setup.haveExactSolutionPath():
             names = ", ".join(repr(o.name) for o in self.obstacles)
+            budget = (f"{rounds} rounds, route.online_rounds" if rounds
+                      else f"{self.params.time_limit:g} s, route.time_limit")  # fmt: skip
             raise InfeasibleError(
                 f"no collision-free route for the base from ({start[0]:.2f}, {start[1]:.2f}) "
                 f"to the meeting point ({goal[0]:.2f}, {goal[1]:.2f}) around obstacles {names} "
-                f"keeping {self.margin * 1e3:.0f} mm (searched {self.params.time_limit:g} s, "
-                "route.time_limit; a passage narrower than the base, or route.bounds too "
-                "tight)"
+                f"keeping {self.margin * 1e3:.0f} mm (searched {budget}; a passage narrower "
+                "than the base, or route.bounds too tight)"
             )
         path = setup.getSolutionPath()
         og.PathSimplifier(si).simplifyMax(path)
@@ -422,78 +440,6 @@ def route_report(controller) -> dict | None:
     }
     if router is not None:
         out["plans"] = router.plans  # online: the first of these routes is the path above
+        if router.failed:  # searches that found none (the base kept what it followed)
+            out["failed_plans"], out["last_failure"] = router.failed, router.why
     return out
-
-
-class OnlineRoute:
-    """The online scheme's base around obstacles: the meeting point is not known in
-    advance, the base tracks the end effector's floor projection (5.4–5.8). Where the
-    straight way to it is blocked (the base's body swept along the segment comes within
-    the margin), a route is planned to it and the base's law tracks a point running along
-    the route instead (``route.speed``, ``route.lookahead`` ahead) — re-planned from where
-    the base stands when the end effector has moved ``route.replan_distance`` from the
-    route's end, at most every ``route.replan_every`` s of the run's clock (the same ticks
-    in every process: deterministic) — until the straight way is clear within
-    ``route.handover`` of the route's end; then the thesis's tracking again.
-
-    Args:
-        planner: the :class:`RoutePlanner`; clear: ``clear(pose) -> m``.
-        keep: the clearance the straight way must keep (m).
-        params: the scenario's ``[route]``; dt: the tick (s).
-    """
-
-    def __init__(self, planner: RoutePlanner, clear, keep: float, params, dt: float):
-        self.planner, self.clear, self.keep = planner, clear, float(keep)
-        self.params, self.dt = params, float(dt)
-        self.route: Route | None = None
-        self.t, self._next_plan, self._next_check = 0.0, 0.0, 0.0
-        self.plans = 0  # how many routes it planned
-        self.first: Route | None = None  # the first route, for the summary and the figures
-
-    def _straight_clear(self, pose, xy) -> bool:
-        dx, dy = xy[0] - pose[0], xy[1] - pose[1]
-        n = max(1, math.ceil(math.hypot(dx, dy) / 0.05))
-        th = math.atan2(dy, dx)
-        return all(self.clear((pose[0] + k / n * dx, pose[1] + k / n * dy, th)) >= self.keep
-                   for k in range(n + 1))  # fmt: skip
-
-    def _plan(self, pose, xy) -> None:
-        th = math.atan2(xy[1] - pose[1], xy[0] - pose[0])
-        self.route = self.planner.plan(tuple(pose), (float(xy[0]), float(xy[1]), th))
-        self.first = self.first or self.route
-        self.plans += 1
-        self._next_plan = self.t + float(self.params.replan_every)
-        self._i = 0
-
-    def target(self, pose, xy):
-        """``(yd, ẏd)`` for the base's law this tick — a point on the route — or None to
-        track the end effector's projection ``xy`` as the thesis does."""
-        p, t = self.params, self.t
-        self.t += self.dt
-        if t >= self._next_check - 1e-12:
-            self._next_check = t + float(p.check_every)
-            if self.route is None:
-                if not self._straight_clear(pose, xy) and t >= self._next_plan - 1e-12:
-                    self._plan(pose, xy)
-            else:
-                end = self.route.poses[-1]
-                moved = math.hypot(xy[0] - end[0], xy[1] - end[1])
-                if self.route.remaining(self._i) <= p.handover and self._straight_clear(pose, xy):
-                    self.route = None  # the straight way is clear: the thesis's tracking
-                elif moved > p.replan_distance and t >= self._next_plan - 1e-12:
-                    self._plan(pose, xy)
-        if self.route is None:
-            return None
-        return self._carrot(pose)
-
-    def _carrot(self, pose):
-        P, arc = self.route.poses, self.route.arc
-        window = slice(self._i, min(len(P), self._i + 50))
-        d = np.hypot(P[window, 0] - pose[0], P[window, 1] - pose[1])
-        self._i += int(np.argmin(d))
-        j = min(int(np.searchsorted(arc, arc[self._i] + float(self.params.lookahead))), len(P) - 1)
-        if j >= len(P) - 1:
-            return (float(P[-1, 0]), float(P[-1, 1])), (0.0, 0.0)
-        speed = float(self.params.speed)
-        th = float(P[j, 2])
-        return (float(P[j, 0]), float(P[j, 1])), (speed * math.cos(th), speed * math.sin(th))

@@ -326,6 +326,9 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Setup, Trajectory, RunSummary]:
             with _interruptible():
                 coord.wait_for_agents(opts.wait, procs)
                 st, rec = _take_over(st, coord, rec, opts)
+                router = getattr(st.controller, "router", None)
+                if opts.clock == "wall" and router is not None:
+                    router.in_background()  # a tick must not wait for a route's search
                 startup = time.perf_counter() - t_join
                 if opts.verbose:
                     n, clock = st.controller.n_steps, opts.clock
@@ -370,16 +373,24 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Setup, Trajectory, RunSummary]:
         "ticks_per_s": (rec.rows - 1) / run_s if run_s > 0 else None,
         "agent_exit_codes": codes,
     }
-    summary.transport = {"coordinator": transport, "agents": agent_stats}
     summary.camera_shots = shots
+    _agents_summary(summary, st, coord, transport, agent_stats)
+    if failure is not None:
+        summary.fail(failure)
+    return st, T, summary
+
+
+def _agents_summary(summary, st: Setup, coord: Coordinator, transport, agent_stats) -> None:
+    """What the agents reported into the summary: the transport, physics, the network's
+    links and (decentralized: the base agent planned and followed it) the route."""
+    summary.transport = {"coordinator": transport, "agents": agent_stats}
+    if not st.network.central:
+        summary.route = ((agent_stats.get("base") or {}).get("network") or {}).pop("route", None)
     summary.physics = physics_report(
         *(((agent_stats.get(r) or {}).get("physics")) or {} for r in ROLES)
     )
     if not st.network.plain:
         _network_summary(summary, st, coord, agent_stats)
-    if failure is not None:
-        summary.fail(failure)
-    return st, T, summary
 
 
 def _camera_shots(coord: Coordinator, pages: int = 10_000) -> list | None:
