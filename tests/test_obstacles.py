@@ -262,22 +262,25 @@ def test_an_unreachable_heading_window_is_one_line_naming_it(tmp_path):
 
 
 def test_the_table_at_the_handover_moves_the_meeting_point_clear_of_it(tmp_path):
-    """The shipped table-at-handover scenario: with the thesis's objective its optimum puts
-    the base into the table (refused in one line, nothing written); with the scenario's
-    clearance-barrier the meeting point moves clear of it, the base routes round, and the
-    run meets, every robot clear of the table and of each other."""
+    """The shipped table-at-handover scenario: with the thesis's objective and planner its
+    optimum puts the base into the table (refused in one line, nothing written); with the
+    scenario's clearance-barrier over the joints' range (the global planner) the meeting
+    point moves clear of it at nearly the thesis's H, and the run — the arm through the
+    velocity QP, judged for its limits and the other robot — meets, clear of the table and
+    of each other."""
     from common.assembly.run import simulate
     from common.core.errors import InfeasibleError
 
+    thesis = ['objective.kind="manipulability"', 'planner.method="redundancy"']
     with pytest.raises(InfeasibleError, match="puts the base into obstacle 'table'"):
-        simulate(load_scenario("table-at-handover",
-                               overrides=['objective.kind="manipulability"']), "offline")  # fmt: skip
+        simulate(load_scenario("table-at-handover", overrides=thesis), "offline")
     res = simulate(load_scenario("table-at-handover"), "offline")
-    s = res.summary
+    s, arm = res.summary, res.arm
     assert s.rendezvous.success, s.rendezvous.why_not
-    assert (
-        s.route is not None
-        and min(s.clearance["table"]["base_m"], s.clearance["table"]["arm_m"]) > 0.1
-    )
-    assert s.robots["min_m"] > 0.0 and s.robots["self_m"] > 0.0
-    assert 0.35 < res.plan.H < 0.484184
+    assert min(s.clearance["table"]["base_m"], s.clearance["table"]["arm_m"]) > 0.1
+    assert s.robots["min_m"] > 0.0 and s.robots["self_m"] > 0.0  # judged: success.robots
+    assert s.limits["velocity"]["fraction"] <= 1.0 + 1e-9
+    assert s.limits["position"]["fraction"] < 1.0
+    q_f = np.asarray(res.plan.q_f)[arm.idx]
+    assert np.all(q_f >= arm.lower) and np.all(q_f <= arm.upper)
+    assert 0.48 < res.plan.H < 0.484184
