@@ -12,6 +12,7 @@ import msgpack
 import numpy as np
 
 from common.arm.task import task_state
+from common.assembly.routing import routes_off_the_tick
 from common.control.controllers import EndEffectorInfo
 from common.control.policies import ArmHalf, BaseHalf, Stamped
 from common.net.messages import ArmState, DecodeError, EEState, PhaseState, decode, encode, now_ns
@@ -190,8 +191,7 @@ class BaseLocalPolicy(_LocalPolicy):
             self.camera, self.view = self.worker, view
         else:
             self.camera, self.view = mode.base_sensor(st.camera, st.controller.dt) or (None, None)
-        if clock == "wall" and getattr(st.controller, "router", None) is not None:
-            st.controller.router.in_background()  # a tick must not wait for a route's search
+        routes_off_the_tick(st.controller, clock)
         self.arm, self.controller = st.arm, st.controller
         self.arm_q = None  # wall clock: (tick, q) of the newest arm state heard
         self.last_look = -1  # wall clock: the last tick whose frames were considered

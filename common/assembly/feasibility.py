@@ -11,7 +11,15 @@ import numpy as np
 
 from common.core.errors import InfeasibleError
 
-__all__ = ["check_handover_clear", "check_heading_window"]
+__all__ = ["check_handover_clear", "check_heading_window", "check_plan"]
+
+
+def check_plan(sc, arm, plan) -> None:
+    """Refuse a plan the scenario cannot use: a handover into an obstacle
+    (:func:`check_handover_clear`) or outside ``task.heading_window``
+    (:func:`check_heading_window`) — one line, before anything runs or is written."""
+    check_handover_clear(sc, arm, plan)
+    check_heading_window(sc, plan)
 
 
 def check_handover_clear(sc, arm, plan) -> None:

@@ -11,7 +11,15 @@ from common.arm.task import wrap_angle
 from common.base import base_model
 from common.planning.route import RouteFollower, RoutePlanner, rollout
 
-__all__ = ["online_router", "route_follower"]
+__all__ = ["online_router", "route_follower", "routes_off_the_tick"]
+
+
+def routes_off_the_tick(controller, clock: str) -> None:
+    """Under a wall clock, the online router's searches on a worker thread: a tick must
+    not wait for BIT* (the coordinator's controller, the decentralized base agent's)."""
+    router = getattr(controller, "router", None)  # (an offline controller has none)
+    if clock == "wall" and router is not None:
+        router.in_background()
 
 
 def _clear(sc, arm):
@@ -27,8 +35,6 @@ def _clear(sc, arm):
     # asked of obstacles; the pedestal keeps route.margin / 2 in a path (the online meeting
     # point is near the arm) and is not touched in the law's predicted motion
     own = _margins(sc)[1]
-    c.pedestal(sc.base.start)  # its placements made here: a search on a worker thread
-    # (a wall-clock run's) then never moves the arm model's data under the control thread
 
     def clear(pose) -> float:
         return min(float(min(c.base(pose))), c.pedestal(pose) + own)

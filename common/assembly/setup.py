@@ -16,7 +16,7 @@ from common.assembly.factory import (
     plan_offline,
     timing,
 )
-from common.assembly.feasibility import check_handover_clear, check_heading_window
+from common.assembly.feasibility import check_plan
 from common.assembly.network import network_config
 from common.assembly.routing import online_router, route_follower
 from common.assembly.spec import RunSpec
@@ -74,8 +74,7 @@ def setup(
     sensing, cameras = sensing_mode(spec.sensing), camera_setup(sc)
     if spec.scheme == "offline":
         plan = plan_offline(sc, arm, objective, spec.arm_law, spec.planner, profile)
-        check_handover_clear(sc, arm, plan)  # into an obstacle: one line, before any output
-        check_heading_window(sc, plan)
+        check_plan(sc, arm, plan)  # into an obstacle, out of the window: one line, no output
         gains = offline_gains(sc, spec.base_model)
         route = route_follower(sc, arm, spec.base_model, gains, plan.base_goal, ticks)
         ctl = OfflineController(arm, objective, spec.arm_law, plan, spec.base_model, profile,

@@ -16,7 +16,15 @@ import numpy as np
 
 from common.core.errors import ModelError
 
-__all__ = ["ArmGeometry", "NoCollisionGeometryError"]
+__all__ = ["ArmGeometry", "NoCollisionGeometryError", "signed_distance"]
+
+
+def signed_distance(coal, a, Ta, b, Tb, result=None) -> float:
+    """coal's signed distance between shape ``a`` at ``Ta`` and ``b`` at ``Tb`` (m,
+    negative: they overlap); ``result`` keeps its witness points and normal."""
+    res = coal.DistanceResult() if result is None else result
+    coal.distance(a, Ta, b, Tb, coal.DistanceRequest(), res)
+    return float(res.min_distance)
 
 
 class NoCollisionGeometryError(ModelError):
@@ -75,27 +83,25 @@ class ArmGeometry:
             and self.distance(a, stretched[a], self.shapes[b], stretched[b]) > 0.0
         ]
 
-    def place(self, q) -> list:
-        """Every object's world transform (coal ``Transform3s``) at full ``q``."""
+    def _placed(self, q) -> list:
+        """Pinocchio's placements (``oMg``) of every object at full ``q``."""
         self.pin.updateGeometryPlacements(
             self.arm.model, self.arm.data, self.model, self.data, np.asarray(q, float)
         )
+        return self.data.oMg
+
+    def place(self, q) -> list:
+        """Every object's world transform (coal ``Transform3s``) at full ``q``."""
         T = self.coal.Transform3s
-        return [T(M.rotation, M.translation) for M in self.data.oMg]
+        return [T(M.rotation, M.translation) for M in self._placed(q)]
 
     def centres(self, q) -> np.ndarray:
         """Every object's placement (the centre of its bounding sphere) at ``q`` (k × 3)."""
-        self.pin.updateGeometryPlacements(
-            self.arm.model, self.arm.data, self.model, self.data, np.asarray(q, float)
-        )
-        return np.array([M.translation for M in self.data.oMg])
+        return np.array([M.translation for M in self._placed(q)])
 
     def distance(self, k: int, T, shape, Ts, result=None) -> float:
         """The signed distance of object ``k`` at ``T`` to ``shape`` at ``Ts`` (m)."""
-        c = self.coal
-        res = c.DistanceResult() if result is None else result
-        c.distance(self.shapes[k], T, shape, Ts, c.DistanceRequest(), res)
-        return float(res.min_distance)
+        return signed_distance(self.coal, self.shapes[k], T, shape, Ts, result)
 
     def self_clearance(self, q) -> tuple[float, tuple[str, str] | None]:
         """The arm's smallest distance between its own links at ``q`` (m, negative: they

@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 
+from common.world.arm_geometry import ArmGeometry, signed_distance
+
 __all__ = ["Clearance"]
 
 
@@ -41,7 +43,7 @@ class Clearance:
         self.chassis_at = np.asarray(chassis_at, float)
         self.chassis_half = np.asarray(chassis, float)
         self.geometry = None
-        self._pedestal = None  # the pedestal's transforms (they never move), made once
+        self._pedestal = None  # the pedestal's transforms (they never move): attach
         if arm is not None:
             self.attach(arm)
         self.shapes = []
@@ -53,18 +55,17 @@ class Clearance:
             self.shapes.append((shape, _transform(coal, _rz(ob.pose[2]), ob.center)))
 
     def attach(self, arm) -> Clearance:
-        """Measure ``arm``'s collision geometry (read once per arm model)."""
-        from common.world.arm_geometry import ArmGeometry
-
+        """Measure ``arm``'s collision geometry (read once per arm model), its pedestal
+        placed here once: it never moves, and a route's search on a worker thread then
+        never moves the arm model's data under the control thread."""
         if self.geometry is None or self.geometry.arm is not arm:
-            self.geometry, self._pedestal = ArmGeometry(arm), None
+            g = ArmGeometry(arm)
+            Ts = g.place(arm.q0)
+            self.geometry, self._pedestal = g, [(k, Ts[k]) for k in g.pedestal]
         return self
 
     def _distance(self, shape, T, k: int) -> float:
-        c = self.coal
-        res = c.DistanceResult()
-        c.distance(shape, T, self.shapes[k][0], self.shapes[k][1], c.DistanceRequest(), res)
-        return float(res.min_distance)
+        return signed_distance(self.coal, shape, T, *self.shapes[k])
 
     def base(self, pose) -> np.ndarray:
         """The chassis's signed distance to each obstacle at ``pose = (x, y, θ)`` (m)."""
@@ -87,11 +88,7 @@ class Clearance:
     def pedestal(self, pose) -> float:
         """The signed distance between the base's chassis at ``pose`` and the arm's
         pedestal (its objects before the first active joint, at ``q0``: they never move)."""
-        g = self.geometry
-        if self._pedestal is None:
-            Ts = g.place(g.arm.q0)
-            self._pedestal = [(k, Ts[k]) for k in g.pedestal]
-        T = self.chassis_at_pose(pose)
+        g, T = self.geometry, self.chassis_at_pose(pose)
         ds = [g.distance(k, Tk, self.chassis, T) for k, Tk in self._pedestal]
         return min(ds, default=math.inf)
 

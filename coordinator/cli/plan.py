@@ -59,7 +59,7 @@ def run(args) -> int:
         objective_from_scenario,
         plan_from_scenario,
     )
-    from common.assembly.feasibility import check_handover_clear, check_heading_window
+    from common.assembly.feasibility import check_plan
     from common.core.errors import InfeasibleError
 
     sc = scenario_from_args(args)
@@ -73,8 +73,7 @@ def run(args) -> int:
             sc, arm, objective, method, termination, progress=_progress("global search")
         )
         if res.converged:
-            check_handover_clear(sc, arm, res)
-            check_heading_window(sc, res)
+            check_plan(sc, arm, res)
     except InfeasibleError as exc:
         if args.json:
             print(json.dumps({"method": method, "converged": False, "error": str(exc)}))

@@ -326,9 +326,9 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Setup, Trajectory, RunSummary]:
             with _interruptible():
                 coord.wait_for_agents(opts.wait, procs)
                 st, rec = _take_over(st, coord, rec, opts)
-                router = getattr(st.controller, "router", None)
-                if opts.clock == "wall" and router is not None:
-                    router.in_background()  # a tick must not wait for a route's search
+                from common.assembly.routing import routes_off_the_tick
+
+                routes_off_the_tick(st.controller, opts.clock)
                 startup = time.perf_counter() - t_join
                 if opts.verbose:
                     n, clock = st.controller.n_steps, opts.clock
