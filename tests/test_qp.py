@@ -100,12 +100,63 @@ def test_online_improved_through_the_qp_meets_within_the_limits():
     assert s.limits["velocity"]["fraction"] <= 1.0 + 1e-9
 
 
+def test_the_handover_rows_are_the_derivatives_of_the_clearances():
+    """Each handover damper's row is the rate of its clearance — the disc the base sweeps
+    at the end effector's floor projection, to an arm object or an obstacle: against
+    central differences (1e-4 rad; coal's GJK on curved shapes is exact to ~1e-6 m), at
+    random postures of the shelf scenario, with the influence wide enough that every pair
+    has a row."""
+    from common.arm.task import task_state
+    from common.assembly.setup import setup
+    from common.world.arm_geometry import signed_distance
+
+    sc = load_scenario("shelf-in-the-way", overrides=[QP, "arm_control.qp.influence=5.0"])
+    st = setup(sc, "online", variant="improved")
+    qp, arm = st.controller.shield, st.arm
+    c = qp.world
+
+    def clearances(q):
+        ts = task_state(arm, q)
+        T, Ts = c.turning_at(ts.p[0], ts.p[1]), c.geometry.place(q)
+        links = [c.geometry.distance(k, Ts[k], c.turning, T) for k in range(len(Ts))]
+        return np.array(links + [signed_distance(c.coal, c.turning, T, *o) for o in c.shapes])
+
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        q = arm.q0.copy()
+        q[arm.idx] += rng.normal(0.0, 0.4, arm.n)
+        rows, bounds = qp._handover(qp._placed(q), task_state(arm, q))
+        c0, k = clearances(q), st.sc.params("arm_control.qp")
+        assert len(rows) == len(c0)  # ḋ ≥ −ξ (d − handover) / influence, row by row
+        np.testing.assert_allclose(bounds, k.damper * (c0 - k.handover) / k.influence)
+        v = rng.normal(0.0, 1.0, arm.n)
+        dq = np.zeros(arm.nq)
+        dq[arm.idx] = 1e-4 * v
+        fd = (clearances(q + dq) - clearances(q - dq)) / 2e-4
+        np.testing.assert_allclose(-np.array(rows) @ v, fd, atol=3e-3)
+
+
+def test_online_the_meeting_point_is_held_clear_of_the_arm():
+    """Online from the shelf scenario's start the improved law carries the end effector
+    to 34 cm from its pedestal, and the base meeting it there stands in the arm (100 mm
+    deep). Through the QP the handover dampers hold the meeting point out: met with the
+    robots judged (success.robots) and clear of the shelf and the bin."""
+    _, res = _run("shelf-in-the-way", QP, "success.robots=true", "sim.duration=30",
+                  scheme="online", variant="improved")  # fmt: skip
+    s = res.summary
+    assert s.rendezvous.success, s.rendezvous.why_not
+    assert s.robots["min_m"] >= 0.05, s.robots
+    assert min(o["base_m"] for o in s.clearance.values()) > 0.1, s.clearance
+
+
 def test_over_agents_the_qp_gives_the_same_trajectory_bit_for_bit(tmp_path):
-    """rendezvous run with the QP (its limits; the dampers' case turns on proxsuite's last
-    bits, which differ between processes even on the grid — seen on CI): every array equal to
-    rendezvous simulate's."""
+    """rendezvous run with the QP — its limits, the handover dampers and the base's route
+    round the shelf (online, the shelf scenario's start): every array equal to rendezvous
+    simulate's. (The obstacle dampers' case, a lamp in the arm's swing, turns on
+    proxsuite's last bits, which differ between processes even on the grid — seen on CI.)"""
     for cmd in ("simulate", "run"):
-        p = subprocess.run([sys.executable, "-m", "coordinator.cli", cmd, "offline", "--set", QP,
+        p = subprocess.run([sys.executable, "-m", "coordinator.cli", cmd, "online", "--variant",
+                            "improved", "--scenario", "shelf-in-the-way", "--set", QP,
                             "--no-plots", "--json", "--out", str(tmp_path / cmd)],
                            capture_output=True, text=True, timeout=300)  # fmt: skip
         assert p.returncode == 0, p.stderr

@@ -88,6 +88,7 @@ def setup(
         from common.sim.judge import clearance_of
 
         qp = sc.params("arm_control.qp")
-        ctl.shield = VelocityQP(arm, ticks.dt, qp, clearance_of(sc, arm)[1])
+        online = spec.scheme == "online"  # the base meets the arm under its end effector
+        ctl.shield = VelocityQP(arm, ticks.dt, qp, clearance_of(sc, arm)[1], online)
     return Setup(sc, spec, arm, objective, ctl, limits_mode, limits, network_config(sc),
                  sensing, (sc.base.wheel_radius, sc.base.track), cameras)  # fmt: skip

@@ -10,13 +10,24 @@ acceleration limit ``|q̇ − q̇_prev| ≤ qddot_max dt`` (when > 0), and a vel
 every arm link–obstacle distance ``d`` closer than ``influence`` (coal's distance, witness
 point and normal): ``ḋ ≥ −ξ (d − safety) / (influence − safety)``. Unconstrained, the
 QP gives ``q̇_law`` back: the law's motion where no limit is near. Solved with proxsuite
-(dense, to 1e-10)."""
+(dense, to 1e-10).
+
+Online (the arm leads, the base meets it under its end effector) a second set of dampers
+keeps the meeting point clear (``handover``): the disc the base's body sweeps turning in
+place, centred at the end effector's floor projection — where the base will stand, come
+from whichever way — may not come closer than ``handover`` to any of the arm's links or
+any obstacle, with the
+same damper between ``handover + influence`` and ``handover``; the law's ``z`` and ``φ``
+rates then weigh ``task_weight`` in the cost, so the task is kept and the null space
+gives way."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from common.arm.task import TaskState
 from common.core.fields import NONNEG, POS, F
+from common.world.arm_geometry import signed_distance
 
 __all__ = ["QP_PARAMS", "VelocityQP"]
 
@@ -50,6 +61,15 @@ QP_PARAMS = {
         "float", 0.5, "joint_limits = qp: ξ, how fast a link may approach at the influence "
         "distance (m/s)", **POS,
     ),
+    "handover": F(
+        "float", 0.05, "joint_limits = qp, online: the clearance the base's body at the end "
+        "effector's floor projection (where it meets the arm) keeps to the arm and every "
+        "obstacle (m); 0: not damped", **NONNEG,
+    ),
+    "task_weight": F(
+        "float", 100.0, "joint_limits = qp, online with handover > 0: the weight of the "
+        "law's z and φ rates in the cost (the task before the null space)", **POS,
+    ),
     "regularisation": F(
         "float", 1e-3, "joint_limits = qp: w, the weight of the joint-space term", **POS
     ),
@@ -80,13 +100,18 @@ class VelocityQP:
         params: ``[arm_control.qp]``.
         clearance: the :class:`~common.world.clearance.Clearance` of the scenario's
             obstacles, or None.
+        online: the online scheme's arm (the base meets it under its end effector): the
+            handover dampers act (``params.handover > 0``; they need ``clearance``).
     """
 
-    def __init__(self, arm, dt: float, params, clearance=None):
+    def __init__(self, arm, dt: float, params, clearance=None, online: bool = False):
         import proxsuite
 
         self._solve = proxsuite.proxqp.dense.solve
         self.arm, self.dt, self.p = arm, float(dt), params
+        self.world = None  # the handover dampers' robots and obstacles
+        if online and params.handover > 0.0 and clearance is not None:
+            self.world = clearance.attach(arm)
         self.clearance = clearance if clearance is not None and clearance.shapes else None
         self.prev = np.zeros(arm.n)
         self.ticks = 0
@@ -106,45 +131,95 @@ class VelocityQP:
             lo, hi = np.where(ok, lo_a, lo), np.where(ok, hi_a, hi)
         return lo, hi
 
-    def _dampers(self, q) -> tuple[np.ndarray, np.ndarray]:
+    def _point_jacobian(self, k: int, w) -> np.ndarray:
+        """The velocity Jacobian (3 × n, active joints) of the point ``w`` (world) of the
+        arm's collision object ``k`` (after :meth:`_placed`; zero on the pedestal)."""
+        arm, g = self.arm, (self.world or self.clearance).geometry
+        j = int(g.joints[k])
+        if j < int(arm.idx[0]) + 1:
+            return np.zeros((3, arm.n))
+        pin = g.pin
+        Jj = pin.getJointJacobian(arm.model, arm.data, j, pin.LOCAL_WORLD_ALIGNED)
+        r = np.asarray(w, float) - arm.data.oMi[j].translation
+        return Jj[:3, arm.idx] - np.cross(r, Jj[3:, arm.idx].T).T  # v(w) = v_j + ω × r
+
+    def _placed(self, q) -> list:
+        """Every collision object's transform at ``q``, the joints' Jacobians computed."""
+        arm, g = self.arm, (self.world or self.clearance).geometry
+        Ts = g.place(q)  # (forward kinematics on arm.data: the joints' placements below)
+        g.pin.computeJointJacobians(arm.model, arm.data, q)
+        return Ts
+
+    def _damper(self, d: float, safety: float) -> float:
+        return self.p.damper * (d - safety) / self.p.influence
+
+    def _dampers(self, Ts) -> tuple[list, list]:
         """``(rows, bounds)``: ``rows @ q̇ ≤ bounds`` for every link–obstacle pair within
         the influence distance."""
         c, p = self.clearance, self.p
-        g, arm = c.geometry, self.arm
-        Ts = g.place(q)  # (forward kinematics on arm.data: the joints' placements below)
-        pin, idx = g.pin, arm.idx
-        pin.computeJointJacobians(arm.model, arm.data, q)
+        g = c.geometry
         rows, bounds = [], []
         for k in g.moving:
-            j = int(g.joints[k])
             for shape, To in c.shapes:
                 res = c.coal.DistanceResult()
                 d = g.distance(k, Ts[k], shape, To, res)
                 if d >= p.influence:
                     continue
-                w = np.asarray(res.getNearestPoint1(), float)  # the link's nearest point
-                Jj = pin.getJointJacobian(arm.model, arm.data, j, pin.LOCAL_WORLD_ALIGNED)
-                r = w - arm.data.oMi[j].translation
-                Jw = Jj[:3, idx] - np.cross(r, Jj[3:, idx].T).T  # v(w) = v_j + ω × r
+                Jw = self._point_jacobian(k, res.getNearestPoint1())  # the link's nearest point
                 n = np.asarray(res.normal, float)  # from the link towards the obstacle
                 rows.append(n @ Jw)
                 bounds.append(p.damper * (d - p.safety) / (p.influence - p.safety))
-        return np.array(rows).reshape(-1, self.arm.n), np.array(bounds)
+        return rows, bounds
+
+    def _handover(self, Ts, ts) -> tuple[list, list]:
+        """``(rows, bounds)`` of the handover dampers: the disc the base's body sweeps
+        turning in place (:attr:`~common.world.clearance.Clearance.turning`) where it
+        would meet the arm — at the end effector's floor projection ``p`` — against each
+        of the arm's objects and each obstacle, within ``handover + influence``. The
+        disc's points move with the projection: ``v = J_xy q̇``."""
+        c, p, g = self.world, self.p, self.world.geometry
+        T = c.turning_at(ts.p[0], ts.p[1])
+        body = np.vstack((ts.J[:2], np.zeros(self.arm.n)))  # the disc's velocity (3 × n)
+        reach = p.handover + p.influence
+        rows, bounds = [], []
+        for k in range(len(Ts)):  # link k (o1) to the disc (o2): ḋ = n · (v_disc − v_link)
+            res = c.coal.DistanceResult()
+            d = g.distance(k, Ts[k], c.turning, T, res)
+            if d < reach:
+                n = np.asarray(res.normal, float)
+                rows.append(n @ (self._point_jacobian(k, res.getNearestPoint1()) - body))
+                bounds.append(self._damper(d, p.handover))
+        for shape, To in c.shapes:  # the disc (o1) to the obstacle (o2): ḋ = −n · v_disc
+            res = c.coal.DistanceResult()
+            d = signed_distance(c.coal, c.turning, T, shape, To, res)
+            if d < reach:
+                rows.append(np.asarray(res.normal, float) @ body)
+                bounds.append(self._damper(d, p.handover))
+        return rows, bounds
 
     def __call__(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
         """The law's full ``q̇`` at full ``q``, within the limits (full vector)."""
         arm, p = self.arm, self.p
         qa, v = np.asarray(q, float)[arm.idx], np.asarray(qdot, float)[arm.idx]
         lo, hi = self._box(qa)
-        Jp = arm.kinematics(q).J[:3]
+        kin = arm.kinematics(q)
+        Jp = kin.J[:3]
         H = Jp.T @ Jp + p.regularisation * np.eye(arm.n)
         C, u = np.eye(arm.n), hi
         low = lo
-        if self.clearance is not None:
-            rows, bounds = self._dampers(q)
-            if len(rows):
-                C, u = np.vstack((C, rows)), np.concatenate((u, bounds))
-                low = np.concatenate((low, np.full(len(bounds), -_INF)))
+        rows, bounds = [], []
+        if self.clearance is not None or self.world is not None:
+            Ts = self._placed(q)
+            if self.clearance is not None:
+                rows, bounds = self._dampers(Ts)
+            if self.world is not None:
+                ts = TaskState(q, kin.p, kin.R, kin.J)
+                H = H + p.task_weight * (ts.J_zphi.T @ ts.J_zphi)  # [Jz; Jφ] (4.21)
+                more = self._handover(Ts, ts)
+                rows, bounds = rows + more[0], bounds + more[1]
+        if rows:
+            C, u = np.vstack((C, np.reshape(rows, (-1, arm.n)))), np.concatenate((u, bounds))
+            low = np.concatenate((low, np.full(len(bounds), -_INF)))
         H, g, C, low, u = (_aligned(x) for x in (H, -H @ v, C, low, u))
         res = self._solve(H, g, None, None, C, low, u, eps_abs=1e-10, eps_rel=0.0)
         # proxsuite's solution differs in its last bits from one process to another (its

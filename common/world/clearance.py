@@ -42,6 +42,13 @@ class Clearance:
         self.chassis = coal.Box(*(2.0 * float(h) for h in chassis))
         self.chassis_at = np.asarray(chassis_at, float)
         self.chassis_half = np.asarray(chassis, float)
+        # the disc the body sweeps turning in place about the base's origin (a cylinder of
+        # the body's height): wherever the base meets the arm, it may arrive heading any way
+        hx, hy, hz = self.chassis_half
+        ax, ay = float(self.chassis_at[0]), float(self.chassis_at[1])
+        self.turning_radius = max(math.hypot(ax + sx * hx, ay + sy * hy)
+                                  for sx in (-1, 1) for sy in (-1, 1))  # fmt: skip
+        self.turning = coal.Cylinder(self.turning_radius, 2.0 * float(hz))
         self.geometry = None
         self._pedestal = None  # the pedestal's transforms (they never move): attach
         if arm is not None:
@@ -77,6 +84,12 @@ class Clearance:
         x, y, th = (float(v) for v in pose)
         R = _rz(th)
         return _transform(self.coal, R, np.array((x, y, 0.0)) + R @ self.chassis_at)
+
+    def turning_at(self, x: float, y: float):
+        """The transform of :attr:`turning` (the disc the body sweeps) at the base's
+        position ``(x, y)``."""
+        at = np.array((float(x), float(y), float(self.chassis_at[2])))
+        return _transform(self.coal, np.eye(3), at)
 
     def robots(self, pose, q) -> float:
         """The signed distance between the base's chassis at ``pose`` and the arm's
