@@ -93,13 +93,13 @@ def test_a_camera_facing_away_sees_nothing(rig):
     assert cams.detect(cams.frame("front", 0, 0.0, float(pose[2])), "front", pose) is None
 
 
-# the tests of one run share one worker (xdist_group), or each worker would simulate it
+# the tests of one run share one worker (xdist_group), or each worker would simulate it:
+# the thesis online start, the kinematic plant (the physics plant's run is its own test)
 @pytest.fixture(scope="module")
 def camera_run():
     from common.assembly.run import simulate
 
-    sc = load_scenario("thesis-online", overrides=[*CAMERA, START])
-    return simulate(sc, "online", variant="improved")
+    return simulate(load_scenario("thesis-online", overrides=CAMERA), "online", variant="improved")
 
 
 @pytest.mark.xdist_group("camera_run")  # one worker computes the run once
@@ -127,7 +127,7 @@ def test_the_camera_run_writes_its_frames_and_figure(camera_run, tmp_path):
     from common.assembly.saved import load_run
     from coordinator.cli._common import write_outputs
 
-    sc = load_scenario("thesis-online", overrides=[*CAMERA, START])
+    sc = load_scenario("thesis-online", overrides=CAMERA)
     write_outputs(tmp_path, sc, camera_run, plots=False)
     saved = load_run(tmp_path)
     assert saved.summary.camera_frames == camera_run.summary.camera_frames
@@ -149,7 +149,7 @@ def test_the_replay_draws_the_cameras_and_their_fix_beside_the_truth(camera_run,
     from coordinator.cli._common import write_outputs
     from coordinator.views.replay import FIX_HOLD, ReplayFrames
 
-    sc = load_scenario("thesis-online", overrides=[*CAMERA, START])
+    sc = load_scenario("thesis-online", overrides=CAMERA)
     write_outputs(tmp_path, sc, camera_run, plots=False)
     saved = load_run(tmp_path)
     frames = ReplayFrames(saved)
@@ -392,23 +392,31 @@ def test_under_the_wall_clock_the_frames_leave_the_control_thread_its_deadlines(
     assert len(images) >= 1 and {c for c, _ in images} <= {"front", "up"}
 
 
-@pytest.mark.parametrize("plant", ["kinematic", "mujoco"])
-def test_from_the_thesis_start_the_search_finds_the_cube_early_and_they_meet(plant):
-    """From the thesis's start the arm hides the cube while it lifts: the mount search
-    (face where the arm stands, scan about it, close in) has the first fix by 8 s (round
-    1's rotation in place: 19.5 s), and the robots meet — on the physics plant too,
-    where the late switch of round 1 left the turn unfinished at 30 s."""
-    from common.assembly.run import simulate
-
-    extra = [f'sim.plant="{plant}"']
-    s = simulate(load_scenario("thesis-online", overrides=[*CAMERA, *extra]), "online",
-                 variant="improved").summary  # fmt: skip
+def _assert_the_search_finds_the_cube_early_and_they_meet(s):
     cam = s.network["camera"]
     assert cam["first_fix_s"] is not None and cam["first_fix_s"] <= 8.0, cam["first_fix_s"]
     assert s.metrics.met and abs(s.metrics.final_xy_error) <= 0.01
     assert abs(s.metrics.final_heading_error) <= 0.02
     assert s.rendezvous.t_switch is not None and s.rendezvous.t_switch <= 22.0
     assert cam["search_ticks"] < 800  # the search ended with the first fix
+
+
+@pytest.mark.xdist_group("camera_run")  # one worker computes the run once
+def test_from_the_thesis_start_the_search_finds_the_cube_early_and_they_meet(camera_run):
+    """From the thesis's start the arm hides the cube while it lifts: the mount search
+    (face where the arm stands, scan about it, close in) has the first fix by 8 s (round
+    1's rotation in place: 19.5 s), and the robots meet."""
+    _assert_the_search_finds_the_cube_early_and_they_meet(camera_run.summary)
+
+
+def test_on_the_physics_plant_the_search_finds_the_cube_early_and_they_meet():
+    """As above on the physics plant, where the late switch of round 1 left the turn
+    unfinished at 30 s."""
+    from common.assembly.run import simulate
+
+    sc = load_scenario("thesis-online", overrides=[*CAMERA, 'sim.plant="mujoco"'])
+    s = simulate(sc, "online", variant="improved").summary
+    _assert_the_search_finds_the_cube_early_and_they_meet(s)
 
 
 def test_the_camera_model_is_seeded_and_ideal_is_the_render_itself(rig):
