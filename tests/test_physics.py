@@ -50,8 +50,25 @@ def test_the_velocity_servos_follow_the_command_within_the_torque_limits():
         arm.advance(0.01)
     np.testing.assert_allclose(arm.read(), q0 + qdot * 1.0, atol=3e-3)
     assert np.all(arm.torque_peak <= arm.torque_limit + 1e-9)
-    # the frozen joints hold (gravity compensated, servoed to zero velocity)
+    # the frozen joints hold (gravity compensated, servoed to their start position)
     assert np.abs(arm.read()[[0, 4, 6]] - q0[[0, 4, 6]]).max() < 1e-3
+
+
+def test_a_frozen_joint_comes_back_to_where_it_started():
+    """The active joints swing fast and stop: the frozen ones, pushed off by the motion,
+    are back at q0 within 1 µrad half a second later (a velocity servo left joint 5
+    1.1 mrad off on the table scenario, and nothing brought it back)."""
+    arm = MujocoArm(ONLINE, arm_from_scenario(ONLINE))
+    q0 = arm.read()
+    qdot = np.zeros(7)
+    qdot[[1, 2, 3, 5]] = (1.2, -1.2, 1.5, 1.5)
+    pushed = 0.0
+    for k in range(100):
+        arm.command(qdot if k < 50 else np.zeros(7))
+        arm.advance(0.01)
+        pushed = max(pushed, np.abs(arm.read()[[0, 4, 6]] - q0[[0, 4, 6]]).max())
+    assert pushed > 1e-6  # the motion did push them
+    assert np.abs(arm.read()[[0, 4, 6]] - q0[[0, 4, 6]]).max() < 1e-6
 
 
 def test_the_kinematics_of_the_physics_arm_are_the_urdfs():

@@ -6,7 +6,11 @@ so the controllers are unchanged — they see q and the base pose, now from phys
   gravity compensated (as the robot's own controller does), each joint driven by a
   velocity servo ``τ = kv (q̇_cmd − q̇)`` within the URDF's torque limits, stepped at
   1 kHz inside each control period. A velocity servo, not PD + gravity compensation on
-  positions: the schemes command joint velocities, and the iiwa's FRI accepts them.
+  positions: the schemes command joint velocities, and the iiwa's FRI accepts them. The
+  joints a scheme leaves frozen (not active) are held where they start by a position
+  servo ``τ = kp (q0 − q) − kv q̇``, as a robot holds a locked joint: under a velocity
+  servo the motion of the others let them drift (joint 5 by 1.1 mrad), and nothing
+  brought them back.
 - :class:`MujocoBase`: the differential drive, wheel speeds ``(ωR, ωL)`` from ``(v, ω)``
   (3.8) through velocity actuators on the wheels within their torque limit; the pose is
   read from the simulation (wheel slip and all), its heading unwrapped.
@@ -25,6 +29,7 @@ __all__ = ["MujocoArm", "MujocoBase"]
 
 TIMESTEP = 0.001  # s: the physics step, 10 per control period of 10 ms
 ARM_KV = 150.0  # N·m·s/rad: velocity servo gain
+ARM_KP = 3000.0  # N·m/rad: the frozen joints' position servo (kv as above)
 ARM_DAMPING = 0.5  # N·m·s/rad
 ARM_ARMATURE = 0.1  # kg·m²: reflected rotor inertia
 WHEEL_KV = 8.0  # N·m·s/rad
@@ -38,11 +43,16 @@ def _options(spec) -> None:
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
 
 
-def _velocity_servo(spec, joint: str, kv: float, limit: float) -> None:
+def _velocity_servo(spec, joint: str, kv: float, limit: float, kp: float = 0.0) -> None:
+    """A velocity servo on ``joint`` within ``±limit`` (N·m); with ``kp > 0`` a position
+    servo of that stiffness and damping ``kv`` instead (its control: the position)."""
     import mujoco
 
     act = spec.add_actuator(name=joint, target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-    act.set_to_velocity(kv=kv)
+    if kp > 0.0:
+        act.set_to_position(kp=kp, kv=kv)
+    else:
+        act.set_to_velocity(kv=kv)
     act.forcelimited = True
     act.forcerange = [-limit, limit]
 
@@ -68,15 +78,20 @@ class MujocoArm:
         for body in spec.bodies:
             body.gravcomp = 1.0
         effort = chain.effortLimit
+        self.frozen = np.ones(len(names), bool)  # held in position at q0, not in velocity
+        self.frozen[arm.idx] = False
         for j, name in enumerate(names):
             joint = spec.joint(name)
             joint.damping = [ARM_DAMPING, 0.0, 0.0]
             joint.armature = ARM_ARMATURE
-            _velocity_servo(spec, name, ARM_KV, float(effort[j]))
+            kp = ARM_KP if self.frozen[j] else 0.0
+            _velocity_servo(spec, name, ARM_KV, float(effort[j]), kp)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.adr = np.array([self.model.joint(n).qposadr[0] for n in names])
         self.data.qpos[self.adr] = sc.arm.q0
+        self.hold = np.asarray(sc.arm.q0, float)[self.frozen]
+        self.data.ctrl[self.frozen] = self.hold
         mujoco.mj_forward(self.model, self.data)
         self.nq = len(names)
         self.qdot = np.zeros(self.nq)
@@ -88,6 +103,7 @@ class MujocoArm:
         qdot = np.asarray(qdot, dtype=float)
         self.qdot = qdot if self.safety is None else self.safety.check(qdot)
         self.data.ctrl[:] = self.qdot
+        self.data.ctrl[self.frozen] = self.hold  # a frozen joint's servo: its position
 
     def advance(self, dt: float) -> None:
         for _ in range(max(1, round(dt / TIMESTEP))):
