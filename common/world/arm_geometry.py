@@ -64,6 +64,7 @@ class ArmGeometry:
                 "and between the robots need it"
             )
         self.model, self.data = g, g.createData()
+        self._last = None  # (q's bytes, its transforms): place()'s last answer
         # each object's link (the frame it hangs from: the URDF's link name)
         self.links = [arm.model.frames[o.parentFrame].name for o in g.geometryObjects]
         self.shapes = [o.geometry for o in g.geometryObjects]
@@ -91,9 +92,16 @@ class ArmGeometry:
         return self.data.oMg
 
     def place(self, q) -> list:
-        """Every object's world transform (coal ``Transform3s``) at full ``q``."""
+        """Every object's world transform (coal ``Transform3s``) at full ``q`` (the last
+        call's kept: a clearance asks the arm's and the base's distances at one ``q``)."""
+        key = np.asarray(q, float).tobytes()
+        last = self._last
+        if last is not None and last[0] == key:
+            return last[1]
         T = self.coal.Transform3s
-        return [T(M.rotation, M.translation) for M in self._placed(q)]
+        Ts = [T(M.rotation, M.translation) for M in self._placed(q)]
+        self._last = (key, Ts)
+        return Ts
 
     def centres(self, q) -> np.ndarray:
         """Every object's placement (the centre of its bounding sphere) at ``q`` (k × 3)."""
