@@ -23,8 +23,6 @@ import math
 from typing import ClassVar
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf as _dpotrf
-from scipy.linalg.lapack import dpotrs as _dpotrs
 
 from common.arm.model import ArmModel
 from common.arm.task import TaskState, task_state
@@ -50,6 +48,27 @@ __all__ = [
 
 _SINGULAR_MU = 1e-6
 """Below this μ the Cholesky route loses accuracy; μ and its gradient come from the SVD."""
+
+
+def _dpotrf(*args, **kw):
+    """LAPACK's Cholesky factorisation (scipy's), imported on the first call: scipy.linalg
+    costs 0.4–0.6 s at import, which every process paid at start-up, also those (the CLI's
+    errors, the agents' start) that never evaluate an objective."""
+    _bind_lapack()
+    return _dpotrf(*args, **kw)
+
+
+def _dpotrs(*args, **kw):
+    """LAPACK's Cholesky solve (scipy's), imported on the first call (:func:`_dpotrf`)."""
+    _bind_lapack()
+    return _dpotrs(*args, **kw)
+
+
+def _bind_lapack() -> None:
+    global _dpotrf, _dpotrs
+    from scipy.linalg.lapack import dpotrf, dpotrs
+
+    _dpotrf, _dpotrs = dpotrf, dpotrs
 
 
 def _gram_cholesky(J: np.ndarray):
