@@ -214,6 +214,33 @@ def test_the_clearance_objective_plans_a_handover_clear_of_a_crate(tmp_path):
     assert 0.45 < plan.H < 0.484184 and s.robots["min_m"] > 0.0
 
 
+def test_the_clearance_objective_s_gradient_is_its_derivative():
+    """The clearance barrier's exact gradient (manipulability's less b'(s) ∇s through each
+    clearance's closest pair) against central differences of its value, at random
+    postures round the table scenario's, where every barrier term acts in turn."""
+    from common.arm.task import task_state
+    from common.assembly.factory import arm_from_scenario, objective_from_scenario
+
+    sc = load_scenario("table-at-handover")
+    arm, obj = arm_from_scenario(sc), objective_from_scenario(sc)
+    rng, acting = np.random.default_rng(0), set()
+    for _ in range(12):
+        q = arm.q0.copy()
+        q[arm.idx] += rng.normal(0.0, 0.5, arm.n)
+        ts = task_state(arm, q)
+        acting |= set(np.flatnonzero(obj.clearances(arm, ts) < obj.barrier.eps).tolist())
+        H, g = obj.exact(arm, ts)
+        assert obj.value(arm, ts) == H
+        fd = np.empty(arm.n)
+        for k, j in enumerate(arm.idx):
+            up, down = q.copy(), q.copy()
+            up[j] += 1e-5
+            down[j] -= 1e-5
+            fd[k] = obj.value(arm, task_state(arm, up)) - obj.value(arm, task_state(arm, down))
+        np.testing.assert_allclose(g, fd / 2e-5, atol=5e-4)  # coal's GJK: exact to ~1e-6 m
+    assert acting == {0, 1, 2}  # the base to the table, the arm to it, the arm to the base
+
+
 def test_the_heading_window_holds_the_base_s_final_heading():
     """task.heading_window = [-0.5, 0]: the planner's optimum (heading -0.870 rad) moves into
     the window at a lower H, and the run ends there, met, the base heading within it."""

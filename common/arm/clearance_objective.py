@@ -6,9 +6,9 @@ measured with coal (:class:`~common.world.clearance.Clearance`). Where the thesi
 optimum puts a robot into an obstacle (refused in one line), this objective's lies clear
 of it: ``objective.kind = "clearance-barrier"``.
 
-Its gradient is manipulability's exact one where no clearance is within the barrier's
-range, else forward differences (coal's distances are not differentiable where the
-closest features change); the compiled planner kernel does not take it.
+Its gradient is exact: manipulability's, less the barrier's through each clearance's
+closest pair (coal's witness points and normal, moved by the joints; tested against
+differences); the compiled planner kernel does not take it.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import numpy as np
 from common.arm.objectives import Barrier, Manipulability, Objective, Penalized
 from common.arm.task import wrap_angle
 from common.core.fields import NONNEG, POS, F
+from common.world.arm_geometry import signed_distance
 
 __all__ = ["ClearanceBarrier", "HeadingWindow"]
 
@@ -53,23 +54,68 @@ class ClearanceBarrier(Penalized):
     def clearances(self, arm, ts) -> np.ndarray:
         """The base's and the arm's clearance to each obstacle at the handover ``ts``, and
         the arm's to the base's body (the base must not stand in the arm's pedestal)."""
-        c = self.clearance.attach(arm)
-        goal = (float(ts.p[0]), float(ts.p[1]), math.atan2(ts.ae[1], ts.ae[0]))
-        return np.concatenate((c.base(goal), c.arm(ts.q), [c.robots(goal, ts.q)]))
+        return self._clearances(arm, ts, False)[0]
 
-    def _penalty(self, arm, ts):
+    def _clearances(self, arm, ts, rates: bool):
+        """:meth:`clearances` and, with ``rates``, each one's gradient over the active
+        joints (rows): the closest pair's witness points moved by the joints — the arm's
+        point by its Jacobian, the body's (at the end effector's floor projection ``p``,
+        heading ``θ``) by ``v(w) = J_xy q̇ + θ̇ ẑ × (w − p)``, ``θ̇ = J_θ q̇`` (4.29)."""
+        c = self.clearance.attach(arm)
+        g, coal = c.geometry, c.coal
+        px, py = float(ts.p[0]), float(ts.p[1])
+        goal = (px, py, math.atan2(ts.ae[1], ts.ae[0]))
+        T, Ts = c.chassis_at_pose(goal), g.place(ts.q)
+        n_ob = len(c.shapes)
+        vals = np.full(2 * n_ob + 1, math.inf)
+        rows = np.zeros((2 * n_ob + 1, arm.n)) if rates else None
+        if rates:
+            g.jacobians(ts.q)
+            Jth = ts.Jtheta
+
+        def body(w) -> np.ndarray:  # the body's point w: its velocity Jacobian (3 × n)
+            w = np.asarray(w, float)
+            return np.vstack((ts.J[0] - (w[1] - py) * Jth, ts.J[1] + (w[0] - px) * Jth,
+                              np.zeros(arm.n)))  # fmt: skip
+
+        for i, (shape, To) in enumerate(c.shapes):  # the body (o1) to obstacle i: −n · v(w1)
+            res = coal.DistanceResult()
+            vals[i] = signed_distance(coal, c.chassis, T, shape, To, res)
+            if rates:
+                rows[i] = -np.asarray(res.normal, float) @ body(res.getNearestPoint1())
+        for k in range(len(Ts)):
+            for i, (shape, To) in enumerate(c.shapes):  # link k (o1) to obstacle i
+                res = coal.DistanceResult()
+                d = g.distance(k, Ts[k], shape, To, res)
+                if d < vals[n_ob + i]:
+                    vals[n_ob + i] = d
+                    if rates:
+                        n = np.asarray(res.normal, float)
+                        rows[n_ob + i] = -n @ g.point_jacobian(k, res.getNearestPoint1())
+            res = coal.DistanceResult()  # link k (o1) to the body (o2): n · (v(w2) − v(w1))
+            d = g.distance(k, Ts[k], c.chassis, T, res)
+            if d < vals[-1]:
+                vals[-1] = d
+                if rates:
+                    n = np.asarray(res.normal, float)
+                    rel = body(res.getNearestPoint2()) - g.point_jacobian(k, res.getNearestPoint1())
+                    rows[-1] = n @ rel
+        return vals, rows
+
+    def _penalty(self, arm, ts, rates: bool = False):
         if self.clearance is None:
             return 0.0, np.zeros(arm.n)
-        b, _ = self.barrier(self.clearances(arm, ts))
-        return float(b.sum()), None
+        s, ds = self._clearances(arm, ts, rates)
+        b, db = self.barrier(s)
+        return float(b.sum()), (db @ ds if rates else None)
 
     def exact(self, arm, ts):
-        """Manipulability's exact gradient where every clearance is beyond the barrier's
-        range by more than a difference step can move a link (2 cm: no term acts within
-        the step), else forward differences of the whole."""
-        if self.clearance is None or self.clearances(arm, ts).min() >= self.barrier.eps + 0.02:
-            return Manipulability.exact(self, arm, ts)
-        return self.finite_difference(arm, ts)
+        """Manipulability's exact gradient less the barrier's: ``b'(s) ∇s`` of each
+        clearance from its closest pair (where the closest features change, the one of
+        the closest pair; a difference quotient would straddle the change)."""
+        mu, g = Manipulability.exact(self, arm, ts)
+        P, dP = self._penalty(arm, ts, True)
+        return mu - P, g - dP
 
     def describe(self):
         return {**super().describe(), "k": self.barrier.k, "eps": self.barrier.eps}

@@ -131,23 +131,11 @@ class VelocityQP:
             lo, hi = np.where(ok, lo_a, lo), np.where(ok, hi_a, hi)
         return lo, hi
 
-    def _point_jacobian(self, k: int, w) -> np.ndarray:
-        """The velocity Jacobian (3 × n, active joints) of the point ``w`` (world) of the
-        arm's collision object ``k`` (after :meth:`_placed`; zero on the pedestal)."""
-        arm, g = self.arm, (self.world or self.clearance).geometry
-        j = int(g.joints[k])
-        if j < int(arm.idx[0]) + 1:
-            return np.zeros((3, arm.n))
-        pin = g.pin
-        Jj = pin.getJointJacobian(arm.model, arm.data, j, pin.LOCAL_WORLD_ALIGNED)
-        r = np.asarray(w, float) - arm.data.oMi[j].translation
-        return Jj[:3, arm.idx] - np.cross(r, Jj[3:, arm.idx].T).T  # v(w) = v_j + ω × r
-
     def _placed(self, q) -> list:
         """Every collision object's transform at ``q``, the joints' Jacobians computed."""
-        arm, g = self.arm, (self.world or self.clearance).geometry
-        Ts = g.place(q)  # (forward kinematics on arm.data: the joints' placements below)
-        g.pin.computeJointJacobians(arm.model, arm.data, q)
+        g = (self.world or self.clearance).geometry
+        Ts = g.place(q)
+        g.jacobians(q)  # (and the forward kinematics on arm.data the Jacobians below read)
         return Ts
 
     def _damper(self, d: float, safety: float) -> float:
@@ -165,7 +153,7 @@ class VelocityQP:
                 d = g.distance(k, Ts[k], shape, To, res)
                 if d >= p.influence:
                     continue
-                Jw = self._point_jacobian(k, res.getNearestPoint1())  # the link's nearest point
+                Jw = g.point_jacobian(k, res.getNearestPoint1())  # the link's nearest point
                 n = np.asarray(res.normal, float)  # from the link towards the obstacle
                 rows.append(n @ Jw)
                 bounds.append(p.damper * (d - p.safety) / (p.influence - p.safety))
@@ -187,7 +175,7 @@ class VelocityQP:
             d = g.distance(k, Ts[k], c.turning, T, res)
             if d < reach:
                 n = np.asarray(res.normal, float)
-                rows.append(n @ (self._point_jacobian(k, res.getNearestPoint1()) - body))
+                rows.append(n @ (g.point_jacobian(k, res.getNearestPoint1()) - body))
                 bounds.append(self._damper(d, p.handover))
         for shape, To in c.shapes:  # the disc (o1) to the obstacle (o2): ḋ = −n · v_disc
             res = c.coal.DistanceResult()

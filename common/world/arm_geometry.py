@@ -103,6 +103,22 @@ class ArmGeometry:
         self._last = (key, Ts)
         return Ts
 
+    def jacobians(self, q) -> None:
+        """The joints' Jacobians at full ``q`` on the arm model's data, for
+        :meth:`point_jacobian` (and its forward kinematics)."""
+        self.pin.computeJointJacobians(self.arm.model, self.arm.data, np.asarray(q, float))
+
+    def point_jacobian(self, k: int, w) -> np.ndarray:
+        """The velocity Jacobian (3 × n, active joints) of the point ``w`` (world) of
+        object ``k`` — after :meth:`jacobians` at the same ``q``; zero on the pedestal."""
+        arm, pin = self.arm, self.pin
+        j = int(self.joints[k])
+        if j < int(arm.idx[0]) + 1:
+            return np.zeros((3, arm.n))
+        Jj = pin.getJointJacobian(arm.model, arm.data, j, pin.LOCAL_WORLD_ALIGNED)
+        r = np.asarray(w, float) - arm.data.oMi[j].translation
+        return Jj[:3, arm.idx] - np.cross(r, Jj[3:, arm.idx].T).T  # v(w) = v_j + ω × r
+
     def centres(self, q) -> np.ndarray:
         """Every object's placement (the centre of its bounding sphere) at ``q`` (k × 3)."""
         return np.array([M.translation for M in self._placed(q)])
