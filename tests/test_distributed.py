@@ -541,11 +541,19 @@ def test_a_frozen_agent_stops_the_other_robot_under_the_wall_clock(tmp_path, fre
         # where: the freeze is the longest stall listed, a second or more into the run
         tick, ticks = max(base["stalls"], key=lambda st: st[1])
         assert ticks >= 0.5 * freeze_s / 0.01 and tick >= 100
-        # where a jump would come from: the rows of the freeze and of the resume (elsewhere a
-        # loaded coordinator may record several of the base's ticks in one row: 0.06 m once)
-        end = i + gap["ticks"] + 20
+        # where a jump would come from: the rows of the freeze and of the resume. A tick moves
+        # the base ≤ 1 cm; the jump (the stale ticks run at once after the resume) was
+        # 0.15-0.22 m. A loaded coordinator may hear none of the base's states for a few rows
+        # (rows that do not move it) and then several ticks' motion in one (0.05-0.06 m seen
+        # beside a busy process): each row may move it 1 cm for itself and for every
+        # unmoved row since the last that moved — counted after the freeze only, whose own
+        # unmoved rows are what a jump would make up for
+        after, end = i + gap["ticks"], i + gap["ticks"] + 20
         step = np.hypot(*np.diff(T["base"][i:end, :2], axis=0).T)
-        assert step.max() < 0.03, step.max()  # a tick moves it ≤ 1 cm (before: 0.15-0.22 m)
+        unmoved = 0
+        for row, st in enumerate(step, start=i + 1):
+            assert st < 0.01 * (1 + unmoved) + 0.02, (row, st, unmoved, step.tolist())
+            unmoved = unmoved + 1 if st == 0.0 and row > after else 0
     else:
         assert coord.returncode == 1 and "base agent disappeared" in s["failure"]["reason"]
 
