@@ -84,8 +84,8 @@ class _LocalPolicy:
 
     barrier_lag = 0
 
-    def __init__(self, half, peer: _Peer | None, n_steps: int):
-        self.half, self.peer, self.n_steps = half, peer, n_steps
+    def __init__(self, half, peer: _Peer | None, n_steps: int, scope):
+        self.half, self.peer, self.n_steps, self.scope = half, peer, n_steps, scope
         self.k0 = None  # wall clock: the agent tick of the coordinator's first tick
         self.t0 = None  # wall clock: the time of that tick
         self.missing = 0
@@ -115,6 +115,11 @@ class _LocalPolicy:
     def _step(self, k: int, now: float, heard: list):
         raise NotImplementedError
 
+    def close(self) -> None:
+        """The end of the session: its subscriptions and queryables undeclared (the
+        next session's policy must not share a key with a stale listener)."""
+        self.scope.close()
+
 
 class ArmLocalPolicy(_LocalPolicy):
     """The arm's half, run by the arm agent (decentralized); offline it also serves the
@@ -123,9 +128,10 @@ class ArmLocalPolicy(_LocalPolicy):
     barrier_lag = 1
 
     def __init__(self, bus, keys, st, read_q, timeout: float = 5.0):
+        bus = bus.scope()  # what this session declares ends with it
         half = ArmHalf(st.controller, st.network)
         peer = _Peer(bus, keys.peer("base_phase"), PhaseState, timeout) if half.online else None
-        super().__init__(half, peer, st.controller.n_steps)
+        super().__init__(half, peer, st.controller.n_steps, bus)
         self.arm, self.read_q = st.arm, read_q
         self.needs_ts = half.online or st.controller.law_obj.needs_task_state
         # what the base gets of the arm: its end effector, or (a sensing base, which hears
@@ -179,6 +185,7 @@ class BaseLocalPolicy(_LocalPolicy):
 
     def __init__(self, bus, keys, st, read_pose, adapter, timeout: float = 5.0, clock="sim",
                  realtime: bool = False):  # fmt: skip
+        bus = bus.scope()  # what this session declares ends with it
         mode = sensing_mode(st.spec.sensing)  # its sensors live here, in the base agent
         self.worker = None
         view = mode.base_view(st.camera, st.controller.dt) if clock == "wall" else None
@@ -200,7 +207,7 @@ class BaseLocalPolicy(_LocalPolicy):
         if half.online:
             cls = ArmState if mode.arm_stream == "arm_world" else EEState
             peer = _Peer(bus, keys.peer(mode.arm_stream), cls, timeout)
-        super().__init__(half, peer, st.controller.n_steps)
+        super().__init__(half, peer, st.controller.n_steps, bus)
         self.bus, self.keys, self.read_pose, self.adapter = bus, keys, read_pose, adapter
         self.pub = bus.publisher(keys.peer("base_phase"), "state") if half.online else None
         self.failed_gets = 0
@@ -279,9 +286,10 @@ class BaseLocalPolicy(_LocalPolicy):
         return {"shots": page, "next": i if i < len(shots) else None}
 
     def close(self) -> None:
-        """The end of the session: the cameras' process stopped."""
+        """The end of the session: the cameras' process stopped, the subscriptions gone."""
         if self.worker is not None:
             self.worker.close()
+        super().close()
 
     def stats(self) -> dict:
         return {**self._stats(), "route": route_report(self.controller)}  # (None: no route)

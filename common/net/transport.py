@@ -154,7 +154,8 @@ class Bus:
         ``state-latest`` (QoS, see the module doc)."""
         raise NotImplementedError
 
-    def subscribe(self, key: str, callback: Callable[[str, bytes], None]) -> None:
+    def subscribe(self, key: str, callback: Callable[[str, bytes], None]) -> Callable[[], None]:
+        """Deliver ``callback(key, payload)``; returns the function that undeclares it."""
         raise NotImplementedError
 
     def token(self, key: str) -> None:
@@ -166,9 +167,9 @@ class Bus:
         including those already present."""
         raise NotImplementedError
 
-    def queryable(self, key: str, handler: Callable[[bytes | None], bytes | None]) -> None:
+    def queryable(self, key: str, handler: Callable[[bytes | None], bytes | None]):
         """Answer queries on ``key`` with ``handler(query payload or None)`` (None: no
-        reply)."""
+        reply); returns the function that undeclares it."""
         raise NotImplementedError
 
     def query(self, key: str, timeout: float = 2.0, payload: bytes | None = None) -> list[bytes]:
@@ -228,7 +229,19 @@ class ZenohBus(Bus):
         def on_sample(sample):
             callback(str(sample.key_expr), sample.payload.to_bytes())
 
-        self._keep.append(self.session.declare_subscriber(key, on_sample))
+        return self._declared(self.session.declare_subscriber(key, on_sample))
+
+    def _declared(self, decl):
+        """Keep ``decl`` until the bus closes; returns the function that undeclares it."""
+        self._keep.append(decl)
+
+        def undeclare() -> None:
+            if decl in self._keep:
+                self._keep.remove(decl)
+                with contextlib.suppress(Exception):  # its session may be gone
+                    decl.undeclare()
+
+        return undeclare
 
     def token(self, key):
         self._keep.append(self.session.liveliness().declare_token(key))
@@ -260,7 +273,7 @@ class ZenohBus(Bus):
                     self._last_reply = time.monotonic()
                     self._replies.notify_all()
 
-        self._keep.append(self.session.declare_queryable(key, on_query))
+        return self._declared(self.session.declare_queryable(key, on_query))
 
     def query(self, key, timeout=2.0, payload=None):
         out = []
@@ -319,8 +332,15 @@ class MemoryBus(Bus):
         return put
 
     def subscribe(self, key, callback):
+        entry = (key, callback)
         with self.net.lock:
-            self.net.subs.append((key, callback))
+            self.net.subs.append(entry)
+
+        def undeclare() -> None:
+            with self.net.lock, contextlib.suppress(ValueError):
+                self.net.subs.remove(entry)
+
+        return undeclare
 
     def token(self, key):
         with self.net.lock:
@@ -340,6 +360,13 @@ class MemoryBus(Bus):
     def queryable(self, key, handler):
         with self.net.lock:
             self.net.queryables[key] = handler
+
+        def undeclare() -> None:
+            with self.net.lock:
+                if self.net.queryables.get(key) is handler:
+                    del self.net.queryables[key]
+
+        return undeclare
 
     def query(self, key, timeout=2.0, payload=None):
         with self.net.lock:

@@ -22,7 +22,7 @@ import struct
 import threading
 from collections import OrderedDict
 
-__all__ = ["AuthError", "Envelope", "SecureBus", "new_epoch", "new_secret", "peek"]
+__all__ = ["AuthError", "Envelope", "Scope", "SecureBus", "new_epoch", "new_secret", "peek"]
 
 _SIGNED, _PLAIN = b"R1", b"R0"
 _HEAD = struct.Struct(">2sQQ")  # magic, epoch, sequence number
@@ -123,7 +123,8 @@ class SecureBus:
         self.epoch = epoch
         self._lock = threading.Lock()
         self._seq: dict = {}  # key -> last sequence number sent
-        self._seen: dict = {}  # key -> OrderedDict(epoch -> last seq accepted), newest last
+        self._seen: dict = {}  # window -> OrderedDict(epoch -> last seq accepted), newest last
+        self._subscriptions = 0
         self.rejected: dict = {}
 
     @property
@@ -146,7 +147,8 @@ class SecureBus:
             ep = self.epoch if epoch is None else epoch
         return self.env.seal(key, ep, seq, body)
 
-    def open(self, key: str, payload: bytes, any_epoch: bool = False, quiet: bool = False):
+    def open(self, key: str, payload: bytes, any_epoch: bool = False, quiet: bool = False,
+             window: str | None = None):  # fmt: skip
         """``(epoch, body)``, or None (counted) when it must not be acted on; with
         ``quiet`` a message of another epoch is dropped uncounted (another session's
         heartbeat is traffic, not an attack).
@@ -154,7 +156,9 @@ class SecureBus:
         The cheap refusals come first, on the clear header alone — an oversized
         payload, another epoch, a sequence number not newer on its key (a replay) — so
         a flood of those costs no signature check; only a message that passes them is
-        authenticated, and only an authentic one moves the replay window."""
+        authenticated, and only an authentic one moves the replay window (``window``: whose
+        — each subscription keeps its own, so two on one key both hear each message)."""
+        window = key if window is None else window
         payload = bytes(payload)
         if len(payload) > MAX_PAYLOAD:
             self._reject("oversized")
@@ -164,7 +168,7 @@ class SecureBus:
         except AuthError as exc:
             self._reject(str(exc))
             return None
-        if not self._fresh(key, epoch, seq, any_epoch, quiet, admit=False):
+        if not self._fresh(window, epoch, seq, any_epoch, quiet, admit=False):
             return None
         try:
             epoch, seq, body = self.env.open(key, payload)
@@ -173,7 +177,7 @@ class SecureBus:
             return None
         # again, now that it is authentic, and taken into the window in the same breath
         # (a twin may have been admitted, or the epoch changed, since the header check)
-        if not self._fresh(key, epoch, seq, any_epoch, quiet, admit=True):
+        if not self._fresh(window, epoch, seq, any_epoch, quiet, admit=True):
             return None
         return epoch, body
 
@@ -211,12 +215,16 @@ class SecureBus:
         """``callback(key, body)`` for every authentic, fresh message on ``key``
         (``quiet``: see :meth:`open`)."""
 
+        with self._lock:
+            self._subscriptions += 1
+            window = f"{key}\0{self._subscriptions}"
+
         def cb(k, payload):
-            opened = self.open(k, payload, any_epoch, quiet)
+            opened = self.open(k, payload, any_epoch, quiet, window)
             if opened is not None:
                 callback(k, opened[1])
 
-        self.bus.subscribe(key, cb)
+        return self.bus.subscribe(key, cb)
 
     def queryable(self, key: str, handler, any_epoch: bool = False) -> None:
         """``handler(body or None, epoch) -> reply body`` (or None: no reply); the
@@ -235,7 +243,7 @@ class SecureBus:
             reply = handler(body, epoch)
             return None if reply is None else self.seal(key + "#reply", reply, epoch)
 
-        self.bus.queryable(key, on_query)
+        return self.bus.queryable(key, on_query)
 
     def query(self, key: str, body: bytes | None = None, timeout: float = 2.0) -> list:
         """The authentic reply bodies of the current epoch."""
@@ -247,6 +255,11 @@ class SecureBus:
                 out.append(opened[1])
         return out
 
+    def scope(self) -> Scope:
+        """This bus for one session's declarations, undeclared together by
+        :meth:`Scope.close` (a policy's subscriptions end with its session)."""
+        return Scope(self)
+
     def token(self, key: str) -> None:
         self.bus.token(key)
 
@@ -255,3 +268,32 @@ class SecureBus:
 
     def close(self) -> None:
         self.bus.close()
+
+
+class Scope:
+    """A :class:`SecureBus` whose subscriptions and queryables end together
+    (:meth:`close`): one session's policy, whose successor must not share its key with
+    a stale listener (an old queryable answering with an old plan)."""
+
+    def __init__(self, bus: SecureBus):
+        self._bus = bus
+        self._undeclare: list = []
+
+    def __getattr__(self, name):
+        return getattr(self._bus, name)
+
+    def subscribe(self, key: str, callback, any_epoch: bool = False, quiet: bool = False):
+        undo = self._bus.subscribe(key, callback, any_epoch, quiet)
+        self._undeclare.append(undo)
+        return undo
+
+    def queryable(self, key: str, handler, any_epoch: bool = False):
+        undo = self._bus.queryable(key, handler, any_epoch)
+        self._undeclare.append(undo)
+        return undo
+
+    def close(self) -> None:
+        for undo in reversed(self._undeclare):
+            if undo is not None:
+                undo()
+        self._undeclare.clear()
