@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 
 from agents.runtime import Agent, AgentOptions
 from common.base import names as base_models
@@ -38,6 +39,39 @@ def _add_runtime_args(p) -> None:
         help="wall clock: the control thread at SCHED_FIFO priority where the OS allows "
         "(root or CAP_SYS_NICE; said otherwise), the set-up's objects frozen out of the "
         "garbage collector",
+    )
+
+
+def _add_autonomous_args(p) -> None:
+    g = p.add_argument_group(
+        "autonomous pair (no coordinator: the two agents agree on a session between them, "
+        "each runs its decentralized half and records itself; docs/network.md)"
+    )
+    g.add_argument(
+        "--autonomous",
+        action="store_true",
+        help="pair with the other agent peer to peer instead of waiting for a coordinator "
+        "(the scenario's network.mode must be decentralized)",
+    )
+    g.add_argument(
+        "--record",
+        type=Path,
+        metavar="DIR",
+        help="record each session in DIR/session-<epoch>/ as it runs (states, the peer's "
+        "states heard, the outcome); 'rendezvous collect' merges the arm's and the base's",
+    )
+    g.add_argument(
+        "--peer-timeout",
+        type=float,
+        default=5.0,
+        help="seconds of the peer's silence that end the session (default 5; the watchdog "
+        "stops the robot before)",
+    )
+    g.add_argument(
+        "--once",
+        action="store_true",
+        help="exit after the first session however it ended (exit code 1 when the peer was "
+        "lost); default: a session that did not complete waits for a fresh handshake",
     )
 
 
@@ -99,6 +133,7 @@ def agent_parser(role: str) -> argparse.ArgumentParser:
         default=30.0,
         help="seconds to keep trying to reach the --connect endpoint (default 30)",
     )
+    _add_autonomous_args(p)
     p.add_argument("--quiet", action="store_true", help="do not log the end-of-run line")
     p.add_argument(
         "--clock-offset",
@@ -124,8 +159,10 @@ def _description(role: str, sc, args) -> dict:
     from common.net.session import describe
 
     run = {}
-    if role == "base":
+    if role == "base" or args.autonomous:  # the pair: both say the base's model
         run["base_model"] = getattr(args, "base", None) or sc.base.model
+    if args.autonomous:
+        run["autonomous"] = True
     if network_config(sc).mode == "decentralized":
         run.update(scheme=args.scheme, variant=args.variant,
                    arm_law=args.arm_law or sc.arm_control.law,
@@ -145,8 +182,8 @@ def main(role: str, make_adapter, argv=None) -> int:
     args = agent_parser(role).parse_args(argv)
     adapter = None
     try:
-        if not args.watchdog > 0 or not args.retransmit > 0:
-            raise ConfigError("--watchdog and --retransmit must be > 0")
+        if not args.watchdog > 0 or not args.retransmit > 0 or not args.peer_timeout > 0:
+            raise ConfigError("--watchdog, --retransmit and --peer-timeout must be > 0")
         Keys(args.pair)
         if not math.isfinite(args.clock_offset) or abs(args.clock_offset) > 86400:
             raise ConfigError("--clock-offset must be a number of seconds within a day")
@@ -159,6 +196,7 @@ def main(role: str, make_adapter, argv=None) -> int:
             args.overrides = [*args.overrides, f'sim.plant="{args.plant}"']
         sc = scenario_from_args(args)
         args.clock = clock_for(sc, args.clock)
+        _check_autonomous(sc, args)
         adapter = make_adapter(sc, args)
         if sc.sim.compiled and args.clock == "wall":  # the kernels' first calls, not a tick's
             from common.compiled.fastsim import warm_ticks
@@ -197,8 +235,7 @@ def main(role: str, make_adapter, argv=None) -> int:
         print(f"rendezvous agent {role}: error: {exc}", file=sys.stderr)
         return 1
     try:
-        log = (lambda msg: None) if args.quiet else None
-        agent = Agent(adapter, bus, opts, lambda: make_policy(role, sc, args, bus, adapter), log)
+        agent = _agent(role, sc, args, bus, adapter, opts)
         agent.install_signal_handlers()
         agent.exit_guarantee = 10.0
         return agent.run()
@@ -208,6 +245,43 @@ def main(role: str, make_adapter, argv=None) -> int:
     finally:
         _close(adapter)
         bus.close()
+
+
+def _agent(role: str, sc, args, bus, adapter, opts):
+    """The agent of this command line: claimed by a coordinator, or one of an autonomous
+    pair."""
+    log = (lambda msg: None) if args.quiet else None
+    if not args.autonomous:
+        return Agent(adapter, bus, opts, lambda: make_policy(role, sc, args, bus, adapter), log)
+    from agents.autonomous import AutonomousAgent
+    from common.assembly.setup import started_from
+
+    return AutonomousAgent(
+        adapter, bus, opts,
+        lambda start: autonomous_session(role, sc, args, bus, adapter, start), log,
+        record=args.record, peer_timeout=args.peer_timeout, once=args.once,
+        replans=lambda start: started_from(sc, *start) is not None,
+    )  # fmt: skip
+
+
+def _check_autonomous(sc, args) -> None:
+    """The autonomous pair runs the decentralized scheme, and records where it is told."""
+    from common.assembly.network import network_config
+    from common.core.errors import ConfigError
+
+    if not args.autonomous:
+        if args.record is not None or args.once:
+            raise ConfigError("--record and --once are for --autonomous agents (a coordinator "
+                              "records the runs it drives)")  # fmt: skip
+        return
+    if network_config(sc).central:
+        raise ConfigError("--autonomous runs the decentralized scheme: network.mode = "
+                          "decentralized (--set 'network.mode=\"decentralized\"')")  # fmt: skip
+    if args.record is not None:
+        try:
+            args.record.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ConfigError(f"--record {args.record}: {exc.strerror or exc}") from None
 
 
 def _close(adapter) -> None:
@@ -238,3 +312,28 @@ def make_policy(role: str, sc, args, bus, adapter):
     return BaseLocalPolicy(
         bus, keys, st, adapter.plant.read, adapter, clock=args.clock, realtime=args.realtime
     )
+
+
+def autonomous_session(role: str, sc, args, bus, adapter, start):
+    """An autonomous agent's half of the scheme for one session, re-planned from
+    ``start = (arm q, base pose)`` where the robots stand away from the scenario's (None:
+    its own start), and what its record says of the run."""
+    from agents.local import ArmLocalPolicy, BaseLocalPolicy
+    from common.assembly.setup import setup, started_from
+
+    if start is not None:
+        sc = started_from(sc, *start) or sc
+    st = setup(sc, args.scheme, args.arm_law, getattr(args, "base", None), args.planner,
+               args.variant)  # fmt: skip
+    keys = Keys(args.pair)
+    if role == "arm":
+        policy = ArmLocalPolicy(bus, keys, st, adapter.plant.read)
+    else:
+        policy = BaseLocalPolicy(bus, keys, st, adapter.plant.read, adapter, clock=args.clock,
+                                 realtime=args.realtime)  # fmt: skip
+    from dataclasses import asdict
+
+    meta = {"scenario": sc.to_dict(), "source": sc.source, "spec": asdict(st.spec),
+            "n_steps": st.controller.n_steps, "dt": st.controller.dt, "nq": st.arm.nq,
+            "nu": len(st.base.command)}  # fmt: skip
+    return policy, meta

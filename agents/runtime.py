@@ -141,12 +141,18 @@ class Agent:
         self._publish = self.bus.publisher(
             self.keys.state(role), "state" if opts.clock == "sim" else "state-latest"
         )
+        self._declare_session()
+        self.bus.queryable(self.keys.stats(role), self._stats_reply)
+        self.bus.token(self.keys.alive(role))
+
+    def _declare_session(self) -> None:
+        """What the agent hears of whoever runs its session: a coordinator's commands,
+        its heartbeat and liveliness, its claim."""
+        role = self.o.role
         self.bus.subscribe(self.keys.command(role), self._on_command)
         self.bus.subscribe(self.keys.heartbeat, self._on_heartbeat, quiet=True)
         self.bus.watch(self.keys.coordinator_alive_any, self._on_coordinator)
-        self.bus.queryable(self.keys.stats(role), self._stats_reply)
         self.bus.queryable(self.keys.join(role), self._on_join, any_epoch=True)
-        self.bus.token(self.keys.alive(role))
 
     # ------------------------------------------------------------ callbacks
     def _put(self, item) -> None:
@@ -241,6 +247,10 @@ class Agent:
         asks instead for a page of the base's recorded camera frames from ``i`` on."""
         if body:
             return self._shots_reply(body)
+        return msgpack.packb(self.stats_dict(), use_bin_type=True)
+
+    def stats_dict(self) -> dict:
+        """The agent's counts, its policy's report, its robot's safety and physics."""
         with self._lock:
             d = self.stats.to_dict()
         for reason, n in dict(self.bus.rejected).items():  # refused before decoding
@@ -252,7 +262,7 @@ class Agent:
         d["physics"] = self.a.physics()
         d["role"] = self.o.role
         d["clock"] = self.o.clock
-        return msgpack.packb(d, use_bin_type=True)
+        return d
 
     def _shots_reply(self, body: bytes) -> bytes | None:
         try:
@@ -420,6 +430,23 @@ class Agent:
                     self._send_state(k, again=True)  # the coordinator may have missed it
                     last_send = time.monotonic()
 
+    def _drop_late(self, k: int, target: float, batch: list) -> tuple[int, float]:
+        """Wall clock: ``(k, target)`` of the next tick to run. Frozen (SIGSTOP, a stall),
+        the ticks whose time has passed are dropped, not run in a burst with an old
+        command or peer message; the next one waits for what is said now."""
+        dt = self.o.dt
+        late = time.monotonic() - target
+        if late <= dt:
+            return k, target
+        skip = int(late // dt) + 1
+        self.a.zero()
+        batch.clear()
+        with self._lock:
+            self.stats.dropped_late_ticks += skip
+            if len(self.stats.stalls) < STALLS:
+                self.stats.stalls.append([k, skip])
+        return k + skip, target + skip * dt
+
     def _wall(self) -> None:
         dt = self.o.dt
         k = 0
@@ -432,20 +459,7 @@ class Agent:
         t0 = time.monotonic()
         self._send_state(k)
         while not self.stop_event.is_set():
-            target = t0 + (k + 1) * dt
-            late = time.monotonic() - target
-            if late > dt:  # frozen (SIGSTOP, a stall): the ticks whose time passed are
-                # dropped, not run in a burst with an old command; the next one waits for
-                # what the coordinator says now
-                skip = int(late // dt) + 1
-                k += skip
-                target += skip * dt
-                self.a.zero()
-                batch.clear()
-                with self._lock:
-                    self.stats.dropped_late_ticks += skip
-                    if len(self.stats.stalls) < STALLS:
-                        self.stats.stalls.append([k - skip, skip])
+            k, target = self._drop_late(k, t0 + (k + 1) * dt, batch)
             # wait for the next tick, taking commands as they come
             while (remaining := target - time.monotonic()) > 0:
                 try:

@@ -27,7 +27,7 @@ from common.core.errors import ConfigError
 from common.core.registry import JOINT_LIMITS
 from common.perception.sensing import sensing_mode
 
-__all__ = ["RunSpec", "Setup", "setup"]
+__all__ = ["RunSpec", "Setup", "setup", "started_from"]
 
 
 def _objective_for_limits(sc: Scenario, mode: str) -> Objective:
@@ -92,3 +92,38 @@ def setup(
         ctl.shield = VelocityQP(arm, ticks.dt, qp, clearance_of(sc, arm)[1], online)
     return Setup(sc, spec, arm, objective, ctl, limits_mode, limits, network_config(sc),
                  sensing, (sc.base.wheel_radius, sc.base.track), cameras)  # fmt: skip
+
+
+START_TOLERANCE = 1e-3
+"""How far (rad, m) robots may stand off a scenario's start and still start from it:
+beyond what a plant's start can differ by (a physics base settling on the floor)."""
+
+
+def started_from(sc: Scenario, q, pose, why: str = "resumed") -> Scenario | None:
+    """The scenario re-planned from where the robots stand — its start (the arm's q0,
+    the base's pose) replaced, so time-indexed references (the arm laws that replay a
+    plan, the approach profile) begin there instead of commanding back to the old start —
+    or None when they stand at its start (within :data:`START_TOLERANCE`). How a
+    coordinator taking over and an autonomous pair resuming begin again.
+
+    Args:
+        sc: the scenario.
+        q: where the arm stands (rad, all its joints).
+        pose: where the base stands, ``(x m, y m, θ rad)``.
+        why: said in the new scenario's source (``taken over``, ``resumed``).
+
+    Returns:
+        The scenario started from there, or None.
+    """
+    import numpy as np
+
+    from common.config.scenario import scenario_from_dict
+
+    q, pose = np.asarray(q, float), np.asarray(pose, float)
+    tol = START_TOLERANCE
+    if np.allclose(q, sc.arm.q0, atol=tol) and np.allclose(pose, sc.base.start, atol=tol):
+        return None
+    data = sc.to_dict()
+    data["arm"]["q0"] = [float(x) for x in q]
+    data["base"]["start"] = [float(x) for x in pose]
+    return scenario_from_dict(data, f"{sc.source} ({why})")

@@ -90,12 +90,13 @@ def describe(scenario: dict, clock: str, **run) -> dict:
     return d
 
 
-def first_difference(mine: dict, theirs: dict) -> str | None:
-    """The first of ``mine``'s keys whose value ``theirs`` does not share, as a line."""
+def first_difference(mine: dict, theirs: dict, sides=("the coordinator", "the agent")):
+    """The first of ``mine``'s keys whose value ``theirs`` does not share, as a line
+    (``sides``: who holds ``theirs`` and who ``mine``), or None."""
     for key, value in mine.items():
         other = theirs.get(key, "<missing>")
         if other != value:
-            return f"{key} = {other!r} at the coordinator, {value!r} at the agent"
+            return f"{key} = {other!r} at {sides[0]}, {value!r} at {sides[1]}"
     return None
 
 
@@ -161,17 +162,24 @@ class SessionGate:
         if not isinstance(run, dict) or not isinstance(nonce, bytes):
             return join_reply(False, "malformed claim", "malformed"), None, ""
         if self.bound == epoch:  # the same claim again (a lost reply): joined already
-            return join_reply(True), None, ""
-        refusal = self._refusal(epoch, nonce, alive)
+            return self._joined(msg), None, ""
+        refusal = self._refusal(epoch, nonce, alive, msg)
         if refusal is not None:
             self.refused += 1
             return join_reply(False, *refusal), None, ""
-        diff = first_difference(self.description, run)
+        diff = first_difference(self.description, run, self.sides)
         if diff is not None:
             why = f"the {self.role} agent runs another scenario: {diff}"
             return join_reply(False, why, "mismatch"), "mismatch", diff
         self.bound, self.last_heard = epoch, self.clock()
-        return join_reply(True), "bound", ""
+        return self._joined(msg), "bound", ""
+
+    sides = ("the coordinator", "the agent")
+    """Who the claim's description and the agent's own are, in a mismatch's line."""
+
+    def _joined(self, msg: dict) -> bytes:
+        """The reply to a claim that bound this agent."""
+        return join_reply(True)
 
     def _tag(self, epoch: int, issued: bytes) -> bytes:
         m = hmac.new(self._boot, _ISSUED.pack(epoch & (2**64 - 1)) + issued, hashlib.sha256)
@@ -184,8 +192,8 @@ class SessionGate:
         nonce = issued + self._tag(epoch, issued)
         return msgpack.packb({"ok": True, "nonce": nonce, "now_ns": now_ns()}, use_bin_type=True)
 
-    def _refusal(self, epoch: int, nonce: bytes, alive: set) -> tuple[str, str] | None:
-        """``(reason, code)`` of a claim refused, or None."""
+    def _refusal(self, epoch: int, nonce: bytes, alive: set, msg: dict) -> tuple[str, str] | None:
+        """``(reason, code)`` of a claim refused (``msg``: the claim), or None."""
         if epoch in self.ended:
             return f"session {epoch:016x} has ended: a new claim is a new session", "ended"
         issued, tag = nonce[: _ISSUED.size], nonce[_ISSUED.size :]

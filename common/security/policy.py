@@ -248,6 +248,7 @@ def _agent_rules(p: str, role: str) -> list:
     # peer/arm_world: the arm's joints for the base's simulated cameras (sensing = camera:
     # the simulator's ground truth to render, never the base controller's input)
     out, inp = ([f"{p}/peer/arm_world"], []) if role == "arm" else ([], [f"{p}/peer/arm_world"])
+    other = "base" if role == "arm" else "arm"
     rules = [
         (["put"], [f"{p}/{role}/state", f"{p}/peer/{peer_out}", *out]),
         (["liveliness_token"], [f"{p}/{role}/alive"]),
@@ -258,6 +259,9 @@ def _agent_rules(p: str, role: str) -> list:
                 f"{p}/peer/{peer_in}",
                 f"{p}/coordinator/alive/*",
                 f"{p}/coordinator/heartbeat",
+                # the autonomous pair: each hears the other's state and liveliness
+                f"{p}/{other}/state",
+                f"{p}/{other}/alive",
                 *inp,
             ],
         ),
@@ -265,6 +269,8 @@ def _agent_rules(p: str, role: str) -> list:
     ]
     if role == "base":
         rules.append((["query"], [f"{p}/coordinator/meeting_point"]))
+    else:  # the autonomous pair's handshake: the arm asks, the base answers
+        rules.append((["query"], [f"{p}/base/join"]))
     return rules
 
 

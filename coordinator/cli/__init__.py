@@ -16,6 +16,7 @@ from common.core.errors import ConfigError, RendezvousError
 from coordinator.cli import (
     agent,
     bench,
+    collect,
     compare,
     demo,
     export,
@@ -41,6 +42,7 @@ COMMANDS = (
     simulate,
     run,
     agent,
+    collect,
     keys,
     sweep,
     demo,

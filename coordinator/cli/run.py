@@ -39,6 +39,7 @@ def register(sub) -> None:
         "--realtime puts the wall clock's control threads at SCHED_FIFO for 1 kHz loops.",
     )
     add_simulate_args(p)
+    _autonomous_choice(p)
     p.add_argument(
         "--clock",
         choices=CLOCKS,
@@ -96,6 +97,19 @@ def register(sub) -> None:
     )
     _add_live_args(p)
     p.set_defaults(func=run)
+
+
+def _autonomous_choice(p) -> None:
+    """``--mode autonomous``: the decentralized scheme with no coordinator at all."""
+    from common.core.registry import NETWORK_MODES
+
+    (mode,) = [a for a in p._actions if a.dest == "mode"]
+    mode.choices = (*NETWORK_MODES, "autonomous")
+    mode.help += (
+        "; autonomous: the decentralized scheme with no coordinator — the two agents agree "
+        "on the session between them and each records itself; this command only launches "
+        "them and collects their records into --out (the records in --out/agents)"
+    )
 
 
 def _add_live_args(p) -> None:
@@ -184,7 +198,12 @@ def run(args) -> int:
     from common.sim.simulate import SimResult
     from coordinator.run.driver import RunInterruptedError, run_session
 
+    autonomous = args.mode == "autonomous"
+    if autonomous:
+        args.mode = "decentralized"
     sc = scenario_of(args)
+    if autonomous:
+        return _run_autonomous(args, sc)
     progress = Progress("running", quiet=args.json)
     opts = run_options(args, progress, sc)
     if args.live is not None and not 0 <= args.live < 65536:
@@ -218,6 +237,41 @@ def run(args) -> int:
         return 128 + failure["signal"]
     if failure is not None:
         raise PlanFailedError(f"run failed: {failure['reason']} (outputs in {out})")
+    return 0
+
+
+def _run_autonomous(args, sc) -> int:
+    """Launch the pair, wait for it, collect its records (the launcher is not in the
+    loop: the agents finish, and record, without it)."""
+    from common.assembly.setup import setup
+    from coordinator.cli.collect import write_collected
+    from coordinator.run.autonomous import launch
+
+    if args.live is not None or args.ros2 is not None or args.listen or args.no_spawn:
+        raise ConfigError("--mode autonomous: no coordinator runs, so no --live, --ros2, "
+                          "--listen or --no-spawn (start the agents by hand with 'rendezvous "
+                          "agent ROLE --autonomous' for those set-ups)")  # fmt: skip
+    opts = run_options(args, None, sc)
+    setup(sc, args.scheme, args.arm_law, args.base, args.planner, args.variant)  # fails here
+    if args.base:  # both agents say the base's model in the handshake
+        opts = replace(opts, agent_args=[*opts.agent_args, "--set", f'base.model="{args.base}"'])
+    out = output_dir(args.out, f"run-{args.scheme}", args.force)
+    records = out / "agents"
+    if not args.json:
+        print(f"rendezvous: launching the autonomous pair {opts.pair}; records in {records}",
+              file=sys.stderr, flush=True)  # fmt: skip
+    launched = launch(opts, records)
+    summary, written = write_collected(records / "arm", records / "base", out,
+                                       plots=not args.no_plots)  # fmt: skip
+    if args.json:
+        print(json.dumps(written))
+    else:
+        rows = result_rows(summary)
+        rows += [("agents", f"exit codes {launched.exit_codes}, {launched.elapsed_s:.2f} s"),
+                 ("outputs", str(out))]  # fmt: skip
+        print_table(rows)
+    if summary.failure is not None:
+        raise PlanFailedError(f"run failed: {summary.failure['reason']} (outputs in {out})")
     return 0
 
 

@@ -442,23 +442,16 @@ def _take_over(st: Setup, coord: Coordinator, rec: Recorder, opts: RunOptions):
     their configuration and pose as the start, so time-indexed references (the arm laws
     that replay a plan, the approach profile) begin there instead of commanding back to
     the old start. Returns the set-up and recorder to run."""
-    import numpy as np
-
     start = coord.start_states()
     if start is None or not st.network.central:  # decentralized: each robot's own half
         return st, rec
     q, pose = start
-    sc = st.sc
-    # beyond what a plant's start can differ by (a physics base settling on the floor)
-    if np.allclose(q, st.arm.q0, atol=1e-3) and np.allclose(pose, sc.base.start, atol=1e-3):
-        return st, rec
-    from common.assembly.setup import setup
-    from common.config.scenario import scenario_from_dict
+    from common.assembly.setup import setup, started_from
 
-    data = sc.to_dict()
-    data["arm"]["q0"] = [float(x) for x in q]
-    data["base"]["start"] = [float(x) for x in pose]
-    new = setup(scenario_from_dict(data, f"{sc.source} (taken over)"), st.spec)
+    sc = started_from(st.sc, q, pose, "taken over")
+    if sc is None:
+        return st, rec
+    new = setup(sc, st.spec)
     coord.log(f"taking over: the robots stand away from the scenario's start; re-planned "
               f"from where they are (base at {pose[0]:.3f}, {pose[1]:.3f} m)")  # fmt: skip
     coord.retarget(new)
