@@ -9,6 +9,12 @@
 # or by hand (Docker or podman): `make wheelhouse`, then
 #   docker compose run --rm keys && docker compose up router arm base coordinator
 #
+# The autonomous pair (thesis 7.2: no central unit): the profile `autonomous` runs the two
+# agents alone, each pairing with the other through the router, each recording itself in
+# $RUNS/autonomous/ROLE; no coordinator service takes part —
+#   podman-compose --profile autonomous up -d --no-deps router arm-autonomous base-autonomous
+#   rendezvous collect build/compose/runs/autonomous/arm build/compose/runs/autonomous/base
+#
 # Each running service mounts only its own material from $KEYS (default
 # ./build/compose/keys, written by the keys service): the CA's certificate, its own
 # certificate and key and, for the pair's processes, the pair secret. ca.key stays with
@@ -74,6 +80,38 @@ services:
       - ${KEYS:-./build/compose/keys}/ca.pem:/keys/ca.pem:ro
       - ${KEYS:-./build/compose/keys}/pair0/coordinator.pem:/keys/pair0/coordinator.pem:ro
       - ${KEYS:-./build/compose/keys}/pair0/coordinator.key:/keys/pair0/coordinator.key:ro
+      - ${KEYS:-./build/compose/keys}/pair0/pair.key:/keys/pair0/pair.key:ro
+      - ./deploy/scenario.toml:/etc/rendezvous/scenario.toml:ro
+      - ${RUNS:-./build/compose/runs}:/runs
+
+  arm-autonomous:
+    <<: *project
+    profiles: [autonomous]
+    depends_on: [router]
+    command: [rendezvous, agent, arm, --autonomous, --once, --record, /runs/autonomous/arm,
+              --pair, pair0, --keys, /keys, --connect, tls/router:7447, --config,
+              /etc/rendezvous/scenario.toml, --set, 'network.mode="decentralized"',
+              --variant, improved, --connect-timeout, "120"]
+    volumes:
+      - ${KEYS:-./build/compose/keys}/ca.pem:/keys/ca.pem:ro
+      - ${KEYS:-./build/compose/keys}/pair0/arm.pem:/keys/pair0/arm.pem:ro
+      - ${KEYS:-./build/compose/keys}/pair0/arm.key:/keys/pair0/arm.key:ro
+      - ${KEYS:-./build/compose/keys}/pair0/pair.key:/keys/pair0/pair.key:ro
+      - ./deploy/scenario.toml:/etc/rendezvous/scenario.toml:ro
+      - ${RUNS:-./build/compose/runs}:/runs
+
+  base-autonomous:
+    <<: *project
+    profiles: [autonomous]
+    depends_on: [router]
+    command: [rendezvous, agent, base, --autonomous, --once, --record, /runs/autonomous/base,
+              --pair, pair0, --keys, /keys, --connect, tls/router:7447, --config,
+              /etc/rendezvous/scenario.toml, --set, 'network.mode="decentralized"',
+              --variant, improved, --connect-timeout, "120"]
+    volumes:
+      - ${KEYS:-./build/compose/keys}/ca.pem:/keys/ca.pem:ro
+      - ${KEYS:-./build/compose/keys}/pair0/base.pem:/keys/pair0/base.pem:ro
+      - ${KEYS:-./build/compose/keys}/pair0/base.key:/keys/pair0/base.key:ro
       - ${KEYS:-./build/compose/keys}/pair0/pair.key:/keys/pair0/pair.key:ro
       - ./deploy/scenario.toml:/etc/rendezvous/scenario.toml:ro
       - ${RUNS:-./build/compose/runs}:/runs

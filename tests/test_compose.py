@@ -150,3 +150,33 @@ def test_insecure_is_refused_beyond_loopback_in_a_container(deployment, extra):
     p = _podman("run", "--rm", "--network", NETWORK, IMAGE, "rendezvous", "agent", "arm",
                 "--pair", "pair0", "--insecure", *extra, "--connect", "tcp/router:7447")  # fmt: skip
     assert p.returncode == 2 and "--unsigned" in p.stderr, p.stderr
+
+
+def test_the_autonomous_profile_meets_with_no_coordinator(deployment, tmp_path):
+    """The compose profile ``autonomous``: the two agents in their containers and the
+    router, no coordinator service; their records collected on the host give the
+    in-process decentralized run bit for bit."""
+    from coordinator.cli import main
+
+    runs = ROOT / "build" / "compose" / "runs" / "autonomous"
+    shutil.rmtree(runs, ignore_errors=True)
+    names = ("rendezvous_arm-autonomous_1", "rendezvous_base-autonomous_1")
+    # the pair's coordinator-driven agents off the network: one base per pair
+    _podman("stop", "-t", "5", "rendezvous_arm_1", "rendezvous_base_1", timeout=120)
+    try:
+        up = _compose("--profile", "autonomous", "up", "-d", "--no-deps", "arm-autonomous",
+                      "base-autonomous")  # fmt: skip
+        assert up.returncode == 0, up.stderr
+        done = _podman("wait", *names, timeout=600)
+        assert done.stdout.split() == ["0", "0"], (done.stdout, _podman("logs", *names).stderr)
+    finally:
+        _podman("rm", "-f", *names)
+    out = tmp_path / "collected"
+    assert main(["collect", str(runs / "arm"), str(runs / "base"), "--out", str(out),
+                 "--no-plots"]) == 0  # fmt: skip
+    sc = load_scenario(path=ROOT / "deploy" / "scenario.toml",
+                       overrides=['network.mode="decentralized"'])  # fmt: skip
+    sim = simulate(sc, "online", variant="improved")
+    got = np.load(out / "trajectory.npz")
+    for key, want in sim.trajectory.to_dict().items():
+        np.testing.assert_array_equal(got[key], want, err_msg=key)

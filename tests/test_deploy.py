@@ -22,7 +22,11 @@ def compose():
 
 def test_services_and_router(compose):
     s = compose["services"]
-    assert set(s) == {"keys", "router", "arm", "base", "coordinator"}
+    assert set(s) == {"keys", "router", "arm", "base", "coordinator", "arm-autonomous",
+                      "base-autonomous"}  # fmt: skip
+    # the autonomous pair's profile: only the two agents, apart from the default services
+    assert {n for n, svc in s.items() if svc.get("profiles")} == {"arm-autonomous",
+                                                                 "base-autonomous"}  # fmt: skip
     router = build_parser().parse_args(s["router"]["command"][1:])
     assert router.keys == Path("/keys") and router.listen == ["tls/0.0.0.0:7447"]
     assert not router.insecure and router.pair == "pair0"
@@ -43,23 +47,27 @@ def _mounted_keys(svc) -> set:
 def test_each_running_service_mounts_only_its_own_key_material(compose):
     s = compose["services"]
     assert _mounted_keys(s["router"]) == {"/keys/ca.pem", "/keys/router.pem", "/keys/router.key"}
-    for role in ("arm", "base", "coordinator"):
-        assert _mounted_keys(s[role]) == {
+    for name in ("arm", "base", "coordinator", "arm-autonomous", "base-autonomous"):
+        role = name.removesuffix("-autonomous")
+        assert _mounted_keys(s[name]) == {
             "/keys/ca.pem", f"/keys/pair0/{role}.pem", f"/keys/pair0/{role}.key",
             "/keys/pair0/pair.key",
-        }, role  # fmt: skip
+        }, name  # fmt: skip
     running = [svc for name, svc in s.items() if name != "keys"]
     assert not any("ca.key" in v for svc in running for v in svc["volumes"])
 
 
-@pytest.mark.parametrize("name", ["arm", "base", "coordinator"])
+@pytest.mark.parametrize(
+    "name", ["arm", "base", "coordinator", "arm-autonomous", "base-autonomous"]
+)
 def test_every_service_command_is_a_real_cli_invocation(compose, name):
     svc = compose["services"][name]
     cmd = svc["command"]
     assert cmd[0] == "rendezvous"
     if cmd[1] == "agent":
         args = agent_parser(cmd[2]).parse_args(cmd[3:])
-        assert cmd[2] == name
+        assert cmd[2] == name.removesuffix("-autonomous")
+        assert args.autonomous == name.endswith("-autonomous")
     else:
         args = build_parser().parse_args(cmd[1:])
         assert args.no_spawn, "the coordinator must join the agents' containers, not spawn its own"
