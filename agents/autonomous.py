@@ -59,6 +59,9 @@ class AutonomousAgent(Agent):
         self.peer_cond = threading.Condition()
         self.peer_states: dict = {}
         self.peer_alive = False
+        self.peer_departures = 0  # times the peer's liveliness went (a quick restart too)
+        self._departures_at_start = 0
+        self._in_session = False  # a session runs: the base refuses claims ("held")
         self.peer_heard = -float("inf")  # monotonic time of its newest state this session
         self.record = None
         self.record_root, self.peer_timeout, self.once = record, peer_timeout, once
@@ -102,6 +105,7 @@ class AutonomousAgent(Agent):
             return
         with self._lock:
             self.stats.received += 1
+            self.gate.heard(self.gate.bound)  # the pair is held while its peer speaks
         with self.peer_cond:
             if self.record is not None:
                 self.record.peer(body, now_ns())
@@ -115,6 +119,7 @@ class AutonomousAgent(Agent):
     def _on_peer_alive(self, key: str, alive: bool) -> None:
         with self.peer_cond:
             self.peer_alive = alive
+            self.peer_departures += not alive
             self.peer_cond.notify_all()
         if not alive and self.gate.bound is not None:
             self.log(f"the {self.peer_role} agent's liveliness is gone")
@@ -123,11 +128,13 @@ class AutonomousAgent(Agent):
         """The base: the arm's handshake (:class:`~common.net.pairing.PairGate`)."""
         with self._lock:
             bound = self.gate.bound
-            held = {bound} if bound is not None and self.peer_alive else set()
+            # held while a session runs and its arm speaks (a second claimant waits)
+            held = {bound} if bound is not None and self._in_session else set()
             reply, what, diff = self.gate.answer(body, epoch, held)
             self.stats.refused_claims = self.gate.refused
             if what == "bound":
                 self.stats.sessions += 1
+                self._in_session = True
                 if bound is not None:
                     self.gate.end(bound)
         if what == "mismatch":
@@ -204,8 +211,10 @@ class AutonomousAgent(Agent):
             self.exit_code = 2
             self._stop("clocks apart")
             return False
-        self.gate.bound = epoch
-        self.stats.sessions += 1
+        with self._lock:
+            self.gate.bound = epoch
+            self.stats.sessions += 1
+            self._in_session = True
         self.session_info = {"epoch": epoch, "arm": [float(x) for x in self.a.plant.read()],
                              "base": [float(x) for x in base], "start_ns": reply["start_ns"],
                              "clock": {"offset_s": clock[0], "round_trip_s": clock[1]}
@@ -241,6 +250,9 @@ class AutonomousAgent(Agent):
         """One session, recorded; returns its outcome."""
         info = self.session_info
         epoch = info["epoch"]
+        self._in_session = True
+        with self.peer_cond:
+            self._departures_at_start = self.peer_departures
         start = (info["arm"], info["base"])
         prepared, self._prepared = self._prepared, None
         if prepared is not None and not self.replans(start):
@@ -281,15 +293,17 @@ class AutonomousAgent(Agent):
         if self.record is not None:
             self.record.close(outcome)
             self.record = None
-        self.gate.end(epoch)  # never again: a rejoin is a fresh handshake
-        self.bus.set_epoch(0)
+        with self._lock:  # no claim binds between these: the base holds the pair until now
+            self.gate.end(epoch)  # never again: a rejoin is a fresh handshake
+            self.bus.set_epoch(0)
+            self._in_session = False
         return outcome
 
     def _lost(self, k: int, silent_since: float) -> str | None:
         """Why the session with the peer is over at tick ``k`` (None: it is not)."""
         if self.stop_event.is_set():
             return self.exit_reason or "stopped"
-        if not self.peer_alive:
+        if not self.peer_alive or self.peer_departures != self._departures_at_start:
             return f"the {self.peer_role} agent left at tick {k}"
         limit = self.peer_timeout if self.peer_heard > -float("inf") else STARTUP
         if time.monotonic() - silent_since > limit:

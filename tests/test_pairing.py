@@ -226,3 +226,33 @@ def test_a_peer_lost_mid_run_stops_the_robot_and_a_fresh_handshake_resumes(tmp_p
     assert prepared is None and resumed[1][0] == pytest.approx(x_stopped)  # where it stood
     base._stop("test over")
     tb.join(5)
+
+
+def test_a_second_arm_is_refused_while_the_session_runs_and_pairs_after_it():
+    """Another arm with the pair's secret (a second process of the pair) claims while a
+    session runs: refused as held, the session goes on; once it is over it may pair."""
+    net = MemoryNetwork()
+    base, arm = agent(net, "base", n=20), agent(net, "arm", n=20)
+    tried = []
+    real = arm.make_session
+
+    def session(start):
+        policy, meta = real(start)
+        orig = policy.lockstep
+
+        def lockstep(k, cmd, dt):
+            if k == 5:
+                bound = base.gate.bound
+                tried.append(pair_with(SecureBus(MemoryBus(net), SECRET), K, RUN, [0.0] * 7))
+                assert base.gate.bound == bound  # the running session's epoch still
+            return orig(k, cmd, dt)
+
+        policy.lockstep = lockstep
+        return policy, meta
+
+    arm.make_session = session
+    tb, ta = start(base), start(arm)
+    ta.join(10), tb.join(10)
+    assert tried == [None] and arm.exit_code == 0 and base.exit_code == 0
+    assert arm.plant.q[0] == pytest.approx(20 * 0.05)
+    assert base.gate.refused == 1  # held

@@ -33,6 +33,7 @@ import msgpack
 
 from common.net.messages import now_ns
 from common.net.session import SessionGate, challenge_request
+from common.security.auth import new_epoch
 
 __all__ = ["PairGate", "PairingRefusedError", "description_digest", "pair_epoch", "pair_with"]
 
@@ -84,8 +85,8 @@ class PairGate(SessionGate):
         return msgpack.packb(reply, use_bin_type=True)
 
     def _tag(self, epoch: int, issued: bytes) -> bytes:
-        """A challenge is asked before any session (epoch 0) and answered in the epoch it
-        helps derive: bound to this process's boot key and its issue time alone."""
+        """A challenge is asked under an epoch of the arm's attempt and answered in the
+        epoch it helps derive: bound to this process's boot key and issue time alone."""
         return super()._tag(0, issued)
 
     def _refusal(self, epoch: int, nonce: bytes, alive: set, msg: dict):
@@ -138,9 +139,12 @@ def pair_with(bus, keys, description: dict, arm_q, start_delay=None):
         the base did not answer or asked for a new challenge.
 
     Raises:
-        PairingRefusedError: the base refused for good (another run; held).
+        PairingRefusedError: the base runs another run (a base still in a session with
+            another arm says "held": None, asked again).
     """
-    bus.set_epoch(0)
+    # the challenge asked under an epoch of its own: a restarted arm's first request is
+    # not the replay of its predecessor's (the base's window is kept per epoch)
+    bus.set_epoch(new_epoch())
     nonce, clock, challenge = None, None, {}
     t0 = now_ns()
     for reply in bus.query(keys.join("base"), challenge_request(), timeout=1.0):
@@ -151,11 +155,13 @@ def pair_with(bus, keys, description: dict, arm_q, start_delay=None):
             if isinstance(answer.get("now_ns"), int):
                 clock = ((answer["now_ns"] - (t0 + t1) / 2) * 1e-9, (t1 - t0) * 1e-9)
     if nonce is None:
+        bus.set_epoch(0)
         return None
     delay = None
     if start_delay is not None:
         base, setup_s = challenge.get("base"), challenge.get("setup_s")
         if not (isinstance(base, list) and len(base) == 3 and isinstance(setup_s, float)):
+            bus.set_epoch(0)
             return None  # not a challenge of an autonomous base
         delay = start_delay(base, setup_s)
     mine = secrets.token_bytes(NONCE_BYTES)
@@ -172,8 +178,7 @@ def pair_with(bus, keys, description: dict, arm_q, start_delay=None):
         answer = _unpack(reply)
         if answer.get("ok"):
             return epoch, {**answer, "start_ns": claim["start_ns"]}, clock
-        code = answer.get("code") or ""
-        if code in ("mismatch", "held", "ended"):
+        if (answer.get("code") or "") == "mismatch":  # "held", "ended", "challenge": again
             bus.set_epoch(0)
             raise PairingRefusedError(str(answer.get("reason", "refused")))
     bus.set_epoch(0)
