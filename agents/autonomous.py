@@ -323,10 +323,11 @@ class AutonomousAgent(Agent):
                 why = self._lost(k, silent_since)
                 if why is not None:
                     return why
-                if not self.watchdog.fresh(now):
-                    self.a.zero()
-                    with self._lock:
-                        self.stats.watchdog_trips = self.watchdog.trips
+                if not self.watchdog.fresh(now):  # counted and said; no zero commanded:
+                    # under the sim clock no tick runs while it waits — the robot is still —
+                    # and a zero would reset its driver's ramp (the acceleration limit), so
+                    # the run would no longer be the one the pair computes
+                    self._say_silent(k)
                 if now - last_send >= self.o.retransmit:
                     self.peer_cond.release()
                     try:
@@ -342,6 +343,14 @@ class AutonomousAgent(Agent):
         self.watchdog.feed(time.monotonic())
         return None
 
+    def _say_silent(self, k: int) -> None:
+        with self._lock:
+            first = self.watchdog.trips > self.stats.watchdog_trips
+            self.stats.watchdog_trips = self.watchdog.trips
+        if first:
+            self.log(f"the {self.peer_role} agent is silent at tick {k}: the robot waits, "
+                     "stopped")  # fmt: skip
+
     def _lockstep_pair(self) -> tuple[int, str | None]:
         k, dt = 0, self.o.dt
         self._last_state = None
@@ -353,7 +362,9 @@ class AutonomousAgent(Agent):
             why = self._await_peer(k)
             if why is not None:
                 return k, why
-            self._apply(self.policy.lockstep(k, None, dt), time.monotonic())
+            t_peer = time.monotonic()  # judged when the peer's state came, not after the
+            # policy's own wait (a freeze within it is no silence of the peer's)
+            self._apply(self.policy.lockstep(k, None, dt), t_peer)
             k = self._tick(k)
         # the peer's last state: then it has had all of this one's (bounded: a peer that
         # left after its last tick does not make this run incomplete)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from common.core.keys import ROLES
-from coordinator.run.driver import RunOptions, _session_material
+from coordinator.run.driver import RunOptions, session_material
 
 __all__ = ["launch"]
 
@@ -83,7 +83,7 @@ def launch(opts: RunOptions, records: Path, log=None) -> Launched:
 
     from common.net.transport import free_port
 
-    material = _session_material(opts)
+    material = session_material(opts)
     opts = replace(opts, material=material)
     tls = not opts.insecure and (
         opts.keys is not None or (material is not None and material["arm"]["tls"])

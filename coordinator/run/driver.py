@@ -21,7 +21,14 @@ from common.sim.recorder import Recorder, Trajectory
 from common.sim.summary import RunSummary, physics_report, summarize
 from coordinator.run.central import Coordinator, RunFailedError
 
-__all__ = ["RunFailedError", "RunInterruptedError", "RunOptions", "run_distributed", "run_session"]
+__all__ = [
+    "RunFailedError",
+    "RunInterruptedError",
+    "RunOptions",
+    "run_distributed",
+    "run_session",
+    "session_material",
+]
 
 
 @dataclass
@@ -191,7 +198,7 @@ def _describe(st: Setup, opts: RunOptions):
     return of
 
 
-def _session_material(opts: RunOptions) -> dict | None:
+def session_material(opts: RunOptions) -> dict | None:
     """A spawned run without ``--keys`` is signed without set-up: ephemeral key material
     (a CA, the three identities, the pair secret) made in memory and handed to the
     agents on their stdin — nothing on a disk, so nothing a SIGKILL could leave behind.
@@ -295,7 +302,7 @@ def run_distributed(st: Setup, opts: RunOptions) -> tuple[Trajectory, RunSummary
 def run_session(st: Setup, opts: RunOptions) -> tuple[Setup, Trajectory, RunSummary]:
     """:func:`run_distributed`, also returning the set-up that ran: ``st``, or the one
     re-planned from where the robots stood when this coordinator took over."""
-    material = _session_material(opts)
+    material = session_material(opts)
     opts = replace(opts, material=material, describe=opts.describe or _describe(st, opts))
     return _run(st, opts)
 
