@@ -62,7 +62,9 @@ def test_the_launcher_is_not_in_the_loop(tmp_path):
         try:
             frozen = _frames(records, "arm")
             wait_until(lambda: False, 0.5)  # the freeze's length: what is being tested
-            assert _frames(records, "arm") <= frozen + 1  # lockstep: the arm waited for it
+            # lockstep: the arm waited for it — at most the base's states in flight as it
+            # froze (one ahead of the arm's) let it run on, to two ticks beyond
+            assert _frames(records, "arm") <= frozen + 2
         finally:
             os.kill(base, signal.SIGCONT)
         assert wait_until(lambda: _frames(records, "arm") > 1500, 120), said.text()
