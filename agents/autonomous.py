@@ -299,18 +299,20 @@ class AutonomousAgent(Agent):
             self._in_session = False
         return outcome
 
-    def _lost(self, k: int, silent_since: float) -> str | None:
-        """Why the session with the peer is over at tick ``k`` (None: it is not)."""
+    def _lost(self, k: int, silent_since: float, timeout: float | None = None) -> str | None:
+        """Why the session with the peer is over at tick ``k`` (None: it is not);
+        ``timeout``: the silence that ends it (default ``--peer-timeout``)."""
         if self.stop_event.is_set():
             return self.exit_reason or "stopped"
         if not self.peer_alive or self.peer_departures != self._departures_at_start:
             return f"the {self.peer_role} agent left at tick {k}"
-        limit = self.peer_timeout if self.peer_heard > -float("inf") else STARTUP
+        limit = self.peer_timeout if timeout is None else timeout
+        limit = limit if self.peer_heard > -float("inf") else STARTUP
         if time.monotonic() - silent_since > limit:
             return f"the {self.peer_role} agent was silent for {limit:g} s at tick {k}"
         return None
 
-    def _await_peer(self, k: int) -> str | None:
+    def _await_peer(self, k: int, timeout: float | None = None) -> str | None:
         """Lockstep: wait for the peer's state of tick ``k`` (re-sending this one's),
         zero velocity once it has been silent for the watchdog; None when it came, else
         why the session is over."""
@@ -320,7 +322,7 @@ class AutonomousAgent(Agent):
             while k not in self.peer_states:
                 now = time.monotonic()
                 silent_since = max(self.peer_heard, start)
-                why = self._lost(k, silent_since)
+                why = self._lost(k, silent_since, timeout)
                 if why is not None:
                     return why
                 if not self.watchdog.fresh(now):  # counted and said; no zero commanded:
@@ -368,11 +370,7 @@ class AutonomousAgent(Agent):
             k = self._tick(k)
         # the peer's last state: then it has had all of this one's (bounded: a peer that
         # left after its last tick does not make this run incomplete)
-        self.peer_timeout, timeout = min(self.peer_timeout, 2.0), self.peer_timeout
-        try:
-            self._await_peer(k)
-        finally:
-            self.peer_timeout = timeout
+        self._await_peer(k, min(self.peer_timeout, 2.0))
         return k, None
 
     def _wall_pair(self) -> tuple[int, str | None]:

@@ -71,6 +71,25 @@ def agent(net, role, tmp_path=None, n=20, description=None, secret=SECRET, **kw)
     return a
 
 
+def at_tick(a, k_at, action):
+    """``action()`` in agent ``a``'s policy step of tick ``k_at`` (each session's)."""
+    real = a.make_session
+
+    def session(start):
+        policy, meta = real(start)
+        orig = policy.lockstep
+
+        def lockstep(k, cmd, dt):
+            if k == k_at:
+                action()
+            return orig(k, cmd, dt)
+
+        policy.lockstep = lockstep
+        return policy, meta
+
+    a.make_session = session
+
+
 def start(a):
     th = threading.Thread(target=a.run, daemon=True)
     th.start()
@@ -187,24 +206,12 @@ def test_a_peer_lost_mid_run_stops_the_robot_and_a_fresh_handshake_resumes(tmp_p
     base = agent(net, "base", tmp_path, n=40)
     arm = agent(net, "arm", tmp_path, n=40)
     tb = start(base)
-    arm_steps = []
-    real = arm.make_session
 
-    def session(start):
-        policy, meta = real(start)
-        orig = policy.lockstep
+    def killed():
+        arm.bus.close()  # its process gone: liveliness withdrawn, nothing more said
+        arm._stop("killed")
 
-        def lockstep(k, cmd, dt):
-            if k == 10:
-                arm.bus.close()  # its process gone: liveliness withdrawn, nothing more said
-                arm._stop("killed")
-            arm_steps.append(k)
-            return orig(k, cmd, dt)
-
-        policy.lockstep = lockstep
-        return policy, meta
-
-    arm.make_session = session
+    at_tick(arm, 10, killed)
     ta = start(arm)
     ta.join(5)
     deadline = time.monotonic() + 5
@@ -234,23 +241,13 @@ def test_a_second_arm_is_refused_while_the_session_runs_and_pairs_after_it():
     net = MemoryNetwork()
     base, arm = agent(net, "base", n=20), agent(net, "arm", n=20)
     tried = []
-    real = arm.make_session
 
-    def session(start):
-        policy, meta = real(start)
-        orig = policy.lockstep
+    def intrude():
+        bound = base.gate.bound
+        tried.append(pair_with(SecureBus(MemoryBus(net), SECRET), K, RUN, [0.0] * 7))
+        assert base.gate.bound == bound  # the running session's epoch still
 
-        def lockstep(k, cmd, dt):
-            if k == 5:
-                bound = base.gate.bound
-                tried.append(pair_with(SecureBus(MemoryBus(net), SECRET), K, RUN, [0.0] * 7))
-                assert base.gate.bound == bound  # the running session's epoch still
-            return orig(k, cmd, dt)
-
-        policy.lockstep = lockstep
-        return policy, meta
-
-    arm.make_session = session
+    at_tick(arm, 5, intrude)
     tb, ta = start(base), start(arm)
     ta.join(10), tb.join(10)
     assert tried == [None] and arm.exit_code == 0 and base.exit_code == 0

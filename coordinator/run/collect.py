@@ -42,16 +42,24 @@ def _pick(arm_dir: Path, base_dir: Path, session: str | None):
             f"{arm_dir} and {base_dir} share no session (arm: {', '.join(arm) or 'none'}; "
             f"base: {', '.join(base) or 'none'}): are they the two agents of one pair?"
         )
-    a, b = read_session(arm[common[-1]]), read_session(base[common[-1]])
-    if len(common) > 1:  # the newest, by when it started
-        newest = max(common, key=lambda e: read_session(arm[e])["meta"].get("started_ns", 0))
-        a, b = read_session(arm[newest]), read_session(base[newest])
+    newest = max(common, key=lambda e: _started(arm[e]))  # the newest, by when it started
+    a, b = read_session(arm[newest]), read_session(base[newest])
     for rec, role in ((a, "arm"), (b, "base")):
         if rec["meta"]["role"] != role:
             raise ConfigError(f"the {role}'s folder holds the {rec['meta']['role']}'s record")
     if a["meta"].get("description") != b["meta"].get("description"):
         raise ConfigError("the two records describe different runs: not one pair's session")
     return a, b, len(common)
+
+
+def _started(folder: Path) -> int:
+    """When a session began (its ``meta.json`` alone, not its frames)."""
+    import json
+
+    try:
+        return int(json.loads((folder / "meta.json").read_text()).get("started_ns", 0))
+    except (OSError, ValueError, TypeError, AttributeError):
+        return 0
 
 
 def _by_tick(frames: list, cls, nq: int) -> dict:
