@@ -124,32 +124,22 @@ class AutonomousAgent(Agent):
         if not alive and self.gate.bound is not None:
             self.log(f"the {self.peer_role} agent's liveliness is gone")
 
-    def _on_join(self, body, epoch: int):
-        """The base: the arm's handshake (:class:`~common.net.pairing.PairGate`)."""
-        with self._lock:
-            bound = self.gate.bound
-            # held while a session runs and its arm speaks (a second claimant waits)
-            held = {bound} if bound is not None and self._in_session else set()
-            reply, what, diff = self.gate.answer(body, epoch, held)
-            self.stats.refused_claims = self.gate.refused
-            if what == "bound":
-                self.stats.sessions += 1
-                self._in_session = True
-                if bound is not None:
-                    self.gate.end(bound)
-        if what == "mismatch":
-            self.log(f"error: the arm's run differs from this base's: {diff}")
-            self.exit_code = 2
-            self._stop("scenario mismatch")
-        elif what == "bound":
-            self.bus.set_epoch(epoch)
-            claim = self.gate.claim
-            self.session_info = {
-                "epoch": epoch, "arm": claim["arm"], "base": list(self.a.plant.read()),
-                "start_ns": claim["start_ns"],
-            }  # fmt: skip
-            self._put(("bind", epoch))
-        return reply
+    claimant, claimed = "arm", "base"  # the base is claimed by its arm (PairGate)
+
+    def _holding(self) -> set:
+        """Held while a session runs (a second claimant waits)."""
+        bound = self.gate.bound
+        return {bound} if bound is not None and self._in_session else set()
+
+    def _claimed(self) -> None:
+        self._in_session = True
+
+    def _joined(self, epoch: int) -> None:
+        claim = self.gate.claim
+        self.session_info = {
+            "epoch": epoch, "arm": claim["arm"], "base": list(self.a.plant.read()),
+            "start_ns": claim["start_ns"],
+        }  # fmt: skip
 
     # ------------------------------------------------------------ sessions
     def _wait_claim(self) -> bool:

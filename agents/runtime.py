@@ -227,20 +227,36 @@ class Agent:
         with the answer to one (:class:`~common.net.session.SessionGate`)."""
         with self._lock:
             before = self.gate.bound
-            reply, what, diff = self.gate.answer(body, epoch, self.alive_epochs)
+            reply, what, diff = self.gate.answer(body, epoch, self._holding())
             self.stats.refused_claims = self.gate.refused
             if what == "bound":
                 self.stats.sessions += 1
+                self._claimed()
                 if before is not None:
-                    self.gate.end(before)  # the coordinator it followed is gone
+                    self.gate.end(before)  # the one it followed is gone
         if what == "mismatch":
-            self.log(f"error: the coordinator's run differs from this agent's: {diff}")
+            self.log(f"error: the {self.claimant}'s run differs from this {self.claimed}'s: {diff}")
             self.exit_code = 2
             self._stop("scenario mismatch")
         elif what == "bound":
             self.bus.set_epoch(epoch)
+            self._joined(epoch)
             self._put(("bind", epoch))
         return reply
+
+    claimant, claimed = "coordinator", "agent"
+    """Who claims this agent for a session, and what it is to it (a mismatch's line)."""
+
+    def _holding(self) -> set:
+        """The epochs whose claimant may still hold the pair (under the lock): those of
+        the coordinators whose liveliness token is up."""
+        return self.alive_epochs
+
+    def _claimed(self) -> None:
+        """A claim bound this agent (under the lock)."""
+
+    def _joined(self, epoch: int) -> None:
+        """A claim bound this agent, its epoch now the bus's."""
 
     def _stats_reply(self, body, epoch) -> bytes | None:
         """The agent's counts and its policy's report; a body ``{"camera_shots": i}``
