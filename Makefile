@@ -46,19 +46,33 @@ $(VENV)/.installed: pyproject.toml $(LOCK) | $(BIN)/activate
 	@echo "make: installing the locked dependencies into $(VENV) (once) ..."
 	awk '/^uv==/{p=1} p{print} p && !/\\$$/{exit}' $(LOCK) > $(VENV)/uv-requirement.txt
 	$(BIN)/python -m pip install -q --require-hashes -r $(VENV)/uv-requirement.txt
-	$(BIN)/uv pip install -q --require-hashes -r $(LOCK) --python $(BIN)/python \
+	$(BIN)/uv pip install -q --require-hashes --compile-bytecode -r $(LOCK) --python $(BIN)/python \
 		|| $(BIN)/python -m pip install -q --require-hashes -r $(LOCK)
 	$(BIN)/python -m pip install -q --no-deps -e .
 	touch $@
 
-demo: $(VENV)/.installed
+# every module compiled to bytecode once, before processes are spawned by the hundred: where
+# PYTHONDONTWRITEBYTECODE is set (as on this project's CI machines) Python writes no .pyc and
+# each process compiled ~700 modules from source again (1.4 s of a 3.3 s `rendezvous simulate`;
+# uv installs the lock with --compile-bytecode for the same reason). Up-to-date files are skipped.
+BYTECODE := $(BIN)/python -m compileall -q -j0 common agents coordinator tests
+
+# the installed packages' bytecode, once per install (a venv made before uv compiled it, or by
+# the pip fallback); compileall skips what is compiled already
+$(VENV)/.bytecode: $(VENV)/.installed
+	$(BIN)/python -m compileall -q -j0 $$($(BIN)/python -c "import sysconfig; print(sysconfig.get_paths()['purelib'])") >/dev/null 2>&1 || true
+	touch $@
+
+demo: $(VENV)/.bytecode
+	$(BYTECODE) >/dev/null
 	$(BIN)/rendezvous demo
 
 lint: $(VENV)/.installed
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-test: lint
+test: lint $(VENV)/.bytecode
+	$(BYTECODE) >/dev/null
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS)
 	$(MAKE) --no-print-directory test-golden-older-cpu
 
@@ -68,7 +82,8 @@ QUICK := tests/test_model.py tests/test_control.py tests/test_objectives.py \
 	tests/test_agent_logic.py tests/test_cli.py tests/test_scenario.py tests/test_messages.py \
 	"tests/test_distributed.py::test_lockstep_run_equals_simulate_bit_for_bit[online-extra1]"
 
-test-quick: $(VENV)/.installed
+test-quick: $(VENV)/.bytecode
+	$(BYTECODE) >/dev/null
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) -p no:cacheprovider -q $(QUICK)
 
 test-golden-older-cpu: $(VENV)/.installed
@@ -84,7 +99,7 @@ lock: | $(BIN)/activate
 	touch $(VENV)/.installed
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) tests/test_golden.py tests/test_physics.py
 
-compose-demo: $(VENV)/.installed
+compose-demo: $(VENV)/.bytecode
 	$(BIN)/python deploy/compose_demo.py
 
 wheelhouse: $(VENV)/.installed
