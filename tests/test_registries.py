@@ -644,7 +644,8 @@ sc = load_scenario("thesis-offline", overrides=['base.model="omni"', 'sim.plant=
                                                  "ros2.stale_periods=100"])
 robot = SimulatedRobot("base", load_scenario("thesis-offline", overrides=['base.model="omni"']))
 stop = threading.Event()
-threading.Thread(target=robot.run, args=(stop,), daemon=True).start()
+runner = threading.Thread(target=robot.run, args=(stop,), daemon=True)
+runner.start()
 plant = ros_base(sc, None, base_model("omni"))  # waits for the robot's first odometry
 rclpy.init(args=[])
 node = rclpy.create_node("omni_listener")
@@ -652,15 +653,22 @@ heard = []
 node.create_subscription(Twist, "/cmd_vel",
                          lambda m: heard.append((m.linear.x, m.linear.y, m.angular.z)), 10)
 start = plant.read()
-t0 = time.monotonic()
-while time.monotonic() - t0 < 1.0 or not heard:
+deadline = time.monotonic() + 60.0  # waits for the condition, not for a time: discovery
+moved = lambda p: ((p[0] - start[0]) ** 2 + (p[1] - start[1]) ** 2) ** 0.5
+while (not heard or moved(plant.read()) < 0.06) and time.monotonic() < deadline:
     plant.command((0.0, 0.2, 0.0))  # sideways only
     rclpy.spin_once(node, timeout_sec=0.01)
 end, u = plant.read(), plant.u
 plant.command((0.0, 0.0, 0.0))
 stop.set()
-print(json.dumps({"start": start, "end": end, "heard": heard[-1], "u": u}))
+print(json.dumps({"start": start, "end": end, "heard": heard[-1], "u": u}), flush=True)
+# everything left in order: a ROS thread still spinning at exit aborts the interpreter
+# ("terminate called without an active exception", seen once on CI after the print)
+runner.join()
+robot.close()
 plant.close()
+node.destroy_node()
+rclpy.shutdown()
 """
 
 
