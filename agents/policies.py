@@ -32,6 +32,8 @@ def payload(role: str, cmd):
 class DirectPolicy:
     """Apply the command of the tick as it came; under the wall clock the newest one."""
 
+    inline = True  # lockstep: computed from the command alone (stepped in the callback)
+
     def __init__(self, role: str):
         self.role = role
         self.latest = None
@@ -53,6 +55,8 @@ class DirectPolicy:
 
 class InboxPolicy:
     """The command stream through its faulted link (see :class:`CommandInbox`)."""
+
+    inline = True
 
     def __init__(self, role: str, cfg):
         from common.control.policies import CommandInbox

@@ -9,10 +9,9 @@ it, and from then on accepts only that epoch's messages (authenticated, fresh:
 agent holds zero velocity until a coordinator claims it again (or exits, with
 ``--exit-with-coordinator``).
 
-Lockstep (``--clock sim``): the agent publishes its state for tick k, waits for the
-coordinator's command for tick k, applies it for one ``dt`` and publishes tick k + 1.
-While it waits it re-publishes its state every ``retransmit`` seconds (a lost state
-or command cannot stall the pair). Wall clock (``--clock wall``): every ``dt`` of real
+Lockstep (``--clock sim``): :mod:`agents.lockstep` (tick k's command applied, tick k + 1
+published; retransmissions while it waits; stepped in the transport's callback where the
+policy allows). Wall clock (``--clock wall``): every ``dt`` of real
 time it hands the commands that arrived to its policy, applies what the policy says,
 advances and publishes; it measures its tick jitter and missed deadlines.
 
@@ -35,6 +34,7 @@ from dataclasses import dataclass, field, replace
 
 import msgpack
 
+from agents.lockstep import LockstepSession
 from common.core.keys import Keys
 from common.core.stats import percentiles
 from common.core.watchdog import Watchdog
@@ -105,7 +105,7 @@ class Stats:
         return d
 
 
-class Agent:
+class Agent(LockstepSession):
     """One robot's process logic over a bus (wrapped in a :class:`SecureBus`).
 
     ``make_policy()`` builds what the agent applies each tick; it is called anew for
@@ -137,6 +137,7 @@ class Agent:
         self.exit_guarantee: float | None = None
         self.seq = 0
         self._last_state = None  # the newest state sent (lockstep retransmits say it again)
+        self._init_lockstep()
         role = opts.role
         self._publish = self.bus.publisher(
             self.keys.state(role), "state" if opts.clock == "sim" else "state-latest"
@@ -191,7 +192,8 @@ class Agent:
         with self._lock:
             self.stats.received += 1
             self.gate.heard(self.bus.epoch)
-        self._put(cmd)
+        if not self._inline_step(cmd):
+            self._put(cmd)
 
     def _stamp_refusal(self, stamp: int) -> str | None:
         """Why a wall-clock command's stamp is not believable here: from the future, or
@@ -400,51 +402,6 @@ class Agent:
         or a new claim (which starts the next session)."""
         if item is not None and item[0] == "bind":
             self._put(item)
-
-    def _lockstep(self) -> None:
-        k = 0
-        self._last_state = None  # a new session's tick 0 is not the last one's
-        self.watchdog.feed(time.monotonic())
-        self._send_state(k)
-        last_send = time.monotonic()
-        while not self.stop_event.is_set():
-            try:
-                cmd = self.inbox.get(timeout=self.o.retransmit)
-            except queue.Empty:
-                now = time.monotonic()
-                if now - last_send >= self.o.retransmit:
-                    self._send_state(k, again=True)
-                    last_send = now
-                    with self._lock:
-                        self.stats.retransmits += 1
-                if not self.watchdog.fresh(now):
-                    self.a.zero()
-                    with self._lock:
-                        self.stats.watchdog_trips = self.watchdog.trips
-                continue
-            if cmd is None or isinstance(cmd, tuple):
-                self._control(cmd)
-                return
-            if cmd.mode == "shutdown":
-                self._stop("shutdown command")
-                return
-            if cmd.mode == "stop":
-                self.watchdog.feed(time.monotonic())
-                self.a.zero()
-                self._send_state(k)
-                continue
-            if cmd.tick == k:
-                t_cmd = time.monotonic()
-                self.watchdog.feed(t_cmd)  # accepted and applied
-                self._apply(self.policy.lockstep(k, cmd, self.o.dt), t_cmd)
-                k = self._tick(k)
-                last_send = time.monotonic()
-            else:  # a duplicate or a command for another tick: do not act on it
-                with self._lock:
-                    self.stats.stale += 1
-                if cmd.tick < k:
-                    self._send_state(k, again=True)  # the coordinator may have missed it
-                    last_send = time.monotonic()
 
     def _drop_late(self, k: int, target: float, batch: list) -> tuple[int, float]:
         """Wall clock: ``(k, target)`` of the next tick to run. Frozen (SIGSTOP, a stall),
