@@ -36,6 +36,7 @@ import msgpack
 
 from agents.lockstep import LockstepSession
 from common.core.keys import Keys
+from common.core.realtime import slow_line
 from common.core.stats import percentiles
 from common.core.watchdog import Watchdog
 from common.net.messages import DecodeError, decode, encode, now_ns
@@ -429,6 +430,7 @@ class Agent(LockstepSession):
             self._realtime = True
             self.log(f"realtime: {make_realtime()}")
         batch: list = []  # every command since the last tick, handed to the policy
+        slow_said = False  # said once a session: this machine does not keep the rate
         t0 = time.monotonic()
         self._send_state(k)
         while not self.stop_event.is_set():
@@ -454,3 +456,9 @@ class Agent(LockstepSession):
             self._apply(self.policy.wall(batch, now_ns() * 1e-9, k))
             batch.clear()
             k = self._tick(k, jitter)
+            if not slow_said:
+                st = self.stats
+                line = slow_line(dt, k, st.missed_deadlines, st.dropped_late_ticks)
+                if line is not None:
+                    slow_said = True
+                    self.log(line)

@@ -498,6 +498,66 @@ def test_decentralized_under_the_wall_clock(tmp_path):
     assert d[-1] < d[0] - 0.5
 
 
+def test_a_late_coordinator_drops_the_ticks_whose_time_passed(monkeypatch):
+    """Wall clock: a coordinator 5.5 periods late skips to the first tick still due (no
+    burst of commands computed from the same states), counting 5 dropped; on time, it runs
+    the tick asked. Then the one line a slow process says: after the first second, beyond
+    1 % of the ticks late."""
+    from collections import deque
+    from types import SimpleNamespace
+
+    from common.core.realtime import slow_line
+    from coordinator.run import wall
+
+    now = [100.0]
+    monkeypatch.setattr(wall.time, "monotonic", lambda: now[0])
+    monkeypatch.setattr(wall.time, "sleep", lambda s: now.__setitem__(0, now[0] + s))
+    loop = wall.WallLoop()
+    loop.st = SimpleNamespace(controller=SimpleNamespace(dt=0.01))
+    loop.jitter, loop.missed, loop.dropped = deque(), 0, 0
+    now[0] = 100.0 + 7 * 0.01 + 0.055  # tick 7 due 5.5 periods ago
+    assert loop._tick_wall(7, 100.0) == 12 and loop.dropped == 5 and loop.missed == 0
+    assert now[0] == 100.125 and loop.jitter[-1] == pytest.approx(0.005)  # 12: half late
+    now[0] = 100.0 + 13 * 0.01 - 0.004  # early: sleeps until due
+    assert loop._tick_wall(13, 100.0) == 13 and now[0] == pytest.approx(100.13)
+    assert slow_line(0.01, 50, 10, 10) is None  # judged after the first second only
+    assert slow_line(0.001, 2000, 10, 10) is None  # 1 % late: keeps its rate
+    line = slow_line(0.001, 2000, 15, 10)
+    assert line.startswith("this machine does not keep 1000 Hz: 25 of 2000 ticks late")
+
+
+def test_a_frozen_coordinator_records_every_row_and_says_it_fell_behind(tmp_path):
+    """SIGSTOP of the coordinator for 0.5 s under the wall clock: resumed, it drops the
+    ticks whose time passed (their rows hold the newest states) rather than catching up,
+    says in one line that the machine did not keep the rate, and the run completes with
+    every row."""
+    pair = f"cfrz{os.getpid()}"
+    coord = subprocess.Popen(
+        rv("run", "online", "--variant", "improved", "--clock", "wall", "--set", "sim.duration=4",
+           "--pair", pair, "--out", str(tmp_path), "--no-plots", "--json", "-v"),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    lines = StderrLines(coord)
+    try:
+        assert lines.wait_for("both agents joined"), lines.text()
+        time.sleep(1.0)  # a second of the run behind us
+        os.kill(coord.pid, signal.SIGSTOP)
+        time.sleep(0.5)
+        os.kill(coord.pid, signal.SIGCONT)
+        out = coord.stdout.read()
+        coord.wait(timeout=60)
+    finally:
+        for pid in pids_with(f"--pair {pair}"):
+            os.kill(pid, signal.SIGKILL)
+    assert coord.returncode == 0, lines.text()
+    s = json.loads(out)
+    t = s["transport"]["coordinator"]
+    assert t["dropped_late_ticks"] >= 40, t  # the freeze's 50 ticks, less a loaded stop
+    assert "this machine does not keep 100 Hz" in lines.text()
+    T = np.load(tmp_path / "trajectory.npz")
+    assert s["steps"] == 400 and len(T["t"]) == 401 and np.all(np.isfinite(T["q"]))
+
+
 @pytest.mark.parametrize("freeze_s", [0.4, 3.0])
 def test_a_frozen_agent_stops_the_other_robot_under_the_wall_clock(tmp_path, freeze_s):
     """SIGSTOP of the base for 0.4 s: within 3 periods the arm is commanded to zero, the

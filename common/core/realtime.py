@@ -17,7 +17,7 @@ from __future__ import annotations
 import gc
 import os
 
-__all__ = ["DEFAULT_PRIORITY", "fifo_thread", "make_realtime", "normal_priority"]
+__all__ = ["DEFAULT_PRIORITY", "fifo_thread", "make_realtime", "normal_priority", "slow_line"]
 
 DEFAULT_PRIORITY = 10
 """SCHED_FIFO priority (1–99): above every normal thread, below the kernel's own."""
@@ -54,3 +54,22 @@ def normal_priority() -> None:
     (a camera's frame) must not have. Nothing to do where the OS has no such policy."""
     if hasattr(os, "sched_setscheduler") and os.sched_getscheduler(0) != os.SCHED_OTHER:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+SLOW_FRACTION = 0.01  # late ticks (missed or dropped) beyond which a process says it is slow
+SLOW_AFTER_S = 1.0  # judged after this much of the run
+
+
+def slow_line(dt: float, ticks: int, missed: int, dropped: int) -> str | None:
+    """The one line a wall-clock process says when it does not keep its rate: more than
+    1 % of its ``ticks`` so far late (``missed`` their deadline, or ``dropped``: their
+    time had passed, skipped rather than caught up in a burst), after the first second;
+    else None."""
+    late = missed + dropped
+    if ticks * dt < SLOW_AFTER_S or late <= SLOW_FRACTION * ticks:
+        return None
+    return (
+        f"this machine does not keep {1 / dt:g} Hz: {late} of {ticks} ticks late ({missed} "
+        f"missed their deadline, {dropped} dropped, not caught up); --realtime, fewer busy "
+        "processes or a lower rate (sim.dt) would help"
+    )

@@ -28,6 +28,7 @@ from common.net import messages as msgs
 from common.net.messages import ArmState, BaseState, DecodeError, decode, encode, now_ns
 from common.net.session import HEARTBEAT, claim, skew_refusal
 from common.sim.recorder import Recorder
+from coordinator.run.wall import WallLoop
 
 __all__ = ["Coordinator", "RunFailedError"]
 
@@ -54,7 +55,7 @@ class _Robot:
     t_recv: float = 0.0  # monotonic time of the newest valid state
 
 
-class Coordinator:
+class Coordinator(WallLoop):
     """Both robots' commands every tick from their published states."""
 
     STALE_PERIODS = 2.5  # wall clock: a state older than this many periods is stale
@@ -81,6 +82,8 @@ class Coordinator:
         self.reject_reasons: dict = {}
         self.jitter: deque = deque(maxlen=SAMPLES)
         self.missed = 0
+        self.dropped = 0  # wall clock: ticks whose time had passed, recorded, not run
+        self.slow_said = False
         self.gaps: list = []  # wall clock: stretches of ticks with a stale robot
         self.open_gaps: dict = {}
         self.seq = 0
@@ -375,99 +378,6 @@ class Coordinator:
             self.lost = next(n for n, r in self.robots.items() if r.latest is None)
         return self._fail(rec, f"no state from the {self.lost} agent")
 
-    def _stale(self, i: int, now: float) -> tuple[list, str | None]:
-        """Wall clock: the robots whose newest state is older than ``STALE_PERIODS``
-        periods (their gaps recorded), and a failure message when one has been silent
-        longer than ``--tick-timeout``."""
-        stale = []
-        for role, robot in self.robots.items():
-            age = now - robot.t_recv
-            if age > self.STALE_PERIODS * self.st.controller.dt:
-                stale.append(role)
-                if role not in self.open_gaps:
-                    self.open_gaps[role] = {"agent": role, "from_tick": i, "ticks": 0}
-                    self.gaps.append(self.open_gaps[role])
-                self.open_gaps[role]["ticks"] += 1
-                if age > self.o.tick_timeout:
-                    return stale, (
-                        f"no state from the {role} agent for {age:.1f} s (tick {i}; "
-                        f"--tick-timeout {self.o.tick_timeout:g} s)"
-                    )
-            else:
-                self.open_gaps.pop(role, None)
-        return stale, None
-
-    def _tick_wall(self, i: int, t0: float) -> None:
-        """Sleep until tick ``i`` is due; a tick that starts more than a period late
-        misses its deadline (counted once per tick)."""
-        dt = self.st.controller.dt
-        target = t0 + i * dt
-        while (remaining := target - time.monotonic()) > 0:
-            time.sleep(remaining)
-        jit = time.monotonic() - target
-        self.jitter.append(jit)
-        if jit > dt:
-            self.missed += 1
-
-    def run_wall(self, rec: Recorder) -> dict | None:
-        """Real time at 1/dt: the newest states in, both commands out, every tick. With
-        faults, every state received passes its faulted link and the estimator (in real
-        time, from its send timestamp) before the controller sees it. A robot whose
-        newest state is stale gets the other one commanded to zero until it speaks
-        again (centralized); the gap is recorded, and a silence longer than
-        ``--tick-timeout`` fails the run."""
-        n = rec.n
-        self.running = True
-        failed = self._wait_first_states(rec)
-        if failed is not None:
-            return failed
-        if self.o.realtime:
-            from common.core.realtime import make_realtime
-
-            self.log(f"realtime: {make_realtime()}")
-        t0 = time.monotonic()
-        zero = Command(np.zeros(self.nq), self.st.base.zero())
-        for i in range(n + 1):
-            self.tick = i
-            self._tick_wall(i, t0)
-            with self.cond:
-                if self.lost is not None:
-                    return self._fail(rec, f"the {self.lost} agent disappeared at tick {i}")
-                stale, silent = self._stale(i, time.monotonic())
-                if silent is not None:
-                    self.lost = stale[0]
-                    return self._fail(rec, silent)
-                a, b = self.robots["arm"].latest, self.robots["base"].latest
-                fresh = {}
-                for role, robot in self.robots.items():
-                    fresh[role] = sorted(robot.states.values(), key=lambda m: m.seq)
-                    robot.states.clear()
-            q = np.array(a.q)
-            ts = rec.state(i, q, b.pose)
-            if i > 0:  # what the robots say they apply now: the last tick's commands
-                rec.applied(i - 1, np.array(a.qdot), b.u)
-            if i == n:
-                break
-            if not self.central:  # decentralized: record what the robots do, keep ticking
-                rec.command(i, Command(np.array(a.qdot), b.u, b.phase), ts)
-                self._send("arm", i, None, "tick")
-                self._send("base", i, None, "tick")
-                continue
-            if self.plain:
-                cmd = zero if stale else self.st.controller.step(i, q, b.pose, ts)
-            else:
-                for m in fresh["arm"]:
-                    self.unit.hear("arm", m.tick, np.array(m.q), m.stamp * 1e-9)
-                for m in fresh["base"]:
-                    self.unit.hear("base", m.tick, m.pose, m.stamp * 1e-9)
-                cmd = self.unit.step(i, time.time())
-                cmd = zero if stale else cmd
-            rec.command(i, cmd, ts)
-            self._send("arm", i, cmd)
-            self._send("base", i, cmd)
-        self._finish(rec)
-        return None
-
     def query_stats(self) -> dict:
         out = {}
         for role in ROLES:
@@ -493,5 +403,6 @@ class Coordinator:
             if self.jitter:
                 d["tick_jitter_s"] = percentiles(np.abs(self.jitter), (50, 99))
                 d["missed_deadlines"] = self.missed
+                d["dropped_late_ticks"] = self.dropped
                 d["stale_gaps"] = [dict(g) for g in self.gaps]
         return d
