@@ -388,6 +388,19 @@ def test_router_topology_with_two_pairs_and_no_crosstalk(tmp_path):
                 p.kill()
 
 
+def test_the_paced_bare_lockstep_counts_every_tick_and_its_cpu():
+    """``bench pairs``' baseline: the bare three-process lockstep at 100 Hz runs every
+    tick of its window and reports each process's CPU as a fraction of a core."""
+    from coordinator.run.pingpong import paced_lockstep
+
+    out = paced_lockstep(100.0, 1.0)
+    assert out["ticks"] == 100 and out["hz"] == 100.0, out
+    assert 0.0 < out["hub"] < 2.0, out  # its own process time: busy, within the cores
+    for who in ("arm", "base"):  # /proc's clock ticks (10 ms): a quiet second may read 0
+        assert 0.0 <= out[who] < 2.0, out
+    assert out["total"] == pytest.approx(out["hub"] + out["arm"] + out["base"])
+
+
 def test_bench_run_reports_the_loop(capsys):
     from coordinator.cli import main
 

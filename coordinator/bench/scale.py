@@ -191,7 +191,11 @@ def bench_pairs(counts=(1, 2, 4, 8), window: float = 5.0, log=print) -> dict:
     keys = Path(tempfile.mkdtemp(prefix="rendezvous-pairs-keys-"))
     make_keys(keys, [f"b{k}" for k in range(max(counts))])
     rows = [_one_count(n, keys, window, log) for n in counts]
-    return {"rate_hz": 100, "window_s": window, "rows": rows}
+    from coordinator.run.pingpong import paced_lockstep
+
+    bare = paced_lockstep(100.0, window, keys, "b0")  # the same keys, TLS and ACL
+    log(f"  bare three-process lockstep at 100 Hz: CPU total {100 * bare['total']:.0f} %")
+    return {"rate_hz": 100, "window_s": window, "rows": rows, "bare": bare}
 
 
 def print_pairs(out: dict) -> None:
@@ -217,6 +221,19 @@ def print_pairs(out: dict) -> None:
             f"{r['missed_deadlines']} | {j} | {pct(c['coordinator'])} | {pct(c['arm'])} | "
             f"{pct(c['base'])} | {pct(c['router'])} | {pct(r['cpu_total'])} | "
             f"{r['cpu_total'] / r['pairs'] / base:.2f} |"
+        )
+    bare = out.get("bare")
+    if bare:
+        one = out["rows"][0]
+        c = one["cpu"]
+        pair = sum(c[k] or 0.0 for k in ("coordinator", "arm", "base"))
+        print(
+            f"bare three-process zenoh lockstep at 100 Hz over TLS, same run (a hub pings two "
+            f"processes, each answers; nothing else): hub {100 * bare['hub']:.1f} %, arm "
+            f"{100 * bare['arm']:.1f} %, base {100 * bare['base']:.1f} %, total "
+            f"{100 * bare['total']:.1f} %; a pair of the run ({one['pairs']} pair(s) row, "
+            f"per pair, without the router): {100 * pair / one['pairs']:.1f} % = "
+            f"{pair / one['pairs'] / bare['total']:.2f}x the bare lockstep (goal <= 1.3x)"
         )
 
 

@@ -11,7 +11,7 @@ import threading
 import time
 from pathlib import Path
 
-__all__ = ["lockstep_ceiling", "pingpong"]
+__all__ = ["lockstep_ceiling", "paced_lockstep", "pingpong"]
 
 PING, PONG = "ping", "pong"
 COMMAND_BYTES, STATE_BYTES = 180, 260  # a sealed arm command and arm state, about
@@ -156,6 +156,75 @@ def lockstep_ceiling(n: int = 3000, keys: Path | None = None, pair: str = "pingp
                 child.kill()
         bus.close()
     return {"ticks": ticks, "per_s": ticks / elapsed if elapsed else 0.0, "tls": keys is not None}
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` so far (Linux: /proc)."""
+    import os
+
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def paced_lockstep(hz: float = 100.0, seconds: float = 5.0, keys: Path | None = None,
+                   pair: str = "paced") -> dict:  # fmt: skip
+    """The bare three-process lockstep of :func:`lockstep_ceiling` at a fixed rate (each
+    tick starts at ``k / hz`` of real time), for the CPU it costs: this process (the hub)
+    and its two children over ``seconds`` after 2 s of warm-up, in fractions of one core —
+    what a pair of the run (a coordinator and two agents) is measured against."""
+    from common.net.transport import free_port
+
+    endpoint = f"{'tls' if keys else 'tcp'}/127.0.0.1:{free_port()}"
+    bus = _bus(endpoint, keys, pair, listen=True)
+    cond = threading.Condition()
+    heard: set = set()
+
+    def on_pong(role):
+        def callback(key, payload):
+            with cond:
+                heard.add(role)
+                cond.notify()
+
+        return callback
+
+    children, pings = [], {}
+    try:
+        for role in ("arm", "base"):
+            bus.subscribe(f"rendezvous/{pair}/{role}/{PONG}", on_pong(role))
+            pings[role] = bus.publisher(f"rendezvous/{pair}/{role}/{PING}", "command")
+            children.append(subprocess.Popen(
+                [sys.executable, "-m", "coordinator.run.pingpong", endpoint, str(keys or "-"),
+                 pair, role], stdout=subprocess.PIPE, text=True,
+            ))  # fmt: skip
+        for child in children:
+            child.stdout.readline()  # ready
+        warm, n = int(2 * hz), int((2 + seconds) * hz)
+        t0, before, ticks = time.monotonic(), None, 0
+        for k in range(n):
+            if k == warm:
+                before = (time.process_time(), [_cpu_s(c.pid) for c in children])
+            while (left := t0 + k / hz - time.monotonic()) > 0:
+                time.sleep(left)
+            with cond:
+                heard.clear()
+            for role in ("arm", "base"):
+                pings[role](b"c" * COMMAND_BYTES)
+            with cond:
+                ticks += cond.wait_for(lambda: len(heard) == 2, timeout=2.0) and k >= warm
+        elapsed = time.monotonic() - (t0 + warm / hz)
+        hub = (time.process_time() - before[0]) / elapsed
+        peers = [(_cpu_s(c.pid) - b) / elapsed for c, b in zip(children, before[1], strict=True)]
+        for role in ("arm", "base"):
+            pings[role](b"stop")
+        for child in children:
+            child.wait(timeout=10)
+    finally:
+        for child in children:
+            if child.poll() is None:
+                child.kill()
+        bus.close()
+    return {"hz": hz, "ticks": ticks, "hub": hub, "arm": peers[0], "base": peers[1],
+            "total": hub + sum(peers), "tls": keys is not None}  # fmt: skip
 
 
 if __name__ == "__main__":  # pragma: no cover - the echo child
