@@ -369,64 +369,40 @@ class RunLog:
     def tick(self, r: Row, switched: bool = False, transforms=None) -> None:
         """One row on every per-tick channel (``transforms``: the arm's, as (parent, child,
         translation, quaternion x y z w), when computed for the whole run beforehand)."""
+        m, t = self.m, float(r.t)
+        ns, stamp = _ns(t), self._stamp(t)
         q = np.asarray(r.q, float)
         if transforms is None:
             transforms = [(a, b, p, quat_xyzw(R)) for a, b, p, R in self.frames.transforms(q)]
-        values = [
-            np.asarray(getattr(r, f)).tolist() if f != "t" else float(r.t) for f in Row._fields
-        ]
         tfs = [
-            (a, b, np.asarray(p, float).tolist(), [float(v) for v in x])
-            for a, b, p, x in transforms
-        ]
-        self._emit(Row(*values), switched, tfs)
-
-    def ticks(self, traj, transforms, k_switch):
-        """Every row of trajectory ``traj`` (``transforms``: :meth:`ArmFrames.all_transforms`
-        of its configurations), the switch from row ``k_switch`` (None: none); yields each
-        row's index once it is written. The same messages as :meth:`tick` row by row, with
-        the arrays turned into Python numbers once, not value by value."""
-        cols = [getattr(traj, f).tolist() for f in Row._fields]
-        arm = [(a, b, xyz.tolist(), quat.tolist()) for a, b, xyz, quat in transforms]
-        for i in range(len(traj)):
-            tfs = [(a, b, xyz[i], quat[i]) for a, b, xyz, quat in arm]
-            self._emit(Row(*(c[i] for c in cols)), k_switch is not None and i >= k_switch, tfs)
-            yield i
-
-    def _emit(self, r: Row, switched: bool, transforms) -> None:
-        """The row's messages, from Python numbers (``r``'s arrays as lists)."""
-        m, t = self.m, r.t
-        ns, stamp = _ns(t), self._stamp(t)
-        V3, Quat, FT = m.Vector3, m.Quaternion, m.FrameTransform
-        tfs = [
-            FT(
+            m.FrameTransform(
                 timestamp=stamp,
                 parent_frame_id=a,
                 child_frame_id=b,
-                translation=V3(x=p[0], y=p[1], z=p[2]),
-                rotation=Quat(x=x, y=y, z=z, w=w),
+                translation=self._vec(p),
+                rotation=m.Quaternion(x=float(x), y=float(y), z=float(z), w=float(w)),
             )
             for a, b, p, (x, y, z, w) in transforms
         ]
-        x, y, th = r.base
-        base_rot = Quat(x=0.0, y=0.0, z=math.sin(th / 2), w=math.cos(th / 2))
+        x, y, th = (float(v) for v in r.base)
+        base_rot = m.Quaternion(x=0.0, y=0.0, z=math.sin(th / 2), w=math.cos(th / 2))
         tfs.append(
-            FT(
+            m.FrameTransform(
                 timestamp=stamp,
                 parent_frame_id=WORLD,
                 child_frame_id=BASE,
-                translation=V3(x=x, y=y, z=0.0),
+                translation=self._vec((x, y, 0.0)),
                 rotation=base_rot,
             )
         )
         self.tf.log(m.FrameTransforms(transforms=tfs), log_time=ns)
-        qd, JS = r.qdot, m.JointState
+        qd = np.asarray(r.qdot, float)
         self.joints.log(
             m.JointStates(
                 timestamp=stamp,
                 joints=[
-                    JS(name=n, position=a, velocity=b)
-                    for n, a, b in zip(self.frames.joint_names, r.q, qd, strict=True)
+                    m.JointState(name=n, position=float(a), velocity=float(b))
+                    for n, a, b in zip(self.frames.joint_names, q, qd, strict=True)
                 ],
             ),
             log_time=ns,
@@ -435,32 +411,29 @@ class RunLog:
             m.PoseInFrame(
                 timestamp=stamp,
                 frame_id=WORLD,
-                pose=m.Pose(position=V3(x=x, y=y, z=0.0), orientation=base_rot),
+                pose=m.Pose(position=self._vec((x, y, 0.0)), orientation=base_rot),
             ),
             log_time=ns,
         )
-        J, dumps = self.json, json.dumps
+        J = self.json
         J["/arm/end_effector"].log(
-            dumps({"position": r.p_e, "approach": r.a_e}).encode(), log_time=ns
-        )
-        J["/arm/command"].log(dumps({"qdot": qd, "H": r.H}).encode(), log_time=ns)
-        J["/arm/task_error"].log(dumps({"z": r.z_error, "phi": r.phi_error}).encode(), log_time=ns)
-        J["/base/command"].log(
-            dumps(
-                {
-                    "v": r.v,
-                    "vy": r.vy,
-                    "omega": r.omega,
-                    "command": dict(zip(self.command_names, r.u, strict=False)),
-                    "wheel_left": r.wheels[0],
-                    "wheel_right": r.wheels[1],
-                }
-            ).encode(),
+            {"position": np.asarray(r.p_e).tolist(), "approach": np.asarray(r.a_e).tolist()},
             log_time=ns,
         )
-        J["/phase"].log(
-            dumps({"phase": int(r.phase), "switched": bool(switched)}).encode(), log_time=ns
+        J["/arm/command"].log({"qdot": qd.tolist(), "H": float(r.H)}, log_time=ns)
+        J["/arm/task_error"].log({"z": float(r.z_error), "phi": float(r.phi_error)}, log_time=ns)
+        J["/base/command"].log(
+            {
+                "v": float(r.v),
+                "vy": float(r.vy),
+                "omega": float(r.omega),
+                "command": dict(zip(self.command_names, map(float, r.u), strict=False)),
+                "wheel_left": float(r.wheels[0]),
+                "wheel_right": float(r.wheels[1]),
+            },
+            log_time=ns,
         )
+        J["/phase"].log({"phase": int(r.phase), "switched": bool(switched)}, log_time=ns)
 
     def network(self, t: float, links: dict) -> None:
         """The per-link counts of a faulted run (the summary's ``network.links``)."""
@@ -500,7 +473,9 @@ def write_mcap(path: Path, traj, summary, sc, arm) -> None:
         k_switch = None if ts is None else int(np.searchsorted(traj.t, ts - 1e-9))
         log.paths(t0, traj.p_e, traj.base, meet if summary.plan is not None else None)
         arm_tf = log.frames.all_transforms(traj.q)  # the whole run's at once
-        for i in log.ticks(traj, arm_tf, k_switch):
+        for i in range(len(traj)):
+            tf = [(a, b, xyz[i], quat[i]) for a, b, xyz, quat in arm_tf]
+            log.tick(row(traj, i), switched=k_switch is not None and i >= k_switch, transforms=tf)
             if i == k_switch and summary.plan is None:
                 log.paths(float(traj.t[i]), traj.p_e, traj.base, meet)
         if summary.network is not None and summary.network.get("links"):
