@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from common.assembly.run import simulate
 from common.assembly.setup import setup
@@ -231,3 +233,51 @@ def test_the_stale_cache_check_runs_before_any_kernel_and_keeps_a_fresh_cache(tm
     # the planner's load checks the stamp first too
     src = Path(fastplan.__file__).read_text()
     assert src.index("clear_stale_cache()") < src.index("if not _compiled_before():")
+
+
+_F = {"allow_nan": False, "allow_infinity": False, "allow_subnormal": False}
+
+
+def _twins():
+    from common.compiled import step_kernels
+    from common.sim import plant_ticks
+
+    return step_kernels, plant_ticks
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(
+    qd=st.lists(st.floats(-20, 20, **_F) | st.sampled_from([0.0, -0.0, float("nan")]),
+                min_size=7, max_size=7),
+    qm=st.lists(st.floats(0.1, 3.0, **_F), min_size=7, max_size=7),
+    refuse=st.floats(1.0, 4.0, **_F),
+    q=st.lists(st.floats(-3.5, 3.5, **_F), min_size=7, max_size=7),
+    dt=st.sampled_from([0.01, 0.001, 0.02]),
+    clamp=st.booleans(),
+)  # fmt: skip
+def test_the_plants_python_twins_give_the_kernels_bits(qd, qm, refuse, q, dt, clamp):
+    """The drivers and integration a robot's plant steps with (common.sim.plant_ticks)
+    equal the compiled kernels to the last bit, verdicts and signed zeros included."""
+    k, t = _twins()
+    qd, qm, q = np.array(qd), np.array(qm), np.array(q)
+    a, b = k.arm_driver(qd, qm, refuse), t.arm_driver(qd, qm, refuse)
+    assert a[1] == b[1] and a[0].tobytes() == b[0].tobytes()
+    lo, hi = -np.abs(qm) - 2.0, np.abs(qm) + 0.5
+    a, b = k.arm_integrate(q, a[0], dt, lo, hi, clamp), t.arm_integrate(q, b[0], dt, lo, hi, clamp)
+    assert a.tobytes() == b.tobytes()
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(
+    v=st.floats(-3, 3, **_F), w=st.floats(-4, 4, **_F), v_prev=st.floats(-1, 1, **_F),
+    pose=st.tuples(st.floats(-5, 5, **_F), st.floats(-5, 5, **_F), st.floats(-7, 7, **_F)),
+    accel=st.sampled_from([0.0, 0.5, 2.0]), dt=st.sampled_from([0.01, 0.001]),
+)  # fmt: skip
+def test_the_base_twins_give_the_kernels_bits(v, w, v_prev, pose, accel, dt):
+    k, t = _twins()
+    limits = np.array((0.5, 1.5, accel, 2.0))
+    a, b = k.base_driver(v, w, v_prev, limits, dt), t.base_driver(v, w, v_prev, limits, dt)
+    assert np.array(a).tobytes() == np.array(b).tobytes() and a[2] == b[2]
+    a = k.unicycle_integrate(*pose, a[0], a[1], dt)
+    b = t.unicycle_integrate(*pose, b[0], b[1], dt)
+    assert np.array(a).tobytes() == np.array(b).tobytes()

@@ -98,13 +98,14 @@ plant = TABLE.get
 
 
 def compiled_ticks(sc):
-    """The compiled drivers and integration of the kinematic plants (``sim.compiled``),
-    or None."""
+    """The compiled path's drivers and integration of the kinematic plants
+    (``sim.compiled``), or None: their Python twins (:mod:`common.sim.plant_ticks`, the
+    kernels' bits without loading numba in a robot's process)."""
     if not sc.sim.compiled:
         return None
-    from common.compiled.fastsim import plant_ticks
+    from common.sim.plant_ticks import ticks
 
-    return plant_ticks()
+    return ticks()
 
 
 @register
