@@ -52,7 +52,9 @@ def register(sub) -> None:
         "each, every process a client of the router) running the online scheme under the "
         "wall clock at 100 Hz, for each N of --pairs; print missed deadlines, tick jitter "
         "and the CPU of each kind of process (from /proc, over --window seconds of steady "
-        "running), the per-pair cost against N = 1 as the baseline. Linux only.",
+        "running), the per-pair cost against N = 1 as the baseline; then a bare "
+        "three-process zenoh lockstep at 100 Hz over the same keys and TLS, and a pair's CPU "
+        "as a multiple of it. Linux only.",
     )
     b.add_argument("--pairs", default="1,2,4,8", help="pair counts (default 1,2,4,8)")
     b.add_argument(
