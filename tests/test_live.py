@@ -93,66 +93,54 @@ def keys(tmp_path):
 
 
 def test_view_joins_a_secured_pair_and_serves_what_it_hears(tmp_path, keys):
+    """A viewer connected to the coordinator's hub sees every tick of a lockstep run. The
+    agents are started once the viewer says it is connected (the coordinator waits for
+    them, --no-spawn): a lockstep run of 1801 ticks lasts about 1.5 s, less than a client's
+    connection may take on a loaded machine, so this waits for the condition, not a time."""
+    from tests.test_distributed import StderrLines, agent
+
     hub, port = free_port(), free_port()
     viewer = subprocess.Popen(
-        rv(
-            "view",
-            "--pair",
-            "v1",
-            "--keys",
-            str(keys),
-            "--connect",
-            f"tls/127.0.0.1:{hub}",
-            "--hub",
-            "coordinator",
-            "--port",
-            str(port),
-            "--for",
-            "60",
-        ),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+        rv("view", "--pair", "v1", "--keys", str(keys), "--connect", f"tls/127.0.0.1:{hub}",
+           "--hub", "coordinator", "--port", str(port), "--for", "90"),
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    said = StderrLines(viewer)
     result = {}
     subscribed = threading.Event()
 
     def listen():
         result["v"] = collect(
-            f"ws://127.0.0.1:{port}", [JOINTS, POSE], 50, until=lambda g: len(g[JOINTS]) >= 1801,
+            f"ws://127.0.0.1:{port}", [JOINTS, POSE], 80, until=lambda g: len(g[JOINTS]) >= 1801,
             subscribed=subscribed,
         )  # fmt: skip
 
     client = threading.Thread(target=listen)
     client.start()
     out = tmp_path / "run"
+    agents = []
     try:
         assert subscribed.wait(60), "the view advertised its channels"  # before the run
-        run = subprocess.run(
-            rv(
-                "run",
-                "offline",
-                "--keys",
-                str(keys),
-                "--pair",
-                "v1",
-                "--listen",
-                f"tls/127.0.0.1:{hub}",
-                "--no-plots",
-                "--out",
-                str(out),
-            ),
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        assert run.returncode == 0, run.stderr
+        run = subprocess.Popen(
+            rv("run", "offline", "--keys", str(keys), "--pair", "v1", "--listen",
+               f"tls/127.0.0.1:{hub}", "--no-spawn", "--wait", "60", "--no-plots", "--out",
+               str(out)),
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        # connected to the coordinator's hub, subscribed: the agents may start
+        assert said.wait_for("messages checked with the pair's key"), said.text()
+        hub_ep = ("--connect", f"tls/127.0.0.1:{hub}", "--hub", "coordinator", "--keys", str(keys))
+        agents = [agent(role, "v1", *hub_ep) for role in ("arm", "base")]
+        _, err = run.communicate(timeout=120)
+        assert run.returncode == 0, err
         client.join(timeout=60)
     finally:
-        viewer.terminate()
-        viewer.wait(timeout=20)
-    err = viewer.stderr.read()
-    assert "messages checked with the pair's key" in err, err
+        for p in (*agents, viewer):
+            if p.poll() is None:
+                p.terminate()
+        for p in (*agents, viewer):
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                p.wait(timeout=20)
     channels, got = result["v"]
     assert channels[POSE]["schemaName"] == "foxglove.PoseInFrame"
     assert _assert_match(got, out) == 1801  # lockstep: every tick of the 18 s run
