@@ -458,7 +458,7 @@ class Agent(LockstepSession):
             k = self._tick(k, jitter)
             if not slow_said:
                 st = self.stats
-                line = slow_line(dt, k, st.missed_deadlines, st.dropped_late_ticks)
+                line = slow_line(dt, k, st.missed_deadlines, st.dropped_late_ticks, self.o.realtime)
                 if line is not None:
                     slow_said = True
                     self.log(line)

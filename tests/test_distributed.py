@@ -537,6 +537,7 @@ def test_a_late_coordinator_drops_the_ticks_whose_time_passed(monkeypatch):
     assert slow_line(0.001, 2000, 10, 10) is None  # 1 % late: keeps its rate
     line = slow_line(0.001, 2000, 15, 10)
     assert line.startswith("this machine does not keep 1000 Hz: 25 of 2000 ticks late")
+    assert "--realtime" in line and "--realtime" not in slow_line(0.001, 2000, 15, 10, True)
 
 
 def test_a_frozen_coordinator_records_every_row_and_says_it_fell_behind(tmp_path):

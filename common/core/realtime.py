@@ -60,16 +60,19 @@ SLOW_FRACTION = 0.01  # late ticks (missed or dropped) beyond which a process sa
 SLOW_AFTER_S = 1.0  # judged after this much of the run
 
 
-def slow_line(dt: float, ticks: int, missed: int, dropped: int) -> str | None:
+def slow_line(
+    dt: float, ticks: int, missed: int, dropped: int, realtime: bool = False
+) -> str | None:
     """The one line a wall-clock process says when it does not keep its rate: more than
     1 % of its ``ticks`` so far late (``missed`` their deadline, or ``dropped``: their
     time had passed, skipped rather than caught up in a burst), after the first second;
-    else None."""
+    else None. ``realtime``: the thread runs under ``--realtime`` already."""
     late = missed + dropped
     if ticks * dt < SLOW_AFTER_S or late <= SLOW_FRACTION * ticks:
         return None
+    helps = "fewer busy processes" if realtime else "--realtime, fewer busy processes"
     return (
         f"this machine does not keep {1 / dt:g} Hz: {late} of {ticks} ticks late ({missed} "
-        f"missed their deadline, {dropped} dropped, not caught up); --realtime, fewer busy "
-        "processes or a lower rate (sim.dt) would help"
+        f"missed their deadline, {dropped} dropped, not caught up); {helps} or a lower rate "
+        "(sim.dt) would help"
     )

@@ -68,7 +68,7 @@ class WallLoop:
     def _say_slow(self, i: int) -> None:
         """Once a run: the machine does not keep the rate."""
         if not self.slow_said:
-            line = slow_line(self.st.controller.dt, i, self.missed, self.dropped)
+            line = slow_line(self.st.controller.dt, i, self.missed, self.dropped, self.o.realtime)
             if line is not None:
                 self.slow_said = True
                 self.log(line)
