@@ -106,9 +106,14 @@ def test_a_route_is_the_same_in_every_process_and_search():
     """OMPL's random numbers are seeded before every search: two plans in one process
     (with another search between them), and the route a fresh process plans, are the same
     path bit for bit; another seed finds a path of its own that is clear as well."""
-    first = _simulate("doorway").setup.controller.route
-    _simulate("shelf-in-the-way")
-    again = _simulate("doorway").setup.controller.route
+    from common.assembly.setup import setup
+
+    def route(name):  # the route is planned by the set-up; the run is not needed for it
+        return setup(load_scenario(name), "offline").controller.route
+
+    first = route("doorway")
+    route("shelf-in-the-way")
+    again = route("doorway")
     np.testing.assert_array_equal(first.poses, again.poses)
     code = ("import json; from common.assembly.setup import setup; "
             "from common.config.scenario import load_scenario; "
