@@ -37,8 +37,8 @@ class LockstepSession:
         command of an inline session (True), else leave it to the control thread."""
         if not self._inline or cmd.mode != "run":
             return False
-        with self._step_lock:
-            if not self._inline or cmd.tick != self._k:
+        with self._step_lock:  # told to stop (a signal, a shutdown): nothing moves here
+            if not self._inline or cmd.tick != self._k or self.stop_event.is_set():
                 return False
             self._step(cmd)
         return True
