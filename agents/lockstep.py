@@ -53,13 +53,13 @@ class LockstepSession:
         self._last_send = time.monotonic()
 
     def _lockstep(self) -> None:
-        with self._step_lock:
+        with self._step_lock:  # inline from before state 0 leaves: its answer is stepped here
             self._k = 0
+            self._inline = bool(getattr(self.policy, "inline", False))
             self._last_state = None  # a new session's tick 0 is not the last one's
             self.watchdog.feed(time.monotonic())
             self._send_state(0)
             self._last_send = time.monotonic()
-            self._inline = bool(getattr(self.policy, "inline", False))
         try:
             while not self.stop_event.is_set():
                 try:

@@ -262,6 +262,40 @@ def test_under_the_wall_clock_states_piling_up_before_the_first_tick_keep_the_ne
         coord.close()
 
 
+def test_in_lockstep_a_direct_policy_steps_in_the_callback_and_a_waiting_one_in_the_loop():
+    """The awaited tick's command is applied where it is delivered when the policy computes
+    from the command alone (no hand-off to the control thread); a policy that waits for
+    its peer (``inline = False``) runs on the control thread. Either way each tick once."""
+    where = {}
+
+    def policy(inline):
+        class Spy(DirectPolicy):
+            def lockstep(self, k, cmd, dt):
+                where.setdefault(inline, set()).add(threading.current_thread().name)
+                return super().lockstep(k, cmd, dt)
+
+        Spy.inline = inline
+        return Spy("arm")
+
+    for inline in (True, False):
+        net = MemoryNetwork()
+        probe = Coordinator(net, "arm", ArmState, nq=7)
+        opts = AgentOptions("arm", "t", "sim", dt=0.1, retransmit=0.05, watchdog=5.0)
+        arm = SimulatedArm(np.zeros(7))
+        agent = Agent(ArmAdapter(arm), SecureBus(MemoryBus(net), SECRET), opts,
+                      lambda inline=inline: policy(inline))  # fmt: skip
+        th = start(agent)
+        assert probe.claim()["ok"]
+        for k in range(3):
+            probe.wait(lambda g, k=k: any(m.tick == k for m in g))
+            probe.send(ArmCommand("c", k + 1, k, 0, (1.0,) + (0.0,) * 6, "run"))
+        probe.wait(lambda g: any(m.tick == 3 for m in g))
+        probe.send(ArmCommand("c", 9, 3, 0, (0.0,) * 7, "shutdown"))
+        th.join(timeout=30)
+        assert arm.q[0] == pytest.approx(0.3) and agent.stats.ticks == 3, inline
+        assert (th.name in where[inline]) is not inline, (inline, where, th.name)
+
+
 def test_in_lockstep_a_policy_waiting_for_its_peer_longer_than_the_watchdog_still_acts():
     """A decentralized policy's lockstep waits for the peer's message of the tick (the
     run's barrier; at the first tick a loaded machine may take a second): the command
@@ -270,6 +304,8 @@ def test_in_lockstep_a_policy_waiting_for_its_peer_longer_than_the_watchdog_stil
     in-process run)."""
 
     class Slow(DirectPolicy):
+        inline = False  # it waits (as the decentralized policies do): the control thread's
+
         def lockstep(self, k, cmd, dt):
             time.sleep(0.3)  # > the watchdog: the peer's message is late
             return super().lockstep(k, cmd, dt)
