@@ -1,7 +1,7 @@
 # Entry points on a fresh machine with only python3:
 #   make demo   - create .venv if missing, install from the lock, run the main job (rendezvous demo)
 #   make test   - create .venv if missing, install from the lock with the dev extras, lint and
-#                 run the test suite on every core
+#                 run the test suite on every core (one xdist worker more than the cores)
 #   make test-quick - the inner loop (<= 90 s): the math, the command line's errors, the
 #                 agents' logic, one spawned run (QUICK below)
 #   make test-golden-older-cpu - the golden tests with numpy's AVX-512 kernels off and
@@ -21,10 +21,12 @@ VENV := .venv
 BIN := $(VENV)/bin
 LOCK := requirements.lock
 PIP_VERSION := 26.3.1
-# the suite's workers: every core (pytest-xdist); PYTEST_WORKERS=0 runs it in one process
-# one worker per core: a third worker overlapped the suite's real-time waits in a warm tree
-# (13:06 → 11:16) but cost more than it gave on a fresh clone (14:06 → 16:04, 2 cores)
-PYTEST_WORKERS ?= auto
+# the suite's workers (pytest-xdist): one more than the cores this process may run on — about
+# a fifth of the suite's worker time waits on real time (wall-clock runs, ROS 2 robots), which
+# the extra worker overlaps. Fresh clone, 2 cores, quiet: 2 workers 14:40, 3 workers 11:37
+# (CPU 1416 s against 1215 s, the second with two test fixes; before the bytecode fix a third
+# worker cost more than it gave). PYTEST_WORKERS=0 runs it in one process
+PYTEST_WORKERS ?= $(shell $(PYTHON) -c "import os; print(len(os.sched_getaffinity(0)) + 1)")
 
 # the golden tests' second pass: numpy's newest SIMD kernels switched off and OpenBLAS held to
 # an older core, as on a CPU without them (tests/data/golden/README.md)
