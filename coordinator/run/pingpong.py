@@ -102,59 +102,86 @@ def pingpong(n: int = 3000, keys: Path | None = None, pair: str = "pingpong") ->
     }
 
 
+class _Hub:
+    """This process as the hub of the bare three-process lockstep: two children (arm,
+    base) started, each answering a command-sized ping with a state-sized pong;
+    :meth:`tick` pings both and waits for both answers. A context manager: the children
+    are told to stop (killed if they do not) and the bus closed on leaving."""
+
+    def __init__(self, keys: Path | None, pair: str):
+        from common.net.transport import free_port
+
+        self.endpoint = f"{'tls' if keys else 'tcp'}/127.0.0.1:{free_port()}"
+        self.keys, self.pair = keys, pair
+        self.bus = _bus(self.endpoint, keys, pair, listen=True)
+        self.cond = threading.Condition()
+        self.heard: set = set()
+        self.children: list = []
+        self.pings: dict = {}
+
+    def _on_pong(self, role):
+        def callback(key, payload):
+            with self.cond:
+                self.heard.add(role)
+                self.cond.notify()
+
+        return callback
+
+    def __enter__(self):
+        try:
+            for role in ("arm", "base"):
+                at = f"rendezvous/{self.pair}/{role}/"
+                self.bus.subscribe(at + PONG, self._on_pong(role))
+                self.pings[role] = self.bus.publisher(at + PING, "command")
+                self.children.append(subprocess.Popen(
+                    [sys.executable, "-m", "coordinator.run.pingpong", self.endpoint,
+                     str(self.keys or "-"), self.pair, role], stdout=subprocess.PIPE, text=True,
+                ))  # fmt: skip
+            for child in self.children:
+                child.stdout.readline()  # ready
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def tick(self) -> bool:
+        """One tick: both pinged, both answers awaited (False: not within 2 s)."""
+        with self.cond:
+            self.heard.clear()
+        for ping in self.pings.values():
+            ping(b"c" * COMMAND_BYTES)
+        with self.cond:
+            return self.cond.wait_for(lambda: len(self.heard) == 2, timeout=2.0)
+
+    def __exit__(self, *exc) -> None:
+        try:
+            for ping in self.pings.values():
+                ping(b"stop")
+            for child in self.children:
+                child.wait(timeout=10)
+        except Exception:  # a child that does not stop is killed below
+            pass
+        finally:
+            for child in self.children:
+                if child.poll() is None:
+                    child.kill()
+            self.bus.close()
+
+
 def lockstep_ceiling(n: int = 3000, keys: Path | None = None, pair: str = "pingpong") -> dict:
     """The bare three-process lockstep: this process (the hub) puts a command-sized ping
     to each of two children (arm, base), each answers with a state-sized pong, and the
     next tick starts when both came — the run's message pattern with nothing else (no
     envelope, no codec, no recorder, no control law). ``n`` ticks after 200 of warm-up;
     TLS and access control when ``keys`` is given."""
-    from common.net.transport import free_port
-
-    endpoint = f"{'tls' if keys else 'tcp'}/127.0.0.1:{free_port()}"
-    bus = _bus(endpoint, keys, pair, listen=True)
-    cond = threading.Condition()
-    heard: set = set()
-
-    def on_pong(role):
-        def callback(key, payload):
-            with cond:
-                heard.add(role)
-                cond.notify()
-
-        return callback
-
-    children, pings = [], {}
-    try:
-        for role in ("arm", "base"):
-            bus.subscribe(f"rendezvous/{pair}/{role}/{PONG}", on_pong(role))
-            pings[role] = bus.publisher(f"rendezvous/{pair}/{role}/{PING}", "command")
-            children.append(subprocess.Popen(
-                [sys.executable, "-m", "coordinator.run.pingpong", endpoint, str(keys or "-"),
-                 pair, role], stdout=subprocess.PIPE, text=True,
-            ))  # fmt: skip
-        for child in children:
-            child.stdout.readline()  # ready
+    with _Hub(keys, pair) as hub:
         ticks, t_start = 0, None
         for k in range(n + 200):
             if k == 200:
                 t_start = time.perf_counter()
-            with cond:
-                heard.clear()
-            for role in ("arm", "base"):
-                pings[role](b"c" * COMMAND_BYTES)
-            with cond:
-                if cond.wait_for(lambda: len(heard) == 2, timeout=2.0) and k >= 200:
-                    ticks += 1
+            if hub.tick() and k >= 200:
+                ticks += 1
         elapsed = time.perf_counter() - t_start
-        for role in ("arm", "base"):
-            pings[role](b"stop")
-        for child in children:
-            child.wait(timeout=10)
-    finally:
-        for child in children:
-            if child.poll() is None:
-                child.kill()
-        bus.close()
     return {"ticks": ticks, "per_s": ticks / elapsed if elapsed else 0.0, "tls": keys is not None}
 
 
@@ -172,59 +199,22 @@ def paced_lockstep(hz: float = 100.0, seconds: float = 5.0, keys: Path | None = 
     tick starts at ``k / hz`` of real time), for the CPU it costs: this process (the hub)
     and its two children over ``seconds`` after 2 s of warm-up, in fractions of one core —
     what a pair of the run (a coordinator and two agents) is measured against."""
-    from common.net.transport import free_port
-
-    endpoint = f"{'tls' if keys else 'tcp'}/127.0.0.1:{free_port()}"
-    bus = _bus(endpoint, keys, pair, listen=True)
-    cond = threading.Condition()
-    heard: set = set()
-
-    def on_pong(role):
-        def callback(key, payload):
-            with cond:
-                heard.add(role)
-                cond.notify()
-
-        return callback
-
-    children, pings = [], {}
-    try:
-        for role in ("arm", "base"):
-            bus.subscribe(f"rendezvous/{pair}/{role}/{PONG}", on_pong(role))
-            pings[role] = bus.publisher(f"rendezvous/{pair}/{role}/{PING}", "command")
-            children.append(subprocess.Popen(
-                [sys.executable, "-m", "coordinator.run.pingpong", endpoint, str(keys or "-"),
-                 pair, role], stdout=subprocess.PIPE, text=True,
-            ))  # fmt: skip
-        for child in children:
-            child.stdout.readline()  # ready
+    with _Hub(keys, pair) as hub:
         warm, n = int(2 * hz), int((2 + seconds) * hz)
         t0, before, ticks = time.monotonic(), None, 0
         for k in range(n):
             if k == warm:
-                before = (time.process_time(), [_cpu_s(c.pid) for c in children])
+                before = (time.process_time(), [_cpu_s(c.pid) for c in hub.children])
             while (left := t0 + k / hz - time.monotonic()) > 0:
                 time.sleep(left)
-            with cond:
-                heard.clear()
-            for role in ("arm", "base"):
-                pings[role](b"c" * COMMAND_BYTES)
-            with cond:
-                ticks += cond.wait_for(lambda: len(heard) == 2, timeout=2.0) and k >= warm
+            ticks += hub.tick() and k >= warm
         elapsed = time.monotonic() - (t0 + warm / hz)
-        hub = (time.process_time() - before[0]) / elapsed
-        peers = [(_cpu_s(c.pid) - b) / elapsed for c, b in zip(children, before[1], strict=True)]
-        for role in ("arm", "base"):
-            pings[role](b"stop")
-        for child in children:
-            child.wait(timeout=10)
-    finally:
-        for child in children:
-            if child.poll() is None:
-                child.kill()
-        bus.close()
-    return {"hz": hz, "ticks": ticks, "hub": hub, "arm": peers[0], "base": peers[1],
-            "total": hub + sum(peers), "tls": keys is not None}  # fmt: skip
+        own = (time.process_time() - before[0]) / elapsed
+        peers = [
+            (_cpu_s(c.pid) - b) / elapsed for c, b in zip(hub.children, before[1], strict=True)
+        ]
+    return {"hz": hz, "ticks": ticks, "hub": own, "arm": peers[0], "base": peers[1],
+            "total": own + sum(peers), "tls": keys is not None}  # fmt: skip
 
 
 if __name__ == "__main__":  # pragma: no cover - the echo child
