@@ -24,7 +24,7 @@ import time
 
 class LockstepSession:
     """The lockstep loop and its in-callback step; mixed into the agent, whose
-    ``_apply``, ``_tick``, ``_send_state``, ``_stop`` and ``_control`` it calls."""
+    ``_apply``, ``_tick``, ``_send_state`` and ``_ends_session`` it calls."""
 
     def _init_lockstep(self) -> None:
         self._step_lock = threading.Lock()  # the tick awaited, its step, its state sent
@@ -67,11 +67,7 @@ class LockstepSession:
                 except queue.Empty:
                     self._quiet(time.monotonic())
                     continue
-                if cmd is None or isinstance(cmd, tuple):
-                    self._control(cmd)
-                    return
-                if cmd.mode == "shutdown":
-                    self._stop("shutdown command")
+                if self._ends_session(cmd):
                     return
                 with self._step_lock:
                     self._handle(cmd)

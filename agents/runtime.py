@@ -404,6 +404,17 @@ class Agent(LockstepSession):
         if item is not None and item[0] == "bind":
             self._put(item)
 
+    def _ends_session(self, item) -> bool:
+        """Whether an inbox item ends the session (a session event, a shutdown command);
+        handled when it does."""
+        if item is None or isinstance(item, tuple):
+            self._control(item)
+            return True
+        if item.mode == "shutdown":
+            self._stop("shutdown command")
+            return True
+        return False
+
     def _drop_late(self, k: int, target: float, batch: list) -> tuple[int, float]:
         """Wall clock: ``(k, target)`` of the next tick to run. Frozen (SIGSTOP, a stall),
         the ticks whose time has passed are dropped, not run in a burst with an old
@@ -441,11 +452,7 @@ class Agent(LockstepSession):
                     cmd = self.inbox.get(timeout=remaining)
                 except queue.Empty:
                     break
-                if cmd is None or isinstance(cmd, tuple):
-                    self._control(cmd)
-                    return
-                if cmd.mode == "shutdown":
-                    self._stop("shutdown command")
+                if self._ends_session(cmd):
                     return
                 batch.append(cmd)
                 self.watchdog.feed(time.monotonic())
