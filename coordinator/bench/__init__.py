@@ -11,3 +11,11 @@ def best_of(fn, repeat: int) -> tuple[float, object]:
         out = fn()
         best = min(best, time.perf_counter() - t0)
     return best, out
+
+
+def late_ticks(stats: dict | None) -> int:
+    """The ticks of a wall-clock process (its transport statistics) that missed their
+    deadline: started more than a period late (``missed_deadlines``) or, their time
+    passed, dropped rather than run (``dropped_late_ticks``)."""
+    s = stats or {}
+    return (s.get("missed_deadlines") or 0) + (s.get("dropped_late_ticks") or 0)

@@ -10,6 +10,7 @@ import time
 import numpy as np
 
 from coordinator.bench import best_of as _best
+from coordinator.bench import late_ticks
 from coordinator.cli.report import ms
 
 
@@ -100,6 +101,8 @@ def bench_run(wall_seconds: float = 3.0, wall_hz: float | None = None,
     _, wall = run_distributed(setup(wall_sc, "online"), wopts)
     wt = wall.transport
     pp = _pingpong()
+    procs = {"coordinator": wt["coordinator"], "arm": wt["agents"].get("arm"),
+             "base": wt["agents"].get("base")}  # fmt: skip
     return {
         "benchmark": "run",
         "auth": bench_auth(),
@@ -129,11 +132,13 @@ def bench_run(wall_seconds: float = 3.0, wall_hz: float | None = None,
             "hz": 1.0 / wall_sc.sim.dt,
             "realtime": realtime,
             "coordinator_jitter_s": wt["coordinator"].get("tick_jitter_s"),
-            "coordinator_missed": wt["coordinator"].get("missed_deadlines"),
+            # missed their deadline: started more than a period late, or dropped
+            "coordinator_missed": late_ticks(procs["coordinator"]),
             "arm_jitter_s": (wt["agents"].get("arm") or {}).get("tick_jitter_s"),
             "base_jitter_s": (wt["agents"].get("base") or {}).get("tick_jitter_s"),
-            "arm_missed": (wt["agents"].get("arm") or {}).get("missed_deadlines"),
-            "base_missed": (wt["agents"].get("base") or {}).get("missed_deadlines"),
+            "arm_missed": late_ticks(procs["arm"]),
+            "base_missed": late_ticks(procs["base"]),
+            "dropped": {who: (st or {}).get("dropped_late_ticks", 0) for who, st in procs.items()},
         },
         "targets": {
             "lockstep_ticks_per_s": 1000,
@@ -180,7 +185,8 @@ def print_bench_run(out: dict) -> None:
     how = ", --realtime" if w.get("realtime") else ""
     print(f"wall clock at {w['hz']:.0f} Hz for {w['seconds']:g} s{how}:")
     cj = w["coordinator_jitter_s"]
-    print(f"  coordinator tick jitter: {ms(cj, detail=True)}; missed {w['coordinator_missed']}")
+    print(f"  coordinator tick jitter: {ms(cj, detail=True)}; missed {w['coordinator_missed']} "
+          "(late or dropped)")  # fmt: skip
     print(
         f"  arm tick jitter:         {ms(w['arm_jitter_s'], detail=True)}; missed {w['arm_missed']}"
     )
@@ -212,7 +218,9 @@ def _khz_verdict(w: dict, t: dict) -> str:
     parts, ok = [], True
     for who in ("coordinator", "arm", "base"):
         j = w[f"{who}_jitter_s"] or {}
-        n, missed = j.get("n") or 0, w[f"{who}_missed"] or 0
+        # of the ticks due: those run (each a jitter sample) and those dropped
+        missed, dropped = w[f"{who}_missed"] or 0, (w.get("dropped") or {}).get(who, 0)
+        n = (j.get("n") or 0) + dropped
         frac = missed / n if n else 1.0
         good = frac <= t["khz_missed_fraction"] and j.get("p99", 1.0) <= t["khz_jitter_p99_s"]
         ok = ok and good

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from coordinator.bench import late_ticks
+
 __all__ = ["bench_camera", "bench_pairs", "bench_sweep", "print_pairs", "print_sweep", "run_target"]
 
 TICK = os.sysconf("SC_CLK_TCK")
@@ -172,12 +174,11 @@ def _one_count(n: int, keys: Path, window: float, log) -> dict:
 
 
 def _missed(summary: dict) -> int:
-    """Missed deadlines of a pair: its coordinator's and its agents'."""
+    """Missed deadlines of a pair, its coordinator's and its agents': ticks started
+    more than a period late or dropped."""
     tr = summary["transport"]
     agents = tr.get("agents") or {}
-    return tr["coordinator"].get("missed_deadlines", 0) + sum(
-        (a or {}).get("missed_deadlines", 0) for a in agents.values()
-    )
+    return late_ticks(tr["coordinator"]) + sum(late_ticks(a) for a in agents.values())
 
 
 def _mean(xs):
@@ -344,7 +345,7 @@ def bench_camera_wall() -> dict:
         return {"error": (p.stderr.strip().splitlines() or ["no output"])[-1]}
     s = json.loads(p.stdout)
     agents = s["transport"]["agents"]
-    lost = {r: agents[r]["missed_deadlines"] + agents[r]["dropped_late_ticks"] for r in agents}
+    lost = {r: late_ticks(agents[r]) for r in agents}
     return {
         "realtime": bool(realtime),
         "ticks": s["steps"],
