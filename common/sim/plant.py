@@ -148,8 +148,8 @@ def arm_plant_step(q: np.ndarray, qdot: np.ndarray, dt: float, limits=None) -> n
 class SimulatedArm:
     """Joint integration ``q += q̇ dt`` (clamped to ``limits`` when given), within the
     driver's ``safety`` limits (:class:`ArmLimits`) when given. With ``ticks`` (the
-    compiled ``(arm_driver, arm_integrate, …)`` of :func:`common.compiled.fastsim.plant_ticks`)
-    the driver and the integration are those every compiled run uses."""
+    compiled path's ``(arm_driver, arm_integrate, …)``: :func:`common.sim.plant_ticks.ticks`,
+    the kernels' bits) the driver and the integration are those every compiled run uses."""
 
     def __init__(self, q0, limits=None, safety: ArmLimits | None = None, ticks=None):
         self.q = np.array(q0, dtype=float)
@@ -193,7 +193,7 @@ class SimulatedBase:
         safety: the driver's limits, or None.
         dt: the tick (s), for the acceleration limit.
         model: the base model's name (:mod:`common.base`).
-        ticks: the compiled driver and kinematics (``plant_ticks``), or None.
+        ticks: the compiled path's driver and kinematics (:mod:`common.sim.plant_ticks`), or None.
     """
 
     def __init__(self, start, safety: BaseLimits | None = None, dt: float = 0.01,
