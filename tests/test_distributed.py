@@ -540,29 +540,40 @@ def test_a_late_coordinator_drops_the_ticks_whose_time_passed(monkeypatch):
     assert "--realtime" in line and "--realtime" not in slow_line(0.001, 2000, 15, 10, True)
 
 
-def test_a_frozen_coordinator_records_every_row_and_says_it_fell_behind(tmp_path):
-    """SIGSTOP of the coordinator for 0.5 s under the wall clock: resumed, it drops the
-    ticks whose time passed (their rows hold the newest states) rather than catching up,
-    says in one line that the machine did not keep the rate, and the run completes with
-    every row."""
-    pair = f"cfrz{os.getpid()}"
+def _freeze_in_a_wall_run(tmp_path, pair, seconds, victim, freeze_s):
+    """A wall-clock online run of ``seconds``; a second after both agents joined, the
+    process ``victim(coord, pair)`` names is SIGSTOPped for ``freeze_s`` s. Returns the
+    coordinator (ended), its stderr lines and its stdout (the summary)."""
     coord = subprocess.Popen(
-        rv("run", "online", "--variant", "improved", "--clock", "wall", "--set", "sim.duration=4",
-           "--pair", pair, "--out", str(tmp_path), "--no-plots", "--json", "-v"),
+        rv("run", "online", "--variant", "improved", "--clock", "wall", "--set",
+           f"sim.duration={seconds}", "--pair", pair, "--out", str(tmp_path), "--no-plots",
+           "--json", "-v"),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     lines = StderrLines(coord)
     try:
         assert lines.wait_for("both agents joined"), lines.text()
-        time.sleep(1.0)  # a second of the run behind us
-        os.kill(coord.pid, signal.SIGSTOP)
-        time.sleep(0.5)
-        os.kill(coord.pid, signal.SIGCONT)
-        out = coord.stdout.read()
+        time.sleep(1.0)  # a second of the run behind us (the real-time clock runs on)
+        pid = victim(coord, pair)
+        os.kill(pid, signal.SIGSTOP)
+        time.sleep(freeze_s)
+        os.kill(pid, signal.SIGCONT)
+        out = coord.stdout.read()  # the summary, read before waiting (a full pipe blocks)
         coord.wait(timeout=60)
     finally:
-        for pid in pids_with(f"--pair {pair}"):
-            os.kill(pid, signal.SIGKILL)
+        for p in pids_with(f"--pair {pair}"):
+            os.kill(p, signal.SIGKILL)
+    return coord, lines, out
+
+
+def test_a_frozen_coordinator_records_every_row_and_says_it_fell_behind(tmp_path):
+    """SIGSTOP of the coordinator for 0.5 s under the wall clock: resumed, it drops the
+    ticks whose time passed (their rows hold the newest states) rather than catching up,
+    says in one line that the machine did not keep the rate, and the run completes with
+    every row."""
+    coord, lines, out = _freeze_in_a_wall_run(
+        tmp_path, f"cfrz{os.getpid()}", 4, lambda coord, pair: coord.pid, 0.5
+    )
     assert coord.returncode == 0, lines.text()
     s = json.loads(out)
     t = s["transport"]["coordinator"]
@@ -579,25 +590,14 @@ def test_a_frozen_agent_stops_the_other_robot_under_the_wall_clock(tmp_path, fre
     time passed instead of running them with its last command (no jump); for 3 s: its
     session's lease (1 s) runs out and the run fails with the partial trajectory
     written."""
-    pair = f"frz{int(freeze_s * 10)}x{os.getpid()}"
-    coord = subprocess.Popen(
-        rv("run", "online", "--variant", "improved", "--clock", "wall", "--set", "sim.duration=5",
-           "--pair", pair, "--out", str(tmp_path), "--no-plots", "--json", "-v"),
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    lines = StderrLines(coord)
-    try:
-        assert lines.wait_for("both agents joined"), lines.text()
-        time.sleep(1.0)  # a second of the 5 s run behind us (the real-time clock runs on)
+
+    def the_base(coord, pair):
         (base,) = pids_with(f"agents.base --pair {pair}")
-        os.kill(base, signal.SIGSTOP)
-        time.sleep(freeze_s)
-        os.kill(base, signal.SIGCONT)
-        coord.stdout.read()  # the summary, read before waiting (a full pipe would block)
-        coord.wait(timeout=60)
-    finally:
-        for pid in pids_with(f"--pair {pair}"):
-            os.kill(pid, signal.SIGKILL)
+        return base
+
+    coord, _, _ = _freeze_in_a_wall_run(
+        tmp_path, f"frz{int(freeze_s * 10)}x{os.getpid()}", 5, the_base, freeze_s
+    )
     s = json.loads((tmp_path / "summary.json").read_text())
     # the freeze's gap (a loaded machine may add a short spurious one)
     gaps = [g for g in s["transport"]["coordinator"]["stale_gaps"] if g["agent"] == "base"]
