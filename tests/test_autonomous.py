@@ -43,7 +43,10 @@ def _same(got_dir, want_dir) -> None:
 
 def test_the_launcher_is_not_in_the_loop(tmp_path):
     """``run --mode autonomous`` with 200 ms delay and 30 % loss: the base frozen for
-    0.5 s (SIGSTOP), then the launcher SIGKILLed mid-run — both robots still finish and
+    1 s (SIGSTOP; twice the arm's 0.5 s watchdog, so that the arm's wait sees the silence
+    however late a loaded machine wakes it — frozen for just the watchdog's 0.5 s, the
+    arm saw it only when it happened to wake within the last milliseconds before the
+    base's next state, and on CI beside stress-ng it did not), then the launcher SIGKILLed mid-run — both robots still finish and
     record every tick, and their records collected give ``simulate --mode
     decentralized``'s trajectory bit for bit, met."""
     pair = f"aut{os.getpid()}"
@@ -61,7 +64,7 @@ def test_the_launcher_is_not_in_the_loop(tmp_path):
         os.kill(base, signal.SIGSTOP)
         try:
             frozen = _frames(records, "arm")
-            wait_until(lambda: False, 0.5)  # the freeze's length: what is being tested
+            wait_until(lambda: False, 1.0)  # the freeze's length: what is being tested
             # lockstep: the arm waited for it — at most the base's states in flight as it
             # froze (one ahead of the arm's) let it run on, to two ticks beyond
             assert _frames(records, "arm") <= frozen + 2
