@@ -96,13 +96,15 @@ def test_view_joins_a_secured_pair_and_serves_what_it_hears(tmp_path, keys):
     """A viewer connected to the coordinator's hub sees every tick of a lockstep run. The
     agents are started once the viewer says it is connected (the coordinator waits for
     them, --no-spawn): a lockstep run of 1801 ticks lasts about 1.5 s, less than a client's
-    connection may take on a loaded machine, so this waits for the condition, not a time."""
+    connection may take on a loaded machine, so this waits for the condition, not a time.
+    The backlog holds the whole run: with the default 1024 messages a client slowed by a
+    busy machine loses the oldest (on CI beside two other workers: 216 of 1801 ticks)."""
     from tests.test_distributed import StderrLines, agent
 
     hub, port = free_port(), free_port()
     viewer = subprocess.Popen(
         rv("view", "--pair", "v1", "--keys", str(keys), "--connect", f"tls/127.0.0.1:{hub}",
-           "--hub", "coordinator", "--port", str(port), "--for", "90"),
+           "--hub", "coordinator", "--port", str(port), "--for", "90", "--backlog", "100000"),
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     said = StderrLines(viewer)
@@ -143,7 +145,7 @@ def test_view_joins_a_secured_pair_and_serves_what_it_hears(tmp_path, keys):
                 p.wait(timeout=20)
     channels, got = result["v"]
     assert channels[POSE]["schemaName"] == "foxglove.PoseInFrame"
-    assert _assert_match(got, out) == 1801  # lockstep: every tick of the 18 s run
+    assert _assert_match(got, out) == 1801, said.text()  # lockstep: every tick of the 18 s run
 
 
 class _SpyBus:

@@ -28,6 +28,15 @@ def register(sub) -> None:
         "--host", default="127.0.0.1", help="address the WebSocket serves on (default 127.0.0.1)"
     )
     p.add_argument("--port", type=int, default=8765, help="WebSocket port (default 8765)")
+    p.add_argument(
+        "--backlog",
+        type=int,
+        default=1024,
+        metavar="MESSAGES",
+        help="messages buffered for each Foxglove client; one that falls further behind loses "
+        "the oldest, so the view stays live (default 1024: a tick is eight or nine; a fast "
+        "lockstep run publishes ≈ 1000 ticks a second)",
+    )
     p.set_defaults(func=run)
 
 
@@ -62,6 +71,8 @@ def run(args) -> int:
 
     if not 0 <= args.port < 65536:
         raise ConfigError(f"--port {args.port}: not a TCP port")
+    if args.backlog < 1:
+        raise ConfigError(f"--backlog {args.backlog}: give at least 1 message")
 
     from coordinator.views.gate import warn_if_exposed
 
@@ -69,7 +80,9 @@ def run(args) -> int:
 
     def sink(sc, arm):
         try:
-            return LiveServer(sc, arm, args.port, args.host, name=f"rendezvous {args.pair}")
+            return LiveServer(
+                sc, arm, args.port, args.host, name=f"rendezvous {args.pair}", backlog=args.backlog
+            )
         except OSError as exc:
             raise RendezvousError(exc.strerror) from None
 

@@ -13,6 +13,7 @@ from common.io.recording import Row, RunLog, row
 
 __all__ = ["LiveServer"]
 
+BACKLOG = 1024  # messages buffered per client (foxglove-sdk's default); the oldest dropped
 STATIC_EVERY = 2.0  # s of wall time: the description and the base's body, for new clients
 PATHS_EVERY = 0.5  # s of wall time: the paths so far
 
@@ -20,9 +21,14 @@ PATHS_EVERY = 0.5  # s of wall time: the paths so far
 class LiveServer:
     """A Foxglove WebSocket server on ``host:port`` (0: any free port, see :attr:`port`)
     with the run's channels; :meth:`publish` one row at a time, or :meth:`listener`
-    as a :class:`~common.sim.recorder.Recorder`'s."""
+    as a :class:`~common.sim.recorder.Recorder`'s. ``backlog``: the messages buffered for
+    each client; a client that falls further behind loses the oldest (a live view stays
+    live rather than late; run.mcap keeps every tick)."""
 
-    def __init__(self, sc, arm, port: int = 8765, host: str = "127.0.0.1", name="rendezvous"):
+    def __init__(
+        self, sc, arm, port: int = 8765, host: str = "127.0.0.1", name="rendezvous",
+        backlog: int = BACKLOG,
+    ):  # fmt: skip
         import foxglove
 
         from coordinator.views.gate import OriginGate
@@ -30,7 +36,8 @@ class LiveServer:
         self.ctx = foxglove.Context()
         try:  # on loopback, behind the gate that decides who may watch
             self.server = foxglove.start_server(name=name, host="127.0.0.1", port=0,
-                                                context=self.ctx)  # fmt: skip
+                                                context=self.ctx,
+                                                message_backlog_size=int(backlog))  # fmt: skip
         except RuntimeError as exc:  # foxglove-sdk: a port in use, an address not ours
             raise OSError(0, f"cannot serve Foxglove's WebSocket on {host}:{port}: {exc}") from None
         try:
