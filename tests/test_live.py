@@ -269,8 +269,10 @@ def test_replay_draws_both_robots_in_a_real_browser(tmp_path):
             time.sleep(0.1)
         # a loaded machine renders in software slowly (the scene first drawn pale, its
         # lights and materials later): look again with more of the page's time, up to a
-        # generous stop guarantee, instead of judging the first picture
-        for budget in (15000, 30000, 60000, 90000):
+        # generous stop guarantee, instead of judging the first picture. A quiet machine
+        # draws both robots within 3 s (Chromium then takes 7-8 s of real time); starting
+        # at 15 s cost this test 175 s on a busy CI machine
+        for budget in (3000, 8000, 20000, 45000, 90000):
             _screenshot(url, shot, budget_ms=budget)
             orange, blue = _robots_drawn(Image.open(shot))
             if orange > 300 and blue > 300:
