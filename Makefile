@@ -59,6 +59,11 @@ $(VENV)/.installed: pyproject.toml $(LOCK) | $(BIN)/activate
 # uv installs the lock with --compile-bytecode for the same reason). Up-to-date files are skipped.
 BYTECODE := $(BIN)/python -m compileall -q -j0 common agents coordinator tests
 
+# the numba kernels compiled ahead of time into one extension module (common/compiled/aot.py),
+# so a process that runs a scheme loads them in 0.05 s instead of importing numba (≈ 1 s);
+# a no-op when current, the JIT kernels where no C compiler is at hand
+KERNELS := $(BIN)/python -m common.compiled.aot_build
+
 # the installed packages' bytecode, once per install (a venv made before uv compiled it, or by
 # the pip fallback); compileall skips what is compiled already
 $(VENV)/.bytecode: $(VENV)/.installed
@@ -67,6 +72,7 @@ $(VENV)/.bytecode: $(VENV)/.installed
 
 demo: $(VENV)/.bytecode
 	$(BYTECODE) >/dev/null
+	$(KERNELS)
 	$(BIN)/rendezvous demo
 
 lint: $(VENV)/.installed
@@ -75,6 +81,7 @@ lint: $(VENV)/.installed
 
 test: lint $(VENV)/.bytecode
 	$(BYTECODE) >/dev/null
+	$(KERNELS)
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS)
 	$(MAKE) --no-print-directory test-golden-older-cpu
 
@@ -86,6 +93,7 @@ QUICK := tests/test_model.py tests/test_control.py tests/test_objectives.py \
 
 test-quick: $(VENV)/.bytecode
 	$(BYTECODE) >/dev/null
+	$(KERNELS)
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) -p no:cacheprovider -q $(QUICK)
 
 test-golden-older-cpu: $(VENV)/.installed

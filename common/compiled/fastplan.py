@@ -48,7 +48,14 @@ def _kernel_fn():
         import sys
         import time
 
-        from common.compiled import clear_stale_cache
+        from common.compiled import aot, clear_stale_cache
+
+        t0 = time.perf_counter()
+        built = aot.load()
+        if built is not None:  # compiled ahead of time: no numba in this process
+            _KERNEL = built.plan_kernel
+            LOAD_S = time.perf_counter() - t0
+            return _KERNEL
 
         clear_stale_cache()
         if not _compiled_before():

@@ -95,6 +95,19 @@ def load() -> float:
     global _RUN, LOAD_S
     if _RUN is not None:
         return 0.0
+    t0 = time.perf_counter()
+    from common.compiled import aot
+
+    built = aot.load()
+    if built is not None:  # compiled ahead of time: no numba in this process
+        _RUN = {
+            "online": built.online_run,
+            "offline": built.offline_run,
+            "steps": built,
+            "offline_ticks": (built.offline_arm_tick, built.pose_regulation_tick),
+        }
+        LOAD_S = time.perf_counter() - t0
+        return LOAD_S
     clear_stale_cache()
     fresh = not _compiled_before()
     if fresh:
@@ -274,7 +287,8 @@ def warm_ticks() -> None:
     kernel from its cache on the kernel's first call (≈ 20 ms each), which under the
     wall clock would be the first tick's — seen as an agent's 3 dropped ticks at its
     first command. Nothing without numba."""
-    if steps() is not None:
+    s = steps()
+    if s is not None and getattr(s, "kind", "jit") != "aot":  # the built module: all loaded
         from common.compiled import sim_kernels
 
         sim_kernels.compile_all()  # from the cache: ≈ 0.2 s
