@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from common.assembly.run import simulate
-from common.compiled import _SOURCES, aot, fastplan, fastsim
+from common.compiled import SOURCES, aot, fastplan, fastsim
 from common.config.scenario import load_scenario
 
 BUILT = aot.load()
@@ -53,7 +53,7 @@ def test_every_entry_gives_the_jit_kernels_bits_on_the_arguments_of_real_runs(mo
     """Every call the runs below make into the module (whole runs, the tick-by-tick loop,
     the estimators' predictions, the planner) recorded, then made again into the JIT kernel
     and into the module: the same results and the same arrays written, bit for bit."""
-    assert getattr(fastsim._RUN["steps"], "kind", None) == "aot"
+    assert fastsim.loaded_kind() == "aot"
     calls = defaultdict(list)
 
     def spy(name, fn):
@@ -126,7 +126,7 @@ def test_the_module_is_loaded_only_where_it_was_built_from_the_same_sources(tmp_
     since, a missing stamp or RENDEZVOUS_KERNELS=jit leave the JIT kernels."""
     here = tmp_path / "compiled"
     (here / "__pycache__" / "aot").mkdir(parents=True)
-    for f in _SOURCES:
+    for f in SOURCES:
         shutil.copy(aot._HERE / f, here / f)
     built = aot.module_path()
     shutil.copy(built, aot.module_path(here))

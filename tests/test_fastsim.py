@@ -215,7 +215,7 @@ def test_the_stale_cache_check_runs_before_any_kernel_and_keeps_a_fresh_cache(tm
     from common.compiled import clear_stale_cache, fastplan
 
     here = Path(compiled.__file__).parent
-    for f in compiled._SOURCES:
+    for f in compiled.SOURCES:
         shutil.copy(here / f, tmp_path / f)
     cache = tmp_path / "__pycache__"
     cache.mkdir()

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-_SOURCES = ("plan_kernels.py", "step_kernels.py", "sim_kernels.py")
+SOURCES = ("plan_kernels.py", "step_kernels.py", "sim_kernels.py")
 
 
 def clear_stale_cache(here: Path | None = None) -> None:
@@ -21,7 +21,7 @@ def clear_stale_cache(here: Path | None = None) -> None:
     import hashlib
 
     here = Path(__file__).parent if here is None else Path(here)
-    digest = hashlib.sha256(b"".join((here / f).read_bytes() for f in _SOURCES)).hexdigest()
+    digest = hashlib.sha256(b"".join((here / f).read_bytes() for f in SOURCES)).hexdigest()
     cache = here / "__pycache__"
     stamp = cache / "kernels.sha256"
     try:
@@ -30,7 +30,7 @@ def clear_stale_cache(here: Path | None = None) -> None:
     except OSError:
         pass
     try:
-        for f in _SOURCES:
+        for f in SOURCES:
             for old in cache.glob(f"{f[:-3]}.*.nb[ic]"):
                 old.unlink()
         cache.mkdir(exist_ok=True)

@@ -64,11 +64,11 @@ def stamp(here: Path | None = None) -> str:
     from (numba's version read from its metadata: numba is not imported)."""
     from importlib.metadata import version
 
-    from common.compiled import _SOURCES
+    from common.compiled import SOURCES
 
     here = _HERE if here is None else Path(here)
     h = hashlib.sha256()
-    for f in _SOURCES:
+    for f in SOURCES:
         h.update((here / f).read_bytes())
     h.update(f"numba {version('numba')} python {sys.version}".encode())
     return h.hexdigest()

@@ -37,11 +37,24 @@ def _spec(ty):
     raise TypeError(f"{ty}: not an argument type the module exports")
 
 
+def _warm_cache() -> None:
+    """The JIT kernels compiled into numba's cache by another process: one that compiles
+    them registers each callee's signature too (``online_base_tick`` as ``online_run``
+    calls it, besides the one Python calls), while one that loads them from the cache
+    holds only the signatures its own calls load — the entries' from Python."""
+    import subprocess
+
+    code = "from common.compiled import fastplan, fastsim; fastsim.load(); fastplan.load()"
+    env = dict(os.environ, RENDEZVOUS_KERNELS="jit")
+    subprocess.run([sys.executable, "-c", code], env=env, check=True)
+
+
 def _signatures() -> dict:
-    """Every entry's compiled signature, from the JIT kernels after their warm-ups."""
+    """Every entry's compiled signature, from the JIT kernels after their warm-ups (loaded
+    from the cache :func:`_warm_cache` filled)."""
     import importlib
 
-    if fastsim._RUN is not None and getattr(fastsim._RUN["steps"], "kind", None) == "aot":
+    if fastsim.loaded_kind() == "aot":
         raise RuntimeError("build the module in a process that has not loaded it")
     before = os.environ.get("RENDEZVOUS_KERNELS")
     os.environ["RENDEZVOUS_KERNELS"] = "jit"  # the JIT kernels, whatever is built
@@ -83,6 +96,7 @@ def build(here: Path | None = None, say=None) -> Path | None:
     t0 = time.perf_counter()
     from numba.pycc import CC
 
+    _warm_cache()
     sigs = _signatures()
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=path.parent) as tmp:

@@ -30,6 +30,7 @@ __all__ = [
     "StateKernel",
     "applies",
     "load",
+    "loaded_kind",
     "plant_ticks",
     "run",
     "steps",
@@ -272,6 +273,14 @@ class OfflineKernel(StateKernel):
         return v, w
 
 
+def loaded_kind() -> str | None:
+    """Which kernels this process loaded: ``"aot"`` (the module compiled ahead of time,
+    :mod:`common.compiled.aot`), ``"jit"`` (numba's), or None (none yet)."""
+    if _RUN is None:
+        return None
+    return getattr(_RUN["steps"], "kind", "jit")
+
+
 def steps():
     """:mod:`common.compiled.step_kernels`, loaded, or None without numba."""
     from common.compiled import fastplan
@@ -287,8 +296,7 @@ def warm_ticks() -> None:
     kernel from its cache on the kernel's first call (≈ 20 ms each), which under the
     wall clock would be the first tick's — seen as an agent's 3 dropped ticks at its
     first command. Nothing without numba."""
-    s = steps()
-    if s is not None and getattr(s, "kind", "jit") != "aot":  # the built module: all loaded
+    if steps() is not None and loaded_kind() == "jit":  # the built module: all loaded
         from common.compiled import sim_kernels
 
         sim_kernels.compile_all()  # from the cache: ≈ 0.2 s
