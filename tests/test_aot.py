@@ -53,6 +53,7 @@ def test_every_entry_gives_the_jit_kernels_bits_on_the_arguments_of_real_runs(mo
     """Every call the runs below make into the module (whole runs, the tick-by-tick loop,
     the estimators' predictions, the planner) recorded, then made again into the JIT kernel
     and into the module: the same results and the same arrays written, bit for bit."""
+    fastsim.load()
     assert fastsim.loaded_kind() == "aot"
     calls = defaultdict(list)
 
