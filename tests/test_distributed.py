@@ -338,7 +338,8 @@ def test_wall_clock_reports_jitter(tmp_path):
     assert p.returncode == 0, p.stderr
     s = json.loads(p.stdout)
     t = s["transport"]["coordinator"]
-    assert t["tick_jitter_s"]["n"] == 201 and "missed_deadlines" in t
+    # every tick run, or dropped for being more than a period late (a busy machine)
+    assert t["tick_jitter_s"]["n"] + t["dropped_late_ticks"] == 201 and "missed_deadlines" in t
     assert s["transport"]["agents"]["arm"]["tick_jitter_s"]["n"] > 100
     # real time: 200 ticks of 10 ms cannot take less than 2 s (no upper bound: the
     # machine may be busy)

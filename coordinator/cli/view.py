@@ -150,7 +150,8 @@ def watch_pair(args, make_sink, started) -> int:
     dropped = ", ".join(f"{k}: {v}" for k, v in viewer.rejected.items()) or "none"
     print(
         f"heard {viewer.heard} states, published {viewer.published} ticks; dropped: {dropped}; "
-        f"re-sent or overtaken: {viewer.overtaken}",
+        f"re-sent or overtaken: {viewer.overtaken}; unpaired: {viewer.unpaired}; still waiting "
+        f"for the other robot: {viewer.waiting}; sessions: {viewer.sessions}",
         file=sys.stderr,
     )
     return 0

@@ -59,9 +59,17 @@ class PairViewer:
         self.heard = self.published = 0
         self.last_tick = -1  # the newest tick published: older or re-sent states are not
         self.overtaken = 0
+        self.unpaired = 0  # states dropped unshown: a newer tick of both robots came first
+        self.sessions = 0  # epochs seen (a new one starts over)
         self.malformed: dict = {}  # 'malformed: why' -> count
         for role, cls in (("arm", ArmState), ("base", BaseState)):
             bus.subscribe(self.keys.state(role), self._on(role, cls))
+
+    @property
+    def waiting(self) -> int:
+        """States heard whose other robot's state of the same tick has not come yet."""
+        with self.lock:
+            return sum(len(p) for p in self.pending.values())
 
     @property
     def rejected(self) -> dict:
@@ -85,6 +93,8 @@ class PairViewer:
                     return
                 if epoch != self.epoch:  # a new session: start over
                     self.epoch = epoch
+                    self.sessions += 1
+                    self.unpaired += sum(len(p) for p in self.pending.values())
                     self.pending = {"arm": {}, "base": {}}
                     self.last_tick = -1
                     self.live.new_session()
@@ -99,11 +109,13 @@ class PairViewer:
                     for pending in (mine, other):  # older ticks will never be shown now
                         for old in [t for t in pending if t < msg.tick]:
                             del pending[old]
+                            self.unpaired += 1
                     self._publish(pair["arm"], pair["base"])
                 else:
                     mine[msg.tick] = msg
                     while len(mine) > WINDOW:
                         mine.pop(min(mine))
+                        self.unpaired += 1
 
         return callback
 
