@@ -155,7 +155,7 @@ def test_view_joins_a_secured_pair_and_serves_what_it_hears(tmp_path, keys):
     n = {k: int(v) for k, v in re.findall(r"(heard|published|overtaken|unpaired|robot): (\d+)",
                                           said.text().replace("states, published", "published:")
                                           .replace("heard ", "heard: "))}  # fmt: skip
-    assert n["heard"] == 2 * 1801, said.text()  # lockstep: every state of the 18 s run
+    assert n["heard"] >= 2 * 1801, said.text()  # lockstep: every state (a few re-sent)
     assert 2 * n["published"] + n["overtaken"] + n["unpaired"] + n["robot"] == n["heard"], n
     # every row served is the run's at its tick; on a busy machine a few ticks go unpaired
     # (seen: 66 of 1801 beside stress-ng --cpu 3, every state heard; why is not understood)

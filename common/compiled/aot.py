@@ -20,6 +20,7 @@ converts each argument to the type it was compiled for, or refuses it (``TypeErr
 from __future__ import annotations
 
 import hashlib
+import importlib
 import importlib.machinery
 import importlib.util
 import json
@@ -159,5 +160,12 @@ def _load(path: Path, here):
         loader.exec_module(mod)
     except (OSError, ValueError, ImportError, KeyError):
         return None
+    # the kernels' matrix products call BLAS through scipy's Cython tables, which numba's
+    # helper imports on their first use — from two threads at once (a coordinator's driver
+    # threads) one saw the table half-initialised and the process died ("Specified LAPACK
+    # function could not be found"): imported here, whole, before any kernel runs
+    for table in ("scipy.linalg.cython_blas", "scipy.linalg.cython_lapack"):
+        importlib.import_module(table)
+
     funcs = {name: _checked(getattr(mod, name), specs) for name, specs in meta["args"].items()}
     return SimpleNamespace(kind="aot", **funcs)

@@ -112,6 +112,8 @@ class PairViewer:
                             self.unpaired += 1
                     self._publish(pair["arm"], pair["base"])
                 else:
+                    if msg.tick in mine:  # re-sent while its pair is awaited: the newest kept
+                        self.overtaken += 1
                     mine[msg.tick] = msg
                     while len(mine) > WINDOW:
                         mine.pop(min(mine))
