@@ -168,4 +168,20 @@ def _load(path: Path, here):
         importlib.import_module(table)
 
     funcs = {name: _checked(getattr(mod, name), specs) for name, specs in meta["args"].items()}
+    _first_products(funcs)
     return SimpleNamespace(kind="aot", **funcs)
+
+
+def _first_products(funcs: dict) -> None:
+    """The kernels' matrix products (matrix-matrix, matrix-vector) run once here, in the
+    loading thread, so numba's helper finds and keeps BLAS's functions before any other
+    thread needs them (the toy chain of :func:`~common.compiled.plan_kernels.toy_chain`,
+    written out: that module imports numba)."""
+    pl = np.stack([np.eye(4), np.eye(4)])
+    pl[1, 2, 3] = 0.5
+    ee = np.eye(4)
+    ee[2, 3] = 0.5
+    chain = (pl, np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]]), ee, np.array([0, 1], np.int64))
+    q = np.array([0.3, 0.3])
+    funcs["arm_state"](q, chain)
+    funcs["online_arm_tick"](q, chain, 0.0, 0.0, np.ones(24), np.zeros(3))
