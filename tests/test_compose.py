@@ -167,7 +167,13 @@ def test_the_autonomous_profile_meets_with_no_coordinator(deployment, tmp_path):
         up = _compose("--profile", "autonomous", "up", "-d", "--no-deps", "arm-autonomous",
                       "base-autonomous")  # fmt: skip
         assert up.returncode == 0, up.stderr
-        done = _podman("wait", *names, timeout=600)
+        try:
+            done = _podman("wait", *names, timeout=600)
+        except subprocess.TimeoutExpired:  # say what the robots said, not only that they hung
+            logs = [_podman("logs", "--tail", "40", n, timeout=60) for n in names]
+            pytest.fail("the autonomous containers did not end in 600 s:\n" + "\n".join(
+                f"--- {n}:\n{lg.stdout[-3000:]}{lg.stderr[-3000:]}"
+                for n, lg in zip(names, logs, strict=True)))  # fmt: skip
         assert done.stdout.split() == ["0", "0"], (done.stdout, _podman("logs", *names).stderr)
     finally:
         _podman("rm", "-f", *names)
