@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from common.assembly.run import simulate
-from common.compiled import SOURCES, aot, fastplan, fastsim
+from common.compiled import SOURCES, aot, fastplan, fastsim, toy_chain
 from common.config.scenario import load_scenario
 
 BUILT = aot.load()
@@ -100,8 +100,6 @@ def test_every_entry_gives_the_jit_kernels_bits_on_the_arguments_of_real_runs(mo
 def test_an_argument_of_another_type_is_converted_or_refused_never_misread():
     """A pycc function reads an argument as the type it was compiled for: the wrapper
     converts what can be (a strided or integer array, a list) and refuses the rest."""
-    from common.compiled.plan_kernels import toy_chain
-
     q, chain = np.array([0.3, 0.4]), toy_chain()
     want = BUILT.arm_state(q, chain)
     strided = np.zeros((2, 2))

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 SOURCES = ("plan_kernels.py", "step_kernels.py", "sim_kernels.py")
 
 
@@ -37,3 +39,14 @@ def clear_stale_cache(here: Path | None = None) -> None:
         stamp.write_text(digest)
     except OSError:  # a read-only install: numba keeps its cache elsewhere
         pass
+
+
+def toy_chain() -> tuple:
+    """A two-joint chain ``(placements, axes, ee, idx)`` of the kernels' argument types:
+    what the warm-ups compile (or load) the signatures with."""
+    pl = np.stack([np.eye(4), np.eye(4)])
+    pl[1, 2, 3] = 0.5
+    ax = np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]])
+    ee = np.eye(4)
+    ee[2, 3] = 0.5
+    return pl, ax, ee, np.array([0, 1], dtype=np.int64)

@@ -20,7 +20,6 @@ converts each argument to the type it was compiled for, or refuses it (``TypeErr
 from __future__ import annotations
 
 import hashlib
-import importlib
 import importlib.machinery
 import importlib.util
 import json
@@ -160,13 +159,6 @@ def _load(path: Path, here):
         loader.exec_module(mod)
     except (OSError, ValueError, ImportError, KeyError):
         return None
-    # the kernels' matrix products call BLAS through scipy's Cython tables, which numba's
-    # helper imports on their first use — from two threads at once (a coordinator's driver
-    # threads) one saw the table half-initialised and the process died ("Specified LAPACK
-    # function could not be found"): imported here, whole, before any kernel runs
-    for table in ("scipy.linalg.cython_blas", "scipy.linalg.cython_lapack"):
-        importlib.import_module(table)
-
     funcs = {name: _checked(getattr(mod, name), specs) for name, specs in meta["args"].items()}
     _first_products(funcs)
     return SimpleNamespace(kind="aot", **funcs)
@@ -174,14 +166,12 @@ def _load(path: Path, here):
 
 def _first_products(funcs: dict) -> None:
     """The kernels' matrix products (matrix-matrix, matrix-vector) run once here, in the
-    loading thread, so numba's helper finds and keeps BLAS's functions before any other
-    thread needs them (the toy chain of :func:`~common.compiled.plan_kernels.toy_chain`,
-    written out: that module imports numba)."""
-    pl = np.stack([np.eye(4), np.eye(4)])
-    pl[1, 2, 3] = 0.5
-    ee = np.eye(4)
-    ee[2, 3] = 0.5
-    chain = (pl, np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]]), ee, np.array([0, 1], np.int64))
-    q = np.array([0.3, 0.3])
+    loading thread. Numba's helper finds BLAS's functions in scipy's Cython tables on a
+    product's first use and keeps them: left to the first use, two of a coordinator's
+    threads did it at once, one found the table half-initialised and the process aborted
+    ("Specified LAPACK function could not be found", numba's message for any of them)."""
+    from common.compiled import toy_chain
+
+    q, chain = np.array([0.3, 0.3]), toy_chain()
     funcs["arm_state"](q, chain)
     funcs["online_arm_tick"](q, chain, 0.0, 0.0, np.ones(24), np.zeros(3))

@@ -101,12 +101,7 @@ def load() -> float:
 
     built = aot.load()
     if built is not None:  # compiled ahead of time: no numba in this process
-        _RUN = {
-            "online": built.online_run,
-            "offline": built.offline_run,
-            "steps": built,
-            "offline_ticks": (built.offline_arm_tick, built.pose_regulation_tick),
-        }
+        _RUN = _table(built, built)
         LOAD_S = time.perf_counter() - t0
         return LOAD_S
     clear_stale_cache()
@@ -125,14 +120,20 @@ def load() -> float:
         sim_kernels.compile_all()
     else:
         sim_kernels.warm_up()
-    _RUN = {
-        "online": step_kernels.online_run,
-        "offline": sim_kernels.offline_run,
-        "steps": step_kernels,
-        "offline_ticks": (sim_kernels.offline_arm_tick, sim_kernels.pose_regulation_tick),
-    }
+    _RUN = _table(step_kernels, sim_kernels)
     LOAD_S = time.perf_counter() - t0
     return LOAD_S
+
+
+def _table(steps, offline) -> dict:
+    """What the drivers call: the whole runs, the online ticks' namespace ``steps`` and
+    the offline ticks of ``offline`` (the two kernel modules, or the one built module)."""
+    return {
+        "online": steps.online_run,
+        "offline": offline.offline_run,
+        "steps": steps,
+        "offline_ticks": (offline.offline_arm_tick, offline.pose_regulation_tick),
+    }
 
 
 def _pack(p, dt: float, law: tuple, limits: tuple) -> np.ndarray:

@@ -6,6 +6,8 @@ import math
 import numba
 import numpy as np
 
+from common.compiled import toy_chain
+
 _njit = numba.njit(cache=True, fastmath=False, nogil=True)
 
 
@@ -225,17 +227,6 @@ def plan_kernel(q0, chain, gains, flags, zref, out):
             QD[i, idx[k]] = qd[k]
             q[idx[k]] += alpha * qd[k]
     return n_max, 0, q
-
-
-def toy_chain() -> tuple:
-    """A two-joint chain ``(placements, axes, ee, idx)`` of the kernels' argument types:
-    what the warm-ups compile (or load) the signatures with."""
-    pl = np.stack([np.eye(4), np.eye(4)])
-    pl[1, 2, 3] = 0.5
-    ax = np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]])
-    ee = np.eye(4)
-    ee[2, 3] = 0.5
-    return pl, ax, ee, np.array([0, 1], dtype=np.int64)
 
 
 def warm_up() -> None:

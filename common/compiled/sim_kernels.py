@@ -10,7 +10,8 @@ import math
 import numba
 import numpy as np
 
-from common.compiled.plan_kernels import mu_grad, task_rows, toy_chain
+from common.compiled import toy_chain
+from common.compiled.plan_kernels import mu_grad, task_rows
 from common.compiled.step_kernels import (
     clip_abs,
     full_qdot,
