@@ -162,7 +162,15 @@ def test_the_launched_pair_under_the_wall_clock_meets(tmp_path):
     s = json.loads(p.stdout)
     assert s["metrics"]["met"] and s["distributed"]["clock"] == "wall"
     clocks = s["distributed"]["clocks"]
-    assert abs(clocks["handshake"]["offset_s"]) < 0.1 and clocks["stamp_difference_s"]["n"] > 1900
+    assert abs(clocks["handshake"]["offset_s"]) < 0.1
+    # each robot ran or dropped (its time passed, on a loaded machine) each of the 2000
+    # ticks; the stamps compared are of the ticks both ran
+    ran = {}
+    for role, st in s["transport"]["agents"].items():
+        ran[role] = st["tick_jitter_s"]["n"]
+        assert ran[role] + st["dropped_late_ticks"] == 2000, (role, st)
+    both = clocks["stamp_difference_s"]["n"]
+    assert max(1, ran["arm"] + ran["base"] - 2000) <= both <= min(ran.values()), (both, ran)
 
 
 def test_an_agent_refuses_autonomy_without_the_decentralized_scheme():

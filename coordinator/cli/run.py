@@ -68,8 +68,10 @@ def register(sub) -> None:
     p.add_argument(
         "--tick-timeout",
         type=float,
-        default=5.0,
-        help="lockstep: seconds of silence after which the run fails (default 5)",
+        default=None,
+        help="seconds of silence from an agent after which the run fails (default: 30 in "
+        "lockstep, where a tick that plans a route takes seconds on a loaded machine; "
+        "5 under the wall clock)",
     )
     p.add_argument(
         "--watchdog",
@@ -169,7 +171,7 @@ def run_options(args, progress=None, sc=None):
         Security("coordinator", args.pair, args.keys, args.insecure,
                  unsigned=args.unsigned, hub=args.hub).check()  # fmt: skip
     for name in ("wait", "tick_timeout", "watchdog", "retransmit"):
-        if not getattr(args, name) > 0:
+        if getattr(args, name) is not None and not getattr(args, name) > 0:
             raise ConfigError(f"--{name.replace('_', '-')} must be > 0")
     return RunOptions(
         clock=clock,

@@ -31,6 +31,12 @@ __all__ = [
 ]
 
 
+# the default --tick-timeout by clock: in lockstep nothing is late, and a tick in which the
+# base agent plans a route (≈ 1 s of CPU) takes seconds on a loaded machine; under the wall
+# clock a robot silent for long is a fault (its watchdog stopped it after --watchdog)
+TICK_TIMEOUT = {"sim": 30.0, "wall": 5.0}
+
+
 @dataclass
 class RunOptions:
     """How ``rendezvous run`` runs (seconds)."""
@@ -42,7 +48,7 @@ class RunOptions:
     listen: list = field(default_factory=list)
     connect: list = field(default_factory=list)
     wait: float = 30.0  # for the agents' liveliness
-    tick_timeout: float = 5.0  # lockstep: silence after which the run fails
+    tick_timeout: float | None = None  # silence after which the run fails (None: TICK_TIMEOUT)
     retransmit: float = 0.05
     watchdog: float = 0.5
     agent_args: list = field(default_factory=list)  # scenario arguments for spawned agents
@@ -57,6 +63,10 @@ class RunOptions:
     verbose: bool = False  # say on stderr when the agents joined and the run starts
     realtime: bool = False  # wall clock: the control threads at SCHED_FIFO (common.core.realtime)
     hub: str = "router"  # whose certificate the --connect endpoint presents (--hub)
+
+    def __post_init__(self):
+        if self.tick_timeout is None:
+            self.tick_timeout = TICK_TIMEOUT.get(self.clock, TICK_TIMEOUT["wall"])
 
 
 # ------------------------------------------------------------------ processes
