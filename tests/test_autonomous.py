@@ -164,13 +164,14 @@ def test_the_launched_pair_under_the_wall_clock_meets(tmp_path):
     clocks = s["distributed"]["clocks"]
     assert abs(clocks["handshake"]["offset_s"]) < 0.1
     # each robot ran or dropped (its time passed, on a loaded machine) each of the 2000
-    # ticks; the stamps compared are of the ticks both ran
-    ran = {}
+    # ticks; the stamps compared are those of the states both sent: the first, and one
+    # after each tick both ran
+    states = {}
     for role, st in s["transport"]["agents"].items():
-        ran[role] = st["tick_jitter_s"]["n"]
-        assert ran[role] + st["dropped_late_ticks"] == 2000, (role, st)
+        assert st["tick_jitter_s"]["n"] + st["dropped_late_ticks"] == 2000, (role, st)
+        states[role] = 1 + st["tick_jitter_s"]["n"]
     both = clocks["stamp_difference_s"]["n"]
-    assert max(1, ran["arm"] + ran["base"] - 2000) <= both <= min(ran.values()), (both, ran)
+    assert states["arm"] + states["base"] - 2001 <= both <= min(states.values()), (both, states)
 
 
 def test_an_agent_refuses_autonomy_without_the_decentralized_scheme():
