@@ -12,6 +12,8 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from common.config.scenario import load_scenario
 
@@ -183,7 +185,7 @@ def test_a_start_inside_an_obstacle_is_refused_naming_it():
 def test_the_rollout_judges_the_predicted_motion():
     """rollout: a controller that drives straight at 1 m/s along x from x = 0 for 2 s,
     a wall at x = 1.5: not clear, stopped at the first pose within the margin; a wall at
-    x = 3: clear, its closest approach the distance left."""
+    x = 3: clear, ending where the 2 s took it."""
     from common.base import base_model
     from common.planning.route import rollout
 
@@ -197,12 +199,11 @@ def test_the_rollout_judges_the_predicted_motion():
         return rollout(uni, Straight(), (0.0, 0.0, 0.0), lambda u, prev, dt: u, 0.01, 200,
                        lambda p: wall - p[0], 0.1)  # fmt: skip
 
-    ok, closest, where, end = run(1.5)
+    ok, where, end = run(1.5)
     assert not ok and where is not None and math.isclose(where[0], 1.4, abs_tol=0.011)
     assert end == where
-    ok, closest, where, end = run(3.0)
-    assert ok and where is None and math.isclose(closest, 1.0, abs_tol=1e-9)
-    assert math.isclose(end[0], 2.0, abs_tol=1e-9)
+    ok, where, end = run(3.0)
+    assert ok and where is None and math.isclose(end[0], 2.0, abs_tol=1e-9)
 
 
 def test_a_reeds_shepp_path_knows_where_it_reverses():
@@ -350,3 +351,27 @@ def test_under_a_wall_clock_the_online_route_is_searched_off_the_control_thread(
     assert searched and searched[0].startswith("route") and ticks >= 1
     np.testing.assert_array_equal(worker.route.poses, inline.route.poses)
     worker.close()
+
+
+@pytest.fixture(scope="module")
+def body_clear():
+    from common.assembly.factory import arm_from_scenario
+    from common.assembly.routing import _clear
+
+    two = ('obstacles=[{name="bin", shape="cylinder", pose=[1.0, -1.0, 0.0], size=[0.3, 0.8]}, '
+           '{name="shelf", shape="box", pose=[1.3, 0.2, 0.7], size=[0.3, 1.0, 1.0]}]')  # fmt: skip
+    sc = load_scenario("thesis-online", overrides=[two])
+    return _clear(sc, arm_from_scenario(sc))[1]
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(x=st.floats(-1.0, 3.5), y=st.floats(-3.0, 2.0), th=st.floats(-math.pi, math.pi),
+       m=st.floats(0.0, 1.5), at_the_value=st.booleans())  # fmt: skip
+def test_the_cheap_clearance_question_gives_the_exact_answer(body_clear, x, y, th, m, at_the_value):
+    """``at_least(pose, m)`` — what the path search and the law's predicted motion ask,
+    skipping coal where bounding spheres already keep apart — answers ``clear(pose) >= m``
+    for every pose, also with ``m`` the clearance itself and the next float above it."""
+    pose = (x, y, th)
+    d = body_clear(pose)
+    for margin in (d, np.nextafter(d, np.inf)) if at_the_value else (m,):
+        assert body_clear.at_least(pose, margin) == (d >= margin), (pose, margin, d)

@@ -35,11 +35,22 @@ def _clear(sc, arm):
     # asked of obstacles; the pedestal keeps route.margin / 2 in a path (the online meeting
     # point is near the arm) and is not touched in the law's predicted motion
     own = _margins(sc)[1]
+    return obstacles, _BodyClear(c, own)
 
-    def clear(pose) -> float:
-        return min(float(min(c.base(pose))), c.pedestal(pose) + own)
 
-    return obstacles, clear
+class _BodyClear:
+    """``clear(pose)``: the base's body's smallest clearance to any obstacle and to the
+    arm's pedestal (plus ``own``); ``at_least(pose, m)``: whether it is ``>= m``, with
+    :meth:`~common.world.clearance.Clearance.base_at_least`'s shortcut."""
+
+    def __init__(self, c, own: float):
+        self.c, self.own = c, own
+
+    def __call__(self, pose) -> float:
+        return min(float(min(self.c.base(pose))), self.c.pedestal(pose) + self.own)
+
+    def at_least(self, pose, m: float) -> bool:
+        return self.c.base_at_least(pose, m, self.own)
 
 
 def _margins(sc) -> tuple[float, float]:
@@ -88,7 +99,7 @@ def route_follower(sc, arm, model_name: str, gains, goal, ticks) -> RouteFollowe
         """The law's motion from ``pose`` at ``t``: clear of every obstacle, and at its goal
         (``success.meet_xy``, ``meet_heading``) by the run's end."""
         steps = ticks.n_steps - round(t / ticks.dt)
-        clear_all, _, _, end = rollout(model, controller, pose, limit, ticks.dt, steps, clear,
+        clear_all, _, end = rollout(model, controller, pose, limit, ticks.dt, steps, clear,
                                        keep, goal)  # fmt: skip
         arrives = (math.hypot(end[0] - goal[0], end[1] - goal[1]) <= ok.meet_xy
                    and abs(wrap_angle(end[2] - goal[2])) <= ok.meet_heading)  # fmt: skip

@@ -137,30 +137,33 @@ def rollout(model, controller, pose, limit, dt: float, steps: int, clear, margin
         pose: where it starts ``(x, y, θ)``.
         limit: ``limit(u, prev, dt)`` — the command as the driver applies it.
         dt, steps: the prediction's ticks.
-        clear: ``clear(pose) -> m``, the body's smallest clearance to any obstacle.
+        clear: ``clear(pose) -> m``, the body's smallest clearance to any obstacle; its
+            ``at_least(pose, m)`` is asked instead where it has one (the same answer,
+            cheaper).
         margin: the clearance to keep (m).
         goal: the controller's goal pose: the prediction ends within 1 mm and 1 mrad of
             it (there is nothing left to hit), or None.
 
     Returns:
-        ``(ok, closest m, where, end)``: ``ok`` when the motion keeps ``margin``
-        throughout; ``where`` the first pose that does not (or None); ``end`` where the
-        prediction stopped.
+        ``(ok, where, end)``: ``ok`` when the motion keeps ``margin`` throughout;
+        ``where`` the first pose that does not (or None); ``end`` where the prediction
+        stopped.
     """
+    keeps = getattr(clear, "at_least", None) or (lambda p, m: clear(p) >= m)
     pose, prev = tuple(float(v) for v in pose), model.zero()
-    closest = clear(pose)
+    if not keeps(pose, margin):
+        return False, pose, pose
     for _ in range(steps):
-        if closest < margin:
-            return False, closest, pose, pose
         u, _ = controller.step(pose, dt)
         prev = limit(u, prev, dt)
         nxt = model.step(pose, prev, dt)
         moved = abs(nxt[0] - pose[0]) + abs(nxt[1] - pose[1]) + abs(nxt[2] - pose[2])
         pose = tuple(float(v) for v in nxt)
-        closest = min(closest, clear(pose))
+        if not keeps(pose, margin):
+            return False, pose, pose
         if moved < 1e-7 * dt or (goal is not None and _at(pose, goal)):
             break  # at rest, or arrived
-    return closest >= margin, closest, None if closest >= margin else pose, pose
+    return True, None, pose
 
 
 def _at(pose, goal) -> bool:
@@ -200,7 +203,9 @@ class RoutePlanner:
     Args:
         model: the base's :class:`~common.base.model.BaseModel`.
         radius: its path's smallest turning circle (m).
-        clear: ``clear(pose) -> m``, the body's smallest clearance to any obstacle.
+        clear: ``clear(pose) -> m``, the body's smallest clearance to any obstacle; with
+            a method ``at_least(pose, m) -> bool`` (``clear(pose) >= m``, cheaper) the
+            search asks that instead.
         margin: the clearance the path keeps (m).
         bounds: ``(x_min, x_max, y_min, y_max)`` of the floor it may use, or None.
         obstacles: the obstacles (for the bounds and the messages).
@@ -277,8 +282,9 @@ class RoutePlanner:
         space.setBounds(bounds)
         setup = og.SimpleSetup(space)
         margin, clear = self.margin, self.clear
+        ok = getattr(clear, "at_least", None) or (lambda pose, m: clear(pose) >= m)
         setup.setStateValidityChecker(
-            lambda s: space.satisfiesBounds(s) and clear((s.getX(), s.getY(), s.getYaw())) >= margin
+            lambda s: space.satisfiesBounds(s) and ok((s.getX(), s.getY(), s.getYaw()), margin)
         )
         si = setup.getSpaceInformation()
         si.setStateValidityCheckingResolution(min(0.01, _SPACING / space.getMaximumExtent()))

@@ -19,6 +19,18 @@ def _transform(coal, R, p):
     return coal.Transform3s(np.asarray(R, float), np.asarray(p, float))
 
 
+# a bounding spheres' gap must exceed the margin by this much before coal's distance is
+# skipped: coal's answer for a shape touching its sphere (a sphere, a box's corner) may
+# differ from the gap in the last digits, and the two ways must agree
+_SLACK = 1e-6
+
+
+def _sphere(shape, T) -> tuple[tuple, float]:
+    """The bounding sphere (world centre, radius) of coal ``shape`` at transform ``T``."""
+    shape.computeLocalAABB()
+    return tuple(T.transform(np.asarray(shape.aabb_center, float))), float(shape.aabb_radius)
+
+
 def _rz(yaw: float) -> np.ndarray:
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array(((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0)))
@@ -60,6 +72,12 @@ class Clearance:
             else:
                 shape = coal.Cylinder(ob.size[0], ob.size[1])  # its axis along z
             self.shapes.append((shape, _transform(coal, _rz(ob.pose[2]), ob.center)))
+        # bounding spheres (centre, radius) for at_least: the obstacles', and the chassis's
+        # centre in the base's frame and radius
+        self._spheres = [_sphere(shape, T) for shape, T in self.shapes]
+        self.chassis.computeLocalAABB()
+        self._chassis_sphere = (self.chassis_at + np.asarray(self.chassis.aabb_center, float),
+                                float(self.chassis.aabb_radius))  # fmt: skip
 
     def attach(self, arm) -> Clearance:
         """Measure ``arm``'s collision geometry (read once per arm model), its pedestal
@@ -69,7 +87,40 @@ class Clearance:
             g = ArmGeometry(arm)
             Ts = g.place(arm.q0)
             self.geometry, self._pedestal = g, [(k, Ts[k]) for k in g.pedestal]
+            self._pedestal_placed = [(g.shapes[k], Tk) for k, Tk in self._pedestal]
+            self._pedestal_spheres = [_sphere(shape, Tk) for shape, Tk in self._pedestal_placed]
         return self
+
+    def base_at_least(self, pose, margin: float, pedestal_own: float | None = None) -> bool:
+        """Whether the chassis at ``pose = (x, y, θ)`` keeps ``margin`` from every obstacle
+        (and, ``pedestal_own`` given, whether each of the pedestal's distances plus
+        ``pedestal_own`` is ``>= margin``) — the answer of ``min(self.base(pose)) >=
+        margin`` (and ``self.pedestal(pose) + pedestal_own >= margin``), without coal's
+        distance of what the two bounding spheres already keep farther apart than asked (a
+        path search asks it of thousands of poses, most far from everything)."""
+        x, y, th = (float(v) for v in pose)
+        c, s = math.cos(th), math.sin(th)
+        (ax, ay, az), r = self._chassis_sphere
+        centre = (x + c * ax - s * ay, y + s * ax + c * ay, az)
+        T = None
+        # (what is added, the spheres, the shapes, whether coal is asked chassis first: in
+        # the order base() and pedestal() ask it, whose answers are not symmetric in the
+        # last digits)
+        asked = [(0.0, self._spheres, self.shapes, True)]
+        if pedestal_own is not None and self._pedestal:
+            asked.append((pedestal_own, self._pedestal_spheres, self._pedestal_placed, False))
+        for own, spheres, shapes, chassis_first in asked:
+            for (o, ro), (shape, To) in zip(spheres, shapes, strict=True):
+                if math.dist(centre, o) - r - ro + own >= margin + _SLACK:
+                    continue  # farther apart than asked, whatever the shapes inside
+                if T is None:
+                    T = self.chassis_at_pose(pose)
+                pair = (
+                    (self.chassis, T, shape, To) if chassis_first else (shape, To, self.chassis, T)
+                )
+                if signed_distance(self.coal, *pair) + own < margin:
+                    return False
+        return True
 
     def _distance(self, shape, T, k: int) -> float:
         return signed_distance(self.coal, shape, T, *self.shapes[k])
