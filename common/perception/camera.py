@@ -225,7 +225,12 @@ class CameraRig:
     def __init__(self, scene, cam, seed: int = 0):
         cv2 = _cv2()
         self.scene, self.cam, self.mj = scene, cam, scene.mj
-        self.renderer = scene.mj.Renderer(scene.model, cam.height, cam.width)
+        quality = scene.model.vis.quality  # the offscreen buffer's multisampling, read as
+        kept, quality.offsamples = quality.offsamples, int(cam.samples)  # it is made
+        try:
+            self.renderer = scene.mj.Renderer(scene.model, cam.height, cam.width)
+        finally:
+            quality.offsamples = kept
         self.K = {n: intrinsics(cam, n) for n in CAMERAS}
         from common.perception.camera_model import CameraModel
 

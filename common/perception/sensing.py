@@ -76,6 +76,16 @@ CAMERA: dict = {
     "height": F("int", 480, "image height (px)", minimum=16, maximum=4096),
     "fovy": F("float", 70.0, "vertical field of view (degrees)", **POS, maximum=179.0),
     "fps": F("float", 30.0, "frames per second of each camera", **POS, maximum=1000.0),
+    "samples": F(
+        "int",
+        0,
+        "multisample anti-aliasing of the render (samples per pixel; MuJoCo's offscreen "
+        "default is 4): 0 renders a frame in half the CPU on software GL, the edges then "
+        "softened by the camera's flaws (camera.ideal false) and the corners refined to "
+        "subpixels",
+        minimum=0,
+        maximum=16,
+    ),
     "record_fps": F(
         "float",
         5.0,
