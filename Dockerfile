@@ -25,8 +25,12 @@ RUN --mount=type=bind,source=build/wheelhouse,target=/wheels \
 COPY build/wheelhouse/rendezvous-*.whl /tmp/wheel/
 RUN pip install -q --no-deps /tmp/wheel/rendezvous-*.whl && rm -rf /tmp/wheel \
     && rendezvous --help > /dev/null
-# the numba kernels compiled now, into the installed package's cache: an agent started
-# from the image loads them (≈ 0.2 s) instead of compiling them first (≈ 40 s on 2 cores)
-RUN python3 -c "from common.compiled import fastplan, fastsim; fastplan.load(); fastsim.load()" \
-    && ls "$(python3 -c 'import common.compiled, os; print(os.path.dirname(common.compiled.__file__))')"/__pycache__/*.nbi > /dev/null
+# the kernels: the host's module compiled ahead of time (build/wheelhouse/aot, made by
+# `make`), taken when its stamp is this install's (the same sources, numba, numpy and
+# Python minor) and it loads here; else numba's compiled now into the installed package's
+# cache. Either way an agent started from the image loads them (≈ 0.05 s, ≈ 0.2 s)
+# instead of compiling them first (≈ 40 s on 2 cores)
+COPY build/wheelhouse/aot/ /tmp/aot/
+RUN python3 -m common.compiled.aot_build --adopt /tmp/aot && rm -rf /tmp/aot \
+    && python3 -c "from common.compiled import fastplan, fastsim; fastplan.load(); fastsim.load()"
 CMD ["rendezvous", "--help"]

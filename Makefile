@@ -12,7 +12,8 @@
 #                 the agents and the coordinator, each its own host, over mutual TLS; runs
 #                 the online scheme once, copies its run folder to runs/compose-<time>/
 #   make wheelhouse - every locked wheel and the project's own in build/wheelhouse (the
-#                 image's build installs from it, offline)
+#                 image's build installs from it, offline), with the kernels compiled ahead
+#                 of time that the image takes
 # requirements.lock is the truth: every dependency, direct and transitive, at one exact version
 # with its hashes, compiled by uv for CPython 3.11 on Linux x86_64. The project itself is
 # installed on top of it with --no-deps, so nothing unlocked can slip in.
@@ -110,9 +111,11 @@ lock: | $(BIN)/activate
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) tests/test_golden.py tests/test_physics.py
 
 compose-demo: $(VENV)/.bytecode
+	$(KERNELS)
 	$(BIN)/python deploy/compose_demo.py
 
 wheelhouse: $(VENV)/.installed
+	$(KERNELS)
 	$(BIN)/python deploy/compose_demo.py --wheelhouse
 
 clean:

@@ -144,6 +144,31 @@ def wheelhouse(eng) -> None:
     for old in wh.glob("rendezvous-*.whl"):
         old.unlink()
     run([*pip, "wheel", "--no-deps", "-w", wh, "."], eng, stdout=subprocess.DEVNULL)
+    kernels(wh / "aot")
+
+
+def kernels(dest: Path) -> None:
+    """The host's kernels compiled ahead of time (``make`` builds them), for the image to
+    take instead of compiling numba's there: copied into ``dest`` when current (the
+    image checks their stamp against its own install and compiles numba's if it differs);
+    ``dest`` left empty otherwise."""
+    sys.path.insert(0, str(ROOT))
+    from common.compiled import aot
+
+    shutil.rmtree(dest, ignore_errors=True)
+    dest.mkdir(parents=True)
+    (dest / ".keep").touch()  # the Dockerfile's COPY needs the folder to hold something
+    module, meta = aot.module_path(), aot.meta_path()
+    try:
+        current = json.loads(meta.read_text()).get("stamp") == aot.stamp()
+    except (OSError, ValueError):
+        current = False
+    if current and module.is_file():
+        shutil.copyfile(module, dest / module.name)
+        shutil.copyfile(meta, dest / meta.name)
+    else:
+        say("no current kernels compiled ahead of time here (make builds them): the image "
+            "compiles numba's")  # fmt: skip
 
 
 IMAGE = "localhost/rendezvous:latest"
@@ -163,7 +188,10 @@ def deploy(eng, base: str) -> dict:
     keys, runs = BUILD / "compose" / "keys", BUILD / "compose" / "runs"
     env["KEYS"], env["RUNS"] = str(keys), str(runs)
     compose = [*eng["compose"], "-f", "compose.yaml"]
-    say(f"building the project image on {base} (its numba kernels compiled in it)")
+    say(
+        f"building the project image on {base} (with the host's kernels compiled ahead of "
+        "time, or numba's compiled in it)"
+    )
     before = _image_id(eng, IMAGE)
     run([eng["cli"], "build", "-q", "--build-arg", f"BASE={base}", "-t", IMAGE, "."], eng,
         stdout=subprocess.DEVNULL)  # fmt: skip

@@ -9,6 +9,7 @@ import shutil
 import subprocess
 import sys
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -168,3 +169,37 @@ def test_a_one_off_run_does_not_import_numba_and_gives_the_jit_trajectory(tmp_pa
     a, b = (np.load(tmp_path / k / "trajectory.npz") for k in ("aot", "jit"))
     for name in a.files:
         assert a[name].tobytes() == b[name].tobytes(), name
+
+
+def test_an_image_takes_the_hosts_module_only_with_its_own_stamp(tmp_path, capsys):
+    """aot_build --adopt (the image's build, which has no C compiler): the host's module is
+    taken into an install of the same sources (its stamp theirs), refused — numba's
+    kernels warmed instead — when the stamp is another's."""
+    from common.compiled import aot_build
+
+    if aot.load() is None:
+        pytest.skip("no current module compiled ahead of time here (make builds it)")
+    here = tmp_path / "install"
+    here.mkdir()
+    for f in SOURCES:
+        shutil.copyfile(Path(aot.__file__).parent / f, here / f)
+    host = tmp_path / "wheelhouse"
+    host.mkdir()
+    shutil.copyfile(aot.module_path(), host / aot.module_path().name)
+    shutil.copyfile(aot.meta_path(), host / aot.meta_path().name)
+    assert aot_build.adopt(host, here) is True
+    assert aot.module_path(here).read_bytes() == aot.module_path().read_bytes()
+    assert json.loads(aot.meta_path(here).read_text())["stamp"] == aot.stamp(here)
+    warmed = []
+    aot_build._warm_cache, kept = (lambda: warmed.append(1)), aot_build._warm_cache
+    try:
+        meta = json.loads((host / aot.meta_path().name).read_text())
+        (host / aot.meta_path().name).write_text(json.dumps({**meta, "stamp": "another"}))
+        other = tmp_path / "other"
+        shutil.copytree(here, other / "x")
+        aot.meta_path(other / "x").unlink()
+        assert aot_build.adopt(host, other / "x") is False and warmed == [1]
+        assert not aot.meta_path(other / "x").exists()
+    finally:
+        aot_build._warm_cache = kept
+    assert "no current module" in capsys.readouterr().err

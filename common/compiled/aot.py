@@ -60,8 +60,10 @@ def meta_path(here: Path | None = None) -> Path:
 
 
 def stamp(here: Path | None = None) -> str:
-    """The sources' hash with numba's and Python's versions: what the module was built
-    from (numba's version read from its metadata: numba is not imported)."""
+    """The sources' hash with numba's and numpy's versions and Python's ABI (``cpython-311``:
+    an extension module serves every release of a minor version, so a module built on a
+    host serves a container's Python of the same minor): what the module was built from
+    (the versions read from the packages' metadata: neither is imported for it)."""
     from importlib.metadata import version
 
     from common.compiled import SOURCES
@@ -70,7 +72,8 @@ def stamp(here: Path | None = None) -> str:
     h = hashlib.sha256()
     for f in SOURCES:
         h.update((here / f).read_bytes())
-    h.update(f"numba {version('numba')} python {sys.version}".encode())
+    abi = f"{sys.implementation.cache_tag} {sysconfig.get_config_var('EXT_SUFFIX')}"
+    h.update(f"numba {version('numba')} numpy {version('numpy')} python {abi}".encode())
     return h.hexdigest()
 
 

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -42,8 +44,6 @@ def _warm_cache() -> None:
     them registers each callee's signature too (``online_base_tick`` as ``online_run``
     calls it, besides the one Python calls), while one that loads them from the cache
     holds only the signatures its own calls load — the entries' from Python."""
-    import subprocess
-
     code = "from common.compiled import fastplan, fastsim; fastsim.load(); fastplan.load()"
     env = dict(os.environ, RENDEZVOUS_KERNELS="jit")
     subprocess.run([sys.executable, "-c", code], env=env, check=True)
@@ -119,9 +119,49 @@ def build(here: Path | None = None, say=None) -> Path | None:
     return path
 
 
+def adopt(src: Path, here: Path | None = None, say=None) -> bool:
+    """Take the module (and its stamp) another installation of the same sources built —
+    the host's, for the project's image, which has no C compiler — when its stamp is this
+    installation's and a fresh process loads it; else warm the JIT kernels' cache here, as
+    before the module existed. True when the module was taken."""
+    say = say or (lambda line: print(line, file=sys.stderr, flush=True))
+    src = Path(src)
+    path, meta = aot.module_path(here), aot.meta_path(here)
+    try:
+        ok = json.loads((src / meta.name).read_text()).get("stamp") == aot.stamp(here)
+    except (OSError, ValueError):
+        ok = False
+    if ok and (src / path.name).is_file():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        for f in (path, meta):  # the stamp last: a module without it is not loaded
+            part = f.with_name(f.name + ".part")  # a new file: a loaded module is not touched
+            shutil.copyfile(src / f.name, part)
+            os.replace(part, f)
+        probe = "from common.compiled import fastsim; fastsim.load(); print(fastsim.loaded_kind())"
+        p = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+        if p.returncode == 0 and p.stdout.strip() == "aot":
+            say(f"rendezvous: the kernels compiled ahead of time taken from {src}")
+            return True
+        path.unlink(missing_ok=True)
+        meta.unlink(missing_ok=True)
+        say(f"rendezvous: the module from {src} does not load here: {p.stderr.strip()[-200:]}")
+    else:
+        say(f"rendezvous: no current module in {src} (another source or version)")
+    _warm_cache()
+    return False
+
+
 def main(argv=None) -> int:
     """``python -m common.compiled.aot_build``: build the module if it is not current; a machine
-    without a C compiler keeps the JIT kernels (said in one line, exit 0)."""
+    without a C compiler keeps the JIT kernels (said in one line, exit 0). ``--adopt DIR``:
+    take the module another installation built into DIR (:func:`adopt`)."""
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--adopt"] and len(argv) == 2:
+        adopt(Path(argv[1]))
+        return 0
+    if argv:
+        print("usage: python -m common.compiled.aot_build [--adopt DIR]", file=sys.stderr)
+        return 2
     try:
         build()
     except Exception as exc:  # no compiler, a read-only install: the JIT kernels stay
