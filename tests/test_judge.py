@@ -144,6 +144,24 @@ def test_the_self_bound_never_exceeds_the_arm_s_own_clearance(qa):
     assert len(links) == 2
 
 
+@settings(max_examples=80, deadline=None, derandomize=True)
+@given(qa=_ANGLES)
+def test_the_arm_s_own_clearance_is_every_pair_s_smallest(qa):
+    """self_clearance, which asks coal only for the pairs whose bounding spheres could beat
+    the closest found: the distance and links of coal asked for every pair in order (the
+    first of equally close pairs), bit for bit."""
+    arm, c = _shared()
+    g = c.geometry
+    q = arm.full(np.array(qa))
+    Ts = g.place(q)
+    best, links = np.inf, None
+    for a, b in g.pairs:
+        d = g.distance(a, Ts[a], g.shapes[b], Ts[b])
+        if d < best:
+            best, links = d, (g.links[a], g.links[b])
+    assert g.self_clearance(q) == (best, links)
+
+
 def test_the_arm_s_geometry_is_the_urdf_s_capsules():
     """The packaged URDF's collision objects, read by Pinocchio: a cylinder and a sphere per
     link, the flange's sphere at the end effector, placed where the kinematics puts the joint

@@ -18,6 +18,11 @@ from common.core.errors import ModelError
 
 __all__ = ["ArmGeometry", "NoCollisionGeometryError", "signed_distance"]
 
+# a pair is skipped when its bounding spheres are farther apart than the closest pair
+# found by more than this: coal's distance of shapes touching their spheres may differ from
+# the spheres' in the last digits, and skipping must never change the answer
+_SLACK = 1e-6
+
 
 def signed_distance(coal, a, Ta, b, Tb, result=None) -> float:
     """coal's signed distance between shape ``a`` at ``Ta`` and ``b`` at ``Tb`` (m,
@@ -74,7 +79,9 @@ class ArmGeometry:
         self.pedestal = [k for k, j in enumerate(self.joints) if j < first]
         for s in self.shapes:
             s.computeLocalAABB()
-        self.bound = np.array([float(s.aabb_radius) for s in self.shapes])
+        # about the placement, not the box's centre: a mesh's may lie off its origin
+        self.bound = np.array([float(np.linalg.norm(s.aabb_center)) + float(s.aabb_radius)
+                               for s in self.shapes])  # fmt: skip
         stretched = self.place(np.zeros(arm.nq))
         self.pairs = [
             (a, b)
@@ -83,6 +90,7 @@ class ArmGeometry:
             and (a in self.moving or b in self.moving)
             and self.distance(a, stretched[a], self.shapes[b], stretched[b]) > 0.0
         ]
+        self._pair_index = np.array(self.pairs, int).reshape(-1, 2).T
 
     def _placed(self, q) -> list:
         """Pinocchio's placements (``oMg``) of every object at full ``q``."""
@@ -129,11 +137,22 @@ class ArmGeometry:
 
     def self_clearance(self, q) -> tuple[float, tuple[str, str] | None]:
         """The arm's smallest distance between its own links at ``q`` (m, negative: they
-        overlap) and the two links' names (``inf``, None without a pair)."""
+        overlap) and the two links' names (``inf``, None without a pair; of pairs equally
+        close, the first of :attr:`pairs`). coal is asked pair by pair in the order of
+        their bounding spheres' distance, until no pair's can beat the closest found."""
         Ts = self.place(q)
-        best, which = np.inf, None
-        for a, b in self.pairs:
-            d = self.distance(a, Ts[a], self.shapes[b], Ts[b])
-            if d < best:
-                best, which = d, (self.links[a], self.links[b])
-        return best, which
+        if not self.pairs:
+            return np.inf, None
+        a, b = self._pair_index
+        c = np.array([T.getTranslation() for T in Ts])
+        lower = np.linalg.norm(c[a] - c[b], axis=1) - self.bound[a] - self.bound[b]
+        best, first = np.inf, None
+        for j in np.argsort(lower, kind="stable").tolist():
+            if lower[j] > best + _SLACK:
+                break  # this pair and every later one are farther apart
+            i, k = self.pairs[j]
+            d = self.distance(i, Ts[i], self.shapes[k], Ts[k])
+            if d < best or (d == best and j < first):
+                best, first = d, j
+        i, k = self.pairs[first]
+        return best, (self.links[i], self.links[k])
