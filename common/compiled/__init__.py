@@ -50,3 +50,39 @@ def toy_chain() -> tuple:
     ee = np.eye(4)
     ee[2, 3] = 0.5
     return pl, ax, ee, np.array([0, 1], dtype=np.int64)
+
+
+BLAS_TABLE = "scipy.linalg.cython_blas"
+
+
+def blas_table():
+    """scipy's Cython table of BLAS's functions (``scipy.linalg.cython_blas``), where
+    numba's helper finds the ones the kernels' matrix products call: its extension module
+    loaded by itself into ``sys.modules`` — importing it the usual way runs
+    ``scipy.linalg``'s ``__init__`` first, about 0.2 s of a one-off run (its submodules,
+    numpy's f2py, its docstrings' processing) for nothing the kernels use. Falls back to
+    the plain import where the module cannot be loaded so (another scipy layout). A later
+    ``import scipy.linalg`` works as ever and finds this table (``from scipy.linalg import
+    cython_blas`` too); only the package's attribute ``scipy.linalg.cython_blas`` is unset."""
+    import importlib.machinery
+    import importlib.util
+    import sys
+
+    if BLAS_TABLE in sys.modules:
+        return sys.modules[BLAS_TABLE]
+    try:
+        scipy = importlib.util.find_spec("scipy")
+        folder = Path(scipy.origin).parent / "linalg"
+        path = next(folder / f"cython_blas{ext}" for ext in importlib.machinery.EXTENSION_SUFFIXES
+                    if (folder / f"cython_blas{ext}").is_file())  # fmt: skip
+        loader = importlib.machinery.ExtensionFileLoader(BLAS_TABLE, str(path))
+        spec = importlib.util.spec_from_file_location(BLAS_TABLE, path, loader=loader)
+        module = importlib.util.module_from_spec(spec)
+        loader.exec_module(module)
+        module.__pyx_capi__  # noqa: B018 - what numba's helper reads: present, or fall back
+    except Exception:  # any other layout: the usual import
+        import scipy.linalg.cython_blas as module
+
+        return module
+    sys.modules[BLAS_TABLE] = module
+    return module

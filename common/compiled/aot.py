@@ -173,8 +173,9 @@ def _first_products(funcs: dict) -> None:
     product's first use and keeps them: left to the first use, two of a coordinator's
     threads did it at once, one found the table half-initialised and the process aborted
     ("Specified LAPACK function could not be found", numba's message for any of them)."""
-    from common.compiled import toy_chain
+    from common.compiled import blas_table, toy_chain
 
+    blas_table()  # loaded by itself: scipy.linalg's __init__ is not run for it
     q, chain = np.array([0.3, 0.3]), toy_chain()
     funcs["arm_state"](q, chain)
     funcs["online_arm_tick"](q, chain, 0.0, 0.0, np.ones(24), np.zeros(3))
