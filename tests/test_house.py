@@ -112,7 +112,9 @@ def test_no_module_loads_plugins_at_import():
 
 
 def test_tables_ask_for_entry_points_only_when_first_asked():
-    """Importing every table's package reads no entry point; the first question does."""
+    """Importing every table's package reads no entry point; the first question reads them
+    all, once for every table (while sys.path is the same); asking a table to load its
+    plugins reads them again (a package installed since)."""
     code = """
 import importlib.metadata as md
 asked = []
@@ -121,8 +123,12 @@ md.entry_points = lambda **kw: asked.append(kw.get("group")) or real(**kw)
 import common.base, common.control.laws, common.net.faults, common.perception.sensing
 import common.config.schema
 assert asked == [], asked
-common.base.TABLE.names()
-assert asked == ["rendezvous.base_models"], asked
+assert "unicycle" in common.base.TABLE.names()
+assert asked == [None], asked
+common.perception.sensing.TABLE.names(), common.net.faults.TABLE.names()
+assert asked == [None], asked
+common.base.TABLE.load_plugins()
+assert asked == [None, None], asked
 """
     p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr

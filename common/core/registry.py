@@ -34,6 +34,23 @@ CLOCKS = ("sim", "wall")
 GRADIENTS = ("exact", "finite-difference")
 
 
+_INSTALLED: dict = {}  # sys.path -> the installed packages' entry points, read once
+
+
+def _installed():
+    """Every installed package's entry points (``importlib.metadata.entry_points()``),
+    read once per ``sys.path``: each read scans every distribution's metadata (about
+    20 ms here), and a process asks the tables' eight groups."""
+    import sys
+    from importlib.metadata import entry_points
+
+    key = tuple(sys.path)
+    if key not in _INSTALLED:
+        _INSTALLED.clear()
+        _INSTALLED[key] = entry_points()
+    return _INSTALLED[key]
+
+
 class Table:
     """The behaviours of one kind, each an object registered under its ``name``.
 
@@ -72,7 +89,7 @@ class Table:
         """``{name: entry}``: the project's entries and, from the first time the table is
         asked, what installed packages offer (:meth:`load_plugins`) — never at import."""
         if not self._plugins_loaded:
-            self.load_plugins()
+            self.load_plugins(again=False)
         return self._entries
 
     def section_of(self, name: str) -> str:
@@ -144,12 +161,15 @@ class Table:
     def __len__(self) -> int:
         return len(self.entries)
 
-    def load_plugins(self) -> None:
+    def load_plugins(self, again: bool = True) -> None:
         """Register what installed packages offer in the entry-point group; one that fails
         to load is reported on stderr and left out (a third party's bug must not stop the
-        project's own entries). The table calls it when it is first asked; calling it
-        again looks again (a package installed since)."""
+        project's own entries). The table calls it when it is first asked (``again``
+        false: the installed packages' entry points as read once for every table, while
+        ``sys.path`` is the same); calling it looks again (a package installed since)."""
         self._plugins_loaded = True  # before loading: an entry's import may ask the table
+        if again:
+            _INSTALLED.clear()
         import sys
         from importlib import import_module
 
@@ -158,9 +178,7 @@ class Table:
             self.register(getattr(import_module(module), attr))
         if self.group is None:
             return
-        from importlib.metadata import entry_points
-
-        for ep in entry_points(group=self.group):
+        for ep in _installed().select(group=self.group):
             try:
                 self.register(ep.load())
             except Exception as exc:
