@@ -31,6 +31,6 @@ RUN pip install -q --no-deps /tmp/wheel/rendezvous-*.whl && rm -rf /tmp/wheel \
 # cache. Either way an agent started from the image loads them (≈ 0.05 s, ≈ 0.2 s)
 # instead of compiling them first (≈ 40 s on 2 cores)
 COPY build/wheelhouse/aot/ /tmp/aot/
-RUN python3 -m common.compiled.aot_build --adopt /tmp/aot && rm -rf /tmp/aot \
-    && python3 -c "from common.compiled import fastplan, fastsim; fastplan.load(); fastsim.load()"
+# (--adopt checks either in a fresh process: the module loads, or numba's cache is filled)
+RUN python3 -m common.compiled.aot_build --adopt /tmp/aot && rm -rf /tmp/aot
 CMD ["rendezvous", "--help"]

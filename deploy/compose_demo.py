@@ -159,11 +159,7 @@ def kernels(dest: Path) -> None:
     dest.mkdir(parents=True)
     (dest / ".keep").touch()  # the Dockerfile's COPY needs the folder to hold something
     module, meta = aot.module_path(), aot.meta_path()
-    try:
-        current = json.loads(meta.read_text()).get("stamp") == aot.stamp()
-    except (OSError, ValueError):
-        current = False
-    if current and module.is_file():
+    if aot.current():
         shutil.copyfile(module, dest / module.name)
         shutil.copyfile(meta, dest / meta.name)
     else:

@@ -31,7 +31,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-__all__ = ["ENTRIES", "load", "meta_path", "module_path", "stamp"]
+__all__ = ["ENTRIES", "current", "load", "meta_path", "module_path", "stamp"]
 
 MODULE = "_rendezvous_kernels"
 ENTRIES = {
@@ -75,6 +75,18 @@ def stamp(here: Path | None = None) -> str:
     abi = f"{sys.implementation.cache_tag} {sysconfig.get_config_var('EXT_SUFFIX')}"
     h.update(f"numba {version('numba')} numpy {version('numpy')} python {abi}".encode())
     return h.hexdigest()
+
+
+def current(folder: Path | None = None, here: Path | None = None) -> bool:
+    """Whether ``folder`` (default: where the module lives) holds a module and a stamp that
+    is this installation's (:func:`stamp` of the sources in ``here``)."""
+    module, meta = module_path(here), meta_path(here)
+    if folder is not None:
+        module, meta = Path(folder) / module.name, Path(folder) / meta.name
+    try:
+        return json.loads(meta.read_text()).get("stamp") == stamp(here) and module.is_file()
+    except (OSError, ValueError):
+        return False
 
 
 # ---- the argument types, as the module was compiled for them --------------------------

@@ -82,13 +82,10 @@ def build(here: Path | None = None, say=None) -> Path | None:
     """Build the module unless it is current; its path, or None when it was current.
     Raises on failure (no C compiler: ``distutils``' error); nothing half-written stays."""
     say = say or (lambda line: print(line, file=sys.stderr, flush=True))
+    if aot.current(here=here):
+        return None
     path, meta_path = aot.module_path(here), aot.meta_path(here)
     stamp = aot.stamp(here)
-    try:
-        if json.loads(meta_path.read_text()).get("stamp") == stamp and path.is_file():
-            return None
-    except (OSError, ValueError):
-        pass
     say(
         "rendezvous: compiling the kernels ahead of time (numba pycc), once per kernel "
         "change, ≈ 15 s (a minute where numba compiles them first) ..."
@@ -127,11 +124,7 @@ def adopt(src: Path, here: Path | None = None, say=None) -> bool:
     say = say or (lambda line: print(line, file=sys.stderr, flush=True))
     src = Path(src)
     path, meta = aot.module_path(here), aot.meta_path(here)
-    try:
-        ok = json.loads((src / meta.name).read_text()).get("stamp") == aot.stamp(here)
-    except (OSError, ValueError):
-        ok = False
-    if ok and (src / path.name).is_file():
+    if aot.current(src, here):
         path.parent.mkdir(parents=True, exist_ok=True)
         for f in (path, meta):  # the stamp last: a module without it is not loaded
             part = f.with_name(f.name + ".part")  # a new file: a loaded module is not touched

@@ -149,7 +149,7 @@ def rollout(model, controller, pose, limit, dt: float, steps: int, clear, margin
         ``where`` the first pose that does not (or None); ``end`` where the prediction
         stopped.
     """
-    keeps = getattr(clear, "at_least", None) or (lambda p, m: clear(p) >= m)
+    keeps = _keeps(clear)
     pose, prev = tuple(float(v) for v in pose), model.zero()
     if not keeps(pose, margin):
         return False, pose, pose
@@ -164,6 +164,12 @@ def rollout(model, controller, pose, limit, dt: float, steps: int, clear, margin
         if moved < 1e-7 * dt or (goal is not None and _at(pose, goal)):
             break  # at rest, or arrived
     return True, None, pose
+
+
+def _keeps(clear):
+    """``keeps(pose, m)``: whether ``clear(pose) >= m`` — ``clear``'s own ``at_least``
+    where it has one (the same answer, cheaper)."""
+    return getattr(clear, "at_least", None) or (lambda pose, m: clear(pose) >= m)
 
 
 def _at(pose, goal) -> bool:
@@ -282,7 +288,7 @@ class RoutePlanner:
         space.setBounds(bounds)
         setup = og.SimpleSetup(space)
         margin, clear = self.margin, self.clear
-        ok = getattr(clear, "at_least", None) or (lambda pose, m: clear(pose) >= m)
+        ok = _keeps(clear)
         setup.setStateValidityChecker(
             lambda s: space.satisfiesBounds(s) and ok((s.getX(), s.getY(), s.getYaw()), margin)
         )
