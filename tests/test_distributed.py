@@ -405,18 +405,18 @@ def test_the_paced_bare_lockstep_counts_every_tick_and_its_cpu():
 def test_bench_run_reports_the_loop(capsys):
     from coordinator.cli import main
 
-    assert main(["bench", "run", "--wall-seconds", "1", "--json"]) == 0
+    assert main(["bench", "run", "--seconds", "5", "--wall-seconds", "1", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
-    lk = d["lockstep"]
-    assert lk["equal_to_simulate"] is True and lk["ticks"] == 3000
-    assert lk["ticks_per_s"] > 0 and lk["round_trip_s"]["arm"]["n"] >= 2999
+    lk = d["lockstep"]  # the first 5 s of thesis-online: 500 ticks
+    assert lk["equal_to_simulate"] is True and lk["ticks"] == 500
+    assert lk["ticks_per_s"] > 0 and lk["round_trip_s"]["arm"]["n"] >= 499
     assert d["wall"]["coordinator_jitter_s"]["n"] == 101
     pp = d["pingpong"]  # the ceiling, measured beside it over the same secured transport
-    assert pp["tls"] and pp["round_trips"] >= 2900 and pp["per_s"] > 0
+    assert pp["tls"] and pp["round_trips"] >= 490 and pp["per_s"] > 0
     assert d["lockstep_fraction_of_pingpong"] == pytest.approx(lk["ticks_per_s"] / pp["per_s"])
     # the bare three-process lockstep (a hub, two robots), every tick answered by both
     for name, tls in (("lockstep_tls", True), ("lockstep_tcp", False)):
-        assert pp[name]["tls"] is tls and pp[name]["ticks"] == 3000 and pp[name]["per_s"] > 0
+        assert pp[name]["tls"] is tls and pp[name]["ticks"] == 500 and pp[name]["per_s"] > 0
     bare = pp["lockstep_tls"]["per_s"]
     assert d["lockstep_fraction_of_bare_lockstep"] == pytest.approx(lk["ticks_per_s"] / bare)
     assert d["auth"]["signed"]["seal_us"] > 0

@@ -47,10 +47,10 @@ def bench_auth(n: int = 20000) -> dict:
     return out
 
 
-def _pingpong() -> dict:
+def _pingpong(n: int) -> dict:
     """The ceilings over the same transport as the default run (mutual TLS with access
-    control, ephemeral keys): the bare two-process ping-pong, and the bare three-process
-    lockstep over TLS and over plain tcp."""
+    control, ephemeral keys), ``n`` round trips or ticks each: the bare two-process
+    ping-pong, and the bare three-process lockstep over TLS and over plain tcp."""
     import shutil
     import tempfile
     from pathlib import Path
@@ -61,31 +61,44 @@ def _pingpong() -> dict:
     folder = Path(tempfile.mkdtemp(prefix="rendezvous-keys-"))
     try:
         make_keys(folder, ["pingpong"], viewer=False)
-        out = pingpong(3000, folder)
-        out["lockstep_tls"] = lockstep_ceiling(3000, folder)
-        out["lockstep_tcp"] = lockstep_ceiling(3000)
+        out = pingpong(n, folder)
+        out["lockstep_tls"] = lockstep_ceiling(n, folder)
+        out["lockstep_tcp"] = lockstep_ceiling(n)
         return out
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def bench_run(wall_seconds: float = 3.0, wall_hz: float | None = None,
-              realtime: bool = False) -> dict:  # fmt: skip
-    """The three-process loop: lockstep ticks/s and round trips of the 30 s online
-    scenario, the in-process simulation's rate as the baseline, and a short wall-clock
-    run at ``wall_hz`` (default 1/dt) for tick jitter, ``realtime`` as ``run
-    --realtime``."""
+def _lockstep(seconds: float | None):
+    """thesis-online (its 30 s, or the first ``seconds``) in process, best of 3, and in
+    lockstep over three processes: ``(simulate's time, its result, the run's trajectory,
+    its summary)``."""
     from common.assembly.run import simulate
     from common.assembly.setup import setup
     from common.config.scenario import load_scenario
     from coordinator.run.driver import RunOptions, run_distributed
 
-    sc = load_scenario("thesis-online")
+    lock_set = [] if seconds is None else [f"sim.duration={seconds!r}"]
+    sc = load_scenario("thesis-online", overrides=lock_set)
     simulate(sc, "online")
     t, sim = _best(lambda: simulate(sc, "online"), 3)
+    opts = RunOptions(clock="sim", pair="benchrun", agent_args=[
+        "--scenario", "thesis-online", *(a for o in lock_set for a in ("--set", o))])  # fmt: skip
+    return (t, sim, *run_distributed(setup(sc, "online"), opts))
+
+
+def bench_run(wall_seconds: float = 3.0, wall_hz: float | None = None,
+              realtime: bool = False, seconds: float | None = None) -> dict:  # fmt: skip
+    """The three-process loop: lockstep ticks/s and round trips of the online scenario
+    (its 30 s, or the first ``seconds``; the bare ceilings then as many ticks), the
+    in-process simulation's rate as the baseline, and a short wall-clock run at
+    ``wall_hz`` (default 1/dt) for tick jitter, ``realtime`` as ``run --realtime``."""
+    from common.assembly.setup import setup
+    from common.config.scenario import load_scenario
+    from coordinator.run.driver import RunOptions, run_distributed
+
+    t, sim, T_lock, lock = _lockstep(seconds)
     steps = sim.summary.steps
-    opts = RunOptions(clock="sim", pair="benchrun", agent_args=["--scenario", "thesis-online"])
-    T_lock, lock = run_distributed(setup(sc, "online"), opts)
     d = lock.distributed
     tr = lock.transport["coordinator"]
     wall_set = [f"sim.duration={wall_seconds}"]
@@ -100,7 +113,7 @@ def bench_run(wall_seconds: float = 3.0, wall_hz: float | None = None,
     )
     _, wall = run_distributed(setup(wall_sc, "online"), wopts)
     wt = wall.transport
-    pp = _pingpong()
+    pp = _pingpong(steps)
     procs = {"coordinator": wt["coordinator"], "arm": wt["agents"].get("arm"),
              "base": wt["agents"].get("base")}  # fmt: skip
     return {

@@ -342,9 +342,12 @@ def run(args) -> int:
     elif args.target == "run":
         from coordinator.bench.loop import bench_run, print_bench_run
 
-        if not args.wall_seconds > 0:
-            raise ConfigError("--wall-seconds must be > 0")
-        out, show = bench_run(args.wall_seconds, args.wall_hz, args.realtime), print_bench_run
+        for name in ("wall_seconds", "seconds"):
+            v = getattr(args, name)
+            if v is not None and not v > 0:
+                raise ConfigError(f"--{name.replace('_', '-')} must be > 0")
+        out = bench_run(args.wall_seconds, args.wall_hz, args.realtime, args.seconds)
+        show = print_bench_run
     else:
         raise ConfigError(f"unknown benchmark {args.target!r}")
     if args.json:

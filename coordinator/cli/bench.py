@@ -107,6 +107,12 @@ def _add_run(bsub) -> None:
         "every process.",
     )
     b.add_argument(
+        "--seconds",
+        type=float,
+        help="length of the lockstep run (default: the scenario's 30 s, 3000 ticks); the bare "
+        "ceilings beside it run as many ticks",
+    )
+    b.add_argument(
         "--wall-seconds", type=float, default=3.0, help="length of the wall-clock run (default 3)"
     )
     b.add_argument(
