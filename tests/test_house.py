@@ -13,7 +13,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # common's packages, bottom first: each imports only packages before it (at module level
 # or inside a function alike). The math is below config; config (the schema, built from
-# the tables) is above the math; the assembly wing is the top.
+# the tables) is above the math; the assembly wing (a run's set-up, then a fleet's pairs)
+# is the top.
 LAYERS = (
     "core",
     "world",
@@ -30,6 +31,7 @@ LAYERS = (
     "io",
     "ros2",
     "assembly",
+    "fleet",
 )
 
 
@@ -77,11 +79,11 @@ def test_common_packages_import_only_downwards():
 
 
 def test_only_the_assembly_wing_reads_the_scenario_module():
-    """Of common, only the assembly wing (and config itself) imports common.config; the
-    coordinator and the agents may."""
+    """Of common, only the assembly wing (a run's set-up and a fleet's pairs; config
+    itself) imports common.config; the coordinator and the agents may."""
     found = []
     for path in _modules("common"):
-        if _package(path) not in ("assembly", "config"):
+        if _package(path) not in ("assembly", "fleet", "config"):
             for module, _, line in _imports(ast.parse(path.read_text())):
                 if module.startswith("common.config"):
                     found.append(f"{path.relative_to(ROOT)}:{line}")

@@ -30,15 +30,29 @@ __all__ = [
     "list_scenarios",
     "load_scenario",
     "parse_override",
+    "read_toml",
     "scenario_dir",
     "scenario_from_dict",
+    "to_float",
 ]
 
 
 _PI_RE = re.compile(r"^\s*([+-])?\s*(\d+(?:\.\d*)?)?\s*\*?\s*pi\s*(?:/\s*(\d+(?:\.\d*)?))?\s*$")
 
 
-def _to_float(value, where: str, limit: float = LIMIT) -> float:
+def to_float(value, where: str, limit: float = LIMIT) -> float:
+    """A scenario's number: a number or a simple multiple of π (``"-pi/8"``).
+
+    Args:
+        value: as read from TOML or ``--set``; where: the key, for the message;
+            limit: the largest magnitude it may have.
+
+    Returns:
+        The float.
+
+    Raises:
+        ConfigError: not a number, not finite, or beyond ``limit`` (one line).
+    """
     if isinstance(value, bool):
         raise ConfigError(f"{where}: expected a number, got {value!r}")
     if isinstance(value, int | float):
@@ -73,7 +87,7 @@ def _check(field: Field, value, where: str):
     k = field.kind
     top = LIMIT if field.maximum is None else field.maximum
     if k == "float":
-        x = _to_float(value, where, math.inf)
+        x = to_float(value, where, math.inf)
         if field.minimum is None and x < -top:
             raise ConfigError(f"{where}: must be >= {-top:g}, got {x:g}")
         if field.minimum is not None:
@@ -109,7 +123,7 @@ def _check(field: Field, value, where: str):
             if any(isinstance(v, bool) or not isinstance(v, int) for v in value):
                 raise ConfigError(f"{where}: expected integers, got {value!r}")
             return [_to_int(v, field, where) for v in value]
-        return [_to_float(v, where, top) for v in value]
+        return [to_float(v, where, top) for v in value]
     if k == "vec3s":
         if not isinstance(value, list):
             raise ConfigError(f"{where}: expected a list of [x, y, z], got {value!r}")
@@ -117,7 +131,7 @@ def _check(field: Field, value, where: str):
         for v in value:
             if not isinstance(v, list) or len(v) != 3:
                 raise ConfigError(f"{where}: each entry must be [x, y, z], got {v!r}")
-            out.append([_to_float(c, where, top) for c in v])
+            out.append([to_float(c, where, top) for c in v])
         return out
     if k == "obstacles":
         from common.world.obstacles import parse_obstacles
@@ -139,7 +153,7 @@ def _check(field: Field, value, where: str):
                 v = value.get(key, [0.0, 0.0, 0.0])
                 if not isinstance(v, list) or len(v) != 3:
                     raise ConfigError(f"{where}.{key}: expected 3 values, got {v!r}")
-                out[key] = [_to_float(c, f"{where}.{key}", top) for c in v]
+                out[key] = [to_float(c, f"{where}.{key}", top) for c in v]
             return out
         raise ConfigError(f"{where}: must be thesis-incline, flat or a table; got {value!r}")
     raise AssertionError(k)  # pragma: no cover - schema bug
@@ -322,7 +336,18 @@ def parse_override(text: str) -> tuple[list[str], Any]:
 MAX_SCENARIO_BYTES = 1 << 20  # a scenario is a page of keys; a larger file is not one
 
 
-def _read_toml(path: Path) -> dict:
+def read_toml(path: Path) -> dict:
+    """A TOML file read as a scenario file is: at most 1 MiB of UTF-8.
+
+    Args:
+        path: the file.
+
+    Returns:
+        Its tables.
+
+    Raises:
+        ConfigError: missing, a folder, too large, not UTF-8 or not TOML (one line).
+    """
     try:
         if path.is_dir():
             raise ConfigError(f"scenario file {clip(str(path))} is a folder, not a TOML file")
@@ -375,11 +400,11 @@ def load_scenario(
         p = scenario_dir() / f"{name}.toml"
         if not p.is_file():
             raise ConfigError(f"unknown scenario {name!r} (shipped: {', '.join(list_scenarios())})")
-        _merge(data, _read_toml(p), schema(), "")
+        _merge(data, read_toml(p), schema(), "")
         source = name
     elif path is not None:
         p = Path(path)
-        _merge(data, _read_toml(p), schema(), "")
+        _merge(data, read_toml(p), schema(), "")
         source = str(p)
     for text in overrides:
         keys, value = parse_override(text)

@@ -1,0 +1,127 @@
+"""``rendezvous fleet``: several stations and bases, a queue of hand-overs — who meets
+whom, and where (docs/fleet.md)."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from common.core.errors import ConfigError
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "fleet",
+        help="several arms and bases: allocate a queue of hand-overs (fleet plan)",
+        description="A fleet file places stations (fixed arms) and mobile bases on one floor "
+        "with its obstacles and lists the hand-overs to do (docs/fleet.md). 'fleet plan' "
+        "prints who meets whom, where and when, from the planners' costs.",
+    )
+    fsub = p.add_subparsers(dest="fleet_command", metavar="ACTION", required=True)
+    q = fsub.add_parser(
+        "plan",
+        help="the allocation and the meeting points of a fleet's queue",
+        description="Plan every pair's meeting point (the scenario's offline planner, in the "
+        "arm's frame) and its time to rendezvous (the later of the arm's approach.T and the "
+        "base's way: its route round the obstacles at route.speed where its own law would "
+        "touch one, else the straight distance at base_control.v_max); assign the free bases "
+        "to the ready tasks by an optimal assignment of those times (linear_sum_assignment), "
+        "re-solved at each planned end (and at each --drop); print the schedule. Exit code "
+        "0 when every task is allocated, 1 when some cannot be, 2 for invalid input.",
+    )
+    q.add_argument("fleet", metavar="FLEET", help="a shipped fleet's name (two-stations) or a "
+                   "fleet TOML file")  # fmt: skip
+    q.add_argument(
+        "--drop",
+        metavar="BASE@SECONDS",
+        action="append",
+        default=[],
+        help="that base leaves the fleet at that time of the plan (its task goes back to its "
+        "arm's queue, the allocation is solved again); repeatable",
+    )
+    q.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    q.set_defaults(func=run_plan)
+
+
+def _drops(fleet, texts) -> list:
+    names = [b.name for b in fleet.bases]
+    out = []
+    for text in texts:
+        base, sep, when = text.partition("@")
+        if not sep or base not in names:
+            raise ConfigError(f"--drop expects BASE@SECONDS with BASE one of {', '.join(names)}; "
+                              f"got {text!r}")  # fmt: skip
+        try:
+            t = float(when)
+        except ValueError:
+            raise ConfigError(f"--drop {text}: {when!r} is not a number of seconds") from None
+        if not 0.0 <= t < 1e6:
+            raise ConfigError(f"--drop {text}: the time must be within 0 .. 1e6 s")
+        out.append((t, base))
+    return out
+
+
+def _progress(alloc_solves: list):
+    """A line on stderr per planned pair when it is a terminal (each may plan a route)."""
+    if not sys.stderr.isatty():
+        return None
+
+    def show(task, base) -> None:
+        alloc_solves.append(1)
+        sys.stderr.write(f"\rplanning pairs: {len(alloc_solves)} ({base} for {task})   ")
+        sys.stderr.flush()
+
+    return show
+
+
+def run_plan(args) -> int:
+    from common.fleet.allocate import plan_schedule
+    from common.fleet.pairs import pair_cost
+    from common.fleet.spec import load_fleet
+
+    fleet = load_fleet(args.fleet)
+    drops = _drops(fleet, args.drop)
+    counted: list = []
+    show = _progress(counted)
+
+    def cost(fl, arm, base, task, pose):
+        if show is not None:
+            show(task.name, base.name)
+        return pair_cost(fl, arm, base, task, pose)
+
+    sched = plan_schedule(fleet, cost, drops)
+    if show is not None:
+        sys.stderr.write("\n")
+    if args.json:
+        print(json.dumps({"fleet": fleet.name, "source": fleet.source, **sched.to_dict()}))
+    else:
+        _print(fleet, sched)
+    return 1 if sched.unserved else 0
+
+
+def _print(fleet, sched) -> None:
+    print(
+        f"fleet {fleet.name}: {len(fleet.arms)} arms, {len(fleet.bases)} bases, "
+        f"{len(fleet.tasks)} tasks ({fleet.scenario.source}'s offline scheme; planned costs)"
+    )
+    dropped = {(k, b) for _, b, k in sched.drops}
+    head = (f"{'task':<12} {'kind':<8} {'arm':<6} {'base':<6} {'start s':>8} {'meet s':>8} "
+            f"{'way m':>6}  meeting pose on the floor (x, y, θ)")  # fmt: skip
+    print(head)
+    for a in sched.assignments:
+        c = a.cost
+        way = f"{c.path_m:6.2f}" + ("r" if c.routed else " ")
+        mark = "  (dropped)" if (a.task, a.base) in dropped else ""
+        print(f"{a.task:<12} {a.kind:<8} {a.arm:<6} {a.base:<6} {a.start_s:8.1f} {a.meet_s:8.1f} "
+              f"{way} ({c.goal[0]:.3f}, {c.goal[1]:.3f}, {c.goal[2]:.3f}){mark}")  # fmt: skip
+    print("way: the base's path length to the meeting pose, r: a route round the obstacles")
+    for t, b, k in sched.drops:
+        print(f"{b} dropped out at {t:.1f} s" + (f" during {k} (back in the queue)" if k else ""))
+    if sched.unserved:
+        for task, why in sched.unserved.items():
+            print(f"not allocated: {task}: {why}")
+    else:
+        print(f"every task allocated; the queue ends at {sched.makespan_s:.1f} s (planned, "
+              f"{sched.solves} solves of the assignment)")  # fmt: skip

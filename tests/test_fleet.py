@@ -1,0 +1,246 @@
+"""The fleet: its file, the frames of its pairs, the allocation (issue 35)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from common.core.errors import ConfigError
+from common.fleet.allocate import Allocator, plan_schedule
+from common.fleet.pairs import PairCost, pair_cost, pair_scenario, to_floor, to_local
+from common.fleet.spec import load_fleet
+
+_poses = st.tuples(st.floats(-50, 50), st.floats(-50, 50), st.floats(-math.pi, math.pi))
+
+
+def _write(tmp_path, text: str, name: str = "f.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+ONE = """
+scenario = "thesis-offline"
+[[arms]]
+name = "a"
+at = {at}
+[[bases]]
+name = "b"
+start = {start}
+[[tasks]]
+name = "t"
+arm = "a"
+"""
+
+
+@settings(max_examples=200, deadline=None)
+@given(_poses, _poses)
+def test_a_pose_moved_into_a_frame_and_back_is_itself(at, pose):
+    back = to_floor(at, to_local(at, pose))
+    assert math.hypot(back[0] - pose[0], back[1] - pose[1]) < 1e-9
+    assert abs(math.remainder(back[2] - pose[2], 2 * math.pi)) < 1e-12
+    # distances are kept: the frame is rigid
+    a, b = to_local(at, pose), to_local(at, (0.0, 0.0, 0.0))
+    assert math.isclose(math.dist(a[:2], b[:2]), math.dist(pose[:2], (0.0, 0.0)), abs_tol=1e-9)
+
+
+def test_an_arm_at_the_origin_is_the_single_pair_scenario(tmp_path):
+    """A fleet of one arm at the floor's origin and one base: its pair is the scenario
+    itself (the base's start on it), and the planned meeting is the offline planner's."""
+    from common.assembly.setup import setup
+    from common.config.scenario import load_scenario
+
+    fleet = load_fleet(_write(tmp_path, ONE.format(at="[0.0, 0.0, 0.0]",
+                                                   start="[2.3, -2.3, 0.6]")))  # fmt: skip
+    sc = pair_scenario(fleet, fleet.arms[0], fleet.bases[0], fleet.tasks[0], (2.3, -2.3, 0.6))
+    ref = load_scenario("thesis-offline")
+    mine, theirs = sc.to_dict(), ref.to_dict()
+    for k in ("name", "description"):
+        mine.pop(k), theirs.pop(k)
+    assert mine == theirs
+    c = pair_cost(fleet, fleet.arms[0], fleet.bases[0], fleet.tasks[0], (2.3, -2.3, 0.6))
+    goal = setup(ref, "offline").controller.plan.base_goal
+    np.testing.assert_array_equal(c.goal, goal)
+    assert c.feasible and c.time_s == max(15.0, c.path_m / 1.0) and not c.routed
+
+
+def test_the_same_layout_moved_on_the_floor_meets_where_it_moved():
+    """Independent evidence for the frames: the whole fleet turned and shifted as one
+    (arm, base, obstacle) plans the same meeting, turned and shifted — and the same way."""
+    import dataclasses
+
+    fleet = load_fleet("two-stations")
+    arm, base, task = fleet.arms[1], fleet.bases[2], fleet.tasks[1]  # east, b3, parcel-in
+    c0 = pair_cost(fleet, arm, base, task, base.start)
+    move = (1.3, -0.7, 0.9)  # a rigid motion of the floor
+
+    def moved(pose):
+        return to_floor(move, pose)
+
+    arms = tuple(dataclasses.replace(a, at=moved(a.at)) for a in fleet.arms)
+    obstacles = tuple({**o, "pose": list(moved(o["pose"]))} for o in fleet.obstacles)
+    shifted = dataclasses.replace(fleet, arms=arms, obstacles=obstacles)
+    c1 = pair_cost(shifted, arms[1], base, task, moved(base.start))
+    assert c1.feasible and c0.feasible and c1.routed == c0.routed
+    np.testing.assert_allclose(c1.goal[:2], moved(c0.goal)[:2], atol=1e-9)
+    assert abs(math.remainder(c1.goal[2] - moved(c0.goal)[2], 2 * math.pi)) < 1e-9
+    np.testing.assert_allclose(c1.path_m, c0.path_m, rtol=1e-9)
+
+
+# ---------------------------------------------------------------- the allocation
+
+
+def _fleet(n_arms: int, n_bases: int, tasks: list, carries=None):
+    """A fleet of stations and bases for the allocation alone (its costs are given)."""
+    import dataclasses
+
+    from common.fleet.spec import Fleet, FleetArm, FleetBase, FleetTask
+
+    carries = carries or {}
+    arms = tuple(FleetArm(f"a{i}", (0.0, 0.0, 0.0), 0.3, {}) for i in range(n_arms))
+    bases = tuple(FleetBase(f"b{i}", (float(i), 0.0, 0.0), carries.get(f"b{i}"), {})
+                  for i in range(n_bases))  # fmt: skip
+    ts = tuple(FleetTask(n, a, k, o, {}) for n, a, k, o in tasks)
+    return dataclasses.replace(
+        Fleet("test", "", None, arms, bases, ts, (), 1.0, "test"), handover_s=1.0
+    )
+
+
+def _table(times: dict):
+    """A cost function of a table ``(base, task) -> seconds`` (None: cannot meet); the
+    meeting pose is the base's start moved by one metre per second."""
+
+    def cost(fleet, arm, base, task, pose):
+        t = times[(base.name, task.name)]
+        if t is None:
+            return PairCost(task.name, base.name, arm.name, False, why="out of reach")
+        return PairCost(task.name, base.name, arm.name, True, t, t, t, t, False,
+                        (pose[0] + 1.0, pose[1], pose[2]), (0.0, 0.0, 0.5))  # fmt: skip
+
+    return cost
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 4), st.integers(1, 4), st.data())
+def test_the_first_solve_is_the_best_assignment_of_all(n_arms, n_bases, data):
+    """With one ready task per arm, the allocation's total time is the least over every
+    way of giving the tasks to distinct bases (brute force)."""
+    tasks = [(f"t{i}", f"a{i}", "pickup", f"o{i}") for i in range(n_arms)]
+    fleet = _fleet(n_arms, n_bases, tasks)
+    times = {(f"b{b}", f"t{t}"): data.draw(st.floats(1.0, 100.0))
+             for b in range(n_bases) for t in range(n_arms)}  # fmt: skip
+    alloc = Allocator(fleet, _table(times))
+    given_ = alloc.assign(0.0)
+    assert len(given_) == min(n_arms, n_bases)
+    assert len({a.base for a in given_}) == len(given_)
+    total = sum(times[(a.base, a.task)] for a in given_)
+    k = min(n_arms, n_bases)
+    best = min(
+        sum(times[(f"b{b}", f"t{t}")] for b, t in zip(bs, ts, strict=True))
+        for bs in itertools.permutations(range(n_bases), k)
+        for ts in itertools.combinations(range(n_arms), k)
+    )
+    assert total == pytest.approx(best, abs=1e-4)
+
+
+def test_pickups_and_deliveries_keep_their_order_and_their_objects():
+    """An arm's tasks in its order; a pickup goes to an empty base, the delivery of the
+    object to the base that holds it; a base that finishes takes the next task."""
+    tasks = [("up", "a0", "pickup", "box"), ("in", "a1", "deliver", "box"),
+             ("up2", "a0", "pickup", "box2")]  # fmt: skip
+    fleet = _fleet(2, 2, tasks)
+    times = {(b, t): 5.0 if b == "b0" else 7.0 for b in ("b0", "b1") for t in ("up", "in", "up2")}
+    s = plan_schedule(fleet, _table(times))
+    rows = [(a.task, a.base, a.start_s, a.meet_s) for a in s.assignments]
+    # up: b0 (the quicker); in: only b0 holds the box, after up ends (5 + 1 s hand-over)
+    assert rows[0] == ("up", "b0", 0.0, 5.0)
+    assert ("up2", "b1", 6.0, 13.0) in rows and ("in", "b0", 6.0, 11.0) in rows
+    assert s.unserved == {} and s.makespan_s == 14.0
+
+
+def test_a_base_dropped_midway_gives_its_task_back_and_loses_its_load():
+    tasks = [("up", "a0", "pickup", "box"), ("in", "a1", "deliver", "box"),
+             ("p", "a1", "deliver", "parcel")]  # fmt: skip
+    fleet = _fleet(2, 3, tasks, carries={"b2": "parcel"})
+    times = {(f"b{i}", t): 4.0 + i for i in range(3) for t in ("up", "in", "p")}
+    s = plan_schedule(fleet, _table(times), drops=[(2.0, "b0")])
+    # b0 took the pickup at 0, dropped at 2: it is solved again at 2, b1 takes it
+    assert s.drops == [(2.0, "b0", "up")]
+    redo = [a for a in s.assignments if a.task == "up"]
+    assert [(a.base, a.start_s) for a in redo] == [("b0", 0.0), ("b1", 2.0)]
+    assert s.unserved == {} and s.solves >= 2
+    # the parcel's base drops out holding it: its delivery is lost, said so
+    s = plan_schedule(fleet, _table(times), drops=[(0.0, "b2")])
+    assert "p" in s.unserved and "b2, which dropped out" in s.unserved["p"]
+
+
+def test_a_pair_that_cannot_meet_is_never_chosen_and_says_why():
+    fleet = _fleet(1, 2, [("up", "a0", "pickup", "box")])
+    s = plan_schedule(fleet, _table({("b0", "up"): None, ("b1", "up"): 9.0}))
+    assert [(a.task, a.base) for a in s.assignments] == [("up", "b1")]
+    s = plan_schedule(fleet, _table({("b0", "up"): None, ("b1", "up"): None}))
+    assert s.assignments == [] and "out of reach" in s.unserved["up"]
+
+
+# ------------------------------------------------------------------- the file
+
+
+BAD = [
+    ('scenario = "thesis-offline"\n[[arms]]\nname="a"\n', "at least one [[bases]]"),
+    (ONE.format(at="[0, 0, 0]", start="[1, 1]"), "bases[0].start: expected [x m"),
+    (ONE.format(at="[0, 0, 0]", start="[1, 1, 0]").replace('arm = "a"', 'arm = "z"'),
+     "tasks[0].arm: must name one of the arms (a)"),
+    (ONE.format(at="[0, 0, 0]", start="[1, 1, 0]") + 'kind = "deliver"\n',
+     "nothing brings object 't'"),
+    (ONE.format(at="[0, 0, 0]", start="[1, 1, 0]") + "set.base.model = 'unicycle'\n",
+     "tasks[0] t.set.base: not one of this entry's sections"),
+    (ONE.format(at="[0, 0, 0]", start="[1, 1, 0]").replace(
+        'name = "b"', 'name = "b"\nset.base.start = [0, 0, 0]'),
+     "a base's start is its own key"),
+    (ONE.format(at="[0, 0, 0]", start="[1, 1, 0]").replace(
+        'name = "a"', 'name = "a"\nset.arm.q9 = 1'), "arms[0] a.set: unknown key 'arm.q9'"),
+    (ONE.format(at="[0, 0, 1e9]", start="[1, 1, 0]"), "arms[0].at[2]"),
+    (ONE.format(at="[0, 0, 0]", start="[1, 1, 0]") + "colour = 1\n",
+     "unknown key 'colour'"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("text,message", BAD)
+def test_a_bad_fleet_file_is_refused_in_one_line(tmp_path, text, message):
+    with pytest.raises(ConfigError) as e:
+        load_fleet(_write(tmp_path, text))
+    assert message in str(e.value) and "\n" not in str(e.value)
+
+
+def test_fleet_plan_allocates_the_shipped_queue_and_replans_on_a_drop(capsys):
+    """The shipped 2 × 3 fleet with its shelf: every task allocated, the deliveries to
+    the base that picked the object up, those across the shelf on a route round it; a
+    base dropped during its pickup hands the task to another, solved again then."""
+    from coordinator.cli import main
+
+    assert main(["fleet", "plan", "two-stations", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    rows = {a["task"]: a for a in d["assignments"]}
+    assert set(rows) == {t.name for t in load_fleet("two-stations").tasks}
+    assert d["unserved"] == {}
+    assert rows["box1-in"]["base"] == rows["box1-up"]["base"]
+    assert rows["box2-in"]["base"] == rows["box2-up"]["base"]
+    assert rows["box1-in"]["routed"] and rows["box2-in"]["routed"]  # round the shelf
+    assert rows["parcel-in"]["base"] == "b3"  # the one that carries it
+    for a in d["assignments"]:  # one hand-over at a time per arm
+        others = [b for b in d["assignments"] if b["arm"] == a["arm"] and b is not a]
+        assert all(b["end_s"] <= a["start_s"] or b["start_s"] >= a["end_s"] for b in others)
+    first = rows["box1-up"]["base"]
+    assert main(["fleet", "plan", "two-stations", "--json", "--drop", f"{first}@5"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    again = [a for a in d["assignments"] if a["task"] == "box1-up"]
+    assert [a["start_s"] for a in again] == [0.0, 5.0] and again[1]["base"] != first
+    assert d["unserved"] == {} and d["drops"] == [{"t": 5.0, "base": first, "task": "box1-up"}]
+    assert main(["fleet", "plan", "two-stations", "--drop", "b9@1"]) == 2
+    assert "--drop expects BASE@SECONDS" in capsys.readouterr().err
