@@ -27,6 +27,7 @@ import threading
 import time
 
 from agents.runtime import Agent
+from common.core.realtime import frozen_setup
 from common.net.messages import ArmState, BaseState, DecodeError, decode, now_ns
 from common.net.pairing import START_DELAY, PairGate, PairingRefusedError, pair_with
 from common.net.session import skew_refusal
@@ -218,7 +219,8 @@ class AutonomousAgent(Agent):
             while not self.stop_event.is_set():
                 if not self._wait_claim():
                     break
-                outcome = self._session()
+                with frozen_setup():
+                    outcome = self._session()
                 if outcome["completed"]:
                     self._stop("the run is complete")
                 elif self.once:

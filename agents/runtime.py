@@ -36,7 +36,7 @@ import msgpack
 
 from agents.lockstep import LockstepSession
 from common.core.keys import Keys
-from common.core.realtime import slow_line
+from common.core.realtime import frozen_setup, slow_line
 from common.core.stats import percentiles
 from common.core.watchdog import Watchdog
 from common.net.messages import DecodeError, decode, encode, now_ns
@@ -345,7 +345,8 @@ class Agent(LockstepSession):
                     self.policy = self.make_policy()
                     self.watchdog = Watchdog(self.o.watchdog)
                     try:
-                        session()
+                        with frozen_setup():
+                            session()
                     finally:  # the policy's own threads (a base's cameras) stopped
                         getattr(self.policy, "close", lambda: None)()
         finally:

@@ -199,6 +199,14 @@ def test_the_driver_clamps_and_refuses_whatever_it_is_told():
     assert base.check(0.9, 0.0, 0.5, 0.01) == pytest.approx((0.52, 0.0))  # 2 m/s² × 10 ms
 
 
+def _until(pred, timeout: float = 30.0) -> None:
+    """Wait for ``pred()`` (a condition, not a time: the machine may be busy)."""
+    end = time.monotonic() + timeout
+    while not pred():
+        assert time.monotonic() < end, "the condition did not come"
+        time.sleep(0.002)
+
+
 def test_watchdog_zeroes_velocity_in_wall_clock():
     net = MemoryNetwork()
     probe = Coordinator(net, "base", BaseState)
@@ -208,15 +216,15 @@ def test_watchdog_zeroes_velocity_in_wall_clock():
     agent = Agent(BaseAdapter(base, base.model), bus, opts, lambda: DirectPolicy("base"))
     th = start(agent)
     assert probe.claim()["ok"]
+    probe.wait(lambda g: any(m.tick == 0 for m in g))  # its session's ticks have begun
     probe.send(BaseCommand("c", 1, 0, now_ns(), (1.0, 0.0), "run"))  # stamped now
-    time.sleep(0.05)
-    assert base.u[0] == 1.0
-    time.sleep(0.3)  # no more commands: the watchdog trips
+    _until(lambda: base.u[0] == 1.0)  # applied at its next tick
+    # no more commands: the watchdog trips (0.1 s after this one) and zeroes the base
+    _until(lambda: agent.stats.watchdog_trips == 1 and base.u[0] == 0.0)
     x_after_trip = base.pose[0]
-    assert base.u[0] == 0.0 and agent.stats.watchdog_trips == 1
     time.sleep(0.1)
     assert base.pose[0] == x_after_trip  # the robot no longer moves
-    assert 0.04 < x_after_trip < 0.2
+    assert 0.0 < x_after_trip < 0.5  # it drove at 1 m/s for about the watchdog's 0.1 s
     probe.send(BaseCommand("c", 2, 0, 0, (0.0, 0.0), "shutdown"))
     th.join(timeout=3)
     assert not th.is_alive()

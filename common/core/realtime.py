@@ -14,10 +14,18 @@ thread and the transport's callbacks cost more than they save — 1.1 % missed, 
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import os
 
-__all__ = ["DEFAULT_PRIORITY", "fifo_thread", "make_realtime", "normal_priority", "slow_line"]
+__all__ = [
+    "DEFAULT_PRIORITY",
+    "fifo_thread",
+    "frozen_setup",
+    "make_realtime",
+    "normal_priority",
+    "slow_line",
+]
 
 DEFAULT_PRIORITY = 10
 """SCHED_FIFO priority (1–99): above every normal thread, below the kernel's own."""
@@ -33,6 +41,21 @@ def make_realtime(priority: int = DEFAULT_PRIORITY) -> str:
     if why is not None:
         return f"normal priority ({why}); garbage collector frozen"
     return f"SCHED_FIFO priority {priority} for the control thread; garbage collector frozen"
+
+
+@contextlib.contextmanager
+def frozen_setup():
+    """A session's ticks with the objects alive before them (the imports, the set-up)
+    frozen out of the garbage collector's passes, every clock and priority alike: the
+    passes a tick's allocations trigger then look at what the ticks made, not at the whole
+    heap (the collector's work was ≈ 6 % of a lockstep process's CPU). Unfrozen when the
+    session ends, so that what it leaves behind is collected as usual."""
+    gc.collect()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def fifo_thread(priority: int) -> str | None:

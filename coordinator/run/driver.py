@@ -17,6 +17,7 @@ from pathlib import Path
 
 from common.control.run import Setup
 from common.core.keys import ROLES
+from common.core.realtime import frozen_setup
 from common.sim.recorder import Recorder, Trajectory
 from common.sim.summary import RunSummary, physics_report, summarize
 from coordinator.run.central import Coordinator, RunFailedError
@@ -352,7 +353,9 @@ def _run(st: Setup, opts: RunOptions) -> tuple[Setup, Trajectory, RunSummary]:
                     coord.log(f"both agents joined pair {opts.pair} ({startup:.2f} s): "
                               f"running {n} ticks, {clock} clock")  # fmt: skip
                 t_run = time.perf_counter()
-                failure = coord.run_lockstep(rec) if opts.clock == "sim" else coord.run_wall(rec)
+                ticks = coord.run_lockstep if opts.clock == "sim" else coord.run_wall
+                with frozen_setup():
+                    failure = ticks(rec)
         except Interrupted as exc:
             failure = coord.interrupted(rec, exc.signum)
         except SystemError as exc:  # raised within a compiled kernel's call back into Python
