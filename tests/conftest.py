@@ -5,6 +5,11 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+# first: what native libraries read when they load (one OpenBLAS thread, MUJOCO_GL),
+# before numpy loads its OpenBLAS in the test processes (common/__init__.py)
+import common  # noqa: F401
+
+# isort: split
 import numpy as np
 import pytest
 from hypothesis import settings
