@@ -114,11 +114,21 @@ def _converter(spec):
 
         return array
     items = [_converter(s) for s in rest[0]]
+    passed: list = [None]  # the last tuple that was already of its types, item for item
 
     def tup(x):
+        # a set-up's constants (a chain, gains) come every tick as the same tuple of the
+        # same arrays: checked once, then let through as they are (a tuple's items
+        # cannot be replaced; an array is not retyped in place here)
+        if x is passed[0]:
+            return x
         if len(x) != len(items):
             raise TypeError(f"expected a tuple of {len(items)}, got {len(x)}")
-        return tuple(c(v) for c, v in zip(items, x, strict=True))
+        out = tuple(c(v) for c, v in zip(items, x, strict=True))
+        if type(x) is tuple and all(a is b for a, b in zip(out, x, strict=True)):
+            passed[0] = x
+            return x
+        return out
 
     return tup
 

@@ -153,6 +153,29 @@ def encode(msg) -> bytes:
     return msgpack.packb(d, use_bin_type=True)
 
 
+_KNOWN = {
+    t: frozenset(("schema", "type", "sender", "seq", "tick", "stamp", *spec.vectors,
+                  *spec.scalars, *spec.strings, *spec.flags))
+    for t, spec in _SPECS.items()
+}  # fmt: skip
+_FLOAT = frozenset((float,))
+
+
+def _numbers(v: list, name: str) -> tuple:
+    """The finite numbers of list ``v`` as floats (msgpack's float64s, the usual case,
+    checked without a Python loop; integers taken, booleans refused)."""
+    if set(map(type, v)) <= _FLOAT:
+        if all(map(math.isfinite, v)):
+            return tuple(v)
+        raise DecodeError(f"field {name!r} must hold finite numbers")
+    out = []
+    for x in v:
+        if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+            raise DecodeError(f"field {name!r} must hold finite numbers")
+        out.append(float(x))
+    return tuple(out)
+
+
 def _int(d, k, lo=0):
     v = d.get(k)
     if isinstance(v, bool) or not isinstance(v, int) or not lo <= v < _MAX_INT:
@@ -187,19 +210,7 @@ def decode(payload: bytes, expected: type, nq: int | None = None):
     if d.get("type") != expected.TYPE:
         raise DecodeError(f"type {d.get('type')!r}, expected {expected.TYPE!r}")
     spec = _SPECS[expected.TYPE]
-    known = {
-        "schema",
-        "type",
-        "sender",
-        "seq",
-        "tick",
-        "stamp",
-        *spec.vectors,
-        *spec.scalars,
-        *spec.strings,
-        *spec.flags,
-    }
-    extra = set(d) - known
+    extra = d.keys() - _KNOWN[expected.TYPE]
     if extra:
         raise DecodeError(f"unknown field {sorted(map(str, extra))[0]!r}")
     sender = d.get("sender")
@@ -219,12 +230,7 @@ def decode(payload: bytes, expected: type, nq: int | None = None):
             raise DecodeError(f"field {name!r} must be a list of {want or f'≤ {most}'} numbers")
         if not v and name == "u":
             raise DecodeError("field 'u' must hold at least one number")
-        out = []
-        for x in v:
-            if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
-                raise DecodeError(f"field {name!r} must hold finite numbers")
-            out.append(float(x))
-        fields[name] = tuple(out)
+        fields[name] = _numbers(v, name)
     for name in spec.scalars:
         fields[name] = _float(d, name)
     for name, allowed in spec.strings.items():
