@@ -244,3 +244,122 @@ def test_fleet_plan_allocates_the_shipped_queue_and_replans_on_a_drop(capsys):
     assert d["unserved"] == {} and d["drops"] == [{"t": 5.0, "base": first, "task": "box1-up"}]
     assert main(["fleet", "plan", "two-stations", "--drop", "b9@1"]) == 2
     assert "--drop expects BASE@SECONDS" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------- the run
+
+
+@pytest.fixture(scope="module")
+def fleet_run():
+    from common.fleet.run import run_fleet
+
+    fleet = load_fleet("two-stations")
+    return fleet, run_fleet(fleet)
+
+
+def _floor_tracks(fleet, result, dt=0.01):
+    """Every base's floor position at every tick of the run, rebuilt from the legs alone
+    (independently of the run's own bookkeeping)."""
+    end = max(g.end_s for g in result.legs)
+    times = np.arange(0.0, end + dt, dt)
+    out = {}
+    for b in fleet.bases:
+        xy = np.tile(np.asarray(b.start[:2], float), (len(times), 1))
+        for g in sorted((g for g in result.legs if g.base == b.name), key=lambda g: g.start_s):
+            for k, t in enumerate(times):
+                if t >= g.start_s - 1e-9:
+                    i = min(round((t - g.start_s) / g.dt), g.end_i)
+                    xy[k] = g.poses[i][:2]
+        out[b.name] = xy
+    return out
+
+
+def test_the_fleet_does_every_task_and_no_two_bases_come_closer_than_their_room(fleet_run):
+    """The shipped 2 × 3 fleet with its shelf, run in one process: every hand-over met,
+    each base clear of the shelf and of the other station by the scenario's margin, and at
+    no tick two bases' footprints closer than fleet.separation (checked from the legs'
+    trajectories, tick by tick)."""
+    fleet, r = fleet_run
+    assert r.unserved == {} and r.deadlock is None and len(r.done) == len(fleet.tasks)
+    clearance = float(fleet.scenario.success.clearance)
+    for leg in r.done:
+        assert leg.summary.rendezvous.success, (leg.task, leg.summary.rendezvous.why_not)
+        for name, c in leg.summary.clearance.items():
+            assert c["base_m"] >= clearance and c["arm_m"] >= clearance, (leg.task, name, c)
+    tracks = _floor_tracks(fleet, r)
+    names = list(tracks)
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            gap = np.hypot(*(tracks[a] - tracks[b]).T) - 2 * 0.37589892258425006
+            assert gap.min() >= fleet.separation - 1e-9, (a, b, gap.min())
+    assert r.closest["gap_m"] >= fleet.separation
+    # each delivery by the base that picked its object up, after the pickup ended
+    by_task = {g.task: g for g in r.done}
+    for up, down in (("box1-up", "box1-in"), ("box2-up", "box2-in")):
+        assert by_task[up].base == by_task[down].base
+        assert by_task[down].start_s >= by_task[up].end_s
+    assert by_task["parcel-in"].base == "b3"
+    for arm in fleet.arms:  # one hand-over at a time at each station
+        mine = sorted((g for g in r.done if g.arm == arm.name), key=lambda g: g.start_s)
+        assert all(a.end_s <= b.start_s for a, b in itertools.pairwise(mine))
+
+
+def test_each_hand_over_of_the_fleet_is_its_pair_s_own_run_bit_for_bit(fleet_run):
+    """A hand-over started where its base and arm stood is the single-pair run of that
+    scenario: the same arrays as simulating it alone."""
+    from common.assembly.setup import setup
+    from common.fleet.pairs import pair_scenario
+    from common.sim.simulate import simulate_setup
+
+    fleet, r = fleet_run
+    for leg in r.done[:3]:
+        sc = leg.setup.sc
+        alone = simulate_setup(setup(sc, "online", variant="improved")).trajectory
+        for name, v in alone.to_dict().items():
+            np.testing.assert_array_equal(getattr(leg.trajectory, name), v, err_msg=name)
+        arm = fleet.arm(leg.arm)
+        base = next(b for b in fleet.bases if b.name == leg.base)
+        task = next(t for t in fleet.tasks if t.name == leg.task)
+        again = pair_scenario(fleet, arm, base, task, tuple(leg.poses[0]), sc.arm.q0).to_dict()
+        mine = sc.to_dict()  # where it stood is where its run began (the floor's round trip:
+        np.testing.assert_allclose(
+            again["base"].pop("start"), mine["base"].pop("start"), rtol=0, atol=1e-12
+        )  # to the last bits)
+        assert again == mine
+
+
+def test_a_base_killed_midway_gives_its_task_to_another_and_one_in_the_way_is_said():
+    """b1 killed 2 s into its pickup: solved again then, b2 takes the pickup, every task
+    is done. Killed at 4 s it stands in the west station's way: nothing can reach the
+    station, and the run says so in one line instead of waiting forever."""
+    from common.fleet.run import run_fleet
+
+    fleet = load_fleet("two-stations")
+    r = run_fleet(fleet, drops=[(2.0, "b1")])
+    assert r.drops == [(2.0, "b1", "box1-up")]
+    redo = [g for g in r.legs if g.task == "box1-up"]
+    assert [(g.base, g.start_s, g.stopped) for g in redo] == [
+        ("b1", 0.0, "its base dropped out"), ("b2", 2.0, None)]  # fmt: skip
+    assert r.unserved == {} and len(r.done) == len(fleet.tasks)
+    assert all(g.base != "b1" or g.start_s < 2.0 for g in r.legs)
+    r = run_fleet(fleet, drops=[(4.0, "b1")])
+    assert r.deadlock is not None and r.deadlock.startswith("deadlock at ")
+    assert "b1 at (" in r.deadlock and "\n" not in r.deadlock
+    assert "box1-up" in r.unserved
+
+
+def test_fleet_run_prints_every_hand_over_and_writes_them(tmp_path, capsys):
+    from coordinator.cli import main
+
+    out = tmp_path / "f"
+    assert main(["fleet", "run", "two-stations", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "every task done in" in text and "closest two bases came" in text
+    d = json.loads((out / "fleet.json").read_text())
+    assert d["tasks_done"] == 6 and d["unserved"] == {}
+    legs = sorted((out / "legs").glob("*.npz"))
+    assert len(legs) == 6
+    first = np.load(legs[0])
+    assert first["base_floor"].shape == (len(first["t"]), 3)
+    assert main(["fleet", "run", "two-stations", "--drop", "b1@x"]) == 2
+    assert "is not a number of seconds" in capsys.readouterr().err

@@ -80,7 +80,9 @@ class Allocator:
         self._tasks = {t.name: t for t in fleet.tasks}
         self._base_of = {b.name: b for b in fleet.bases}
         self._cache: dict = {}
+        self._arm_moves = {a.name: 0 for a in fleet.arms}  # arm -> hand-overs it moved for
         self.why_not: dict = {}  # task -> why no base took it at the last solve
+        self.blocked: dict = {}  # (base, task) -> why it cannot be now (until the next end)
 
     # ------------------------------------------------------------------ queries
     def ready(self) -> list:
@@ -104,7 +106,7 @@ class Allocator:
     def cost(self, base: str, task):
         """The planned cost of ``base`` from where it stands meeting ``task``'s arm."""
         pose = self.bases[base].pose
-        key = (base, tuple(round(float(v), 9) for v in pose), task.name)
+        key = (base, tuple(round(float(v), 9) for v in pose), task.name, self._arm_moves[task.arm])
         if key not in self._cache:
             self._cache[key] = self._cost(self.fleet, self.fleet.arm(task.arm),
                                           self._base_of[base], task, pose)  # fmt: skip
@@ -124,7 +126,9 @@ class Allocator:
         C = np.full((len(free), len(tasks)), _BIG)
         for i, b in enumerate(free):
             for j, t in enumerate(tasks):
-                if self.eligible(b, t):
+                if (b, t.name) in self.blocked:
+                    self.why_not.setdefault(t.name, f"{b}: {self.blocked[(b, t.name)]}")
+                elif self.eligible(b, t):
                     c = self.cost(b, t)
                     if c.feasible:
                         C[i, j] = c.time_s + _TIE * c.base_s
@@ -158,7 +162,23 @@ class Allocator:
         b.carrying = a.object if a.kind == "pickup" else None
         b.free = True
         self.arm_busy[a.arm] = None
+        self._arm_moves[a.arm] += 1  # it stands where it handed over: costs from there
+        self.blocked.clear()  # the floor changed: what was in the way may not be
         self.done.append(a)
+
+    def cancel(self, task: str, why: str, pose=None) -> None:
+        """Take back ``task``'s assignment before (or while) it is done — its base's way is
+        not clear (``why``), or it was stopped at floor ``pose`` — and put it back at its
+        place in its arm's queue; that pair is not tried again until a hand-over ends."""
+        a = self.active.pop(task)
+        b = self.bases[a.base]
+        b.free = True
+        if pose is not None:
+            b.pose = tuple(pose)
+            self._arm_moves[a.arm] += 1
+        self.arm_busy[a.arm] = None
+        self.blocked[(a.base, task)] = why
+        self._requeue(task)
 
     def dropped(self, base: str) -> str | None:
         """``base`` left the fleet (killed, out of service): its task, if it had one, goes
@@ -170,7 +190,9 @@ class Allocator:
         if task is not None:
             a = self.active.pop(task)
             self.arm_busy[a.arm] = None
+            self._arm_moves[a.arm] += 1
             self._requeue(task)
+        self.blocked.clear()
         if b.carrying is not None:
             for name in list(self.pending):
                 t = self._tasks[name]

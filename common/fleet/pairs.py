@@ -48,9 +48,11 @@ def _bounds(at, bounds) -> list:
     return [min(xs), max(xs), min(ys), max(ys)]
 
 
-def pair_scenario(fleet, arm, base, task, pose):
+def pair_scenario(fleet, arm, base, task, pose, q=None):
     """The scenario of ``arm`` meeting ``base`` for ``task``, the base standing at floor
-    pose ``pose``: in the arm's frame, validated as any scenario is."""
+    pose ``pose`` and the arm at ``q`` (None: its ``arm.q0``): in the arm's frame, each
+    hand-over ``fleet.duration_s`` long (None: the scenario's), validated as any
+    scenario is."""
     from common.config.scenario import scenario_from_dict
     from common.fleet.spec import merge
 
@@ -58,6 +60,10 @@ def pair_scenario(fleet, arm, base, task, pose):
     data["name"] = f"{fleet.name}/{task.name}/{base.name}"
     data["description"] = f"fleet {fleet.name}: {base.name} meets {arm.name} for {task.name}"
     data["base"]["start"] = list(to_local(arm.at, pose))
+    if q is not None:
+        data["arm"]["q0"] = [float(v) for v in q]
+    if fleet.duration_s is not None:
+        data["sim"]["duration"] = fleet.duration_s
     obstacles = []
     for ob in fleet.obstacles:
         obstacles.append({**ob, "pose": list(to_local(arm.at, ob["pose"]))})
@@ -107,12 +113,13 @@ class PairCost:
         return d
 
 
-def pair_cost(fleet, arm, base, task, pose) -> PairCost:
-    """The planned cost of ``base`` (at floor ``pose``) meeting ``arm`` for ``task``."""
+def pair_cost(fleet, arm, base, task, pose, q=None) -> PairCost:
+    """The planned cost of ``base`` (at floor ``pose``) meeting ``arm`` (at ``q``; None:
+    its ``arm.q0``) for ``task``."""
     from common.assembly.setup import setup
     from common.core.errors import ConfigError
 
-    sc = pair_scenario(fleet, arm, base, task, pose)
+    sc = pair_scenario(fleet, arm, base, task, pose, q)
     try:
         st = setup(sc, "offline")
     except (InfeasibleError, ConfigError) as exc:

@@ -8,6 +8,11 @@ of hand-over tasks and the floor's obstacles, every pair's settings from one sce
                                   # TOML file beside this one)
     [fleet]
     handover_s = 2.0              # how long a hand-over holds both robots once they meet
+    duration_s = 30.0             # each hand-over's run (default: the scenario's)
+    separation = 0.1              # the room two bases keep between their footprints (m)
+    max_wait_s = 60.0             # the longest a base waits for its way to clear (s)
+    scheme = "online"             # what every hand-over runs (fleet run): online | offline
+    variant = "improved"          # the online scheme's variant
 
     [[arms]]
     name = "west"
@@ -58,7 +63,8 @@ _KEYS = {
     "tasks": ("name", "arm", "kind", "object", "set"),
 }
 _TOP = ("name", "description", "scenario", "fleet", "arms", "bases", "tasks", "obstacles")
-_FLEET = {"handover_s": 2.0}
+_FLEET = {"handover_s": 2.0, "duration_s": None, "separation": 0.1, "max_wait_s": 60.0,
+          "scheme": "online", "variant": "improved"}  # fmt: skip
 _FAR = 1000.0  # m: a lab's floor, not a typo's
 
 
@@ -109,6 +115,11 @@ class Fleet:
     obstacles: tuple  # validated tables, on the floor
     handover_s: float
     source: str
+    duration_s: float | None = None  # each hand-over's run (None: the scenario's)
+    separation: float = 0.1  # the room two bases keep between their footprints (m)
+    max_wait_s: float = 60.0  # the longest a base waits for its way to clear (s)
+    scheme: str = "online"  # the scheme every hand-over runs (fleet run)
+    variant: str = "improved"  # the online scheme's variant
 
     def arm(self, name: str) -> FleetArm:
         return next(a for a in self.arms if a.name == name)
@@ -322,6 +333,20 @@ def load_fleet(ref: str | Path) -> Fleet:
     handover = _number(opts.get("handover_s", _FLEET["handover_s"]), "fleet.handover_s")
     if handover < 0:
         raise ConfigError(f"fleet.handover_s: must be >= 0, got {handover:g}")
+    duration = opts.get("duration_s")
+    if duration is not None:
+        duration = _number(duration, "fleet.duration_s", positive=True)
+    separation = _number(opts.get("separation", 0.1), "fleet.separation")
+    max_wait = _number(opts.get("max_wait_s", 60.0), "fleet.max_wait_s")
+    if separation < 0 or max_wait < 0:
+        raise ConfigError("fleet.separation and fleet.max_wait_s: must be >= 0")
+    from common.core.registry import SCHEMES, VARIANTS
+
+    scheme, variant = opts.get("scheme", "online"), opts.get("variant", "improved")
+    if scheme not in SCHEMES:
+        raise ConfigError(f"fleet.scheme: must be one of {', '.join(SCHEMES)}; got {scheme!r}")
+    if variant not in VARIANTS:
+        raise ConfigError(f"fleet.variant: must be one of {', '.join(VARIANTS)}; got {variant!r}")
     arms = _arms(raw, base_data)
     bases = _bases(raw, base_data)
     tasks = _tasks(raw, base_data, arms, bases)
@@ -333,4 +358,5 @@ def load_fleet(ref: str | Path) -> Fleet:
     description = raw.get("description", "")
     if not isinstance(name, str) or not isinstance(description, str):
         raise ConfigError("name and description: expected strings")
-    return Fleet(name, description, sc, arms, bases, tasks, obstacles, handover, str(path))
+    return Fleet(name, description, sc, arms, bases, tasks, obstacles, handover, str(path),
+                 duration, separation, max_wait, scheme, variant)  # fmt: skip

@@ -14,10 +14,11 @@ __all__ = ["register"]
 def register(sub) -> None:
     p = sub.add_parser(
         "fleet",
-        help="several arms and bases: allocate a queue of hand-overs (fleet plan)",
+        help="several arms and bases: allocate and run a queue of hand-overs",
         description="A fleet file places stations (fixed arms) and mobile bases on one floor "
         "with its obstacles and lists the hand-overs to do (docs/fleet.md). 'fleet plan' "
-        "prints who meets whom, where and when, from the planners' costs.",
+        "prints who meets whom, where and when, from the planners' costs; 'fleet run' runs "
+        "the queue in one process.",
     )
     fsub = p.add_subparsers(dest="fleet_command", metavar="ACTION", required=True)
     q = fsub.add_parser(
@@ -43,6 +44,34 @@ def register(sub) -> None:
     )
     q.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     q.set_defaults(func=run_plan)
+    r = fsub.add_parser(
+        "run",
+        help="run a fleet's queue in one process",
+        description="Run the fleet's queue in one process: each hand-over the allocation "
+        "gives is its pair's own run (fleet.scheme, in the arm's frame), started at the "
+        "first moment its base's motion keeps fleet.separation from every other base at "
+        "every tick — those under way and those standing (bases under way never swerve, "
+        "so each trajectory is its pair's own); an idle base drives back to its place. A "
+        "hand-over whose way is not clear within fleet.max_wait_s is given back; when "
+        "nothing is under way and nothing can start, the run ends with one line saying who "
+        "stands in whose way. Prints each hand-over (start, meeting, the base's clearance "
+        "to the obstacles) and the closest two bases came. Exit code 0 when every task is "
+        "done, 1 when some is not (each said with why), 2 for invalid input.",
+    )
+    r.add_argument("fleet", metavar="FLEET", help="a shipped fleet's name or a fleet TOML file")
+    r.add_argument(
+        "--drop",
+        metavar="BASE@SECONDS",
+        action="append",
+        default=[],
+        help="that base stops for good at that time (killed): it stands where it is, its "
+        "task goes back to its arm's queue and the allocation is solved again; repeatable",
+    )
+    r.add_argument("--out", help="also write fleet.json and each hand-over's trajectory "
+                   "(legs/*.npz) into this folder")  # fmt: skip
+    r.add_argument("--force", action="store_true", help="write into an --out that holds files")
+    r.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    r.set_defaults(func=run_run)
 
 
 def _drops(fleet, texts) -> list:
@@ -125,3 +154,87 @@ def _print(fleet, sched) -> None:
     else:
         print(f"every task allocated; the queue ends at {sched.makespan_s:.1f} s (planned, "
               f"{sched.solves} solves of the assignment)")  # fmt: skip
+
+
+def run_run(args) -> int:
+    from common.fleet.run import run_fleet
+    from common.fleet.spec import load_fleet
+    from coordinator.cli._common import output_dir
+
+    fleet = load_fleet(args.fleet)
+    drops = _drops(fleet, args.drop)
+    out = output_dir(args.out, "fleet", args.force) if args.out is not None else None
+
+    def say(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
+    result = run_fleet(fleet, drops, progress=say)
+    d = {"fleet": fleet.name, "source": fleet.source, "scheme": fleet.scheme, **result.to_dict()}
+    if out is not None:
+        _write(out, result, d)
+    if args.json:
+        print(json.dumps(d))
+    else:
+        _print_run(fleet, d)
+    return 1 if d["unserved"] else 0
+
+
+def _write(out, result, d: dict) -> None:
+    """``fleet.json`` and each hand-over's trajectory with its base's floor poses."""
+    import io
+
+    import numpy as np
+
+    from common.io.output import atomic_write
+
+    legs = out / "legs"
+    legs.mkdir(exist_ok=True)
+    k = 0
+    for leg in result.legs:
+        if leg.setup is None:
+            continue
+        k += 1
+        buf = io.BytesIO()
+        T = leg.trajectory.head(leg.end_i + 1)
+        np.savez_compressed(buf, **T.to_dict(), base_floor=leg.poses)
+        atomic_write(
+            legs / f"{k:02d}-{leg.task}-{leg.base}.npz", lambda f, b=buf: f.write(b.getvalue())
+        )
+    text = (json.dumps(d, indent=2) + "\n").encode()
+    atomic_write(out / "fleet.json", lambda f: f.write(text))
+    print(f"rendezvous: wrote {out}/fleet.json and {k} trajectories in {legs}/", file=sys.stderr)
+
+
+def _print_run(fleet, d: dict) -> None:
+    print(
+        f"fleet {fleet.name}: {len(fleet.arms)} arms, {len(fleet.bases)} bases, "
+        f"{len(fleet.tasks)} tasks, each hand-over the {fleet.scheme} scheme, one process"
+    )
+    print(
+        f"{'task':<12} {'base':<6} {'arm':<6} {'start s':>8} {'met at s':>9} "
+        f"{'xy mm':>7} {'clearance m':>12}"
+    )
+    for leg in d["legs"]:
+        rv = leg["rendezvous"] or {}
+        clear = min((c["base_m"] for c in (leg["clearance"] or {}).values()), default=None)
+        met = f"{leg['meet_s']:9.1f}" if leg["met"] else f"{'no':>9}"
+        xy = f"{rv['xy_distance'] * 1e3:7.2f}" if rv.get("xy_distance") is not None else "      -"
+        cl = f"{clear:12.3f}" if clear is not None else f"{'-':>12}"
+        why = f"  ({leg['stopped']})" if leg["stopped"] else ""
+        print(f"{leg['task']:<12} {leg['base']:<6} {leg['arm']:<6} {leg['start_s']:8.1f} {met} "
+              f"{xy} {cl}{why}")  # fmt: skip
+    c = d["closest_bases"]
+    if c["bases"]:
+        print(f"closest two bases came: {c['gap_m']:.3f} m between their footprints "
+              f"({' and '.join(c['bases'])}, at {c['t']:.1f} s; fleet.separation "
+              f"{fleet.separation:g} m)")  # fmt: skip
+    for drop in d["drops"]:
+        print(f"{drop['base']} dropped out at {drop['t']:.1f} s"
+              + (f" during {drop['task']}" if drop["task"] else ""))  # fmt: skip
+    if d["deadlock"]:
+        print(d["deadlock"])
+    for task, why in d["unserved"].items():
+        print(f"not done: {task}: {why}")
+    if not d["unserved"]:
+        print(f"every task done in {d['makespan_s']:.1f} s ({d['tasks_done']} hand-overs, "
+              f"{d['solves']} solves of the assignment)")  # fmt: skip
