@@ -152,6 +152,12 @@ class Recorder:
             self.progress(i, self.n)
         return ts
 
+    def lazy_state(self, q):
+        """Where the compiled ticks run, the task state at ``q`` computed only if read
+        (what :meth:`state` returns, without recording): a driver may command first and
+        record after; None elsewhere (the controller needs :meth:`state`'s)."""
+        return _TaskStateOnDemand(self.st.arm, q) if self.kernel is not None else None
+
     def command(self, i: int, cmd: Command, ts) -> None:
         """Record the commands computed (or applied) at tick ``i``."""
         T, st = self.T, self.st

@@ -273,6 +273,11 @@ class Coordinator(WallLoop):
                 return got
             a, b = got
             q = np.array(a.q)
+            early = rec.lazy_state(q) if self.plain and i < n else None
+            if early is not None:  # the compiled ticks read no task state: the commands
+                cmd = self._command(i, i * dt, q, b.pose, early)  # leave first, and the
+                self._send("arm", i, cmd, mode)  # tick is recorded while the robots step
+                self._send("base", i, cmd, mode)
             if prev is not None:  # the tick whose commands these states say were applied
                 j, ts_j, phase_j = prev
                 rec.applied(j, np.array(a.qdot), b.u)
@@ -282,6 +287,10 @@ class Coordinator(WallLoop):
             ts = rec.state(i, q, b.pose)
             if i == n:
                 break
+            if early is not None:
+                rec.command(i, cmd, ts)
+                prev, last = (i, ts, cmd.phase), {"arm": cmd, "base": cmd}
+                continue
             cmd = None
             if self.central:
                 cmd = self._command(i, i * dt, q, b.pose, ts)
