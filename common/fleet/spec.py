@@ -321,6 +321,8 @@ def load_fleet(ref: str | Path) -> Fleet:
     elif not path.is_file() and not path.suffix:
         known = ", ".join(sorted(p.stem for p in fleet_dir().glob("*.toml")))
         raise ConfigError(f"unknown fleet {clip(str(ref))!r} (shipped: {known}; or a TOML file)")
+    if not path.exists():
+        raise ConfigError(f"fleet file not found: {clip(str(path))}")
     raw = read_toml(path)
     extra = sorted(set(raw) - set(_TOP))
     if extra:
