@@ -359,6 +359,7 @@ def test_fleet_run_prints_every_hand_over_and_writes_them(tmp_path, capsys):
     assert d["tasks_done"] == 6 and d["unserved"] == {}
     legs = sorted((out / "legs").glob("*.npz"))
     assert len(legs) == 6
+    assert (out / "fleet.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     first = np.load(legs[0])
     assert first["base_floor"].shape == (len(first["t"]), 3)
     assert main(["fleet", "run", "two-stations", "--drop", "b1@x"]) == 2

@@ -67,9 +67,11 @@ def register(sub) -> None:
         help="that base stops for good at that time (killed): it stands where it is, its "
         "task goes back to its arm's queue and the allocation is solved again; repeatable",
     )
-    r.add_argument("--out", help="also write fleet.json and each hand-over's trajectory "
-                   "(legs/*.npz) into this folder")  # fmt: skip
+    r.add_argument("--out", help="also write fleet.json, each hand-over's trajectory "
+                   "(legs/*.npz) and fleet.png into this folder")  # fmt: skip
     r.add_argument("--force", action="store_true", help="write into an --out that holds files")
+    r.add_argument("--no-plots", action="store_true", help="with --out: no fleet.png (the floor "
+                   "seen from above, every base's track)")  # fmt: skip
     r.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     r.set_defaults(func=run_run)
 
@@ -172,6 +174,10 @@ def run_run(args) -> int:
     d = {"fleet": fleet.name, "source": fleet.source, "scheme": fleet.scheme, **result.to_dict()}
     if out is not None:
         _write(out, result, d)
+        if not args.no_plots:
+            from coordinator.figures.fleet import fleet_figure
+
+            fleet_figure(fleet, result, out / "fleet.png")
     if args.json:
         print(json.dumps(d))
     else:
