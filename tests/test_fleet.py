@@ -364,3 +364,41 @@ def test_fleet_run_prints_every_hand_over_and_writes_them(tmp_path, capsys):
     assert first["base_floor"].shape == (len(first["t"]), 3)
     assert main(["fleet", "run", "two-stations", "--drop", "b1@x"]) == 2
     assert "is not a number of seconds" in capsys.readouterr().err
+
+
+_floats = st.floats(-50, 50, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.tuples(_floats, _floats, st.floats(-3.1, 3.1)),
+       st.lists(st.floats(-3.0, 3.0), min_size=7, max_size=7), _floats)  # fmt: skip
+def test_a_scenario_told_as_set_texts_is_the_same_table_bit_for_bit(start, q0, x):
+    """What a fleet tells an agent process (its scenario's name and --set texts) loads
+    to the very table: every float to its last bit, the obstacles' inline tables too."""
+    from common.config.overrides import override_texts
+    from common.config.scenario import load_scenario
+
+    base = load_scenario("thesis-online")
+    data = base.to_dict()
+    data["base"]["start"], data["arm"]["q0"] = list(start), list(q0)
+    data["name"], data["description"] = "fleet/t\\1", 'a "quoted" one'
+    data["obstacles"] = [{"name": "shelf", "shape": "box", "pose": [x, -x, 0.3],
+                          "size": [0.3, 1.2, 1.5], "z": 0.0}]  # fmt: skip
+    texts = override_texts(data, base.to_dict())
+    again = load_scenario("thesis-online", overrides=texts).to_dict()
+    assert again == data
+    assert override_texts(base.to_dict(), base.to_dict()) == []
+
+
+def test_over_agent_processes_every_hand_over_is_the_in_process_one_bit_for_bit(capsys):
+    """fleet run --agents, with b1 killed 2 s into its pickup: each hand-over (the cut one
+    over the ticks it ran) again as a lockstep run of a coordinator and two agent
+    processes with keys of its own — the same arrays, bit for bit."""
+    from coordinator.cli import main
+
+    code = main(["fleet", "run", "two-stations", "--drop", "b1@2", "--agents", "--json"])
+    d = json.loads(capsys.readouterr().out)
+    runs = d["over_agents"]
+    assert code == 0 and len(runs) == 7 and len({r["pair"] for r in runs}) == 7
+    assert all(r["equal"] and r["failure"] is None for r in runs), runs
+    assert [r["base"] for r in runs if r["task"] == "box1-up"] == ["b1", "b2"]

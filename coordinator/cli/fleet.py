@@ -72,6 +72,13 @@ def register(sub) -> None:
     r.add_argument("--force", action="store_true", help="write into an --out that holds files")
     r.add_argument("--no-plots", action="store_true", help="with --out: no fleet.png (the floor "
                    "seen from above, every base's track)")  # fmt: skip
+    r.add_argument(
+        "--agents",
+        action="store_true",
+        help="then run every hand-over again over agent processes (a coordinator here, the "
+        "arm and the base each a process, ephemeral TLS keys and a pair secret per "
+        "hand-over, lockstep) and check each trajectory against the in-process one, bit for bit",
+    )
     r.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     r.set_defaults(func=run_run)
 
@@ -172,6 +179,10 @@ def run_run(args) -> int:
 
     result = run_fleet(fleet, drops, progress=say)
     d = {"fleet": fleet.name, "source": fleet.source, "scheme": fleet.scheme, **result.to_dict()}
+    if args.agents:
+        from coordinator.run.fleet import legs_over_agents
+
+        d["over_agents"] = legs_over_agents(fleet, result, progress=say)
     if out is not None:
         _write(out, result, d)
         if not args.no_plots:
@@ -182,7 +193,8 @@ def run_run(args) -> int:
         print(json.dumps(d))
     else:
         _print_run(fleet, d)
-    return 1 if d["unserved"] else 0
+    unequal = [r for r in d.get("over_agents", []) if not r["equal"]]
+    return 1 if d["unserved"] or unequal else 0
 
 
 def _write(out, result, d: dict) -> None:
@@ -244,3 +256,12 @@ def _print_run(fleet, d: dict) -> None:
     if not d["unserved"]:
         print(f"every task done in {d['makespan_s']:.1f} s ({d['tasks_done']} hand-overs, "
               f"{d['solves']} solves of the assignment)")  # fmt: skip
+    if "over_agents" in d:
+        runs = d["over_agents"]
+        same = sum(r["equal"] for r in runs)
+        bad = [f"{r['task']}: {r['failure'] or 'differs in ' + ', '.join(r['differ'])}"
+               for r in runs if not r["equal"]]  # fmt: skip
+        print(
+            f"over agent processes: {same} of {len(runs)} hand-overs the same trajectory, "
+            "bit for bit" + "".join(f"; {b}" for b in bad)
+        )
