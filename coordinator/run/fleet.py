@@ -5,7 +5,7 @@ pair secret) of its own — checked against the hand-over of the in-process flee
 for bit over the ticks it ran.
 
 The agents are told the pair's scenario as the fleet's ``scenario`` plus ``--set`` texts
-(:func:`~common.config.scenario.override_texts`): the same table, bit for bit. The
+(:func:`~common.config.overrides.override_texts`): the same table, bit for bit. The
 hand-overs run one after another: in lockstep each is its own clock, and where and when
 it ran on the floor is the fleet run's (its schedule, its reservations).
 """
@@ -33,7 +33,8 @@ def legs_over_agents(fleet, result, progress=None, pair_prefix: str = "fleet") -
     agent processes; one record each: the task, the pair id, whether its trajectory is the
     in-process one (``equal``, the arrays that differ), how long it took, a failure."""
     from common.assembly.setup import setup
-    from common.config.scenario import list_scenarios, override_texts
+    from common.config.overrides import override_texts
+    from common.config.scenario import list_scenarios
     from coordinator.run.driver import RunOptions, run_distributed
 
     say = progress or (lambda line: None)
