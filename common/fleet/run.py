@@ -51,7 +51,6 @@ class Leg:
     trajectory: object
     summary: object
     poses: np.ndarray  # (n, 3) floor poses of the base
-    radius: float  # the base's footprint (its chassis's bounding circle, m)
     meet_i: int | None
     end_i: int
     stopped: str | None = None  # why it was stopped before its end
@@ -119,12 +118,28 @@ class _Fleet:
     idle, its footprint, the arms' joints."""
 
     def __init__(self, fleet):
+        from common.assembly.factory import arm_from_scenario
+
         self.fleet = fleet
         self.start = {b.name: np.asarray(b.start, float) for b in fleet.bases}
-        self.still = dict(self.start)
-        self.radius = {b.name: _footprint(fleet, b) for b in fleet.bases}
+        # the first station's arm, in whose frame a base's footprint and way back are
+        # found (its own keys alone make it: the same for every base)
+        self.arm0 = arm_from_scenario(self.scenario(fleet.bases[0], fleet.bases[0].start))
+        self.radius = {b.name: self._footprint(b) for b in fleet.bases}
         self.q = {a.name: None for a in fleet.arms}  # None: the arm's own q0
         self.legs: list = []
+
+    def scenario(self, base, pose):
+        """``base`` standing at floor ``pose`` in the first station's frame (for what is
+        the base's alone: its footprint, its way back)."""
+        return pair_scenario(self.fleet, self.fleet.arms[0], base, self.fleet.tasks[0],
+                             tuple(float(v) for v in pose))  # fmt: skip
+
+    def _footprint(self, base) -> float:
+        """The base's footprint: its chassis's bounding circle (m), from its model's scene."""
+        from common.sim.judge import clearance_of
+
+        return float(clearance_of(self.scenario(base, base.start), self.arm0)[1].turning_radius)
 
     def base_at(self, base: str, t: float) -> np.ndarray:
         """Where ``base`` is at fleet time ``t`` by what is committed."""
@@ -179,35 +194,26 @@ class _Fleet:
         return max((g.end_s for g in self.legs if g.base == base), default=0.0)
 
 
-def _footprint(fleet, base) -> float:
-    """The base's footprint: its chassis's bounding circle (m), from its model's scene."""
-    from common.assembly.factory import arm_from_scenario
-    from common.sim.judge import clearance_of
-
-    sc = pair_scenario(fleet, fleet.arms[0], base, fleet.tasks[0], base.start)
-    return float(clearance_of(sc, arm_from_scenario(sc))[1].turning_radius)
-
-
-def _simulate(fleet, floor: _Fleet, a, now: float):
-    """The pair's run of assignment ``a`` from where its base and arm stand."""
+def _simulate(fleet, floor: _Fleet, a, now: float) -> Leg:
+    """The pair's run of assignment ``a`` from where its base and arm stand, as a leg
+    starting ``now``."""
     from common.assembly.setup import setup
     from common.sim.simulate import simulate_setup
 
-    arm, base = fleet.arm(a.arm), next(b for b in fleet.bases if b.name == a.base)
-    task = next(t for t in fleet.tasks if t.name == a.task)
-    pose = floor.base_at(a.base, now)
-    sc = pair_scenario(fleet, arm, base, task, tuple(float(v) for v in pose), floor.q[a.arm])
+    arm = fleet.arm(a.arm)
+    pose = tuple(float(v) for v in floor.base_at(a.base, now))
+    sc = pair_scenario(fleet, arm, fleet.base(a.base), fleet.task(a.task), pose, floor.q[a.arm])
     st = setup(sc, fleet.scheme, variant=fleet.variant if fleet.scheme == "online" else "thesis")
     res = simulate_setup(st)
     T = res.trajectory
     poses = np.array([to_floor(arm.at, p) for p in T.base])
-    radius = floor.radius[a.base]
     ttr = res.summary.metrics.time_to_rendezvous if res.summary.rendezvous.success else None
     dt = float(sc.sim.dt)
     meet_i = None if ttr is None else round(ttr / dt)
     end_i = len(poses) - 1 if meet_i is None else min(meet_i + round(fleet.handover_s / dt),
                                                       len(poses) - 1)  # fmt: skip
-    return st, res, poses[: end_i + 1], radius, meet_i, end_i, dt
+    return Leg(a.task, a.base, a.arm, now, dt, st, T, res.summary, poses[: end_i + 1], meet_i,
+               end_i)  # fmt: skip
 
 
 def _way_home(fleet, floor: _Fleet, base, now: float):
@@ -215,7 +221,7 @@ def _way_home(fleet, floor: _Fleet, base, now: float):
     by its model's own offline law — round the obstacles on a planned route where that
     law would touch one, as a hand-over's base does: floor poses tick by tick, or None
     when it is there already or no way is found."""
-    from common.assembly.factory import arm_from_scenario, offline_gains, timing
+    from common.assembly.factory import offline_gains, timing
     from common.assembly.routing import route_follower
     from common.base import base_model
     from common.core.errors import InfeasibleError
@@ -227,13 +233,13 @@ def _way_home(fleet, floor: _Fleet, base, now: float):
     if np.hypot(*(here[:2] - home[:2])) < 0.01:
         return None
     arm = fleet.arms[0]  # any frame will do: the way is the same on the floor
-    sc = pair_scenario(fleet, arm, base, fleet.tasks[0], tuple(float(v) for v in here))
+    sc = floor.scenario(base, here)
     model = base_model(sc.base.model)
     gains = offline_gains(sc, sc.base.model)
     goal = to_local(arm.at, home)
     ticks = timing(sc)
     try:
-        ctl = route_follower(sc, arm_from_scenario(sc), sc.base.model, gains, goal, ticks)
+        ctl = route_follower(sc, floor.arm0, sc.base.model, gains, goal, ticks)
     except InfeasibleError:
         return None
     ctl = ctl or model.offline_controller(gains.base, gains, goal)
@@ -252,8 +258,7 @@ def _way_home(fleet, floor: _Fleet, base, now: float):
 
 def _home(fleet, floor: _Fleet, base: str, now: float, say) -> None:
     """Send an idle ``base`` back to its parking place, when its way there is clear."""
-    b = next(x for x in fleet.bases if x.name == base)
-    way = _way_home(fleet, floor, b, now)
+    way = _way_home(fleet, floor, fleet.base(base), now)
     if way is None:
         return
     poses, dt = way
@@ -261,8 +266,8 @@ def _home(fleet, floor: _Fleet, base: str, now: float, say) -> None:
     if start is None:
         say(f"{now:7.1f} s  {base} stays where it is: {why}")
         return
-    floor.legs.append(Leg(f"home-{base}", base, "", start, dt, None, None, None, poses,
-                          floor.radius[base], None, len(poses) - 1))  # fmt: skip
+    floor.legs.append(Leg(f"home-{base}", base, "", start, dt, None, None, None, poses, None,
+                          len(poses) - 1))  # fmt: skip
     say(f"{start:7.1f} s  {base} drives back to its place")
 
 
@@ -270,12 +275,11 @@ def _start(fleet, floor: _Fleet, a, now: float):
     """The leg of assignment ``a``: its run, started at the first clear moment from
     ``now``; or ``(None, why)``."""
     now = max(now, floor.free_at(a.base))  # on its way back to its place: from there
-    st, res, poses, radius, meet_i, end_i, dt = _simulate(fleet, floor, a, now)
-    start, why = floor.clear_of_others(a.base, poses, dt, now)
+    leg = _simulate(fleet, floor, a, now)
+    start, why = floor.clear_of_others(a.base, leg.poses, leg.dt, now)
     if start is None:
         return None, f"its way is not clear within {fleet.max_wait_s:g} s: {why}"
-    leg = Leg(a.task, a.base, a.arm, start, dt, st, res.trajectory, res.summary, poses, radius,
-              meet_i, end_i)  # fmt: skip
+    leg.start_s = start
     return leg, ""
 
 
@@ -296,7 +300,7 @@ def _closest(floor: _Fleet) -> dict:
     return best
 
 
-def _cut(floor: _Fleet, leg: Leg, t: float, why: str) -> None:
+def _cut(leg: Leg, t: float, why: str) -> None:
     """Stop ``leg`` at fleet time ``t`` (its base stands there from then on)."""
     i = min(max(int((t - leg.start_s) / leg.dt), 0), leg.end_i)
     leg.end_i, leg.stopped = i, why
@@ -362,7 +366,6 @@ def run_fleet(fleet, drops=(), progress=None) -> FleetResult:
 
 def _finish(fleet, floor: _Fleet, alloc: Allocator, leg: Leg) -> None:
     """A hand-over's end: its base stands where its run left it, the arm too."""
-    floor.still[leg.base] = leg.poses[-1]
     floor.q[leg.arm] = leg.trajectory.q[leg.end_i].copy()
     if leg.meet_i is None:  # not met: the task is not done; said, not tried again
         alloc.cancel(leg.task, "they did not meet within the run", leg.poses[-1])
@@ -372,42 +375,45 @@ def _finish(fleet, floor: _Fleet, alloc: Allocator, leg: Leg) -> None:
     alloc.finished(leg.task, tuple(float(v) for v in leg.poses[-1]))
 
 
+def _until_clear(leg: Leg, here, need: float, t: float) -> float | None:
+    """When ``leg``, from fleet time ``t`` on, last keeps ``need`` from the point ``here``
+    before coming closer (its tick before), or None when it never comes closer."""
+    i0 = max(int((t - leg.start_s) / leg.dt), 0)
+    close = np.hypot(*(leg.poses[i0:, :2] - here).T) < need
+    if not close.any():
+        return None
+    return leg.start_s + (i0 + max(int(np.argmax(close)) - 1, 0)) * leg.dt
+
+
 def _drop(floor: _Fleet, alloc: Allocator, active: dict, base: str, t: float, say):
     """``base`` leaves at ``t``: it stands still there; any other run that would come too
-    close to it is stopped at its last clear tick and its task given back."""
+    close to it is stopped at its last clear tick (a hand-over's task given back)."""
     mine = next((k for k, leg in active.items() if leg.base == base), None)
     if mine is not None:
         leg = active.pop(mine)
-        _cut(floor, leg, t, "its base dropped out")
+        _cut(leg, t, "its base dropped out")
         floor.q[leg.arm] = leg.trajectory.q[leg.end_i].copy()
     for leg in [g for g in floor.legs if g.base == base and g.end_s > t]:
         if leg.start_s > t:  # a way back not begun
             floor.legs.remove(leg)
         elif leg.setup is None:
-            _cut(floor, leg, t, "its base dropped out")
-    floor.still[base] = floor.base_at(base, t)
+            _cut(leg, t, "its base dropped out")
     task = alloc.dropped(base)
     say(f"{t:7.1f} s  {base} dropped out" + (f" during {task}" if task else ""))
-    here = floor.still[base][:2]
-    for leg in [g for g in floor.legs if g.setup is None and g.base != base and g.end_s > t]:
-        need = leg.radius + floor.radius[base] + floor.fleet.separation
-        i0 = max(int((t - leg.start_s) / leg.dt), 0)
-        close = np.hypot(*(leg.poses[i0:, :2] - here).T) < need
-        if close.any():
-            _cut(floor, leg, leg.start_s + (i0 + max(int(np.argmax(close)) - 1, 0)) * leg.dt,
-                 f"{base} dropped out in its way")  # fmt: skip
-    for k, leg in list(active.items()):
-        need = leg.radius + floor.radius.get(base, leg.radius) + floor.fleet.separation
-        i0 = max(int((t - leg.start_s) / leg.dt), 0)
-        gap = np.hypot(*(leg.poses[i0:, :2] - here).T)
-        if np.any(gap < need):
-            stop = leg.start_s + (i0 + max(int(np.argmax(gap < need)) - 1, 0)) * leg.dt
-            _cut(floor, leg, stop, f"{base} dropped out in its way")
-            del active[k]
-            floor.still[leg.base] = leg.poses[-1]
+    here = floor.base_at(base, t)[:2]
+    why = f"{base} dropped out in its way"
+    for leg in [g for g in floor.legs if g.base != base
+                and (active.get(g.task) is g if g.setup is not None else g.end_s > t)]:  # fmt: skip
+        stop = _until_clear(leg, here, floor.radius[leg.base] + floor.radius[base]
+                            + floor.fleet.separation, t)  # fmt: skip
+        if stop is None:
+            continue
+        _cut(leg, stop, why)
+        if leg.setup is not None:  # a hand-over: its arm stands there, its task given back
+            del active[leg.task]
             floor.q[leg.arm] = leg.trajectory.q[leg.end_i].copy()
-            alloc.cancel(k, f"{base} dropped out in its way", tuple(leg.poses[-1]))
-            say(f"{stop:7.1f} s  {k}: {leg.base} stopped, {base} dropped out in its way")
+            alloc.cancel(leg.task, why, tuple(leg.poses[-1]))
+            say(f"{stop:7.1f} s  {leg.task}: {leg.base} stopped, {why}")
     return task
 
 

@@ -124,6 +124,12 @@ class Fleet:
     def arm(self, name: str) -> FleetArm:
         return next(a for a in self.arms if a.name == name)
 
+    def base(self, name: str) -> FleetBase:
+        return next(b for b in self.bases if b.name == name)
+
+    def task(self, name: str) -> FleetTask:
+        return next(t for t in self.tasks if t.name == name)
+
 
 def _number(v, where: str, positive: bool = False) -> float:
     """A finite number within ±1000 (or a multiple of π written as a scenario's are)."""
