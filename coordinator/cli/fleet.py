@@ -3,6 +3,7 @@ whom, and where (docs/fleet.md)."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import sys
 
@@ -34,14 +35,8 @@ def register(sub) -> None:
     )
     q.add_argument("fleet", metavar="FLEET", help="a shipped fleet's name (two-stations) or a "
                    "fleet TOML file")  # fmt: skip
-    q.add_argument(
-        "--drop",
-        metavar="BASE@SECONDS",
-        action="append",
-        default=[],
-        help="that base leaves the fleet at that time of the plan (its task goes back to its "
-        "arm's queue, the allocation is solved again); repeatable",
-    )
+    _add_drop(q, "that base leaves the fleet at that time of the plan (its task goes back to "
+              "its arm's queue, the allocation is solved again); repeatable")  # fmt: skip
     q.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     q.set_defaults(func=run_plan)
     r = fsub.add_parser(
@@ -59,14 +54,9 @@ def register(sub) -> None:
         "done, 1 when some is not (each said with why), 2 for invalid input.",
     )
     r.add_argument("fleet", metavar="FLEET", help="a shipped fleet's name or a fleet TOML file")
-    r.add_argument(
-        "--drop",
-        metavar="BASE@SECONDS",
-        action="append",
-        default=[],
-        help="that base stops for good at that time (killed): it stands where it is, its "
-        "task goes back to its arm's queue and the allocation is solved again; repeatable",
-    )
+    _add_drop(r, "that base stops for good at that time (killed): it stands where it is, its "
+              "task goes back to its arm's queue and the allocation is solved again; "
+              "repeatable")  # fmt: skip
     r.add_argument("--out", help="also write fleet.json, each hand-over's trajectory "
                    "(legs/*.npz) and fleet.png into this folder")  # fmt: skip
     r.add_argument("--force", action="store_true", help="write into an --out that holds files")
@@ -81,6 +71,10 @@ def register(sub) -> None:
     )
     r.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     r.set_defaults(func=run_run)
+
+
+def _add_drop(p, help: str) -> None:
+    p.add_argument("--drop", metavar="BASE@SECONDS", action="append", default=[], help=help)
 
 
 def _drops(fleet, texts) -> list:
@@ -101,14 +95,14 @@ def _drops(fleet, texts) -> list:
     return out
 
 
-def _progress(alloc_solves: list):
+def _progress():
     """A line on stderr per planned pair when it is a terminal (each may plan a route)."""
     if not sys.stderr.isatty():
         return None
+    counted = itertools.count(1)
 
     def show(task, base) -> None:
-        alloc_solves.append(1)
-        sys.stderr.write(f"\rplanning pairs: {len(alloc_solves)} ({base} for {task})   ")
+        sys.stderr.write(f"\rplanning pairs: {next(counted)} ({base} for {task})   ")
         sys.stderr.flush()
 
     return show
@@ -121,8 +115,7 @@ def run_plan(args) -> int:
 
     fleet = load_fleet(args.fleet)
     drops = _drops(fleet, args.drop)
-    counted: list = []
-    show = _progress(counted)
+    show = _progress()
 
     def cost(fl, arm, base, task, pose):
         if show is not None:
@@ -199,8 +192,6 @@ def run_run(args) -> int:
 
 def _write(out, result, d: dict) -> None:
     """``fleet.json`` and each hand-over's trajectory with its base's floor poses."""
-    import io
-
     import numpy as np
 
     from common.io.output import atomic_write
@@ -212,12 +203,9 @@ def _write(out, result, d: dict) -> None:
         if leg.setup is None:
             continue
         k += 1
-        buf = io.BytesIO()
-        T = leg.trajectory.head(leg.end_i + 1)
-        np.savez_compressed(buf, **T.to_dict(), base_floor=leg.poses)
-        atomic_write(
-            legs / f"{k:02d}-{leg.task}-{leg.base}.npz", lambda f, b=buf: f.write(b.getvalue())
-        )
+        arrays = {**leg.trajectory.head(leg.end_i + 1).to_dict(), "base_floor": leg.poses}
+        atomic_write(legs / f"{k:02d}-{leg.task}-{leg.base}.npz",
+                     lambda f, a=arrays: np.savez_compressed(f, **a))  # fmt: skip
     text = (json.dumps(d, indent=2) + "\n").encode()
     atomic_write(out / "fleet.json", lambda f: f.write(text))
     print(f"rendezvous: wrote {out}/fleet.json and {k} trajectories in {legs}/", file=sys.stderr)
