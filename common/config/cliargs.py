@@ -10,6 +10,7 @@ __all__ = [
     "add_security_args",
     "add_set_arg",
     "add_zenoh_args",
+    "scenario_argv",
     "scenario_from_args",
     "security_from_args",
 ]
@@ -37,6 +38,15 @@ def add_set_arg(p: argparse.ArgumentParser, help: str) -> None:
     p.add_argument(
         "--set", dest="overrides", metavar="KEY=VALUE", action="append", default=[], help=help
     )
+
+
+def scenario_argv(name: str | None = None, config: Path | None = None, overrides=()) -> list:
+    """The scenario options that make another process (a spawned agent) load the same
+    scenario: ``--scenario NAME`` or ``--config FILE``, then one ``--set`` per override."""
+    out = ["--config", str(config)] if config is not None else ["--scenario", name]
+    for o in overrides:
+        out += ["--set", o]
+    return out
 
 
 def scenario_from_args(args):

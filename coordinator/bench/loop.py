@@ -75,6 +75,7 @@ def _lockstep(seconds: float | None):
     its summary)``."""
     from common.assembly.run import simulate
     from common.assembly.setup import setup
+    from common.config.cliargs import scenario_argv
     from common.config.scenario import load_scenario
     from coordinator.run.driver import RunOptions, run_distributed
 
@@ -82,8 +83,8 @@ def _lockstep(seconds: float | None):
     sc = load_scenario("thesis-online", overrides=lock_set)
     simulate(sc, "online")
     t, sim = _best(lambda: simulate(sc, "online"), 3)
-    opts = RunOptions(clock="sim", pair="benchrun", agent_args=[
-        "--scenario", "thesis-online", *(a for o in lock_set for a in ("--set", o))])  # fmt: skip
+    opts = RunOptions(clock="sim", pair="benchrun",
+                      agent_args=scenario_argv("thesis-online", overrides=lock_set))  # fmt: skip
     return (t, sim, *run_distributed(setup(sc, "online"), opts))
 
 
@@ -94,6 +95,7 @@ def bench_run(wall_seconds: float = 3.0, wall_hz: float | None = None,
     in-process simulation's rate as the baseline, and a short wall-clock run at
     ``wall_hz`` (default 1/dt) for tick jitter, ``realtime`` as ``run --realtime``."""
     from common.assembly.setup import setup
+    from common.config.cliargs import scenario_argv
     from common.config.scenario import load_scenario
     from coordinator.run.driver import RunOptions, run_distributed
 
@@ -108,7 +110,7 @@ def bench_run(wall_seconds: float = 3.0, wall_hz: float | None = None,
     wopts = RunOptions(
         clock="wall",
         pair="benchwall",
-        agent_args=["--scenario", "thesis-online", *(a for o in wall_set for a in ("--set", o))],
+        agent_args=scenario_argv("thesis-online", overrides=wall_set),
         realtime=realtime,
     )
     _, wall = run_distributed(setup(wall_sc, "online"), wopts)

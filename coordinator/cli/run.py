@@ -139,10 +139,10 @@ def _add_live_args(p) -> None:
 
 def _scenario_argv(args) -> list[str]:
     """The scenario arguments of this command line, for the spawned agents."""
-    out = ["--config", str(args.config.resolve())] if args.config else ["--scenario", args.scenario]
-    for o in args.overrides:
-        out += ["--set", o]
-    return out
+    from common.config.cliargs import scenario_argv
+
+    config = args.config.resolve() if args.config else None
+    return scenario_argv(args.scenario, config, args.overrides)
 
 
 def _scheme_argv(args) -> list[str]:

@@ -33,19 +33,20 @@ def legs_over_agents(fleet, result, progress=None, pair_prefix: str = "fleet") -
     agent processes; one record each: the task, the pair id, whether its trajectory is the
     in-process one (``equal``, the arrays that differ), how long it took, a failure."""
     from common.assembly.setup import setup
+    from common.config.cliargs import scenario_argv
     from common.config.overrides import override_texts
     from common.config.scenario import list_scenarios
     from coordinator.run.driver import RunOptions, run_distributed
 
     say = progress or (lambda line: None)
     src = fleet.scenario.source  # what the agents load, the same as this process did
-    load = ["--scenario", src] if src in list_scenarios() else ["--config", src]
+    shipped = src in list_scenarios()
     legs = [g for g in result.legs if g.setup is not None]
     out = []
     for k, leg in enumerate(legs, 1):
         sc = leg.setup.sc
         sets = override_texts(sc.to_dict(), fleet.scenario.to_dict())
-        args = [*load, *(a for s in sets for a in ("--set", s))]
+        args = scenario_argv(src if shipped else None, None if shipped else src, sets)
         variant = fleet.variant if fleet.scheme == "online" else "thesis"
         pair = f"{pair_prefix}{k}"
         t0 = time.perf_counter()
