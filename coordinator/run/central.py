@@ -287,21 +287,15 @@ class Coordinator(WallLoop):
             ts = rec.state(i, q, b.pose)
             if i == n:
                 break
-            if early is not None:
+            if early is None:
+                cmd = self._command(i, i * dt, q, b.pose, ts) if self.central else None
+            if self.plain:
                 rec.command(i, cmd, ts)
-                prev, last = (i, ts, cmd.phase), {"arm": cmd, "base": cmd}
-                continue
-            cmd = None
-            if self.central:
-                cmd = self._command(i, i * dt, q, b.pose, ts)
-                if self.plain:
-                    rec.command(i, cmd, ts)
-                prev = (i, ts, cmd.phase)
-            else:
-                prev = (i, ts, 1)
+            prev = (i, ts, cmd.phase if self.central else 1)
             last = {"arm": cmd, "base": cmd}
-            self._send("arm", i, cmd, mode)
-            self._send("base", i, cmd, mode)
+            if early is None:
+                self._send("arm", i, cmd, mode)
+                self._send("base", i, cmd, mode)
         self._finish(rec)
         return None
 
