@@ -309,17 +309,21 @@ def test_an_agent_with_another_scenario_fails_both_ends(tmp_path, keys):
     ep = f"tls/127.0.0.1:{port}"
     coord = subprocess.Popen(
         rv("run", "online", "--no-spawn", "--keys", str(keys), "--pair", pair, "--listen", ep,
-           "--out", str(tmp_path), "--no-plots", "--wait", "30"),
+           "--out", str(tmp_path), "--no-plots", "--wait", "120"),
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     procs = []
     try:  # the agents wait for the coordinator to listen
         procs = [agent("arm", pair, "--keys", str(keys), "--connect", ep, "--hub", "coordinator",
-                       "--scenario", "thesis-online", "--set", "sim.dt=0.02"),
+                       "--connect-timeout", "120", "--scenario", "thesis-online",
+                       "--set", "sim.dt=0.02"),
                  agent("base", pair, "--keys", str(keys), "--connect", ep, "--hub", "coordinator",
-                       "--scenario", "thesis-online")]  # fmt: skip
-        _, err = coord.communicate(timeout=60)
-        assert coord.returncode == 2 and err.count("\n") == 1, err
+                       "--connect-timeout", "120", "--scenario", "thesis-online")]  # fmt: skip
+        _, err = coord.communicate(timeout=180)
+        # one error line; on a loaded machine the agents may come after the coordinator's
+        # "[coordinator] waiting for ..." line (said after 3 s), which is no error
+        lines = [line for line in err.splitlines() if not line.startswith("[coordinator] waiting")]
+        assert coord.returncode == 2 and len(lines) == 1, err
         assert "sim.dt = 0.01 at the coordinator, 0.02 at the agent" in err
         procs[0].wait(timeout=10)
         assert procs[0].returncode == 2 and "sim.dt" in procs[0].stderr.read()
